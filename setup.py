@@ -1,0 +1,59 @@
+"""ament_python packaging for tracker_planner."""
+
+from glob import glob
+import os
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'tracker_planner'
+
+# ROS executables (nodes) and commands, one console_scripts entry each.
+NODES = [
+    'sim_node', 'driver_node', 'target_node',
+    'tracker_node', 'localizer_node', 'calibration_node',
+    'planner_node', 'controller_node',
+    'gui_node', 'recorder_node',
+]
+COMMANDS = {
+    'plan_offline': 'tracker_planner.commands.plan_offline:main',
+    'evaluate': 'tracker_planner.commands.evaluate:main',
+    'solve_optimal': 'tracker_planner.commands.solve_optimal:main',
+    'run_trial': 'tracker_planner.commands.run_trial:main',
+    'trial_report': 'tracker_planner.commands.trial_report:main',
+    'render_scenario': 'tracker_planner.commands.render_scenario:main',
+}
+
+
+def _data_tree(src):
+    """Map every file under src to share/<pkg>/<its folder>, keeping the tree."""
+    entries = {}
+    for path in glob(os.path.join(src, '**', '*'), recursive=True):
+        if os.path.isfile(path):
+            dest = os.path.join('share', PACKAGE, os.path.dirname(path))
+            entries.setdefault(dest, []).append(path)
+    return sorted(entries.items())
+
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*', 'bench', 'bench.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/launch', glob('launch/*.py')),
+    ] + _data_tree('config'),
+    install_requires=['setuptools', 'numpy', 'shapely>=2.0', 'pymunk>=6.6', 'pyyaml',
+                      'rosbags>=0.10', 'matplotlib', 'scipy'],
+    zip_safe=True,
+    maintainer='tracker_planner maintainers',
+    maintainer_email='maintainers@tracker-planner.invalid',
+    description='Motion strategies for maintaining visibility of a moving target.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            f'{name} = tracker_planner.nodes.{name}:main' for name in NODES
+        ] + [f'{name} = {target}' for name, target in COMMANDS.items()],
+    },
+)

@@ -1,0 +1,65 @@
+"""Shared node plumbing: QoS profiles named once, parameters, a Jazzy-style main."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Optional, Sequence
+
+from rcl_interfaces.msg import ParameterDescriptor
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
+                       ReliabilityPolicy)
+
+#: Sensors (camera, scan, odometry, ground truth): best effort, keep last 5.
+SENSOR_QOS: QoSProfile = qos_profile_sensor_data
+#: Map-like and calibration topics: reliable, transient local, depth 1 (latched).
+LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Commands and estimates: reliable, volatile, depth 10.
+COMMAND_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+#: /clock: reliable keep-last 1, as rosgraph expects.
+CLOCK_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+
+WARN_THROTTLE_S = 2.0
+
+
+def declare(node: Node, name: str, default: Any, description: str) -> Any:
+    """Declare a parameter with a description and return its value."""
+    node.declare_parameter(name, default, ParameterDescriptor(description=description))
+    return node.get_parameter(name).value
+
+
+def warn_throttled(node: Node, message: str) -> None:
+    """Log a dropped-input warning at most every WARN_THROTTLE_S per call site."""
+    node.get_logger().warning(message, throttle_duration_sec=WARN_THROTTLE_S)
+
+
+def all_finite(*values: float) -> bool:
+    """Return True when every value is a finite float (guards message fields)."""
+    try:
+        return all(math.isfinite(v) for v in values)
+    except TypeError:
+        return False
+
+
+def spin_node(node_factory, args: Optional[Sequence[str]] = None) -> int:
+    """Init, build the node, spin until shutdown, clean up; the Jazzy main form."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0

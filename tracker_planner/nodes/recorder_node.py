@@ -1,0 +1,161 @@
+"""
+recorder_node: record topics into a rosbag2 (version 9, MCAP) with the rosbags library.
+
+It discovers topics as they appear (a given list, or all of them), subscribes
+to each with a raw (serialized) subscription whose QoS matches its publishers
+(reliable / transient-local only when every publisher offers it, as rosbag2
+does), and writes the bytes unchanged. The bag is split into one complete MCAP
+file per ``split_period_s`` so that a SIGKILLed recorder loses at most that much.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Optional
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                QosReliability, QosTime)
+from tracker_planner.nodes.common import declare, spin_node
+from tracker_planner.trial.bag import BagExistsError, jazzy_typestore, ros_type_name
+from tracker_planner.trial.bag import SplitBagWriter
+
+#: Subscription depth: deep enough that a slow disk write drops nothing reliable.
+RECORD_DEPTH = 100
+
+
+def _qos_time(duration) -> QosTime:
+    ns = int(duration.nanoseconds)
+    return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def offered_qos(profile: QoSProfile) -> Qos:
+    """Return a publisher's offered QoS in the rosbags form stored in metadata.yaml."""
+    return Qos(history=QosHistory[profile.history.name],
+               depth=int(profile.depth),
+               reliability=QosReliability[profile.reliability.name],
+               durability=QosDurability[profile.durability.name],
+               deadline=_qos_time(profile.deadline),
+               lifespan=_qos_time(profile.lifespan),
+               liveliness=QosLiveliness[profile.liveliness.name],
+               liveliness_lease_duration=_qos_time(profile.liveliness_lease_duration),
+               avoid_ros_namespace_conventions=bool(profile.avoid_ros_namespace_conventions))
+
+
+def matched_qos(profiles: list[QoSProfile]) -> QoSProfile:
+    """Return a QoS that connects to every publisher: the strongest all of them offer."""
+    reliable = all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
+    latched = all(p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles)
+    return QoSProfile(
+        depth=RECORD_DEPTH, history=HistoryPolicy.KEEP_LAST,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def message_class(type_name: str):
+    """Import the Python class of ``pkg/msg/Name``; None if it is not installed."""
+    parts = ros_type_name(type_name).split('/')
+    if len(parts) != 3 or parts[1] != 'msg':
+        return None
+    try:
+        return getattr(importlib.import_module(f'{parts[0]}.msg'), parts[2])
+    except (ImportError, AttributeError, ValueError):
+        return None
+
+
+class RecorderNode(Node):
+    """Record topics as they appear into a split rosbag2 MCAP bag."""
+
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__('recorder_node', **node_kwargs)
+        self.bag_path = declare(self, 'bag_path', 'bag',
+                                'Bag folder to create (refused if it exists).')
+        self.topics_wanted = list(declare(
+            self, 'topics', [''],
+            'Topics to record (absolute names); empty or [""] records all topics.'))
+        self.topics_wanted = [t for t in self.topics_wanted if t]
+        self.exclude = set(declare(self, 'exclude', ['/rosout', '/parameter_events'],
+                                   'Topics never recorded (with all-topics mode).'))
+        self.split_period_s = float(declare(
+            self, 'split_period_s', 1.0,
+            'Close the current bag file and start a new one this often (s): a killed '
+            'recorder loses at most this much data.'))
+        discovery_period_s = float(declare(self, 'discovery_period_s', 0.25,
+                                           'How often the graph is polled for new topics (s).'))
+        self.sim_time_stamps = bool(declare(
+            self, 'sim_time_stamps', False,
+            'Stamp bag messages with the node clock (sim time) instead of the system '
+            'receive time (like ros2 bag record --use-sim-time).'))
+        try:
+            self.writer: Optional[SplitBagWriter] = SplitBagWriter(
+                self.bag_path, split_period_s=self.split_period_s)
+        except BagExistsError as exc:
+            self.get_logger().fatal(str(exc))
+            raise SystemExit(2) from None
+        self.store = jazzy_typestore()
+        self.system_clock = Clock(clock_type=ClockType.SYSTEM_TIME)
+        self.subs: dict[str, object] = {}
+        self.skipped: set[str] = set()
+        self.create_timer(discovery_period_s, self.discover)
+        self.create_timer(max(0.05, self.split_period_s / 4.0), self.roll)
+        self.discover()
+        self.get_logger().info(f'recording into {self.bag_path}')
+
+    def discover(self) -> None:
+        """Subscribe to every wanted topic that now has a publisher."""
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self.subs or topic in self.skipped:
+                continue
+            if self.topics_wanted and topic not in self.topics_wanted:
+                continue
+            if not self.topics_wanted and topic in self.exclude:
+                continue
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue  # wait for a publisher, so the QoS can match it
+            msgtype = ros_type_name(types[0])
+            cls = message_class(msgtype)
+            if cls is None or msgtype not in self.store.fielddefs:
+                self.get_logger().warning(f'{topic}: type {msgtype} unknown, not recorded')
+                self.skipped.add(topic)
+                continue
+            profiles = [i.qos_profile for i in infos]
+            self.writer.add_topic(topic, msgtype, [offered_qos(p) for p in profiles])
+            self.subs[topic] = self.create_subscription(
+                cls, topic, self._make_callback(topic), matched_qos(profiles), raw=True)
+            self.get_logger().info(f'recording {topic} [{msgtype}]')
+
+    def _make_callback(self, topic: str):
+        def callback(raw: bytes) -> None:
+            if self.writer is None:
+                return
+            if self.sim_time_stamps:
+                t_ns = self.get_clock().now().nanoseconds
+            else:
+                t_ns = self.system_clock.now().nanoseconds
+            self.writer.write(topic, t_ns, raw)
+        return callback
+
+    def roll(self) -> None:
+        """Close the bag file when it is old enough, so a kill loses little."""
+        if self.writer is not None:
+            self.writer.poll()
+
+    def destroy_node(self) -> None:
+        """Close the bag (final file and metadata) before the node goes."""
+        if self.writer is not None:
+            writer, self.writer = self.writer, None
+            writer.close()
+            self.get_logger().info(f'bag closed: {self.bag_path} {writer.counts()}')
+        super().destroy_node()
+
+
+def main(args=None) -> int:
+    """Run the recorder until SIGINT/SIGTERM, then close the bag."""
+    return spin_node(RecorderNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,310 @@
+"""
+Strategy interface, value types and registry for the on-line planners (paper Sec. 4).
+
+A strategy is built once per scenario with ``make_strategy(name, scenario, **params)``
+and then called every planning stage::
+
+    decision = strategy.decide(observer, belief, time_s)
+
+``observer`` is an :class:`ObserverState` (map frame), ``belief`` a
+:class:`TargetBelief` (the tracker's estimate, map frame) and ``time_s`` the
+current time.  The returned :class:`Decision` names the chosen action (stay, or one
+heading x speed held for one stage), the goal point it reaches, a short path, the
+action's score and the score's name (``t_esc_s``, ``p_visible``, ...).
+
+Registering a strategy (issue 9 does it the same way)::
+
+    @register('my_strategy')
+    class MyStrategy(Strategy):
+        def decide(self, observer, belief, time_s): ...
+
+and add the defining module to ``STRATEGY_MODULES`` in
+``tracker_planner/strategies/__init__.py`` (one line); modules are imported lazily
+on first use, so a strategy module may import anything in the core.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import importlib
+import math
+from typing import Any, Callable, Optional, Sequence
+
+import numpy as np
+from tracker_planner.errors import InputError
+from tracker_planner.scenario import Scenario
+
+Point = tuple[float, float]
+
+
+def _as_cov(value: Any, name: str) -> np.ndarray:
+    cov = np.zeros((2, 2)) if value is None else np.array(value, dtype=float)
+    if cov.shape != (2, 2):
+        raise ValueError(f'{name} must be 2x2, got shape {cov.shape}')
+    cov.setflags(write=False)
+    return cov
+
+
+@dataclass(frozen=True, eq=False)
+class TargetBelief:
+    """
+    The target estimate a strategy plans from (map frame, SI units).
+
+    ``position`` / ``velocity`` are means; ``position_cov`` / ``velocity_cov`` are
+    2x2 covariances (read-only arrays, zero when unknown); ``stamp_s`` is the time
+    of the estimate; ``visible`` says whether the target is currently detected.
+    """
+
+    position: Point
+    velocity: Point = (0.0, 0.0)
+    position_cov: np.ndarray = field(default=None)
+    velocity_cov: np.ndarray = field(default=None)
+    stamp_s: float = 0.0
+    visible: bool = True
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, 'position', (float(self.position[0]), float(self.position[1])))
+        object.__setattr__(self, 'velocity', (float(self.velocity[0]), float(self.velocity[1])))
+        object.__setattr__(self, 'position_cov', _as_cov(self.position_cov, 'position_cov'))
+        object.__setattr__(self, 'velocity_cov', _as_cov(self.velocity_cov, 'velocity_cov'))
+
+    @property
+    def xy(self) -> np.ndarray:
+        """Return the mean position as a (2,) array."""
+        return np.array(self.position)
+
+    @property
+    def speed_mps(self) -> float:
+        """Return the norm of the mean velocity."""
+        return math.hypot(*self.velocity)
+
+    def predicted(self, time_s: float) -> 'TargetBelief':
+        """Return the belief propagated at constant velocity to ``time_s`` (covariance grows)."""
+        dt = max(0.0, time_s - self.stamp_s)
+        pos = (self.position[0] + dt * self.velocity[0], self.position[1] + dt * self.velocity[1])
+        return TargetBelief(pos, self.velocity, self.position_cov + dt * dt * self.velocity_cov,
+                            self.velocity_cov, time_s, self.visible)
+
+
+@dataclass(frozen=True)
+class ObserverState:
+    """The observer's pose and motion (map frame): position, steering yaw, speed."""
+
+    position: Point
+    yaw_rad: float = 0.0
+    speed_mps: float = 0.0
+    stamp_s: float = 0.0
+
+    @property
+    def xy(self) -> np.ndarray:
+        """Return the position as a (2,) array."""
+        return np.array(self.position, dtype=float)
+
+
+@dataclass(frozen=True)
+class Action:
+    """
+    One candidate action u_k: move along ``heading_rad`` at ``speed_mps`` for ``duration_s``.
+
+    ``speed_mps == 0`` is "stay".  ``end`` is the point reached (straight segment).
+    """
+
+    heading_rad: float
+    speed_mps: float
+    duration_s: float
+    start: Point
+    end: Point
+
+    @property
+    def is_stay(self) -> bool:
+        """Return True for the stay action."""
+        return self.speed_mps == 0.0
+
+
+@dataclass(frozen=True)
+class Decision:
+    """
+    A strategy's output for one stage.
+
+    ``goal`` is where the observer should be at the next stage; ``path`` a short
+    polyline from the current position to the goal (and possibly beyond, for
+    look-ahead strategies); ``score`` the chosen action's value under ``score_name``
+    (larger is better); ``action`` the chosen candidate; ``n_candidates`` how many
+    collision-free candidates were scored.
+    """
+
+    goal: Point
+    path: tuple[Point, ...]
+    score: float
+    score_name: str
+    action: Action
+    n_candidates: int = 1
+    strategy: str = ''
+
+
+@dataclass(frozen=True)
+class ActionSet:
+    """
+    Candidate actions as arrays: stay first, then M headings x S speeds (Sec. 2, u_k).
+
+    Only collision-free candidates are kept (the segment start-end clears the
+    observer's grown obstacles and stays in the workspace); stay is always kept.
+    ``ends`` is (N, 2), ``headings_rad`` / ``speeds_mps`` are (N,).
+    """
+
+    start: np.ndarray
+    ends: np.ndarray
+    headings_rad: np.ndarray
+    speeds_mps: np.ndarray
+    duration_s: float
+
+    def __len__(self) -> int:
+        """Return the number of candidates."""
+        return len(self.ends)
+
+    def action(self, i: int) -> Action:
+        """Return candidate ``i`` as an :class:`Action`."""
+        return Action(float(self.headings_rad[i]), float(self.speeds_mps[i]), self.duration_s,
+                      (float(self.start[0]), float(self.start[1])),
+                      (float(self.ends[i, 0]), float(self.ends[i, 1])))
+
+
+def candidate_actions(scenario: Scenario, observer: ObserverState, *, n_headings: int = 16,
+                      n_speeds: int = 4, duration_s: Optional[float] = None,
+                      max_speed_mps: Optional[float] = None,
+                      heading_offset_rad: float = 0.0) -> ActionSet:
+    """
+    Return stay plus ``n_headings`` x ``n_speeds`` straight moves, collision-free.
+
+    Speeds are ``max_speed * (s+1)/n_speeds``; headings ``offset + 2*pi*m/n_headings``;
+    each move lasts ``duration_s`` (default: the scenario's stage period).
+    """
+    from tracker_planner.strategies import geometry
+    dt = scenario.stage_period if duration_s is None else float(duration_s)
+    vmax = scenario.observer.max_speed if max_speed_mps is None else float(max_speed_mps)
+    start = observer.xy
+    headings = heading_offset_rad + 2 * math.pi * np.arange(n_headings) / max(1, n_headings)
+    speeds = vmax * (np.arange(n_speeds) + 1.0) / max(1, n_speeds)
+    hh, ss = np.meshgrid(headings, speeds, indexing='ij')
+    hh = np.concatenate([[0.0], hh.ravel()])
+    ss = np.concatenate([[0.0], ss.ravel()])
+    ends = start + (ss * dt)[:, None] * np.stack([np.cos(hh), np.sin(hh)], axis=1)
+    ok = geometry.segments_free(scenario, scenario.observer.radius,
+                                np.broadcast_to(start, ends.shape), ends)
+    ok[0] = True
+    return ActionSet(start, ends[ok], hh[ok], ss[ok], dt)
+
+
+class Strategy:
+    """
+    Base class of on-line strategies: ``decide`` maps (observer, belief, time) to a Decision.
+
+    Subclasses set ``score_name`` and implement ``score_actions`` (vectorised, larger
+    is better) or override ``decide``.  Common parameters: ``n_headings`` (M),
+    ``n_speeds`` (S), ``horizon_s`` (action duration, default the stage period),
+    ``target_speed_mps`` (the bound ||v_t||, default the scenario's target max speed).
+    Strategies may keep state between calls; ``reset()`` clears it.
+    """
+
+    name = ''
+    score_name = 'score'
+
+    def __init__(self, scenario: Scenario, *, n_headings: int = 16, n_speeds: int = 4,
+                 horizon_s: Optional[float] = None, target_speed_mps: Optional[float] = None,
+                 **params: Any) -> None:
+        if params:
+            known = ', '.join(sorted(self.extra_params())) or 'none'
+            bad = ', '.join(sorted(set(params) - set(self.extra_params())))
+            if bad:
+                raise InputError(f'strategy {self.name}: unknown parameter(s) {bad} '
+                                 f'(extra parameters: {known})')
+        self.scenario = scenario
+        self.n_headings = int(n_headings)
+        self.n_speeds = int(n_speeds)
+        self.horizon_s = float(scenario.stage_period if horizon_s is None else horizon_s)
+        vt = scenario.target.max_speed if target_speed_mps is None else target_speed_mps
+        self.target_speed_mps = float(vt)
+        self.params = dict(params)
+
+    @classmethod
+    def extra_params(cls) -> dict[str, Any]:
+        """Return the strategy-specific parameters and their defaults."""
+        return {}
+
+    def param(self, key: str) -> Any:
+        """Return a strategy-specific parameter (or its default)."""
+        return self.params.get(key, self.extra_params()[key])
+
+    def reset(self) -> None:
+        """Forget any state kept between decisions."""
+
+    def candidates(self, observer: ObserverState) -> ActionSet:
+        """Return this strategy's candidate actions from ``observer``."""
+        return candidate_actions(self.scenario, observer, n_headings=self.n_headings,
+                                 n_speeds=self.n_speeds, duration_s=self.horizon_s)
+
+    def score_actions(self, actions: ActionSet, observer: ObserverState,
+                      belief: TargetBelief, time_s: float) -> np.ndarray:
+        """Return one score per candidate (larger is better)."""
+        raise NotImplementedError
+
+    def decide(self, observer: ObserverState, belief: TargetBelief, time_s: float) -> Decision:
+        """Score every candidate and return the best (ties: the earliest, i.e. stay first)."""
+        actions = self.candidates(observer)
+        scores = np.asarray(self.score_actions(actions, observer, belief, time_s), dtype=float)
+        return self.pick(actions, scores)
+
+    def pick(self, actions: ActionSet, scores: np.ndarray,
+             tie_break: Optional[np.ndarray] = None) -> Decision:
+        """Return the Decision for the best score; ``tie_break`` (smaller wins) splits ties."""
+        scores = np.where(np.isfinite(scores) | (scores == np.inf), scores, -np.inf)
+        best = scores.max()
+        close = np.flatnonzero(scores >= best - 1e-9 * max(1.0, abs(best)))
+        if tie_break is not None and len(close) > 1:
+            i = int(close[np.argmin(np.asarray(tie_break)[close])])
+        else:
+            i = int(close[0])
+        a = actions.action(i)
+        return Decision(goal=a.end, path=(a.start, a.end), score=float(scores[i]),
+                        score_name=self.score_name, action=a, n_candidates=len(actions),
+                        strategy=self.name)
+
+
+StrategyFactory = Callable[..., Strategy]
+
+#: name -> factory(scenario, **params).  Filled by ``register``.
+REGISTRY: dict[str, StrategyFactory] = {}
+
+
+def register(name: str) -> Callable[[StrategyFactory], StrategyFactory]:
+    """Return a decorator that registers a strategy class (or factory) under ``name``."""
+    def wrap(factory: StrategyFactory) -> StrategyFactory:
+        if isinstance(factory, type) and issubclass(factory, Strategy):
+            factory.name = name
+        REGISTRY[name] = factory
+        return factory
+    return wrap
+
+
+def _load_modules() -> None:
+    from tracker_planner import strategies
+    for module in strategies.STRATEGY_MODULES:
+        importlib.import_module(module)
+
+
+def strategy_names() -> Sequence[str]:
+    """Return the registered strategy names, sorted."""
+    _load_modules()
+    return sorted(REGISTRY)
+
+
+def make_strategy(name: str, scenario: Scenario, **params: Any) -> Strategy:
+    """
+    Build the strategy registered as ``name`` for ``scenario``.
+
+    Raises InputError naming the known strategies when ``name`` is unknown.
+    """
+    _load_modules()
+    if name not in REGISTRY:
+        raise InputError(f'unknown strategy {name!r} (known: {", ".join(sorted(REGISTRY))})')
+    return REGISTRY[name](scenario, **params)

@@ -1,0 +1,32 @@
+"""The ``chase`` baseline: move to a preferred distance from the target estimate."""
+
+from __future__ import annotations
+
+import numpy as np
+from tracker_planner.strategies.base import (ActionSet, ObserverState, register, Strategy,
+                                             TargetBelief)
+
+
+@register('chase')
+class Chase(Strategy):
+    """
+    Go to the candidate whose distance to the predicted target is closest to ``distance_m``.
+
+    The baseline ignores obstacles except for collision checks of its moves (Sec. 4's
+    motivation: naive following loses the target behind corners).  Score:
+    ``-|distance - distance_m|`` (larger is better), named ``neg_distance_error_m``.
+    """
+
+    score_name = 'neg_distance_error_m'
+
+    @classmethod
+    def extra_params(cls):
+        """Return ``distance_m``: the preferred observer-target distance (default 1.5)."""
+        return {'distance_m': 1.5}
+
+    def score_actions(self, actions: ActionSet, observer: ObserverState,
+                      belief: TargetBelief, time_s: float) -> np.ndarray:
+        """Return minus the distance error at the end of each action."""
+        target = np.array(belief.predicted(time_s + actions.duration_s).position)
+        dist = np.hypot(*(actions.ends - target).T)
+        return -np.abs(dist - float(self.param('distance_m')))

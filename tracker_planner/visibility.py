@@ -1,0 +1,436 @@
+"""
+Exact visibility geometry in a polygonal workspace (Sec. 2 of the paper).
+
+The observer at p sees a point q when the segment pq meets no obstacle
+interior (grazing a boundary -- touching a vertex, running along an edge --
+is visible), both points lie in the closed workspace rectangle and the range
+conditions hold.  Obstacles are solid: touching obstacles form one solid, so
+the *union* of the obstacles is what blocks (a seam between two obstacles that
+share an edge blocks sight; a single shared corner does not).
+
+Decisions are exact up to a distance tolerance of ``EPS_REL`` times the
+workspace size: a segment passing that close to a vertex or an edge counts as
+grazing it.  Scenario coordinates on a lattice (integers, multiples of 1/2^k)
+are decided exactly.
+
+The module is pure numpy/shapely (no ROS, no plotting).  Everything accepts a
+``Scenario`` or a ``Workspace``; per-workspace edge arrays are cached.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import functools
+import math
+from typing import Optional, Union
+
+import numpy as np
+import shapely
+from shapely.geometry import box, Polygon
+from shapely.geometry.base import BaseGeometry
+from tracker_planner.scenario import Scenario, Workspace
+
+SceneLike = Union[Scenario, Workspace]
+
+EPS_REL = 1e-9           # distance tolerance relative to max(width, height)
+_CHUNK_ELEMS = 1 << 20   # rows * edges per numpy block (bounds temporary memory)
+BUFFER_QUAD_SEGS = 16    # arc segments per quarter circle in grown obstacles
+
+
+def _workspace(scene: SceneLike) -> Workspace:
+    ws = getattr(scene, 'workspace', scene)
+    if not isinstance(ws, Workspace):
+        raise TypeError(f'expected a Scenario or Workspace, got {type(scene).__name__}')
+    return ws
+
+
+# --------------------------------------------------------------------------- edge sets
+
+@dataclass(frozen=True, eq=False)
+class _Edges:
+    """The boundary rings of a polygonal region, as edge arrays (u_j -> v_j)."""
+
+    u: np.ndarray      # (E, 2)
+    v: np.ndarray      # (E, 2)
+    tol: float         # distance tolerance
+
+    @property
+    def count(self) -> int:
+        return len(self.u)
+
+    def strictly_inside(self, m: np.ndarray) -> np.ndarray:
+        """
+        Return, for points m (M, 2), whether each lies in the region's interior.
+
+        A point within ``tol`` of the boundary is not strictly inside.
+        """
+        out = np.zeros(len(m), dtype=bool)
+        if self.count == 0 or len(m) == 0:
+            return out
+        ux, uy, vx, vy = self.u[:, 0], self.u[:, 1], self.v[:, 0], self.v[:, 1]
+        ex, ey = vx - ux, vy - uy
+        e2 = ex * ex + ey * ey
+        step = max(1, _CHUNK_ELEMS // self.count)
+        for s in range(0, len(m), step):
+            mx, my = m[s:s + step, 0:1], m[s:s + step, 1:2]
+            # even-odd crossing number over all rings (the union's components
+            # have disjoint interiors, so global parity is per-component parity)
+            straddle = (uy > my) != (vy > my)
+            with np.errstate(divide='ignore', invalid='ignore'):
+                x_cross = ux + (my - uy) * ex / ey
+            odd = np.count_nonzero(straddle & (mx < x_cross), axis=1) % 2 == 1
+            # distance to the boundary
+            t = np.clip(((mx - ux) * ex + (my - uy) * ey) / e2, 0.0, 1.0)
+            d2 = (ux + t * ex - mx) ** 2 + (uy + t * ey - my) ** 2
+            near = (d2 <= self.tol * self.tol).any(axis=1)
+            out[s:s + step] = odd & ~near
+        return out
+
+    def blocked(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """
+        Return, for segments a_i-b_i (N, 2), whether each meets the region's interior.
+
+        Blocked iff the segment properly crosses an edge, or the midpoint of a
+        sub-segment between consecutive boundary contacts lies strictly inside.
+        """
+        n = len(a)
+        out = np.zeros(n, dtype=bool)
+        if self.count == 0 or n == 0:
+            return out
+        step = max(1, _CHUNK_ELEMS // self.count)
+        for s in range(0, n, step):
+            out[s:s + step] = self._blocked_block(a[s:s + step], b[s:s + step])
+        return out
+
+    def _blocked_block(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        tol = self.tol
+        ux, uy = self.u[None, :, 0], self.u[None, :, 1]
+        vx, vy = self.v[None, :, 0], self.v[None, :, 1]
+        ax, ay = a[:, 0:1], a[:, 1:2]
+        bx, by = b[:, 0:1], b[:, 1:2]
+        dx, dy = bx - ax, by - ay
+        len_d = np.hypot(dx, dy)
+        degenerate = len_d[:, 0] <= tol
+        len_d = np.where(len_d > tol, len_d, 1.0)
+        ex, ey = vx - ux, vy - uy
+        len_e = np.hypot(ex, ey)
+        # orientations, as signed distances x length (cross products)
+        o1 = dx * (uy - ay) - dy * (ux - ax)      # u_j relative to line ab
+        o2 = dx * (vy - ay) - dy * (vx - ax)      # v_j relative to line ab
+        o3 = ex * (ay - uy) - ey * (ax - ux)      # a relative to edge j
+        o4 = ex * (by - uy) - ey * (bx - ux)      # b relative to edge j
+        t_ab = tol * len_d
+        t_e = tol * len_e
+        s1 = np.sign(o1) * (np.abs(o1) > t_ab)
+        s2 = np.sign(o2) * (np.abs(o2) > t_ab)
+        s3 = np.sign(o3) * (np.abs(o3) > t_e)
+        s4 = np.sign(o4) * (np.abs(o4) > t_e)
+        proper = ((s1 * s2) < 0) & ((s3 * s4) < 0)
+        blocked = proper.any(axis=1)
+        # vertices u_j (every vertex starts one edge) touching the open segment
+        t_u = ((ux - ax) * dx + (uy - ay) * dy) / (len_d * len_d)
+        t_tol = tol / len_d
+        contact = (s1 == 0) & (t_u > t_tol) & (t_u < 1.0 - t_tol) & ~degenerate[:, None]
+        has_contact = contact.any(axis=1)
+
+        todo = ~blocked & ~has_contact
+        if todo.any():
+            mid = 0.5 * (a[todo] + b[todo])
+            blocked[todo] = self.strictly_inside(mid)
+        todo = np.flatnonzero(~blocked & has_contact)
+        if len(todo):
+            ts = np.where(contact[todo], t_u[todo], np.nan)
+            ts = np.concatenate([np.zeros((len(todo), 1)), ts,
+                                 np.ones((len(todo), 1))], axis=1)
+            ts.sort(axis=1)                              # NaNs go last
+            lo, hi = ts[:, :-1], ts[:, 1:]
+            ok = ~np.isnan(hi) & (hi - lo > 0.0)
+            rows, cols = np.nonzero(ok)
+            tm = 0.5 * (lo[rows, cols] + hi[rows, cols])
+            aa, bb = a[todo[rows]], b[todo[rows]]
+            pts = aa + tm[:, None] * (bb - aa)
+            inside = self.strictly_inside(pts)
+            hit = np.zeros(len(todo), dtype=bool)
+            np.logical_or.at(hit, rows, inside)
+            blocked[todo] = hit
+        return blocked
+
+
+def _rings_of(geometry: BaseGeometry) -> list[np.ndarray]:
+    rings = []
+    for part in shapely.get_parts(geometry):
+        if isinstance(part, Polygon) and not part.is_empty:
+            rings.append(np.asarray(part.exterior.coords, dtype=float))
+            rings.extend(np.asarray(r.coords, dtype=float) for r in part.interiors)
+    return rings
+
+
+def _edges_of(geometry: BaseGeometry, scale: float) -> _Edges:
+    us, vs = [], []
+    for ring in _rings_of(geometry):
+        us.append(ring[:-1])
+        vs.append(ring[1:])
+    if us:
+        u, v = np.concatenate(us), np.concatenate(vs)
+        keep = np.any(u != v, axis=1)
+        u, v = u[keep], v[keep]
+    else:
+        u = v = np.zeros((0, 2))
+    return _Edges(u=np.ascontiguousarray(u), v=np.ascontiguousarray(v),
+                  tol=EPS_REL * scale)
+
+
+def _scale(ws: Workspace) -> float:
+    return max(ws.width, ws.height)
+
+
+def obstacle_union(scenario_or_workspace: SceneLike) -> BaseGeometry:
+    """
+    Return the union of the obstacles (a prepared, cached shapely geometry).
+
+    Empty ``Polygon()`` when there are no obstacles.  Do not modify it.
+    """
+    return _union(_workspace(scenario_or_workspace))
+
+
+@functools.lru_cache(maxsize=64)
+def _union(ws: Workspace) -> BaseGeometry:
+    if not ws.obstacles:
+        return Polygon()
+    geom = shapely.union_all([Polygon(p) for p in ws.obstacles])
+    shapely.prepare(geom)
+    return geom
+
+
+@functools.lru_cache(maxsize=64)
+def _obstacle_edges(ws: Workspace) -> _Edges:
+    return _edges_of(obstacle_union(ws), _scale(ws))
+
+
+@functools.lru_cache(maxsize=64)
+def _grown_edges(ws: Workspace, radius: float) -> _Edges:
+    return _edges_of(grown_obstacles(ws, radius), _scale(ws))
+
+
+# --------------------------------------------------------------------------- visibility
+
+def _as_points(points) -> np.ndarray:
+    arr = np.asarray(points, dtype=float)
+    if arr.shape[-1:] != (2,):
+        raise ValueError(f'points must have shape (..., 2), got {arr.shape}')
+    return arr
+
+
+def _in_workspace(ws: Workspace, pts: np.ndarray) -> np.ndarray:
+    x, y = pts[..., 0], pts[..., 1]
+    return (x >= 0.0) & (x <= ws.width) & (y >= 0.0) & (y <= ws.height)
+
+
+def _range_ok(dist: np.ndarray, min_range: float, max_range: float,
+              distance_band: Optional[tuple[float, float]]) -> np.ndarray:
+    ok = (dist >= min_range) & (dist <= max_range)
+    if distance_band is not None:
+        ok &= (dist >= distance_band[0]) & (dist <= distance_band[1])
+    return ok
+
+
+def segments_visible(scenario_or_workspace: SceneLike, a, b, min_range: float = 0.0,
+                     max_range: float = math.inf,
+                     distance_band: Optional[tuple[float, float]] = None) -> np.ndarray:
+    """
+    Return, for each pair (a_i, b_i), whether a_i sees b_i.
+
+    ``a`` and ``b`` have shape (..., 2) (broadcast together); the result has
+    the broadcast shape without the last axis.  True iff both points lie in
+    the closed workspace, the segment meets no obstacle interior (grazing is
+    visible) and ``min_range <= |ab| <= max_range`` (and within
+    ``distance_band`` when given).  Cost O(N x E) with E obstacle edges.
+
+    Examples
+    --------
+    >>> from tracker_planner.scenario import Workspace
+    >>> ws = Workspace(10, 10, (((4, 4), (6, 4), (6, 6), (4, 6)),))
+    >>> segments_visible(ws, [[1, 5], [1, 4]], [[9, 5], [9, 4]]).tolist()
+    [False, True]
+
+    """
+    ws = _workspace(scenario_or_workspace)
+    a, b = np.broadcast_arrays(_as_points(a), _as_points(b))
+    shape = a.shape[:-1]
+    a, b = a.reshape(-1, 2), b.reshape(-1, 2)
+    dist = np.hypot(b[:, 0] - a[:, 0], b[:, 1] - a[:, 1])
+    ok = _in_workspace(ws, a) & _in_workspace(ws, b)
+    ok &= _range_ok(dist, min_range, max_range, distance_band)
+    idx = np.flatnonzero(ok)
+    if len(idx):
+        ok[idx] = ~_obstacle_edges(ws).blocked(a[idx], b[idx])
+    return ok.reshape(shape)
+
+
+def visible_mask(scenario_or_workspace: SceneLike, p, points, min_range: float = 0.0,
+                 max_range: float = math.inf,
+                 distance_band: Optional[tuple[float, float]] = None) -> np.ndarray:
+    """
+    Return which of ``points`` (shape (..., 2), e.g. (N, 2)) the observer at p sees.
+
+    The result is a bool array of shape ``points.shape[:-1]``.  See
+    :func:`segments_visible` for the exact rule.
+    """
+    p = _as_points(p).reshape(2)
+    return segments_visible(scenario_or_workspace, p, _as_points(points), min_range,
+                            max_range, distance_band)
+
+
+def is_visible(scenario_or_workspace: SceneLike, p, q, min_range: float = 0.0,
+               max_range: float = math.inf,
+               distance_band: Optional[tuple[float, float]] = None) -> bool:
+    """Return whether the observer at p sees q (the scalar form of visible_mask)."""
+    return bool(segments_visible(scenario_or_workspace, _as_points(p).reshape(2),
+                                 _as_points(q).reshape(2), min_range, max_range,
+                                 distance_band))
+
+
+# --------------------------------------------------------------------------- grids
+
+@dataclass(frozen=True)
+class Grid:
+    """
+    A grid over [0, width] x [0, height] whose nodes are cell centres.
+
+    Node (ix, iy) is at ((ix + 0.5) h, (iy + 0.5) h); arrays are indexed
+    ``[iy, ix]``.  ``nx = floor(width / h + 0.5)`` so every node lies in the
+    workspace.
+
+    Examples
+    --------
+    >>> g = Grid(10.0, 5.0, 1.0)
+    >>> g.nx, g.ny, g.node_xy()[0, 2].tolist()
+    (10, 5, [2.5, 0.5])
+
+    """
+
+    width: float
+    height: float
+    resolution: float
+
+    def __post_init__(self) -> None:
+        if not (self.resolution > 0 and math.isfinite(self.resolution)):
+            raise ValueError(f'grid resolution must be finite and > 0, got {self.resolution}')
+        if self.nx < 1 or self.ny < 1:
+            raise ValueError(f'grid resolution {self.resolution} is too coarse for a '
+                             f'{self.width} x {self.height} workspace')
+
+    @classmethod
+    def for_scene(cls, scenario_or_workspace: SceneLike, resolution: float) -> 'Grid':
+        """Return the grid covering a scenario's workspace."""
+        ws = _workspace(scenario_or_workspace)
+        return cls(ws.width, ws.height, resolution)
+
+    @property
+    def nx(self) -> int:
+        """Return the number of node columns."""
+        return int(math.floor(self.width / self.resolution + 0.5))
+
+    @property
+    def ny(self) -> int:
+        """Return the number of node rows."""
+        return int(math.floor(self.height / self.resolution + 0.5))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """Return (ny, nx)."""
+        return (self.ny, self.nx)
+
+    def xs(self) -> np.ndarray:
+        """Return node x coordinates, shape (nx,)."""
+        return (np.arange(self.nx) + 0.5) * self.resolution
+
+    def ys(self) -> np.ndarray:
+        """Return node y coordinates, shape (ny,)."""
+        return (np.arange(self.ny) + 0.5) * self.resolution
+
+    def node_xy(self) -> np.ndarray:
+        """Return node coordinates, shape (ny, nx, 2), ``[iy, ix] = (x, y)``."""
+        x, y = np.meshgrid(self.xs(), self.ys())
+        return np.stack([x, y], axis=-1)
+
+    def index_of(self, xy) -> tuple[np.ndarray, np.ndarray]:
+        """Return (iy, ix) of the nearest node to each point, clipped to the grid."""
+        xy = _as_points(xy)
+        ix = np.clip(np.floor(xy[..., 0] / self.resolution), 0, self.nx - 1).astype(int)
+        iy = np.clip(np.floor(xy[..., 1] / self.resolution), 0, self.ny - 1).astype(int)
+        return iy, ix
+
+
+def rasterize(geometry: BaseGeometry, grid: Grid) -> np.ndarray:
+    """Return bool[ny, nx]: True where a node lies inside or on the closed geometry."""
+    xy = grid.node_xy()
+    if geometry is None or geometry.is_empty:
+        return np.zeros(grid.shape, dtype=bool)
+    shapely.prepare(geometry)
+    return shapely.intersects_xy(geometry, xy[..., 0], xy[..., 1])
+
+
+# --------------------------------------------------------------------------- C-space
+
+@functools.lru_cache(maxsize=64)
+def _grown(ws: Workspace, radius: float) -> BaseGeometry:
+    parts = [Polygon(p) for p in ws.obstacles]
+    if radius > 0:
+        parts = [p.buffer(radius, quad_segs=BUFFER_QUAD_SEGS) for p in parts]
+        room = box(0.0, 0.0, ws.width, ws.height)
+        if 2 * radius >= min(ws.width, ws.height):
+            parts.append(room)
+        else:
+            inner = box(radius, radius, ws.width - radius, ws.height - radius)
+            parts.append(room.difference(inner))
+    geom = shapely.union_all(parts) if parts else Polygon()
+    shapely.prepare(geom)
+    return geom
+
+
+def grown_obstacles(scenario_or_workspace: SceneLike, radius: float) -> BaseGeometry:
+    """
+    Return the C-space obstacles of a disc robot of the given radius.
+
+    The union of the obstacles buffered by ``radius`` (arcs approximated by
+    ``BUFFER_QUAD_SEGS`` chords per quarter circle, inscribed) and the strip
+    within ``radius`` of the workspace border.  For radius 0 it is the union
+    of the obstacles.  The result is prepared and cached; do not modify it.
+    """
+    if not (radius >= 0 and math.isfinite(radius)):
+        raise ValueError(f'radius must be finite and >= 0, got {radius}')
+    return _grown(_workspace(scenario_or_workspace), float(radius))
+
+
+def free_mask(scenario_or_workspace: SceneLike, radius: float, grid: Grid) -> np.ndarray:
+    """
+    Return bool[ny, nx]: True where a robot of this radius centred on the node is free.
+
+    Free means outside the interior of :func:`grown_obstacles` (touching is free).
+    """
+    grown = grown_obstacles(scenario_or_workspace, radius)
+    xy = grid.node_xy()
+    if grown.is_empty:
+        return np.ones(grid.shape, dtype=bool)
+    return ~shapely.contains_xy(grown, xy[..., 0], xy[..., 1])
+
+
+def segments_free(scenario_or_workspace: SceneLike, radius: float, a, b) -> np.ndarray:
+    """
+    Return, for each pair (a_i, b_i), whether the straight motion a_i -> b_i is free.
+
+    Shapes as in :func:`segments_visible`.  True iff both ends lie in the closed
+    workspace and the segment meets no interior of :func:`grown_obstacles`.
+    """
+    ws = _workspace(scenario_or_workspace)
+    if not (radius >= 0 and math.isfinite(radius)):
+        raise ValueError(f'radius must be finite and >= 0, got {radius}')
+    a, b = np.broadcast_arrays(_as_points(a), _as_points(b))
+    shape = a.shape[:-1]
+    a, b = a.reshape(-1, 2), b.reshape(-1, 2)
+    ok = _in_workspace(ws, a) & _in_workspace(ws, b)
+    idx = np.flatnonzero(ok)
+    if len(idx):
+        ok[idx] = ~_grown_edges(ws, float(radius)).blocked(a[idx], b[idx])
+    return ok.reshape(shape)

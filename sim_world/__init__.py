@@ -1,0 +1,1 @@
+"""Simulator core: pymunk world, synchro-drive robots, omnidirectional camera, behaviours."""

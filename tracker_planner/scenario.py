@@ -232,7 +232,8 @@ class _Reader:
         for key in value:
             if not isinstance(key, str) or key not in allowed:
                 known = ', '.join(sorted(allowed))
-                self.fail(_join(fld, str(key)), f'unknown key (known keys: {known})')
+                name = key if isinstance(key, str) and key.isprintable() else _short(key)
+                self.fail(_join(fld, name), f'unknown key (known keys: {known})')
         for key, required in allowed.items():
             if required and key not in value:
                 self.fail(_join(fld, key), 'missing required key')
@@ -243,7 +244,10 @@ class _Reader:
                maximum: float = 1e9) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             self.fail(fld, f'must be a number, got {_kind(value)}')
-        x = float(value)
+        try:
+            x = float(value)
+        except OverflowError:  # an int beyond float range
+            x = math.inf if value > 0 else -math.inf
         if math.isnan(x):
             self.fail(fld, 'must be a number, got NaN')
         if math.isinf(x) and not (allow_inf and x > 0):
@@ -261,7 +265,7 @@ class _Reader:
         if isinstance(value, bool) or not isinstance(value, int):
             self.fail(fld, f'must be an integer, got {_kind(value)}')
         if not minimum <= value <= maximum:
-            self.fail(fld, f'must be in [{minimum}, {maximum}], got {value}')
+            self.fail(fld, f'must be in [{minimum}, {maximum}], got {_short(value)}')
         return int(value)
 
     def point(self, value: Any, fld: str) -> Point:

@@ -21,6 +21,7 @@ from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
 from tracker_planner.nodes.common import declare, spin_node
 from tracker_planner.trial.bag import BagExistsError, jazzy_typestore, ros_type_name
 from tracker_planner.trial.bag import SplitBagWriter
+from tracker_planner.trial.metrics import SCENARIO_KEY, STRATEGY_KEY
 
 #: Subscription depth: deep enough that a slow disk write drops nothing reliable.
 RECORD_DEPTH = 100
@@ -88,9 +89,20 @@ class RecorderNode(Node):
             self, 'sim_time_stamps', False,
             'Stamp bag messages with the node clock (sim time) instead of the system '
             'receive time (like ros2 bag record --use-sim-time).'))
+        scenario_file = declare(self, 'scenario_file', '',
+                                'Scenario YAML stored in the bag metadata (custom_data) so '
+                                'trial_report can analyse the bag alone; empty = none.')
+        strategy = declare(self, 'strategy', '', 'Strategy name stored in the bag metadata.')
+        custom = {STRATEGY_KEY: strategy} if strategy else {}
+        if scenario_file:
+            try:
+                with open(scenario_file, encoding='utf-8') as stream:
+                    custom[SCENARIO_KEY] = stream.read()
+            except (OSError, UnicodeDecodeError) as exc:
+                self.get_logger().warning(f'scenario_file {scenario_file!r} unreadable: {exc}')
         try:
             self.writer: Optional[SplitBagWriter] = SplitBagWriter(
-                self.bag_path, split_period_s=self.split_period_s)
+                self.bag_path, split_period_s=self.split_period_s, custom_data=custom)
         except BagExistsError as exc:
             self.get_logger().fatal(str(exc))
             raise SystemExit(2) from None

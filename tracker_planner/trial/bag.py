@@ -70,8 +70,10 @@ class SplitBagWriter:
     """
 
     def __init__(self, path: str | os.PathLike, split_period_s: float = 1.0,
-                 typestore: Optional[Typestore] = None) -> None:
+                 typestore: Optional[Typestore] = None,
+                 custom_data: Optional[dict[str, str]] = None) -> None:
         self.path = Path(path)
+        self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
         if self.path.exists():
             raise BagExistsError(f'{self.path} exists already; a bag is never overwritten')
         self.path.mkdir(parents=True)
@@ -149,6 +151,8 @@ class SplitBagWriter:
         name = f'{self.path.name}_{self._index}'
         self._writer = Writer(self._tmp / name, version=BAG_VERSION,
                               storage_plugin=StoragePlugin.MCAP)
+        for key, value in self.custom_data.items():
+            self._writer.set_custom_data(key, value)
         self._writer.open()
         self._conns = {}
         for topic in self._topics.values():
@@ -203,7 +207,7 @@ class SplitBagWriter:
             'compression_format': '',
             'compression_mode': '',
             'files': list(self._files),
-            'custom_data': None,
+            'custom_data': dict(self.custom_data) or None,
             'ros_distro': 'jazzy',
         }
         tmp = self.path / 'metadata.yaml.tmp'

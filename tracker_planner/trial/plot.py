@@ -1,0 +1,87 @@
+"""
+The trial picture, like the paper's Figure 5 (a sequence of frames), plus an overview.
+
+Left: the whole trial with obstacles, both ground-truth trajectories, sampled
+lines of sight (green seen, red lost) and the target's path thickened in red
+wherever visibility was lost. Right: frames at evenly spaced times with the
+observer (black disk), its visible region and the target. Bottom: visibility
+against time with the loss periods shaded.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Optional
+
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Polygon as MplPolygon
+import numpy as np
+from tracker_planner.plotting import draw_scenario, save_figure
+from tracker_planner.trial.metrics import loss_periods, TrialData, visibility_samples
+from tracker_planner.trial.view import visible_region_xy
+
+SEEN = '#2a9d3a'
+LOST = '#d62828'
+
+
+def plot_trial(data: TrialData, path: str | os.PathLike, n_frames: int = 6,
+               title: Optional[str] = None) -> str:
+    """Write the trial picture to ``path`` (PNG) and return the path."""
+    sc = data.scenario
+    obs, tgt = data.observer_truth, data.target_truth
+    fig = Figure(figsize=(14.0, 7.5), dpi=100)
+    grid = fig.add_gridspec(3, 5, height_ratios=[1, 1, 0.45])
+    ax = fig.add_subplot(grid[0:2, 0:2])
+    if sc is None or not len(obs) or not len(tgt):
+        ax.text(0.5, 0.5, 'no scenario or no ground truth in the bag', ha='center',
+                transform=ax.transAxes)
+        return save_figure(fig, path)
+    t, vis = visibility_samples(sc, obs, tgt)
+    t0 = t[0]
+    draw_scenario(ax, sc, starts=False)
+    obs_at = obs.at(t)
+    step = max(1, len(t) // 80)
+    for i in range(0, len(t), step):
+        ax.plot([obs_at[i, 0], tgt.xy[i, 0]], [obs_at[i, 1], tgt.xy[i, 1]],
+                color=SEEN if vis[i] else LOST, linewidth=0.5, alpha=0.5, zorder=1)
+    ax.plot(obs.xy[:, 0], obs.xy[:, 1], color='black', linewidth=1.5, label='observer')
+    ax.plot(tgt.xy[:, 0], tgt.xy[:, 1], color='#1f5fbf', linewidth=1.5, label='target')
+    lost_xy = np.where(~vis[:, None], tgt.xy, np.nan)
+    ax.plot(lost_xy[:, 0], lost_xy[:, 1], color=LOST, linewidth=4, alpha=0.7,
+            label='target unseen')
+    if len(data.target_estimate):
+        ax.plot(data.target_estimate.xy[:, 0], data.target_estimate.xy[:, 1], ':',
+                color='#1f5fbf', linewidth=0.8, label='target estimate')
+    ax.plot(*obs.xy[0], 'ko', markersize=5)
+    ax.plot(*tgt.xy[0], 'o', color='#1f5fbf', markersize=5)
+    ax.legend(loc='upper right', fontsize=7, framealpha=0.8)
+    ax.set_title(title or f'{sc.name} / {data.strategy or "?"}: visible '
+                 f'{100 * np.mean(vis):.0f}% of {t[-1] - t0:.0f} s', fontsize=10)
+
+    frames = np.linspace(0, len(t) - 1, n_frames).astype(int)
+    for k, i in enumerate(frames):
+        fa = fig.add_subplot(grid[k // 3, 2 + k % 3])
+        draw_scenario(fa, sc, starts=False, landmarks=False)
+        region = visible_region_xy(sc, obs_at[i])
+        fa.add_patch(MplPolygon(region, closed=True, facecolor='#ffd84a', alpha=0.45,
+                                edgecolor='none', zorder=1))
+        fa.plot(obs.at(t[:i + 1])[:, 0], obs.at(t[:i + 1])[:, 1], color='black',
+                linewidth=0.8)
+        fa.plot(tgt.xy[:i + 1, 0], tgt.xy[:i + 1, 1], color='#1f5fbf', linewidth=0.8)
+        size = 0.02 * max(sc.workspace.width, sc.workspace.height)
+        fa.add_patch(Circle(obs_at[i], max(sc.observer.radius, size), color='black', zorder=5))
+        fa.add_patch(Circle(tgt.xy[i], max(sc.target.radius, size),
+                            color=SEEN if vis[i] else LOST, zorder=5))
+        fa.set_title(f't = {t[i] - t0:.1f} s', fontsize=8)
+        fa.set_xlabel('')
+        fa.set_ylabel('')
+        fa.tick_params(labelsize=6)
+
+    tl = fig.add_subplot(grid[2, :])
+    tl.step(t - t0, vis.astype(float), where='post', color='black', linewidth=0.8)
+    for a, b in loss_periods(t, vis):
+        tl.axvspan(a - t0, b - t0, color=LOST, alpha=0.3, linewidth=0)
+    tl.set_yticks([0, 1], ['lost', 'seen'])
+    tl.set_xlim(0, max(t[-1] - t0, 1e-3))
+    tl.set_xlabel('simulated time (s)')
+    return save_figure(fig, path)

@@ -1,0 +1,58 @@
+"""Turn a trial bag into summary.json and trial.png (shared by run_trial and trial_report)."""
+
+from __future__ import annotations
+
+import json
+import os
+from typing import Optional
+
+from tracker_planner.scenario import Scenario
+from tracker_planner.trial.metrics import compute_summary, load_trial
+
+
+def write_report(bag_dir: str | os.PathLike, out_dir: str | os.PathLike,
+                 scenario: Optional[Scenario] = None, strategy: Optional[str] = None,
+                 plot: bool = True) -> dict:
+    """
+    Recompute the summary from the bag alone and write summary.json (and trial.png).
+
+    Returns the summary dict. ``scenario``/``strategy`` fill in what the bag
+    does not carry (bags recorded with ``ros2 bag record``).
+    """
+    data = load_trial(bag_dir, scenario)
+    if strategy:
+        data.strategy = strategy
+    summary = compute_summary(data)
+    os.makedirs(out_dir, exist_ok=True)
+    summary['bag'] = os.path.abspath(bag_dir)
+    with open(os.path.join(out_dir, 'summary.json'), 'w', encoding='utf-8') as stream:
+        json.dump(summary, stream, indent=2)
+        stream.write('\n')
+    if plot:
+        from tracker_planner.trial.plot import plot_trial
+        plot_trial(data, os.path.join(out_dir, 'trial.png'))
+    return summary
+
+
+def format_summary(summary: dict) -> str:
+    """Return a short human-readable block of the main figures."""
+    def fmt(value, unit='', scale=1.0, digits=2):
+        if value is None:
+            return 'n/a'
+        return f'{value * scale:.{digits}f}{unit}'
+
+    lat = summary.get('pipeline_latency_ms') or {}
+    lines = [
+        f"scenario             {summary.get('scenario')}",
+        f"strategy             {summary.get('strategy')}",
+        f"duration             {fmt(summary.get('duration_s'), ' s', digits=1)}",
+        f"visible fraction     {fmt(summary.get('visible_fraction'), ' %', 100.0, 1)}",
+        f"longest loss         {fmt(summary.get('longest_loss_s'), ' s')}",
+        f"observer distance    {fmt(summary.get('observer_distance_m'), ' m')}",
+        f"localization RMSE    {fmt(summary.get('localization_rmse_m'), ' m', digits=3)}",
+        f"tracking RMSE        {fmt(summary.get('tracking_rmse_m'), ' m', digits=3)}",
+        f"pipeline latency p95 {fmt(lat.get('p95'), ' ms', digits=1)}",
+        'messages             ' + ', '.join(
+            f'{k} {v}' for k, v in sorted((summary.get('topic_counts') or {}).items())),
+    ]
+    return '\n'.join(lines)

@@ -1,0 +1,1 @@
+"""Perception core: colour detection, landmark EKF localizer, target tracker, calibration."""

@@ -1,0 +1,259 @@
+"""
+Landmark EKF localizer: wheel odometry as the motion model, colour-coded posts as beacons.
+
+State (x, y, yaw) of ``observer/base_link`` in ``map``.  Prediction composes the
+odometry increment (body frame) onto the estimate and adds noise proportional
+to the distance and angle travelled.  Each landmark detection gives a bearing
+(and, when the scan sees the post, a range) whose prediction is computed at the
+image's time stamp from the current estimate and the odometry since then.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, replace
+import math
+from typing import Optional, Sequence
+
+import numpy as np
+from tracker_planner.perception.detection import Detection
+from tracker_planner.pose import Pose2D, wrap_angle
+
+
+@dataclass(frozen=True)
+class LocalizerConfig:
+    """
+    Noise model and gates of the EKF.
+
+    Odometry noise: sigma_xy = ``odom_trans_sigma_per_m`` * distance +
+    ``odom_trans_sigma_per_rad`` * |turn|, sigma_yaw = ``odom_rot_sigma_per_rad`` * |turn|
+    + ``odom_rot_sigma_per_m`` * distance, plus a small floor per second.
+    """
+
+    bearing_sigma_rad: float = 0.006
+    range_sigma_m: float = 0.05
+    range_sigma_frac: float = 0.02
+    use_range: bool = True
+    odom_trans_sigma_per_m: float = 0.05
+    odom_trans_sigma_per_rad: float = 0.01
+    odom_rot_sigma_per_rad: float = 0.05
+    odom_rot_sigma_per_m: float = 0.03
+    floor_sigma_per_s: float = 0.002
+    gate_chi2: float = 13.8
+    camera_yaw_offset_rad: float = 0.0
+    range_scale: float = 1.0
+    history_s: float = 1.0
+
+
+@dataclass(frozen=True)
+class PoseBelief:
+    """A Gaussian pose belief at a time: mean (x, y, yaw) and 3x3 covariance."""
+
+    t_s: float
+    mean: tuple[float, float, float]
+    cov: tuple[tuple[float, ...], ...]
+
+    @property
+    def pose(self) -> Pose2D:
+        """Return the mean as a Pose2D."""
+        return Pose2D(*self.mean)
+
+    def cov_array(self) -> np.ndarray:
+        """Return the covariance as a (3, 3) array."""
+        return np.asarray(self.cov, dtype=float)
+
+
+def _belief(t_s: float, mean: np.ndarray, cov: np.ndarray) -> PoseBelief:
+    cov = 0.5 * (cov + cov.T)
+    m = (float(mean[0]), float(mean[1]), wrap_angle(float(mean[2])))
+    return PoseBelief(t_s, m, tuple(tuple(float(v) for v in row) for row in cov))
+
+
+def compose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return a (+) b for planar poses (x, y, yaw)."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    return np.array([a[0] + c * b[0] - s * b[1], a[1] + s * b[0] + c * b[1],
+                     wrap_angle(a[2] + b[2])])
+
+
+def relative(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return a^-1 (+) b: b expressed in the frame of a."""
+    c, s = math.cos(a[2]), math.sin(a[2])
+    dx, dy = b[0] - a[0], b[1] - a[1]
+    return np.array([c * dx + s * dy, -s * dx + c * dy, wrap_angle(b[2] - a[2])])
+
+
+def inverse(a: np.ndarray) -> np.ndarray:
+    """Return the inverse of a planar pose."""
+    return relative(a, np.zeros(3))
+
+
+def predict(belief: PoseBelief, delta: np.ndarray, t_s: float,
+            config: LocalizerConfig) -> PoseBelief:
+    """EKF prediction with a body-frame odometry increment delta = (dx, dy, dyaw)."""
+    m = np.asarray(belief.mean, dtype=float)
+    p = belief.cov_array()
+    c, s = math.cos(m[2]), math.sin(m[2])
+    jx = np.array([[1.0, 0.0, -s * delta[0] - c * delta[1]],
+                   [0.0, 1.0, c * delta[0] - s * delta[1]],
+                   [0.0, 0.0, 1.0]])
+    ju = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    dist = math.hypot(delta[0], delta[1])
+    turn = abs(delta[2])
+    dt = max(0.0, t_s - belief.t_s)
+    s_xy = config.odom_trans_sigma_per_m * dist + config.odom_trans_sigma_per_rad * turn
+    s_yaw = config.odom_rot_sigma_per_rad * turn + config.odom_rot_sigma_per_m * dist
+    floor = config.floor_sigma_per_s ** 2 * dt
+    q = np.diag([s_xy ** 2 + floor, s_xy ** 2 + floor, s_yaw ** 2 + floor])
+    return _belief(t_s, compose(m, delta), jx @ p @ jx.T + ju @ q @ ju.T)
+
+
+def _measure(pose: np.ndarray, lm_xy: Sequence[float], with_range: bool) -> np.ndarray:
+    dx, dy = lm_xy[0] - pose[0], lm_xy[1] - pose[1]
+    b = wrap_angle(math.atan2(dy, dx) - pose[2])
+    return np.array([b, math.hypot(dx, dy)]) if with_range else np.array([b])
+
+
+@dataclass(frozen=True)
+class UpdateReport:
+    """What an update did: landmarks used and rejected by the gate."""
+
+    used: int
+    rejected: int
+
+
+def update(belief: PoseBelief, detections: Sequence[Detection],
+           landmarks_xy: np.ndarray, landmark_radii_m: np.ndarray,
+           config: LocalizerConfig,
+           image_to_now: Optional[np.ndarray] = None) -> tuple[PoseBelief, UpdateReport]:
+    """
+    EKF update with landmark detections taken at an earlier time.
+
+    ``image_to_now`` is the odometry motion from the image time to the belief
+    time (body frame of the image pose); the prediction uses
+    pose_image = pose_now (+) inverse(image_to_now).  Detections are associated
+    by colour code (code index = landmark index mod the code count, nearest
+    predicted bearing wins) and gated by Mahalanobis distance.  Partial blobs
+    are skipped.
+    """
+    from tracker_planner.colours import landmark_code_count
+    back = inverse(np.asarray(image_to_now if image_to_now is not None else np.zeros(3)))
+    m = np.asarray(belief.mean, dtype=float)
+    p = belief.cov_array()
+    used = rejected = 0
+    n_codes = landmark_code_count()
+    for det in detections:
+        if det.label < 0 or det.partial:
+            continue
+        candidates = list(range(det.label, len(landmarks_xy), n_codes))
+        if not candidates:
+            continue
+        rng = math.inf
+        if config.use_range and math.isfinite(det.range_m):
+            rng = det.range_m / config.range_scale
+        best = None
+        for i in candidates:
+            with_range = math.isfinite(rng)
+            z = np.array([wrap_angle(det.bearing_rad + config.camera_yaw_offset_rad)]
+                         + ([rng + float(landmark_radii_m[i])] if with_range else []))
+
+            def h(x, i=i, with_range=with_range):
+                return _measure(compose(x, back), landmarks_xy[i], with_range)
+
+            zhat = h(m)
+            jac = np.zeros((len(z), 3))
+            for k in range(3):
+                e = np.zeros(3)
+                e[k] = 1e-6
+                diff = h(m + e) - h(m - e)
+                diff[0] = wrap_angle(diff[0])
+                jac[:, k] = diff / 2e-6
+            sig_r = config.range_sigma_m + config.range_sigma_frac * zhat[-1]
+            r_cov = np.diag([config.bearing_sigma_rad ** 2]
+                            + ([sig_r ** 2] if with_range else []))
+            innov = z - zhat
+            innov[0] = wrap_angle(innov[0])
+            s_cov = jac @ p @ jac.T + r_cov
+            d2 = float(innov @ np.linalg.solve(s_cov, innov))
+            if best is None or d2 < best[0]:
+                best = (d2, innov, jac, s_cov)
+        d2, innov, jac, s_cov = best
+        if d2 > config.gate_chi2:
+            rejected += 1
+            continue
+        gain = p @ jac.T @ np.linalg.inv(s_cov)
+        m = m + gain @ innov
+        m[2] = wrap_angle(m[2])
+        ikh = np.eye(3) - gain @ jac
+        p = ikh @ p @ ikh.T + gain @ (s_cov - jac @ p @ jac.T) @ gain.T  # Joseph form
+        used += 1
+    return _belief(belief.t_s, m, p), UpdateReport(used, rejected)
+
+
+class LandmarkLocalizer:
+    """
+    The EKF with its odometry bookkeeping: feed odometry and detections in time order.
+
+    Guarantees: ``belief`` always has a symmetric positive semi-definite covariance;
+    without landmark updates its covariance only grows.
+    """
+
+    def __init__(self, landmarks_xy: np.ndarray, landmark_radii_m: np.ndarray,
+                 initial: PoseBelief, config: LocalizerConfig = LocalizerConfig()) -> None:
+        self.landmarks_xy = np.asarray(landmarks_xy, dtype=float).reshape(-1, 2)
+        self.landmark_radii_m = np.asarray(landmark_radii_m, dtype=float).reshape(-1)
+        self.config = config
+        self.belief = initial
+        self._odom: deque[tuple[float, np.ndarray]] = deque()
+        self.last_report = UpdateReport(0, 0)
+
+    def set_calibration(self, camera_yaw_offset_rad: float, range_scale: float) -> None:
+        """Replace the camera calibration used by later updates."""
+        self.config = replace(self.config, camera_yaw_offset_rad=camera_yaw_offset_rad,
+                              range_scale=range_scale)
+
+    def on_odometry(self, t_s: float, odom_pose: Pose2D) -> None:
+        """Predict with the motion since the previous odometry pose (any odom frame)."""
+        cur = np.array([odom_pose.x_m, odom_pose.y_m, odom_pose.yaw_rad])
+        if self._odom:
+            t_prev, prev = self._odom[-1]
+            if t_s < t_prev:
+                return
+            self.belief = predict(self.belief, relative(prev, cur), t_s, self.config)
+        else:
+            self.belief = replace(self.belief, t_s=max(self.belief.t_s, t_s))
+        self._odom.append((t_s, cur))
+        while self._odom and self._odom[0][0] < t_s - self.config.history_s:
+            self._odom.popleft()
+
+    def _odom_at(self, t_s: float) -> Optional[np.ndarray]:
+        if not self._odom:
+            return None
+        items = list(self._odom)
+        if t_s <= items[0][0]:
+            return items[0][1]
+        for (t0, p0), (t1, p1) in zip(items, items[1:]):
+            if t0 <= t_s <= t1:
+                f = 0.0 if t1 <= t0 else (t_s - t0) / (t1 - t0)
+                d = relative(p0, p1)
+                return compose(p0, f * d)
+        return items[-1][1]
+
+    def on_detections(self, t_s: float, detections: Sequence[Detection]) -> UpdateReport:
+        """Update with detections from an image stamped t_s (at most history_s old)."""
+        then = self._odom_at(t_s)
+        now = self._odom[-1][1] if self._odom else None
+        motion = relative(then, now) if then is not None else np.zeros(3)
+        self.belief, self.last_report = update(
+            self.belief, detections, self.landmarks_xy, self.landmark_radii_m, self.config,
+            motion)
+        return self.last_report
+
+    def extrapolated(self, t_s: float, twist_v_mps: float = 0.0,
+                     twist_omega_radps: float = 0.0) -> PoseBelief:
+        """Return the belief predicted to t_s with a constant body twist (not stored)."""
+        dt = t_s - self.belief.t_s
+        if dt <= 0.0:
+            return self.belief
+        delta = np.array([twist_v_mps * dt, 0.0, twist_omega_radps * dt])
+        return predict(self.belief, delta, t_s, self.config)

@@ -1,0 +1,82 @@
+"""
+A small panoramic camera model written from the HELPERS.md contract.
+
+It renders images with known answers for the perception tests and for a
+cross-check of ``sim_world.camera``; it is not the simulator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Optional, Sequence
+
+import numpy as np
+from tracker_planner import colours
+from tracker_planner.perception.detection import column_bearings
+from tracker_planner.perception.raycast import cast_circles, cast_segments
+
+
+@dataclass(frozen=True)
+class SyntheticCamera:
+    """Image size, range limits, noise and the calibration errors to inject."""
+
+    width: int = 720
+    height: int = 32
+    max_range_m: float = 6.0
+    min_range_m: float = 0.0
+    pixel_noise_sigma: float = 4.0
+    range_noise_sigma_m: float = 0.01
+    camera_yaw_offset_rad: float = 0.0
+    range_scale: float = 1.0
+    landmarks_in_scan: bool = True
+
+
+def render(camera: SyntheticCamera, pose_xyyaw: Sequence[float],
+           landmarks_xy: np.ndarray, landmark_radii_m: np.ndarray,
+           target_xy: Optional[Sequence[float]] = None, target_radius_m: float = 0.25,
+           segments: Optional[np.ndarray] = None,
+           rng: Optional[np.random.Generator] = None) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Render (image H x W x 3 uint8, scan ranges (W,)) from a base_link pose in the map.
+
+    Landmark i is painted with ``landmark_code(i)``; walls/obstacles (``segments``,
+    see ``map_segments``) in OBSTACLE_RGB; depth shading 1 near -> 0.35 at max range.
+    """
+    rng = rng if rng is not None else np.random.default_rng(0)
+    w, h = camera.width, camera.height
+    x, y, yaw = (float(v) for v in pose_xyyaw)
+    angles = yaw + camera.camera_yaw_offset_rad + column_bearings(w)
+    lm_xy = np.asarray(landmarks_xy, dtype=float).reshape(-1, 2)
+    lm_r = np.asarray(landmark_radii_m, dtype=float).reshape(-1)
+    d_lm, i_lm = cast_circles((x, y), angles, lm_xy, lm_r)
+    if target_xy is not None:
+        d_t, _ = cast_circles((x, y), angles, np.asarray([target_xy], float),
+                              np.asarray([target_radius_m]))
+    else:
+        d_t = np.full(w, math.inf)
+    d_w = cast_segments((x, y), angles, segments) if segments is not None else np.full(w, np.inf)
+    image = np.zeros((h, w, 3), dtype=float)
+    ranges = np.full(w, math.inf)
+    for c in range(w):
+        options = [(d_w[c], 'wall'), (d_t[c], 'target'), (d_lm[c], 'landmark')]
+        dist, kind = min(options, key=lambda o: o[0])
+        if not (camera.min_range_m <= dist <= camera.max_range_m):
+            continue
+        shade = 1.0 - 0.65 * min(dist / camera.max_range_m, 1.0)
+        if kind == 'landmark':
+            top, bottom = colours.landmark_code(int(i_lm[c]))
+            image[:h // 2, c] = np.asarray(top) * shade
+            image[h // 2:, c] = np.asarray(bottom) * shade
+        else:
+            base = colours.TARGET_RGB if kind == 'target' else colours.OBSTACLE_RGB
+            image[:, c] = np.asarray(base) * shade
+        scan_dist = dist
+        if kind == 'landmark' and not camera.landmarks_in_scan:
+            scan_dist = min(d_w[c], d_t[c])
+            if not (camera.min_range_m <= scan_dist <= camera.max_range_m):
+                continue
+        ranges[w - 1 - c] = (scan_dist * camera.range_scale
+                             + rng.normal(0.0, camera.range_noise_sigma_m))
+    image += rng.normal(0.0, camera.pixel_noise_sigma, image.shape)
+    return np.clip(np.rint(image), 0, 255).astype(np.uint8), ranges

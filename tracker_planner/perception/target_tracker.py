@@ -1,0 +1,183 @@
+"""
+Visual target tracker: a constant-velocity Kalman filter on map-frame detections.
+
+A target detection (camera bearing + scan range, or the apparent width of the
+known radius) is turned into a map-frame position with the observer's pose
+belief; its covariance carries both the sensor noise and the pose uncertainty.
+Measurements whose Mahalanobis distance exceeds the gate are rejected; after
+``reinit_after_rejects`` rejections in a row the track restarts at the detection.
+While the target is not seen the filter only predicts and its covariance grows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Optional
+
+import numpy as np
+from tracker_planner.perception.detection import Detection, range_from_width, TARGET
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Noise model (white acceleration), sensor noise and gates of the tracker."""
+
+    accel_sigma_mps2: float = 0.6
+    bearing_sigma_rad: float = 0.006
+    range_sigma_m: float = 0.04
+    range_sigma_frac: float = 0.01
+    width_range_sigma_frac: float = 0.1
+    init_speed_sigma_mps: float = 0.5
+    gate_chi2: float = 13.8
+    reinit_after_rejects: int = 5
+    target_radius_m: float = 0.25
+    camera_yaw_offset_rad: float = 0.0
+    range_scale: float = 1.0
+
+
+@dataclass(frozen=True)
+class TrackState:
+    """CV state (x, y, vx, vy) in map with its 4x4 covariance; ``rejects`` in a row."""
+
+    t_s: float
+    mean: tuple[float, float, float, float]
+    cov: tuple[tuple[float, ...], ...]
+    detected: bool = False
+    rejects: int = 0
+
+    def mean_array(self) -> np.ndarray:
+        """Return the mean as a (4,) array."""
+        return np.asarray(self.mean, dtype=float)
+
+    def cov_array(self) -> np.ndarray:
+        """Return the covariance as a (4, 4) array."""
+        return np.asarray(self.cov, dtype=float)
+
+
+def _state(t_s, mean, cov, detected, rejects) -> TrackState:
+    cov = 0.5 * (cov + cov.T)
+    return TrackState(t_s, tuple(float(v) for v in mean),
+                      tuple(tuple(float(v) for v in row) for row in cov), detected, rejects)
+
+
+def target_measurement(detection: Detection, observer_mean: np.ndarray,
+                       observer_cov: np.ndarray,
+                       config: TrackerConfig) -> Optional[tuple[np.ndarray, np.ndarray]]:
+    """
+    Map-frame target position and its 2x2 covariance from one detection.
+
+    Range: the scan range (divided by the range scale) plus the target radius at
+    the blob centre, else the apparent width.  Returns None if neither is usable.
+    """
+    bearing = detection.bearing_rad + config.camera_yaw_offset_rad
+    if math.isfinite(detection.range_m) and detection.range_m > 0:
+        dist = detection.range_m / config.range_scale + config.target_radius_m
+        sig_r = config.range_sigma_m + config.range_sigma_frac * dist
+    elif detection.width_rad < math.pi:
+        dist = range_from_width(detection.width_rad, config.target_radius_m)
+        sig_r = config.width_range_sigma_frac * dist
+    else:
+        return None
+    x, y, yaw = (float(v) for v in observer_mean)
+    a = yaw + bearing
+    ca, sa = math.cos(a), math.sin(a)
+    z = np.array([x + dist * ca, y + dist * sa])
+    j_polar = np.array([[ca, -dist * sa], [sa, dist * ca]])         # d z / d (r, bearing)
+    j_pose = np.array([[1.0, 0.0, -dist * sa], [0.0, 1.0, dist * ca]])
+    r_polar = np.diag([sig_r ** 2, config.bearing_sigma_rad ** 2])
+    cov = j_polar @ r_polar @ j_polar.T + j_pose @ observer_cov @ j_pose.T
+    return z, cov
+
+
+def initial_state(t_s: float, z: np.ndarray, z_cov: np.ndarray,
+                  config: TrackerConfig) -> TrackState:
+    """Start a track at a measured position with zero velocity."""
+    cov = np.zeros((4, 4))
+    cov[:2, :2] = z_cov
+    cov[2, 2] = cov[3, 3] = config.init_speed_sigma_mps ** 2
+    return _state(t_s, [z[0], z[1], 0.0, 0.0], cov, True, 0)
+
+
+def predict(state: TrackState, t_s: float, config: TrackerConfig) -> TrackState:
+    """Constant-velocity prediction to t_s (no-op backwards); marks it undetected."""
+    dt = t_s - state.t_s
+    if dt <= 0.0:
+        return state
+    f = np.eye(4)
+    f[0, 2] = f[1, 3] = dt
+    q1 = np.array([[dt ** 4 / 4, dt ** 3 / 2], [dt ** 3 / 2, dt ** 2]])
+    q = np.zeros((4, 4))
+    q[np.ix_([0, 2], [0, 2])] = q1
+    q[np.ix_([1, 3], [1, 3])] = q1
+    q *= config.accel_sigma_mps2 ** 2
+    p = state.cov_array()
+    return _state(t_s, f @ state.mean_array(), f @ p @ f.T + q, False, state.rejects)
+
+
+def update(state: TrackState, z: np.ndarray, z_cov: np.ndarray,
+           config: TrackerConfig) -> tuple[TrackState, bool]:
+    """
+    Gated Kalman update with a position measurement; return (state, accepted).
+
+    A rejected measurement leaves the estimate unchanged, except that after
+    ``reinit_after_rejects`` consecutive rejections the track restarts there.
+    """
+    h = np.zeros((2, 4))
+    h[0, 0] = h[1, 1] = 1.0
+    m, p = state.mean_array(), state.cov_array()
+    innov = z - h @ m
+    s_cov = h @ p @ h.T + z_cov
+    d2 = float(innov @ np.linalg.solve(s_cov, innov))
+    if d2 > config.gate_chi2:
+        if state.rejects + 1 >= config.reinit_after_rejects:
+            return initial_state(state.t_s, z, z_cov, config), True
+        return _state(state.t_s, m, p, False, state.rejects + 1), False
+    gain = p @ h.T @ np.linalg.inv(s_cov)
+    ikh = np.eye(4) - gain @ h
+    p_new = ikh @ p @ ikh.T + gain @ z_cov @ gain.T
+    return _state(state.t_s, m + gain @ innov, p_new, True, 0), True
+
+
+class TargetTracker:
+    """The filter plus its life cycle: start at the first detection, predict, update."""
+
+    def __init__(self, config: TrackerConfig = TrackerConfig()) -> None:
+        self.config = config
+        self.state: Optional[TrackState] = None
+
+    def step(self, t_s: float, detections: list[Detection], observer_mean: np.ndarray,
+             observer_cov: np.ndarray) -> Optional[TrackState]:
+        """
+        Process one image's detections; return the new state (None before any sighting).
+
+        With several target blobs, the one nearest (Mahalanobis) to the prediction is used.
+        """
+        targets = [d for d in detections if d.label == TARGET and not d.partial]
+        if not targets:
+            targets = [d for d in detections if d.label == TARGET]
+        meas = [target_measurement(d, observer_mean, observer_cov, self.config)
+                for d in targets]
+        meas = [m for m in meas if m is not None]
+        if self.state is None:
+            if meas:
+                self.state = initial_state(t_s, meas[0][0], meas[0][1], self.config)
+            return self.state
+        pred = predict(self.state, t_s, self.config)
+        if not meas:
+            self.state = pred
+            return pred
+        pos, pcov = pred.mean_array()[:2], pred.cov_array()[:2, :2]
+
+        def dist2(mz):
+            e = mz[0] - pos
+            return float(e @ np.linalg.solve(pcov + mz[1], e))
+        z, z_cov = min(meas, key=dist2)
+        self.state, _ = update(pred, z, z_cov, self.config)
+        return self.state
+
+    def predict_to(self, t_s: float) -> Optional[TrackState]:
+        """Return the prediction at t_s without storing it (None before any sighting)."""
+        if self.state is None:
+            return None
+        return predict(self.state, t_s, self.config)

@@ -1,0 +1,263 @@
+"""
+Dynamic programming over the joint state: eq. (5) (worst case) and eq. (6) (expected).
+
+With V indexed [observer node, target node], one backup is
+
+    V'(o, t) = l(o, t) + min_u [ c(u) + gamma * R_theta V(o + u, t + theta) ]
+
+where ``R_theta`` is the max over the target's collision-free moves (eq. (5), the
+target answers the observer's action) or their uniform mean (eq. (6)).  The target's
+reduction does not depend on u, so a backup costs (At + Ao) * No * Nt operations:
+first the target reduction M = R_theta V, then the observer's min over M's rows.
+
+The invariant set is the greatest fixed point S = S_0 ∩ Pre(S) with S_0 the states in
+view and Pre(S) the states from which some observer action keeps every target move in
+S; from S the target can be kept in view forever against any move sequence.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Callable, Optional
+
+import numba
+import numpy as np
+from tracker_planner.optimal.game import JointGame
+
+WORST = 'worst_case'
+EXPECTED = 'expected'
+_MODES = {WORST: 0, EXPECTED: 1}
+
+
+@numba.njit(cache=True)
+def _target_reduce(v, tgt_next, mode, out):  # pragma: no cover - compiled
+    """out[o, t] = max (mode 0), mean (1) or min (2) of v[o, t'] over t's valid moves."""
+    n_o, n_t = v.shape
+    n_a = tgt_next.shape[1]
+    for o in range(n_o):
+        for t in range(n_t):
+            if mode == 0:
+                acc = -np.inf
+                for a in range(n_a):
+                    j = tgt_next[t, a]
+                    if j >= 0 and v[o, j] > acc:
+                        acc = v[o, j]
+            elif mode == 1:
+                acc = 0.0
+                cnt = 0
+                for a in range(n_a):
+                    j = tgt_next[t, a]
+                    if j >= 0:
+                        acc += v[o, j]
+                        cnt += 1
+                acc /= cnt
+            else:
+                acc = np.inf
+                for a in range(n_a):
+                    j = tgt_next[t, a]
+                    if j >= 0 and v[o, j] < acc:
+                        acc = v[o, j]
+            out[o, t] = acc
+
+
+@numba.njit(cache=True)
+def _observer_backup(m, loss, obs_next, obs_cost, discount, out):  # pragma: no cover
+    """out[o, t] = loss[o, t] + min_u (cost[u] + discount * m[o + u, t])."""
+    n_o, n_t = m.shape
+    n_a = obs_next.shape[1]
+    for o in range(n_o):
+        for t in range(n_t):
+            out[o, t] = np.inf
+        for a in range(n_a):
+            j = obs_next[o, a]
+            if j < 0:
+                continue
+            c = obs_cost[a]
+            for t in range(n_t):
+                val = c + discount * m[j, t]
+                if val < out[o, t]:
+                    out[o, t] = val
+        for t in range(n_t):
+            out[o, t] += loss[o, t]
+
+
+@numba.njit(cache=True)
+def _observer_policy(m, obs_next, obs_cost, discount, restrict, safe, policy):  # pragma: no cover
+    """
+    policy[o, t] = argmin_u (cost[u] + discount * m[o + u, t]), first index on ties.
+
+    Where ``restrict[o, t]``, only actions u with ``safe[o + u, t]`` are allowed.
+    """
+    n_o, n_t = m.shape
+    n_a = obs_next.shape[1]
+    for o in range(n_o):
+        for t in range(n_t):
+            best = np.inf
+            arg = -1
+            for a in range(n_a):
+                j = obs_next[o, a]
+                if j < 0:
+                    continue
+                if restrict[o, t] and not safe[j, t]:
+                    continue
+                val = obs_cost[a] + discount * m[j, t]
+                if arg < 0 or val < best - 1e-6 * max(1.0, abs(best)):
+                    best = val
+                    arg = a
+            policy[o, t] = max(arg, 0)
+
+
+@dataclass(frozen=True, eq=False)
+class Solution:
+    """
+    A solved game.
+
+    ``value`` (No, Nt) float32: the cost-to-go (finite horizon: of ``horizon`` stages;
+    stationary: the discounted loss); ``policy`` (No, Nt) int8: index of the optimal
+    observer action (into ``game.obs_offsets``; for a horizon, the first stage's);
+    ``invariant`` (No, Nt) bool: the greatest fixed point; ``guaranteed_stages``
+    (No, Nt) float32: how many stages (this one included) the observer can guarantee the
+    target in view against any target moves (inf on the invariant set); ``values`` the
+    value of every horizon 0..K when asked for (else None).
+    """
+
+    model: str
+    horizon: Optional[int]
+    discount: float
+    value: np.ndarray
+    policy: np.ndarray
+    invariant: np.ndarray
+    guaranteed_stages: np.ndarray
+    iterations: int
+    residual: float
+    values: Optional[np.ndarray] = None
+
+    def summary(self) -> dict:
+        """Return a JSON-ready summary of the solution."""
+        finite = self.guaranteed_stages[np.isfinite(self.guaranteed_stages)]
+        return {'model': self.model, 'horizon': self.horizon, 'discount': self.discount,
+                'iterations': self.iterations, 'residual': self.residual,
+                'value_min': float(self.value.min()), 'value_max': float(self.value.max()),
+                'value_mean': float(self.value.mean()),
+                'invariant_states': int(self.invariant.sum()),
+                'invariant_fraction': float(self.invariant.mean()),
+                'max_finite_guaranteed_stages': float(finite.max()) if finite.size else 0.0}
+
+
+def _reduce(game: JointGame, v: np.ndarray, mode: int, out: np.ndarray) -> np.ndarray:
+    _target_reduce(v, game.tgt_next, mode, out)
+    return out
+
+
+def invariant_set(game: JointGame, max_iterations: int = 100_000,
+                  progress: Optional[Callable[[int, int], None]] = None):
+    """
+    Return (invariant bool (No, Nt), guaranteed_stages float32 (No, Nt), iterations).
+
+    S_0 = states in view; S_{j+1} = S_j ∩ {x : exists u, for all theta, f(x,u,theta) in S_j}.
+    A state is in S_j iff the observer can guarantee j+1 stages in view; the loop stops
+    at the greatest fixed point (no state leaves), which is the returned invariant set.
+    """
+    s = game.visible.copy()
+    stages = np.where(s, np.inf, 0.0).astype(np.float32)
+    lost = (~s).astype(np.float32)
+    m = np.empty_like(lost)
+    b = np.empty_like(lost)
+    zeros = np.zeros_like(lost)
+    no_cost = np.zeros(len(game.obs_offsets), dtype=np.float32)
+    j = 0
+    while j < max_iterations:
+        _reduce(game, lost, 0, m)
+        _observer_backup(m, zeros, game.obs_next, no_cost, 1.0, b)
+        leaving = s & (b > 0)
+        j += 1
+        if progress is not None:
+            progress(j, int(s.sum()))
+        if not leaving.any():
+            break
+        stages[leaving] = j
+        s &= ~leaving
+        lost[leaving] = 1.0
+    return s, stages, j
+
+
+def _policy(game: JointGame, m: np.ndarray, discount: float, invariant: np.ndarray,
+            keep_invariant: bool) -> np.ndarray:
+    policy = np.zeros(m.shape, dtype=np.int8)
+    if keep_invariant:
+        safe = np.empty_like(m)
+        _reduce(game, invariant.astype(np.float32), 2, safe)
+        restrict = invariant
+        safe_b = safe > 0.5
+    else:
+        restrict = np.zeros(m.shape, dtype=np.bool_)
+        safe_b = np.ones(m.shape, dtype=np.bool_)
+    _observer_policy(m, game.obs_next, game.obs_cost, np.float32(discount), restrict, safe_b,
+                     policy)
+    return policy
+
+
+def solve(game: JointGame, model: str = WORST, *, horizon: Optional[int] = None,
+          discount: float = 0.95, tol: float = 1e-4, max_iterations: int = 10_000,
+          keep_values: bool = False, keep_invariant: bool = True,
+          progress: Optional[Callable[[str, int, float], None]] = None) -> Solution:
+    """
+    Solve eq. (5) (``model='worst_case'``) or eq. (6) (``'expected'``, uniform target moves).
+
+    With ``horizon`` K: K backups from V_0 = 0 without discount, so ``value`` is the least
+    worst-case (or expected) loss summed over stages 1..K; ``policy`` is the stage-1
+    policy; ``keep_values`` keeps V_0..V_K as ``values`` (K+1, No, Nt).  Without horizon:
+    value iteration of the discounted problem until the largest change is below
+    ``tol * (1 - discount)`` (so ``value`` is within ``tol`` of the fixed point).
+    With ``keep_invariant`` the policy only picks, from invariant states, actions that
+    keep every target move inside the invariant set (the guarantee of the invariant set
+    holds for the policy itself), and is optimal among those.
+    """
+    if model not in _MODES:
+        raise ValueError(f'model must be {WORST} or {EXPECTED}, got {model!r}')
+    if horizon is not None and horizon < 0:
+        raise ValueError(f'horizon must be >= 0, got {horizon}')
+    if not 0.0 < discount <= 1.0:
+        raise ValueError(f'discount must be in (0, 1], got {discount}')
+    if horizon is None and discount >= 1.0:
+        raise ValueError('the stationary problem needs discount < 1 (or give a horizon)')
+    mode = _MODES[model]
+    loss = game.stage_loss
+    v = np.zeros(loss.shape, dtype=np.float32)
+    m = np.empty_like(v)
+    nxt = np.empty_like(v)
+    values = [v.copy()] if keep_values and horizon is not None else None
+    gamma = 1.0 if horizon is not None else float(discount)
+    n_iter = horizon if horizon is not None else max_iterations
+    residual = math.inf
+    it = 0
+    for it in range(1, n_iter + 1):
+        _reduce(game, v, mode, m)
+        _observer_backup(m, loss, game.obs_next, game.obs_cost, np.float32(gamma), nxt)
+        residual = float(np.abs(nxt - v).max())
+        v, nxt = nxt, v
+        if values is not None:
+            values.append(v.copy())
+        if progress is not None:
+            progress(model, it, residual)
+        if horizon is None and residual < tol * (1.0 - gamma):
+            break
+    if it == 0:
+        m = np.zeros_like(v)  # horizon 0: nothing to decide, stay
+    # The last backup computed V_K from m = R_theta V_{K-1}: m gives the stage-1 policy.
+    inv, stages, _ = invariant_set(game)
+    policy = _policy(game, m, gamma, inv, keep_invariant)
+    return Solution(model=model, horizon=horizon, discount=gamma, value=v, policy=policy,
+                    invariant=inv, guaranteed_stages=stages, iterations=it,
+                    residual=residual if math.isfinite(residual) else 0.0,
+                    values=np.stack(values) if values is not None else None)
+
+
+def step(game: JointGame, obs: int, tgt: int, action: int, move: int) -> tuple[int, int]:
+    """Return the next joint state, or raise ValueError when a move is not valid."""
+    o2 = int(game.obs_next[obs, action])
+    t2 = int(game.tgt_next[tgt, move])
+    if o2 < 0 or t2 < 0:
+        raise ValueError(f'invalid move: observer action {action}, target move {move}')
+    return o2, t2

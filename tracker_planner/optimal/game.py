@@ -20,6 +20,7 @@ import math
 from typing import Optional
 
 import numpy as np
+from tracker_planner import visibility
 from tracker_planner.errors import InputError
 from tracker_planner.scenario import Scenario
 
@@ -146,44 +147,26 @@ def move_offsets(reach_cells: float, metric: str) -> np.ndarray:
     return d[np.lexsort((angle, length))]
 
 
-def _geometry():
-    try:
-        from tracker_planner import visibility  # noqa: F401 (issue 2's shared module)
-        if hasattr(visibility, 'segments_free') and hasattr(visibility, 'visible_mask'):
-            return visibility, True
-    except ImportError:
-        pass
-    from tracker_planner.optimal import _geometry as private
-    return private, False
-
-
-def _free_nodes(scenario: Scenario, radius: float, xy: np.ndarray) -> np.ndarray:
-    geo, shared = _geometry()
-    flat = xy.reshape(-1, 2)
-    # A node is free when a zero-length move there is free (not in a grown obstacle).
-    if shared:
-        return geo.segments_free(scenario, radius, flat, flat)
-    return geo.segments_free(scenario.workspace, radius, flat, flat)
+def _free_nodes(scenario: Scenario, radius: float, grid: Grid) -> np.ndarray:
+    """Return bool (ny * nx,): node free for a robot of this radius (touching is free)."""
+    return visibility.free_mask(scenario, radius, grid).reshape(-1)
 
 
 def _segments_free(scenario: Scenario, radius: float, a: np.ndarray, b: np.ndarray):
-    geo, shared = _geometry()
-    return geo.segments_free(scenario if shared else scenario.workspace, radius, a, b)
+    return visibility.segments_free(scenario, radius, a, b)
 
 
 def _pair_visibility(scenario: Scenario, xy: np.ndarray) -> np.ndarray:
     """Return the symmetric (N, N) bool matrix: segment xy_i-xy_j meets no obstacle interior."""
     n = len(xy)
-    geo, shared = _geometry()
     out = np.ones((n, n), dtype=bool)
-    if shared:
-        for i in range(n):
-            out[i, i:] = geo.visible_mask(scenario, xy[i], xy[i:])
-    else:
-        iu, ju = np.triu_indices(n, 1)
-        out[iu, ju] = geo.segments_visible(scenario.workspace, xy[iu], xy[ju])
-        np.fill_diagonal(out, geo.segments_visible(scenario.workspace, xy, xy))
-    return out & out.T if shared else np.where(np.tri(n, dtype=bool), out.T, out)
+    iu, ju = np.triu_indices(n, 1)
+    chunk = 200_000
+    for k in range(0, len(iu), chunk):
+        i, j = iu[k:k + chunk], ju[k:k + chunk]
+        out[i, j] = visibility.segments_visible(scenario, xy[i], xy[j])
+    np.fill_diagonal(out, visibility.segments_visible(scenario, xy, xy))
+    return np.where(np.tri(n, dtype=bool), out.T, out)
 
 
 def _successors(nodes: np.ndarray, xy_all: np.ndarray, nx: int, ny: int,
@@ -214,11 +197,12 @@ def build_game(scenario: Scenario, config: GameConfig) -> JointGame:
     field of view is ignored (the turret is assumed to point at the target).
     """
     h = float(config.resolution_m)
-    ws = scenario.workspace
-    nx = max(1, int(math.floor(ws.width / h + 1e-9)))
-    ny = max(1, int(math.floor(ws.height / h + 1e-9)))
-    xs, ys = (np.arange(nx) + 0.5) * h, (np.arange(ny) + 0.5) * h
-    xy_all = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
+    try:
+        grid = visibility.Grid.for_scene(scenario, h)
+    except ValueError as exc:
+        raise InputError(f'{scenario.source or scenario.name}: {exc}') from None
+    nx, ny = grid.nx, grid.ny
+    xy_all = grid.node_xy().reshape(-1, 2)
     vt, vo = scenario.target.max_speed, scenario.observer.max_speed
     if config.stage_period_s is not None:
         dt = float(config.stage_period_s)
@@ -230,8 +214,8 @@ def build_game(scenario: Scenario, config: GameConfig) -> JointGame:
     ro = config.observer_reach_cells
     if ro is None:
         ro = max(1.0, vo * dt / h)
-    obs_free = np.flatnonzero(_free_nodes(scenario, scenario.observer.radius, xy_all))
-    tgt_free = np.flatnonzero(_free_nodes(scenario, scenario.target.radius, xy_all))
+    obs_free = np.flatnonzero(_free_nodes(scenario, scenario.observer.radius, grid))
+    tgt_free = np.flatnonzero(_free_nodes(scenario, scenario.target.radius, grid))
     if len(obs_free) == 0 or len(tgt_free) == 0:
         raise InputError(f'{scenario.source or scenario.name}: no free grid node at resolution '
                          f'{h:g} (try a finer grid)')

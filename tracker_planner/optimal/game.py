@@ -147,7 +147,7 @@ def move_offsets(reach_cells: float, metric: str) -> np.ndarray:
     return d[np.lexsort((angle, length))]
 
 
-def _free_nodes(scenario: Scenario, radius: float, grid: Grid) -> np.ndarray:
+def _free_nodes(scenario: Scenario, radius: float, grid: visibility.Grid) -> np.ndarray:
     """Return bool (ny * nx,): node free for a robot of this radius (touching is free)."""
     return visibility.free_mask(scenario, radius, grid).reshape(-1)
 

@@ -43,6 +43,7 @@ from typing import Optional
 import numpy as np
 import pymunk
 from sim_world import geometry
+from sim_world.camera import Camera, CameraConfig, CameraFrame
 from tracker_planner.pose import Pose2D, Twist2D, wrap_angle
 from tracker_planner.scenario import RobotSpec, Scenario
 
@@ -70,6 +71,8 @@ class WorldConfig:
     and the yaw error has std ``odom_yaw_noise_per_sqrt_m * sqrt(D)`` and mean
     ``odom_yaw_drift_radps * t``.
 
+    ``camera`` configures :meth:`World.render_camera` (noise, yaw offset, drops, bias).
+
     Robot limits given as +inf in the scenario fall back to the Nomad 200
     defaults here (``default_max_accel_mps2``, ``default_max_turn_rate_radps``).
     """
@@ -83,6 +86,7 @@ class WorldConfig:
     default_max_turn_rate_radps: float = 2.0
     solver_iterations: int = 10
     collision_slop_m: float = 0.001
+    camera: CameraConfig = CameraConfig()
 
 
 @dataclass(frozen=True)
@@ -132,6 +136,7 @@ class _Robot:
     odom: list = field(default_factory=lambda: [0.0, 0.0, 0.0])  # x, y, steering
     before: object = None
     desired: tuple = (0.0, 0.0)
+    prev_steer: float = 0.0
     odom_v: float = 0.0
     odom_w: float = 0.0
 
@@ -150,18 +155,17 @@ class World:
     A deterministic two-robot world built from a scenario.
 
     Cheap to build (about a millisecond) and to step; no threads, clocks or I/O.
-    ``render_camera()`` needs :mod:`sim_world.camera` (imported lazily).
+    ``render_camera()`` builds the :class:`sim_world.camera.Camera` on first use.
     """
 
     def __init__(self, scenario: Scenario, config: Optional[WorldConfig] = None,
-                 seed: int = 0, camera_config=None) -> None:
+                 seed: int = 0) -> None:
         self.scenario = scenario
         self.config = config if config is not None else WorldConfig()
         self.seed = int(seed)
         self._rng = np.random.default_rng([self.seed, 4])
         self.time_s = 0.0
-        self._camera_config = camera_config
-        self._camera = None
+        self._camera: Optional[Camera] = None
         ws = scenario.workspace
 
         space = pymunk.Space()
@@ -205,6 +209,7 @@ class World:
             robot = _Robot(spec=spec, body=body, shape=shape, max_speed=spec.max_speed,
                            max_accel=accel, max_turn_rate=turn, steer=float(spec.heading))
             robot.odom = [float(start[0]), float(start[1]), float(spec.heading)]
+            robot.prev_steer = robot.steer
             body.velocity_func = _velocity_control(robot)
             self._robots[name] = robot
 
@@ -258,8 +263,9 @@ class World:
             before = r.before
             r.vx = (pos.x - before.x) / h
             r.vy = (pos.y - before.y) / h
-            # Wheel odometry: the travel along the steering direction and the yaw change.
-            c, s = math.cos(r.steer), math.sin(r.steer)
+            # Wheel odometry. pymunk integrates positions with the velocity solved in
+            # the previous substep, so this substep's travel is along that steering.
+            c, s = math.cos(r.prev_steer), math.sin(r.prev_steer)
             ds = (pos.x - before.x) * c + (pos.y - before.y) * s
             ds_m = ds * (1.0 + cfg.odom_dist_scale_error)
             dsteer_m = r.steer_rate * h + cfg.odom_yaw_drift_radps * h
@@ -269,9 +275,10 @@ class World:
                 ds_m += cfg.odom_dist_noise_per_sqrt_m * root * z[0]
                 dsteer_m += cfg.odom_yaw_noise_per_sqrt_m * root * z[1]
             o = r.odom
-            o[2] = wrap_angle(o[2] + dsteer_m)
             o[0] += ds_m * math.cos(o[2])
             o[1] += ds_m * math.sin(o[2])
+            o[2] = wrap_angle(o[2] + dsteer_m)
+            r.prev_steer = r.steer
             r.odom_v = ds_m / h
             r.odom_w = dsteer_m / h + r.cmd_turret_rate
 
@@ -313,17 +320,19 @@ class World:
         r.turret_offset = 0.0
         r.speed = r.steer_rate = r.vx = r.vy = 0.0
         r.odom = [float(x_m), float(y_m), r.steer]
+        r.prev_steer = r.steer
+        r.desired = (0.0, 0.0)
         self.space.reindex_shapes_for_body(r.body)
 
-    def render_camera(self):
+    def render_camera(self) -> CameraFrame:
         """
         Render the observer's omnidirectional camera (see :mod:`sim_world.camera`).
 
         Returns a :class:`sim_world.camera.CameraFrame` with ``image`` (H, W, 3)
-        uint8, ``ranges_m`` (W,) per image column, ``hit`` (W,) and ``dropped``.
+        uint8, ``ranges_m`` (W,) per image column, ``hit`` (W,), ``dropped`` and
+        ``time_s``. The camera's noise draws use their own seeded generator, so
+        rendering never changes the physics or odometry.
         """
         if self._camera is None:
-            from sim_world.camera import Camera, CameraConfig
-            cfg = self._camera_config if self._camera_config is not None else CameraConfig()
-            self._camera = Camera(self.scenario, cfg, seed=self.seed, world=self)
-        return self._camera.render(self.state('observer'), self.state('target'))
+            self._camera = Camera(self.scenario, self.config.camera, seed=self.seed, world=self)
+        return self._camera.render(self.state('observer'), self.state('target'), self.time_s)

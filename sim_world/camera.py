@@ -1,0 +1,227 @@
+"""
+The observer's synthetic omnidirectional camera and the range scan from the same rays.
+
+Contract (HELPERS.md, shared with perception):
+
+- Image rgb8, width W (default 720) over 360 deg, height H (default 32). Column c
+  shows bearing ``theta_c = pi - (c + 0.5) * 2*pi/W`` in the ``observer/camera``
+  frame: the image centre looks straight ahead, the left half looks left, +theta
+  is CCW. The true camera frame is ``base_link`` rotated by
+  ``camera_yaw_offset_rad`` (a calibration error perception must not read).
+- Each column is one ray cast from the observer's centre against every
+  obstacle and wall edge, every landmark post (a circle) and the target (a
+  circle); the observer's own body is left out. The nearest hit fills the whole
+  column: the target in ``TARGET_RGB``, landmark number i (0-based, file order)
+  in ``landmark_code(i)`` (rows [0, H/2) top colour, [H/2, H) bottom colour),
+  obstacles and walls in ``OBSTACLE_RGB``.
+- A hit nearer than ``min_range`` or beyond ``max_range`` (or outside the
+  sensor's field of view) shows ``BACKGROUND_RGB`` and range +inf; occlusion is
+  exact (a too-near obstacle still hides what is behind it).
+- Depth shading multiplies the colour by ``clip(1 - 0.65 * d / max_range, 0.35, 1)``
+  (1 near, 0.35 at max range); Gaussian pixel noise (std ``pixel_noise_std``) is
+  added on top and the result clipped to [0, 255] and rounded. The noise of a
+  frame is a window at a random offset into a seeded bank of 8 frames of
+  normals (independent pixels within a frame; cheap).
+- ``ranges_m[c]`` is the range seen by column c times ``range_scale`` (a bias for
+  calibration to find), plus optional Gaussian range noise. The LaserScan beam i
+  is column ``W-1-i`` (``angle_min = -pi + pi/W``, increment ``2*pi/W``).
+
+Example (saves the camera image as a PNG)::
+
+    import matplotlib.pyplot as plt
+    from tracker_planner.scenario import load_scenario
+    from sim_world.world import World
+    world = World(load_scenario('config/scenarios/default.yaml'))
+    frame = world.render_camera()
+    plt.imsave('camera.png', frame.image.repeat(4, axis=0))
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Optional
+
+import numpy as np
+from sim_world import geometry
+from tracker_planner.colours import (BACKGROUND_RGB, landmark_code, OBSTACLE_RGB,
+                                     TARGET_RGB)
+from tracker_planner.scenario import Scenario
+
+#: ``CameraFrame.hit`` labels: nothing in range, obstacle/wall, target; 2 + i is landmark i.
+HIT_NONE = -1
+HIT_OBSTACLE = 0
+HIT_TARGET = 1
+HIT_LANDMARK0 = 2
+
+SHADE_MIN = 0.35
+_NOISE_BANK_FRAMES = 8
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """
+    Camera settings (the sensor ranges come from the scenario unless given here).
+
+    ``max_range_m``/``min_range_m`` None means ``scenario.sensor``; an infinite
+    max range shades over ``shading_range_m`` instead.
+    """
+
+    width: int = 720
+    height: int = 32
+    min_range_m: Optional[float] = None
+    max_range_m: Optional[float] = None
+    shading_range_m: float = 15.0
+    pixel_noise_std: float = 2.0
+    camera_yaw_offset_rad: float = 0.0
+    frame_drop_rate: float = 0.0
+    range_scale: float = 1.0
+    range_noise_std_m: float = 0.0
+
+
+@dataclass(frozen=True)
+class CameraFrame:
+    """
+    One camera frame.
+
+    ``image`` (H, W, 3) uint8 rgb8; ``ranges_m`` (W,) per image column (+inf: no
+    return in range); ``hit`` (W,) int labels (``HIT_*``, ground truth for tests
+    and metrics, not something perception should read); ``dropped`` True when the
+    frame is lost (the node does not publish it; image and ranges are still filled).
+    """
+
+    image: np.ndarray
+    ranges_m: np.ndarray
+    hit: np.ndarray
+    dropped: bool
+    time_s: float = 0.0
+
+    def scan_ranges(self) -> np.ndarray:
+        """Return the LaserScan ranges: beam i is image column W-1-i."""
+        return self.ranges_m[::-1].copy()
+
+
+def column_bearings(width: int) -> np.ndarray:
+    """Return theta_c = pi - (c + 0.5) * 2*pi/W for every column c (camera frame, rad)."""
+    return math.pi - (np.arange(width) + 0.5) * (2.0 * math.pi / width)
+
+
+def bearing_to_column(bearing_rad: float, width: int) -> float:
+    """Return the (fractional) column index whose centre looks at bearing (camera frame)."""
+    b = (math.pi - bearing_rad) % (2.0 * math.pi)
+    return b * width / (2.0 * math.pi) - 0.5
+
+
+class Camera:
+    """
+    Ray-casting renderer for one scenario (static geometry prepared once).
+
+    ``render`` costs about 1-2 ms for 720 columns (see bench/sim.py).
+    """
+
+    def __init__(self, scenario: Scenario, config: Optional[CameraConfig] = None,
+                 seed: int = 0, world=None) -> None:
+        self.config = cfg = config if config is not None else CameraConfig()
+        self.scenario = scenario
+        self.rng = np.random.default_rng([int(seed), 5])
+        if world is not None:
+            self.edges_a, self.edges_b = world.edges_a, world.edges_b
+        else:
+            oa, ob = geometry.polygon_edges(scenario.obstacles)
+            wa, wb = geometry.rect_edges(scenario.workspace.width, scenario.workspace.height)
+            self.edges_a, self.edges_b = np.concatenate([oa, wa]), np.concatenate([ob, wb])
+        self.min_range = float(cfg.min_range_m if cfg.min_range_m is not None
+                               else scenario.sensor.min_range)
+        self.max_range = float(cfg.max_range_m if cfg.max_range_m is not None
+                               else scenario.sensor.max_range)
+        self.shade_range = self.max_range if math.isfinite(self.max_range) \
+            else cfg.shading_range_m
+        self.bearings = column_bearings(cfg.width)
+        fov = scenario.sensor.fov
+        self.in_fov = np.abs(self.bearings) <= fov / 2 + 1e-12 if fov < 2 * math.pi \
+            else np.ones(cfg.width, dtype=bool)
+        lms = scenario.landmarks
+        # Circles: landmarks 0..L-1, then the target (its centre set per render).
+        self.centres = np.zeros((len(lms) + 1, 2))
+        self.centres[:len(lms)] = [lm.position for lm in lms] if lms else np.zeros((0, 2))
+        self.radii = np.array([lm.radius for lm in lms] + [max(scenario.target.radius, 1e-3)])
+        # Colour tables indexed by label + 1 (label -1 = background).
+        n = len(lms)
+        top = np.zeros((n + 3, 3), dtype=np.float32)
+        bottom = np.zeros_like(top)
+        top[0] = bottom[0] = BACKGROUND_RGB
+        top[1] = bottom[1] = OBSTACLE_RGB
+        top[2] = bottom[2] = TARGET_RGB
+        for i in range(n):
+            code = landmark_code(i)
+            top[3 + i], bottom[3 + i] = code[0], code[1]
+        self.top, self.bottom = top, bottom
+        self._bank: Optional[np.ndarray] = None
+        self._circle_label = np.concatenate([np.arange(n) + HIT_LANDMARK0, [HIT_TARGET]])
+
+    def _noise(self, shape: tuple[int, ...]) -> np.ndarray:
+        # Drawing 69k normals costs ~1.7 ms, over half the render budget, so frames
+        # take a window at a random offset in a bank of _NOISE_BANK_FRAMES frames.
+        size = int(np.prod(shape))
+        if self._bank is None:
+            self._bank = (self.rng.standard_normal(size * _NOISE_BANK_FRAMES, dtype=np.float32)
+                          * np.float32(self.config.pixel_noise_std))
+        off = int(self.rng.integers(0, size * (_NOISE_BANK_FRAMES - 1)))
+        return self._bank[off:off + size].reshape(shape)
+
+    def cast(self, x_m: float, y_m: float, camera_yaw_rad: float,
+             target_xy: Optional[tuple[float, float]] = None) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Cast the W column rays from (x, y) with the true camera yaw.
+
+        Returns (true distance (W,), label (W,)) of the nearest hit, before the range
+        limits (label HIT_NONE and +inf where nothing is hit).
+        """
+        ang = camera_yaw_rad + self.bearings
+        dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        origin = np.array([x_m, y_m])
+        t_seg, i_seg = geometry.ray_segments(origin, dirs, self.edges_a, self.edges_b)
+        centres, radii = self.centres, self.radii
+        if target_xy is None:
+            centres, radii = centres[:-1], radii[:-1]
+        else:
+            centres[-1] = target_xy
+        t_c, i_c = geometry.ray_circles(origin, dirs, centres, radii)
+        circle = t_c < t_seg
+        dist = np.where(circle, t_c, t_seg)
+        label = np.where(circle, self._circle_label[np.maximum(i_c, 0)],
+                         np.where(i_seg >= 0, HIT_OBSTACLE, HIT_NONE))
+        return dist, label
+
+    def render(self, observer_state, target_state=None, time_s: float = 0.0) -> CameraFrame:
+        """
+        Render one frame from the observer's true state (``x_m, y_m, yaw_rad``).
+
+        The target (``x_m, y_m``) is drawn as a circle of the scenario's target radius.
+        """
+        cfg = self.config
+        dropped = bool(cfg.frame_drop_rate > 0.0 and self.rng.random() < cfg.frame_drop_rate)
+        target_xy = None if target_state is None else (target_state.x_m, target_state.y_m)
+        dist, label = self.cast(observer_state.x_m, observer_state.y_m,
+                                observer_state.yaw_rad + cfg.camera_yaw_offset_rad, target_xy)
+        valid = (dist >= self.min_range) & (dist <= self.max_range) & self.in_fov
+        label = np.where(valid, label, HIT_NONE)
+        shade = np.clip(1.0 - (1.0 - SHADE_MIN) * dist / self.shade_range, SHADE_MIN, 1.0)
+        shade = np.where(valid, shade, 1.0).astype(np.float32)[:, None]
+        top = self.top[label + 1] * shade
+        bottom = self.bottom[label + 1] * shade
+        h = cfg.height
+        half = h // 2
+        img = np.empty((h, cfg.width, 3), dtype=np.float32)
+        img[:half] = top[None]
+        img[half:] = bottom[None]
+        if cfg.pixel_noise_std > 0.0:
+            img += self._noise(img.shape)
+        np.clip(img, 0.0, 255.0, out=img)
+        image = np.rint(img).astype(np.uint8)
+        ranges = dist * cfg.range_scale
+        if cfg.range_noise_std_m > 0.0:
+            ranges = ranges + self.rng.standard_normal(ranges.shape) * cfg.range_noise_std_m
+        ranges = np.where(valid, ranges, np.inf)
+        return CameraFrame(image=image, ranges_m=ranges, hit=label, dropped=dropped,
+                           time_s=time_s)

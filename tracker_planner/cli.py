@@ -33,7 +33,9 @@ def command(func: Callable[[Optional[Sequence[str]]], int]) -> Callable:
         try:
             return int(func(argv) or 0)
         except InputError as exc:
-            sys.stderr.write(f'{prog}: error: {exc}\n')
+            # One line whatever the message holds (library errors quote YAML, paths...).
+            text = ' '.join(part.strip() for part in str(exc).splitlines() if part.strip())
+            sys.stderr.write(f'{prog}: error: {text}\n')
             return EXIT_BAD_INPUT
         except KeyboardInterrupt:
             sys.stderr.write(f'{prog}: interrupted\n')

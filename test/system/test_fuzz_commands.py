@@ -292,7 +292,7 @@ def test_console_script_one_line_no_traceback(name, files):
 # ------------------------------------------------------------------ the fuzzer can fail
 
 def _buggy_main_factory():
-    """A command that forgets to reject NaN and divides by a bad value: a traceback."""
+    """Build a command that forgets to reject NaN (a traceback escapes)."""
     @cli.command
     def main(argv=None):
         parser = cli.ArgumentParser(prog='buggy')
@@ -326,7 +326,7 @@ def test_commands_package_is_a_namespace_we_can_scan():
     helpers = {n for n in names if n.startswith('_')}
     unknown = names - helpers - set(COMMANDS)
     mods = [importlib.import_module(f'tracker_planner.commands.{n}') for n in unknown]
-    unknown = {m.__name__ for m in mods if isinstance(getattr(m, 'main', None),
-                                                       types.FunctionType)
+    unknown = {m.__name__ for m in mods
+               if isinstance(getattr(m, 'main', None), types.FunctionType)
                and hasattr(m.main, '__wrapped__')}
     assert not unknown, f'commands not fuzzed yet: {sorted(unknown)}'

@@ -1,0 +1,480 @@
+"""
+Optimal observer motion for a predictable target by dynamic programming (Sec. 3).
+
+The four steps of Sec. 3.1:
+
+1. a grid of the observer's free configuration space (nodes at cell centres)
+   times the stages k = 1..K+1;
+2. per stage, the nodes from which the target (at its known position) is
+   visible: the target's visibility polygon is scan-converted onto the grid,
+   then the sensor ranges and the distance band are applied exactly per node;
+3. the backward recursion of eq. (3) from stage K+1 down to 1, with L*_{k+1}
+   evaluated at the continuous successor by bilinear interpolation
+   (:mod:`tracker_planner.offline.kernel`, +inf rule documented there);
+4. extraction: eq. (3) is re-evaluated at the actual continuous state at every
+   stage (exact segment checks, interpolated L*_{k+1}); node indices are
+   never replayed.  The extracted path's loss is then recomputed with exact
+   visibility (:func:`trajectory_loss`).
+
+Loss (eq. (1), (2)): the sum over k=1..K of the motion cost of u_k plus
+``visibility_penalty`` for every stage k=1..K+1 at which the target is not
+visible.  Motion cost is 1 per moving stage (``binary``) or the distance
+moved (``proportional``).
+
+Memory: extraction needs L*_{k+1} at arbitrary points, which a per-node policy
+cannot give, so cost-to-go arrays are kept instead of a policy.  When all
+K+1 arrays do not fit ``store_budget_mb``, only every c-th one is kept
+(c ~ sqrt(K)) and extraction recomputes one block of c stages at a time from
+the next checkpoint: O(sqrt(K)) arrays for one extra backward pass.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import functools
+import math
+import time
+import tracemalloc
+from typing import Callable, Optional
+
+import numpy as np
+from tracker_planner.errors import InputError
+from tracker_planner.offline import kernel
+from tracker_planner.offline.raster import oriented_rings, swept_mask, winding_numbers
+from tracker_planner.scenario import Scenario, Workspace
+from tracker_planner.visibility import (free_mask, Grid, grown_obstacles, obstacle_union,
+                                        segments_free, segments_visible)
+
+ACTION_SETS = ('headings', 'speeds', 'grid8')
+_RAY_EPS_RAD = 1e-7     # rays just either side of every vertex (angular sweep)
+_TIE_REL = 1e-9         # extraction: costs this close count as equal (stay wins)
+
+
+@dataclass(frozen=True)
+class OfflineConfig:
+    """
+    Discretisation and mode of the offline DP.
+
+    ``resolution`` grid spacing (scenario units); ``actions`` one of
+    ``ACTION_SETS``; ``headings`` M and ``speeds`` S of the action sets;
+    ``feasibility`` backchains V_k intersected with A_k instead of optimising
+    the penalty (Sec. 3, first paragraphs); ``kernel`` ``numba`` or ``numpy``
+    (the per-action baseline); ``store_budget_mb`` bounds the cost-to-go
+    arrays kept for extraction.
+    """
+
+    resolution: float = 1.0
+    actions: str = 'headings'
+    headings: int = 16
+    speeds: int = 3
+    feasibility: bool = False
+    kernel: str = 'numba'
+    store_budget_mb: float = 24.0
+
+    def __post_init__(self) -> None:
+        if not (self.resolution > 0 and math.isfinite(self.resolution)):
+            raise InputError(f'resolution: must be a finite number > 0, got {self.resolution}')
+        if self.actions not in ACTION_SETS:
+            raise InputError(f'actions: must be one of {", ".join(ACTION_SETS)}, '
+                             f'got {self.actions!r}')
+        if not 1 <= self.headings <= 360:
+            raise InputError(f'headings: must be in [1, 360], got {self.headings}')
+        if not 1 <= self.speeds <= 32:
+            raise InputError(f'speeds: must be in [1, 32], got {self.speeds}')
+        if self.kernel not in ('numba', 'numpy'):
+            raise InputError(f'kernel: must be numba or numpy, got {self.kernel!r}')
+
+
+@dataclass(frozen=True)
+class ActionSet:
+    """Displacements (A, 2) per stage and their motion costs (A,); action 0 is stay."""
+
+    name: str
+    displacements: np.ndarray
+    costs: np.ndarray
+
+    @property
+    def count(self) -> int:
+        """Return the number of actions A."""
+        return len(self.costs)
+
+
+@dataclass(frozen=True)
+class OfflineResult:
+    """
+    The DP's outcome for one scenario.
+
+    ``observer_path`` (K+1, 2) is the extracted trajectory; ``loss``,
+    ``lost_stages`` (1-based stage numbers), ``motion_loss`` and
+    ``visibility_loss`` are recomputed from it with exact visibility;
+    ``loss_grid`` is the DP's own estimate L*_1 at the start.  In feasibility
+    mode ``feasible`` tells whether some trajectory keeps the target visible at
+    every stage and ``feasible_initial`` marks the nodes it can start from
+    (None otherwise).  ``fallback_stages`` lists stages at which no action had
+    a finite interpolated cost at the continuous state (the observer stayed).
+    """
+
+    scenario: Scenario
+    config: OfflineConfig
+    grid: Grid
+    actions: ActionSet
+    target_path: np.ndarray
+    observer_path: Optional[np.ndarray]
+    visible: Optional[np.ndarray]
+    loss: Optional[float]
+    loss_grid: float
+    motion_loss: Optional[float]
+    visibility_loss: Optional[float]
+    lost_stages: tuple[int, ...]
+    observer_distance: Optional[float]
+    feasible: Optional[bool]
+    feasible_initial: Optional[np.ndarray]
+    fallback_stages: tuple[int, ...]
+    seconds: dict = field(default_factory=dict)
+    peak_memory_mb: float = 0.0
+
+
+# --------------------------------------------------------------------------- actions
+
+def build_actions(scenario: Scenario, config: OfflineConfig) -> ActionSet:
+    """
+    Return the action set: stay first, then the moves of eq. (4).
+
+    ``headings``: max speed in M headings; ``speeds``: S levels v_max*s/S times
+    M headings; ``grid8``: one step to each of the 8 neighbouring nodes.  No
+    displacement exceeds max_speed * stage_period.
+    """
+    step_max = scenario.observer.max_speed * scenario.stage_period
+    h = config.resolution
+    if config.actions == 'grid8':
+        if h * math.sqrt(2.0) > step_max * (1 + 1e-12):
+            raise InputError(f'resolution: grid8 needs resolution <= max_speed * stage_period'
+                             f' / sqrt(2) = {step_max / math.sqrt(2.0):g}, got {h:g}')
+        moves = [(dx * h, dy * h) for dy in (-1, 0, 1) for dx in (-1, 0, 1) if dx or dy]
+    else:
+        ang = 2 * math.pi * np.arange(config.headings) / config.headings
+        unit = np.round(np.stack([np.cos(ang), np.sin(ang)], axis=1), 15)
+        levels = [1.0] if config.actions == 'headings' else \
+            [s / config.speeds for s in range(1, config.speeds + 1)]
+        moves = [tuple(step_max * lv * u) for lv in levels for u in unit] if step_max > 0 else []
+    disp = np.array([(0.0, 0.0)] + moves, dtype=float)
+    length = np.hypot(disp[:, 0], disp[:, 1])
+    if scenario.loss.motion == 'proportional':
+        costs = length
+    else:
+        costs = (length > 0).astype(float)
+    return ActionSet(config.actions, disp, costs)
+
+
+# --------------------------------------------------------------------------- geometry
+
+@functools.lru_cache(maxsize=16)
+def _sight_edges(ws: Workspace) -> tuple[np.ndarray, np.ndarray]:
+    rings = oriented_rings(obstacle_union(ws))
+    rings.append(np.array([[0.0, 0.0], [ws.width, 0.0], [ws.width, ws.height],
+                           [0.0, ws.height]]))
+    u = np.concatenate(rings)
+    v = np.concatenate([np.roll(r, -1, axis=0) for r in rings])
+    return u, v
+
+
+def visibility_ring(ws: Workspace, p: np.ndarray) -> np.ndarray:
+    """
+    Return the visibility polygon of p (unbounded range) as a star-shaped ring (n, 2).
+
+    Angular sweep: rays just either side of every vertex, each cut at its first
+    obstacle or wall hit, in angular order (exact up to ``_RAY_EPS_RAD``).
+    """
+    u, v = _sight_edges(ws)
+    p = np.asarray(p, dtype=float)
+    base = np.arctan2(u[:, 1] - p[1], u[:, 0] - p[0])
+    ang = np.sort(np.concatenate([base - _RAY_EPS_RAD, base + _RAY_EPS_RAD]))
+    rx, ry = np.cos(ang)[:, None], np.sin(ang)[:, None]
+    ex, ey = (v[:, 0] - u[:, 0])[None], (v[:, 1] - u[:, 1])[None]
+    wx, wy = (u[:, 0] - p[0])[None], (u[:, 1] - p[1])[None]
+    den = rx * ey - ry * ex
+    with np.errstate(divide='ignore', invalid='ignore'):
+        t = (wx * ey - wy * ex) / den
+        s = (wx * ry - wy * rx) / den
+    hit = (np.abs(den) > 1e-15) & (t > 1e-12) & (s >= 0.0) & (s <= 1.0)
+    t = np.where(hit, t, np.inf).min(axis=1)
+    t = np.where(np.isfinite(t), t, 0.0)
+    return np.stack([p[0] + t * rx[:, 0], p[1] + t * ry[:, 0]], axis=1)
+
+
+def stage_visibility(scenario: Scenario, grid: Grid, free: np.ndarray,
+                     targets: np.ndarray) -> np.ndarray:
+    """
+    Return bool (K+1, ny, nx), packed along x (``np.packbits`` axis 2): V_k on the grid.
+
+    A node is marked when it is free, inside the target's visibility polygon and
+    within the sensor ranges and the distance band (Sec. 3.1, step 2).
+    """
+    xs, ys = grid.xs(), grid.ys()
+    sensor, band = scenario.sensor, scenario.loss.distance_band
+    lo = max(sensor.min_range, band[0] if band else 0.0)
+    hi = min(sensor.max_range, band[1] if band else math.inf)
+    packed = np.empty((len(targets), grid.ny, (grid.nx + 7) // 8), dtype=np.uint8)
+    for k, t in enumerate(targets):
+        inside = winding_numbers([visibility_ring(scenario.workspace, t)], grid) != 0
+        if lo > 0 or math.isfinite(hi):
+            d2 = (xs[None, :] - t[0]) ** 2 + (ys[:, None] - t[1]) ** 2
+            inside &= (d2 >= lo * lo) & (d2 <= hi * hi)
+        packed[k] = np.packbits(inside & free, axis=1)
+    return packed
+
+
+def allowed_masks(scenario: Scenario, grid: Grid, actions: ActionSet,
+                  free: np.ndarray) -> np.ndarray:
+    """
+    Return uint8 (A, ny, nx): 1 where the whole segment node -> node + d_a is free.
+
+    Exact for nodes: the start node is free, the end lies in the workspace
+    shrunk by the robot radius, and the node is outside the Minkowski sum of
+    the grown obstacles with the segment (static, so computed once).
+    """
+    r = scenario.observer.radius
+    ws = scenario.workspace
+    rings = oriented_rings(grown_obstacles(scenario, r))
+    xs, ys = grid.xs(), grid.ys()
+    tol = 1e-9 * max(ws.width, ws.height)
+    out = np.empty((actions.count, grid.ny, grid.nx), dtype=np.uint8)
+    for a, d in enumerate(actions.displacements):
+        okx = (xs + d[0] >= r - tol) & (xs + d[0] <= ws.width - r + tol)
+        oky = (ys + d[1] >= r - tol) & (ys + d[1] <= ws.height - r + tol)
+        ok = free & oky[:, None] & okx[None, :]
+        if rings:
+            ok &= ~swept_mask(rings, d, grid)
+        out[a] = ok
+    return out
+
+
+def trajectory_loss(scenario: Scenario, path: np.ndarray,
+                    targets: Optional[np.ndarray] = None) -> tuple[float, float, float,
+                                                                   np.ndarray]:
+    """
+    Return (loss, motion_loss, visibility_loss, visible (K+1,)) of a path, exactly.
+
+    Visibility uses :func:`tracker_planner.visibility.segments_visible` with the
+    sensor ranges and the distance band; motion costs as in the loss spec.
+    """
+    path = np.asarray(path, dtype=float)
+    if targets is None:
+        targets = scenario.target_stage_positions()
+    sensor, spec = scenario.sensor, scenario.loss
+    visible = segments_visible(scenario, path, targets, sensor.min_range, sensor.max_range,
+                               spec.distance_band)
+    steps = np.hypot(*np.diff(path, axis=0).T)
+    motion = float(steps.sum() if spec.motion == 'proportional'
+                   else np.count_nonzero(steps > 1e-12))
+    vis = float(spec.visibility_penalty * np.count_nonzero(~visible))
+    return motion + vis, motion, vis, visible
+
+
+# --------------------------------------------------------------------------- the DP
+
+class _Backward:
+    """The backward recursion of eq. (3) over stages, with optional checkpoints."""
+
+    def __init__(self, scenario: Scenario, config: OfflineConfig, actions: ActionSet,
+                 allowed: np.ndarray, vis_packed: np.ndarray, free: np.ndarray,
+                 grid: Grid) -> None:
+        self.k_final = scenario.stages + 1
+        self.nx = grid.nx
+        self.free = free
+        self.vis = vis_packed
+        self.allowed = allowed
+        self.stencil = kernel.make_stencil(actions.displacements, grid.resolution)
+        self.feasibility = config.feasibility
+        self.penalty = float(scenario.loss.visibility_penalty)
+        self.costs = actions.costs
+        self.backup = kernel.backup_numba if config.kernel == 'numba' else kernel.backup_numpy
+
+    def stage_cost(self, k: int) -> np.ndarray:
+        """Return l_v at stage k per node: penalty (or +inf when feasibility) if not in V_k."""
+        vis = np.unpackbits(self.vis[k - 1], axis=1, count=self.nx).astype(bool)
+        out = np.where(vis, 0.0, np.inf if self.feasibility else self.penalty)
+        out[~self.free] = np.inf
+        return out
+
+    def step(self, k: int, next_cost: np.ndarray) -> np.ndarray:
+        """Return L*_k from L*_{k+1}."""
+        return self.backup(next_cost, self.stencil, self.costs, self.allowed,
+                           self.stage_cost(k))
+
+    def run(self, k_top: int, cost_top: np.ndarray, k_low: int,
+            keep: Callable[[int], bool]) -> tuple[np.ndarray, dict[int, np.ndarray]]:
+        """Return (L*_{k_low}, kept arrays {k: L*_k}) going down from L*_{k_top}."""
+        kept = {k_top: cost_top} if keep(k_top) else {}
+        cost = cost_top
+        for k in range(k_top - 1, k_low - 1, -1):
+            cost = self.step(k, cost)
+            if keep(k):
+                kept[k] = cost
+        return cost, kept
+
+
+def _nearest_free_node(grid: Grid, free: np.ndarray, p) -> np.ndarray:
+    xy = grid.node_xy()
+    d2 = (xy[..., 0] - p[0]) ** 2 + (xy[..., 1] - p[1]) ** 2
+    d2[~free] = np.inf
+    iy, ix = np.unravel_index(int(np.argmin(d2)), d2.shape)
+    if not np.isfinite(d2[iy, ix]):
+        raise InputError('observer.start: no free grid node to snap the start to')
+    return xy[iy, ix].copy()
+
+
+def plan_offline(scenario: Scenario, config: OfflineConfig,
+                 progress: Optional[Callable[[str], None]] = None) -> OfflineResult:
+    """
+    Solve the offline problem of Sec. 3 and extract the optimal trajectory.
+
+    Guarantees: every extracted step is one of the action set's displacements
+    (so never faster than ``observer.max_speed``), passes an exact segment
+    check against the grown obstacles, and the reported loss is recomputed
+    from the path with exact visibility.  Raises InputError when the target
+    is not predictable or the grid is unusable.
+    """
+    say = progress or (lambda _msg: None)
+    tracing = not tracemalloc.is_tracing()
+    if tracing:
+        tracemalloc.start()
+    tracemalloc.reset_peak()
+    t_start = time.perf_counter()
+    secs: dict[str, float] = {}
+    try:
+        targets = scenario.target_stage_positions()
+        try:
+            grid = Grid.for_scene(scenario, config.resolution)
+        except ValueError as exc:
+            raise InputError(f'resolution: {exc}') from None
+        if grid.nx * grid.ny > 16_000_000:
+            raise InputError(f'resolution: {grid.nx} x {grid.ny} nodes is too many '
+                             '(at most 16 million)')
+        actions = build_actions(scenario, config)
+        n_cells = grid.nx * grid.ny
+
+        t0 = time.perf_counter()
+        free = free_mask(scenario, scenario.observer.radius, grid)
+        allowed = allowed_masks(scenario, grid, actions, free)
+        secs['seconds_actions'] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        vis = stage_visibility(scenario, grid, free, targets)
+        secs['seconds_visibility'] = time.perf_counter() - t0
+        say(f'grid {grid.nx} x {grid.ny}, {actions.count} actions, {scenario.stages} stages; '
+            f'visibility {secs["seconds_visibility"]:.2f} s')
+
+        back = _Backward(scenario, config, actions, allowed, vis, free, grid)
+        k_final = back.k_final
+        array_mb = n_cells * 8 / 1e6
+        store_all = (k_final + 1) * array_mb <= config.store_budget_mb
+        block = 1 if store_all else max(2, int(math.ceil(math.sqrt(k_final))))
+
+        def is_checkpoint(k: int) -> bool:
+            return store_all or (k - 1) % block == 0 or k == k_final
+
+        t0 = time.perf_counter()
+        cost1, kept = back.run(k_final, back.stage_cost(k_final), 1, is_checkpoint)
+        secs['seconds_dp'] = time.perf_counter() - t0
+        mode = 'all arrays kept' if store_all else f'checkpoints every {block} stages'
+        say(f'dp {secs["seconds_dp"]:.2f} s ({mode})')
+
+        t0 = time.perf_counter()
+        finite = np.isfinite(cost1)
+        start = scenario.observer.start
+        feasible = None
+        feasible_initial = None
+        if config.feasibility:
+            feasible_initial = finite.copy()
+        if start is None:
+            if not finite.any():
+                x1 = None
+            else:
+                iy, ix = np.unravel_index(int(np.argmin(cost1)), cost1.shape)
+                x1 = grid.node_xy()[iy, ix].copy()
+        elif config.actions == 'grid8':
+            x1 = _nearest_free_node(grid, free, start)
+        else:
+            x1 = np.asarray(start, dtype=float)
+        loss_grid = math.inf if x1 is None else float(
+            kernel.interpolate(cost1, x1[None], grid.resolution)[0])
+        if config.feasibility:
+            feasible = bool(math.isfinite(loss_grid))
+            if start is not None and config.actions != 'grid8':
+                # the start need not be a node: one eq. (3) step decides it
+                feasible = None
+        path = None
+        fallback: list[int] = []
+        if x1 is not None and feasible is not False:
+            path, fallback, first_finite = _extract(scenario, back, kept, x1, actions, grid)
+            if config.feasibility and feasible is None:
+                feasible = first_finite and _stage_visible(back, grid, 1, x1)
+        del kept
+        secs['seconds_extract'] = time.perf_counter() - t0
+
+        loss = motion = vis_loss = distance = None
+        visible = None
+        lost: tuple[int, ...] = ()
+        if path is not None:
+            loss, motion, vis_loss, visible = trajectory_loss(scenario, path, targets)
+            lost = tuple(int(k) + 1 for k in np.flatnonzero(~visible))
+            distance = float(np.hypot(*np.diff(path, axis=0).T).sum())
+        secs['seconds_total'] = time.perf_counter() - t_start
+        peak = tracemalloc.get_traced_memory()[1] / 1e6
+    finally:
+        if tracing:
+            tracemalloc.stop()
+    return OfflineResult(
+        scenario=scenario, config=config, grid=grid, actions=actions, target_path=targets,
+        observer_path=path, visible=visible, loss=loss, loss_grid=loss_grid,
+        motion_loss=motion, visibility_loss=vis_loss, lost_stages=lost,
+        observer_distance=distance, feasible=feasible, feasible_initial=feasible_initial,
+        fallback_stages=tuple(fallback), seconds=secs, peak_memory_mb=peak)
+
+
+def _stage_visible(back: _Backward, grid: Grid, k: int, x: np.ndarray) -> bool:
+    cost = back.stage_cost(k)
+    return bool(np.isfinite(kernel.interpolate(cost, x[None], grid.resolution)[0]))
+
+
+def _extract(scenario: Scenario, back: _Backward, kept: dict, x1: np.ndarray,
+             actions: ActionSet, grid: Grid) -> tuple[np.ndarray, list[int], bool]:
+    """
+    Return (path (K+1, 2), fallback stages, whether every chosen step was finite).
+
+    Eq. (3) at the continuous state: for each action, an exact segment check and
+    L*_{k+1} interpolated at the successor; the cheapest wins (stay on ties).
+    """
+    k_final = back.k_final
+    radius = scenario.observer.radius
+    path = np.empty((k_final, 2))
+    path[0] = x1
+    x = x1
+    fallback = []
+    all_finite = True
+    block_costs: dict[int, np.ndarray] = {}
+    for k in range(1, k_final):
+        if k + 1 in kept:
+            nxt = kept[k + 1]
+        else:
+            if k + 1 not in block_costs:
+                # recompute L*_{k+1} .. from the next checkpoint above (O(block) arrays)
+                top = k + 2
+                while top not in kept:
+                    top += 1
+                _, block_costs = back.run(top, kept[top], k + 1, lambda kk: kk < top)
+            nxt = block_costs.pop(k + 1)
+        cand = x[None, :] + actions.displacements
+        ok = segments_free(scenario, radius, np.broadcast_to(x, cand.shape), cand)
+        vals = actions.costs + kernel.interpolate(nxt, cand, grid.resolution)
+        vals[~ok] = np.inf
+        best = float(vals.min())
+        if math.isfinite(best):
+            a = int(np.flatnonzero(vals <= best + _TIE_REL * max(1.0, abs(best)))[0])
+        else:
+            all_finite = False
+            fallback.append(k)
+            a = 0 if ok[0] else int(np.argmax(ok)) if ok.any() else 0
+        x = cand[a]
+        path[k] = x
+    return path, fallback, all_finite

@@ -1,0 +1,110 @@
+"""
+Fast scan conversion of polygon rings onto a node grid (Sec. 3, step 2).
+
+A node (cell centre) is classified by the winding number of the rings
+around it, accumulated column by column: each edge adds its direction sign
+(+1 left-to-right, -1 right-to-left) to every node above it, so one
+``bincount`` and one ``cumsum`` fill any number of rings at once.  Nodes
+within rounding of an edge may go either way (measure zero for the
+scenarios used here).
+"""
+
+from __future__ import annotations
+
+from typing import Iterable
+
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+from shapely.geometry.base import BaseGeometry
+from tracker_planner.visibility import Grid
+
+
+def winding_numbers(rings: Iterable[np.ndarray], grid: Grid) -> np.ndarray:
+    """
+    Return int[ny, nx]: the winding number of the closed rings around each node.
+
+    Each ring is an (n, 2) array of vertices (closing edge implied; a repeated
+    first vertex is harmless).  Counter-clockwise rings count +1 inside,
+    clockwise rings -1, so a union of CCW pieces is ``winding > 0``.
+    """
+    ny, nx, h = grid.ny, grid.nx, grid.resolution
+    us, vs = [], []
+    for ring in rings:
+        ring = np.asarray(ring, dtype=float)
+        if len(ring) < 2:
+            continue
+        us.append(ring)
+        vs.append(np.roll(ring, -1, axis=0))
+    if not us:
+        return np.zeros((ny, nx), dtype=np.int32)
+    u = np.concatenate(us)
+    v = np.concatenate(vs)
+    x0, y0, x1, y1 = u[:, 0], u[:, 1], v[:, 0], v[:, 1]
+    lo = np.minimum(x0, x1)
+    hi = np.maximum(x0, x1)
+    # columns whose centre xc = (i + 0.5) h lies in [lo, hi)
+    i0 = np.clip(np.ceil(lo / h - 0.5), 0, nx).astype(np.int64)
+    i1 = np.clip(np.ceil(hi / h - 0.5), 0, nx).astype(np.int64)
+    count = i1 - i0
+    keep = count > 0
+    if not keep.any():
+        return np.zeros((ny, nx), dtype=np.int32)
+    x0, y0, x1, y1 = x0[keep], y0[keep], x1[keep], y1[keep]
+    i0, count = i0[keep], count[keep]
+    edge = np.repeat(np.arange(len(count)), count)
+    starts = np.cumsum(count) - count
+    col = i0[edge] + (np.arange(len(edge)) - starts[edge])
+    xc = (col + 0.5) * h
+    t = (xc - x0[edge]) / (x1[edge] - x0[edge])
+    yx = y0[edge] + t * (y1[edge] - y0[edge])
+    # rows whose centre yc = (j + 0.5) h lies at or above the crossing
+    row = np.clip(np.ceil(yx / h - 0.5), 0, ny).astype(np.int64)
+    sign = np.where(x1[edge] > x0[edge], 1, -1)
+    flat = row * nx + col
+    size = (ny + 1) * nx
+    acc = (np.bincount(flat[sign > 0], minlength=size)
+           - np.bincount(flat[sign < 0], minlength=size)).reshape(ny + 1, nx)
+    return np.cumsum(acc[:ny], axis=0, dtype=np.int32)
+
+
+def oriented_rings(geometry: BaseGeometry) -> list[np.ndarray]:
+    """Return the rings of a (multi)polygon, exteriors CCW and holes CW."""
+    rings = []
+    for part in shapely.get_parts(geometry):
+        if not isinstance(part, Polygon) or part.is_empty:
+            continue
+        part = shapely.geometry.polygon.orient(part, 1.0)
+        rings.append(np.asarray(part.exterior.coords, dtype=float)[:-1])
+        rings.extend(np.asarray(r.coords, dtype=float)[:-1] for r in part.interiors)
+    return rings
+
+
+def fill_geometry(geometry: BaseGeometry, grid: Grid) -> np.ndarray:
+    """Return bool[ny, nx]: True where a node lies inside the (multi)polygon."""
+    return winding_numbers(oriented_rings(geometry), grid) > 0
+
+
+def swept_mask(rings: list[np.ndarray], d: np.ndarray, grid: Grid) -> np.ndarray:
+    """
+    Return bool[ny, nx]: True where the segment node -> node + d meets the region.
+
+    ``rings`` are the region's oriented rings (see :func:`oriented_rings`).
+    The set is the Minkowski sum of the region with the segment [-d, 0]: the
+    region, its copy translated by -d, and one parallelogram per boundary
+    edge swept along -d (all CCW, so their union is winding > 0).
+    """
+    d = np.asarray(d, dtype=float)
+    pieces = list(rings) + [r - d for r in rings]
+    if np.any(d != 0):
+        u = np.concatenate(rings)
+        v = np.concatenate([np.roll(r, -1, axis=0) for r in rings])
+        a, b, c, e = u, v, v - d, u - d
+        # signed area of the parallelogram u, v, v-d, u-d is -(v-u) x d
+        cross = (v[:, 0] - u[:, 0]) * d[1] - (v[:, 1] - u[:, 1]) * d[0]
+        quads = np.stack([a, b, c, e], axis=1)
+        ccw = cross < 0
+        quads = np.where(ccw[:, None, None], quads, quads[:, ::-1])
+        quads = quads[np.abs(cross) > 0]
+        pieces.extend(quads)
+    return winding_numbers(pieces, grid) > 0

@@ -8,6 +8,7 @@ from tracker_planner.strategies.base import (Action, ActionSet, candidate_action
 #: Add one line per module that uses @register.
 STRATEGY_MODULES = [
     'tracker_planner.strategies.chase',
+    'tracker_planner.strategies.escape',
 ]
 
 __all__ = ['Action', 'ActionSet', 'candidate_actions', 'Decision', 'make_strategy',

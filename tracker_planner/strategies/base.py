@@ -254,6 +254,20 @@ class Strategy:
         scores = np.asarray(self.score_actions(actions, observer, belief, time_s), dtype=float)
         return self.pick(actions, scores)
 
+    def geodesic_to(self, actions: ActionSet, point: Point) -> np.ndarray:
+        """Return the shortest free-path distance (observer C-space) from ``point`` to each end."""
+        from tracker_planner.strategies.geodesic import geodesic_grid
+        gg = geodesic_grid(self.scenario.workspace, self.scenario.observer.radius,
+                           float(self.params.get('resolution_m', 0.15)))
+        return gg.lookup(gg.field(point), actions.ends)
+
+    def approach(self, actions: ActionSet, belief: TargetBelief, time_s: float) -> Decision:
+        """Return the move that most shortens the free path to the estimate (search mode)."""
+        d = self.geodesic_to(actions, belief.position)
+        dec = self.pick(actions, -d)
+        return Decision(dec.goal, dec.path, 0.0, self.score_name, dec.action,
+                        dec.n_candidates, self.name)
+
     def pick(self, actions: ActionSet, scores: np.ndarray,
              tie_break: Optional[np.ndarray] = None) -> Decision:
         """Return the Decision for the best score; ``tie_break`` (smaller wins) splits ties."""

@@ -12,8 +12,8 @@ class Chase(Strategy):
     """
     Go to the candidate whose distance to the predicted target is closest to ``distance_m``.
 
-    The baseline ignores obstacles except for collision checks of its moves (Sec. 4's
-    motivation: naive following loses the target behind corners).  Score:
+    Distances are shortest free paths (so chase goes around obstacles) but visibility
+    is ignored: naive following loses the target behind corners (Sec. 4's motivation).  Score:
     ``-|distance - distance_m|`` (larger is better), named ``neg_distance_error_m``.
     """
 
@@ -27,6 +27,6 @@ class Chase(Strategy):
     def score_actions(self, actions: ActionSet, observer: ObserverState,
                       belief: TargetBelief, time_s: float) -> np.ndarray:
         """Return minus the distance error at the end of each action."""
-        target = np.array(belief.predicted(time_s + actions.duration_s).position)
-        dist = np.hypot(*(actions.ends - target).T)
+        target = belief.predicted(time_s + actions.duration_s).position
+        dist = self.geodesic_to(actions, target)
         return -np.abs(dist - float(self.param('distance_m')))

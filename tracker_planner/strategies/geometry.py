@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import functools
 import math
 
+import numba
 import numpy as np
 from tracker_planner.scenario import Scenario, Workspace
 
@@ -71,6 +72,30 @@ def _cross(ax, ay, bx, by):
     return ax * by - ay * bx
 
 
+@numba.njit(cache=True, nogil=True)
+def _blocked_kernel(p, q, a, b, out):  # pragma: no cover - compiled
+    m = p.shape[0]
+    e = a.shape[0]
+    for i in range(m):
+        px, py = p[i, 0], p[i, 1]
+        dx, dy = q[i, 0] - px, q[i, 1] - py
+        hit = False
+        for j in range(e):
+            ax, ay = a[j, 0], a[j, 1]
+            ex, ey = b[j, 0] - ax, b[j, 1] - ay
+            o1 = dx * (ay - py) - dy * (ax - px)
+            o2 = dx * (ay + ey - py) - dy * (ax + ex - px)
+            tol = _EPS * (abs(dx) + abs(dy) + 1.0) * (abs(ex) + abs(ey) + 1.0)
+            tol2 = tol * tol
+            if o1 * o2 < -tol2:
+                o3 = ex * (py - ay) - ey * (px - ax)
+                o4 = ex * (py + dy - ay) - ey * (px + dx - ax)
+                if o3 * o4 < -tol2:
+                    hit = True
+                    break
+        out[i] = hit
+
+
 def sight_blocked(obs: ObstacleSet, p: np.ndarray, q: np.ndarray) -> np.ndarray:
     """
     Return True where segment p-q properly crosses an obstacle edge (broadcast shapes).
@@ -78,24 +103,14 @@ def sight_blocked(obs: ObstacleSet, p: np.ndarray, q: np.ndarray) -> np.ndarray:
     ``p`` and ``q`` broadcast to (..., 2).  Grazing a vertex or running along an
     edge is not a crossing (the shared visibility convention: grazing is visible).
     """
-    p = np.asarray(p, dtype=float)
-    q = np.asarray(q, dtype=float)
-    shape = np.broadcast_shapes(p.shape, q.shape)[:-1]
+    p, q = np.broadcast_arrays(np.asarray(p, dtype=float), np.asarray(q, dtype=float))
+    shape = p.shape[:-1]
+    out = np.zeros(int(np.prod(shape)), dtype=np.bool_)
     if len(obs.a) == 0:
-        return np.zeros(shape, dtype=bool)
-    px, py = p[..., 0, None], p[..., 1, None]
-    dx, dy = q[..., 0, None] - px, q[..., 1, None] - py
-    ax, ay = obs.a[:, 0], obs.a[:, 1]
-    ex, ey = obs.b[:, 0] - ax, obs.b[:, 1] - ay
-    # orientation of edge endpoints w.r.t. segment, and of segment endpoints w.r.t. edge
-    o1 = _cross(dx, dy, ax - px, ay - py)
-    o2 = _cross(dx, dy, ax + ex - px, ay + ey - py)
-    o3 = _cross(ex, ey, px - ax, py - ay)
-    o4 = _cross(ex, ey, px + dx - ax, py + dy - ay)
-    scale = np.abs(dx) + np.abs(dy) + 1.0
-    tol = _EPS * scale * (np.abs(ex) + np.abs(ey) + 1.0)
-    hit = (o1 * o2 < -tol * tol) & (o3 * o4 < -tol * tol)
-    return hit.any(axis=-1).reshape(shape)
+        return out.reshape(shape)
+    _blocked_kernel(np.ascontiguousarray(p.reshape(-1, 2)), np.ascontiguousarray(
+        q.reshape(-1, 2)), obs.a, obs.b, out)
+    return out.reshape(shape)
 
 
 def inside_obstacle(obs: ObstacleSet, pts: np.ndarray) -> np.ndarray:
@@ -127,6 +142,42 @@ def point_segment_distance(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.
     return np.hypot(pts[..., 0] - c[..., 0], pts[..., 1] - c[..., 1])
 
 
+@numba.njit(cache=True, nogil=True)
+def _pseg(px, py, ax, ay, bx, by):  # pragma: no cover - compiled
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    t = 0.0 if L2 <= 0 else ((px - ax) * dx + (py - ay) * dy) / L2
+    t = min(max(t, 0.0), 1.0)
+    cx, cy = ax + t * dx - px, ay + t * dy - py
+    return np.sqrt(cx * cx + cy * cy)
+
+
+@numba.njit(cache=True, nogil=True)
+def _free_kernel(a, b, ea, eb, r, out):  # pragma: no cover - compiled
+    for i in range(a.shape[0]):
+        if not out[i]:
+            continue
+        px, py, qx, qy = a[i, 0], a[i, 1], b[i, 0], b[i, 1]
+        dx, dy = qx - px, qy - py
+        for j in range(ea.shape[0]):
+            ax, ay, bx, by = ea[j, 0], ea[j, 1], eb[j, 0], eb[j, 1]
+            ex, ey = bx - ax, by - ay
+            o1 = dx * (ay - py) - dy * (ax - px)
+            o2 = dx * (by - py) - dy * (bx - px)
+            o3 = ex * (py - ay) - ey * (px - ax)
+            o4 = ex * (qy - ay) - ey * (qx - ax)
+            tol = 1e-9 * (abs(dx) + abs(dy) + 1.0) * (abs(ex) + abs(ey) + 1.0)
+            if o1 * o2 < -tol * tol and o3 * o4 < -tol * tol:
+                out[i] = False
+                break
+            if r > 0:
+                d = min(min(_pseg(px, py, ax, ay, bx, by), _pseg(qx, qy, ax, ay, bx, by)),
+                        min(_pseg(ax, ay, px, py, qx, qy), _pseg(bx, by, px, py, qx, qy)))
+                if d < r - 1e-9:
+                    out[i] = False
+                    break
+
+
 def segments_free(scenario_or_workspace, radius: float, a: np.ndarray,
                   b: np.ndarray) -> np.ndarray:
     """
@@ -136,8 +187,8 @@ def segments_free(scenario_or_workspace, radius: float, a: np.ndarray,
     ``tracker_planner.visibility.segments_free`` (touching a grown boundary is free).
     """
     obs = obstacle_set(_ws(scenario_or_workspace))
-    a = np.asarray(a, dtype=float).reshape(-1, 2)
-    b = np.asarray(b, dtype=float).reshape(-1, 2)
+    a = np.ascontiguousarray(a, dtype=float).reshape(-1, 2)
+    b = np.ascontiguousarray(b, dtype=float).reshape(-1, 2)
     r = float(radius)
     tol = 1e-9
     ok = ((np.minimum(a, b).min(axis=1) >= r - tol)
@@ -145,48 +196,56 @@ def segments_free(scenario_or_workspace, radius: float, a: np.ndarray,
           & (np.maximum(a[:, 1], b[:, 1]) <= obs.height - r + tol))
     if len(obs.a) == 0:
         return ok
-    ok &= ~sight_blocked(obs, a, b)
     ok &= ~inside_obstacle(obs, b) & ~inside_obstacle(obs, a)
-    if r > 0:
-        A, B = a[:, None, :], b[:, None, :]
-        ea, eb = obs.a[None], obs.b[None]
-        dmin = np.minimum.reduce([point_segment_distance(A, ea, eb),
-                                  point_segment_distance(B, ea, eb),
-                                  point_segment_distance(ea, A, B),
-                                  point_segment_distance(eb, A, B)])
-        ok &= (dmin >= r - tol).all(axis=1)
+    _free_kernel(a, b, obs.a, obs.b, r, ok)
     return ok
 
 
+@numba.njit(cache=True, nogil=True)
+def _ray_kernel(o, u, cap, a, b, width, height, out):  # pragma: no cover - compiled
+    for i in range(o.shape[0]):
+        ox, oy, ux, uy = o[i, 0], o[i, 1], u[i, 0], u[i, 1]
+        best = cap[i]
+        if ux > 1e-12:
+            best = min(best, (width - ox) / ux)
+        elif ux < -1e-12:
+            best = min(best, -ox / ux)
+        if uy > 1e-12:
+            best = min(best, (height - oy) / uy)
+        elif uy < -1e-12:
+            best = min(best, -oy / uy)
+        for j in range(a.shape[0]):
+            ax, ay = a[j, 0], a[j, 1]
+            ex, ey = b[j, 0] - ax, b[j, 1] - ay
+            den = ux * ey - uy * ex
+            if abs(den) <= 1e-12:
+                continue
+            wx, wy = ax - ox, ay - oy
+            s = (wx * ey - wy * ex) / den
+            t = (wx * uy - wy * ux) / den
+            if s > 1e-7 and s < best and t >= -1e-9 and t <= 1.0 + 1e-9:
+                best = s
+        out[i] = max(best, 0.0)
+
+
 def ray_exit(obs: ObstacleSet, origin: np.ndarray, direction: np.ndarray,
-             max_dist: np.ndarray) -> np.ndarray:
+             max_dist) -> np.ndarray:
     """
     Return the distance along unit rays until the first obstacle edge or wall.
 
     Hits closer than 1e-7 are ignored (a ray leaving a vertex does not hit its own
     edges).  The result is capped at ``max_dist`` (broadcast with the rays).
     """
-    o = np.asarray(origin, dtype=float)
-    u = np.asarray(direction, dtype=float)
-    ox, oy = o[..., 0], o[..., 1]
-    ux, uy = u[..., 0], u[..., 1]
-    with np.errstate(divide='ignore', invalid='ignore'):
-        tx = np.where(ux > 1e-12, (obs.width - ox) / ux,
-                      np.where(ux < -1e-12, -ox / ux, np.inf))
-        ty = np.where(uy > 1e-12, (obs.height - oy) / uy,
-                      np.where(uy < -1e-12, -oy / uy, np.inf))
-    best = np.minimum(np.minimum(tx, ty), max_dist)
-    if len(obs.a):
-        ax, ay = obs.a[:, 0], obs.a[:, 1]
-        ex, ey = obs.b[:, 0] - ax, obs.b[:, 1] - ay
-        wx, wy = ax - ox[..., None], ay - oy[..., None]
-        den = _cross(ux[..., None], uy[..., None], ex, ey)
-        with np.errstate(divide='ignore', invalid='ignore'):
-            s = _cross(wx, wy, ex, ey) / den
-            t = _cross(wx, wy, ux[..., None], uy[..., None]) / den
-        valid = (np.abs(den) > 1e-12) & (s > 1e-7) & (t >= -1e-9) & (t <= 1 + 1e-9)
-        best = np.minimum(best, np.where(valid, s, np.inf).min(axis=-1))
-    return np.maximum(best, 0.0)
+    o, u = np.broadcast_arrays(np.asarray(origin, dtype=float),
+                               np.asarray(direction, dtype=float))
+    shape = o.shape[:-1]
+    cap = np.ascontiguousarray(np.broadcast_to(np.asarray(max_dist, dtype=float),
+                                               shape)).ravel()
+    out = np.empty(cap.shape[0])
+    _ray_kernel(np.ascontiguousarray(o.reshape(-1, 2)), np.ascontiguousarray(u.reshape(-1, 2)),
+                cap, obs.a if len(obs.a) else np.zeros((0, 2)),
+                obs.b if len(obs.b) else np.zeros((0, 2)), obs.width, obs.height, out)
+    return out.reshape(shape)
 
 
 def in_workspace(obs: ObstacleSet, pts: np.ndarray, margin: float = 0.0) -> np.ndarray:

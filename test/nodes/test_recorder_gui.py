@@ -1,7 +1,9 @@
 """recorder_node and gui_node in a private context."""
 
+import math
 import time
 
+import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -71,3 +73,84 @@ def test_recorder_refuses_existing_bag(ros_context, tmp_path):
     (tmp_path / 'bag').mkdir()
     with pytest.raises(SystemExit):
         _make_recorder(ros_context, tmp_path / 'bag')
+
+
+def _pose_msgs(observer_xy, target_xy, stamp, frame='map'):
+    from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
+    from nav_msgs.msg import Odometry, Path
+    pose = PoseWithCovarianceStamped()
+    pose.header.frame_id = frame
+    pose.header.stamp = stamp
+    pose.pose.pose.position.x, pose.pose.pose.position.y = observer_xy
+    pose.pose.pose.orientation.w = 1.0
+    est = Odometry()
+    est.header.frame_id = frame
+    est.header.stamp = stamp
+    est.pose.pose.position.x, est.pose.pose.position.y = target_xy
+    est.pose.pose.orientation.w = 1.0
+    est.pose.covariance[0] = 0.09
+    est.pose.covariance[7] = 0.04
+    path = Path()
+    path.header.frame_id = frame
+    for x, y in (observer_xy, target_xy):
+        ps = PoseStamped()
+        ps.pose.position.x, ps.pose.position.y = x, y
+        path.poses.append(ps)
+    return pose, est, path
+
+
+@pytest.mark.parametrize('target_xy, seen', [((1.5, 4.0), True), ((3.5, 4.0), False)])
+def test_gui_draws_scene_estimate_plan_and_line_of_sight(ros_context, target_xy, seen):
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    from nav_msgs.msg import Odometry, Path
+    from tracker_planner.nodes.gui_node import GuiNode
+    from visualization_msgs.msg import MarkerArray
+    gui = GuiNode(context=ros_context, parameter_overrides=[
+        Parameter('publish_period_s', value=0.05)])
+    io = Node('io', context=ros_context)
+    got = []
+    io.create_subscription(MarkerArray, '/gui/markers', got.append, LATCHED_QOS)
+    pubs = [io.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS),
+            io.create_publisher(Odometry, '/target/estimate', COMMAND_QOS),
+            io.create_publisher(Path, '/planner/plan', COMMAND_QOS)]
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(gui)
+    ex.add_node(io)
+    # Default scenario, observer at (1.5, 1.2): (1.5, 4.0) is in plain sight,
+    # (3.5, 4.0) is behind the box [2.5, 4.5] x [2.0, 3.2].
+    now = gui.get_clock().now().to_msg()
+    msgs = _pose_msgs((1.5, 1.2), target_xy, now)
+    bad = _pose_msgs((float('nan'), 1.0), (1e12, 0.0), now, frame='odom')
+
+    def ready():
+        if not got:
+            return False
+        ns = {m.ns for m in got[-1].markers if m.action == 0}
+        return {'visibility', 'target_covariance', 'plan', 'line_of_sight'} <= ns
+
+    try:
+        assert _spin_until(ex, lambda: all(p.get_subscription_count() for p in pubs))
+        for p, m in zip(pubs, bad):
+            p.publish(m)
+        for p, m in zip(pubs, msgs):
+            p.publish(m)
+        assert _spin_until(ex, ready)
+    finally:
+        gui.destroy_node()
+        io.destroy_node()
+        ex.shutdown()
+    by_ns = {}
+    for m in got[-1].markers:
+        if m.action == 0:
+            by_ns.setdefault(m.ns, []).append(m)
+    assert len(by_ns['obstacles']) == 5 and len(by_ns['landmarks']) == 9
+    assert all(m.header.frame_id == 'map' for ms in by_ns.values() for m in ms)
+    assert len(by_ns['obstacles'][0].points) % 3 == 0 and by_ns['obstacles'][0].points
+    los = by_ns['line_of_sight'][0]
+    assert [(p.x, p.y) for p in los.points] == [(1.5, 1.2), target_xy]
+    green = los.colors[0].g > los.colors[0].r
+    assert green == seen
+    ellipse = np.array([[p.x, p.y] for p in by_ns['target_covariance'][0].points])
+    assert ellipse[:, 0].max() - target_xy[0] == pytest.approx(0.6, abs=0.01)  # 2 sigma
+    assert ellipse[:, 1].max() - target_xy[1] == pytest.approx(0.4, abs=0.01)
+    assert all(math.isfinite(p.x) for ms in by_ns.values() for m in ms for p in m.points)

@@ -37,3 +37,42 @@ def visible_region_xy(scenario, p, n_rays: int = 180, n_steps: int = 48) -> np.n
     last = run.sum(axis=1) - 1
     dist = np.where(last >= 0, r[np.clip(last, 0, None)], r[0])
     return np.asarray(p, dtype=float)[None, :] + dist[:, None] * dirs
+
+
+def covariance_ellipse_xy(mean_xy, cov_xy, n_sigma: float = 2.0, n: int = 48) -> np.ndarray:
+    """
+    Return a closed outline (n+1, 2) of the n_sigma ellipse of a 2x2 covariance.
+
+    A non-finite or non-positive-definite covariance gives a degenerate (point)
+    ellipse at the mean, never NaN.
+    """
+    mean = np.asarray(mean_xy, dtype=float).reshape(2)
+    cov = np.asarray(cov_xy, dtype=float).reshape(2, 2)
+    ang = np.linspace(0.0, 2 * math.pi, n + 1)
+    circle = np.column_stack([np.cos(ang), np.sin(ang)])
+    if not np.all(np.isfinite(cov)):
+        return np.repeat(mean[None, :], n + 1, axis=0)
+    vals, vecs = np.linalg.eigh(0.5 * (cov + cov.T))
+    radii = n_sigma * np.sqrt(np.clip(vals, 0.0, None))
+    return mean[None, :] + (circle * radii[None, :]) @ vecs.T
+
+
+def triangles_xy(outline_xy) -> np.ndarray:
+    """
+    Return the triangles (T, 3, 2) that tile a simple polygon (constrained Delaunay).
+
+    Invalid or empty outlines give an empty (0, 3, 2) array.
+    """
+    import shapely
+    from shapely.geometry import Polygon
+    pts = np.asarray(outline_xy, dtype=float)
+    if len(pts) < 3 or not np.all(np.isfinite(pts)):
+        return np.zeros((0, 3, 2))
+    poly = Polygon(pts)
+    if not poly.is_valid:
+        poly = poly.buffer(0)
+    if poly.is_empty:
+        return np.zeros((0, 3, 2))
+    tris = [np.asarray(t.exterior.coords)[:3]
+            for t in shapely.get_parts(shapely.constrained_delaunay_triangles(poly))]
+    return np.array(tris).reshape(-1, 3, 2)

@@ -1,0 +1,183 @@
+"""
+gui_node: the paper's graphic interface as RViz markers on /gui/markers.
+
+It draws the obstacles and landmarks of the scenario, the observer (from its
+localised pose) with its current visibility region, the target estimate with
+its 2-sigma covariance ellipse, the planned path, and the line of sight from
+the observer to the target estimate, green while it is clear within sensor
+range and red while it is blocked.
+"""
+
+from __future__ import annotations
+
+from typing import Optional
+
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from msg_adapters.geometry import (covariance3_from_ros6, pose2d_from_ros, time_from_ros,
+                                   time_to_ros)
+from msg_adapters.gui import (delete_to_ros, disc_to_ros, line_list_to_ros,
+                              line_strip_to_ros, markers_to_ros, path_xy_from_ros,
+                              text_to_ros, triangles_to_ros)
+from nav_msgs.msg import Odometry, Path
+import numpy as np
+from rclpy.node import Node
+from tracker_planner.colours import landmark_code
+from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, LATCHED_QOS,
+                                          spin_node, warn_throttled)
+from tracker_planner.resources import resolve_scenario
+from tracker_planner.scenario import load_scenario
+from tracker_planner.trial.view import covariance_ellipse_xy, triangles_xy, visible_region_xy
+from tracker_planner.visibility import visible_mask
+from visualization_msgs.msg import MarkerArray
+
+FRAME = 'map'
+OBSTACLE = (0.45, 0.45, 0.45, 1.0)
+WALL = (0.1, 0.1, 0.1, 1.0)
+VIEW = (1.0, 0.85, 0.3, 0.35)
+OBSERVER = (0.1, 0.1, 0.1, 1.0)
+TARGET = (0.15, 0.4, 0.85, 1.0)
+PLAN = (0.2, 0.7, 0.9, 1.0)
+SEEN = (0.16, 0.62, 0.23, 1.0)
+LOST = (0.84, 0.16, 0.16, 1.0)
+MAX_COORD_M = 1e4
+
+
+class GuiNode(Node):
+    """Publish the graphic interface's MarkerArray on a timer."""
+
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__('gui_node', **node_kwargs)
+        scenario = declare(self, 'scenario', 'default', 'Scenario name or YAML file to draw.')
+        period_s = float(declare(self, 'publish_period_s', 0.2,
+                                 'How often the markers are republished (s).'))
+        self.stale_s = float(declare(self, 'stale_after_s', 2.0,
+                                     'Inputs older than this (s, node clock) are not drawn.'))
+        self.scenario = load_scenario(resolve_scenario(scenario))
+        self.observer: Optional[tuple[float, float, float, float]] = None  # t, x, y, yaw
+        self.target: Optional[tuple[float, np.ndarray, np.ndarray]] = None  # t, xy, cov
+        self.plan: Optional[np.ndarray] = None
+        self.pub = self.create_publisher(MarkerArray, '/gui/markers', LATCHED_QOS)
+        self.create_subscription(PoseWithCovarianceStamped, '/observer/pose',
+                                 self.on_pose, COMMAND_QOS)
+        self.create_subscription(Odometry, '/target/estimate', self.on_estimate, COMMAND_QOS)
+        self.create_subscription(Path, '/planner/plan', self.on_plan, COMMAND_QOS)
+        self.static = self._static_markers()
+        self.create_timer(period_s, self.publish)
+
+    # ---------------------------------------------------------------- inputs
+    def _frame_ok(self, topic: str, frame_id: str) -> bool:
+        if frame_id.lstrip('/') != FRAME:
+            warn_throttled(self, f'{topic}: frame_id {frame_id!r} is not {FRAME!r}, dropped')
+            return False
+        return True
+
+    def on_pose(self, msg: PoseWithCovarianceStamped) -> None:
+        """Keep the observer's localised pose."""
+        if not self._frame_ok('/observer/pose', msg.header.frame_id):
+            return
+        pose = pose2d_from_ros(msg.pose.pose)
+        if not all_finite(pose.x_m, pose.y_m, pose.yaw_rad) or \
+                max(abs(pose.x_m), abs(pose.y_m)) > MAX_COORD_M:
+            warn_throttled(self, '/observer/pose: non-finite or huge pose, dropped')
+            return
+        self.observer = (time_from_ros(msg.header.stamp), pose.x_m, pose.y_m, pose.yaw_rad)
+
+    def on_estimate(self, msg: Odometry) -> None:
+        """Keep the target estimate and its x-y covariance."""
+        if not self._frame_ok('/target/estimate', msg.header.frame_id):
+            return
+        pose = pose2d_from_ros(msg.pose.pose)
+        cov = np.array(covariance3_from_ros6(msg.pose.covariance))[:2, :2]
+        if not all_finite(pose.x_m, pose.y_m) or max(abs(pose.x_m), abs(pose.y_m)) > MAX_COORD_M:
+            warn_throttled(self, '/target/estimate: non-finite or huge position, dropped')
+            return
+        if not np.all(np.isfinite(cov)) or np.abs(cov).max() > MAX_COORD_M ** 2:
+            cov = np.zeros((2, 2))
+            warn_throttled(self, '/target/estimate: bad covariance, drawn without ellipse')
+        self.target = (time_from_ros(msg.header.stamp), np.array([pose.x_m, pose.y_m]), cov)
+
+    def on_plan(self, msg: Path) -> None:
+        """Keep the planned path."""
+        if not self._frame_ok('/planner/plan', msg.header.frame_id):
+            return
+        xy = path_xy_from_ros(msg)
+        if xy is None or (len(xy) and np.abs(xy).max() > MAX_COORD_M):
+            warn_throttled(self, '/planner/plan: non-finite or huge points, dropped')
+            return
+        self.plan = xy
+
+    # --------------------------------------------------------------- drawing
+    def _static_markers(self) -> list:
+        sc, stamp = self.scenario, time_to_ros(0.0)
+        ws = sc.workspace
+        out = [line_strip_to_ros('workspace', 0, np.array(
+            [[0, 0], [ws.width, 0], [ws.width, ws.height], [0, ws.height], [0, 0]]),
+            WALL, 0.05, FRAME, stamp)]
+        for i, poly in enumerate(sc.obstacles):
+            out.append(triangles_to_ros('obstacles', i, triangles_xy(poly), OBSTACLE,
+                                        FRAME, stamp))
+        for i, lm in enumerate(sc.landmarks):
+            top, _ = landmark_code(i)
+            rgba = tuple(c / 255 for c in top) + (1.0,)
+            out.append(disc_to_ros('landmarks', i, lm.position, max(lm.radius, 0.05), 1.0,
+                                   rgba, FRAME, stamp))
+            out.append(text_to_ros('landmark_ids', i, lm.position, str(lm.id), 0.3,
+                                   (0.0, 0.0, 0.0, 1.0), FRAME, stamp, z_m=1.3))
+        return out
+
+    def _fresh(self, t_s: float, now_s: float) -> bool:
+        return now_s - t_s <= self.stale_s
+
+    def markers(self) -> list:
+        """Return every marker of the current picture (static and dynamic)."""
+        now_s = self.get_clock().now().nanoseconds * 1e-9
+        stamp = time_to_ros(max(now_s, 0.0))
+        sc = self.scenario
+        out = list(self.static)
+        obs = self.observer if self.observer and self._fresh(self.observer[0], now_s) else None
+        tgt = self.target if self.target and self._fresh(self.target[0], now_s) else None
+        if obs is not None:
+            xy = np.array(obs[1:3])
+            region = visible_region_xy(sc, xy)
+            out.append(triangles_to_ros('visibility', 0, triangles_xy(region), VIEW, FRAME,
+                                        stamp, z_m=0.01))
+            out.append(disc_to_ros('observer', 0, xy, max(sc.observer.radius, 0.1), 0.5,
+                                   OBSERVER, FRAME, stamp, obs[3]))
+        else:
+            out += [delete_to_ros('visibility', 0, FRAME, stamp),
+                    delete_to_ros('observer', 0, FRAME, stamp)]
+        if tgt is not None:
+            out.append(disc_to_ros('target_estimate', 0, tgt[1], max(sc.target.radius, 0.1),
+                                   0.4, TARGET, FRAME, stamp))
+            out.append(line_strip_to_ros('target_covariance', 0,
+                                         covariance_ellipse_xy(tgt[1], tgt[2]), TARGET, 0.03,
+                                         FRAME, stamp))
+        else:
+            out += [delete_to_ros('target_estimate', 0, FRAME, stamp),
+                    delete_to_ros('target_covariance', 0, FRAME, stamp)]
+        if self.plan is not None and len(self.plan) >= 2:
+            out.append(line_strip_to_ros('plan', 0, self.plan, PLAN, 0.05, FRAME, stamp))
+        else:
+            out.append(delete_to_ros('plan', 0, FRAME, stamp))
+        if obs is not None and tgt is not None:
+            seen = bool(visible_mask(sc, np.array(obs[1:3]), tgt[1][None, :],
+                                     sc.sensor.min_range, sc.sensor.max_range)[0])
+            seg = np.array([[obs[1:3], tgt[1]]])
+            out.append(line_list_to_ros('line_of_sight', 0, seg, [SEEN if seen else LOST],
+                                        0.04, FRAME, stamp))
+        else:
+            out.append(delete_to_ros('line_of_sight', 0, FRAME, stamp))
+        return out
+
+    def publish(self) -> None:
+        """Publish the whole picture."""
+        self.pub.publish(markers_to_ros(self.markers()))
+
+
+def main(args=None) -> int:
+    """Run the GUI marker publisher."""
+    return spin_node(GuiNode, args)
+
+
+if __name__ == '__main__':
+    main()

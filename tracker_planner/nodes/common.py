@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import sys
+import time
 from typing import Any, Optional, Sequence
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -36,9 +38,26 @@ def declare(node: Node, name: str, default: Any, description: str) -> Any:
     return node.get_parameter(name).value
 
 
-def warn_throttled(node: Node, message: str) -> None:
-    """Log a dropped-input warning at most every WARN_THROTTLE_S per call site."""
-    node.get_logger().warning(message, throttle_duration_sec=WARN_THROTTLE_S)
+_last_warning_s: dict = {}
+
+
+def warn_throttled(node: Node, message: str) -> bool:
+    """
+    Log a dropped-input warning at most every WARN_THROTTLE_S per node and call site.
+
+    rclpy's own ``throttle_duration_sec`` keys on the first frame outside rclpy,
+    which would be this function: one shared throttle for every topic of a node,
+    so a stream of bad odometry would hide a bad image. Keyed on our caller
+    instead. Return True when the warning was emitted.
+    """
+    caller = sys._getframe(1)
+    key = (id(node), caller.f_code.co_filename, caller.f_lineno)
+    now_s = time.monotonic()
+    if now_s - _last_warning_s.get(key, -math.inf) < WARN_THROTTLE_S:
+        return False
+    _last_warning_s[key] = now_s
+    node.get_logger().warning(message)
+    return True
 
 
 def all_finite(*values: float) -> bool:

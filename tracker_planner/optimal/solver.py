@@ -118,8 +118,11 @@ class Solution:
     observer action (into ``game.obs_offsets``; for a horizon, the first stage's);
     ``invariant`` (No, Nt) bool: the greatest fixed point; ``guaranteed_stages``
     (No, Nt) float32: how many stages (this one included) the observer can guarantee the
-    target in view against any target moves (inf on the invariant set); ``values`` the
-    value of every horizon 0..K when asked for (else None).
+    target in view against any target moves (inf on the invariant set);
+    ``target_reduced`` (No, Nt): M(o', t) = max (or mean) over the target's moves from t
+    of the next value with the observer at o', so that the loss of action u from (o, t)
+    is ``l(o, t) + cost[u] + discount * M(o + u, t)``; ``values`` the value of every
+    horizon 0..K when asked for (else None).
     """
 
     model: str
@@ -131,6 +134,7 @@ class Solution:
     guaranteed_stages: np.ndarray
     iterations: int
     residual: float
+    target_reduced: Optional[np.ndarray] = None
     values: Optional[np.ndarray] = None
 
     def summary(self) -> dict:
@@ -250,7 +254,7 @@ def solve(game: JointGame, model: str = WORST, *, horizon: Optional[int] = None,
     policy = _policy(game, m, gamma, inv, keep_invariant)
     return Solution(model=model, horizon=horizon, discount=gamma, value=v, policy=policy,
                     invariant=inv, guaranteed_stages=stages, iterations=it,
-                    residual=residual if math.isfinite(residual) else 0.0,
+                    residual=residual if math.isfinite(residual) else 0.0, target_reduced=m,
                     values=np.stack(values) if values is not None else None)
 
 

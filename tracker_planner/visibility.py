@@ -718,8 +718,9 @@ def visibility_polygon(scenario_or_workspace: SceneLike, point, min_range: float
 
     The closed set of q with the segment point-q in the free space (see
     :func:`segments_visible`), as a shapely Polygon (MultiPolygon when the
-    point sits where obstacles touch); empty when the point is outside the
-    workspace or inside an obstacle.  Computed by an angular sweep over the
+    point sits where obstacles touch); empty when the point is not in the
+    closed free space :func:`free_space` (outside the workspace, inside an
+    obstacle, or where only a zero-area set is visible).  Computed by an angular sweep over the
     obstacle and workspace vertices, O(n log n) for n vertices.  Its vertices
     are obstacle vertices and ray-edge intersections; zero-width spikes (a
     ray threading a single point where two obstacles touch) are left out.
@@ -739,9 +740,11 @@ def visibility_polygon(scenario_or_workspace: SceneLike, point, min_range: float
     p = _as_points(point).reshape(2)
     if not np.all(np.isfinite(p)):
         raise ValueError(f'point must be finite, got {p.tolist()}')
-    if not _in_workspace(ws, p) or _obstacle_edges(ws).strictly_inside(p[None])[0]:
-        return Polygon()
-    region = _sweep(_free_edges(ws), p)
+    rings = _free_edges(ws)
+    if not _in_workspace(ws, p) or not shapely.dwithin(free_space(ws), shapely.Point(p),
+                                                       rings.tol):
+        return Polygon()     # outside, inside an obstacle, or on a wall-side obstacle edge
+    region = _sweep(rings, p)
     if region.is_empty:
         return region
     centre = shapely.Point(p)

@@ -40,9 +40,8 @@ class GeodesicGrid:
             w.append(np.full(int(ok.sum()), h * math.hypot(dx, dy)))
         n = ny * nx
         r, c, ww = np.concatenate(rows), np.concatenate(cols), np.concatenate(w)
-        self.graph = coo_matrix((np.concatenate([ww, ww]), (np.concatenate([r, c]),
-                                                           np.concatenate([c, r]))),
-                                shape=(n, n)).tocsr()
+        ij = (np.concatenate([r, c]), np.concatenate([c, r]))
+        self.graph = coo_matrix((np.concatenate([ww, ww]), ij), shape=(n, n)).tocsr()
         xy = self.grid.node_xy().reshape(-1, 2)
         self._free_xy = xy[self.free.ravel()]
         self._free_idx = np.flatnonzero(self.free.ravel())

@@ -113,23 +113,34 @@ def sight_blocked(obs: ObstacleSet, p: np.ndarray, q: np.ndarray) -> np.ndarray:
     return out.reshape(shape)
 
 
+@numba.njit(cache=True, nogil=True)
+def _inside_kernel(pts, a, b, counts, out):  # pragma: no cover - compiled
+    for i in range(pts.shape[0]):
+        x, y = pts[i, 0], pts[i, 1]
+        start = 0
+        for n in counts:
+            crossings = 0
+            for j in range(start, start + n):
+                ay, by = a[j, 1], b[j, 1]
+                if (ay > y) != (by > y):
+                    xint = a[j, 0] + (y - ay) * (b[j, 0] - a[j, 0]) / (by - ay)
+                    if x < xint:
+                        crossings += 1
+            start += n
+            if crossings % 2 == 1:
+                out[i] = True
+                break
+
+
 def inside_obstacle(obs: ObstacleSet, pts: np.ndarray) -> np.ndarray:
     """Return True where a point lies strictly inside some obstacle (even-odd rule)."""
     pts = np.asarray(pts, dtype=float)
-    if len(obs.a) == 0:
-        return np.zeros(pts.shape[:-1], dtype=bool)
-    out = np.zeros(pts.shape[:-1], dtype=bool)
-    start = 0
-    x, y = pts[..., 0, None], pts[..., 1, None]
-    for n in obs.n_poly_edges:
-        a, b = obs.a[start:start + n], obs.b[start:start + n]
-        start += n
-        ay, by = a[:, 1], b[:, 1]
-        straddle = (ay > y) != (by > y)
-        with np.errstate(divide='ignore', invalid='ignore'):
-            xint = a[:, 0] + (y - ay) * (b[:, 0] - a[:, 0]) / (by - ay)
-        out |= (np.sum(straddle & (x < xint), axis=-1) % 2) == 1
-    return out
+    shape = pts.shape[:-1]
+    out = np.zeros(int(np.prod(shape)), dtype=np.bool_)
+    if len(obs.a):
+        _inside_kernel(np.ascontiguousarray(pts.reshape(-1, 2)), obs.a, obs.b,
+                       np.asarray(obs.n_poly_edges, dtype=np.int64), out)
+    return out.reshape(shape)
 
 
 def point_segment_distance(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -1,0 +1,121 @@
+"""
+Seeded random cluttered maps for the strategy evaluation (issue 6).
+
+``random_map(seed, ...)`` places ``n_obstacles`` random convex polygons (rotated
+rectangles and irregular 3-6-gons) in a ``width x height`` room, rejecting ones
+that overlap (with a gap of at least ``min_gap_m`` so robots pass between them),
+then picks an observer start and a target start that see each other at 1-3 m,
+and a closed waypoint route for the target whose legs are free for its radius.
+Everything is a function of the seed (``numpy.random.default_rng(seed)``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+from shapely.geometry import LineString, Point, Polygon
+from tracker_planner import visibility
+from tracker_planner.scenario import Scenario, scenario_from_dict, Workspace
+
+
+def _random_polygon(rng: np.random.Generator, centre, size: float) -> np.ndarray:
+    if rng.random() < 0.5:
+        w, h = size * rng.uniform(0.4, 1.0), size * rng.uniform(0.15, 0.6)
+        ang = rng.uniform(0, math.pi)
+        c, s = math.cos(ang), math.sin(ang)
+        box = np.array([[-w, -h], [w, -h], [w, h], [-w, h]]) / 2
+        pts = box @ np.array([[c, s], [-s, c]])
+    else:
+        k = int(rng.integers(3, 7))
+        ang = np.sort(rng.uniform(0, 2 * math.pi, k))
+        rad = size / 2 * rng.uniform(0.5, 1.0, k)
+        pts = np.stack([rad * np.cos(ang), rad * np.sin(ang)], axis=1)
+        pts = np.asarray(Polygon(pts).convex_hull.exterior.coords)[:-1]
+    return np.round(pts + np.asarray(centre), 3)
+
+
+def random_route(scenario: Scenario, rng: np.random.Generator, start, n_points: int = 6,
+                 max_tries: int = 400) -> Optional[list[tuple[float, float]]]:
+    """Return a closed waypoint route from ``start`` whose legs are free, or None."""
+    ws = scenario.workspace
+    r = scenario.target.radius + 0.05
+    pts = [tuple(map(float, start))]
+    for _ in range(max_tries):
+        if len(pts) > n_points:
+            break
+        cand = rng.uniform([r, r], [ws.width - r, ws.height - r])
+        ok = visibility.segments_free(scenario, r, np.array([pts[-1]]), cand[None])[0]
+        if ok and math.dist(pts[-1], cand) > 1.0:
+            pts.append((round(float(cand[0]), 3), round(float(cand[1]), 3)))
+    if len(pts) < 3:
+        return None
+    back = visibility.segments_free(scenario, r, np.array([pts[-1]]), np.array([pts[0]]))[0]
+    return pts + [pts[0]] if back else pts + pts[-2::-1]
+
+
+def random_map(seed: int, width_m: float = 12.0, height_m: float = 9.0,
+               n_obstacles: int = 8, size_m: float = 2.2, min_gap_m: float = 0.8,
+               max_speed_mps: float = 0.5, max_range_m: float = 6.0,
+               min_range_m: float = 0.3, radius_m: float = 0.25) -> Scenario:
+    """
+    Return a seeded random cluttered scenario (see module docstring).
+
+    The target's motion is ``random`` with the given seed; the evaluator swaps in
+    the behaviour it tests (the waypoint route is ``target.motion`` of
+    :func:`random_map_route`).
+    """
+    rng = np.random.default_rng(seed)
+    polys: list[Polygon] = []
+    coords = []
+    for _ in range(n_obstacles * 30):
+        if len(polys) >= n_obstacles:
+            break
+        centre = rng.uniform([1.0, 1.0], [width_m - 1.0, height_m - 1.0])
+        pts = _random_polygon(rng, centre, size_m * rng.uniform(0.5, 1.0))
+        poly = Polygon(pts)
+        if not poly.is_valid or poly.area < 0.05:
+            continue
+        if (pts.min() < 0.6 or pts[:, 0].max() > width_m - 0.6
+                or pts[:, 1].max() > height_m - 0.6):
+            continue
+        if any(poly.distance(p) < min_gap_m for p in polys):
+            continue
+        polys.append(poly)
+        coords.append(pts.tolist())
+    base = {'name': f'random_{seed}', 'workspace': [width_m, height_m], 'obstacles': coords,
+            'observer': {'start': None, 'radius': radius_m, 'max_speed': max_speed_mps,
+                         'max_accel': 1.0, 'max_turn_rate': 2.0},
+            'target': {'start': [width_m / 2, height_m / 2], 'radius': radius_m,
+                       'max_speed': max_speed_mps, 'max_accel': 1.0, 'max_turn_rate': 2.0,
+                       'motion': {'type': 'random', 'seed': int(seed)}},
+            'sensor': {'min_range': min_range_m, 'max_range': max_range_m},
+            'stage_period': 0.5, 'stages': 120}
+    ws = Workspace(width_m, height_m, tuple(tuple(map(tuple, c)) for c in coords))
+    union = visibility.grown_obstacles(ws, radius_m + 0.05)
+    for _ in range(2000):
+        o = rng.uniform([0.5, 0.5], [width_m - 0.5, height_m - 0.5])
+        ang = rng.uniform(0, 2 * math.pi)
+        t = o + rng.uniform(1.2, 2.5) * np.array([math.cos(ang), math.sin(ang)])
+        inside = radius_m + 0.05 < t[0] < width_m - radius_m - 0.05 and \
+            radius_m + 0.05 < t[1] < height_m - radius_m - 0.05
+        if (not inside or union.intersects(Point(o)) or union.intersects(Point(t))
+                or any(LineString([o, t]).intersects(p) for p in polys)):
+            continue
+        base['observer']['start'] = [round(float(o[0]), 3), round(float(o[1]), 3)]
+        base['target']['start'] = [round(float(t[0]), 3), round(float(t[1]), 3)]
+        base['observer']['heading'] = round(float(ang), 3)
+        break
+    return scenario_from_dict(base, f'<random_map {seed}>')
+
+
+def random_map_route(scenario: Scenario, seed: int) -> list[tuple[float, float]]:
+    """Return a seeded closed waypoint route for the scenario's target (its start first)."""
+    rng = np.random.default_rng([seed, 17])
+    route = None
+    for _ in range(10):
+        route = random_route(scenario, rng, scenario.target.start)
+        if route is not None:
+            return route
+    return [tuple(scenario.target.start)] * 2

@@ -137,6 +137,7 @@ class _Robot:
     before: object = None
     desired: tuple = (0.0, 0.0)
     prev_steer: float = 0.0
+    travelled_m: float = 0.0
     odom_v: float = 0.0
     odom_w: float = 0.0
 
@@ -279,6 +280,7 @@ class World:
             o[1] += ds_m * math.sin(o[2])
             o[2] = wrap_angle(o[2] + dsteer_m)
             r.prev_steer = r.steer
+            r.travelled_m += abs(ds)
             r.odom_v = ds_m / h
             r.odom_w = dsteer_m / h + r.cmd_turret_rate
 
@@ -305,6 +307,20 @@ class World:
         r = self._robots[robot]
         yaw = wrap_angle(r.odom[2] + r.turret_offset)
         return Pose2D(r.odom[0], r.odom[1], yaw), Twist2D(r.odom_v, r.odom_w)
+
+    def odometry_covariance(self, robot: str) -> list[list[float]]:
+        """
+        Return the 3x3 (x, y, yaw) covariance the odometry noise model predicts.
+
+        Diagonal: position variance ``sigma_d^2 * D`` per axis and yaw variance
+        ``sigma_yaw^2 * D`` after a travelled distance D, plus 1e-6 so it is
+        never singular (the systematic errors are not included).
+        """
+        r = self._robots[robot]
+        cfg = self.config
+        var_d = cfg.odom_dist_noise_per_sqrt_m ** 2 * r.travelled_m + 1e-6
+        var_yaw = cfg.odom_yaw_noise_per_sqrt_m ** 2 * r.travelled_m + 1e-6
+        return [[var_d, 0.0, 0.0], [0.0, var_d, 0.0], [0.0, 0.0, var_yaw]]
 
     def limits(self, robot: str) -> tuple[float, float, float]:
         """Return the effective (max_speed_mps, max_accel_mps2, max_turn_rate_radps)."""

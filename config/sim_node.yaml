@@ -1,0 +1,24 @@
+# sim_node: the simulated world (issue 4). It is the source of /clock and never uses sim time.
+sim_node:
+  ros__parameters:
+    scenario: default            # path or name under config/scenarios/
+    seed: 0
+    real_time_factor: 1.0        # sim seconds per wall second
+    tick_period_s: 0.01          # wall-clock stepping timer
+    step_period_s: 0.01          # sim time per world step; publish times are multiples
+    clock_period_s: 0.01         # /clock at 100 Hz sim time (0 = every step)
+    odom_period_s: 0.02          # /observer/odom, /target/odom at 50 Hz
+    ground_truth_period_s: 0.02  # /observer/ground_truth, /target/ground_truth at 50 Hz
+    camera_period_s: 0.1         # image_raw + scan at 10 Hz
+    cmd_timeout_s: 1.0           # stop a robot whose drive/cmd_vel went silent (sim s)
+    image_width: 720
+    image_height: 32
+    pixel_noise_std: 2.0
+    camera_yaw_offset_rad: 0.0   # calibration error for calibration_node to find
+    frame_drop_rate: 0.0
+    range_scale: 1.0             # scan range bias for calibration to find
+    range_noise_std_m: 0.0
+    odom_dist_noise_per_sqrt_m: 0.01
+    odom_yaw_noise_per_sqrt_m: 0.01
+    odom_dist_scale_error: 0.0
+    odom_yaw_drift_radps: 0.0

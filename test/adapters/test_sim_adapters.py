@@ -1,0 +1,59 @@
+"""Round trips of the simulator adapters (clock, camera frame, ground truth, commands)."""
+
+import math
+
+from geometry_msgs.msg import Twist
+from msg_adapters.geometry import odometry_from_ros
+from msg_adapters.sim import (camera_frame_to_ros, clock_from_ros, clock_to_ros,
+                              drive_command_from_ros, drive_command_to_ros,
+                              ground_truth_to_ros, image_from_ros, scan_ranges_from_ros,
+                              sim_odometry_to_ros)
+import numpy as np
+import pytest
+from sim_world.camera import CameraFrame
+from sim_world.world import RobotState
+from tracker_planner.pose import Pose2D, Twist2D
+
+
+@pytest.mark.parametrize('t', [0.0, 0.01, 12.5, 3600.123456789])
+def test_clock_round_trip(t):
+    assert clock_from_ros(clock_to_ros(t)) == pytest.approx(t, abs=1e-9)
+
+
+def test_camera_frame_round_trip():
+    rng = np.random.default_rng(0)
+    image = rng.integers(0, 256, size=(32, 720, 3), dtype=np.uint8)
+    ranges = rng.uniform(0.3, 6.0, 720)
+    ranges[::7] = np.inf
+    frame = CameraFrame(image=image, ranges_m=ranges, hit=np.zeros(720, int), dropped=False)
+    img_msg, scan_msg = camera_frame_to_ros(frame, 2.5, 'observer/camera', 0.3, 6.0)
+    assert img_msg.header.frame_id == scan_msg.header.frame_id == 'observer/camera'
+    np.testing.assert_array_equal(image_from_ros(img_msg), image)
+    # beam i is column W-1-i
+    assert scan_msg.ranges[0] == pytest.approx(ranges[-1], rel=1e-6)
+    back = scan_ranges_from_ros(scan_msg, 720)
+    np.testing.assert_allclose(back, ranges, rtol=1e-6)
+    assert scan_msg.range_min == pytest.approx(0.3) and scan_msg.range_max == pytest.approx(6.0)
+
+
+def test_ground_truth_and_odometry_round_trip():
+    state = RobotState(x_m=1.5, y_m=2.0, yaw_rad=-2.0, speed_mps=0.4, steer_rate_radps=0.3)
+    msg = ground_truth_to_ros(state, 4.0, 'target')
+    assert (msg.header.frame_id, msg.child_frame_id) == ('map', 'target/base_link')
+    t, pose, twist = odometry_from_ros(msg)
+    assert (t, pose.x_m, pose.y_m, pose.yaw_rad) == pytest.approx((4.0, 1.5, 2.0, -2.0))
+    assert (twist.v_mps, twist.omega_radps) == pytest.approx((0.4, 0.3))
+    odom = sim_odometry_to_ros(Pose2D(1.0, 2.0, 0.5), Twist2D(0.1, 0.2), 1.0, 'observer',
+                               [[1e-4, 0, 0], [0, 1e-4, 0], [0, 0, 2e-4]])
+    assert (odom.header.frame_id, odom.child_frame_id) == ('observer/odom',
+                                                           'observer/base_link')
+    assert odom.pose.covariance[35] == pytest.approx(2e-4)
+
+
+def test_drive_command_round_trip_and_rejects_bad_values():
+    assert drive_command_from_ros(drive_command_to_ros(0.4, -1.2)) == pytest.approx((0.4, -1.2))
+    for v, w in ((math.nan, 0.0), (0.0, math.inf), (1e3, 0.0)):
+        msg = Twist()
+        msg.linear.x, msg.angular.z = v, w
+        with pytest.raises(ValueError):
+            drive_command_from_ros(msg)

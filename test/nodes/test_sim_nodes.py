@@ -1,0 +1,196 @@
+"""sim_node, driver_node and target_node under a private context and executor."""
+
+import math
+import time
+
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import Image, LaserScan
+from tracker_planner.nodes.common import CLOCK_QOS, COMMAND_QOS, SENSOR_QOS
+from tracker_planner.nodes.driver_node import DriverNode
+from tracker_planner.nodes.sim_node import SimNode
+from tracker_planner.nodes.target_node import TargetNode
+import yaml
+
+TIMEOUT_S = 10.0
+
+
+def _param(name, value):
+    kinds = {bool: Parameter.Type.BOOL, float: Parameter.Type.DOUBLE,
+             int: Parameter.Type.INTEGER, str: Parameter.Type.STRING}
+    return Parameter(name, kinds[type(value)], value)
+
+
+class Probe:
+    """A node that records the last messages of a set of topics."""
+
+    def __init__(self, ctx, topics):
+        self.node = Node('probe', context=ctx)
+        self.msgs = {t: [] for t in topics}
+        for topic, (kind, qos) in topics.items():
+            self.node.create_subscription(kind, topic,
+                                          lambda m, t=topic: self.msgs[t].append(m), qos)
+
+
+def spin_until(executor, condition, timeout_s=TIMEOUT_S):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.02)
+        if condition():
+            return True
+    return False
+
+
+@pytest.fixture
+def executor(ros_context):
+    ex = SingleThreadedExecutor(context=ros_context)
+    yield ex
+    for node in list(ex.get_nodes()):
+        ex.remove_node(node)
+        node.destroy_node()
+    ex.shutdown()
+
+
+TOPICS = {
+    '/clock': (Clock, CLOCK_QOS),
+    '/observer/odom': (Odometry, SENSOR_QOS), '/target/odom': (Odometry, SENSOR_QOS),
+    '/observer/ground_truth': (Odometry, SENSOR_QOS),
+    '/target/ground_truth': (Odometry, SENSOR_QOS),
+    '/observer/camera/image_raw': (Image, SENSOR_QOS),
+    '/observer/camera/scan': (LaserScan, SENSOR_QOS),
+}
+
+
+def _stamp(msg):
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def test_sim_node_publishes_every_topic_with_frames_stamps_encodings(ros_context, executor):
+    sim = SimNode(context=ros_context, parameter_overrides=[_param('real_time_factor', 4.0)])
+    probe = Probe(ros_context, TOPICS)
+    executor.add_node(sim)
+    executor.add_node(probe.node)
+    assert spin_until(executor, lambda: all(len(v) >= 3 for v in probe.msgs.values()))
+    m = probe.msgs
+    clocks = [c.clock.sec + c.clock.nanosec * 1e-9 for c in m['/clock']]
+    assert all(b > a for a, b in zip(clocks, clocks[1:]))
+    img = m['/observer/camera/image_raw'][-1]
+    assert (img.encoding, img.width, img.height, img.step) == ('rgb8', 720, 32, 2160)
+    assert len(img.data) == 720 * 32 * 3
+    assert img.header.frame_id == 'observer/camera'
+    scan = m['/observer/camera/scan'][-1]
+    assert scan.header.frame_id == 'observer/camera' and len(scan.ranges) == 720
+    assert scan.angle_min == pytest.approx(-math.pi + math.pi / 720)
+    assert scan.angle_increment == pytest.approx(2 * math.pi / 720)
+    assert _stamp(scan) == pytest.approx(_stamp(img))
+    assert _stamp(img) == pytest.approx(round(_stamp(img) / 0.1) * 0.1, abs=1e-6)  # 10 Hz grid
+    for robot in ('observer', 'target'):
+        odom = m[f'/{robot}/odom'][-1]
+        truth = m[f'/{robot}/ground_truth'][-1]
+        assert (odom.header.frame_id, odom.child_frame_id) == (f'{robot}/odom',
+                                                               f'{robot}/base_link')
+        assert (truth.header.frame_id, truth.child_frame_id) == ('map', f'{robot}/base_link')
+        assert 0.0 < _stamp(truth) <= max(clocks) + 1.0
+    obs = m['/observer/ground_truth'][-1].pose.pose.position
+    assert (obs.x, obs.y) == pytest.approx(sim.scenario.observer.start, abs=0.05)
+
+
+def test_sim_node_follows_drive_commands_and_drops_bad_ones(ros_context, executor):
+    sim = SimNode(context=ros_context, parameter_overrides=[_param('real_time_factor', 4.0)])
+    probe = Probe(ros_context, {'/observer/ground_truth': (Odometry, SENSOR_QOS)})
+    pub_node = Node('commander', context=ros_context)
+    pub = pub_node.create_publisher(Twist, '/observer/drive/cmd_vel', COMMAND_QOS)
+    for n in (sim, probe.node, pub_node):
+        executor.add_node(n)
+    assert spin_until(executor, lambda: pub.get_subscription_count() > 0)
+    bad = Twist()
+    bad.linear.x = float('nan')
+    pub.publish(bad)
+    spin_until(executor, lambda: False, timeout_s=0.3)
+    x0 = sim.scenario.observer.start[0]
+    assert sim.world.state('observer').x_m == pytest.approx(x0, abs=1e-6)
+    good = Twist()
+    good.linear.x = 0.5
+    pub.publish(good)
+    assert spin_until(executor, lambda: probe.msgs['/observer/ground_truth'] and
+                      probe.msgs['/observer/ground_truth'][-1].pose.pose.position.x > x0 + 0.2)
+
+
+def test_driver_limits_and_watchdog_ramps_to_stop(ros_context, executor):
+    driver = DriverNode(context=ros_context, namespace='/observer', parameter_overrides=[
+        _param('max_speed_mps', 0.5), _param('max_accel_mps2', 2.0),
+        _param('max_steer_rate_radps', 1.0), _param('cmd_timeout_s', 0.5),
+        _param('control_period_s', 0.02)])
+    probe = Probe(ros_context, {'/observer/drive/cmd_vel': (Twist, COMMAND_QOS)})
+    talker = Node('talker', context=ros_context)
+    pub = talker.create_publisher(Twist, '/observer/cmd_vel', COMMAND_QOS)
+    for n in (driver, probe.node, talker):
+        executor.add_node(n)
+    assert spin_until(executor, lambda: pub.get_subscription_count() > 0
+                      and probe.msgs['/observer/drive/cmd_vel'])
+    cmd = Twist()
+    cmd.linear.x, cmd.angular.z = 3.0, -5.0
+    out = probe.msgs['/observer/drive/cmd_vel']
+    deadline = time.monotonic() + TIMEOUT_S
+    while time.monotonic() < deadline and not (out and out[-1].linear.x >= 0.5 - 1e-9):
+        pub.publish(cmd)
+        executor.spin_once(timeout_sec=0.02)
+    assert out[-1].linear.x == pytest.approx(0.5)
+    assert out[-1].angular.z == pytest.approx(-1.0)
+    speeds = [m.linear.x for m in out]
+    assert max(speeds) <= 0.5 + 1e-9
+    # silence: the watchdog ramps the speed down to zero (not a jump) and stops turning
+    n0 = len(out)
+    assert spin_until(executor, lambda: out[-1].linear.x == 0.0)
+    tail = [m.linear.x for m in out[n0 - 1:]]
+    assert all(b <= a + 1e-12 for a, b in zip(tail, tail[1:]))
+    assert sum(1 for v in tail if 0.0 < v < 0.5) >= 2           # intermediate ramp values
+    assert out[-1].angular.z == 0.0
+
+
+@pytest.fixture
+def teleop_scenario(tmp_path, repo_root):
+    with open(f'{repo_root}/config/scenarios/default.yaml', encoding='utf-8') as f:
+        data = yaml.safe_load(f)
+    data['target']['motion'] = {'type': 'teleop'}
+    path = tmp_path / 'teleop.yaml'
+    path.write_text(yaml.safe_dump(data), encoding='utf-8')
+    return str(path)
+
+
+def test_target_node_teleop_passes_through(ros_context, executor, teleop_scenario):
+    node = TargetNode(context=ros_context,
+                      parameter_overrides=[_param('scenario', teleop_scenario)])
+    probe = Probe(ros_context, {'/target/cmd_vel': (Twist, COMMAND_QOS)})
+    talker = Node('person', context=ros_context)
+    pub = talker.create_publisher(Twist, '/target/teleop/cmd_vel', COMMAND_QOS)
+    for n in (node, probe.node, talker):
+        executor.add_node(n)
+    assert spin_until(executor, lambda: pub.get_subscription_count() > 0)
+    cmd = Twist()
+    cmd.linear.x, cmd.angular.z = 0.3, 0.2
+    pub.publish(cmd)
+    assert spin_until(executor, lambda: probe.msgs['/target/cmd_vel'])
+    out = probe.msgs['/target/cmd_vel'][-1]
+    assert (out.linear.x, out.angular.z) == pytest.approx((0.3, 0.2))
+
+
+def test_target_node_drives_the_target_through_the_driver(ros_context, executor):
+    sim = SimNode(context=ros_context, parameter_overrides=[_param('real_time_factor', 4.0)])
+    target = TargetNode(context=ros_context, parameter_overrides=[_param('use_sim_time', True)])
+    driver = DriverNode(context=ros_context, namespace='/target',
+                        parameter_overrides=[_param('use_sim_time', True)])
+    for n in (sim, target, driver):
+        executor.add_node(n)
+    start = sim.scenario.target.start
+
+    def moved():
+        s = sim.world.state('target')
+        return math.hypot(s.x_m - start[0], s.y_m - start[1]) > 0.3
+    assert spin_until(executor, moved, timeout_s=15.0)
+    assert sim.world.state('target').speed_mps <= sim.scenario.target.max_speed + 1e-9

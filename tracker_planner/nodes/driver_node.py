@@ -1,0 +1,90 @@
+"""
+driver_node: the low-level drive driver of one robot (run it in /observer or /target).
+
+Subscribes ``cmd_vel`` and publishes the limited ``drive/cmd_vel`` (relative names,
+so the namespace picks the robot) every ``control_period_s``: speed, acceleration
+and steering-rate limits (``sim_world.driver.DriveLimiter``), and a watchdog that
+ramps to a stop when no command arrived within ``cmd_timeout_s``. Timers and the
+watchdog use the node clock, so with ``use_sim_time`` it follows /clock.
+"""
+
+from __future__ import annotations
+
+import math
+
+from geometry_msgs.msg import Twist as RosTwist
+from msg_adapters.sim import drive_command_from_ros, drive_command_to_ros
+from rclpy.node import Node
+from sim_world.driver import DriveLimiter, DriveLimits
+from tracker_planner.errors import ScenarioError
+from tracker_planner.nodes.common import COMMAND_QOS, declare, spin_node, warn_throttled
+from tracker_planner.resources import resolve_scenario
+from tracker_planner.scenario import load_scenario
+
+
+class DriverNode(Node):
+    """Limit cmd_vel into drive/cmd_vel with a stop watchdog."""
+
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__('driver_node', **node_kwargs)
+        robot = declare(self, 'robot', '',
+                        'Robot whose scenario limits apply (observer|target); '
+                        'empty = the namespace.')
+        robot = robot or self.get_namespace().strip('/').split('/')[-1] or 'observer'
+        scenario_name = declare(self, 'scenario', 'default',
+                                'Scenario file path or name; gives the default limits.')
+        max_speed = float(declare(self, 'max_speed_mps', 0.0,
+                                  'Speed limit (m/s); <= 0 = the scenario robot max_speed.'))
+        max_accel = float(declare(self, 'max_accel_mps2', 0.0,
+                                  'Acceleration limit (m/s^2); <= 0 = scenario max_accel.'))
+        max_rate = float(declare(self, 'max_steer_rate_radps', 0.0,
+                                 'Steering-rate limit (rad/s); <= 0 = scenario max_turn_rate.'))
+        timeout = float(declare(self, 'cmd_timeout_s', 0.5,
+                                'Watchdog: ramp to a stop when no cmd_vel within this (s).'))
+        period = float(declare(self, 'control_period_s', 0.05,
+                               'Period of drive/cmd_vel (s, node clock).'))
+        if max_speed <= 0 or max_accel <= 0 or max_rate <= 0:
+            try:
+                scen = load_scenario(resolve_scenario(str(scenario_name)))
+            except ScenarioError as exc:
+                self.get_logger().error(str(exc))
+                raise
+            spec = scen.target if robot == 'target' else scen.observer
+            max_speed = max_speed if max_speed > 0 else spec.max_speed
+            max_accel = max_accel if max_accel > 0 else spec.max_accel
+            max_rate = max_rate if max_rate > 0 else spec.max_turn_rate
+        self.limiter = DriveLimiter(DriveLimits(max_speed, max_accel, max_rate, timeout))
+        self.pub = self.create_publisher(RosTwist, 'drive/cmd_vel', COMMAND_QOS)
+        self.create_subscription(RosTwist, 'cmd_vel', self.on_cmd, COMMAND_QOS)
+        self.timer = self.create_timer(period, self.on_timer)
+        self._stopped_logged = False
+        self.get_logger().info(
+            f'driver_node for {robot}: max_speed {max_speed:g} m/s, max_accel {max_accel:g}, '
+            f'max_steer_rate {max_rate:g} rad/s, timeout {timeout:g} s')
+
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_cmd(self, msg: RosTwist) -> None:
+        """Store a validated cmd_vel request."""
+        try:
+            speed, rate = drive_command_from_ros(msg)
+        except ValueError as exc:
+            warn_throttled(self, f'{self.resolve_topic_name("cmd_vel")}: dropped: {exc}')
+            return
+        self.limiter.request(self._now_s(), speed, rate)
+
+    def on_timer(self) -> None:
+        """Publish the limited command."""
+        speed, rate = self.limiter.update(self._now_s())
+        if math.isfinite(speed) and math.isfinite(rate):
+            self.pub.publish(drive_command_to_ros(speed, rate))
+
+
+def main(args=None) -> int:
+    """Run driver_node."""
+    return spin_node(DriverNode, args)
+
+
+if __name__ == '__main__':
+    main()

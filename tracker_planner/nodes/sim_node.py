@@ -1,0 +1,178 @@
+"""
+sim_node: steps the sim_world World and publishes /clock, odometry, ground truth and camera.
+
+It runs on a wall-clock (steady) timer and is the source of sim time: every
+``tick_period_s`` of wall time it advances the world by ``tick_period_s *
+real_time_factor`` seconds in fixed ``step_period_s`` steps, publishing each
+topic whenever its period (in sim time) is due, stamped with sim time. It never
+follows /clock itself. Drive commands older than ``cmd_timeout_s`` (sim time)
+are replaced by a stop (a safety net behind driver_node's own watchdog).
+"""
+
+from __future__ import annotations
+
+import math
+
+from geometry_msgs.msg import Twist as RosTwist
+from msg_adapters.sim import (camera_frame_to_ros, clock_to_ros, drive_command_from_ros,
+                              ground_truth_to_ros, sim_odometry_to_ros)
+from nav_msgs.msg import Odometry as RosOdometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock as RosClock
+from sensor_msgs.msg import Image as RosImage
+from sensor_msgs.msg import LaserScan as RosLaserScan
+from sim_world.camera import CameraConfig
+from sim_world.runner import Periodic
+from sim_world.world import ROBOTS, World, WorldConfig
+from tracker_planner.errors import ScenarioError
+from tracker_planner.nodes.common import (CLOCK_QOS, COMMAND_QOS, declare, SENSOR_QOS,
+                                          spin_node, warn_throttled)
+from tracker_planner.resources import resolve_scenario
+from tracker_planner.scenario import load_scenario
+
+
+class SimNode(Node):
+    """Publish the simulated world's topics; see the module docstring."""
+
+    def __init__(self, **node_kwargs) -> None:
+        overrides = list(node_kwargs.pop('parameter_overrides', []))
+        # The simulator is the clock: it must never wait for /clock itself.
+        overrides = [p for p in overrides if p.name != 'use_sim_time']
+        overrides.append(Parameter('use_sim_time', Parameter.Type.BOOL, False))
+        super().__init__('sim_node', parameter_overrides=overrides, **node_kwargs)
+        scenario_name = declare(self, 'scenario', 'default',
+                                'Scenario file path or name under config/scenarios/.')
+        seed = declare(self, 'seed', 0, 'Seed of the odometry and camera noise.')
+        self.rtf = float(declare(self, 'real_time_factor', 1.0,
+                                 'Sim seconds per wall second (>0); nodes follow /clock.'))
+        self.tick_s = float(declare(self, 'tick_period_s', 0.01,
+                                    'Wall-clock period of the stepping timer (s).'))
+        self.step_s = float(declare(self, 'step_period_s', 0.01,
+                                    'Sim time per world.step call; publish times are '
+                                    'multiples of it (s).'))
+        periods = {
+            'clock': declare(self, 'clock_period_s', 0.01,
+                             'Sim-time period of /clock (s); 0 = every step.'),
+            'odom': declare(self, 'odom_period_s', 0.02, 'Period of <robot>/odom (s).'),
+            'ground_truth': declare(self, 'ground_truth_period_s', 0.02,
+                                    'Period of <robot>/ground_truth (s).'),
+            'camera': declare(self, 'camera_period_s', 0.1,
+                              'Period of the camera image and scan (s).'),
+        }
+        self.cmd_timeout_s = float(declare(self, 'cmd_timeout_s', 1.0,
+                                           'Sim seconds after which an old drive command '
+                                           'is replaced by a stop.'))
+        camera = CameraConfig(
+            width=int(declare(self, 'image_width', 720, 'Panorama columns (360 deg).')),
+            height=int(declare(self, 'image_height', 32, 'Panorama rows.')),
+            pixel_noise_std=float(declare(self, 'pixel_noise_std', 2.0,
+                                          'Gaussian pixel noise std (0-255 units).')),
+            camera_yaw_offset_rad=float(declare(
+                self, 'camera_yaw_offset_rad', 0.0,
+                'True camera yaw relative to base_link (a calibration error).')),
+            frame_drop_rate=float(declare(self, 'frame_drop_rate', 0.0,
+                                          'Probability a camera frame is not published.')),
+            range_scale=float(declare(self, 'range_scale', 1.0,
+                                      'Scan range bias: measured = true * range_scale.')),
+            range_noise_std_m=float(declare(self, 'range_noise_std_m', 0.0,
+                                            'Gaussian scan range noise std (m).')))
+        config = WorldConfig(
+            odom_dist_noise_per_sqrt_m=float(declare(
+                self, 'odom_dist_noise_per_sqrt_m', 0.01,
+                'Odometry distance noise: std (m) after 1 m travelled.')),
+            odom_yaw_noise_per_sqrt_m=float(declare(
+                self, 'odom_yaw_noise_per_sqrt_m', 0.01,
+                'Odometry yaw noise: std (rad) after 1 m travelled.')),
+            odom_dist_scale_error=float(declare(self, 'odom_dist_scale_error', 0.0,
+                                                'Systematic odometry distance scale error.')),
+            odom_yaw_drift_radps=float(declare(self, 'odom_yaw_drift_radps', 0.0,
+                                               'Systematic odometry yaw drift (rad/s).')),
+            camera=camera)
+        if not (self.rtf > 0 and self.tick_s > 0 and self.step_s > 0):
+            raise ValueError('real_time_factor, tick_period_s and step_period_s must be > 0')
+        try:
+            self.scenario = load_scenario(resolve_scenario(str(scenario_name)))
+        except ScenarioError as exc:
+            self.get_logger().error(str(exc))
+            raise
+        self.world = World(self.scenario, config=config, seed=int(seed))
+        self.periodic = {k: Periodic(float(v) if v > 0 else self.step_s)
+                         for k, v in periods.items()}
+
+        self.pub_clock = self.create_publisher(RosClock, '/clock', CLOCK_QOS)
+        self.pub_odom, self.pub_truth, self.last_cmd_s = {}, {}, {}
+        for robot in ROBOTS:
+            self.pub_odom[robot] = self.create_publisher(RosOdometry, f'/{robot}/odom',
+                                                         SENSOR_QOS)
+            self.pub_truth[robot] = self.create_publisher(
+                RosOdometry, f'/{robot}/ground_truth', SENSOR_QOS)
+            self.create_subscription(RosTwist, f'/{robot}/drive/cmd_vel',
+                                     lambda msg, r=robot: self.on_cmd(r, msg), COMMAND_QOS)
+            self.last_cmd_s[robot] = -math.inf
+        self.pub_image = self.create_publisher(RosImage, '/observer/camera/image_raw',
+                                               SENSOR_QOS)
+        self.pub_scan = self.create_publisher(RosLaserScan, '/observer/camera/scan',
+                                              SENSOR_QOS)
+        self.budget_s = 0.0
+        self.timer = self.create_timer(self.tick_s, self.on_tick,
+                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.publish_due(force=True)
+        self.get_logger().info(
+            f'sim_node: scenario {self.scenario.name!r}, real_time_factor {self.rtf:g}')
+
+    def on_cmd(self, robot: str, msg: RosTwist) -> None:
+        """Store a drive command (validated) for the robot."""
+        try:
+            speed, rate = drive_command_from_ros(msg)
+        except ValueError as exc:
+            warn_throttled(self, f'/{robot}/drive/cmd_vel: dropped: {exc}')
+            return
+        self.world.command(robot, speed, rate)
+        self.last_cmd_s[robot] = self.world.time_s
+
+    def on_tick(self) -> None:
+        """Advance the world by one tick of sim time, publishing whatever falls due."""
+        self.budget_s += self.tick_s * self.rtf
+        # Never try to catch up more than a few ticks: a slow machine runs slower.
+        self.budget_s = min(self.budget_s, 4 * self.tick_s * self.rtf + self.step_s)
+        while self.budget_s >= self.step_s - 1e-12:
+            self.budget_s -= self.step_s
+            for robot in ROBOTS:
+                if self.world.time_s - self.last_cmd_s[robot] > self.cmd_timeout_s:
+                    self.world.command(robot, 0.0, 0.0)
+            self.world.step(self.step_s)
+            self.publish_due()
+
+    def publish_due(self, force: bool = False) -> None:
+        """Publish every topic whose period has elapsed at the world's time."""
+        t = self.world.time_s
+        due = {k: p.due(t) or force for k, p in self.periodic.items()}
+        if due['clock']:
+            self.pub_clock.publish(clock_to_ros(t))
+        for robot in ROBOTS:
+            if due['odom']:
+                pose, twist = self.world.odometry(robot)
+                self.pub_odom[robot].publish(sim_odometry_to_ros(
+                    pose, twist, t, robot, self.world.odometry_covariance(robot)))
+            if due['ground_truth']:
+                self.pub_truth[robot].publish(
+                    ground_truth_to_ros(self.world.state(robot), t, robot))
+        if due['camera']:
+            frame = self.world.render_camera()
+            if not frame.dropped:
+                image, scan = camera_frame_to_ros(frame, t, 'observer/camera',
+                                                  self.scenario.sensor.min_range,
+                                                  self.scenario.sensor.max_range)
+                self.pub_image.publish(image)
+                self.pub_scan.publish(scan)
+
+
+def main(args=None) -> int:
+    """Run sim_node."""
+    return spin_node(SimNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,113 @@
+"""
+target_node: drives the target by the scenario's ``target.motion``.
+
+For ``waypoints`` / ``random`` / ``evasive`` it runs the sim_world behaviour every
+``control_period_s`` on the latest /target/ground_truth and /observer/ground_truth
+(time = the ground-truth stamp, i.e. sim time since the simulation started, which
+is the offline planner's schedule time) and publishes /target/cmd_vel. For
+``teleop`` it passes /target/teleop/cmd_vel through unchanged.
+"""
+
+from __future__ import annotations
+
+from geometry_msgs.msg import Twist as RosTwist
+from msg_adapters.geometry import odometry_from_ros
+from msg_adapters.sim import drive_command_from_ros, drive_command_to_ros
+from nav_msgs.msg import Odometry as RosOdometry
+from rclpy.node import Node
+from sim_world.behaviours import make_behaviour
+from sim_world.world import RobotState
+from tracker_planner.errors import ScenarioError
+from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
+                                          spin_node, warn_throttled)
+from tracker_planner.resources import resolve_scenario
+from tracker_planner.scenario import load_scenario, TeleopMotion
+
+#: Largest |coordinate| (m) accepted from a ground-truth message.
+MAX_ABS_M = 1e5
+
+
+class TargetNode(Node):
+    """Publish /target/cmd_vel from the scenario's target motion."""
+
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__('target_node', **node_kwargs)
+        scenario_name = declare(self, 'scenario', 'default',
+                                'Scenario file path or name under config/scenarios/.')
+        seed = int(declare(self, 'seed', 0, 'Seed of the random behaviour (with motion.seed).'))
+        period = float(declare(self, 'control_period_s', 0.1,
+                               'Period of /target/cmd_vel for computed motions (s).'))
+        self.stale_s = float(declare(self, 'stale_after_s', 1.0,
+                                     'Stop when no ground truth arrived for this long '
+                                     '(s, node clock).'))
+        try:
+            self.scenario = load_scenario(resolve_scenario(str(scenario_name)))
+        except ScenarioError as exc:
+            self.get_logger().error(str(exc))
+            raise
+        self.pub = self.create_publisher(RosTwist, '/target/cmd_vel', COMMAND_QOS)
+        self.motion = self.scenario.target.motion
+        self.truth: dict[str, tuple[float, RobotState]] = {}
+        self.received_s: dict[str, float] = {}
+        if isinstance(self.motion, TeleopMotion):
+            self.behaviour = None
+            self.create_subscription(RosTwist, '/target/teleop/cmd_vel', self.on_teleop,
+                                     COMMAND_QOS)
+        else:
+            self.behaviour = make_behaviour(self.scenario, seed=seed)
+            for robot in ('target', 'observer'):
+                self.create_subscription(RosOdometry, f'/{robot}/ground_truth',
+                                         lambda m, r=robot: self.on_truth(r, m), SENSOR_QOS)
+            self.timer = self.create_timer(period, self.on_timer)
+        self.get_logger().info(f'target_node: motion {self.motion.type}')
+
+    def on_teleop(self, msg: RosTwist) -> None:
+        """Pass a teleop command through (validated)."""
+        try:
+            speed, rate = drive_command_from_ros(msg)
+        except ValueError as exc:
+            warn_throttled(self, f'/target/teleop/cmd_vel: dropped: {exc}')
+            return
+        self.pub.publish(drive_command_to_ros(speed, rate))
+
+    def on_truth(self, robot: str, msg: RosOdometry) -> None:
+        """Keep the latest valid ground truth of a robot."""
+        topic = f'/{robot}/ground_truth'
+        if msg.header.frame_id != 'map':
+            warn_throttled(self, f'{topic}: dropped: frame_id {msg.header.frame_id!r} != map')
+            return
+        t, pose, twist = odometry_from_ros(msg)
+        if not all_finite(t, pose.x_m, pose.y_m, pose.yaw_rad, twist.v_mps, twist.omega_radps) \
+                or max(abs(pose.x_m), abs(pose.y_m)) > MAX_ABS_M:
+            warn_throttled(self, f'{topic}: dropped: non-finite or huge values')
+            return
+        self.truth[robot] = (t, RobotState(x_m=pose.x_m, y_m=pose.y_m, yaw_rad=pose.yaw_rad,
+                                           speed_mps=twist.v_mps,
+                                           steer_rate_radps=twist.omega_radps,
+                                           steer_rad=pose.yaw_rad))
+        self.received_s[robot] = self._now_s()
+
+    def _now_s(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_timer(self) -> None:
+        """Run the behaviour on the latest ground truth and publish its command."""
+        if 'target' not in self.truth or 'observer' not in self.truth:
+            return
+        t, target = self.truth['target']
+        age = self._now_s() - self.received_s['target']
+        if age > self.stale_s:
+            warn_throttled(self, f'/target/ground_truth: none for {age:.2f} s; stopping')
+            self.pub.publish(drive_command_to_ros(0.0, 0.0))
+            return
+        speed, rate = self.behaviour.command(t, target, self.truth['observer'][1])
+        self.pub.publish(drive_command_to_ros(speed, rate))
+
+
+def main(args=None) -> int:
+    """Run target_node."""
+    return spin_node(TargetNode, args)
+
+
+if __name__ == '__main__':
+    main()

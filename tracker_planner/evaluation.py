@@ -12,8 +12,9 @@ otherwise it keeps the last belief (last seen position, zero velocity).
 Ground-truth visibility (the sight line meets no obstacle interior, sensor ranges
 hold; the same predicate as ``visibility.is_visible``, through the strategies'
 compiled kernel for speed) is sampled every control period.  The physics substep
-is 25 ms (World default 10 ms) to keep a full suite within minutes.  Decision times are measured by the caller's
-``clock`` (``time.perf_counter`` in the evaluate command), so the core stays clock-free.
+is 25 ms (World default 10 ms) to keep a full suite within minutes.  Decision
+times are measured by the caller's ``clock`` (``time.perf_counter`` in the
+evaluate command), so the core stays clock-free.
 """
 
 from __future__ import annotations
@@ -26,8 +27,8 @@ import numpy as np
 from tracker_planner import mapgen
 from tracker_planner.control import ControlConfig, DriveState, follow_goal
 from tracker_planner.scenario import (EvasiveMotion, RandomMotion, Scenario, WaypointMotion)
-from tracker_planner.strategies import make_strategy, ObserverState, TargetBelief
 from tracker_planner.strategies import geometry as geo
+from tracker_planner.strategies import make_strategy, ObserverState, TargetBelief
 
 BEHAVIOURS = ('random', 'evasive', 'waypoints')
 

@@ -184,7 +184,7 @@ def _fmt(x: float, digits: int = 2) -> str:
 
 
 def table(summaries, markdown: bool) -> str:
-    """Return the summary table (markdown or plain text)."""
+    """Format the summaries as a markdown or plain-text table."""
     head = ['strategy', 'behaviour', 'n', 'visible % (95% CI)', 'first loss s',
             'distance m', 'decide p50 ms', 'decide p99 ms']
     rows = []
@@ -247,8 +247,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                    help='perception noise: position std (m); misses at 10%% when > 0')
     p.add_argument('--jobs', type=positive_int, default=os.cpu_count() or 1,
                    help='worker processes (default: all cores)')
-    p.add_argument('--json', metavar='PATH', help="write per-trial results and the summary "
-                   "as JSON ('-' = stdout)")
+    p.add_argument('--json', metavar='PATH',
+                   help='write per-trial results and the summary as JSON (- = stdout)')
     p.add_argument('--markdown', action='store_true', help='print a markdown table')
     p.add_argument('--png', metavar='PATH', help='also write a bar chart')
     p.add_argument('--quiet', action='store_true', help='no progress bar')

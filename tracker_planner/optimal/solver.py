@@ -213,7 +213,8 @@ def solve(game: JointGame, model: str = WORST, *, horizon: Optional[int] = None,
     worst-case (or expected) loss summed over stages 1..K; ``policy`` is the stage-1
     policy; ``keep_values`` keeps V_0..V_K as ``values`` (K+1, No, Nt).  Without horizon:
     value iteration of the discounted problem until the largest change is below
-    ``tol * (1 - discount)`` (so ``value`` is within ``tol`` of the fixed point).
+    ``tol * (1 - discount)`` (so ``value`` is within ``tol`` of the fixed point) or below
+    4 float32 ulps of the largest value.
     With ``keep_invariant`` the policy only picks, from invariant states, actions that
     keep every target move inside the invariant set (the guarantee of the invariant set
     holds for the policy itself), and is optimal among those.
@@ -245,7 +246,9 @@ def solve(game: JointGame, model: str = WORST, *, horizon: Optional[int] = None,
             values.append(v.copy())
         if progress is not None:
             progress(model, it, residual)
-        if horizon is None and residual < tol * (1.0 - gamma):
+        # float32 values cannot settle below a few ulps of their magnitude.
+        floor = 4.0 * float(np.spacing(np.float32(max(1.0, float(v.max())))))
+        if horizon is None and residual < max(tol * (1.0 - gamma), floor):
             break
     if it == 0:
         m = np.zeros_like(v)  # horizon 0: nothing to decide, stay

@@ -647,7 +647,7 @@ def _sweep(rings: _Edges, p: np.ndarray) -> BaseGeometry:
         if e is None or blocked[k]:
             fan.append(None)
         else:
-            fan.append((hit(e, k), hit(e, (k + 1) % n_groups)))
+            fan.append((hit(e, k), hit(e, (k + 1) % n_groups), e))
     return _fan_polygon(fan, p)
 
 
@@ -693,14 +693,20 @@ def _fan_polygon(fan: list, p: np.ndarray) -> BaseGeometry:
             runs.append(cur)
     polys = []
     for run in runs:
-        ring = [] if closed else [(px, py)]
-        for k in run:
-            (sx, sy), (ex, ey) = fan[k]
-            ring.append((sx + px, sy + py))
-            ring.append((ex + px, ey + py))
+        ring = [] if closed else [(0.0, 0.0)]
+        for j, k in enumerate(run):
+            start, end, edge = fan[k]
+            # consecutive intervals on one edge: their shared ray point is not a vertex
+            prev = run[j - 1] if (j or closed) else None
+            if prev is None or fan[prev][2] != edge:
+                ring.append(start)
+            nxt = run[(j + 1) % len(run)] if (j + 1 < len(run) or closed) else None
+            if nxt is None or fan[nxt][2] != edge:
+                ring.append(end)
         if not closed:
-            ring.append((px, py))
-        poly = Polygon(ring)
+            ring.append((0.0, 0.0))
+        ring = [pt for i, pt in enumerate(ring) if pt != ring[i - 1]] or ring[:1]
+        poly = Polygon([(x + px, y + py) for x, y in ring]) if len(ring) >= 3 else Polygon()
         if not poly.is_valid:
             poly = shapely.make_valid(poly)
         polys.append(poly)

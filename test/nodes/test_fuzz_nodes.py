@@ -26,7 +26,7 @@ NODES = {
     'target_node': ({}, None),
     'tracker_node': ({}, None),
     'localizer_node': ({}, None),
-    'calibration_node': ({}, None),
+    'calibration_node': ({'output_path': '', 'target_nodes': ['']}, None),
     'planner_node': ({}, None),
     'controller_node': ({}, None),
     'gui_node': ({}, None),
@@ -37,7 +37,11 @@ _FUTURE_ODOM = (('/observer/odom: stamp goes backwards', 'image_raw: stale stamp
                 'one future-stamped /observer/odom (+1 h) is accepted, after which every '
                 'good odometry message is dropped as "stamp goes backwards" and every '
                 'camera frame as stale (issue 5)')
-KNOWN = {'localizer_node': _FUTURE_ODOM, 'calibration_node': _FUTURE_ODOM}
+KNOWN = {'localizer_node': _FUTURE_ODOM,
+         'calibration_node': (
+             ('/observer/odom: stamp goes backwards', 'no bad message was dropped'),
+             'one future-stamped /observer/odom (+1 h) ends the collection at once (0 frames)'
+             ' and later good odometry is dropped as "stamp goes backwards" (issue 5)')}
 #: Topics where a node may legitimately accept everything (no field can be bad).
 NOTHING_TO_CHECK = {'std_msgs/Bool'}
 

@@ -81,6 +81,7 @@ def result_dict(result: OfflineResult, seconds_total: float, source: str) -> dic
         'initial_position': None if r.observer_path is None else pts(r.observer_path[:1])[0],
         'observer_path': pts(r.observer_path),
         'fallback_stages': list(r.fallback_stages),
+        'stationary_lost_stages': r.stationary_lost,
     }
     if cfg.feasibility:
         fi = r.feasible_initial
@@ -153,7 +154,8 @@ def _summary(d: dict) -> str:
                      f'{d["visibility_loss"]:g}; grid estimate {d["loss_grid"]}), '
                      f'lost stages {d["lost_stages"] or "none"}')
         lines.append(f'observer distance {d["observer_distance"]:.2f}, start '
-                     f'{d["initial_position"]}')
+                     f'{d["initial_position"]}; standing still loses at least '
+                     f'{d["stationary_lost_stages"]} stages')
     lines.append(f'time: visibility {d["seconds_visibility"]:.3f} s, dp {d["seconds_dp"]:.3f}'
                  f' s, total {d["seconds_total"]:.3f} s; peak memory {d["peak_memory_mb"]:.1f} MB')
     return '\n'.join(lines)

@@ -112,6 +112,8 @@ class OfflineResult:
     every stage and ``feasible_initial`` marks the nodes it can start from
     (None otherwise).  ``fallback_stages`` lists stages at which no action had
     a finite interpolated cost at the continuous state (the observer stayed).
+    ``stationary_lost`` is the fewest stages an observer standing still on any
+    free node loses (grid flags): > 0 means motion is necessary.
     """
 
     scenario: Scenario
@@ -130,6 +132,7 @@ class OfflineResult:
     feasible: Optional[bool]
     feasible_initial: Optional[np.ndarray]
     fallback_stages: tuple[int, ...]
+    stationary_lost: int = 0
     seconds: dict = field(default_factory=dict)
     peak_memory_mb: float = 0.0
 
@@ -289,10 +292,13 @@ class _Backward:
         self.penalty = float(scenario.loss.visibility_penalty)
         self.costs = actions.costs
         self.backup = kernel.backup_numba if config.kernel == 'numba' else kernel.backup_numpy
+        self.visible_count: Optional[np.ndarray] = np.zeros(free.shape, dtype=np.int32)
 
     def stage_cost(self, k: int) -> np.ndarray:
         """Return l_v at stage k per node: penalty (or +inf when feasibility) if not in V_k."""
         vis = np.unpackbits(self.vis[k - 1], axis=1, count=self.nx).astype(bool)
+        if self.visible_count is not None:
+            self.visible_count += vis
         out = np.where(vis, 0.0, np.inf if self.feasibility else self.penalty)
         out[~self.free] = np.inf
         return out
@@ -312,6 +318,26 @@ class _Backward:
             if keep(k):
                 kept[k] = cost
         return cost, kept
+
+
+_MAX_NODES = 4_000_000
+_MAX_MASK_BYTES = 128_000_000
+_MAX_WORK = 2e10
+
+
+def _check_size(n_cells: int, n_actions: int, stages: int) -> None:
+    """Refuse problems that would not fit in memory or would run for minutes."""
+    if n_cells > _MAX_NODES:
+        raise InputError(f'resolution: {n_cells} grid nodes is too many (at most '
+                         f'{_MAX_NODES}); use a coarser --resolution')
+    if n_cells * n_actions > _MAX_MASK_BYTES:
+        raise InputError(f'actions: {n_actions} actions x {n_cells} nodes needs more than '
+                         f'{_MAX_MASK_BYTES // 1_000_000} MB of action masks; use fewer '
+                         'headings/speeds or a coarser --resolution')
+    if float(n_cells) * n_actions * stages > _MAX_WORK:
+        raise InputError(f'stages: {stages} stages x {n_actions} actions x {n_cells} nodes '
+                         f'is more than {_MAX_WORK:.0e} backups; use a coarser --resolution '
+                         'or fewer actions')
 
 
 def _nearest_free_node(grid: Grid, free: np.ndarray, p) -> np.ndarray:
@@ -336,23 +362,22 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
     is not predictable or the grid is unusable.
     """
     say = progress or (lambda _msg: None)
-    tracing = not tracemalloc.is_tracing()
-    if tracing:
-        tracemalloc.start()
-    tracemalloc.reset_peak()
-    t_start = time.perf_counter()
     secs: dict[str, float] = {}
+    t0 = time.perf_counter()
+    if config.kernel == 'numba':
+        kernel.warm_up()
+    secs['seconds_jit'] = time.perf_counter() - t0
+    meter = _PeakMemory()
+    t_start = time.perf_counter()
     try:
         targets = scenario.target_stage_positions()
         try:
             grid = Grid.for_scene(scenario, config.resolution)
         except ValueError as exc:
             raise InputError(f'resolution: {exc}') from None
-        if grid.nx * grid.ny > 16_000_000:
-            raise InputError(f'resolution: {grid.nx} x {grid.ny} nodes is too many '
-                             '(at most 16 million)')
         actions = build_actions(scenario, config)
         n_cells = grid.nx * grid.ny
+        _check_size(n_cells, actions.count, scenario.stages)
 
         t0 = time.perf_counter()
         free = free_mask(scenario, scenario.observer.radius, grid)
@@ -376,6 +401,10 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
         t0 = time.perf_counter()
         cost1, kept = back.run(k_final, back.stage_cost(k_final), 1, is_checkpoint)
         secs['seconds_dp'] = time.perf_counter() - t0
+        # the best an observer standing still on a node can do (grid flags)
+        stationary_lost = int(k_final - back.visible_count[free].max()) if free.any() \
+            else k_final
+        back.visible_count = None
         mode = 'all arrays kept' if store_all else f'checkpoints every {block} stages'
         say(f'dp {secs["seconds_dp"]:.2f} s ({mode})')
 
@@ -420,16 +449,53 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
             lost = tuple(int(k) + 1 for k in np.flatnonzero(~visible))
             distance = float(np.hypot(*np.diff(path, axis=0).T).sum())
         secs['seconds_total'] = time.perf_counter() - t_start
-        peak = tracemalloc.get_traced_memory()[1] / 1e6
     finally:
-        if tracing:
-            tracemalloc.stop()
+        peak = meter.stop()
     return OfflineResult(
         scenario=scenario, config=config, grid=grid, actions=actions, target_path=targets,
         observer_path=path, visible=visible, loss=loss, loss_grid=loss_grid,
         motion_loss=motion, visibility_loss=vis_loss, lost_stages=lost,
         observer_distance=distance, feasible=feasible, feasible_initial=feasible_initial,
-        fallback_stages=tuple(fallback), seconds=secs, peak_memory_mb=peak)
+        fallback_stages=tuple(fallback), stationary_lost=stationary_lost, seconds=secs,
+        peak_memory_mb=peak)
+
+
+class _PeakMemory:
+    """
+    Peak memory of the planning itself, in MB above the resident size at start.
+
+    Linux: resets the kernel's high-water mark (``/proc/self/clear_refs``) and
+    reads ``VmHWM``; elsewhere falls back to tracemalloc (Python allocations).
+    """
+
+    def __init__(self) -> None:
+        self.base = None
+        try:
+            with open('/proc/self/clear_refs', 'w') as f:
+                f.write('5')
+            self.base = self._status('VmRSS')
+        except OSError:
+            self.tracing = not tracemalloc.is_tracing()
+            if self.tracing:
+                tracemalloc.start()
+            tracemalloc.reset_peak()
+
+    @staticmethod
+    def _status(key: str) -> float:
+        with open('/proc/self/status') as f:
+            for line in f:
+                if line.startswith(key + ':'):
+                    return float(line.split()[1]) / 1024.0
+        raise OSError(f'{key} not in /proc/self/status')
+
+    def stop(self) -> float:
+        """Return the peak in MB since construction."""
+        if self.base is not None:
+            return max(0.0, self._status('VmHWM') - self.base)
+        peak = tracemalloc.get_traced_memory()[1] / 1e6
+        if self.tracing:
+            tracemalloc.stop()
+        return peak
 
 
 def _stage_visible(back: _Backward, grid: Grid, k: int, x: np.ndarray) -> bool:

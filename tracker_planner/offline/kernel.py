@@ -120,6 +120,13 @@ def backup_numba(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
     return out
 
 
+def warm_up() -> None:
+    """Load (or compile, the first time) the numba kernel so timings exclude the JIT."""
+    st = make_stencil(np.array([[0.0, 0.0], [0.5, 0.25]]), 1.0)
+    backup_numba(np.zeros((3, 3)), st, np.array([0.0, 1.0]), np.ones((2, 3, 3), np.uint8),
+                 np.zeros((3, 3)))
+
+
 def backup_numpy(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
                  allowed: np.ndarray, stage_cost: np.ndarray) -> np.ndarray:
     """Return the same as :func:`backup_numba` with a plain per-action numpy loop."""

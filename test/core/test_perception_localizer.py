@@ -105,6 +105,9 @@ def test_delayed_image_uses_the_odometry_since():
 
 def test_extrapolation_moves_and_inflates():
     est = _make(_belief(1.0, 1.0, 0.0, 0.01, 0.01))
-    b = est.extrapolated(1.0, 0.5, 0.0)
-    assert b.mean[0] == pytest.approx(1.5)
+    b = est.extrapolated(0.4, 0.5, 0.0)
+    assert b.mean[0] == pytest.approx(1.2)
+    late = est.extrapolated(5.0, 0.5, 0.0)           # odometry stopped: motion capped
+    assert late.mean[0] == pytest.approx(1.25)
+    assert np.trace(late.cov_array()) > np.trace(b.cov_array())
     assert np.trace(b.cov_array()) > np.trace(est.belief.cov_array())

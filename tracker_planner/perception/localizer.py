@@ -250,10 +250,16 @@ class LandmarkLocalizer:
         return self.last_report
 
     def extrapolated(self, t_s: float, twist_v_mps: float = 0.0,
-                     twist_omega_radps: float = 0.0) -> PoseBelief:
-        """Return the belief predicted to t_s with a constant body twist (not stored)."""
+                     twist_omega_radps: float = 0.0, max_motion_s: float = 0.5) -> PoseBelief:
+        """
+        Return the belief predicted to t_s with a constant body twist (not stored).
+
+        The twist is applied for at most ``max_motion_s`` (odometry may have stopped);
+        the covariance still grows with the whole gap.
+        """
         dt = t_s - self.belief.t_s
         if dt <= 0.0:
             return self.belief
-        delta = np.array([twist_v_mps * dt, 0.0, twist_omega_radps * dt])
+        dm = min(dt, max_motion_s)
+        delta = np.array([twist_v_mps * dm, 0.0, twist_omega_radps * dm])
         return predict(self.belief, delta, t_s, self.config)

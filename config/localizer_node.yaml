@@ -1,0 +1,25 @@
+# localizer_node: landmark EKF localizer (tracker_planner.perception.localizer).
+localizer_node:
+  ros__parameters:
+    scenario: default
+    publish_period_s: 0.04
+    initial_x_m: .nan        # NaN: the scenario's observer start
+    initial_y_m: .nan
+    initial_yaw_rad: .nan
+    initial_sigma_xy_m: 0.1
+    initial_sigma_yaw_rad: 0.05
+    image_width: 720
+    image_height: 32
+    camera_frame: observer/camera
+    odom_frame: observer/odom
+    max_image_age_s: 0.8
+    bearing_sigma_rad: 0.006
+    range_sigma_m: 0.05
+    range_sigma_frac: 0.02
+    use_range: true
+    odom_trans_sigma_per_m: 0.05
+    odom_rot_sigma_per_rad: 0.05
+    odom_rot_sigma_per_m: 0.03
+    gate_chi2: 13.8
+    camera_yaw_offset_rad: 0.0
+    range_scale: 1.0

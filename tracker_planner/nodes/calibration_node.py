@@ -1,0 +1,237 @@
+"""
+calibration_node: camera yaw offset and scan range scale by least squares (issue 5).
+
+At start-up it spins the observer on the spot (``spin``: commands
+/observer/cmd_vel with angular.z = ``spin_rate_radps`` for ``spin_turns``
+turns; with ``spin: false`` it only watches for ``collect_duration_s``), pairing
+each image + scan with the odometry yaw at its stamp.  The robot's map pose is
+the scenario start pose composed with the odometry since the first message.
+It then fits the offset and scale (tracker_planner.perception.calibration),
+writes ``output_path`` as a params file for ``--ros-args --params-file`` and
+sets ``camera_yaw_offset_rad`` / ``range_scale`` on every node in
+``target_nodes`` through their SetParameters services (retried until
+``apply_timeout_s``).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+import os
+
+from geometry_msgs.msg import Twist as RosTwist
+from msg_adapters.geometry import odometry_from_ros, time_from_ros
+from msg_adapters.perception import image_from_ros, scan_from_ros
+from nav_msgs.msg import Odometry as RosOdometry
+import numpy as np
+from rcl_interfaces.msg import Parameter as RosParameter
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters as RosSetParameters
+from rclpy.node import Node
+from sensor_msgs.msg import Image as RosImage
+from sensor_msgs.msg import LaserScan as RosLaserScan
+from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
+                                          spin_node, warn_throttled)
+from tracker_planner.perception.calibration import (calibrate, CalibrationResult,
+                                                    CalibrationSample, params_yaml)
+from tracker_planner.perception.detection import detect
+from tracker_planner.perception.localizer import compose, relative
+from tracker_planner.perception.pipeline import FramePairer, PerceptionMap
+from tracker_planner.resources import resolve_scenario
+from tracker_planner.scenario import load_scenario
+
+
+def _double(name: str, value: float) -> RosParameter:
+    return RosParameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                        double_value=float(value)))
+
+
+class CalibrationNode(Node):
+    """Spin, collect landmark sightings and scans, fit, hand the result over."""
+
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__('calibration_node', **node_kwargs)
+        scenario = load_scenario(resolve_scenario(declare(
+            self, 'scenario', 'default', 'Scenario name or path (landmarks, start pose, map).')))
+        self.map = PerceptionMap.from_scenario(scenario)
+        self.spin = declare(self, 'spin', True,
+                            'Spin on the spot at start-up (commands /observer/cmd_vel).')
+        self.spin_rate = declare(self, 'spin_rate_radps', 0.8, 'Spin rate (rad/s).')
+        self.spin_turns = declare(self, 'spin_turns', 1.0, 'Turns to spin.')
+        self.collect_s = declare(self, 'collect_duration_s', 5.0,
+                                 'Collection time when spin is false (s).')
+        self.output_path = declare(self, 'output_path', 'calibration.yaml',
+                                   'Params YAML to write ("" writes none).')
+        self.target_nodes = [n for n in declare(
+            self, 'target_nodes', ['tracker_node', 'localizer_node'],
+            'Nodes whose camera_yaw_offset_rad / range_scale are set.') if n]
+        self.apply_timeout_s = declare(self, 'apply_timeout_s', 30.0,
+                                       'Give up setting parameters after this (s).')
+        self.width = declare(self, 'image_width', 720, 'Expected image width / scan beams.')
+        self.height = declare(self, 'image_height', 32, 'Expected image height.')
+        self.camera_frame = declare(self, 'camera_frame', 'observer/camera',
+                                    'frame_id of image and scan.')
+        self.radii = self.map.radii_by_label()
+        self.pairer = FramePairer()
+        self.odom: deque = deque(maxlen=400)
+        self.odom0 = None
+        self.t0 = None
+        self.samples: list[CalibrationSample] = []
+        self.phase = 'waiting'
+        self.result: CalibrationResult | None = None
+        self.pending: dict[str, object] = {}
+        self.applied: set[str] = set()
+        self._param_clients = {}
+        self.t_done = None
+        self.pub_cmd = self.create_publisher(RosTwist, '/observer/cmd_vel', COMMAND_QOS)
+        self.create_subscription(RosOdometry, '/observer/odom', self._on_odom, SENSOR_QOS)
+        self.create_subscription(RosImage, '/observer/camera/image_raw', self._on_image,
+                                 SENSOR_QOS)
+        self.create_subscription(RosLaserScan, '/observer/camera/scan', self._on_scan,
+                                 SENSOR_QOS)
+        self.create_timer(0.1, self._tick)
+
+    # ------------------------------------------------------------------ inputs
+
+    def _on_odom(self, msg: RosOdometry) -> None:
+        t, pose, _ = odometry_from_ros(msg)
+        if not all_finite(pose.x_m, pose.y_m, pose.yaw_rad):
+            warn_throttled(self, '/observer/odom: non-finite pose; dropped')
+            return
+        if self.odom and t < self.odom[-1][0]:
+            warn_throttled(self, '/observer/odom: stamp goes backwards; dropped')
+            return
+        p = np.array([pose.x_m, pose.y_m, pose.yaw_rad])
+        if self.odom0 is None:
+            self.odom0, self.t0 = p, t
+            self.phase = 'collecting'
+        self.odom.append((t, p))
+
+    def _frame_ok(self, msg, topic: str) -> bool:
+        if msg.header.frame_id != self.camera_frame:
+            warn_throttled(self, f'{topic}: frame_id {msg.header.frame_id!r}, expected '
+                           f'{self.camera_frame!r}; dropped')
+            return False
+        return True
+
+    def _on_image(self, msg: RosImage) -> None:
+        if self.phase != 'collecting' or not self._frame_ok(msg, '/observer/camera/image_raw'):
+            return
+        try:
+            image = image_from_ros(msg)
+        except ValueError as exc:
+            warn_throttled(self, f'/observer/camera/image_raw: {exc}; dropped')
+            return
+        if image.shape[:2] != (self.height, self.width):
+            warn_throttled(self, '/observer/camera/image_raw: wrong size; dropped')
+            return
+        for frame in self.pairer.add_image(time_from_ros(msg.header.stamp), image):
+            self._add_sample(*frame)
+
+    def _on_scan(self, msg: RosLaserScan) -> None:
+        if self.phase != 'collecting' or not self._frame_ok(msg, '/observer/camera/scan'):
+            return
+        try:
+            ranges = scan_from_ros(msg, self.width)
+        except ValueError as exc:
+            warn_throttled(self, f'/observer/camera/scan: {exc}; dropped')
+            return
+        for frame in self.pairer.add_scan(time_from_ros(msg.header.stamp), ranges):
+            self._add_sample(*frame)
+
+    def _odom_at(self, t_s: float):
+        items = list(self.odom)
+        for (t0, p0), (t1, p1) in zip(items, items[1:]):
+            if t0 <= t_s <= t1:
+                f = 0.0 if t1 <= t0 else (t_s - t0) / (t1 - t0)
+                return compose(p0, f * relative(p0, p1))
+        return None
+
+    def _add_sample(self, t_s: float, image, ranges) -> None:
+        odom = self._odom_at(t_s)
+        if odom is None:
+            return
+        pose = compose(np.asarray(self.map.start_xyyaw), relative(self.odom0, odom))
+        self.samples.append(CalibrationSample(
+            tuple(float(v) for v in pose), tuple(detect(image, ranges, radii_m=self.radii)),
+            None if ranges is None else tuple(float(r) for r in ranges)))
+
+    # ------------------------------------------------------------------ phases
+
+    def _tick(self) -> None:
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if self.phase == 'collecting':
+            duration = (self.spin_turns * 2 * np.pi / max(self.spin_rate, 1e-3)) if self.spin \
+                else self.collect_s
+            elapsed = self.odom[-1][0] - self.t0 if self.odom else 0.0
+            if elapsed < duration:
+                if self.spin:
+                    cmd = RosTwist()
+                    cmd.angular.z = float(self.spin_rate)
+                    self.pub_cmd.publish(cmd)
+                return
+            if self.spin:
+                self.pub_cmd.publish(RosTwist())
+            self._finish()
+            self.t_done = now
+        elif self.phase == 'applying':
+            self._apply(now)
+
+    def _finish(self) -> None:
+        m = self.map
+        self.result = r = calibrate(self.samples, m.landmarks_xy, m.landmark_radii_m,
+                                    m.segments, m.max_range_m)
+        self.get_logger().info(
+            f'calibration from {len(self.samples)} frames: camera_yaw_offset_rad='
+            f'{r.camera_yaw_offset_rad:.5f} (+-{r.yaw_offset_sigma_rad:.1e}, '
+            f'{r.n_bearings} bearings), range_scale={r.range_scale:.5f} '
+            f'(+-{r.range_scale_sigma:.1e}, {r.n_ranges} ranges)')
+        if self.output_path:
+            folder = os.path.dirname(os.path.abspath(self.output_path))
+            os.makedirs(folder, exist_ok=True)
+            with open(self.output_path, 'w', encoding='utf-8') as f:
+                f.write(params_yaml(r, tuple(self.target_nodes) or ('tracker_node',)))
+        self.phase = 'applying' if self.target_nodes else 'done'
+
+    def _apply(self, now: float) -> None:
+        r = self.result
+        for name in self.target_nodes:
+            if name in self.applied or name in self.pending:
+                continue
+            service = name if name.startswith('/') else f'/{name}'
+            client = self._param_clients.get(name)
+            if client is None:
+                client = self._param_clients[name] = self.create_client(
+                    RosSetParameters, f'{service}/set_parameters')
+            if not client.service_is_ready():
+                continue
+            req = RosSetParameters.Request(parameters=[
+                _double('camera_yaw_offset_rad', r.camera_yaw_offset_rad),
+                _double('range_scale', r.range_scale)])
+            future = client.call_async(req)
+            self.pending[name] = future
+            future.add_done_callback(lambda f, n=name: self._applied(n, f))
+        if len(self.applied) == len(self.target_nodes):
+            self.phase = 'done'
+        elif now - self.t_done > self.apply_timeout_s:
+            missing = sorted(set(self.target_nodes) - self.applied)
+            self.get_logger().warning(f'calibration not applied to {missing} '
+                                      f'within {self.apply_timeout_s} s')
+            self.phase = 'done'
+
+    def _applied(self, name: str, future) -> None:
+        self.pending.pop(name, None)
+        res = future.result()
+        if res is not None and all(x.successful for x in res.results):
+            self.applied.add(name)
+            self.get_logger().info(f'calibration applied to {name}')
+        else:
+            warn_throttled(self, f'{name} refused the calibration parameters')
+
+
+def main(args=None) -> int:
+    """Run calibration_node."""
+    return spin_node(CalibrationNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,187 @@
+"""
+localizer_node: landmark detector + EKF localizer of the observer (issue 5).
+
+Subscribes /observer/odom (motion model), /observer/camera/image_raw and
+/observer/camera/scan (landmark posts by colour code, range from the scan) and
+publishes /observer/pose (PoseWithCovarianceStamped, frame map) from a timer
+every ``publish_period_s``, predicted to the current time with the last
+odometry twist.  ``camera_yaw_offset_rad`` and ``range_scale`` may be changed at
+run time (SetParameters), e.g. by calibration_node.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+import math
+
+from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovarianceStamped
+from msg_adapters.geometry import odometry_from_ros, time_from_ros
+from msg_adapters.perception import image_from_ros, pose_belief_to_ros, scan_from_ros
+from nav_msgs.msg import Odometry as RosOdometry
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from sensor_msgs.msg import Image as RosImage
+from sensor_msgs.msg import LaserScan as RosLaserScan
+from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
+                                          spin_node, warn_throttled)
+from tracker_planner.perception.detection import detect
+from tracker_planner.perception.localizer import LandmarkLocalizer, LocalizerConfig, PoseBelief
+from tracker_planner.perception.pipeline import FramePairer, PerceptionMap
+from tracker_planner.resources import resolve_scenario
+from tracker_planner.scenario import load_scenario
+
+CALIBRATION_PARAMS = ('camera_yaw_offset_rad', 'range_scale')
+
+
+class LocalizerNode(Node):
+    """EKF localization from wheel odometry and colour-coded landmark posts."""
+
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__('localizer_node', **node_kwargs)
+        scenario = load_scenario(resolve_scenario(declare(
+            self, 'scenario', 'default', 'Scenario name or path (landmarks, start pose).')))
+        self.map = PerceptionMap.from_scenario(scenario)
+        self.period_s = declare(self, 'publish_period_s', 0.04,
+                                'Period of /observer/pose (s); >= 20 Hz needs <= 0.05.')
+        start = [declare(self, f'initial_{k}', math.nan,
+                         f'Initial {k} in map; NaN takes the scenario start.')
+                 for k in ('x_m', 'y_m', 'yaw_rad')]
+        sx = declare(self, 'initial_sigma_xy_m', 0.1, 'Initial position std (m).')
+        syaw = declare(self, 'initial_sigma_yaw_rad', 0.05, 'Initial yaw std (rad).')
+        self.width = declare(self, 'image_width', 720, 'Expected image width / scan beams.')
+        self.height = declare(self, 'image_height', 32, 'Expected image height.')
+        self.camera_frame = declare(self, 'camera_frame', 'observer/camera',
+                                    'frame_id of image and scan.')
+        self.odom_frame = declare(self, 'odom_frame', 'observer/odom',
+                                  'frame_id of /observer/odom.')
+        self.max_image_age_s = declare(self, 'max_image_age_s', 0.8,
+                                       'Images older than this (vs odometry) are dropped.')
+        d = LocalizerConfig()
+        cfg = LocalizerConfig(
+            bearing_sigma_rad=declare(self, 'bearing_sigma_rad', d.bearing_sigma_rad,
+                                      'Landmark bearing noise std (rad).'),
+            range_sigma_m=declare(self, 'range_sigma_m', d.range_sigma_m,
+                                  'Landmark range noise std, constant part (m).'),
+            range_sigma_frac=declare(self, 'range_sigma_frac', d.range_sigma_frac,
+                                     'Landmark range noise std, proportional part.'),
+            use_range=declare(self, 'use_range', d.use_range,
+                              'Use scan ranges to landmarks (else bearings only).'),
+            odom_trans_sigma_per_m=declare(self, 'odom_trans_sigma_per_m',
+                                           d.odom_trans_sigma_per_m,
+                                           'Odometry position noise per metre travelled.'),
+            odom_rot_sigma_per_rad=declare(self, 'odom_rot_sigma_per_rad',
+                                           d.odom_rot_sigma_per_rad,
+                                           'Odometry yaw noise per radian turned.'),
+            odom_rot_sigma_per_m=declare(self, 'odom_rot_sigma_per_m',
+                                         d.odom_rot_sigma_per_m,
+                                         'Odometry yaw noise per metre travelled (rad/m).'),
+            gate_chi2=declare(self, 'gate_chi2', d.gate_chi2,
+                              'Mahalanobis gate (chi-square) for landmark measurements.'),
+            camera_yaw_offset_rad=declare(self, 'camera_yaw_offset_rad', 0.0,
+                                          'Camera yaw relative to base_link (calibration).'),
+            range_scale=declare(self, 'range_scale', 1.0,
+                                'Scan range scale bias (measured / true; calibration).'))
+        x0, y0, yaw0 = (s if math.isfinite(s) else d
+                        for s, d in zip(start, self.map.start_xyyaw))
+        initial = PoseBelief(0.0, (x0, y0, yaw0), ((sx ** 2, 0.0, 0.0), (0.0, sx ** 2, 0.0),
+                                                   (0.0, 0.0, syaw ** 2)))
+        self.localizer = LandmarkLocalizer(self.map.landmarks_xy, self.map.landmark_radii_m,
+                                           initial, cfg)
+        self.radii = self.map.radii_by_label()
+        self.twist = (0.0, 0.0)
+        self.have_odom = False
+        self.pairer = FramePairer()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.pub = self.create_publisher(RosPoseWithCovarianceStamped, '/observer/pose',
+                                         COMMAND_QOS)
+        self.create_subscription(RosOdometry, '/observer/odom', self._on_odom, SENSOR_QOS)
+        self.create_subscription(RosImage, '/observer/camera/image_raw', self._on_image,
+                                 SENSOR_QOS)
+        self.create_subscription(RosLaserScan, '/observer/camera/scan', self._on_scan,
+                                 SENSOR_QOS)
+        self.create_timer(self.period_s, self._publish)
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        cfg = self.localizer.config
+        for p in params:
+            if p.name in CALIBRATION_PARAMS:
+                value = p.value
+                if not all_finite(value) or (p.name == 'range_scale' and value <= 0):
+                    return SetParametersResult(successful=False,
+                                               reason=f'{p.name} must be finite (and > 0)')
+                cfg = replace(cfg, **{p.name: float(value)})
+        self.localizer.config = cfg
+        return SetParametersResult(successful=True)
+
+    def _on_odom(self, msg: RosOdometry) -> None:
+        if msg.header.frame_id != self.odom_frame:
+            warn_throttled(self, f'/observer/odom: frame_id {msg.header.frame_id!r}, '
+                           f'expected {self.odom_frame!r}; dropped')
+            return
+        t, pose, twist = odometry_from_ros(msg)
+        if not all_finite(pose.x_m, pose.y_m, pose.yaw_rad, twist.v_mps, twist.omega_radps) \
+                or max(abs(pose.x_m), abs(pose.y_m)) > 1e5:
+            warn_throttled(self, '/observer/odom: non-finite or huge pose/twist; dropped')
+            return
+        if self.have_odom and t < self.localizer.belief.t_s:
+            warn_throttled(self, '/observer/odom: stamp goes backwards; dropped')
+            return
+        self.localizer.on_odometry(t, pose)
+        self.twist = (twist.v_mps, twist.omega_radps)
+        self.have_odom = True
+
+    def _on_image(self, msg: RosImage) -> None:
+        if msg.header.frame_id != self.camera_frame:
+            warn_throttled(self, f'/observer/camera/image_raw: frame_id '
+                           f'{msg.header.frame_id!r}, expected {self.camera_frame!r}; dropped')
+            return
+        try:
+            image = image_from_ros(msg)
+        except ValueError as exc:
+            warn_throttled(self, f'/observer/camera/image_raw: {exc}; dropped')
+            return
+        if image.shape[:2] != (self.height, self.width):
+            warn_throttled(self, f'/observer/camera/image_raw: size {image.shape[1]} x '
+                           f'{image.shape[0]}, expected {self.width} x {self.height}; dropped')
+            return
+        for frame in self.pairer.add_image(time_from_ros(msg.header.stamp), image):
+            self._process(*frame)
+
+    def _on_scan(self, msg: RosLaserScan) -> None:
+        if msg.header.frame_id != self.camera_frame:
+            warn_throttled(self, f'/observer/camera/scan: frame_id {msg.header.frame_id!r}, '
+                           f'expected {self.camera_frame!r}; dropped')
+            return
+        try:
+            ranges = scan_from_ros(msg, self.width)
+        except ValueError as exc:
+            warn_throttled(self, f'/observer/camera/scan: {exc}; dropped')
+            return
+        for frame in self.pairer.add_scan(time_from_ros(msg.header.stamp), ranges):
+            self._process(*frame)
+
+    def _process(self, t_s: float, image: np.ndarray, ranges) -> None:
+        if self.have_odom and t_s < self.localizer.belief.t_s - self.max_image_age_s:
+            warn_throttled(self, '/observer/camera/image_raw: stale stamp; dropped')
+            return
+        detections = detect(image, ranges, radii_m=self.radii)
+        self.localizer.on_detections(t_s, detections)
+
+    def _publish(self) -> None:
+        now = self.get_clock().now().nanoseconds * 1e-9
+        belief = self.localizer.extrapolated(now, *self.twist) if self.have_odom \
+            else replace(self.localizer.belief, t_s=now)
+        if not all_finite(*belief.mean) or not math.isfinite(float(np.trace(belief.cov_array()))):
+            warn_throttled(self, '/observer/pose: estimate not finite; not published')
+            return
+        self.pub.publish(pose_belief_to_ros(belief))
+
+
+def main(args=None) -> int:
+    """Run localizer_node."""
+    return spin_node(LocalizerNode, args)
+
+
+if __name__ == '__main__':
+    main()

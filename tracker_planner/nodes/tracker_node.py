@@ -1,0 +1,177 @@
+"""
+tracker_node: the visual target tracker (issue 5).
+
+Segments the target colour in /observer/camera/image_raw, takes its range from
+/observer/camera/scan (or from its apparent width), transforms it into map with
+/observer/pose (the belief nearest the image stamp) and filters it with a
+constant-velocity Kalman filter with Mahalanobis gating.  Publishes
+/target/estimate (nav_msgs/Odometry, map, pose and twist covariance) and
+/target/detected (std_msgs/Bool) after every image and, predicted only, from a
+timer every ``publish_period_s``.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import replace
+
+from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovarianceStamped
+from msg_adapters.geometry import time_from_ros
+from msg_adapters.perception import (detected_to_ros, image_from_ros, pose_belief_from_ros,
+                                     scan_from_ros, track_to_ros)
+from nav_msgs.msg import Odometry as RosOdometry
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from sensor_msgs.msg import Image as RosImage
+from sensor_msgs.msg import LaserScan as RosLaserScan
+from std_msgs.msg import Bool as RosBool
+from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
+                                          spin_node, warn_throttled)
+from tracker_planner.perception.detection import detect
+from tracker_planner.perception.pipeline import FramePairer, PerceptionMap
+from tracker_planner.perception.target_tracker import TargetTracker, TrackerConfig
+from tracker_planner.resources import resolve_scenario
+from tracker_planner.scenario import load_scenario
+
+CALIBRATION_PARAMS = ('camera_yaw_offset_rad', 'range_scale')
+
+
+class TrackerNode(Node):
+    """Constant-velocity Kalman tracking of the target seen by the panoramic camera."""
+
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__('tracker_node', **node_kwargs)
+        scenario = load_scenario(resolve_scenario(declare(
+            self, 'scenario', 'default', 'Scenario name or path (target radius).')))
+        self.map = PerceptionMap.from_scenario(scenario)
+        self.period_s = declare(self, 'publish_period_s', 0.05,
+                                'Period of the predicted /target/estimate between images (s).')
+        self.width = declare(self, 'image_width', 720, 'Expected image width / scan beams.')
+        self.height = declare(self, 'image_height', 32, 'Expected image height.')
+        self.camera_frame = declare(self, 'camera_frame', 'observer/camera',
+                                    'frame_id of image and scan.')
+        self.max_pose_age_s = declare(self, 'max_pose_age_s', 0.5,
+                                      'Largest |image stamp - pose stamp| accepted (s).')
+        d = TrackerConfig()
+        radius = declare(self, 'target_radius_m', 0.0,
+                         'Target radius (m); 0 takes the scenario value.')
+        cfg = TrackerConfig(
+            accel_sigma_mps2=declare(self, 'accel_sigma_mps2', d.accel_sigma_mps2,
+                                     'White-acceleration std of the CV model (m/s^2).'),
+            bearing_sigma_rad=declare(self, 'bearing_sigma_rad', d.bearing_sigma_rad,
+                                      'Target bearing noise std (rad).'),
+            range_sigma_m=declare(self, 'range_sigma_m', d.range_sigma_m,
+                                  'Target scan range noise std, constant part (m).'),
+            range_sigma_frac=declare(self, 'range_sigma_frac', d.range_sigma_frac,
+                                     'Target scan range noise std, proportional part.'),
+            gate_chi2=declare(self, 'gate_chi2', d.gate_chi2,
+                              'Mahalanobis gate (chi-square, 2 dof).'),
+            reinit_after_rejects=declare(self, 'reinit_after_rejects', d.reinit_after_rejects,
+                                         'Restart the track after this many rejections.'),
+            target_radius_m=radius if radius > 0 else self.map.target_radius_m,
+            camera_yaw_offset_rad=declare(self, 'camera_yaw_offset_rad', 0.0,
+                                          'Camera yaw relative to base_link (calibration).'),
+            range_scale=declare(self, 'range_scale', 1.0,
+                                'Scan range scale bias (measured / true; calibration).'))
+        self.tracker = TargetTracker(cfg)
+        self.radii = self.map.radii_by_label()
+        self.poses: deque = deque(maxlen=200)
+        self.pairer = FramePairer()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.pub_estimate = self.create_publisher(RosOdometry, '/target/estimate', COMMAND_QOS)
+        self.pub_detected = self.create_publisher(RosBool, '/target/detected', COMMAND_QOS)
+        self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose',
+                                 self._on_pose, COMMAND_QOS)
+        self.create_subscription(RosImage, '/observer/camera/image_raw', self._on_image,
+                                 SENSOR_QOS)
+        self.create_subscription(RosLaserScan, '/observer/camera/scan', self._on_scan,
+                                 SENSOR_QOS)
+        self.create_timer(self.period_s, self._publish_prediction)
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        cfg = self.tracker.config
+        for p in params:
+            if p.name in CALIBRATION_PARAMS:
+                if not all_finite(p.value) or (p.name == 'range_scale' and p.value <= 0):
+                    return SetParametersResult(successful=False,
+                                               reason=f'{p.name} must be finite (and > 0)')
+                cfg = replace(cfg, **{p.name: float(p.value)})
+        self.tracker.config = cfg
+        return SetParametersResult(successful=True)
+
+    def _on_pose(self, msg: RosPoseWithCovarianceStamped) -> None:
+        if msg.header.frame_id != 'map':
+            warn_throttled(self, f'/observer/pose: frame_id {msg.header.frame_id!r}, '
+                           'expected map; dropped')
+            return
+        try:
+            self.poses.append(pose_belief_from_ros(msg))
+        except ValueError as exc:
+            warn_throttled(self, f'/observer/pose: {exc}; dropped')
+
+    def _on_image(self, msg: RosImage) -> None:
+        if msg.header.frame_id != self.camera_frame:
+            warn_throttled(self, f'/observer/camera/image_raw: frame_id '
+                           f'{msg.header.frame_id!r}, expected {self.camera_frame!r}; dropped')
+            return
+        try:
+            image = image_from_ros(msg)
+        except ValueError as exc:
+            warn_throttled(self, f'/observer/camera/image_raw: {exc}; dropped')
+            return
+        if image.shape[:2] != (self.height, self.width):
+            warn_throttled(self, f'/observer/camera/image_raw: size {image.shape[1]} x '
+                           f'{image.shape[0]}, expected {self.width} x {self.height}; dropped')
+            return
+        for frame in self.pairer.add_image(time_from_ros(msg.header.stamp), image):
+            self._process(*frame)
+
+    def _on_scan(self, msg: RosLaserScan) -> None:
+        if msg.header.frame_id != self.camera_frame:
+            warn_throttled(self, f'/observer/camera/scan: frame_id {msg.header.frame_id!r}, '
+                           f'expected {self.camera_frame!r}; dropped')
+            return
+        try:
+            ranges = scan_from_ros(msg, self.width)
+        except ValueError as exc:
+            warn_throttled(self, f'/observer/camera/scan: {exc}; dropped')
+            return
+        for frame in self.pairer.add_scan(time_from_ros(msg.header.stamp), ranges):
+            self._process(*frame)
+
+    def _process(self, t_s: float, image: np.ndarray, ranges) -> None:
+        if not self.poses:
+            warn_throttled(self, '/observer/camera/image_raw: no /observer/pose yet; '
+                           'image dropped')
+            return
+        pose = min(self.poses, key=lambda b: abs(b.t_s - t_s))
+        if abs(pose.t_s - t_s) > self.max_pose_age_s:
+            warn_throttled(self, f'/observer/camera/image_raw: no /observer/pose within '
+                           f'{self.max_pose_age_s} s of the image; dropped')
+            return
+        if self.tracker.state is not None and t_s < self.tracker.state.t_s:
+            warn_throttled(self, '/observer/camera/image_raw: stamp older than the track; '
+                           'dropped')
+            return
+        detections = detect(image, ranges, radii_m=self.radii)
+        state = self.tracker.step(t_s, detections, np.asarray(pose.mean), pose.cov_array())
+        if state is not None:
+            self.pub_estimate.publish(track_to_ros(state))
+        self.pub_detected.publish(detected_to_ros(state is not None and state.detected))
+
+    def _publish_prediction(self) -> None:
+        now = self.get_clock().now().nanoseconds * 1e-9
+        state = self.tracker.predict_to(now)
+        if state is None or state.t_s <= self.tracker.state.t_s:
+            return
+        self.pub_estimate.publish(track_to_ros(replace(state, detected=False)))
+
+
+def main(args=None) -> int:
+    """Run tracker_node."""
+    return spin_node(TrackerNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -57,3 +57,7 @@ def main(argv=None) -> int:
                          'visibility figures\n')
     print(f'wrote {os.path.join(out, "summary.json")}')
     return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -11,20 +11,29 @@ file per ``split_period_s`` so that a SIGKILLed recorder loses at most that much
 from __future__ import annotations
 
 import importlib
+import signal
+import time
 from typing import Optional
 
+import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                 QosReliability, QosTime)
-from tracker_planner.nodes.common import declare, spin_node
+from tracker_planner.nodes.common import declare
 from tracker_planner.trial.bag import BagExistsError, jazzy_typestore, ros_type_name
 from tracker_planner.trial.bag import SplitBagWriter
 from tracker_planner.trial.metrics import SCENARIO_KEY, STRATEGY_KEY
 
 #: Subscription depth: deep enough that a slow disk write drops nothing reliable.
 RECORD_DEPTH = 100
+#: On shutdown, keep draining until no message came for this long (s) ...
+DRAIN_QUIET_S = 0.3
+#: ... but never longer than this (s).
+DRAIN_MAX_S = 3.0
 
 
 def _qos_time(duration) -> QosTime:
@@ -109,6 +118,7 @@ class RecorderNode(Node):
         self.store = jazzy_typestore()
         self.system_clock = Clock(clock_type=ClockType.SYSTEM_TIME)
         self.subs: dict[str, object] = {}
+        self.received = 0
         self.skipped: set[str] = set()
         self.create_timer(discovery_period_s, self.discover)
         self.create_timer(max(0.05, self.split_period_s / 4.0), self.roll)
@@ -140,14 +150,16 @@ class RecorderNode(Node):
             self.get_logger().info(f'recording {topic} [{msgtype}]')
 
     def _make_callback(self, topic: str):
-        def callback(raw: bytes) -> None:
+        def callback(raw: bytes, info) -> None:
             if self.writer is None:
                 return
             if self.sim_time_stamps:
                 t_ns = self.get_clock().now().nanoseconds
             else:
-                t_ns = self.system_clock.now().nanoseconds
+                # The middleware's receive time: exact even when this callback runs late.
+                t_ns = info.get('received_timestamp') or self.system_clock.now().nanoseconds
             self.writer.write(topic, t_ns, raw)
+            self.received += 1
         return callback
 
     def roll(self) -> None:
@@ -165,8 +177,41 @@ class RecorderNode(Node):
 
 
 def main(args=None) -> int:
-    """Run the recorder until SIGINT/SIGTERM, then close the bag."""
-    return spin_node(RecorderNode, args)
+    """
+    Run the recorder until SIGINT/SIGTERM, drain what is queued, then close the bag.
+
+    rclpy's own signal handler would shut the context down at once and lose
+    the messages still queued in the middleware, so the recorder handles the
+    signals itself and keeps taking messages until none arrives for
+    DRAIN_QUIET_S (at most DRAIN_MAX_S).
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = []
+    previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    try:
+        node = RecorderNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        deadline = time.monotonic() + DRAIN_MAX_S
+        quiet_since, seen = time.monotonic(), node.received
+        while rclpy.ok() and time.monotonic() < deadline and \
+                time.monotonic() - quiet_since < DRAIN_QUIET_S:
+            executor.spin_once(timeout_sec=0.02)
+            if node.received != seen:
+                quiet_since, seen = time.monotonic(), node.received
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
 
 
 if __name__ == '__main__':

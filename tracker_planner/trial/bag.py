@@ -27,6 +27,7 @@ from rosbags.typesys.store import Typestore
 import yaml
 
 BAG_VERSION = 9
+_Dumper = getattr(yaml, 'CSafeDumper', yaml.SafeDumper)
 _TYPESTORE: Optional[Typestore] = None
 
 
@@ -81,6 +82,7 @@ class SplitBagWriter:
         self.typestore = typestore or jazzy_typestore()
         self._tmp = Path(tempfile.mkdtemp(prefix='.segment_', dir=self.path))
         self._topics: dict[str, _Topic] = {}
+        self._defs: dict[str, tuple[str, str]] = {}
         self._files: list[dict] = []
         self._writer: Optional[Writer] = None
         self._conns: dict[str, object] = {}
@@ -110,6 +112,9 @@ class SplitBagWriter:
         if msgtype not in self.typestore.fielddefs:
             raise KeyError(f'{msgtype} is not a ROS 2 Jazzy message type')
         self._topics[topic] = _Topic(topic, msgtype, tuple(qos))
+        if msgtype not in self._defs:  # computing these is slow: once per type
+            msgdef, _ = self.typestore.generate_msgdef(msgtype, ros_version=2)
+            self._defs[msgtype] = (msgdef, self.typestore.hash_rihs01(msgtype))
         if self._writer is not None:
             self._add_connection(self._topics[topic])
 
@@ -143,14 +148,15 @@ class SplitBagWriter:
 
     # ------------------------------------------------------------- internals
     def _add_connection(self, topic: _Topic) -> None:
+        msgdef, rihs01 = self._defs[topic.msgtype]
         self._conns[topic.name] = self._writer.add_connection(
-            topic.name, topic.msgtype, typestore=self.typestore,
+            topic.name, topic.msgtype, msgdef=msgdef, rihs01=rihs01,
             offered_qos_profiles=list(topic.qos))
 
     def _open_segment(self) -> None:
         name = f'{self.path.name}_{self._index}'
-        self._writer = Writer(self._tmp / name, version=BAG_VERSION,
-                              storage_plugin=StoragePlugin.MCAP)
+        self._writer = _SegmentWriter(self._tmp / name, version=BAG_VERSION,
+                                      storage_plugin=StoragePlugin.MCAP)
         for key, value in self.custom_data.items():
             self._writer.set_custom_data(key, value)
         self._writer.open()
@@ -165,7 +171,7 @@ class SplitBagWriter:
         if self._writer is None:
             return
         writer, self._writer = self._writer, None
-        writer.close()
+        writer.close_segment(self._segment_info(writer))
         name = f'{self.path.name}_{self._index}.mcap'
         seg_dir = writer.path
         os.replace(seg_dir / f'{seg_dir.name}.mcap', self.path / name)
@@ -180,6 +186,28 @@ class SplitBagWriter:
         else:
             (self.path / name).unlink()
         self._write_metadata()
+
+    def _segment_info(self, writer: Writer) -> str:
+        """Return the rosbag2 metadata of one file (stored inside the MCAP file)."""
+        from rosbags.rosbag2.metadata import dump_qos_v9
+        name = f'{self.path.name}_{self._index}.mcap'
+        start = self._seg_start_ns if self._seg_count else 0
+        info = {
+            'version': BAG_VERSION, 'storage_identifier': 'mcap',
+            'relative_file_paths': [name],
+            'duration': {'nanoseconds': max(0, self._seg_end_ns - start)},
+            'starting_time': {'nanoseconds_since_epoch': start},
+            'message_count': self._seg_count,
+            'topics_with_message_count': [
+                {'topic_metadata': {
+                    'name': c.topic, 'type': c.msgtype, 'serialization_format': 'cdr',
+                    'offered_qos_profiles': dump_qos_v9(list(self._topics[c.topic].qos)),
+                    'type_description_hash': c.digest},
+                 'message_count': writer.counts[c.id]} for c in writer.connections],
+            'compression_format': '', 'compression_mode': '',
+            'custom_data': dict(self.custom_data) or None, 'ros_distro': 'jazzy'}
+        return yaml.dump(info, Dumper=_Dumper, default_flow_style=False,
+                         sort_keys=False).strip()
 
     def _write_metadata(self) -> None:
         """Atomically rewrite metadata.yaml listing the closed files only."""
@@ -201,7 +229,7 @@ class SplitBagWriter:
                 {'topic_metadata': {
                     'name': t.name, 'type': t.msgtype, 'serialization_format': 'cdr',
                     'offered_qos_profiles': dump_qos_v9(list(t.qos)),
-                    'type_description_hash': self.typestore.hash_rihs01(t.msgtype)},
+                    'type_description_hash': self._defs[t.msgtype][1]},
                  'message_count': closed_counts.get(t.name, 0)}
                 for t in self._topics.values()],
             'compression_format': '',
@@ -212,8 +240,8 @@ class SplitBagWriter:
         }
         tmp = self.path / 'metadata.yaml.tmp'
         with open(tmp, 'w', encoding='utf-8') as stream:
-            yaml.safe_dump({'rosbag2_bagfile_information': info}, stream,
-                           default_flow_style=False, sort_keys=False)
+            yaml.dump({'rosbag2_bagfile_information': info}, stream, Dumper=_Dumper,
+                      default_flow_style=False, sort_keys=False)
             stream.flush()
             os.fsync(stream.fileno())
         os.replace(tmp, self.path / 'metadata.yaml')
@@ -224,6 +252,21 @@ class SplitBagWriter:
             for conn in self._writer.connections:
                 counts[conn.topic] -= self._writer.counts[conn.id]
         return counts
+
+
+class _SegmentWriter(Writer):
+    """
+    The rosbags Writer, closing its MCAP file with precomputed metadata text.
+
+    ``Writer.close`` formats the metadata with ruamel.yaml (about 0.1 s), too
+    slow to do every second; the split bag's metadata.yaml is written by
+    SplitBagWriter, so only the in-file copy is needed here.
+    """
+
+    def close_segment(self, metadata_text: str) -> None:
+        """Write the MCAP summary and footer; no metadata.yaml for this file."""
+        storage, self.storage = self.storage, None
+        storage.close(self.version, metadata_text)
 
 
 def open_bag(path: str | os.PathLike) -> Reader:
@@ -239,6 +282,53 @@ def open_bag(path: str | os.PathLike) -> Reader:
     reader = Reader(path)
     reader.open()
     return reader
+
+
+def iter_raw(path: str | os.PathLike,
+             topics: Optional[Sequence[str]] = None) -> Iterator[tuple[str, str, int, bytes]]:
+    """
+    Yield (topic, msgtype, bag time ns, raw CDR bytes) of a bag, file by file in time order.
+
+    MCAP bags are read with the mcap library (the rosbags reader parses every
+    file's QoS YAML with ruamel, about 0.3 s per file); other storages go
+    through rosbags.
+    """
+    path = Path(path)
+    info = _load_metadata(path)
+    if info.get('storage_identifier') != 'mcap':
+        reader = open_bag(path)
+        try:
+            conns = [c for c in reader.connections if topics is None or c.topic in topics]
+            for conn, t_ns, raw in reader.messages(connections=conns):
+                yield conn.topic, conn.msgtype, t_ns, raw
+        finally:
+            reader.close()
+        return
+    from mcap.reader import make_reader
+    files = [path / Path(name).name for name in info.get('relative_file_paths') or []]
+    missing = [str(f) for f in files if not f.is_file()]
+    if missing:
+        raise FileNotFoundError(f'{path}: bag files missing: {", ".join(missing)}')
+    wanted = None if topics is None else set(topics)
+    for name in files:
+        with open(name, 'rb') as stream:
+            reader = make_reader(stream)
+            for schema, channel, message in reader.iter_messages(
+                    topics=None if wanted is None else sorted(wanted), log_time_order=True):
+                msgtype = schema.name if schema is not None else ''
+                yield channel.topic, msgtype, message.log_time, message.data
+
+
+def _load_metadata(path: Path) -> dict:
+    meta = path / 'metadata.yaml'
+    if not meta.is_file():
+        raise FileNotFoundError(f'{path}: not a rosbag2 folder (no metadata.yaml)')
+    with open(meta, encoding='utf-8') as stream:
+        data = yaml.load(stream, Loader=getattr(yaml, 'CSafeLoader', yaml.SafeLoader)) or {}
+    info = data.get('rosbag2_bagfile_information') if isinstance(data, dict) else None
+    if not isinstance(info, dict):
+        raise ValueError(f'{meta}: no rosbag2_bagfile_information')
+    return info
 
 
 def read_messages(path: str | os.PathLike,

@@ -17,7 +17,7 @@ from typing import Optional
 
 import numpy as np
 from tracker_planner.scenario import Scenario, scenario_from_text
-from tracker_planner.trial.bag import jazzy_typestore, open_bag
+from tracker_planner.trial.bag import iter_raw, jazzy_typestore
 from tracker_planner.visibility import visible_mask
 
 #: custom_data keys the recorder writes into metadata.yaml (run_trial fills them).
@@ -140,45 +140,41 @@ def load_trial(bag_dir: str | os.PathLike, scenario: Optional[Scenario] = None) 
     strategy = custom.get(STRATEGY_KEY, '')
     counts: dict[str, int] = {}
     times: dict[str, list[float]] = {}
-    reader = open_bag(bag_dir)
-    try:
-        types = {c.topic: c.msgtype for c in reader.connections}
-        for conn, t_ns, raw in reader.messages():
-            topic = conn.topic
-            counts[topic] = counts.get(topic, 0) + 1
-            times.setdefault(topic, []).append(t_ns * 1e-9)
-            if topic not in decode:
-                continue
-            if topic == '/observer/camera/image_raw':
-                # Only the header is needed: skip decoding the pixels.
-                img_stamps.append(_image_stamp(raw))
-                continue
-            try:
-                msg = store.deserialize_cdr(raw, conn.msgtype)
-            except Exception:  # noqa: B902 - a damaged message is skipped, not fatal
-                continue
-            if topic in ('/observer/ground_truth', '/target/ground_truth', '/target/estimate'):
-                p = msg.pose.pose
-                rows[topic].append((_stamp(msg.header), p.position.x, p.position.y,
-                                    _yaw(p.orientation)))
-                if topic == '/target/estimate':
-                    c = np.asarray(msg.pose.covariance, dtype=float).reshape(6, 6)
-                    cov.append((_stamp(msg.header), c[:2, :2]))
-                    est_stamps.append(_stamp(msg.header))
-            elif topic == '/observer/pose':
-                p = msg.pose.pose
-                rows[topic].append((_stamp(msg.header), p.position.x, p.position.y,
-                                    _yaw(p.orientation)))
-            elif topic == '/planner/plan':
-                pts = np.array([[q.pose.position.x, q.pose.position.y] for q in msg.poses])
-                plans.append((_stamp(msg.header), pts.reshape(-1, 2)))
-            elif topic == '/target/detected':
-                det_t.append(t_ns * 1e-9)
-                det_v.append(bool(msg.data))
-            elif topic == '/diagnostics' and not strategy:
-                strategy = _strategy_from_diagnostics(msg)
-    finally:
-        reader.close()
+    types: dict[str, str] = {}
+    for topic, msgtype, t_ns, raw in iter_raw(bag_dir):
+        types[topic] = msgtype
+        counts[topic] = counts.get(topic, 0) + 1
+        times.setdefault(topic, []).append(t_ns * 1e-9)
+        if topic not in decode:
+            continue
+        if topic == '/observer/camera/image_raw':
+            # Only the header is needed: skip decoding the pixels.
+            img_stamps.append(_image_stamp(raw))
+            continue
+        try:
+            msg = store.deserialize_cdr(raw, msgtype)
+        except Exception:  # noqa: B902 - a damaged message is skipped, not fatal
+            continue
+        if topic in ('/observer/ground_truth', '/target/ground_truth', '/target/estimate'):
+            p = msg.pose.pose
+            rows[topic].append((_stamp(msg.header), p.position.x, p.position.y,
+                                _yaw(p.orientation)))
+            if topic == '/target/estimate':
+                c = np.asarray(msg.pose.covariance, dtype=float).reshape(6, 6)
+                cov.append((_stamp(msg.header), c[:2, :2]))
+                est_stamps.append(_stamp(msg.header))
+        elif topic == '/observer/pose':
+            p = msg.pose.pose
+            rows[topic].append((_stamp(msg.header), p.position.x, p.position.y,
+                                _yaw(p.orientation)))
+        elif topic == '/planner/plan':
+            pts = np.array([[q.pose.position.x, q.pose.position.y] for q in msg.poses])
+            plans.append((_stamp(msg.header), pts.reshape(-1, 2)))
+        elif topic == '/target/detected':
+            det_t.append(t_ns * 1e-9)
+            det_v.append(bool(msg.data))
+        elif topic == '/diagnostics' and not strategy:
+            strategy = _strategy_from_diagnostics(msg)
     cov.sort(key=lambda item: item[0])
     return TrialData(
         scenario=scenario, strategy=strategy,

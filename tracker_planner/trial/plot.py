@@ -13,10 +13,11 @@ from __future__ import annotations
 import os
 from typing import Optional
 
+from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon as MplPolygon
 import numpy as np
-from tracker_planner.plotting import draw_scenario, save_figure
+from tracker_planner.plotting import draw_scenario
 from tracker_planner.trial.metrics import loss_periods, TrialData, visibility_samples
 from tracker_planner.trial.view import visible_region_xy
 
@@ -35,15 +36,16 @@ def plot_trial(data: TrialData, path: str | os.PathLike, n_frames: int = 6,
     if sc is None or not len(obs) or not len(tgt):
         ax.text(0.5, 0.5, 'no scenario or no ground truth in the bag', ha='center',
                 transform=ax.transAxes)
-        return save_figure(fig, path)
+        return _save(fig, path)
     t, vis = visibility_samples(sc, obs, tgt)
     t0 = t[0]
     draw_scenario(ax, sc, starts=False)
     obs_at = obs.at(t)
     step = max(1, len(t) // 80)
-    for i in range(0, len(t), step):
-        ax.plot([obs_at[i, 0], tgt.xy[i, 0]], [obs_at[i, 1], tgt.xy[i, 1]],
-                color=SEEN if vis[i] else LOST, linewidth=0.5, alpha=0.5, zorder=1)
+    idx = np.arange(0, len(t), step)
+    ax.add_collection(LineCollection(
+        np.stack([obs_at[idx], tgt.xy[idx]], axis=1),
+        colors=[SEEN if v else LOST for v in vis[idx]], linewidths=0.5, alpha=0.5, zorder=1))
     ax.plot(obs.xy[:, 0], obs.xy[:, 1], color='black', linewidth=1.5, label='observer')
     ax.plot(tgt.xy[:, 0], tgt.xy[:, 1], color='#1f5fbf', linewidth=1.5, label='target')
     lost_xy = np.where(~vis[:, None], tgt.xy, np.nan)
@@ -84,4 +86,15 @@ def plot_trial(data: TrialData, path: str | os.PathLike, n_frames: int = 6,
     tl.set_yticks([0, 1], ['lost', 'seen'])
     tl.set_xlim(0, max(t[-1] - t0, 1e-3))
     tl.set_xlabel('simulated time (s)')
-    return save_figure(fig, path)
+    return _save(fig, path)
+
+
+def _save(fig: Figure, path: str | os.PathLike) -> str:
+    """Save with a fixed layout (tight_layout over eight axes takes seconds)."""
+    fig.subplots_adjust(left=0.04, right=0.99, top=0.95, bottom=0.07, wspace=0.25,
+                        hspace=0.3)
+    folder = os.path.dirname(os.fspath(path))
+    if folder:
+        os.makedirs(folder, exist_ok=True)
+    fig.savefig(os.fspath(path), dpi=100)
+    return os.fspath(path)

@@ -1,0 +1,26 @@
+# Default settings of a simulated trial (run_trial and launch/trial.launch.py).
+# Command-line options of run_trial override the first block.
+scenario: default              # name under config/scenarios/ or a YAML path
+strategy: max_escape_time      # tracker_planner.strategies registry name
+duration_s: 60.0               # simulated seconds
+real_time_factor: 1.0          # simulated seconds per wall second
+seed: 0
+startup_timeout_s: 40.0        # wall seconds for every node to join the graph
+first_clock_timeout_s: 20.0    # wall seconds for /clock to start after sim_node joined
+stall_timeout_s: 15.0          # wall seconds without /clock progress ends the trial
+shutdown_timeout_s: 5.0        # wall seconds per escalation step (SIGINT, SIGTERM, SIGKILL)
+# Every node is its own process: python -m tracker_planner.nodes.<name>, with
+# --params-file config/<name>.yaml and use_sim_time true (except sim_node).
+# critical: the trial ends when such a node dies (its data or its clock is gone).
+nodes:
+  - {name: recorder_node, namespace: /, critical: true}
+  - {name: gui_node, namespace: /}
+  - {name: driver_node, namespace: /observer}
+  - {name: driver_node, namespace: /target}
+  - {name: target_node, namespace: /}
+  - {name: calibration_node, namespace: /}
+  - {name: localizer_node, namespace: /}
+  - {name: tracker_node, namespace: /}
+  - {name: planner_node, namespace: /}
+  - {name: controller_node, namespace: /}
+  - {name: sim_node, namespace: /, critical: true, sim_time: false, last: true}

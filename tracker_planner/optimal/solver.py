@@ -31,34 +31,51 @@ _MODES = {WORST: 0, EXPECTED: 1}
 
 
 @numba.njit(cache=True)
-def _target_reduce(v, tgt_next, mode, out):  # pragma: no cover - compiled
-    """out[o, t] = max (mode 0), mean (1) or min (2) of v[o, t'] over t's valid moves."""
+def _target_reduce_kernel(v, filled, weight, mode, out):  # pragma: no cover - compiled
+    """
+    out[o, t] = max (mode 0), weighted sum (1) or min (2) of v[o, filled[a, t]] over a.
+
+    ``filled`` (At, Nt) has invalid moves replaced by stay (harmless for max and min)
+    and ``weight[a, t]`` is 1/count for valid moves, 0 otherwise (the uniform mean).
+    """
     n_o, n_t = v.shape
-    n_a = tgt_next.shape[1]
+    n_a = filled.shape[0]
     for o in range(n_o):
-        for t in range(n_t):
+        row = v[o]
+        acc = out[o]
+        idx = filled[0]
+        if mode == 1:
+            w = weight[0]
+            for t in range(n_t):
+                acc[t] = row[idx[t]] * w[t]
+        else:
+            for t in range(n_t):
+                acc[t] = row[idx[t]]
+        for a in range(1, n_a):
+            idx = filled[a]
             if mode == 0:
-                acc = -np.inf
-                for a in range(n_a):
-                    j = tgt_next[t, a]
-                    if j >= 0 and v[o, j] > acc:
-                        acc = v[o, j]
+                for t in range(n_t):
+                    acc[t] = max(acc[t], row[idx[t]])
             elif mode == 1:
-                acc = 0.0
-                cnt = 0
-                for a in range(n_a):
-                    j = tgt_next[t, a]
-                    if j >= 0:
-                        acc += v[o, j]
-                        cnt += 1
-                acc /= cnt
+                w = weight[a]
+                for t in range(n_t):
+                    acc[t] += row[idx[t]] * w[t]
             else:
-                acc = np.inf
-                for a in range(n_a):
-                    j = tgt_next[t, a]
-                    if j >= 0 and v[o, j] < acc:
-                        acc = v[o, j]
-            out[o, t] = acc
+                for t in range(n_t):
+                    acc[t] = min(acc[t], row[idx[t]])
+
+
+def _target_tables(tgt_next: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    valid = tgt_next >= 0
+    filled = np.where(valid, tgt_next, np.arange(len(tgt_next))[:, None]).astype(np.int32)
+    weight = (valid / valid.sum(axis=1, keepdims=True)).astype(np.float32)
+    return np.ascontiguousarray(filled.T), np.ascontiguousarray(weight.T)
+
+
+def _target_reduce(v, tgt_next, mode, out):
+    """out[o, t] = max (mode 0), uniform mean (1) or min (2) of v[o, t'] over t's moves."""
+    filled, weight = _target_tables(tgt_next)
+    _target_reduce_kernel(v, filled, weight, mode, out)
 
 
 @numba.njit(cache=True)

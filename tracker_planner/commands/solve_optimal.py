@@ -35,6 +35,9 @@ from tracker_planner.optimal.strategies import auto_resolution_m
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 
+#: Largest grid before the joint game (nodes squared states) cannot fit in memory.
+MAX_GRID_NODES = 10_000
+
 
 def _parser() -> ArgumentParser:
     p = ArgumentParser(prog='solve_optimal', description=(
@@ -116,6 +119,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         raise InputError(f'--motion-cost must be a finite number >= 0, got {args.motion_cost}')
     scenario = load_scenario(resolve_scenario(args.scenario))
     h = args.resolution or auto_resolution_m(scenario)
+    ws = scenario.workspace
+    cells = math.ceil(ws.width / h) * math.ceil(ws.height / h)
+    if cells > MAX_GRID_NODES:  # the joint game has cells**2 states
+        raise InputError(f'--resolution {h:g}: {cells} grid nodes is too many (at most '
+                         f'{MAX_GRID_NODES}); use a coarser --resolution')
     config = GameConfig(resolution_m=h, stage_period_s=args.stage_period, metric=args.metric,
                         motion_cost=args.motion_cost, motion=scenario.loss.motion)
     t0 = time.perf_counter()

@@ -37,6 +37,10 @@ def command(func: Callable[[Optional[Sequence[str]]], int]) -> Callable:
             text = ' '.join(part.strip() for part in str(exc).splitlines() if part.strip())
             sys.stderr.write(f'{prog}: error: {text}\n')
             return EXIT_BAD_INPUT
+        except MemoryError:
+            sys.stderr.write(f'{prog}: error: out of memory (ask for a smaller problem, '
+                             'e.g. a coarser resolution)\n')
+            return EXIT_BAD_INPUT
         except KeyboardInterrupt:
             sys.stderr.write(f'{prog}: interrupted\n')
             return 130

@@ -330,3 +330,36 @@ def test_commands_package_is_a_namespace_we_can_scan():
                if isinstance(getattr(m, 'main', None), types.FunctionType)
                and hasattr(m.main, '__wrapped__')}
     assert not unknown, f'commands not fuzzed yet: {sorted(unknown)}'
+
+
+# ------------------------------------------------- semantic probes (found by fuzzing)
+
+PROBES = [
+    ('solve_optimal', ['default', '--resolution', '1e-9', '--no-plot']),
+    ('solve_optimal', ['default', '--discount', '1.5', '--no-plot']),
+    ('solve_optimal', ['default', '--motion-cost', 'nan', '--no-plot']),
+    ('plan_offline', ['fig3a', '--resolution', '1e-6']),
+    ('plan_offline', ['default']),
+    ('plan_offline', ['fig3a', '--headings', '100000000']),
+    ('render_scenario', ['default', '--point', '100', '100']),
+    ('render_scenario', ['default', '--point', 'nan', '1']),
+    ('render_scenario', ['default', '--out', '/proc/nope/x.png']),
+    ('run_trial', ['--domain-id', '500']),
+    ('run_trial', ['--strategy', 'nope']),
+    ('run_trial', ['--config', '/nonexistent/trial.yaml']),
+    ('run_trial', ['--real-time-factor', '1e308', '--duration', 'inf']),
+    ('evaluate', ['--trials', '0']),
+    ('evaluate', ['--strategies', 'nope']),
+]
+
+
+@pytest.mark.parametrize('name,argv', PROBES, ids=[' '.join([n] + a) for n, a in PROBES])
+def test_semantic_probe(name, argv, tmp_path):
+    main = _load_main(name)
+    cwd = os.getcwd()
+    os.chdir(tmp_path)
+    try:
+        code, _, stderr = run_in_process(main, argv)
+    finally:
+        os.chdir(cwd)
+    assert_clear_error(name, argv, code, stderr)

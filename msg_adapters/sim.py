@@ -24,7 +24,7 @@ from sim_world.world import RobotState
 from tracker_planner.pose import Pose2D, Twist2D
 
 __all__ = ['camera_frame_to_ros', 'clock_from_ros', 'clock_to_ros', 'drive_command_from_ros',
-           'drive_command_to_ros',
+           'drive_command_to_ros', 'fill_odometry_ros', 'odometry_message',
            'ground_truth_to_ros', 'image_from_ros', 'image_to_ros', 'sim_odometry_to_ros',
            'scan_from_ros', 'scan_to_ros', 'scan_ranges_from_ros']
 
@@ -79,6 +79,39 @@ def sim_odometry_to_ros(pose: Pose2D, twist: Twist2D, t_s: float, robot: str,
     """Return wheel odometry as nav_msgs/Odometry ``<robot>/odom`` -> ``<robot>/base_link``."""
     return odometry_to_ros(t_s, f'{robot}/odom', f'{robot}/base_link', pose, twist,
                            pose_cov3, twist_cov3)
+
+
+def odometry_message(frame_id: str, child_frame_id: str) -> RosOdometry:
+    """Return an empty nav_msgs/Odometry with its frames set, for :func:`fill_odometry_ros`."""
+    msg = odometry_to_ros(0.0, frame_id, child_frame_id, Pose2D(0.0, 0.0, 0.0), Twist2D())
+    return msg
+
+
+def fill_odometry_ros(msg: RosOdometry, t_s: float, pose: Pose2D, twist: Twist2D,
+                      pose_cov3: Optional[Sequence[Sequence[float]]] = None) -> RosOdometry:
+    """
+    Overwrite stamp, pose, twist (and the pose covariance's x, y, yaw block) in place.
+
+    The same result as :func:`msg_adapters.geometry.odometry_to_ros` for the same
+    frames, about 20 times cheaper: sim_node reuses one message per topic.
+    """
+    ns = int(round(t_s * 1e9))
+    msg.header.stamp.sec = ns // 1_000_000_000
+    msg.header.stamp.nanosec = ns % 1_000_000_000
+    p = msg.pose.pose
+    p.position.x = float(pose.x_m)
+    p.position.y = float(pose.y_m)
+    p.orientation.z = math.sin(pose.yaw_rad / 2)
+    p.orientation.w = math.cos(pose.yaw_rad / 2)
+    msg.twist.twist.linear.x = float(twist.v_mps)
+    msg.twist.twist.angular.z = float(twist.omega_radps)
+    if pose_cov3 is not None:
+        cov = msg.pose.covariance
+        idx = (0, 1, 5)
+        for a in range(3):
+            for b in range(3):
+                cov[idx[a] * 6 + idx[b]] = float(pose_cov3[a][b])
+    return msg
 
 
 def drive_command_from_ros(msg: RosTwist) -> tuple[float, float]:

@@ -72,13 +72,14 @@ class _Avoider:
         A heading is free when the robot can travel ``lookahead_m`` along it; if
         none is, the one with the most room is returned.
         """
+        first = self.free_distance(x, y, np.array([desired]))[0]
+        if first >= self.lookahead:
+            return desired, float(first)
         headings = np.concatenate([[desired], desired + self.offsets[1:]])
         free = self.free_distance(x, y, headings)
         ok = free >= self.lookahead
-        if ok[0]:
-            return desired, float(free[0])
         if ok.any():
-            dev = np.abs(np.array([wrap_angle(h - desired) for h in headings]))
+            dev = np.abs((headings - desired + np.pi) % (2 * np.pi) - np.pi)
             dev[~ok] = np.inf
             i = int(np.argmin(dev))
         else:
@@ -188,10 +189,12 @@ class EvasiveBehaviour:
     along its bisector, plus ``shadow_m`` further away from the observer.
     A spot counts when the observer-spot segment crosses an obstacle edge (or
     the spot lies beyond the sensor's max range) and it is free with clearance.
+    The spots are recomputed when the observer moved more than ``recompute_m``.
     """
 
     def __init__(self, scenario: Scenario, motion: EvasiveMotion,
-                 clearance_m: float = 0.15, shadow_m: float = 0.6) -> None:
+                 clearance_m: float = 0.15, shadow_m: float = 0.6,
+                 recompute_m: float = 0.1) -> None:
         self.scenario = scenario
         self.speed = min(motion.speed if motion.speed is not None else scenario.target.max_speed,
                          scenario.target.max_speed)
@@ -213,6 +216,9 @@ class EvasiveBehaviour:
                 normals.append(out)
         self.corners = np.array(base).reshape(-1, 2)
         self.goal: Optional[np.ndarray] = None
+        self.recompute_m = recompute_m
+        self._spots_for: Optional[np.ndarray] = None
+        self._spots = np.zeros((0, 2))
 
     def visible(self, observer_xy: np.ndarray, points: np.ndarray) -> np.ndarray:
         """Return bool (N,): points the observer sees (no obstacle edge crossed, in range)."""
@@ -247,7 +253,10 @@ class EvasiveBehaviour:
         if not self.visible(obs, me[None])[0]:
             self.goal = None
             return 0.0, 0.0
-        spots = self.hiding_spots(obs)
+        if self._spots_for is None or np.hypot(*(obs - self._spots_for)) > self.recompute_m:
+            self._spots = self.hiding_spots(obs)
+            self._spots_for = obs
+        spots = self._spots
         if spots.shape[0] == 0:
             away = me - obs
             desired = math.atan2(away[1], away[0])

@@ -19,7 +19,7 @@ Contract (HELPERS.md, shared with perception):
   exact (a too-near obstacle still hides what is behind it).
 - Depth shading multiplies the colour by ``clip(1 - 0.65 * d / max_range, 0.35, 1)``
   (1 near, 0.35 at max range); Gaussian pixel noise (std ``pixel_noise_std``) is
-  added on top and the result clipped to [0, 255] and rounded. The noise of a
+  added on top (rounded to integers) and the result clipped to [0, 255]. The noise of a
   frame is a window at a random offset into a seeded bank of 8 frames of
   normals (independent pixels within a frame; cheap).
 - ``ranges_m[c]`` is the range seen by column c times ``range_scale`` (a bias for
@@ -39,7 +39,9 @@ Example (saves the camera image as a PNG)::
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 import math
+import os
 from typing import Optional
 
 import numpy as np
@@ -112,6 +114,18 @@ def bearing_to_column(bearing_rad: float, width: int) -> float:
     return b * width / (2.0 * math.pi) - 0.5
 
 
+@functools.lru_cache(maxsize=1)
+def _numba_cast():
+    """Return the compiled ray caster, or None (numba missing or TRACKER_PLANNER_NO_NUMBA)."""
+    if os.environ.get('TRACKER_PLANNER_NO_NUMBA'):
+        return None
+    try:
+        from sim_world import _raycast_numba
+    except ImportError:  # pragma: no cover - numba is a declared dependency
+        return None
+    return _raycast_numba.cast
+
+
 class Camera:
     """
     Ray-casting renderer for one scenario (static geometry prepared once).
@@ -157,6 +171,9 @@ class Camera:
             top[3 + i], bottom[3 + i] = code[0], code[1]
         self.top, self.bottom = top, bottom
         self._bank: Optional[np.ndarray] = None
+        # kernel kind (-1 none, 0 segment, 1 + j circle j) + 1 -> HIT_* label
+        self._kind_label = np.concatenate([[HIT_NONE, HIT_OBSTACLE],
+                                           np.arange(n) + HIT_LANDMARK0, [HIT_TARGET]])
         self._circle_label = np.concatenate([np.arange(n) + HIT_LANDMARK0, [HIT_TARGET]])
 
     def _noise(self, shape: tuple[int, ...]) -> np.ndarray:
@@ -164,8 +181,8 @@ class Camera:
         # take a window at a random offset in a bank of _NOISE_BANK_FRAMES frames.
         size = int(np.prod(shape))
         if self._bank is None:
-            self._bank = (self.rng.standard_normal(size * _NOISE_BANK_FRAMES, dtype=np.float32)
-                          * np.float32(self.config.pixel_noise_std))
+            self._bank = np.rint(self.rng.standard_normal(size * _NOISE_BANK_FRAMES)
+                                 * self.config.pixel_noise_std).astype(np.int16)
         off = int(self.rng.integers(0, size * (_NOISE_BANK_FRAMES - 1)))
         return self._bank[off:off + size].reshape(shape)
 
@@ -178,14 +195,24 @@ class Camera:
         limits (label HIT_NONE and +inf where nothing is hit).
         """
         ang = camera_yaw_rad + self.bearings
-        dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-        origin = np.array([x_m, y_m])
-        t_seg, i_seg = geometry.ray_segments(origin, dirs, self.edges_a, self.edges_b)
+        dirs = np.empty((len(ang), 2))
+        np.cos(ang, out=dirs[:, 0])
+        np.sin(ang, out=dirs[:, 1])
         centres, radii = self.centres, self.radii
         if target_xy is None:
             centres, radii = centres[:-1], radii[:-1]
         else:
             centres[-1] = target_xy
+        kernel = _numba_cast()
+        if kernel is not None:
+            dist = np.empty(len(ang))
+            kind = np.empty(len(ang), dtype=np.int64)
+            kernel(float(x_m), float(y_m), dirs, self.edges_a, self.edges_b, centres, radii,
+                   dist, kind)
+            label = self._kind_label[kind + 1]
+            return dist, label
+        origin = np.array([x_m, y_m])
+        t_seg, i_seg = geometry.ray_segments(origin, dirs, self.edges_a, self.edges_b)
         t_c, i_c = geometry.ray_circles(origin, dirs, centres, radii)
         circle = t_c < t_seg
         dist = np.where(circle, t_c, t_seg)
@@ -207,18 +234,16 @@ class Camera:
         valid = (dist >= self.min_range) & (dist <= self.max_range) & self.in_fov
         label = np.where(valid, label, HIT_NONE)
         shade = np.clip(1.0 - (1.0 - SHADE_MIN) * dist / self.shade_range, SHADE_MIN, 1.0)
-        shade = np.where(valid, shade, 1.0).astype(np.float32)[:, None]
-        top = self.top[label + 1] * shade
-        bottom = self.bottom[label + 1] * shade
+        shade = np.where(valid, shade, 1.0)[:, None]
         h = cfg.height
         half = h // 2
-        img = np.empty((h, cfg.width, 3), dtype=np.float32)
-        img[:half] = top[None]
-        img[half:] = bottom[None]
+        img = np.empty((h, cfg.width, 3), dtype=np.int16)
+        img[:half] = np.rint(self.top[label + 1] * shade).astype(np.int16)[None]
+        img[half:] = np.rint(self.bottom[label + 1] * shade).astype(np.int16)[None]
         if cfg.pixel_noise_std > 0.0:
             img += self._noise(img.shape)
-        np.clip(img, 0.0, 255.0, out=img)
-        image = np.rint(img).astype(np.uint8)
+        np.clip(img, 0, 255, out=img)
+        image = img.astype(np.uint8)
         ranges = dist * cfg.range_scale
         if cfg.range_noise_std_m > 0.0:
             ranges = ranges + self.rng.standard_normal(ranges.shape) * cfg.range_noise_std_m

@@ -77,7 +77,7 @@ class WorldConfig:
     defaults here (``default_max_accel_mps2``, ``default_max_turn_rate_radps``).
     """
 
-    substep_s: float = 0.01
+    substep_s: float = 0.02
     odom_dist_noise_per_sqrt_m: float = 0.01
     odom_yaw_noise_per_sqrt_m: float = 0.01
     odom_dist_scale_error: float = 0.0
@@ -134,7 +134,8 @@ class _Robot:
     vx: float = 0.0
     vy: float = 0.0
     odom: list = field(default_factory=lambda: [0.0, 0.0, 0.0])  # x, y, steering
-    before: object = None
+    px: float = 0.0
+    py: float = 0.0
     desired: tuple = (0.0, 0.0)
     prev_steer: float = 0.0
     travelled_m: float = 0.0
@@ -166,6 +167,8 @@ class World:
         self.seed = int(seed)
         self._rng = np.random.default_rng([self.seed, 4])
         self.time_s = 0.0
+        self._noisy = (self.config.odom_dist_noise_per_sqrt_m > 0.0
+                       or self.config.odom_yaw_noise_per_sqrt_m > 0.0)
         self._camera: Optional[Camera] = None
         ws = scenario.workspace
 
@@ -211,6 +214,7 @@ class World:
                            max_accel=accel, max_turn_rate=turn, steer=float(spec.heading))
             robot.odom = [float(start[0]), float(start[1]), float(spec.heading)]
             robot.prev_steer = robot.steer
+            robot.px, robot.py = float(start[0]), float(start[1])
             body.velocity_func = _velocity_control(robot)
             self._robots[name] = robot
 
@@ -253,24 +257,23 @@ class World:
             r.speed += dv
             r.steer_rate = min(max(r.cmd_steer_rate, -r.max_turn_rate), r.max_turn_rate)
             r.steer = wrap_angle(r.steer + r.steer_rate * h)
-            r.turret_offset = wrap_angle(r.turret_offset + r.cmd_turret_rate * h)
+            if r.cmd_turret_rate:
+                r.turret_offset = wrap_angle(r.turret_offset + r.cmd_turret_rate * h)
             r.desired = (r.speed * math.cos(r.steer), r.speed * math.sin(r.steer))
-            r.before = r.body.position
         self.space.step(h)
         cfg = self.config
-        noisy = (cfg.odom_dist_noise_per_sqrt_m > 0.0 or cfg.odom_yaw_noise_per_sqrt_m > 0.0)
         for r in robots:
-            pos = r.body.position
-            before = r.before
-            r.vx = (pos.x - before.x) / h
-            r.vy = (pos.y - before.y) / h
+            x, y = r.body.position
+            dx, dy = x - r.px, y - r.py
+            r.px, r.py = x, y
+            r.vx = dx / h
+            r.vy = dy / h
             # Wheel odometry. pymunk integrates positions with the velocity solved in
             # the previous substep, so this substep's travel is along that steering.
-            c, s = math.cos(r.prev_steer), math.sin(r.prev_steer)
-            ds = (pos.x - before.x) * c + (pos.y - before.y) * s
+            ds = dx * math.cos(r.prev_steer) + dy * math.sin(r.prev_steer)
             ds_m = ds * (1.0 + cfg.odom_dist_scale_error)
-            dsteer_m = r.steer_rate * h + cfg.odom_yaw_drift_radps * h
-            if noisy and ds != 0.0:
+            dsteer_m = (r.steer_rate + cfg.odom_yaw_drift_radps) * h
+            if self._noisy and ds != 0.0:
                 z = self._rng.standard_normal(2)
                 root = math.sqrt(abs(ds))
                 ds_m += cfg.odom_dist_noise_per_sqrt_m * root * z[0]
@@ -289,8 +292,7 @@ class World:
     def state(self, robot: str) -> RobotState:
         """Return the ground-truth state of ``'observer'`` or ``'target'`` in ``map``."""
         r = self._robots[robot]
-        p = r.body.position
-        return RobotState(x_m=float(p.x), y_m=float(p.y),
+        return RobotState(x_m=r.px, y_m=r.py,
                           yaw_rad=wrap_angle(r.steer + r.turret_offset),
                           speed_mps=r.speed, steer_rate_radps=r.steer_rate,
                           steer_rad=r.steer, vx_mps=r.vx, vy_mps=r.vy,
@@ -338,6 +340,7 @@ class World:
         r.odom = [float(x_m), float(y_m), r.steer]
         r.prev_steer = r.steer
         r.desired = (0.0, 0.0)
+        r.px, r.py = float(x_m), float(y_m)
         self.space.reindex_shapes_for_body(r.body)
 
     def render_camera(self) -> CameraFrame:

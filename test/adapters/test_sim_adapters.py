@@ -57,3 +57,15 @@ def test_drive_command_round_trip_and_rejects_bad_values():
         msg.linear.x, msg.angular.z = v, w
         with pytest.raises(ValueError):
             drive_command_from_ros(msg)
+
+
+def test_fill_odometry_matches_a_fresh_message():
+    from msg_adapters.geometry import odometry_to_ros
+    from msg_adapters.sim import fill_odometry_ros, odometry_message
+    cov = [[1e-4, 2e-5, 0.0], [2e-5, 3e-4, 0.0], [0.0, 0.0, 5e-4]]
+    msg = odometry_message('target/odom', 'target/base_link')
+    fill_odometry_ros(msg, 1.0, Pose2D(9.0, 9.0, 3.0), Twist2D(1.0, 1.0))  # overwritten below
+    fill_odometry_ros(msg, 12.25, Pose2D(1.0, -2.0, -0.7), Twist2D(0.3, -0.1), cov)
+    ref = odometry_to_ros(12.25, 'target/odom', 'target/base_link', Pose2D(1.0, -2.0, -0.7),
+                          Twist2D(0.3, -0.1), cov)
+    assert msg == ref

@@ -2,8 +2,9 @@
 sim_node: steps the sim_world World and publishes /clock, odometry, ground truth and camera.
 
 It runs on a wall-clock (steady) timer and is the source of sim time: every
-``tick_period_s`` of wall time it advances the world by ``tick_period_s *
-real_time_factor`` seconds in fixed ``step_period_s`` steps, publishing each
+``tick_period_s`` of wall time it advances the world by the elapsed wall time
+times ``real_time_factor`` (at most 4 ticks' worth, so an overloaded machine
+runs slower rather than jumping) in fixed ``step_period_s`` steps, publishing each
 topic whenever its period (in sim time) is due, stamped with sim time. It never
 follows /clock itself. Drive commands older than ``cmd_timeout_s`` (sim time)
 are replaced by a stop (a safety net behind driver_node's own watchdog).
@@ -12,10 +13,11 @@ are replaced by a stop (a safety net behind driver_node's own watchdog).
 from __future__ import annotations
 
 import math
+import time
 
 from geometry_msgs.msg import Twist as RosTwist
 from msg_adapters.sim import (camera_frame_to_ros, clock_to_ros, drive_command_from_ros,
-                              ground_truth_to_ros, sim_odometry_to_ros)
+                              fill_odometry_ros, odometry_message)
 from nav_msgs.msg import Odometry as RosOdometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -29,6 +31,7 @@ from sim_world.world import ROBOTS, World, WorldConfig
 from tracker_planner.errors import ScenarioError
 from tracker_planner.nodes.common import (CLOCK_QOS, COMMAND_QOS, declare, SENSOR_QOS,
                                           spin_node, warn_throttled)
+from tracker_planner.pose import Pose2D, Twist2D
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 
@@ -103,6 +106,12 @@ class SimNode(Node):
 
         self.pub_clock = self.create_publisher(RosClock, '/clock', CLOCK_QOS)
         self.pub_odom, self.pub_truth, self.last_cmd_s = {}, {}, {}
+        # One reusable message per odometry topic (building one costs ~60 us).
+        self.msg_odom = {r: odometry_message(f'{r}/odom', f'{r}/base_link') for r in ROBOTS}
+        self.msg_truth = {r: odometry_message('map', f'{r}/base_link') for r in ROBOTS}
+        for msg in self.msg_truth.values():
+            msg.pose.covariance[:] = 0.0
+            msg.twist.covariance[:] = 0.0
         for robot in ROBOTS:
             self.pub_odom[robot] = self.create_publisher(RosOdometry, f'/{robot}/odom',
                                                          SENSOR_QOS)
@@ -116,6 +125,8 @@ class SimNode(Node):
         self.pub_scan = self.create_publisher(RosLaserScan, '/observer/camera/scan',
                                               SENSOR_QOS)
         self.budget_s = 0.0
+        self._last_tick = time.monotonic()
+        self.steps = 0
         self.timer = self.create_timer(self.tick_s, self.on_tick,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.publish_due(force=True)
@@ -134,15 +145,19 @@ class SimNode(Node):
 
     def on_tick(self) -> None:
         """Advance the world by one tick of sim time, publishing whatever falls due."""
-        self.budget_s += self.tick_s * self.rtf
-        # Never try to catch up more than a few ticks: a slow machine runs slower.
-        self.budget_s = min(self.budget_s, 4 * self.tick_s * self.rtf + self.step_s)
+        now = time.monotonic()
+        # Advance by the wall time really elapsed (timers fire late under load), but
+        # never catch up more than a few ticks: a slow machine just runs slower.
+        elapsed = min(now - self._last_tick, 4 * self.tick_s)
+        self._last_tick = now
+        self.budget_s += elapsed * self.rtf
         while self.budget_s >= self.step_s - 1e-12:
             self.budget_s -= self.step_s
             for robot in ROBOTS:
                 if self.world.time_s - self.last_cmd_s[robot] > self.cmd_timeout_s:
                     self.world.command(robot, 0.0, 0.0)
             self.world.step(self.step_s)
+            self.steps += 1
             self.publish_due()
 
     def publish_due(self, force: bool = False) -> None:
@@ -154,11 +169,13 @@ class SimNode(Node):
         for robot in ROBOTS:
             if due['odom']:
                 pose, twist = self.world.odometry(robot)
-                self.pub_odom[robot].publish(sim_odometry_to_ros(
-                    pose, twist, t, robot, self.world.odometry_covariance(robot)))
+                self.pub_odom[robot].publish(fill_odometry_ros(
+                    self.msg_odom[robot], t, pose, twist, self.world.odometry_covariance(robot)))
             if due['ground_truth']:
-                self.pub_truth[robot].publish(
-                    ground_truth_to_ros(self.world.state(robot), t, robot))
+                s = self.world.state(robot)
+                self.pub_truth[robot].publish(fill_odometry_ros(
+                    self.msg_truth[robot], t, Pose2D(s.x_m, s.y_m, s.yaw_rad),
+                    Twist2D(s.speed_mps, s.steer_rate_radps)))
         if due['camera']:
             frame = self.world.render_camera()
             if not frame.dropped:

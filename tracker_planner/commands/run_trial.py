@@ -67,7 +67,7 @@ class Child:
     proc: Optional[subprocess.Popen] = None
     restarts: int = 0
     reported: bool = False
-    history: list[str] = field(default_factory=list)
+    pids: list[int] = field(default_factory=list)
 
     def start(self, env: dict) -> None:
         """Start (or restart) the process in its own session, logging to its file."""
@@ -75,6 +75,7 @@ class Child:
             self.proc = subprocess.Popen(self.cmd, stdin=subprocess.DEVNULL, stdout=log,
                                          stderr=subprocess.STDOUT, env=env,
                                          start_new_session=True)
+        self.pids.append(self.proc.pid)
 
     def alive(self) -> bool:
         """Return True while the process runs."""
@@ -299,6 +300,11 @@ class Trial:
         self.failure: Optional[str] = None
         self.monitor = None
 
+    @property
+    def pids(self) -> list[int]:
+        """Return every process id this trial started (restarts included)."""
+        return [pid for c in self.children for pid in c.pids]
+
     # ----------------------------------------------------------------- phases
     def run(self) -> int:
         """Run the whole trial; return 0, or EXIT_TRIAL_FAILED with self.failure set."""
@@ -521,7 +527,8 @@ def main(argv=None) -> int:
                         'requested_duration_s': settings['duration_s'],
                         'completed': code == 0, 'failure': trial.failure,
                         'restarts': {c.spec.fqn: c.restarts for c in trial.children
-                                     if c.restarts}}
+                                     if c.restarts},
+                        'pids': sorted(trial.pids)}
     with open(out / 'summary.json', 'w', encoding='utf-8') as stream:
         json.dump(summary, stream, indent=2)
         stream.write('\n')

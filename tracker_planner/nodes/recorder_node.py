@@ -89,7 +89,7 @@ class RecorderNode(Node):
         self.exclude = set(declare(self, 'exclude', ['/rosout', '/parameter_events'],
                                    'Topics never recorded (with all-topics mode).'))
         self.split_period_s = float(declare(
-            self, 'split_period_s', 1.0,
+            self, 'split_period_s', 0.5,
             'Close the current bag file and start a new one this often (s): a killed '
             'recorder loses at most this much data.'))
         discovery_period_s = float(declare(self, 'discovery_period_s', 0.25,
@@ -109,6 +109,7 @@ class RecorderNode(Node):
                     custom[SCENARIO_KEY] = stream.read()
             except (OSError, UnicodeDecodeError) as exc:
                 self.get_logger().warning(f'scenario_file {scenario_file!r} unreadable: {exc}')
+        self.system_clock = Clock(clock_type=ClockType.SYSTEM_TIME)
         try:
             self.writer: Optional[SplitBagWriter] = SplitBagWriter(
                 self.bag_path, split_period_s=self.split_period_s, custom_data=custom)
@@ -116,12 +117,13 @@ class RecorderNode(Node):
             self.get_logger().fatal(str(exc))
             raise SystemExit(2) from None
         self.store = jazzy_typestore()
-        self.system_clock = Clock(clock_type=ClockType.SYSTEM_TIME)
         self.subs: dict[str, object] = {}
         self.received = 0
         self.skipped: set[str] = set()
-        self.create_timer(discovery_period_s, self.discover)
-        self.create_timer(max(0.05, self.split_period_s / 4.0), self.roll)
+        # Wall-clock timers: discovery and file rolling must not wait for /clock.
+        self.create_timer(discovery_period_s, self.discover, clock=self.system_clock)
+        self.create_timer(max(0.05, self.split_period_s / 4.0), self.roll,
+                          clock=self.system_clock)
         self.discover()
         self.get_logger().info(f'recording into {self.bag_path}')
 

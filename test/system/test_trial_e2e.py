@@ -1,0 +1,149 @@
+"""
+End to end: a short full trial over DDS, every node its own process.
+
+It runs run_trial on an easy scenario (an open room, a slow target next to the
+observer), then checks the bag (every topic at its rate, readable by rosbags
+with the Jazzy type store and by the mcap library), the summary (the observer
+moved, the target stayed visible at least VISIBLE_AT_LEAST of the time), and
+that no process is left running. Skipped while a node executable is missing.
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+from tracker_planner.commands.run_trial import load_trial_config, missing_executables
+from tracker_planner.trial.bag import iter_raw, jazzy_typestore
+from tracker_planner.trial.metrics import EXPECTED_TOPICS
+
+DURATION_S = 15.0
+VISIBLE_AT_LEAST = 0.8
+#: Least rate of each topic (messages per simulated second) in the bag.
+MIN_RATE_HZ = {
+    '/clock': 50.0, '/observer/odom': 40.0, '/target/odom': 40.0,
+    '/observer/ground_truth': 40.0, '/target/ground_truth': 40.0,
+    '/observer/camera/image_raw': 8.0, '/observer/camera/scan': 8.0,
+    '/observer/drive/cmd_vel': 10.0, '/target/drive/cmd_vel': 10.0,
+    '/observer/cmd_vel': 5.0, '/target/cmd_vel': 5.0,
+    '/observer/pose': 5.0, '/target/estimate': 5.0, '/target/detected': 2.0,
+    '/planner/goal': 1.0, '/planner/plan': 1.0, '/planner/score': 1.0,
+    '/diagnostics': 0.5, '/gui/markers': 2.0,
+}
+
+EASY = """
+name: easy
+workspace: [12.0, 9.0]
+obstacles:
+  - [[9.0, 6.5], [10.5, 6.5], [10.5, 7.5], [9.0, 7.5]]
+landmarks:
+  - {id: 1, position: [0.3, 0.3]}
+  - {id: 2, position: [6.0, 0.3]}
+  - {id: 3, position: [11.7, 0.3]}
+  - {id: 4, position: [11.7, 4.5]}
+  - {id: 5, position: [11.7, 8.7]}
+  - {id: 6, position: [6.0, 8.7]}
+  - {id: 7, position: [0.3, 8.7]}
+  - {id: 8, position: [0.3, 4.5]}
+observer: {start: [3.0, 3.0], radius: 0.25, max_speed: 0.6, heading: 0.0,
+           max_accel: 0.8, max_turn_rate: 1.6}
+target:
+  radius: 0.25
+  max_speed: 0.3
+  max_accel: 0.8
+  max_turn_rate: 1.6
+  motion: {type: waypoints, speed: 0.3, points: [[4.5, 3.0], [7.5, 3.0], [7.5, 5.0]]}
+sensor: {min_range: 0.3, max_range: 6.0}
+stage_period: 0.5
+stages: 60
+"""
+
+
+def _missing():
+    return missing_executables(load_trial_config()['nodes'])
+
+
+def _alive(pid):
+    try:
+        with open(f'/proc/{pid}/stat', encoding='utf-8') as stream:
+            return stream.read().split(')')[-1].split()[0] != 'Z'
+    except OSError:
+        return False
+
+
+def _run_trial(*args, timeout_s=150):
+    env = dict(os.environ)
+    env.pop('ROS_DOMAIN_ID', None)  # run_trial must pick its own
+    return subprocess.run([sys.executable, '-m', 'tracker_planner.commands.run_trial', *args],
+                          capture_output=True, text=True, timeout=timeout_s, env=env)
+
+
+def test_existing_output_folder_is_refused_before_anything_starts(tmp_path):
+    out = tmp_path / 'out'
+    out.mkdir()
+    (out / 'keep.txt').write_text('x')
+    res = _run_trial('--out', str(out), timeout_s=60)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'exists already' in lines[0] and '--overwrite' in lines[0]
+    assert sorted(os.listdir(out)) == ['keep.txt']
+
+
+def test_unwritable_output_folder_is_refused(tmp_path):
+    res = _run_trial('--out', '/proc/no/such/trial', timeout_s=60)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'not writable' in lines[0]
+
+
+@pytest.mark.timeout(200)
+@pytest.mark.skipif(bool(_missing()), reason=f'node executables missing: {_missing()}')
+def test_full_trial_records_every_topic_and_cleans_up(tmp_path):
+    scenario = tmp_path / 'easy.yaml'
+    scenario.write_text(EASY)
+    out = tmp_path / 'trial'
+    res = _run_trial('--scenario', str(scenario), '--strategy', 'max_escape_time',
+                     '--duration', str(DURATION_S), '--seed', '3', '--out', str(out))
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert 'visible fraction' in res.stdout
+    summary = json.loads((out / 'summary.json').read_text())
+    assert (out / 'trial.png').read_bytes()[:4] == b'\x89PNG'
+
+    # No process left behind: every pid run_trial started is gone.
+    pids = summary['trial']['pids']
+    assert len(pids) >= 11
+    assert not [p for p in pids if _alive(p)]
+
+    # Every topic at its rate (simulated time), in a rosbag2 v9 MCAP.
+    assert summary['duration_s'] >= DURATION_S - 1.0
+    rates = summary['topic_rates_hz']
+    slow = {t: rates.get(t, 0.0) for t, hz in MIN_RATE_HZ.items() if rates.get(t, 0.0) < hz}
+    assert not slow, f'topics below their rate: {slow}'
+    assert set(EXPECTED_TOPICS) <= set(rates)
+
+    # The bag reads back through rosbags with the Jazzy type store ...
+    from rosbags.rosbag2 import Reader
+    store = jazzy_typestore()
+    decoded = {}
+    with Reader(out / 'bag') as reader:
+        assert reader.metadata['version'] == 9
+        assert reader.metadata['storage_identifier'] == 'mcap'
+        types = {c.topic: c.msgtype for c in reader.connections}
+        for conn, _, raw in reader.messages():
+            if conn.topic not in decoded:
+                decoded[conn.topic] = store.deserialize_cdr(raw, conn.msgtype)
+    assert set(EXPECTED_TOPICS) <= set(decoded)
+    assert {t: types[t] for t in EXPECTED_TOPICS} == EXPECTED_TOPICS
+    assert decoded['/observer/ground_truth'].header.frame_id == 'map'
+    assert decoded['/observer/camera/image_raw'].encoding == 'rgb8'
+    # ... and through the mcap library (iter_raw), with the same counts.
+    counts = {}
+    for topic, _, _, _ in iter_raw(out / 'bag'):
+        counts[topic] = counts.get(topic, 0) + 1
+    assert counts == summary['topic_counts']
+
+    # The observer moved and kept the target in sight on this easy scenario.
+    assert summary['observer_distance_m'] > 0.5
+    assert summary['visible_fraction'] >= VISIBLE_AT_LEAST
+    assert summary['tracking_rmse_m'] is not None and summary['tracking_rmse_m'] < 1.0

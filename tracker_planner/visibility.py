@@ -97,6 +97,10 @@ class _Edges:
         out = np.zeros(n, dtype=bool)
         if self.count == 0 or n == 0:
             return out
+        if n * self.count >= NUMBA_MIN_WORK and _numba_kernel() is not None:
+            a, b = np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float)
+            _numba_kernel()(a, b, self.u, self.v, self.tol, out)
+            return out
         step = max(1, _CHUNK_ELEMS // self.count)
         for s in range(0, n, step):
             out[s:s + step] = self._blocked_block(a[s:s + step], b[s:s + step])
@@ -154,6 +158,22 @@ class _Edges:
             np.logical_or.at(hit, rows, inside)
             blocked[todo] = hit
         return blocked
+
+
+NUMBA_MIN_WORK = 200_000   # segments x edges from which the compiled kernel is used
+
+
+@functools.lru_cache(maxsize=1)
+def _numba_kernel():
+    """Return the compiled segment kernel, or None when numba is unavailable/disabled."""
+    import os
+    if os.environ.get('TRACKER_PLANNER_NO_NUMBA'):
+        return None
+    try:
+        from tracker_planner import _visibility_numba
+    except ImportError:        # pragma: no cover - numba is a declared dependency
+        return None
+    return _visibility_numba.blocked
 
 
 def _rings_of(geometry: BaseGeometry) -> list[np.ndarray]:

@@ -97,8 +97,21 @@ def lattice_queries(rng, n):
 SEEDS = list(range(6))
 
 
-@pytest.mark.parametrize('seed', SEEDS)
-def test_visible_mask_matches_brute_force(seed):
+@pytest.fixture(params=['numpy', 'numba'])
+def kernel(request, monkeypatch):
+    """Run a test with the numpy blocks or with the compiled kernel for every call."""
+    if request.param == 'numba':
+        if vis._numba_kernel() is None:
+            pytest.skip('numba kernel disabled')
+        monkeypatch.setattr(vis, 'NUMBA_MIN_WORK', 0)
+    else:
+        monkeypatch.setattr(vis, 'NUMBA_MIN_WORK', 1 << 62)
+    return request.param
+
+
+@pytest.mark.parametrize('seed, kernel', [(s, 'numpy') for s in SEEDS]
+                         + [(s, 'numba') for s in SEEDS[:2]], indirect=['kernel'])
+def test_visible_mask_matches_brute_force(seed, kernel):
     rng = np.random.default_rng(seed)
     ws = random_scene(rng)
     union = shapely.union_all([Polygon(p) for p in ws.obstacles])
@@ -117,7 +130,7 @@ def test_visible_mask_matches_brute_force(seed):
     assert mismatches == 0
 
 
-def test_segments_visible_pairs_match_brute_force():
+def test_segments_visible_pairs_match_brute_force(kernel):
     rng = np.random.default_rng(11)
     ws = random_scene(rng)
     union = shapely.union_all([Polygon(p) for p in ws.obstacles])
@@ -313,7 +326,7 @@ def test_free_mask_matches_distance_brute_force(radius):
 
 
 @pytest.mark.parametrize('radius', [0.0, 0.5])
-def test_segments_free_matches_brute_force(radius):
+def test_segments_free_matches_brute_force(radius, kernel):
     rng = np.random.default_rng(400)
     ws = random_scene(rng)
     union = shapely.union_all([Polygon(p) for p in ws.obstacles])
@@ -348,3 +361,18 @@ def test_grown_obstacles_contents():
     assert grown.covers(Point(0.5, 5.0)) and not grown.covers(Point(2.0, 5.0))
     with pytest.raises(ValueError):
         vis.grown_obstacles(ws, -1.0)
+
+
+def test_numba_and_numpy_kernels_agree(monkeypatch):
+    if vis._numba_kernel() is None:
+        pytest.skip('numba kernel disabled')
+    rng = np.random.default_rng(500)
+    ws = random_scene(rng)
+    a = np.concatenate([lattice_queries(rng, 3000), rng.uniform(0, [W, H], (3000, 2))])
+    b = np.concatenate([lattice_queries(rng, 3000), a[3000:] + rng.normal(0, 2, (3000, 2))])
+    monkeypatch.setattr(vis, 'NUMBA_MIN_WORK', 0)
+    fast = vis.segments_visible(ws, a, b), vis.segments_free(ws, 0.3, a, b)
+    monkeypatch.setattr(vis, 'NUMBA_MIN_WORK', 1 << 62)
+    slow = vis.segments_visible(ws, a, b), vis.segments_free(ws, 0.3, a, b)
+    assert np.array_equal(fast[0], slow[0]) and np.array_equal(fast[1], slow[1])
+    assert 0.1 < fast[0].mean() < 0.9

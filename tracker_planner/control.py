@@ -4,6 +4,8 @@ The control module of the paper's system (Sec. 4.2): follow planner goals with a
 ``follow_goal`` turns a goal point into the Nomad 200 command (speed along the
 steering direction, steering rate) with speed, acceleration and turn-rate limits:
 
+- a goal more than 90 deg (plus hysteresis) behind the steering direction is
+  reached driving backwards (the synchro drive allows reverse at the same bound);
 - the steering turns toward the goal at ``heading_gain * error``, clipped to
   ``max_turn_rate_radps``; the speed is ``min(max_speed, sqrt(2 a d), d / arrive_s)``
   scaled by ``cos(error)`` (no sideways drift while turning), and changes by at
@@ -46,6 +48,8 @@ class ControlConfig:
     lookahead_s: float = 0.4
     turret_gain: float = 3.0
     max_turret_rate_radps: float = 3.0
+    allow_reverse: bool = True
+    reverse_hysteresis_rad: float = 0.2
 
     @classmethod
     def for_scenario(cls, scenario: Scenario, **overrides) -> 'ControlConfig':
@@ -95,22 +99,30 @@ def follow_goal(cfg: ControlConfig, state: DriveState, goal: Optional[tuple[floa
     if dist <= cfg.goal_tolerance_m:
         return _ramp(state.speed_mps, 0.0, step), 0.0
     err = wrap_angle(math.atan2(dy, dx) - state.steer_rad)
+    sign = 1.0
+    if cfg.allow_reverse and abs(err) > math.pi / 2 + cfg.reverse_hysteresis_rad * (
+            1.0 if state.speed_mps >= 0 else -1.0):
+        # Synchro drive: a goal behind is reached backwards, turning by err - pi.
+        err, sign = wrap_angle(err - math.pi), -1.0
     rate = min(max(cfg.heading_gain * err, -cfg.max_turn_rate_radps), cfg.max_turn_rate_radps)
     # Distance left after braking from the current speed must cover the goal distance.
     desired = min(cfg.max_speed_mps, math.sqrt(2.0 * cfg.max_accel_mps2 * dist),
                   dist / max(cfg.arrive_s, 1e-3))
-    desired *= max(0.0, math.cos(err))
+    desired *= sign * max(0.0, math.cos(err))
     speed = _ramp(state.speed_mps, desired, step)
-    if scenario is not None and speed > 0:
+    if scenario is not None and speed != 0:
         free = _free_speed(cfg, state, speed, scenario)
-        speed = max(min(speed, free), _ramp(state.speed_mps, 0.0, step))
+        if speed > 0:
+            speed = max(min(speed, free), _ramp(state.speed_mps, 0.0, step))
+        else:
+            speed = min(max(speed, -free), _ramp(state.speed_mps, 0.0, step))
     return speed, rate
 
 
 def _free_speed(cfg: ControlConfig, state: DriveState, speed: float,
                 scenario: Scenario) -> float:
     fractions = np.array([1.0, 0.75, 0.5, 0.25, 0.1])
-    reach = speed * cfg.lookahead_s * fractions
+    reach = speed * cfg.lookahead_s * fractions  # signed: negative when reversing
     start = np.array([state.x_m, state.y_m])
     ends = start + reach[:, None] * np.array([math.cos(state.steer_rad),
                                               math.sin(state.steer_rad)])
@@ -123,7 +135,7 @@ def _free_speed(cfg: ControlConfig, state: DriveState, speed: float,
         d0 = _clearance(obs, start[None])[0]
         d1 = _clearance(obs, ends)
         ok = d1 >= d0
-    return float(speed * fractions[np.argmax(ok)]) if ok.any() else 0.0
+    return float(abs(speed) * fractions[np.argmax(ok)]) if ok.any() else 0.0
 
 
 def _clearance(obs, pts: np.ndarray) -> np.ndarray:

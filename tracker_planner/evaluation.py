@@ -7,7 +7,7 @@ motion is replaced by the behaviour under test (``random`` / ``evasive`` /
 ``control.follow_goal`` toward the strategy's goal.  The strategy decides every
 ``stage_period`` from a belief built by a perception model (perfect, or Gaussian
 position noise and missed detections), and only while the target is seen;
-otherwise it keeps the last belief (last seen position, zero velocity).
+otherwise it keeps the last belief (last seen position and velocity, marked unseen).
 
 Ground-truth visibility (the sight line meets no obstacle interior, sensor ranges
 hold; the same predicate as ``visibility.is_visible``, through the strategies'
@@ -141,7 +141,7 @@ def run_trial(spec: TrialSpec, clock: Optional[Callable[[], float]] = None) -> T
             belief = TargetBelief(tuple(z), tuple(vel), np.eye(2) * s2, np.eye(2) * 0.01, t,
                                   True)
         elif belief.visible:
-            belief = replace(belief, velocity=(0.0, 0.0), visible=False)
+            belief = replace(belief, visible=False)
         if t >= next_decision - 1e-9:
             obs_state = ObserverState(o.position, o.steer_rad, o.speed_mps, t)
             c0 = clock() if clock else 0.0

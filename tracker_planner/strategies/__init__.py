@@ -9,6 +9,8 @@ from tracker_planner.strategies.base import (Action, ActionSet, candidate_action
 STRATEGY_MODULES = [
     'tracker_planner.strategies.chase',
     'tracker_planner.strategies.escape',
+    'tracker_planner.strategies.lookahead',
+    'tracker_planner.strategies.probability',
     'tracker_planner.optimal.strategies',  # optimal_worst_case, optimal_expected (issue 9)
 ]
 

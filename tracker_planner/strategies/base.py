@@ -36,6 +36,9 @@ from tracker_planner.scenario import Scenario
 
 Point = tuple[float, float]
 
+#: Strategies extrapolate a (possibly lost) estimate at most this far (s).
+MAX_EXTRAPOLATION_S = 1.0
+
 
 def _as_cov(value: Any, name: str) -> np.ndarray:
     cov = np.zeros((2, 2)) if value is None else np.array(value, dtype=float)
@@ -78,9 +81,14 @@ class TargetBelief:
         """Return the norm of the mean velocity."""
         return math.hypot(*self.velocity)
 
-    def predicted(self, time_s: float) -> 'TargetBelief':
-        """Return the belief propagated at constant velocity to ``time_s`` (covariance grows)."""
-        dt = max(0.0, time_s - self.stamp_s)
+    def predicted(self, time_s: float, max_dt_s: float = math.inf) -> 'TargetBelief':
+        """
+        Return the belief propagated at constant velocity to ``time_s`` (covariance grows).
+
+        The extrapolation stops ``max_dt_s`` after the stamp (a lost target's last
+        velocity says little about where it is much later).
+        """
+        dt = min(max(0.0, time_s - self.stamp_s), max_dt_s)
         pos = (self.position[0] + dt * self.velocity[0], self.position[1] + dt * self.velocity[1])
         return TargetBelief(pos, self.velocity, self.position_cov + dt * dt * self.velocity_cov,
                             self.velocity_cov, time_s, self.visible)
@@ -254,6 +262,10 @@ class Strategy:
         scores = np.asarray(self.score_actions(actions, observer, belief, time_s), dtype=float)
         return self.pick(actions, scores)
 
+    def estimate(self, belief: TargetBelief, time_s: float) -> Point:
+        """Return the target position to plan from: CV prediction, at most 1 s ahead."""
+        return belief.predicted(time_s, MAX_EXTRAPOLATION_S).position
+
     def geodesic_to(self, actions: ActionSet, point: Point) -> np.ndarray:
         """Return the shortest free-path distance (observer C-space) from ``point`` to each end."""
         from tracker_planner.strategies.geodesic import geodesic_grid
@@ -263,7 +275,7 @@ class Strategy:
 
     def approach(self, actions: ActionSet, belief: TargetBelief, time_s: float) -> Decision:
         """Return the move that most shortens the free path to the estimate (search mode)."""
-        d = self.geodesic_to(actions, belief.position)
+        d = self.geodesic_to(actions, self.estimate(belief, time_s))
         dec = self.pick(actions, -d)
         return Decision(dec.goal, dec.path, 0.0, self.score_name, dec.action,
                         dec.n_candidates, self.name)

@@ -27,6 +27,6 @@ class Chase(Strategy):
     def score_actions(self, actions: ActionSet, observer: ObserverState,
                       belief: TargetBelief, time_s: float) -> np.ndarray:
         """Return minus the distance error at the end of each action."""
-        target = belief.predicted(time_s + actions.duration_s).position
+        target = belief.predicted(time_s + actions.duration_s, 1.0).position
         dist = self.geodesic_to(actions, target)
         return -np.abs(dist - float(self.param('distance_m')))

@@ -317,7 +317,7 @@ class MaxEscapeTime(Strategy):
     def score_actions(self, actions: ActionSet, observer: ObserverState,
                       belief: TargetBelief, time_s: float) -> np.ndarray:
         """Return t_esc at each action's end for the current target estimate."""
-        t = np.array(belief.predicted(time_s).position)
+        t = np.array(self.estimate(belief, time_s))
         if self.param('distance') == 'geodesic':
             d = geodesic_escape_distance(self.scenario, actions.ends, t,
                                          float(self.param('resolution_m')))

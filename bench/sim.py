@@ -44,9 +44,21 @@ def bench_camera(scenario, n: int) -> dict:
         t0 = time.perf_counter()
         cam.cast(obs.x_m, obs.y_m, obs.yaw_rad, (tgt.x_m, tgt.y_m))
         cast.append(time.perf_counter() - t0)
+    # Baseline: the same rays with the pure numpy casters (the numba-free fallback).
+    from sim_world import geometry
+    ang = obs.yaw_rad + cam.bearings
+    dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    origin = np.array([obs.x_m, obs.y_m])
+    base = []
+    for _ in range(n):
+        t0 = time.perf_counter()
+        geometry.ray_segments(origin, dirs, cam.edges_a, cam.edges_b)
+        geometry.ray_circles(origin, dirs, cam.centres, cam.radii)
+        base.append(time.perf_counter() - t0)
     return {'render_ms_median': 1e3 * float(np.median(times)),
             'render_ms_p95': 1e3 * float(np.percentile(times, 95)),
-            'cast_only_ms_median': 1e3 * float(np.median(cast)), 'render_cpu_ms': cpu_ms}
+            'cast_only_ms_median': 1e3 * float(np.median(cast)), 'render_cpu_ms': cpu_ms,
+            'numpy_cast_ms_median': 1e3 * float(np.median(base))}
 
 
 def bench_in_process(scenario, sim_s: float, motion=None,
@@ -144,7 +156,8 @@ def main() -> None:
     cam = bench_camera(scenario, n)
     print(f'camera render 720x32: median {cam["render_ms_median"]:.2f} ms wall, '
           f'p95 {cam["render_ms_p95"]:.2f} ms, {cam["render_cpu_ms"]:.2f} ms CPU '
-          f'(ray cast alone {cam["cast_only_ms_median"]:.2f} ms) over {n} renders')
+          f'(ray cast alone {cam["cast_only_ms_median"]:.2f} ms; numpy baseline cast '
+          f'{cam["numpy_cast_ms_median"]:.2f} ms) over {n} renders')
     sim_s = 60.0 if args.quick else 300.0
     for label, motion in (('random', None), ('evasive', EvasiveMotion())):
         with_cam = bench_in_process(scenario, sim_s, motion, camera=True)

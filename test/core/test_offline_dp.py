@@ -167,10 +167,16 @@ def test_numba_kernel_equals_numpy_baseline():
     cost = np.array([0, 1, 1, 2.5, 1, 0.3])
     allowed = (rng.random((len(disp), 30, 40)) < 0.8).astype(np.uint8)
     stage = np.where(rng.random((30, 40)) < 0.5, 0.0, 7.0)
-    a = kernel.backup_numba(values, st, cost, allowed, stage)
-    b = kernel.backup_numpy(values, st, cost, allowed, stage)
+    pol_a = np.zeros((30, 40), np.uint8)
+    pol_b = np.zeros((30, 40), np.uint8)
+    a = kernel.backup_numba(values, st, cost, allowed, stage, pol_a)
+    b = kernel.backup_numpy(values, st, cost, allowed, stage, pol_b)
     assert np.array_equal(np.isinf(a), np.isinf(b))
     assert np.allclose(a[np.isfinite(a)], b[np.isfinite(b)])
+    finite = np.isfinite(a)
+    assert np.array_equal(pol_a[finite], pol_b[finite])
+    # replaying the stored policy reproduces L*_k bit for bit
+    assert np.array_equal(kernel.evaluate_policy(values, st, cost, pol_a, stage), a)
     # interpolation at the same successors agrees with the kernel's stencils
     xy = (np.argwhere(np.ones((30, 40)))[:, ::-1] + 0.5) * 0.5
     q = np.full(len(xy), np.inf)

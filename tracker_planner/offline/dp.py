@@ -22,10 +22,12 @@ visible.  Motion cost is 1 per moving stage (``binary``) or the distance
 moved (``proportional``).
 
 Memory: extraction needs L*_{k+1} at arbitrary points, which a per-node policy
-cannot give, so cost-to-go arrays are kept instead of a policy.  When all
-K+1 arrays do not fit ``store_budget_mb``, only every c-th one is kept
-(c ~ sqrt(K)) and extraction recomputes one block of c stages at a time from
-the next checkpoint: O(sqrt(K)) arrays for one extra backward pass.
+alone cannot give.  The backward pass stores the minimising action per node
+and stage (uint8) and, when all K+1 float arrays do not fit
+``store_budget_mb``, only every c-th cost-to-go array (c ~ sqrt(K)).
+Extraction rebuilds one block of c arrays at a time from the next checkpoint
+by *evaluating the stored policy* (one action per node instead of A, bit for
+bit the same values): O(sqrt(K)) float arrays plus K bytes per node.
 """
 
 from __future__ import annotations
@@ -293,6 +295,9 @@ class _Backward:
         self.costs = actions.costs
         self.backup = kernel.backup_numba if config.kernel == 'numba' else kernel.backup_numpy
         self.visible_count: Optional[np.ndarray] = np.zeros(free.shape, dtype=np.int32)
+        # the compact per-stage policy: action index per node (uint8 below 255 actions)
+        dtype = np.uint8 if actions.count < 255 else np.uint16
+        self.policy = np.zeros((self.k_final - 1,) + free.shape, dtype=dtype)
 
     def stage_cost(self, k: int) -> np.ndarray:
         """Return l_v at stage k per node: penalty (or +inf when feasibility) if not in V_k."""
@@ -304,17 +309,23 @@ class _Backward:
         return out
 
     def step(self, k: int, next_cost: np.ndarray) -> np.ndarray:
-        """Return L*_k from L*_{k+1}."""
+        """Return L*_k from L*_{k+1} (eq. (3)), storing the minimising action of stage k."""
         return self.backup(next_cost, self.stencil, self.costs, self.allowed,
-                           self.stage_cost(k))
+                           self.stage_cost(k), self.policy[k - 1])
+
+    def replay(self, k: int, next_cost: np.ndarray) -> np.ndarray:
+        """Return L*_k again from L*_{k+1} and the stored policy (bit for bit, 1/A the work)."""
+        return kernel.evaluate_policy(next_cost, self.stencil, self.costs, self.policy[k - 1],
+                                      self.stage_cost(k))
 
     def run(self, k_top: int, cost_top: np.ndarray, k_low: int,
-            keep: Callable[[int], bool]) -> tuple[np.ndarray, dict[int, np.ndarray]]:
+            keep: Callable[[int], bool],
+            replay: bool = False) -> tuple[np.ndarray, dict[int, np.ndarray]]:
         """Return (L*_{k_low}, kept arrays {k: L*_k}) going down from L*_{k_top}."""
         kept = {k_top: cost_top} if keep(k_top) else {}
         cost = cost_top
         for k in range(k_top - 1, k_low - 1, -1):
-            cost = self.step(k, cost)
+            cost = self.replay(k, cost) if replay else self.step(k, cost)
             if keep(k):
                 kept[k] = cost
         return cost, kept
@@ -363,12 +374,13 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
     """
     say = progress or (lambda _msg: None)
     secs: dict[str, float] = {}
-    t0 = time.perf_counter()
+    clock = _Clock(secs)
+    clock.start('jit')
     if config.kernel == 'numba':
         kernel.warm_up()
-    secs['seconds_jit'] = time.perf_counter() - t0
+    clock.stop('jit')
     meter = _PeakMemory()
-    t_start = time.perf_counter()
+    clock.start('total')
     try:
         targets = scenario.target_stage_positions()
         try:
@@ -379,13 +391,13 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
         n_cells = grid.nx * grid.ny
         _check_size(n_cells, actions.count, scenario.stages)
 
-        t0 = time.perf_counter()
+        clock.start('actions')
         free = free_mask(scenario, scenario.observer.radius, grid)
         allowed = allowed_masks(scenario, grid, actions, free)
-        secs['seconds_actions'] = time.perf_counter() - t0
-        t0 = time.perf_counter()
+        clock.stop('actions')
+        clock.start('visibility')
         vis = stage_visibility(scenario, grid, free, targets)
-        secs['seconds_visibility'] = time.perf_counter() - t0
+        clock.stop('visibility')
         say(f'grid {grid.nx} x {grid.ny}, {actions.count} actions, {scenario.stages} stages; '
             f'visibility {secs["seconds_visibility"]:.2f} s')
 
@@ -398,17 +410,19 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
         def is_checkpoint(k: int) -> bool:
             return store_all or (k - 1) % block == 0 or k == k_final
 
-        t0 = time.perf_counter()
+        clock.start('dp')
         cost1, kept = back.run(k_final, back.stage_cost(k_final), 1, is_checkpoint)
-        secs['seconds_dp'] = time.perf_counter() - t0
+        clock.stop('dp')
         # the best an observer standing still on a node can do (grid flags)
         stationary_lost = int(k_final - back.visible_count[free].max()) if free.any() \
             else k_final
         back.visible_count = None
+        back.allowed = None     # extraction checks segments exactly; free the masks
+        del allowed
         mode = 'all arrays kept' if store_all else f'checkpoints every {block} stages'
         say(f'dp {secs["seconds_dp"]:.2f} s ({mode})')
 
-        t0 = time.perf_counter()
+        clock.start('extract')
         finite = np.isfinite(cost1)
         start = scenario.observer.start
         feasible = None
@@ -439,7 +453,7 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
             if config.feasibility and feasible is None:
                 feasible = first_finite and _stage_visible(back, grid, 1, x1)
         del kept
-        secs['seconds_extract'] = time.perf_counter() - t0
+        clock.stop('extract')
 
         loss = motion = vis_loss = distance = None
         visible = None
@@ -448,7 +462,7 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
             loss, motion, vis_loss, visible = trajectory_loss(scenario, path, targets)
             lost = tuple(int(k) + 1 for k in np.flatnonzero(~visible))
             distance = float(np.hypot(*np.diff(path, axis=0).T).sum())
-        secs['seconds_total'] = time.perf_counter() - t_start
+        clock.stop('total')
     finally:
         peak = meter.stop()
     return OfflineResult(
@@ -458,6 +472,24 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
         observer_distance=distance, feasible=feasible, feasible_initial=feasible_initial,
         fallback_stages=tuple(fallback), stationary_lost=stationary_lost, seconds=secs,
         peak_memory_mb=peak)
+
+
+class _Clock:
+    """Wall (``seconds_<name>``) and CPU (``cpu_seconds_<name>``) time of named phases."""
+
+    def __init__(self, out: dict) -> None:
+        self.out = out
+        self.started: dict[str, tuple[float, float]] = {}
+
+    def start(self, name: str) -> None:
+        """Start timing a phase."""
+        self.started[name] = (time.perf_counter(), time.process_time())
+
+    def stop(self, name: str) -> None:
+        """Record the phase's wall and CPU seconds."""
+        wall, cpu = self.started.pop(name)
+        self.out[f'seconds_{name}'] = time.perf_counter() - wall
+        self.out[f'cpu_seconds_{name}'] = time.process_time() - cpu
 
 
 class _PeakMemory:
@@ -528,8 +560,10 @@ def _extract(scenario: Scenario, back: _Backward, kept: dict, x1: np.ndarray,
                 top = k + 2
                 while top not in kept:
                     top += 1
-                _, block_costs = back.run(top, kept[top], k + 1, lambda kk: kk < top)
+                _, block_costs = back.run(top, kept[top], k + 1, lambda kk: kk < top,
+                                          replay=True)
             nxt = block_costs.pop(k + 1)
+        kept.pop(k, None)
         cand = x[None, :] + actions.displacements
         ok = segments_free(scenario, radius, np.broadcast_to(x, cand.shape), cand)
         vals = actions.costs + kernel.interpolate(nxt, cand, grid.resolution)

@@ -61,14 +61,18 @@ def pad_edge(values: np.ndarray, pad: int) -> np.ndarray:
     return np.pad(values, pad, mode='edge')
 
 
-@numba.njit(cache=True, nogil=True, fastmath=False)
-def _backup_rows(padded, pad, fy, fx, w, kind, cost, allowed, stage_cost, out):  # noqa: C901
+# fastmath stays off: the policy evaluation below must reproduce these sums bit for bit.
+@numba.njit(cache=True, nogil=True)
+def _backup_rows(padded, pad, fy, fx, w, kind, cost, allowed, stage_cost, out,
+                 policy, none):  # noqa: C901
     ny, nx = out.shape
     n_act = cost.shape[0]
     best = np.empty(nx)
+    arg = np.empty(nx, dtype=np.int32)
     for iy in range(ny):
         for ix in range(nx):
             best[ix] = np.inf
+            arg[ix] = 0
         for a in range(n_act):
             r0 = iy + pad + fy[a]
             c0 = pad + fx[a]
@@ -80,60 +84,120 @@ def _backup_rows(padded, pad, fy, fx, w, kind, cost, allowed, stage_cost, out): 
             if k == 0:
                 for ix in range(nx):
                     v = c + p0[c0 + ix]
-                    b = best[ix]
-                    best[ix] = v if (ok[ix] != 0 and v < b) else b
+                    v = v if ok[ix] != 0 else np.inf
+                    better = v < best[ix]
+                    best[ix] = v if better else best[ix]
+                    arg[ix] = a if better else arg[ix]
             elif k == 1:
                 w0, w1 = w[a, 0], w[a, 1]
                 for ix in range(nx):
                     v = c + w0 * p0[c0 + ix] + w1 * p0[c0 + ix + 1]
-                    b = best[ix]
-                    best[ix] = v if (ok[ix] != 0 and v < b) else b
+                    v = v if ok[ix] != 0 else np.inf
+                    better = v < best[ix]
+                    best[ix] = v if better else best[ix]
+                    arg[ix] = a if better else arg[ix]
             elif k == 2:
                 w0, w2 = w[a, 0], w[a, 2]
                 for ix in range(nx):
                     v = c + w0 * p0[c0 + ix] + w2 * p1[c0 + ix]
-                    b = best[ix]
-                    best[ix] = v if (ok[ix] != 0 and v < b) else b
+                    v = v if ok[ix] != 0 else np.inf
+                    better = v < best[ix]
+                    best[ix] = v if better else best[ix]
+                    arg[ix] = a if better else arg[ix]
             else:
                 w0, w1, w2, w3 = w[a, 0], w[a, 1], w[a, 2], w[a, 3]
                 for ix in range(nx):
                     v = (c + w0 * p0[c0 + ix] + w1 * p0[c0 + ix + 1]
                          + w2 * p1[c0 + ix] + w3 * p1[c0 + ix + 1])
-                    b = best[ix]
-                    best[ix] = v if (ok[ix] != 0 and v < b) else b
+                    v = v if ok[ix] != 0 else np.inf
+                    better = v < best[ix]
+                    best[ix] = v if better else best[ix]
+                    arg[ix] = a if better else arg[ix]
         for ix in range(nx):
             out[iy, ix] = stage_cost[iy, ix] + best[ix]
+            policy[iy, ix] = arg[ix] if best[ix] < np.inf else none
+
+
+@numba.njit(cache=True, nogil=True)
+def _evaluate_rows(padded, pad, fy, fx, w, kind, cost, policy, stage_cost, out, none):
+    ny, nx = out.shape
+    for iy in range(ny):
+        for ix in range(nx):
+            a = policy[iy, ix]
+            if a == none:
+                out[iy, ix] = np.inf
+                continue
+            r0 = iy + pad + fy[a]
+            c0 = pad + fx[a] + ix
+            c = cost[a]
+            k = kind[a]
+            if k == 0:
+                v = c + padded[r0, c0]
+            elif k == 1:
+                v = c + w[a, 0] * padded[r0, c0] + w[a, 1] * padded[r0, c0 + 1]
+            elif k == 2:
+                v = c + w[a, 0] * padded[r0, c0] + w[a, 2] * padded[r0 + 1, c0]
+            else:
+                v = (c + w[a, 0] * padded[r0, c0] + w[a, 1] * padded[r0, c0 + 1]
+                     + w[a, 2] * padded[r0 + 1, c0] + w[a, 3] * padded[r0 + 1, c0 + 1])
+            out[iy, ix] = stage_cost[iy, ix] + v
 
 
 def backup_numba(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
-                 allowed: np.ndarray, stage_cost: np.ndarray) -> np.ndarray:
+                 allowed: np.ndarray, stage_cost: np.ndarray,
+                 policy: np.ndarray) -> np.ndarray:
     """
     Return L*_k = stage_cost + min_a (cost_a + L*_{k+1}(node + d_a)) over allowed actions.
 
     ``next_cost`` (ny, nx) float64, ``allowed`` uint8 (A, ny, nx), ``stage_cost``
     (ny, nx) float64 (+inf in obstacles).  Nodes with no allowed action get +inf.
+    The minimising action (the first on ties; the dtype's maximum where every
+    action is +inf) is written to ``policy`` (ny, nx), an unsigned integer
+    array with room for A + 1 values.
     """
     out = np.empty_like(next_cost)
     padded = pad_edge(next_cost, stencil.pad)
     _backup_rows(padded, stencil.pad, stencil.fy, stencil.fx, stencil.w, stencil.kind,
-                 np.asarray(cost, dtype=float), allowed, stage_cost, out)
+                 np.asarray(cost, dtype=float), allowed, stage_cost, out, policy,
+                 np.iinfo(policy.dtype).max)
+    return out
+
+
+def evaluate_policy(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
+                    policy: np.ndarray, stage_cost: np.ndarray) -> np.ndarray:
+    """
+    Return stage_cost + cost_pi + L*_{k+1}(node + d_pi) for the stored policy pi.
+
+    With the policy written by :func:`backup_numba` this reproduces L*_k bit for
+    bit at 1/A of the cost (one action per node instead of A).
+    """
+    out = np.empty_like(next_cost)
+    padded = pad_edge(next_cost, stencil.pad)
+    _evaluate_rows(padded, stencil.pad, stencil.fy, stencil.fx, stencil.w, stencil.kind,
+                   np.asarray(cost, dtype=float), policy, stage_cost, out,
+                   np.iinfo(policy.dtype).max)
     return out
 
 
 def warm_up() -> None:
     """Load (or compile, the first time) the numba kernel so timings exclude the JIT."""
     st = make_stencil(np.array([[0.0, 0.0], [0.5, 0.25]]), 1.0)
-    backup_numba(np.zeros((3, 3)), st, np.array([0.0, 1.0]), np.ones((2, 3, 3), np.uint8),
-                 np.zeros((3, 3)))
+    for dtype in (np.uint8, np.uint16):
+        pol = np.zeros((3, 3), dtype)
+        cost = backup_numba(np.zeros((3, 3)), st, np.array([0.0, 1.0]),
+                            np.ones((2, 3, 3), np.uint8), np.zeros((3, 3)), pol)
+        evaluate_policy(cost, st, np.array([0.0, 1.0]), pol, np.zeros((3, 3)))
 
 
 def backup_numpy(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
-                 allowed: np.ndarray, stage_cost: np.ndarray) -> np.ndarray:
+                 allowed: np.ndarray, stage_cost: np.ndarray,
+                 policy: np.ndarray) -> np.ndarray:
     """Return the same as :func:`backup_numba` with a plain per-action numpy loop."""
     ny, nx = next_cost.shape
     pad = stencil.pad
     padded = pad_edge(next_cost, pad)
     best = np.full((ny, nx), np.inf)
+    policy[...] = np.iinfo(policy.dtype).max
     for a in range(len(cost)):
         r0, c0 = pad + stencil.fy[a], pad + stencil.fx[a]
         q = np.full((ny, nx), float(cost[a]))
@@ -142,6 +206,8 @@ def backup_numpy(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
             if wn > 0:
                 q += wn * padded[r0 + dy:r0 + dy + ny, c0 + dx:c0 + dx + nx]
         q[allowed[a] == 0] = np.inf
+        better = q < best
+        policy[better] = a
         np.minimum(best, q, out=best)
     return stage_cost + best
 

@@ -13,6 +13,7 @@ is kept in view forever (worst case) or never lost on average.
 
 from __future__ import annotations
 
+from dataclasses import replace
 import functools
 import math
 from typing import Any, Optional
@@ -22,7 +23,7 @@ from tracker_planner.errors import InputError
 from tracker_planner.optimal.game import build_game, GameConfig
 from tracker_planner.optimal.policy import PolicyTable
 from tracker_planner.optimal.solver import EXPECTED, solve, WORST
-from tracker_planner.scenario import Scenario
+from tracker_planner.scenario import Scenario, TeleopMotion
 from tracker_planner.strategies.base import (Action, candidate_actions, Decision, ObserverState,
                                              register, Strategy, TargetBelief)
 
@@ -36,15 +37,34 @@ def auto_resolution_m(scenario: Scenario, nodes: int = AUTO_NODES) -> float:
     return float(math.sqrt(ws.width * ws.height / max(1, nodes)))
 
 
-@functools.lru_cache(maxsize=4)
+def game_key(scenario: Scenario) -> Scenario:
+    """
+    Return the scenario with everything the joint game does not depend on blanked out.
+
+    The game depends on the workspace, the robots' radii and speed bounds, the sensor and
+    the loss; not on starts, the target's motion model, landmarks, stages or names.  So
+    trials that only differ in the target behaviour or seed share one solution.
+    """
+    return replace(scenario, name='game', source='', landmarks=(), stages=1,
+                   observer=replace(scenario.observer, start=None),
+                   target=replace(scenario.target, start=None, motion=TeleopMotion()))
+
+
 def solve_table(scenario: Scenario, model: str, resolution_m: float, discount: float,
                 motion_cost: float, metric: str) -> PolicyTable:
     """Return the solved policy table (cached: the evaluator builds strategies per trial)."""
+    return _solve_table(game_key(scenario), model, resolution_m, discount, motion_cost, metric,
+                        scenario.name)
+
+
+@functools.lru_cache(maxsize=4)
+def _solve_table(scenario: Scenario, model: str, resolution_m: float, discount: float,
+                 motion_cost: float, metric: str, name: str) -> PolicyTable:
     config = GameConfig(resolution_m=resolution_m, metric=metric, motion_cost=motion_cost,
                         motion=scenario.loss.motion)
     game = build_game(scenario, config)
     solution = solve(game, model, discount=discount)
-    return PolicyTable.from_solution(game, solution, {'scenario': scenario.name,
+    return PolicyTable.from_solution(game, solution, {'scenario': name,
                                                       'config': config.__dict__})
 
 

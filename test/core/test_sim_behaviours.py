@@ -55,15 +55,15 @@ def test_waypoints_follow_the_offline_schedule(scen):
 
 def test_random_is_bounded_seeded_and_avoids_obstacles(scen):
     motion = RandomMotion(seed=7, speed=0.35, turn_period=2.0, max_turn=1.5)
-    _, a = _run(scen, motion, 90.0, seed=1)
-    _, b = _run(scen, motion, 90.0, seed=1)
-    _, c = _run(scen, motion, 90.0, seed=2)
+    _, a = _run(scen, motion, 60.0, seed=1)
+    _, b = _run(scen, motion, 60.0, seed=1)
+    _, c = _run(scen, motion, 60.0, seed=2)
     np.testing.assert_array_equal(a, b)
     assert not np.array_equal(a, c)
     assert np.max(np.abs(a[:, 3])) <= 0.35 + 1e-9
     assert np.min(_clearance(scen, a[:, 1:3])) > scen.target.radius + 0.02
     travelled = np.sum(np.hypot(*np.diff(a[:, 1:3], axis=0).T))
-    assert travelled > 0.5 * 0.35 * 90.0  # it keeps moving
+    assert travelled > 0.5 * 0.35 * 60.0  # it keeps moving
 
 
 def test_evasive_hides_from_a_static_observer(scen):

@@ -1,0 +1,13 @@
+controller_node:
+  ros__parameters:
+    scenario: default
+    control_period_s: 0.1
+    max_speed_mps: 0.0            # 0 = scenario observer limits
+    max_accel_mps2: 0.0
+    max_turn_rate_radps: 0.0
+    stale_after_s: 1.5
+    clearance_m: 0.02
+    heading_gain: 3.0
+    allow_reverse: true
+    pose_timeout_s: 1.0
+    frame_id: map

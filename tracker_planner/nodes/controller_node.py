@@ -1,0 +1,135 @@
+"""
+controller_node: the control module (paper Sec. 4.2) that drives the observer to planner goals.
+
+Every ``control_period_s`` it runs ``tracker_planner.control.follow_goal`` on the
+latest /planner/goal, /observer/pose (map) and the speed from /observer/odom and
+publishes /observer/cmd_vel (linear.x = speed along the steering direction,
+angular.z = steering rate).  Speed, acceleration and turn-rate limits default to
+the scenario's observer; moves are checked against the scenario's obstacles
+(keep-clear); a goal older than ``stale_after_s`` or a pose older than
+``pose_timeout_s`` brings the robot to rest and holds it still.
+"""
+
+from __future__ import annotations
+
+import math
+
+from geometry_msgs.msg import PoseStamped as RosPoseStamped
+from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovarianceStamped
+from geometry_msgs.msg import Twist as RosTwist
+from msg_adapters.geometry import odometry_from_ros
+from msg_adapters.planning import goal_from_ros, observer_from_ros
+from msg_adapters.sim import drive_command_to_ros
+from nav_msgs.msg import Odometry as RosOdometry
+from rclpy.node import Node
+from tracker_planner.control import ControlConfig, DriveState, follow_goal
+from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
+                                          spin_node, warn_throttled)
+from tracker_planner.resources import resolve_scenario
+from tracker_planner.scenario import load_scenario
+
+
+class ControllerNode(Node):
+    """Follow /planner/goal with the synchro-drive control law."""
+
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__('controller_node', **node_kwargs)
+        scenario = str(declare(self, 'scenario', 'default',
+                               'Scenario file path or name under config/scenarios/.'))
+        self.period_s = float(declare(self, 'control_period_s', 0.1,
+                                      'Period of /observer/cmd_vel (s).'))
+        overrides = {}
+        for name, desc in (('max_speed_mps', 'Speed limit (m/s); 0 = scenario observer.'),
+                           ('max_accel_mps2', 'Acceleration limit (m/s^2); 0 = scenario.'),
+                           ('max_turn_rate_radps', 'Steering rate limit (rad/s); 0 = scenario.')):
+            value = float(declare(self, name, 0.0, desc))
+            if value > 0:
+                overrides[name] = value
+        overrides['stale_after_s'] = float(declare(
+            self, 'stale_after_s', 1.5, 'Hold still when the last goal is older than this (s).'))
+        overrides['clearance_m'] = float(declare(
+            self, 'clearance_m', 0.02, 'Clearance to obstacles beyond the robot radius (m).'))
+        overrides['heading_gain'] = float(declare(
+            self, 'heading_gain', 3.0, 'Steering rate per rad of heading error (1/s).'))
+        overrides['allow_reverse'] = bool(declare(
+            self, 'allow_reverse', True, 'Reach goals behind by driving backwards.'))
+        self.pose_timeout_s = float(declare(self, 'pose_timeout_s', 1.0,
+                                            'Hold still when the pose is older than this (s).'))
+        self.frame_id = str(declare(self, 'frame_id', 'map', 'Frame of goals and poses.'))
+        self.scenario = load_scenario(resolve_scenario(scenario))
+        self.cfg = ControlConfig.for_scenario(self.scenario, **overrides)
+        self.pub = self.create_publisher(RosTwist, '/observer/cmd_vel', COMMAND_QOS)
+        self.create_subscription(RosPoseStamped, '/planner/goal', self.on_goal, COMMAND_QOS)
+        self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose', self.on_pose,
+                                 COMMAND_QOS)
+        self.create_subscription(RosOdometry, '/observer/odom', self.on_odom, SENSOR_QOS)
+        self.goal = None
+        self.goal_rx_s = -math.inf
+        self.pose = None
+        self.pose_rx_s = -math.inf
+        self.speed_mps = 0.0
+        self.last_cmd = (0.0, 0.0)
+        self.timer = self.create_timer(self.period_s, self.on_timer)
+
+    def now_s(self) -> float:
+        """Return the node clock (sim time under use_sim_time) in seconds."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def on_goal(self, msg: RosPoseStamped) -> None:
+        """Keep the latest valid goal and when it arrived."""
+        if msg.header.frame_id != self.frame_id:
+            warn_throttled(self, f'/planner/goal: dropped: frame_id {msg.header.frame_id!r} '
+                           f'!= {self.frame_id}')
+            return
+        try:
+            _, self.goal, _ = goal_from_ros(msg)
+        except ValueError as exc:
+            warn_throttled(self, f'/planner/goal: dropped: {exc}')
+            return
+        self.goal_rx_s = self.now_s()
+
+    def on_pose(self, msg: RosPoseWithCovarianceStamped) -> None:
+        """Keep the latest valid observer pose."""
+        if msg.header.frame_id != self.frame_id:
+            warn_throttled(self, f'/observer/pose: dropped: frame_id {msg.header.frame_id!r} '
+                           f'!= {self.frame_id}')
+            return
+        try:
+            self.pose = observer_from_ros(msg)
+        except ValueError as exc:
+            warn_throttled(self, f'/observer/pose: dropped: {exc}')
+            return
+        self.pose_rx_s = self.now_s()
+
+    def on_odom(self, msg: RosOdometry) -> None:
+        """Keep the measured drive speed."""
+        _, _, twist = odometry_from_ros(msg)
+        if not all_finite(twist.v_mps) or abs(twist.v_mps) > 100.0:
+            warn_throttled(self, '/observer/odom: dropped: bad speed')
+            return
+        self.speed_mps = float(twist.v_mps)
+
+    def on_timer(self) -> None:
+        """Compute and publish the drive command."""
+        now = self.now_s()
+        # The last command is what the drive tracks; use it when odometry lags.
+        speed = self.speed_mps if abs(self.speed_mps) > 1e-6 else self.last_cmd[0]
+        if self.pose is None or now - self.pose_rx_s > self.pose_timeout_s:
+            state = DriveState(0.0, 0.0, 0.0, speed)
+            cmd = follow_goal(self.cfg, state, None, math.inf, self.period_s)
+        else:
+            p = self.pose
+            state = DriveState(p.position[0], p.position[1], p.yaw_rad, speed)
+            cmd = follow_goal(self.cfg, state, self.goal, now - self.goal_rx_s, self.period_s,
+                              self.scenario)
+        self.last_cmd = cmd
+        self.pub.publish(drive_command_to_ros(*cmd))
+
+
+def main(args=None) -> int:
+    """Run controller_node."""
+    return spin_node(ControllerNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,146 @@
+"""
+planner_node: the on-line motion planner (paper Sec. 4) as a ROS node.
+
+Every ``planning_period_s`` it runs the strategy named by the ``strategy``
+parameter (any name in ``tracker_planner.strategies``, e.g. ``escape_lookahead``,
+``max_escape_time``, ``max_probability``, ``chase``) on the latest /observer/pose
+and /target/estimate and publishes /planner/goal (PoseStamped, map),
+/planner/plan (Path), /planner/score (Float64: the chosen action's score) and
+/diagnostics (strategy, score name, score, decision time in ms).  An estimate
+older than ``estimate_timeout_s`` (or /target/detected false) is planned from as
+"lost" (the strategies' search mode).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
+from geometry_msgs.msg import PoseStamped as RosPoseStamped
+from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovarianceStamped
+from msg_adapters.planning import (belief_from_ros, diagnostics_to_ros, goal_to_ros,
+                                   observer_from_ros, path_to_ros, score_to_ros)
+from nav_msgs.msg import Odometry as RosOdometry
+from nav_msgs.msg import Path as RosPath
+from rclpy.node import Node
+from std_msgs.msg import Bool as RosBool
+from std_msgs.msg import Float64 as RosFloat64
+from tracker_planner.errors import InputError
+from tracker_planner.nodes.common import COMMAND_QOS, declare, spin_node, warn_throttled
+from tracker_planner.resources import resolve_scenario
+from tracker_planner.scenario import load_scenario
+from tracker_planner.strategies import make_strategy
+
+
+class PlannerNode(Node):
+    """Run a strategy each planning period and publish its decision."""
+
+    def __init__(self, **node_kwargs) -> None:
+        super().__init__('planner_node', **node_kwargs)
+        scenario = str(declare(self, 'scenario', 'default',
+                               'Scenario file path or name under config/scenarios/.'))
+        self.strategy_name = str(declare(self, 'strategy', 'escape_lookahead',
+                                         'Strategy name (tracker_planner.strategies registry).'))
+        n_headings = int(declare(self, 'n_headings', 16, 'Candidate headings M.'))
+        n_speeds = int(declare(self, 'n_speeds', 4, 'Candidate speeds S (M*S moves + stay).'))
+        horizon = float(declare(self, 'horizon_s', 0.0,
+                                'Action duration (s); 0 = the scenario stage period.'))
+        vt = float(declare(self, 'target_speed_mps', 0.0,
+                           'Target speed bound ||v_t|| (m/s); 0 = the scenario target max.'))
+        period = float(declare(self, 'planning_period_s', 0.0,
+                               'Decision period (s); 0 = the scenario stage period.'))
+        self.timeout_s = float(declare(self, 'estimate_timeout_s', 1.0,
+                                       'Estimate age (s) after which the target counts as lost.'))
+        self.max_age_s = float(declare(self, 'pose_timeout_s', 2.0,
+                                       'Do not plan from an observer pose older than this (s).'))
+        self.frame_id = str(declare(self, 'frame_id', 'map', 'Frame of inputs and outputs.'))
+        self.scenario = load_scenario(resolve_scenario(scenario))
+        params = {'n_headings': n_headings, 'n_speeds': n_speeds}
+        if horizon > 0:
+            params['horizon_s'] = horizon
+        if vt > 0:
+            params['target_speed_mps'] = vt
+        try:
+            self.strategy = make_strategy(self.strategy_name, self.scenario, **params)
+        except InputError as exc:
+            self.get_logger().error(str(exc))
+            raise
+        self.pub_goal = self.create_publisher(RosPoseStamped, '/planner/goal', COMMAND_QOS)
+        self.pub_plan = self.create_publisher(RosPath, '/planner/plan', COMMAND_QOS)
+        self.pub_score = self.create_publisher(RosFloat64, '/planner/score', COMMAND_QOS)
+        self.pub_diag = self.create_publisher(RosDiagnosticArray, '/diagnostics', COMMAND_QOS)
+        self.create_subscription(RosOdometry, '/target/estimate', self.on_estimate, COMMAND_QOS)
+        self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose', self.on_pose,
+                                 COMMAND_QOS)
+        self.create_subscription(RosBool, '/target/detected', self.on_detected, COMMAND_QOS)
+        self.belief = None
+        self.observer = None
+        self.detected = True
+        self.last_decision = None
+        self.timer = self.create_timer(period if period > 0 else self.scenario.stage_period,
+                                       self.on_timer)
+        self.get_logger().info(f'planner_node: strategy {self.strategy_name} on '
+                               f'{self.scenario.name}')
+
+    def now_s(self) -> float:
+        """Return the node clock (sim time under use_sim_time) in seconds."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _frame_ok(self, topic: str, frame_id: str) -> bool:
+        if frame_id != self.frame_id:
+            warn_throttled(self, f'{topic}: dropped: frame_id {frame_id!r} != {self.frame_id}')
+            return False
+        return True
+
+    def on_estimate(self, msg: RosOdometry) -> None:
+        """Keep the latest valid target estimate."""
+        if not self._frame_ok('/target/estimate', msg.header.frame_id):
+            return
+        try:
+            self.belief = belief_from_ros(msg)
+        except ValueError as exc:
+            warn_throttled(self, f'/target/estimate: dropped: {exc}')
+
+    def on_pose(self, msg: RosPoseWithCovarianceStamped) -> None:
+        """Keep the latest valid observer pose."""
+        if not self._frame_ok('/observer/pose', msg.header.frame_id):
+            return
+        try:
+            self.observer = observer_from_ros(msg)
+        except ValueError as exc:
+            warn_throttled(self, f'/observer/pose: dropped: {exc}')
+
+    def on_detected(self, msg: RosBool) -> None:
+        """Track whether the tracker currently sees the target."""
+        self.detected = bool(msg.data)
+
+    def on_timer(self) -> None:
+        """Decide and publish (nothing until both inputs arrived)."""
+        if self.belief is None or self.observer is None:
+            return
+        now = self.now_s()
+        if now - self.observer.stamp_s > self.max_age_s:
+            warn_throttled(self, f'/observer/pose: stale ({now - self.observer.stamp_s:.2f} s '
+                           'old): not planning')
+            return
+        seen = self.detected and now - self.belief.stamp_s <= self.timeout_s
+        belief = replace(self.belief, visible=seen)
+        t0 = time.perf_counter()
+        decision = self.strategy.decide(self.observer, belief, now)
+        dt = time.perf_counter() - t0
+        self.last_decision = decision
+        self.pub_goal.publish(goal_to_ros(decision, now, self.frame_id))
+        self.pub_plan.publish(path_to_ros(decision.path, now, self.frame_id))
+        self.pub_score.publish(score_to_ros(decision.score))
+        self.pub_diag.publish(diagnostics_to_ros(now, self.strategy_name, decision.score_name,
+                                                 decision.score, dt, decision.n_candidates))
+
+
+def main(args=None) -> int:
+    """Run planner_node."""
+    return spin_node(PlannerNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,472 @@
+"""
+Node and data faults in a real multi-process trial (issue 8).
+
+Two short trials are shared by several assertions:
+
+- trial A (no --respawn): ``kill -9`` the controller mid-trial; the observer's
+  driver watchdog stops the observer (measured from /observer/ground_truth in
+  the bag, in simulated time from the kill); then ``kill -9`` the simulator: the
+  trial ends with one clear message and a readable bag.
+- trial B (--respawn): ``kill -9`` the planner; run_trial restarts it and the
+  plan (/planner/goal) and the observer's motion resume; then ``kill -9`` the
+  recorder: the trial ends with a clear message and the bag reads back (rosbags
+  and mcap), missing at most the last second before the kill.
+
+Plus the output-folder checks (exists, unwritable, never silently
+overwritten), which must fail before any process starts. The measured
+figures are printed (``-s``) and recorded in docs/reliability.md.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+NEEDED = ('sim_node', 'driver_node', 'planner_node', 'controller_node', 'recorder_node')
+DURATION_S = 24.0
+RTF = 2.0
+#: The observer counts as stopped below this ground-truth speed (m/s).
+STOPPED_MPS = 0.02
+
+
+def _have(name):
+    return (REPO / 'tracker_planner' / 'nodes' / f'{name}.py').is_file()
+
+
+def _have_nodes():
+    return all(_have(n) for n in ('sim_node', 'driver_node', 'recorder_node'))
+
+
+needs_trial = pytest.mark.skipif(not _have_nodes(), reason='trial nodes have not all landed')
+needs_controller = pytest.mark.skipif(not _have('controller_node'),
+                                      reason='controller_node has not landed')
+needs_planner = pytest.mark.skipif(not (_have('planner_node') and _have('controller_node')),
+                                   reason='planner_node has not landed')
+
+
+def _trial_args(folder: Path) -> tuple[list[str], set]:
+    """Return ``--config`` for the nodes that exist (if some are missing), and their names."""
+    import yaml
+    cfg = yaml.safe_load((REPO / 'config' / 'trial.yaml').read_text())
+    present = [n for n in cfg['nodes'] if _have(n['name'])]
+    names = {n['name'] for n in present}
+    if len(present) == len(cfg['nodes']):
+        return [], names
+    cfg['nodes'] = present
+    path = folder / 'trial_subset.yaml'
+    path.write_text(yaml.safe_dump(cfg))
+    return ['--config', str(path)], names
+
+
+class TrialProcess:
+    """A run_trial subprocess whose stderr lines are collected with their wall times."""
+
+    def __init__(self, out: Path, *extra: str, duration_s: float = DURATION_S,
+                 rtf: float = RTF) -> None:
+        cmd = [str(BIN / 'run_trial'), '--out', str(out), '--duration', str(duration_s),
+               '--real-time-factor', str(rtf), '--no-plot', *extra]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     text=True, cwd=str(out.parent))
+        self.lines: list[tuple[float, str]] = []
+        self.stdout = ''
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stderr:
+            self.lines.append((time.time(), line.rstrip('\n')))
+
+    def wait_line(self, pattern: str, timeout_s: float = 90.0, after: float = 0.0):
+        """Wait for a stderr line matching ``pattern`` (regex); return (wall time, line)."""
+        deadline = time.monotonic() + timeout_s
+        rx = re.compile(pattern)
+        while time.monotonic() < deadline:
+            for t, line in list(self.lines):
+                if t >= after and rx.search(line):
+                    return t, line
+            if self.proc.poll() is not None and not self._reader.is_alive():
+                break
+            time.sleep(0.05)
+        raise AssertionError(f'no stderr line like {pattern!r}; got:\n' + self.text())
+
+    def sim_progress_s(self) -> float:
+        """Return the last simulated time the progress bar showed."""
+        for _, line in reversed(self.lines):
+            m = re.search(r'(\d+\.\d+)/\d+\.\d+ s sim', line)
+            if m:
+                return float(m.group(1))
+        return 0.0
+
+    def wait_sim(self, t_s: float, timeout_s: float = 90.0) -> None:
+        """Wait until the progress bar has passed ``t_s`` simulated seconds."""
+        deadline = time.monotonic() + timeout_s
+        while self.sim_progress_s() < t_s:
+            assert self.proc.poll() is None, 'run_trial ended early:\n' + self.text()
+            assert time.monotonic() < deadline, 'the trial does not progress:\n' + self.text()
+            time.sleep(0.05)
+
+    def child_pids(self, name: str) -> list[int]:
+        """Return the pids of this run_trial's children running ``tracker_planner.nodes.name``."""
+        out = []
+        for entry in os.listdir('/proc'):
+            if not entry.isdigit():
+                continue
+            try:
+                with open(f'/proc/{entry}/stat', encoding='utf-8') as f:
+                    ppid = int(f.read().rsplit(')', 1)[1].split()[1])
+                with open(f'/proc/{entry}/cmdline', 'rb') as f:
+                    cmdline = f.read().replace(b'\0', b' ').decode(errors='replace')
+            except (OSError, ValueError, IndexError):
+                continue
+            if ppid == self.proc.pid and f'tracker_planner.nodes.{name} ' in cmdline:
+                out.append(int(entry))
+        return out
+
+    def kill_node(self, name: str) -> tuple[int, int]:
+        """SIGKILL the (single) process of node ``name``; return (pid, wall time ns)."""
+        pids = self.child_pids(name)
+        assert len(pids) == 1, f'{name}: processes {pids}'
+        t_ns = time.time_ns()
+        os.kill(pids[0], signal.SIGKILL)
+        return pids[0], t_ns
+
+    def finish(self, timeout_s: float = 90.0) -> int:
+        """Wait for run_trial to end; return its exit code."""
+        try:
+            self.stdout, _ = self.proc.communicate(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+            raise
+        except ValueError:  # stderr consumed by the reader thread
+            self.proc.wait(timeout=timeout_s)
+        self._reader.join(timeout=5.0)
+        return self.proc.returncode
+
+    def text(self) -> str:
+        """Return everything run_trial wrote on stderr so far."""
+        return '\n'.join(line for _, line in self.lines)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f'/proc/{pid}/stat', encoding='utf-8') as f:
+            return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
+    except OSError:
+        return False
+
+
+def _read_bag(bag: Path, topics):
+    from tracker_planner.trial.bag import read_messages
+    out = {t: [] for t in topics}
+    for topic, t_ns, msg in read_messages(bag, topics):
+        out[topic].append((t_ns, msg))
+    return out
+
+
+def _stamp_s(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def _wall_to_sim(clock, wall_ns: int) -> float:
+    """Map a wall time to simulated time through the bag's /clock (log time = wall)."""
+    before = [(t, m) for t, m in clock if t <= wall_ns]
+    assert before, 'kill happened before the first recorded /clock'
+    t, m = before[-1]
+    return _stamp_s(m.clock)
+
+
+def _speeds(ground_truth):
+    """Return [(sim time s, planar speed m/s)] from ground-truth poses."""
+    pts = [(_stamp_s(m.header.stamp), m.pose.pose.position.x, m.pose.pose.position.y)
+           for _, m in ground_truth]
+    pts.sort()
+    out = []
+    for (t0, x0, y0), (t1, x1, y1) in zip(pts, pts[1:]):
+        if t1 > t0:
+            out.append((t1, math.hypot(x1 - x0, y1 - y0) / (t1 - t0)))
+    return out
+
+
+def _stop_delay_s(speeds, t_kill_s: float, until_s: float = math.inf):
+    """Return (speed at kill, delay until the observer stays stopped until ``until_s``)."""
+    window = [(t, v) for t, v in speeds if t_kill_s <= t <= until_s]
+    assert window, 'no ground truth after the kill'
+    v_kill = window[0][1]
+    moving = [t for t, v in window if v >= STOPPED_MPS]
+    if not moving:
+        return v_kill, 0.0
+    if moving[-1] >= window[-1][0]:
+        return v_kill, math.inf
+    return v_kill, moving[-1] - t_kill_s
+
+
+def _check_bag_readable(bag: Path) -> dict:
+    """Read every message with rosbags and with the mcap library; return counts."""
+    from tracker_planner.trial.bag import iter_raw
+    counts: dict = {}
+    for topic, _, _ in _read_bag_all(bag):
+        counts[topic] = counts.get(topic, 0) + 1
+    raw = sum(1 for _ in iter_raw(bag))
+    assert raw == sum(counts.values())
+    return counts
+
+
+def _read_bag_all(bag: Path):
+    from tracker_planner.trial.bag import read_messages
+    yield from read_messages(bag)
+
+
+@pytest.fixture(scope='module')
+def trial_a(tmp_path_factory):
+    """Kill -9 the controller, then the simulator; no respawn."""
+    if not _have_nodes():
+        pytest.skip('trial nodes have not all landed')
+    out = tmp_path_factory.mktemp('faults') / 'trial_a'
+    args, names = _trial_args(out.parent)
+    run = TrialProcess(out, *args)
+    result = {'run': run, 'out': out, 'nodes': names}
+    try:
+        run.wait_line(r'all \d+ nodes are up')
+        run.wait_sim(0.5 * DURATION_S)  # after calibration's start-up spin (~8 s)
+        if 'controller_node' in names:
+            result['controller'] = run.kill_node('controller_node')
+        run.wait_sim(0.8 * DURATION_S)
+        result['sim'] = run.kill_node('sim_node')
+        result['code'] = run.finish()
+    finally:
+        if run.proc.poll() is None:
+            run.proc.send_signal(signal.SIGINT)
+            run.finish()
+    return result
+
+
+@pytest.fixture(scope='module')
+def trial_b(tmp_path_factory):
+    """Kill -9 the planner with --respawn, then the recorder."""
+    if not _have_nodes():
+        pytest.skip('trial nodes have not all landed')
+    out = tmp_path_factory.mktemp('faults') / 'trial_b'
+    args, names = _trial_args(out.parent)
+    run = TrialProcess(out, '--respawn', *args)
+    result = {'run': run, 'out': out, 'nodes': names}
+    try:
+        run.wait_line(r'all \d+ nodes are up')
+        run.wait_sim(0.45 * DURATION_S)
+        victim = 'planner_node' if 'planner_node' in names else 'target_node'
+        result['victim'] = victim
+        result['planner'] = run.kill_node(victim)
+        result['respawn_line'] = run.wait_line(rf'{victim} died .*respawning', timeout_s=30.0)
+        deadline = time.monotonic() + 30.0
+        while not run.child_pids(victim) and time.monotonic() < deadline:
+            time.sleep(0.02)
+        result['respawned_pids'] = run.child_pids(victim)
+        run.wait_sim(0.85 * DURATION_S)
+        result['recorder'] = run.kill_node('recorder_node')
+        result['code'] = run.finish()
+    finally:
+        if run.proc.poll() is None:
+            run.proc.send_signal(signal.SIGINT)
+            run.finish()
+    return result
+
+
+# ------------------------------------------------------------------------ trial A
+
+@needs_trial
+@needs_controller
+def test_controller_killed_watchdog_stops_observer(trial_a):
+    if 'controller' not in trial_a:
+        pytest.skip('the trial ran without controller_node')
+    bag = trial_a['out'] / 'bag'
+    data = _read_bag(bag, ['/clock', '/observer/ground_truth', '/observer/drive/cmd_vel'])
+    _, kill_ns = trial_a['controller']
+    t_kill = _wall_to_sim(data['/clock'], kill_ns)
+    _, sim_kill_ns = trial_a['sim']
+    t_sim_kill = _wall_to_sim(data['/clock'], sim_kill_ns)
+    speeds = _speeds(data['/observer/ground_truth'])
+    v_kill, delay = _stop_delay_s(speeds, t_kill, t_sim_kill)
+    print(f'\nFIGURE controller kill: observer speed {v_kill:.3f} m/s at the kill, '
+          f'stopped {delay:.3f} s (sim) later')
+    assert delay < math.inf, 'the observer never stopped after the controller died'
+    # The drive commands themselves go to zero (the watchdog, not a lucky stop).
+    cmds = [(t, m.linear.x) for t, m in data['/observer/drive/cmd_vel']
+            if t > kill_ns and _wall_to_sim(data['/clock'], t) < t_sim_kill]
+    assert cmds and abs(cmds[-1][1]) < 1e-6
+    trial_a['figures'] = {'v_kill_mps': v_kill, 'stop_delay_s': delay}
+    assert delay <= 0.5 + 1e-9 or v_kill < STOPPED_MPS, \
+        f'observer stopped {delay:.2f} s after the controller died (limit 0.5 s)'
+
+
+@needs_trial
+def test_sim_killed_ends_trial_with_clear_message(trial_a):
+    run = trial_a['run']
+    assert trial_a['code'] == 1, run.text()
+    died = [line for _, line in run.lines if 'sim_node died' in line]
+    assert len(died) == 1, run.text()
+    assert 'ending the trial' in died[0] and 'bag recorded so far is kept' in died[0]
+    assert 'Traceback' not in run.text()
+    counts = _check_bag_readable(trial_a['out'] / 'bag')
+    assert counts.get('/observer/ground_truth', 0) > 10
+    summary = json.loads((trial_a['out'] / 'summary.json').read_text())
+    assert summary['trial']['completed'] is False
+    assert 'sim_node died' in summary['trial']['failure']
+
+
+@needs_trial
+def test_no_process_left_after_trial_a(trial_a):
+    summary = json.loads((trial_a['out'] / 'summary.json').read_text())
+    left = [pid for pid in summary['trial']['pids'] if _alive(pid)]
+    assert not left
+
+
+# ------------------------------------------------------------------------ trial B
+
+@needs_trial
+def test_respawn_restarts_a_killed_node(trial_b):
+    run = trial_b['run']
+    assert trial_b['respawned_pids'], f'{trial_b["victim"]} was not restarted:\n' + run.text()
+    assert trial_b['planner'][0] not in trial_b['respawned_pids']
+    summary = json.loads((trial_b['out'] / 'summary.json').read_text())
+    assert summary['trial']['restarts'].get('/' + trial_b['victim'], 0) >= 1
+
+
+@needs_trial
+@needs_planner
+def test_respawn_restarts_planner_and_tracking_resumes(trial_b):
+    if trial_b['victim'] != 'planner_node':
+        pytest.skip('the trial ran without planner_node')
+    run = trial_b['run']
+    assert trial_b['respawned_pids'], 'planner_node was not restarted:\n' + run.text()
+    old_pid, kill_ns = trial_b['planner']
+    assert old_pid not in trial_b['respawned_pids']
+    bag = trial_b['out'] / 'bag'
+    data = _read_bag(bag, ['/clock', '/planner/goal', '/observer/ground_truth'])
+    restart_ns = int(trial_b['respawn_line'][0] * 1e9)
+    goals_after = [t for t, _ in data['/planner/goal'] if t > restart_ns]
+    assert goals_after, 'no /planner/goal after the restart'
+    resume_s = (goals_after[0] - restart_ns) * 1e-9
+    t_restart = _wall_to_sim(data['/clock'], restart_ns)
+    moving = [t for t, v in _speeds(data['/observer/ground_truth'])
+              if t > t_restart and v >= 5 * STOPPED_MPS]
+    assert moving, 'the observer did not move after the planner restarted'
+    gap = [t for t, _ in data['/planner/goal'] if kill_ns < t < restart_ns]
+    print(f'\nFIGURE planner respawn: first /planner/goal {resume_s:.2f} s (wall) after the '
+          f'restart; observer moving {moving[0] - t_restart:.2f} s (sim) after it; '
+          f'{len(gap)} goals between kill and restart')
+    assert resume_s > 0
+
+
+@needs_trial
+def test_recorder_killed_bag_reads_back_missing_at_most_1s(trial_b):
+    run = trial_b['run']
+    assert trial_b['code'] == 1, run.text()
+    died = [line for _, line in run.lines if 'recorder_node died' in line]
+    assert len(died) == 1 and 'ending the trial' in died[0], run.text()
+    assert 'Traceback' not in run.text()
+    bag = trial_b['out'] / 'bag'
+    counts = _check_bag_readable(bag)
+    assert counts.get('/clock', 0) > 10
+    from tracker_planner.trial.bag import iter_raw
+    last_ns = max(t for _, _, t, _ in iter_raw(bag))
+    _, kill_ns = trial_b['recorder']
+    lost_s = (kill_ns - last_ns) * 1e-9
+    print(f'\nFIGURE recorder SIGKILL: last bag message {lost_s:.3f} s before the kill')
+    assert lost_s <= 1.0
+
+
+@needs_trial
+def test_no_process_left_after_trial_b(trial_b):
+    summary = json.loads((trial_b['out'] / 'summary.json').read_text())
+    left = [pid for pid in summary['trial']['pids'] if _alive(pid)]
+    assert not left
+
+
+# --------------------------------------------------------------- output folder checks
+
+def _run_trial(*args, cwd):
+    return subprocess.run([str(BIN / 'run_trial'), *args], capture_output=True, text=True,
+                          timeout=60, cwd=cwd)
+
+
+def _no_nodes_started(stderr: str) -> bool:
+    return 'nodes are up' not in stderr and 'ROS_DOMAIN_ID' not in stderr
+
+
+def test_existing_output_folder_refused_before_anything_starts(tmp_path):
+    out = tmp_path / 'previous'
+    (out / 'bag').mkdir(parents=True)
+    (out / 'bag' / 'metadata.yaml').write_text('keep me')
+    proc = _run_trial('--out', str(out), '--duration', '1', cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count('\n') == 0 and 'exists already' in proc.stderr
+    assert '--overwrite' in proc.stderr and _no_nodes_started(proc.stderr)
+    assert (out / 'bag' / 'metadata.yaml').read_text() == 'keep me'
+
+
+@pytest.mark.parametrize('kind', ['read_only_parent', 'parent_is_file', 'out_is_file'])
+def test_unwritable_output_folder_refused(tmp_path, kind, capsys):
+    if kind == 'read_only_parent':
+        parent = tmp_path / 'ro'
+        parent.mkdir()
+        parent.chmod(0o500)
+        out = parent / 'trial'
+        if os.access(parent, os.W_OK) and os.geteuid() == 0:
+            # root ignores permissions; a read-only place it cannot write either
+            out = Path('/proc/trial_out')
+    elif kind == 'parent_is_file':
+        (tmp_path / 'afile').write_text('x')
+        out = tmp_path / 'afile' / 'trial'
+    else:
+        out = tmp_path / 'afile2'
+        out.write_text('x')
+    from tracker_planner.commands.run_trial import main
+    try:
+        code = main(['--out', str(out), '--duration', '1'])  # in-process: fast
+    finally:
+        if kind == 'read_only_parent':
+            (tmp_path / 'ro').chmod(0o700)
+    stderr = capsys.readouterr().err
+    assert code == 2, stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith('run_trial: error: '), stderr
+    assert str(out) in lines[0] and _no_nodes_started(stderr)
+    assert not out.exists() or out.is_file()
+
+
+def test_overwrite_removes_only_trial_entries(tmp_path):
+    """--overwrite replaces the previous trial's entries and nothing else."""
+    sys.path.insert(0, str(REPO))
+    from tracker_planner.commands.run_trial import prepare_output
+    out = tmp_path / 'prev'
+    (out / 'bag').mkdir(parents=True)
+    (out / 'bag' / 'x.mcap').write_bytes(b'old')
+    (out / 'notes.txt').write_text('mine')
+    prepare_output(out, overwrite=True)
+    assert not (out / 'bag').exists() and (out / 'notes.txt').read_text() == 'mine'
+    from tracker_planner.errors import InputError
+    with pytest.raises(InputError, match='exists already'):
+        prepare_output(out, overwrite=False)
+
+
+def test_recorder_refuses_existing_bag(tmp_path):
+    """The bag writer itself never overwrites (a second line of defence)."""
+    from tracker_planner.trial.bag import BagExistsError, SplitBagWriter
+    bag = tmp_path / 'bag'
+    bag.mkdir()
+    (bag / 'metadata.yaml').write_text('old')
+    with pytest.raises((BagExistsError, FileExistsError)):
+        SplitBagWriter(bag)
+    assert (bag / 'metadata.yaml').read_text() == 'old'

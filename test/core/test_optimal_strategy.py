@@ -41,7 +41,12 @@ def test_snap_executes_the_table_policy(worst):
         d = worst.decide(ObserverState(tuple(table.obs_xy[o] + jitter)),
                          TargetBelief(tuple(table.tgt_xy[t])), 0.0)
         nxt = table.obs_next[o, table.policy[o, t]]
-        assert d.goal == pytest.approx(tuple(table.obs_xy[nxt]))
+        assert d.path[1] == pytest.approx(tuple(table.obs_xy[nxt]))
+        if nxt != o:  # the goal lies on the ray through the successor node
+            ray = np.subtract(d.path[1], d.path[0])
+            to_goal = np.subtract(d.goal, d.path[0])
+            assert abs(ray[0] * to_goal[1] - ray[1] * to_goal[0]) < 1e-9
+            assert np.dot(ray, to_goal) >= np.dot(ray, ray) - 1e-9
         assert d.score == pytest.approx(-table.action_loss(o, t, int(table.policy[o, t])))
         assert d.score_name == 'neg_worst_loss' and d.strategy == 'optimal_worst_case'
         assert math.dist(d.goal, d.path[0]) <= 1.5 * H * 1.5
@@ -58,7 +63,7 @@ def test_closed_loop_from_invariant_state_keeps_target_in_view(worst):
         obs, tgt = tuple(table.obs_xy[o]), int(t)
         for _ in range(60):
             d = worst.decide(ObserverState(obs), TargetBelief(tuple(game.tgt_xy[tgt])), 0.0)
-            obs = d.goal
+            obs = d.path[1]
             moves = game.tgt_next[tgt][game.tgt_next[tgt] >= 0]
             tgt = int(rng.choice(moves))
             oi = game.snap_observer(obs)
@@ -92,7 +97,7 @@ def test_policy_file_round_trip(tmp_path, scenario, worst):
     s = make_strategy('optimal_worst_case', scenario, policy_file=str(path))
     d0 = s.decide(ObserverState((5.0, 4.0)), TargetBelief((8.0, 4.5)), 0.0)
     d1 = worst.decide(ObserverState((5.0, 4.0)), TargetBelief((8.0, 4.5)), 0.0)
-    assert d0.goal == pytest.approx(d1.goal)
+    np.testing.assert_allclose(np.array(d0.path), np.array(d1.path))
     with pytest.raises(InputError, match='needs expected'):
         make_strategy('optimal_expected', scenario, policy_file=str(path))
     bad = tmp_path / 'bad.npz'

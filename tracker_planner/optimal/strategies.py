@@ -4,7 +4,8 @@ Strategies ``optimal_worst_case`` (eq. (5)) and ``optimal_expected`` (eq. (6)).
 Both solve the joint game of the scenario once (cached per scenario and parameters, or
 read from a ``policy_file`` written by ``solve_optimal``) and then execute the lookup
 policy from the continuous state: ``execution='snap'`` snaps observer and target to
-their nearest free nodes and heads for the policy's successor node; ``'interpolate'``
+their nearest free nodes and heads for the policy's successor node (at full speed:
+the goal is placed past the node on the same line when that is free); ``'interpolate'``
 scores the usual continuous candidates (stay + headings x speeds held for one game
 stage) with the bilinearly interpolated value.  The score is minus the action's
 discounted loss-to-go (``neg_worst_loss`` / ``neg_expected_loss``): 0 means the target
@@ -19,6 +20,7 @@ import math
 from typing import Any, Optional
 
 import numpy as np
+from tracker_planner import visibility
 from tracker_planner.errors import InputError
 from tracker_planner.optimal.game import build_game, GameConfig
 from tracker_planner.optimal.policy import PolicyTable
@@ -114,16 +116,27 @@ class _Optimal(Strategy):
         target = belief.predicted(time_s).position
         if self.execution == 'interpolate':
             return self._decide_interpolated(observer, target)
-        o, t, u, goal, loss = self.table.lookup(observer.position, target)
+        o, t, u, node, loss = self.table.lookup(observer.position, target)
         start = observer.position
+        node = (float(node[0]), float(node[1]))
         dt = self.table.stage_period_s
-        dx, dy = float(goal[0] - start[0]), float(goal[1] - start[1])
+        vmax = self.scenario.observer.max_speed
+        dx, dy = node[0] - start[0], node[1] - start[1]
         dist = math.hypot(dx, dy)
-        speed = min(dist / dt, self.scenario.observer.max_speed) if dist > 1e-9 else 0.0
+        goal, path = node, (start, node)
+        if u != 0 and dist > 1e-9 and vmax * dt > dist:
+            # Head for the successor node but keep going past it at full speed (a goal at
+            # the node itself would make the controller brake at every node); only when
+            # that straight line is free.
+            lead = vmax * dt / dist
+            ahead = (start[0] + lead * dx, start[1] + lead * dy)
+            if visibility.segments_free(self.scenario, self.scenario.observer.radius,
+                                        np.array([start]), np.array([ahead]))[0]:
+                goal, path = ahead, (start, node, ahead)
+        speed = min(math.dist(start, goal) / dt, vmax) if dist > 1e-9 else 0.0
         action = Action(heading_rad=math.atan2(dy, dx) if dist > 1e-9 else observer.yaw_rad,
-                        speed_mps=speed, duration_s=dt, start=start,
-                        end=(float(goal[0]), float(goal[1])))
-        return Decision(goal=action.end, path=(start, action.end), score=-loss,
+                        speed_mps=speed, duration_s=dt, start=start, end=goal)
+        return Decision(goal=goal, path=path, score=-loss,
                         score_name=self.score_name, action=action,
                         n_candidates=int((self.table.obs_next[o] >= 0).sum()),
                         strategy=self.name)

@@ -50,7 +50,15 @@ def _parser() -> ArgumentParser:
 
 
 def result_dict(result: OfflineResult, seconds_total: float, source: str) -> dict:
-    """Return the JSON-ready summary of a result (keys of issue 3, plus extras)."""
+    """
+    Return the JSON-ready summary of a result (keys of issue 3, plus extras).
+
+    ``seconds_total`` is the command's wall time from entering main (loading,
+    JIT cache load, planning, plot); ``seconds_plan`` the planning alone;
+    every ``seconds_<phase>`` has a ``cpu_seconds_<phase>`` twin (CPU time of
+    this process, the fair measure on a shared machine);
+    ``cpu_seconds_process`` includes the interpreter and imports.
+    """
     def pts(arr):
         return None if arr is None else [[round(float(x), 6), round(float(y), 6)]
                                          for x, y in arr]
@@ -88,8 +96,10 @@ def result_dict(result: OfflineResult, seconds_total: float, source: str) -> dic
         out['feasible'] = r.feasible
         out['feasible_initial_nodes'] = int(fi.sum())
         out['feasible_initial_area'] = round(float(fi.sum()) * cfg.resolution ** 2, 6)
-    out.update({k: round(v, 4) for k, v in r.seconds.items() if k != 'seconds_total'})
+    for key, value in r.seconds.items():
+        out[key.replace('seconds_total', 'seconds_plan')] = round(value, 4)
     out['seconds_total'] = round(seconds_total, 4)
+    out['cpu_seconds_process'] = round(time.process_time(), 4)
     out['peak_memory_mb'] = round(r.peak_memory_mb, 2)
     out['max_rss_mb'] = round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 1)
     return out

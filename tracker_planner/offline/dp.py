@@ -498,6 +498,8 @@ class _PeakMemory:
 
     Linux: resets the kernel's high-water mark (``/proc/self/clear_refs``) and
     reads ``VmHWM``; elsewhere falls back to tracemalloc (Python allocations).
+    Exact in a fresh process (the command); in a long-running process memory
+    the allocator already holds is reused and the figure is a lower bound.
     """
 
     def __init__(self) -> None:

@@ -45,8 +45,8 @@ def test_waypoints_follow_the_offline_schedule(scen):
     _, log = _run(scen, motion, 70.0)
     ref = np.array([motion.position_at_time(t) for t in log[:, 0]])
     err = np.hypot(*(log[:, 1:3] - ref).T)
-    assert np.mean(err) < 0.06
-    assert np.max(err) < 0.2            # corners are cut within the turn-rate limit
+    assert np.mean(err) < 0.02
+    assert np.max(err) < 0.1            # corners are cut within the turn-rate limit
     assert err[-1] < 0.02               # held at the end of the polyline
     # at the planner's stage times the positions match target_stage_positions-style lookups
     k = np.arange(10, 100, 10)

@@ -6,4 +6,4 @@ recorder_node:
     exclude: ['/rosout', '/parameter_events']
     split_period_s: 0.5        # a complete MCAP file every 0.5 s: a kill loses < 1 s
     discovery_period_s: 0.25
-    sim_time_stamps: false     # bag time = system receive time (as ros2 bag record)
+    stamp_source: publish      # bag time = publisher's send time; receive | sim also possible

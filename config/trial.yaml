@@ -2,12 +2,12 @@
 # Command-line options of run_trial override the first block.
 scenario: default              # name under config/scenarios/ or a YAML path
 strategy: max_escape_time      # tracker_planner.strategies registry name
-duration_s: 60.0               # simulated seconds
+duration_s: 50.0               # simulated seconds (make trial: <= 90 s wall in all)
 real_time_factor: 1.0          # simulated seconds per wall second
 seed: 0
 startup_timeout_s: 40.0        # wall seconds for every node to join the graph
 first_clock_timeout_s: 20.0    # wall seconds for /clock to start after sim_node joined
-stall_timeout_s: 15.0          # wall seconds without /clock progress ends the trial
+stall_timeout_s: 40.0          # wall seconds without /clock progress ends the trial (first JIT compiles)
 shutdown_timeout_s: 5.0        # wall seconds per escalation step (SIGINT, SIGTERM, SIGKILL)
 # Every node is its own process: python -m tracker_planner.nodes.<name>, with
 # --params-file config/<name>.yaml and use_sim_time true (except sim_node).

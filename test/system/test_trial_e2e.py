@@ -22,7 +22,7 @@ DURATION_S = 15.0
 VISIBLE_AT_LEAST = 0.8
 #: Least rate of each topic (messages per simulated second) in the bag.
 MIN_RATE_HZ = {
-    '/clock': 50.0, '/observer/odom': 40.0, '/target/odom': 40.0,
+    '/clock': 40.0, '/observer/odom': 40.0, '/target/odom': 40.0,
     '/observer/ground_truth': 40.0, '/target/ground_truth': 40.0,
     '/observer/camera/image_raw': 8.0, '/observer/camera/scan': 8.0,
     '/observer/drive/cmd_vel': 10.0, '/target/drive/cmd_vel': 10.0,

@@ -122,7 +122,7 @@ def build_parser() -> ArgumentParser:
     p.add_argument('--strategy', default=None,
                    help='planner strategy (default from config/trial.yaml)')
     p.add_argument('--duration', type=positive_float, default=None, metavar='S',
-                   help='simulated seconds to run (default 60)')
+                   help='simulated seconds to run (default 50)')
     p.add_argument('--real-time-factor', type=positive_float, default=None, metavar='X',
                    help='simulated seconds per wall second (default 1.0)')
     p.add_argument('--seed', type=int, default=None, help='simulator seed (default 0)')
@@ -276,9 +276,12 @@ class Progress:
             sys.stderr.write('\n')
 
 
+_T0 = time.monotonic()
+
+
 def say(text: str) -> None:
-    """Write one status line to stderr."""
-    sys.stderr.write(f'run_trial: {text}\n')
+    """Write one status line to stderr, with the wall time since start."""
+    sys.stderr.write(f'run_trial [{time.monotonic() - _T0:5.1f} s]: {text}\n')
     sys.stderr.flush()
 
 
@@ -313,16 +316,18 @@ class Trial:
         from tracker_planner.nodes.trial_monitor import TrialMonitor
         self.monitor = TrialMonitor()
         try:
-            first = [c for c in self.children if not c.spec.last]
-            last = [c for c in self.children if c.spec.last]
-            for group in (first, last):
-                for child in group:
-                    child.start(self.env)
-                if not self.wait_for_graph(group):
-                    return EXIT_TRIAL_FAILED
+            # All at once ('last' ones at the end): the trial's clock starts only once
+            # the recorder subscribes to every topic, so nothing is missed.
+            order = sorted(self.children, key=lambda c: c.spec.last)
+            say(f'starting {len(order)} nodes: {", ".join(c.spec.fqn for c in order)}')
+            for child in order:
+                child.start(self.env)
+            if not self.wait_for_graph(order):
+                return EXIT_TRIAL_FAILED
             if not self.wait_for_clock():
                 return EXIT_TRIAL_FAILED
             self.wait_for_recorder()
+            self.monitor.spin_once(0.0)
             say(f'all {len(self.children)} nodes are up; running '
                 f'{self.settings["duration_s"]:g} s of simulated time')
             if not self.follow_clock():
@@ -512,6 +517,7 @@ def main(argv=None) -> int:
         code = trial.run()
     finally:
         signal.signal(signal.SIGTERM, previous)
+    say('all processes stopped; writing the report')
     wall_s = time.monotonic() - wall0
     if trial.failure:
         say(trial.failure)
@@ -534,7 +540,8 @@ def main(argv=None) -> int:
         stream.write('\n')
     print(format_summary(summary))
     print(f'wrote {out / "bag"}, {out / "summary.json"}'
-          + ('' if args.no_plot else f', {out / "trial.png"}') + f' in {wall_s:.1f} s')
+          + ('' if args.no_plot else f', {out / "trial.png"}')
+          + f' (trial {wall_s:.1f} s, total {time.monotonic() - _T0:.1f} s wall)')
     return code
 
 

@@ -94,10 +94,16 @@ class RecorderNode(Node):
             'recorder loses at most this much data.'))
         discovery_period_s = float(declare(self, 'discovery_period_s', 0.25,
                                            'How often the graph is polled for new topics (s).'))
-        self.sim_time_stamps = bool(declare(
-            self, 'sim_time_stamps', False,
-            'Stamp bag messages with the node clock (sim time) instead of the system '
-            'receive time (like ros2 bag record --use-sim-time).'))
+        self.stamp_source = declare(
+            self, 'stamp_source', 'publish',
+            "Bag time of each message: 'publish' = the publisher's send time (DDS source "
+            "timestamp, system clock; publish-to-publish latencies come out exact), "
+            "'receive' = the middleware's receive time (as ros2 bag record), "
+            "'sim' = the node clock on receipt (sim time with use_sim_time).")
+        if self.stamp_source not in ('publish', 'receive', 'sim'):
+            self.get_logger().fatal(f'stamp_source must be publish, receive or sim, got '
+                                    f'{self.stamp_source!r}')
+            raise SystemExit(2)
         scenario_file = declare(self, 'scenario_file', '',
                                 'Scenario YAML stored in the bag metadata (custom_data) so '
                                 'trial_report can analyse the bag alone; empty = none.')
@@ -155,11 +161,13 @@ class RecorderNode(Node):
         def callback(raw: bytes, info) -> None:
             if self.writer is None:
                 return
-            if self.sim_time_stamps:
+            if self.stamp_source == 'sim':
                 t_ns = self.get_clock().now().nanoseconds
             else:
-                # The middleware's receive time: exact even when this callback runs late.
-                t_ns = info.get('received_timestamp') or self.system_clock.now().nanoseconds
+                # Middleware times: exact even when this callback runs late.
+                key = 'source_timestamp' if self.stamp_source == 'publish' \
+                    else 'received_timestamp'
+                t_ns = info.get(key) or self.system_clock.now().nanoseconds
             self.writer.write(topic, t_ns, raw)
             self.received += 1
         return callback

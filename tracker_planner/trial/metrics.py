@@ -253,13 +253,14 @@ def _rmse(estimate: Series, truth: Series) -> Optional[float]:
 
 def pipeline_latencies_s(data: TrialData) -> np.ndarray:
     """
-    Image-to-command latencies from the bag's receive times.
+    Image-to-command latencies (s) from the bag times.
 
-    For each camera image, the time from its arrival at the recorder to the
-    arrival of the first /observer/cmd_vel that follows the first
-    /target/estimate stamped with that image's stamp (the tracker keeps the
-    image stamp). Both arrivals are on the recorder's clock, so transport to
-    the recorder cancels out to first order.
+    For each camera image: from its bag time to the bag time of the first
+    /observer/cmd_vel at or after the first /target/estimate stamped with the
+    image's stamp (the tracker keeps the image stamp). With the recorder's
+    default ``stamp_source: publish`` the bag time is each message's publish
+    time (DDS source timestamp, one host clock), so this is image publish ->
+    resulting cmd_vel publish; with receive times it is receipt to receipt.
     """
     img_t = data.bag_times_s.get('/observer/camera/image_raw', np.zeros(0))
     est_t = data.bag_times_s.get('/target/estimate', np.zeros(0))

@@ -123,7 +123,7 @@ def test_sim_node_follows_drive_commands_and_drops_bad_ones(ros_context, executo
 
 def test_driver_limits_and_watchdog_ramps_to_stop(ros_context, executor):
     driver = DriverNode(context=ros_context, namespace='/observer', parameter_overrides=[
-        _param('max_speed_mps', 0.5), _param('max_accel_mps2', 2.0),
+        _param('max_speed_mps', 0.5), _param('max_accel_mps2', 1.0),
         _param('max_steer_rate_radps', 1.0), _param('cmd_timeout_s', 0.5),
         _param('control_period_s', 0.02)])
     probe = Probe(ros_context, {'/observer/drive/cmd_vel': (Twist, COMMAND_QOS)})

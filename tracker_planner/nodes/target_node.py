@@ -21,7 +21,7 @@ from tracker_planner.errors import ScenarioError
 from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
                                           spin_node, warn_throttled)
 from tracker_planner.resources import resolve_scenario
-from tracker_planner.scenario import load_scenario, TeleopMotion
+from tracker_planner.scenario import EvasiveMotion, load_scenario, TeleopMotion
 
 #: Largest |coordinate| (m) accepted from a ground-truth message.
 MAX_ABS_M = 1e5
@@ -92,7 +92,8 @@ class TargetNode(Node):
 
     def on_timer(self) -> None:
         """Run the behaviour on the latest ground truth and publish its command."""
-        if 'target' not in self.truth or 'observer' not in self.truth:
+        needs_observer = isinstance(self.motion, EvasiveMotion)
+        if 'target' not in self.truth or (needs_observer and 'observer' not in self.truth):
             return
         t, target = self.truth['target']
         age = self._now_s() - self.received_s['target']
@@ -100,7 +101,8 @@ class TargetNode(Node):
             warn_throttled(self, f'/target/ground_truth: none for {age:.2f} s; stopping')
             self.pub.publish(drive_command_to_ros(0.0, 0.0))
             return
-        speed, rate = self.behaviour.command(t, target, self.truth['observer'][1])
+        observer = self.truth['observer'][1] if 'observer' in self.truth else None
+        speed, rate = self.behaviour.command(t, target, observer)
         self.pub.publish(drive_command_to_ros(speed, rate))
 
 

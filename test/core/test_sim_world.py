@@ -162,3 +162,16 @@ def test_step_non_positive_is_a_no_op_and_bad_commands_are_safe(default_scenario
     s = world.state('observer')
     assert s.speed_mps == 0.0 and s.steer_rate_radps == 0.0
     assert world.time_s == pytest.approx(0.5)
+
+
+def test_turret_turns_independently_of_the_steering():
+    world = World(open_room(max_turn_rate=1.0), config=QUIET)
+    world.command('observer', 0.5, 0.0, turret_rate_radps=0.5)
+    world.step(2.0)
+    s = world.state('observer')
+    assert s.steer_rad == pytest.approx(0.0)
+    assert s.yaw_rad == pytest.approx(1.0)               # base_link / turret yaw
+    assert s.y_m == pytest.approx(20.0)                   # still translating along +x
+    pose, twist = world.odometry('observer')
+    assert pose.yaw_rad == pytest.approx(1.0)
+    assert twist.omega_radps == pytest.approx(0.5)

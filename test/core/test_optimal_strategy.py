@@ -104,3 +104,10 @@ def test_policy_file_round_trip(tmp_path, scenario, worst):
     bad.write_bytes(b'not a zip')
     with pytest.raises(InputError, match='bad.npz'):
         PolicyTable.load(bad)
+
+
+def test_target_speed_bound_sets_the_game_stage(scenario):
+    slow = make_strategy('optimal_worst_case', scenario, resolution_m=H, discount=0.9)
+    fast = make_strategy('optimal_worst_case', scenario, resolution_m=H, discount=0.9,
+                         target_speed_mps=2 * scenario.target.max_speed)
+    assert fast.table.stage_period_s == pytest.approx(slow.table.stage_period_s / 2)

@@ -102,6 +102,10 @@ class _Optimal(Strategy):
                                  f'strategy {self.name} needs {self.model}')
         else:
             h = float(self.param('resolution_m')) or auto_resolution_m(scenario)
+            if self.target_speed_mps != scenario.target.max_speed:
+                # The strategy's target speed bound ||v_t|| defines the target's moves.
+                scenario = replace(scenario, target=replace(
+                    scenario.target, max_speed=self.target_speed_mps))
             table = solve_table(scenario, self.model, h, float(self.param('discount')),
                                 float(self.param('motion_cost')), str(self.param('metric')))
         self.table = table

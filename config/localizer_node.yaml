@@ -21,5 +21,6 @@ localizer_node:
     odom_rot_sigma_per_rad: 0.05
     odom_rot_sigma_per_m: 0.03
     gate_chi2: 13.8
+    recover_after_frames: 3
     camera_yaw_offset_rad: 0.0
     range_scale: 1.0

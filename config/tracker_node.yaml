@@ -8,11 +8,12 @@ tracker_node:
     camera_frame: observer/camera
     max_pose_age_s: 0.5
     target_radius_m: 0.0
-    accel_sigma_mps2: 0.6
+    accel_sigma_mps2: 1.0
     bearing_sigma_rad: 0.006
     range_sigma_m: 0.04
     range_sigma_frac: 0.01
     gate_chi2: 13.8
-    reinit_after_rejects: 5
+    reinit_after_rejects: 3
+    reacquire_after_misses: 2
     camera_yaw_offset_rad: 0.0
     range_scale: 1.0

@@ -1,5 +1,6 @@
 """Shared synthetic data for the perception tests (the default scenario's room)."""
 
+import functools
 import math
 
 import numpy as np
@@ -9,6 +10,7 @@ from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 
 
+@functools.lru_cache(maxsize=1)
 def default_room():
     """Return (scenario, landmark xy, radii, map segments) of the default scenario."""
     sc = load_scenario(resolve_scenario('default'))

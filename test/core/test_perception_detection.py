@@ -79,3 +79,25 @@ def test_bad_image_shape_raises(shape):
 def test_scan_size_mismatch_raises():
     with pytest.raises(ValueError):
         det.detect(np.zeros((32, 720, 3), np.uint8), np.ones(719))
+
+
+@pytest.mark.parametrize('side', ['left', 'right'])
+def test_one_side_clipped_blob_takes_its_clean_edge(side):
+    # Target at 2 m straight ahead, half hidden by a nearer grey wall on one side.
+    w, r, dist = 720, 0.25, 2.0
+    half = math.asin(r / dist)
+    bearings = det.column_bearings(w)
+    img = np.zeros((32, w, 3), np.uint8)
+    ranges_col = np.full(w, np.inf)
+    on = np.abs(bearings) <= half
+    img[:, on] = colours.TARGET_RGB
+    ranges_col[on] = dist - r
+    hide = (bearings > 0.02) if side == 'left' else (bearings < -0.02)
+    hide &= np.abs(bearings) < 0.5
+    img[:, hide] = colours.OBSTACLE_RGB
+    ranges_col[hide] = 1.0
+    (d,) = [d for d in det.detect(img, ranges_col[::-1], radii_m={det.TARGET: r})
+            if d.label == det.TARGET]
+    assert not d.partial
+    assert abs(d.bearing_rad) < STEP
+    assert d.range_m == pytest.approx(dist - r, abs=0.01)

@@ -111,3 +111,16 @@ def test_extrapolation_moves_and_inflates():
     assert late.mean[0] == pytest.approx(1.25)
     assert np.trace(late.cov_array()) > np.trace(b.cov_array())
     assert np.trace(b.cov_array()) > np.trace(est.belief.cov_array())
+
+
+def test_recovers_from_an_unseen_push():
+    # The robot is shoved 0.2 m sideways and the odometry does not see it (a collision).
+    est = _make(_belief(6.0, 4.6, 0.4, 0.01, 0.003))
+    est.on_odometry(0.0, Pose2D(0.0, 0.0, 0.0))
+    truth = (6.0, 4.8, 0.4)
+    for k in range(8):
+        image, ranges = frame(truth, seed=k)
+        est.on_detections(0.0, detect(image, ranges))
+    m = est.belief.mean
+    assert est.recoveries >= 1
+    assert math.hypot(m[0] - truth[0], m[1] - truth[1]) < 0.02

@@ -50,7 +50,7 @@ def test_constant_velocity_is_recovered():
 
 
 def test_gate_rejects_outlier_then_reinitialises():
-    trk = tt.TargetTracker(tt.TrackerConfig(reinit_after_rejects=3))
+    trk = tt.TargetTracker(tt.TrackerConfig(reinit_after_rejects=3))  # no occlusion here
     observer = np.zeros(3)
     for k in range(20):
         trk.step(0.1 * k, [_det_of(observer, (2.0, 1.0))], observer, OBS_COV)
@@ -82,3 +82,16 @@ def test_nothing_before_first_sighting():
     trk = tt.TargetTracker()
     assert trk.step(0.0, [], np.zeros(3), OBS_COV) is None
     assert trk.predict_to(1.0) is None
+
+
+def test_reacquires_at_once_after_an_occlusion():
+    trk = tt.TargetTracker()
+    observer = np.zeros(3)
+    for k in range(20):
+        trk.step(0.1 * k, [_det_of(observer, (2.0 + 0.3 * 0.1 * k, 1.0))], observer, OBS_COV)
+    for k in range(20, 30):                       # hidden; it really turned back
+        trk.step(0.1 * k, [], observer, OBS_COV)
+    assert trk.state.misses == 10
+    trk.step(3.0, [_det_of(observer, (1.5, 0.2))], observer, OBS_COV)
+    assert trk.state.mean_array()[:2] == pytest.approx([1.5, 0.2], abs=0.05)
+    assert trk.state.detected and trk.state.misses == 0

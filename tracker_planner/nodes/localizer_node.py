@@ -78,6 +78,10 @@ class LocalizerNode(Node):
                                          'Odometry yaw noise per metre travelled (rad/m).'),
             gate_chi2=declare(self, 'gate_chi2', d.gate_chi2,
                               'Mahalanobis gate (chi-square) for landmark measurements.'),
+            recover_after_frames=declare(
+                self, 'recover_after_frames', d.recover_after_frames,
+                'Inflate the covariance after this many images whose landmarks mostly '
+                'fail the gate.'),
             camera_yaw_offset_rad=declare(self, 'camera_yaw_offset_rad', 0.0,
                                           'Camera yaw relative to base_link (calibration).'),
             range_scale=declare(self, 'range_scale', 1.0,

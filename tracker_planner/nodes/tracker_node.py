@@ -69,6 +69,10 @@ class TrackerNode(Node):
                               'Mahalanobis gate (chi-square, 2 dof).'),
             reinit_after_rejects=declare(self, 'reinit_after_rejects', d.reinit_after_rejects,
                                          'Restart the track after this many rejections.'),
+            reacquire_after_misses=declare(
+                self, 'reacquire_after_misses', d.reacquire_after_misses,
+                'After this many images without the target, a rejected detection restarts '
+                'the track at once.'),
             target_radius_m=radius if radius > 0 else self.map.target_radius_m,
             camera_yaw_offset_rad=declare(self, 'camera_yaw_offset_rad', 0.0,
                                           'Camera yaw relative to base_link (calibration).'),

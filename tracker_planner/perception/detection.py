@@ -50,7 +50,9 @@ class Detection:
     ``range_m`` the raw scan range at its centre columns (+inf if none, calibration
     not applied: it is the distance to the object's surface times the range scale).
     ``partial`` is True when the blob is much narrower than its range implies
-    (clipped by an occluder), so its centroid is unreliable.
+    (clipped by occluders) and no single clean silhouette edge fixes its bearing;
+    a blob clipped on one side only gets its bearing from the clean edge and
+    its range from the nearest column (``partial`` False).
     """
 
     label: int
@@ -153,6 +155,35 @@ def _runs(labels: np.ndarray, max_gap: int) -> list[tuple[int, int, int]]:
     return [(lab, int(order[k0]), n) for lab, k0, n, _ in runs]
 
 
+def _edge_bearing(col_ranges: np.ndarray, first: int, n: int, radius_m: float,
+                  step: float) -> tuple[float, float, bool]:
+    """
+    Bearing of a clipped blob from its one clean silhouette edge.
+
+    A side is occluded when the column beyond it is nearer than the blob.  With
+    exactly one occluded side, the centre lies half the expected angular width
+    (from the nearest range over the blob) inside the clean edge.  Returns
+    (bearing, surface range, still_partial).
+    """
+    w = len(col_ranges)
+    cols = (first + np.arange(n)) % w
+    vals = col_ranges[cols]
+    vals = vals[np.isfinite(vals)]
+    centre_b = math.pi - (first + n / 2.0) * step
+    if not len(vals):
+        return wrap_check(centre_b), math.inf, True
+    near = float(vals.min())
+    left, right = col_ranges[(first - 1) % w], col_ranges[(first + n) % w]
+    left_occ = bool(np.isfinite(left) and left < near - 0.05)
+    right_occ = bool(np.isfinite(right) and right < near - 0.05)
+    half = math.asin(min(1.0, radius_m / (near + radius_m)))
+    if left_occ and not right_occ:
+        return wrap_check(math.pi - (first + n) * step + half), near, False
+    if right_occ and not left_occ:
+        return wrap_check(math.pi - first * step - half), near, False
+    return wrap_check(centre_b), near, True
+
+
 def detect(image: np.ndarray, ranges_m: Optional[Sequence[float]],
            config: DetectorConfig = DetectorConfig(),
            radii_m: Optional[dict[int, float]] = None) -> list[Detection]:
@@ -190,9 +221,10 @@ def detect(image: np.ndarray, ranges_m: Optional[Sequence[float]],
                 rng = float(np.median(vals))
         partial = False
         if radii_m is not None and lab in radii_m and math.isfinite(rng):
-            dist = rng + radii_m[lab]
-            expected = 2.0 * math.asin(min(1.0, radii_m[lab] / max(dist, 1e-9)))
-            partial = n * step < config.min_partial_fraction * expected - step
+            radius = radii_m[lab]
+            expected = 2.0 * math.asin(min(1.0, radius / max(rng + radius, 1e-9)))
+            if n * step < config.min_partial_fraction * expected - step:
+                bearing, rng, partial = _edge_bearing(col_ranges, first, n, radius, step)
         out.append(Detection(lab, bearing, n * step, rng, first, n, partial))
     return out
 

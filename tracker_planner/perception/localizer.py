@@ -28,6 +28,11 @@ class LocalizerConfig:
     Odometry noise: sigma_xy = ``odom_trans_sigma_per_m`` * distance +
     ``odom_trans_sigma_per_rad`` * |turn|, sigma_yaw = ``odom_rot_sigma_per_rad`` * |turn|
     + ``odom_rot_sigma_per_m`` * distance, plus a small floor per second.
+
+    Divergence recovery: when, in ``recover_after_frames`` images in a row, the gate
+    rejects at least as many landmarks as it accepts, the motion was not what the
+    odometry said (a push, wheel slip): the covariance is inflated by
+    ``recover_sigma_*`` and the image is used again.
     """
 
     bearing_sigma_rad: float = 0.006
@@ -43,6 +48,9 @@ class LocalizerConfig:
     camera_yaw_offset_rad: float = 0.0
     range_scale: float = 1.0
     history_s: float = 1.0
+    recover_after_frames: int = 3
+    recover_sigma_xy_m: float = 0.2
+    recover_sigma_yaw_rad: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -206,6 +214,8 @@ class LandmarkLocalizer:
         self.belief = initial
         self._odom: deque[tuple[float, np.ndarray]] = deque()
         self.last_report = UpdateReport(0, 0)
+        self._inconsistent = 0
+        self.recoveries = 0
 
     def set_calibration(self, camera_yaw_offset_rad: float, range_scale: float) -> None:
         """Replace the camera calibration used by later updates."""
@@ -244,10 +254,21 @@ class LandmarkLocalizer:
         then = self._odom_at(t_s)
         now = self._odom[-1][1] if self._odom else None
         motion = relative(then, now) if then is not None else np.zeros(3)
-        self.belief, self.last_report = update(
-            self.belief, detections, self.landmarks_xy, self.landmark_radii_m, self.config,
-            motion)
-        return self.last_report
+        cfg = self.config
+        prior = self.belief
+        self.belief, rep = update(prior, detections, self.landmarks_xy,
+                                  self.landmark_radii_m, cfg, motion)
+        self._inconsistent = self._inconsistent + 1 if rep.rejected >= max(1, rep.used) else 0
+        if self._inconsistent >= cfg.recover_after_frames:
+            inflated = prior.cov_array() + np.diag([cfg.recover_sigma_xy_m ** 2] * 2
+                                                   + [cfg.recover_sigma_yaw_rad ** 2])
+            self.belief, rep = update(_belief(prior.t_s, np.asarray(prior.mean), inflated),
+                                      detections, self.landmarks_xy, self.landmark_radii_m,
+                                      cfg, motion)
+            self._inconsistent = 0
+            self.recoveries += 1
+        self.last_report = rep
+        return rep
 
     def extrapolated(self, t_s: float, twist_v_mps: float = 0.0,
                      twist_omega_radps: float = 0.0, max_motion_s: float = 0.5) -> PoseBelief:

@@ -56,27 +56,28 @@ def render(camera: SyntheticCamera, pose_xyyaw: Sequence[float],
     else:
         d_t = np.full(w, math.inf)
     d_w = cast_segments((x, y), angles, segments) if segments is not None else np.full(w, np.inf)
-    image = np.zeros((h, w, 3), dtype=float)
-    ranges = np.full(w, math.inf)
-    for c in range(w):
-        options = [(d_w[c], 'wall'), (d_t[c], 'target'), (d_lm[c], 'landmark')]
-        dist, kind = min(options, key=lambda o: o[0])
-        if not (camera.min_range_m <= dist <= camera.max_range_m):
-            continue
-        shade = 1.0 - 0.65 * min(dist / camera.max_range_m, 1.0)
-        if kind == 'landmark':
-            top, bottom = colours.landmark_code(int(i_lm[c]))
-            image[:h // 2, c] = np.asarray(top) * shade
-            image[h // 2:, c] = np.asarray(bottom) * shade
-        else:
-            base = colours.TARGET_RGB if kind == 'target' else colours.OBSTACLE_RGB
-            image[:, c] = np.asarray(base) * shade
-        scan_dist = dist
-        if kind == 'landmark' and not camera.landmarks_in_scan:
-            scan_dist = min(d_w[c], d_t[c])
-            if not (camera.min_range_m <= scan_dist <= camera.max_range_m):
-                continue
-        ranges[w - 1 - c] = (scan_dist * camera.range_scale
-                             + rng.normal(0.0, camera.range_noise_sigma_m))
+    dists = np.stack([d_w, d_t, d_lm])              # 0 wall, 1 target, 2 landmark
+    kind = np.argmin(dists, axis=0)
+    dist = dists[kind, np.arange(w)]
+    valid = (dist >= camera.min_range_m) & (dist <= camera.max_range_m)
+    shade = 1.0 - 0.65 * np.minimum(dist / camera.max_range_m, 1.0)
+    top = np.zeros((w, 3))
+    bottom = np.zeros((w, 3))
+    top[kind == 0] = bottom[kind == 0] = colours.OBSTACLE_RGB
+    top[kind == 1] = bottom[kind == 1] = colours.TARGET_RGB
+    for c in np.flatnonzero(kind == 2):
+        top[c], bottom[c] = colours.landmark_code(int(i_lm[c]))
+    keep = valid[:, None]
+    top = np.where(keep, top * shade[:, None], 0.0)
+    bottom = np.where(keep, bottom * shade[:, None], 0.0)
+    image = np.empty((h, w, 3))
+    image[:h // 2] = top[None]
+    image[h // 2:] = bottom[None]
+    scan_dist = dist.copy()
+    if not camera.landmarks_in_scan:
+        scan_dist = np.where(kind == 2, np.minimum(d_w, d_t), dist)
+    scan_ok = valid & (scan_dist >= camera.min_range_m) & (scan_dist <= camera.max_range_m)
+    noisy = scan_dist * camera.range_scale + rng.normal(0.0, camera.range_noise_sigma_m, w)
+    ranges = np.where(scan_ok, noisy, np.inf)[::-1].copy()   # beam i = column W-1-i
     image += rng.normal(0.0, camera.pixel_noise_sigma, image.shape)
     return np.clip(np.rint(image), 0, 255).astype(np.uint8), ranges

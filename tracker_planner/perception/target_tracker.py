@@ -5,13 +5,16 @@ A target detection (camera bearing + scan range, or the apparent width of the
 known radius) is turned into a map-frame position with the observer's pose
 belief; its covariance carries both the sensor noise and the pose uncertainty.
 Measurements whose Mahalanobis distance exceeds the gate are rejected; after
-``reinit_after_rejects`` rejections in a row the track restarts at the detection.
+``reinit_after_rejects`` rejections in a row the track restarts at the detection;
+after an occlusion of ``reacquire_after_misses`` images or more, the first
+rejected detection restarts it at once (a CV prediction through an occlusion is
+often far off, and there is only one target-coloured object).
 While the target is not seen the filter only predicts and its covariance grows.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 from typing import Optional
 
@@ -23,14 +26,15 @@ from tracker_planner.perception.detection import Detection, range_from_width, TA
 class TrackerConfig:
     """Noise model (white acceleration), sensor noise and gates of the tracker."""
 
-    accel_sigma_mps2: float = 0.6
+    accel_sigma_mps2: float = 1.0
     bearing_sigma_rad: float = 0.006
     range_sigma_m: float = 0.04
     range_sigma_frac: float = 0.01
     width_range_sigma_frac: float = 0.1
     init_speed_sigma_mps: float = 0.5
     gate_chi2: float = 13.8
-    reinit_after_rejects: int = 5
+    reinit_after_rejects: int = 3
+    reacquire_after_misses: int = 2
     target_radius_m: float = 0.25
     camera_yaw_offset_rad: float = 0.0
     range_scale: float = 1.0
@@ -38,13 +42,19 @@ class TrackerConfig:
 
 @dataclass(frozen=True)
 class TrackState:
-    """CV state (x, y, vx, vy) in map with its 4x4 covariance; ``rejects`` in a row."""
+    """
+    CV state (x, y, vx, vy) in map with its 4x4 covariance.
+
+    ``rejects``: gated-out detections in a row; ``misses``: images in a row
+    without a detection (occlusion).
+    """
 
     t_s: float
     mean: tuple[float, float, float, float]
     cov: tuple[tuple[float, ...], ...]
     detected: bool = False
     rejects: int = 0
+    misses: int = 0
 
     def mean_array(self) -> np.ndarray:
         """Return the mean as a (4,) array."""
@@ -55,10 +65,11 @@ class TrackState:
         return np.asarray(self.cov, dtype=float)
 
 
-def _state(t_s, mean, cov, detected, rejects) -> TrackState:
+def _state(t_s, mean, cov, detected, rejects, misses=0) -> TrackState:
     cov = 0.5 * (cov + cov.T)
     return TrackState(t_s, tuple(float(v) for v in mean),
-                      tuple(tuple(float(v) for v in row) for row in cov), detected, rejects)
+                      tuple(tuple(float(v) for v in row) for row in cov), detected, rejects,
+                      misses)
 
 
 def target_measurement(detection: Detection, observer_mean: np.ndarray,
@@ -112,7 +123,8 @@ def predict(state: TrackState, t_s: float, config: TrackerConfig) -> TrackState:
     q[np.ix_([1, 3], [1, 3])] = q1
     q *= config.accel_sigma_mps2 ** 2
     p = state.cov_array()
-    return _state(t_s, f @ state.mean_array(), f @ p @ f.T + q, False, state.rejects)
+    return _state(t_s, f @ state.mean_array(), f @ p @ f.T + q, False, state.rejects,
+                  state.misses)
 
 
 def update(state: TrackState, z: np.ndarray, z_cov: np.ndarray,
@@ -130,9 +142,10 @@ def update(state: TrackState, z: np.ndarray, z_cov: np.ndarray,
     s_cov = h @ p @ h.T + z_cov
     d2 = float(innov @ np.linalg.solve(s_cov, innov))
     if d2 > config.gate_chi2:
-        if state.rejects + 1 >= config.reinit_after_rejects:
+        if (state.rejects + 1 >= config.reinit_after_rejects
+                or state.misses >= config.reacquire_after_misses):
             return initial_state(state.t_s, z, z_cov, config), True
-        return _state(state.t_s, m, p, False, state.rejects + 1), False
+        return _state(state.t_s, m, p, False, state.rejects + 1, state.misses), False
     gain = p @ h.T @ np.linalg.inv(s_cov)
     ikh = np.eye(4) - gain @ h
     p_new = ikh @ p @ ikh.T + gain @ z_cov @ gain.T
@@ -165,8 +178,8 @@ class TargetTracker:
             return self.state
         pred = predict(self.state, t_s, self.config)
         if not meas:
-            self.state = pred
-            return pred
+            self.state = replace(pred, misses=pred.misses + 1)
+            return self.state
         pos, pcov = pred.mean_array()[:2], pred.cov_array()[:2, :2]
 
         def dist2(mz):

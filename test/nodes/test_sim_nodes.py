@@ -194,3 +194,10 @@ def test_target_node_drives_the_target_through_the_driver(ros_context, executor)
         return math.hypot(s.x_m - start[0], s.y_m - start[1]) > 0.3
     assert spin_until(executor, moved, timeout_s=15.0)
     assert sim.world.state('target').speed_mps <= sim.scenario.target.max_speed + 1e-9
+
+
+def test_sim_node_refuses_bad_parameters(ros_context):
+    with pytest.raises(ValueError, match='frame_drop_rate'):
+        SimNode(context=ros_context, parameter_overrides=[_param('frame_drop_rate', 1.5)])
+    with pytest.raises(ValueError, match='real_time_factor'):
+        SimNode(context=ros_context, parameter_overrides=[_param('real_time_factor', 0.0)])

@@ -36,6 +36,31 @@ from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 
 
+def _bad_settings(rtf: float, tick_s: float, step_s: float, config: WorldConfig) -> list[str]:
+    """Return what is wrong with the settings (empty when all are usable)."""
+    cam = config.camera
+    out = [f'{name} must be a finite number > 0, got {value}'
+           for name, value in (('real_time_factor', rtf), ('tick_period_s', tick_s),
+                               ('step_period_s', step_s), ('range_scale', cam.range_scale))
+           if not (math.isfinite(value) and value > 0)]
+    out += [f'{name} must be a finite number >= 0, got {value}'
+            for name, value in (('pixel_noise_std', cam.pixel_noise_std),
+                                ('range_noise_std_m', cam.range_noise_std_m),
+                                ('odom_dist_noise_per_sqrt_m', config.odom_dist_noise_per_sqrt_m),
+                                ('odom_yaw_noise_per_sqrt_m', config.odom_yaw_noise_per_sqrt_m))
+            if not (math.isfinite(value) and value >= 0)]
+    out += [f'{name} must be finite, got {value}'
+            for name, value in (('camera_yaw_offset_rad', cam.camera_yaw_offset_rad),
+                                ('odom_dist_scale_error', config.odom_dist_scale_error),
+                                ('odom_yaw_drift_radps', config.odom_yaw_drift_radps))
+            if not math.isfinite(value)]
+    if not 0.0 <= cam.frame_drop_rate <= 1.0:
+        out.append(f'frame_drop_rate must be in [0, 1], got {cam.frame_drop_rate}')
+    if cam.width < 4 or cam.height < 2:
+        out.append(f'image size {cam.width} x {cam.height} too small (>= 4 x 2)')
+    return out
+
+
 class SimNode(Node):
     """Publish the simulated world's topics; see the module docstring."""
 
@@ -93,8 +118,11 @@ class SimNode(Node):
             odom_yaw_drift_radps=float(declare(self, 'odom_yaw_drift_radps', 0.0,
                                                'Systematic odometry yaw drift (rad/s).')),
             camera=camera)
-        if not (self.rtf > 0 and self.tick_s > 0 and self.step_s > 0):
-            raise ValueError('real_time_factor, tick_period_s and step_period_s must be > 0')
+        problems = _bad_settings(self.rtf, self.tick_s, self.step_s, config)
+        if problems:
+            message = 'sim_node: bad parameters: ' + '; '.join(problems)
+            self.get_logger().error(message)
+            raise ValueError(message)
         try:
             self.scenario = load_scenario(resolve_scenario(str(scenario_name)))
         except ScenarioError as exc:

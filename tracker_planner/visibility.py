@@ -58,6 +58,40 @@ class _Edges:
     def count(self) -> int:
         return len(self.u)
 
+    @functools.cached_property
+    def index(self) -> tuple:
+        """
+        Return a uniform-grid index of the edges for the compiled kernel.
+
+        (x0, y0, cell_w, cell_h, gx, gy, start, items): the edges overlapping
+        cell c = iy * gx + ix (bounding boxes grown by 4 tol) are
+        ``items[start[c]:start[c + 1]]``.
+        """
+        margin = 4.0 * self.tol
+        lo = np.minimum(self.u, self.v) - margin
+        hi = np.maximum(self.u, self.v) + margin
+        x0, y0 = lo.min(axis=0)
+        x1, y1 = hi.max(axis=0)
+        g = int(np.clip(math.ceil(math.sqrt(self.count)), 1, 256))
+        cw, ch = (x1 - x0) / g, (y1 - y0) / g       # > 0: the margin is > 0
+
+        def cell(x, origin, size):
+            return np.clip(np.floor((x - origin) / size), 0, g - 1).astype(np.int64)
+
+        ix0, ix1 = cell(lo[:, 0], x0, cw), cell(hi[:, 0], x0, cw)
+        iy0, iy1 = cell(lo[:, 1], y0, ch), cell(hi[:, 1], y0, ch)
+        cells, edges = [], []
+        for j in range(self.count):
+            xs = np.arange(ix0[j], ix1[j] + 1)
+            ys = np.arange(iy0[j], iy1[j] + 1)
+            cells.append((ys[:, None] * g + xs[None, :]).ravel())
+            edges.append(np.full(len(xs) * len(ys), j, dtype=np.int64))
+        cells_a, edges_a = np.concatenate(cells), np.concatenate(edges)
+        order = np.argsort(cells_a, kind='stable')
+        start = np.searchsorted(cells_a[order], np.arange(g * g + 1)).astype(np.int64)
+        return (float(x0), float(y0), float(cw), float(ch), g, g, start,
+                np.ascontiguousarray(edges_a[order]))
+
     def strictly_inside(self, m: np.ndarray) -> np.ndarray:
         """
         Return, for points m (M, 2), whether each lies in the region's interior.
@@ -99,7 +133,7 @@ class _Edges:
             return out
         if n * self.count >= NUMBA_MIN_WORK and _numba_kernel() is not None:
             a, b = np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float)
-            _numba_kernel()(a, b, self.u, self.v, self.tol, out)
+            _numba_kernel().blocked_indexed(a, b, self.u, self.v, self.tol, *self.index, out)
             return out
         step = max(1, _CHUNK_ELEMS // self.count)
         for s in range(0, n, step):
@@ -160,12 +194,12 @@ class _Edges:
         return blocked
 
 
-NUMBA_MIN_WORK = 200_000   # segments x edges from which the compiled kernel is used
+NUMBA_MIN_WORK = 20_000    # segments x edges from which the compiled kernel is used
 
 
 @functools.lru_cache(maxsize=1)
 def _numba_kernel():
-    """Return the compiled segment kernel, or None when numba is unavailable/disabled."""
+    """Return the compiled kernel module, or None (no numba, or TRACKER_PLANNER_NO_NUMBA set)."""
     import os
     if os.environ.get('TRACKER_PLANNER_NO_NUMBA'):
         return None
@@ -173,7 +207,7 @@ def _numba_kernel():
         from tracker_planner import _visibility_numba
     except ImportError:        # pragma: no cover - numba is a declared dependency
         return None
-    return _visibility_numba.blocked
+    return _visibility_numba
 
 
 def _rings_of(geometry: BaseGeometry) -> list[np.ndarray]:

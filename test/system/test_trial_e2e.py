@@ -17,6 +17,7 @@ import pytest
 from tracker_planner.commands.run_trial import load_trial_config, missing_executables
 from tracker_planner.trial.bag import iter_raw, jazzy_typestore
 from tracker_planner.trial.metrics import EXPECTED_TOPICS
+import yaml
 
 DURATION_S = 15.0
 VISIBLE_AT_LEAST = 0.8
@@ -126,9 +127,11 @@ def test_full_trial_records_every_topic_and_cleans_up(tmp_path):
     from rosbags.rosbag2 import Reader
     store = jazzy_typestore()
     decoded = {}
+    info = yaml.safe_load((out / 'bag' / 'metadata.yaml').read_text())
+    info = info['rosbag2_bagfile_information']
+    assert info['version'] == 9 and info['storage_identifier'] == 'mcap'
+    assert info['message_count'] == sum(summary['topic_counts'].values())
     with Reader(out / 'bag') as reader:
-        assert reader.metadata['version'] == 9
-        assert reader.metadata['storage_identifier'] == 'mcap'
         types = {c.topic: c.msgtype for c in reader.connections}
         for conn, _, raw in reader.messages():
             if conn.topic not in decoded:

@@ -479,6 +479,8 @@ def _raise_interrupt(signum, frame) -> None:
 def main(argv=None) -> int:
     """Run the command (see --help)."""
     args = build_parser().parse_args(argv)
+    out = Path(args.out)
+    check_output(out, args.overwrite)  # first: a bad --out is refused before anything
     cfg = load_trial_config(args.config)
     settings = {k: v for k, v in cfg.items() if k != 'nodes'}
     for key, value in (('scenario', args.scenario), ('strategy', args.strategy),
@@ -498,8 +500,6 @@ def main(argv=None) -> int:
         raise InputError(f'--domain-id: must be in [0, 232], got {args.domain_id}')
     settings['domain_id'] = (args.domain_id if args.domain_id is not None
                              else random.SystemRandom().randint(1, 101))
-    out = Path(args.out)
-    check_output(out, args.overwrite)
     missing = missing_executables(cfg['nodes'])
     if missing:
         raise InputError('missing node executables: ' + ', '.join(missing)

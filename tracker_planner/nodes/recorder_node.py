@@ -96,10 +96,10 @@ class RecorderNode(Node):
                                            'How often the graph is polled for new topics (s).'))
         self.stamp_source = declare(
             self, 'stamp_source', 'publish',
-            "Bag time of each message: 'publish' = the publisher's send time (DDS source "
-            "timestamp, system clock; publish-to-publish latencies come out exact), "
-            "'receive' = the middleware's receive time (as ros2 bag record), "
-            "'sim' = the node clock on receipt (sim time with use_sim_time).")
+            'Bag time of each message: publish = the send time of the publisher (DDS source '
+            'timestamp, system clock; publish-to-publish latencies come out exact), '
+            'receive = the receive time of the middleware (as ros2 bag record), '
+            'sim = the node clock on receipt (sim time with use_sim_time).')
         if self.stamp_source not in ('publish', 'receive', 'sim'):
             self.get_logger().fatal(f'stamp_source must be publish, receive or sim, got '
                                     f'{self.stamp_source!r}')

@@ -376,3 +376,17 @@ def test_numba_and_numpy_kernels_agree(monkeypatch):
     slow = vis.segments_visible(ws, a, b), vis.segments_free(ws, 0.3, a, b)
     assert np.array_equal(fast[0], slow[0]) and np.array_equal(fast[1], slow[1])
     assert 0.1 < fast[0].mean() < 0.9
+
+
+def test_visibility_polygon_at_a_pinch_point_and_on_a_seam():
+    ws = Workspace(8.0, 8.0, (((2.0, 2.0), (4.0, 2.0), (4.0, 4.0), (2.0, 4.0)),
+                              ((4.0, 4.0), (6.0, 4.0), (6.0, 6.0), (4.0, 6.0))))
+    rng = np.random.default_rng(8)
+    q = rng.uniform(0, 8, (3000, 2))
+    for p in [(4.0, 4.0), (3.0, 4.0), (4.0, 3.0), (0.0, 4.0)]:
+        region = vis.visibility_polygon(ws, p)
+        assert region.is_valid and region.area > 0
+        inside = shapely.dwithin(region, shapely.points(q), 1e-9)
+        assert np.array_equal(inside, vis.visible_mask(ws, p, q)), p
+    # from the pinch point both free quadrants are seen: two parts touching at p
+    assert len(shapely.get_parts(vis.visibility_polygon(ws, (4.0, 4.0)))) == 2

@@ -6,7 +6,10 @@ It runs on a wall-clock (steady) timer and is the source of sim time: every
 times ``real_time_factor`` (at most 4 ticks' worth, so an overloaded machine
 runs slower rather than jumping) in fixed ``step_period_s`` steps, publishing each
 topic whenever its period (in sim time) is due, stamped with sim time. It never
-follows /clock itself. Drive commands older than ``cmd_timeout_s`` (sim time)
+follows /clock itself. /clock goes out at most once per tick, after the tick's
+steps, with the latest time (so at real_time_factor 10 it advances in 0.1 s
+jumps at 100 Hz wall; messages of the tick carry their own exact stamps, up to one
+tick ahead of /clock). Drive commands older than ``cmd_timeout_s`` (sim time)
 are replaced by a stop (a safety net behind driver_node's own watchdog).
 """
 
@@ -82,7 +85,8 @@ class SimNode(Node):
                                     'multiples of it (s).'))
         periods = {
             'clock': declare(self, 'clock_period_s', 0.01,
-                             'Sim-time period of /clock (s); 0 = every step.'),
+                             'Sim-time period of /clock (s); 0 = every step. Published at '
+                             'most once per tick (the latest time).'),
             'odom': declare(self, 'odom_period_s', 0.02, 'Period of <robot>/odom (s).'),
             'ground_truth': declare(self, 'ground_truth_period_s', 0.02,
                                     'Period of <robot>/ground_truth (s).'),
@@ -153,6 +157,7 @@ class SimNode(Node):
         self.pub_scan = self.create_publisher(RosLaserScan, '/observer/camera/scan',
                                               SENSOR_QOS)
         self.budget_s = 0.0
+        self._clock_due = False
         self._last_tick = time.monotonic()
         self.steps = 0
         self.timer = self.create_timer(self.tick_s, self.on_tick,
@@ -187,13 +192,22 @@ class SimNode(Node):
             self.world.step(self.step_s)
             self.steps += 1
             self.publish_due()
+        if self._clock_due:
+            # /clock at most once per wall tick (the latest time): at a high
+            # real_time_factor every use_sim_time node would otherwise wake up
+            # (real_time_factor / clock_period_s) times per wall second.
+            self.pub_clock.publish(clock_to_ros(self.world.time_s))
+            self._clock_due = False
 
     def publish_due(self, force: bool = False) -> None:
         """Publish every topic whose period has elapsed at the world's time."""
         t = self.world.time_s
         due = {k: p.due(t) or force for k, p in self.periodic.items()}
         if due['clock']:
+            self._clock_due = True
+        if force:
             self.pub_clock.publish(clock_to_ros(t))
+            self._clock_due = False
         for robot in ROBOTS:
             if due['odom']:
                 pose, twist = self.world.odometry(robot)

@@ -65,9 +65,19 @@ def matched_qos(profiles: list[QoSProfile]) -> QoSProfile:
 
 
 def message_class(type_name: str):
-    """Import the Python class of ``pkg/msg/Name``; None if it is not installed."""
-    parts = ros_type_name(type_name).split('/')
-    if len(parts) != 3 or parts[1] != 'msg':
+    """
+    Import the Python class of ``pkg/msg/Name``; None if it is not installed.
+
+    Type names come from the graph, i.e. from any publisher, so only types of
+    the ROS 2 Jazzy type store in ``*_msgs`` / ``*_interfaces`` packages are
+    imported: a made-up name never makes the recorder import arbitrary code.
+    """
+    msgtype = ros_type_name(type_name)
+    parts = msgtype.split('/')
+    if len(parts) != 3 or parts[1] != 'msg' or not parts[0].isidentifier():
+        return None
+    if not parts[0].endswith(('_msgs', '_interfaces')) or \
+            msgtype not in jazzy_typestore().fielddefs:
         return None
     try:
         return getattr(importlib.import_module(f'{parts[0]}.msg'), parts[2])

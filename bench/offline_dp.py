@@ -79,7 +79,7 @@ def main() -> int:
     cmd = _command([fig2, '--resolution', '0.25', '--headings', '32'])
     load1 = os.getloadavg()[0]
     print('| case | grid | actions | stages | kernel | dp wall s | dp CPU s | vis+masks CPU s |'
-          ' extract CPU s | total wall s | total CPU s | peak MB | loss | lost |')
+          ' extract CPU s | plan wall s | plan CPU s | peak MB | loss | lost |')
     print('|---|---|---|---|---|---|---|---|---|---|---|---|---|---|')
     for r in rows:
         print(f'| {r["case"]} | {r["grid"]} | {r["actions"]} | {r["stages"]} | {r["kernel"]} | '

@@ -26,12 +26,13 @@ def _sign(o, t):
 
 # ------------------------------------------------------------------ uniform-grid edge index
 # Edges are listed in every cell their bounding box (grown by a margin > tol)
-# overlaps.  Short segments visit only the cells of their bounding box; the
+# overlaps.  A segment visits the cells of its bounding box when few, else per
+# column the rows it crosses there (grown by tol, so touching edges are seen); the
 # even-odd test walks one cell row to the right and counts an edge's crossing
 # only in the cell that holds the crossing point, so no edge counts twice.
 # The decisions equal those of the numpy blocks in ``visibility`` (tested).
 
-MAX_CELLS = 64      # a segment whose bounding box spans more cells scans all edges
+MAX_CELLS = 16      # beyond this many bounding-box cells, visit only the crossed cells
 
 
 @numba.njit(cache=True, nogil=True)
@@ -77,7 +78,6 @@ def _inside_indexed(mx, my, u, v, tol, x0, y0, cw, ch, gx, gy, start, items):
 @numba.njit(cache=True, nogil=True)
 def blocked_indexed(a, b, u, v, tol, x0, y0, cw, ch, gx, gy, start, items, out):
     """Fill out[i] = segment a_i-b_i meets the interior bounded by edges u_j-v_j."""
-    n_edges = u.shape[0]
     ts = np.empty(items.shape[0] + 1)
     for i in range(a.shape[0]):
         ax, ay, bx, by = a[i, 0], a[i, 1], b[i, 0], b[i, 1]
@@ -90,40 +90,51 @@ def blocked_indexed(a, b, u, v, tol, x0, y0, cw, ch, gx, gy, start, items, out):
         lo_y, hi_y = min(ay, by) - tol, max(ay, by) + tol
         ix0, ix1 = _cell(lo_x, x0, cw, gx), _cell(hi_x, x0, cw, gx)
         iy0, iy1 = _cell(lo_y, y0, ch, gy), _cell(hi_y, y0, ch, gy)
-        full = (ix1 - ix0 + 1) * (iy1 - iy0 + 1) > MAX_CELLS
         t_ab = tol * len_d
         t_tol = tol / len_d
         n_t = 0
         hit = False
-        n_cells = 1 if full else (ix1 - ix0 + 1) * (iy1 - iy0 + 1)
-        for cell in range(n_cells):
-            if full:
-                k0, k1 = 0, n_edges
+        small = (ix1 - ix0 + 1) * (iy1 - iy0 + 1) <= MAX_CELLS
+        for col in range(ix0, ix1 + 1):
+            if small or dx == 0.0:
+                r0, r1 = iy0, iy1
             else:
-                c = (iy0 + cell // (ix1 - ix0 + 1)) * gx + ix0 + cell % (ix1 - ix0 + 1)
-                k0, k1 = start[c], start[c + 1]
-            for k in range(k0, k1):
-                j = k if full else items[k]
-                ux, uy, vx, vy = u[j, 0], u[j, 1], v[j, 0], v[j, 1]
-                if (max(ux, vx) < lo_x or min(ux, vx) > hi_x or max(uy, vy) < lo_y
-                        or min(uy, vy) > hi_y):
-                    continue
-                ex, ey = vx - ux, vy - uy
-                o1 = dx * (uy - ay) - dy * (ux - ax)
-                o2 = dx * (vy - ay) - dy * (vx - ax)
-                o3 = ex * (ay - uy) - ey * (ax - ux)
-                o4 = ex * (by - uy) - ey * (bx - ux)
-                t_e = tol * math.hypot(ex, ey)
-                s1 = _sign(o1, t_ab)
-                s2 = _sign(o2, t_ab)
-                if s1 * s2 < 0 and _sign(o3, t_e) * _sign(o4, t_e) < 0:
-                    hit = True
+                # the rows the segment (grown by tol) crosses within this column
+                xl = max(lo_x, x0 + col * cw - tol)
+                xr = min(hi_x, x0 + (col + 1) * cw + tol)
+                ya = ay + (xl - ax) * dy / dx
+                yb = ay + (xr - ax) * dy / dx
+                if ya != ya or yb != yb:               # NaN: cannot happen, be safe
+                    r0, r1 = iy0, iy1
+                else:
+                    r0 = _cell(max(lo_y, min(ya, yb) - 2.0 * tol), y0, ch, gy)
+                    r1 = _cell(min(hi_y, max(ya, yb) + 2.0 * tol), y0, ch, gy)
+            for row in range(r0, r1 + 1):
+                c = row * gx + col
+                for k in range(start[c], start[c + 1]):
+                    j = items[k]
+                    ux, uy, vx, vy = u[j, 0], u[j, 1], v[j, 0], v[j, 1]
+                    if (max(ux, vx) < lo_x or min(ux, vx) > hi_x or max(uy, vy) < lo_y
+                            or min(uy, vy) > hi_y):
+                        continue
+                    ex, ey = vx - ux, vy - uy
+                    o1 = dx * (uy - ay) - dy * (ux - ax)
+                    o2 = dx * (vy - ay) - dy * (vx - ax)
+                    o3 = ex * (ay - uy) - ey * (ax - ux)
+                    o4 = ex * (by - uy) - ey * (bx - ux)
+                    t_e = tol * math.hypot(ex, ey)
+                    s1 = _sign(o1, t_ab)
+                    s2 = _sign(o2, t_ab)
+                    if s1 * s2 < 0 and _sign(o3, t_e) * _sign(o4, t_e) < 0:
+                        hit = True
+                        break
+                    if s1 == 0:
+                        t_u = ((ux - ax) * dx + (uy - ay) * dy) / (len_d * len_d)
+                        if t_u > t_tol and t_u < 1.0 - t_tol and n_t < ts.shape[0]:
+                            ts[n_t] = t_u
+                            n_t += 1
+                if hit:
                     break
-                if s1 == 0:
-                    t_u = ((ux - ax) * dx + (uy - ay) * dy) / (len_d * len_d)
-                    if t_u > t_tol and t_u < 1.0 - t_tol and n_t < ts.shape[0]:
-                        ts[n_t] = t_u
-                        n_t += 1
             if hit:
                 break
         if not hit:

@@ -150,3 +150,34 @@ def test_full_trial_records_every_topic_and_cleans_up(tmp_path):
     assert summary['observer_distance_m'] > 0.5
     assert summary['visible_fraction'] >= VISIBLE_AT_LEAST
     assert summary['tracking_rmse_m'] is not None and summary['tracking_rmse_m'] < 1.0
+
+
+def test_overwrite_removes_only_what_a_trial_writes(tmp_path):
+    from tracker_planner.commands.run_trial import prepare_output
+    out = tmp_path / 'out'
+    (out / 'bag').mkdir(parents=True)
+    (out / 'bag' / 'metadata.yaml').write_text('x')
+    (out / 'summary.json').write_text('{}')
+    (out / 'notes.txt').write_text('mine')
+    prepare_output(out, overwrite=True)
+    assert sorted(os.listdir(out)) == ['logs', 'notes.txt']
+
+
+def test_node_commands_follow_the_node_table(tmp_path):
+    from tracker_planner.commands.run_trial import node_command, node_params
+    cfg = load_trial_config()
+    settings = {'scenario_path': '/x/easy.yaml', 'seed': 4, 'real_time_factor': 2.0,
+                'strategy': 'chase'}
+    cmds = {n.fqn: node_command(n, node_params(n, settings, tmp_path / 'bag'))
+            for n in cfg['nodes']}
+    assert len(cmds) == 11 and '/observer/driver_node' in cmds and '/target/driver_node' in cmds
+    for fqn, cmd in cmds.items():
+        name = fqn.rsplit('/', 1)[1]
+        assert cmd[:3] == [sys.executable, '-m', f'tracker_planner.nodes.{name}']
+        assert f'__node:={name}' in cmd and 'scenario:=/x/easy.yaml' in cmd
+        assert cmd[cmd.index('--params-file') + 1].endswith(f'config/{name}.yaml')
+        assert ('use_sim_time:=true' in cmd) == (name != 'sim_node')
+    assert '__ns:=/observer' in cmds['/observer/driver_node']
+    assert 'real_time_factor:=2.0' in cmds['/sim_node'] and 'seed:=4' in cmds['/sim_node']
+    assert 'strategy:=chase' in cmds['/planner_node']
+    assert f'bag_path:={tmp_path / "bag"}' in cmds['/recorder_node']

@@ -20,7 +20,7 @@ from typing import Optional, Sequence
 
 from tracker_planner.cli import ArgumentParser, command, positive_float, positive_int
 from tracker_planner.errors import InputError
-from tracker_planner.offline import ACTION_SETS, OfflineConfig, OfflineResult, plan_offline
+from tracker_planner.offline import ACTION_SETS
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 
@@ -49,7 +49,7 @@ def _parser() -> ArgumentParser:
     return p
 
 
-def result_dict(result: OfflineResult, seconds_total: float, source: str) -> dict:
+def result_dict(result, seconds_total: float, source: str) -> dict:
     """
     Return the JSON-ready summary of a result (keys of issue 3, plus extras).
 
@@ -105,7 +105,7 @@ def result_dict(result: OfflineResult, seconds_total: float, source: str) -> dic
     return out
 
 
-def plot_result(result: OfflineResult, path: str) -> str:
+def plot_result(result, path: str) -> str:
     """
     Write a picture like the paper's Figure 2 and return its path.
 
@@ -178,6 +178,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = _parser().parse_args(argv)
     path = resolve_scenario(args.scenario)
     scenario = load_scenario(path)
+    # the planner (and numba) load only once the arguments and scenario are good
+    from tracker_planner.offline.dp import OfflineConfig, plan_offline
     config = OfflineConfig(resolution=args.resolution, actions=args.actions,
                            headings=args.headings, speeds=args.speeds,
                            feasibility=args.feasibility, kernel=args.kernel)

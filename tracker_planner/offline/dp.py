@@ -41,13 +41,12 @@ from typing import Callable, Optional
 
 import numpy as np
 from tracker_planner.errors import InputError
-from tracker_planner.offline import kernel
+from tracker_planner.offline import ACTION_SETS, kernel
 from tracker_planner.offline.raster import oriented_rings, swept_mask, winding_numbers
 from tracker_planner.scenario import Scenario, Workspace
 from tracker_planner.visibility import (free_mask, Grid, grown_obstacles, obstacle_union,
                                         segments_free, segments_visible)
 
-ACTION_SETS = ('headings', 'speeds', 'grid8')
 _RAY_EPS_RAD = 1e-7     # rays just either side of every vertex (angular sweep)
 _TIE_REL = 1e-9         # extraction: costs this close count as equal (stay wins)
 

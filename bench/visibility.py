@@ -11,6 +11,9 @@ Benchmark of the visibility geometry (issue 2): sweep time and visible_mask thro
    baseline (does each segment meet the obstacle union's interior?); and
    ``segments_visible`` throughput for random pairs (the joint-state DP's use).
 
+Times are CPU seconds of this process (``time.process_time``; all of it is
+single-threaded), best of a few repeats.
+
 Run: ``.venv/bin/python -m bench.visibility [--quick]``
 """
 
@@ -78,19 +81,21 @@ def shadow_baseline(ws: Workspace, p: np.ndarray):
 
 
 def _time(fn, repeat: int = 1) -> tuple[float, object]:
+    # CPU time of this (single-threaded) process: the machine is shared, and
+    # wall time under other people's load says little
     best, out = math.inf, None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         out = fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, time.process_time() - t0)
     return best, out
 
 
 def bench_polygon(sizes, viewpoints: int) -> None:
     """Print the sweep-versus-baseline table."""
     rng = np.random.default_rng(1)
-    print('| vertices n | sweep ms (median) | shadow baseline ms | speed-up | max sym. diff. '
-          'area | region vertices |')
+    print('| vertices n | sweep CPU ms (median) | shadow baseline CPU ms | speed-up | '
+          'max sym. diff. area | region vertices |')
     print('|---:|---:|---:|---:|---:|---:|')
     for n in sizes:
         ws = random_room(n, rng)
@@ -152,7 +157,7 @@ def bench_mask(n_vertices: int, resolution: float, pairs: int) -> None:
         0, 2.0, a.shape)))
     rows.append(('segments_free r=1, short moves, compiled', pairs, t_free))
     print(f'\n{n_edges} obstacle edges; results agree with the baseline: {agree}\n')
-    print('| query | segments | seconds | segments per second |')
+    print('| query | segments | CPU seconds | segments per CPU second |')
     print('|---|---:|---:|---:|')
     for name, count, t in rows:
         print(f'| {name} | {count} | {t:.3f} | {count / t:.3g} |')

@@ -74,7 +74,7 @@ class Child:
         with open(self.log_path, 'ab') as log:
             self.proc = subprocess.Popen(self.cmd, stdin=subprocess.DEVNULL, stdout=log,
                                          stderr=subprocess.STDOUT, env=env,
-                                         start_new_session=True)
+                                         start_new_session=True, preexec_fn=_die_with_parent)
         self.pids.append(self.proc.pid)
 
     def alive(self) -> bool:
@@ -98,6 +98,31 @@ class Child:
             return ''
         tail = [ln.strip() for ln in text.strip().splitlines()[-lines:]]
         return ' | '.join(t for t in tail if t)
+
+
+def _load_libc():
+    """Return libc through ctypes (loaded in the parent, never after fork), or None."""
+    try:
+        import ctypes
+        return ctypes.CDLL('libc.so.6', use_errno=True)
+    except (OSError, ImportError):
+        return None
+
+
+_LIBC = _load_libc() if sys.platform.startswith('linux') else None
+
+
+def _die_with_parent() -> None:
+    """
+    In the child before exec: get SIGTERM when run_trial dies (Linux prctl).
+
+    The nodes run in their own sessions (so a terminal's Ctrl-C reaches only
+    run_trial, which stops them in order); this makes sure that even a
+    SIGKILLed run_trial leaves no node behind. Only a plain system call runs
+    here (fork in a threaded parent).
+    """
+    if _LIBC is not None:
+        _LIBC.prctl(1, 15, 0, 0, 0)  # PR_SET_PDEATHSIG, SIGTERM
 
 
 def load_trial_config(path: Optional[str] = None) -> dict:
@@ -263,17 +288,23 @@ class Progress:
         rtf = done_s / wall if wall > 0 else 0.0
         text = (f'[{"#" * int(frac * 30):<30}] {done_s:6.1f}/{self.total_s:.1f} s sim, '
                 f'{wall:5.1f} s wall, x{rtf:.2f}')
-        if self.tty:
-            sys.stderr.write('\r' + text)
-            sys.stderr.flush()
-        elif int(frac * 10) > self.last_decile:
-            self.last_decile = int(frac * 10)
-            sys.stderr.write(text + '\n')
+        try:
+            if self.tty:
+                sys.stderr.write('\r' + text)
+                sys.stderr.flush()
+            elif int(frac * 10) > self.last_decile:
+                self.last_decile = int(frac * 10)
+                sys.stderr.write(text + '\n')
+        except (OSError, ValueError):
+            pass
 
     def close(self) -> None:
         """End the bar's line."""
         if self.tty:
-            sys.stderr.write('\n')
+            try:
+                sys.stderr.write('\n')
+            except (OSError, ValueError):
+                pass
 
 
 _T0 = time.monotonic()
@@ -281,8 +312,11 @@ _T0 = time.monotonic()
 
 def say(text: str) -> None:
     """Write one status line to stderr, with the wall time since start."""
-    sys.stderr.write(f'run_trial [{time.monotonic() - _T0:5.1f} s]: {text}\n')
-    sys.stderr.flush()
+    try:  # a closed stderr (dead parent pipe) must not stop the shutdown
+        sys.stderr.write(f'run_trial [{time.monotonic() - _T0:5.1f} s]: {text}\n')
+        sys.stderr.flush()
+    except (OSError, ValueError):
+        pass
 
 
 class Trial:
@@ -302,6 +336,7 @@ class Trial:
                                out / 'logs' / f'{n.label}.log') for n in nodes]
         self.failure: Optional[str] = None
         self.monitor = None
+        self.final_usage: dict = {}
 
     @property
     def pids(self) -> list[int]:
@@ -440,12 +475,34 @@ class Trial:
                     f'without it (use --respawn to restart nodes). Its log: {child.log_tail()}')
         return True
 
+    def usage(self) -> dict[str, dict[str, float]]:
+        """Return CPU seconds and resident MB of each running node (from /proc)."""
+        out = {}
+        tick = os.sysconf('SC_CLK_TCK') if hasattr(os, 'sysconf') else 100
+        page_mb = (os.sysconf('SC_PAGE_SIZE') if hasattr(os, 'sysconf') else 4096) / 2**20
+        for child in self.children:
+            if not child.alive():
+                continue
+            try:
+                with open(f'/proc/{child.proc.pid}/stat', encoding='utf-8') as stream:
+                    fields = stream.read().rsplit(')', 1)[1].split()
+            except (OSError, IndexError):
+                continue
+            out[child.spec.fqn] = {'cpu_s': round((int(fields[11]) + int(fields[12])) / tick, 2),
+                                   'rss_mb': round(int(fields[21]) * page_mb, 1)}
+        return out
+
     def stop_all(self) -> None:
         """Stop everything but the recorder, then the recorder, escalating signals."""
+        self.final_usage = self.usage()
         recorder = [c for c in self.children if c.spec.name == 'recorder_node']
         others = [c for c in self.children if c not in recorder]
-        self.stop(others)
-        self.stop(recorder)
+        try:
+            self.stop(others)
+            self.stop(recorder)
+        finally:  # whatever happened above (a second Ctrl-C, ...): nothing survives
+            for child in self.children:
+                child.signal(signal.SIGKILL)
 
     def stop(self, group: list[Child]) -> None:
         """SIGINT, then SIGTERM, then SIGKILL after shutdown_timeout_s each."""
@@ -534,7 +591,7 @@ def main(argv=None) -> int:
                         'completed': code == 0, 'failure': trial.failure,
                         'restarts': {c.spec.fqn: c.restarts for c in trial.children
                                      if c.restarts},
-                        'pids': sorted(trial.pids)}
+                        'pids': sorted(trial.pids), 'usage': trial.final_usage}
     with open(out / 'summary.json', 'w', encoding='utf-8') as stream:
         json.dump(summary, stream, indent=2)
         stream.write('\n')

@@ -30,7 +30,7 @@ from tracker_planner.errors import InputError
 from tracker_planner.nodes.common import COMMAND_QOS, declare, spin_node, warn_throttled
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
-from tracker_planner.strategies import make_strategy
+from tracker_planner.strategies import make_strategy, ObserverState, TargetBelief
 
 
 class PlannerNode(Node):
@@ -66,6 +66,7 @@ class PlannerNode(Node):
         except InputError as exc:
             self.get_logger().error(str(exc))
             raise
+        self._warm_up()
         self.pub_goal = self.create_publisher(RosPoseStamped, '/planner/goal', COMMAND_QOS)
         self.pub_plan = self.create_publisher(RosPath, '/planner/plan', COMMAND_QOS)
         self.pub_score = self.create_publisher(RosFloat64, '/planner/score', COMMAND_QOS)
@@ -82,6 +83,13 @@ class PlannerNode(Node):
                                        self.on_timer)
         self.get_logger().info(f'planner_node: strategy {self.strategy_name} on '
                                f'{self.scenario.name}')
+
+    def _warm_up(self) -> None:
+        # Compile kernels and build grids now, not in the first decision.
+        sc = self.scenario
+        obs = sc.observer.start or (sc.workspace.width / 2, sc.workspace.height / 2)
+        self.strategy.decide(ObserverState(obs), TargetBelief(sc.target.start or obs), 0.0)
+        self.strategy.reset()
 
     def now_s(self) -> float:
         """Return the node clock (sim time under use_sim_time) in seconds."""

@@ -11,6 +11,8 @@ STRATEGY_MODULES = [
     'tracker_planner.strategies.escape',
     'tracker_planner.strategies.lookahead',
     'tracker_planner.strategies.probability',
+    'tracker_planner.strategies.follow',
+    'tracker_planner.strategies.offline',
     'tracker_planner.optimal.strategies',  # optimal_worst_case, optimal_expected (issue 9)
 ]
 

@@ -1,0 +1,138 @@
+"""planner_node and controller_node under a private rclpy context and executor."""
+
+import math
+
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist
+from msg_adapters.planning import belief_to_ros, diagnostics_from_ros, observer_to_ros
+from nav_msgs.msg import Odometry, Path
+import pytest
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64
+from tracker_planner.nodes.common import COMMAND_QOS
+from tracker_planner.nodes.controller_node import ControllerNode
+from tracker_planner.nodes.planner_node import PlannerNode
+from tracker_planner.strategies import ObserverState, TargetBelief
+
+TIMEOUT_S = 30.0
+
+
+def _spin_until(executor, node, cond, timeout_s=TIMEOUT_S):
+    start = node.get_clock().now()
+    while not cond():
+        executor.spin_once(timeout_sec=0.05)
+        if (node.get_clock().now() - start).nanoseconds * 1e-9 > timeout_s:
+            return False
+    return True
+
+
+@pytest.fixture
+def harness(ros_context):
+    nodes = []
+    ex = SingleThreadedExecutor(context=ros_context)
+
+    def add(node):
+        nodes.append(node)
+        ex.add_node(node)
+        return node
+    yield ros_context, ex, add
+    ex.shutdown()
+    for n in nodes:
+        n.destroy_node()
+
+
+def _stamp_now(node):
+    return node.get_clock().now().nanoseconds * 1e-9
+
+
+def test_planner_publishes_goal_plan_score_and_diagnostics(harness):
+    ctx, ex, add = harness
+    add(PlannerNode(context=ctx, parameter_overrides=[
+        Parameter('strategy', value='max_escape_time'),
+        Parameter('planning_period_s', value=0.1)]))
+    probe = add(Node('probe', context=ctx))
+    got = {}
+    for topic, kind in (('/planner/goal', PoseStamped), ('/planner/plan', Path),
+                        ('/planner/score', Float64)):
+        probe.create_subscription(kind, topic, lambda m, t=topic: got.__setitem__(t, m),
+                                  COMMAND_QOS)
+    from diagnostic_msgs.msg import DiagnosticArray
+    probe.create_subscription(DiagnosticArray, '/diagnostics',
+                              lambda m: got.__setitem__('diag', m), COMMAND_QOS)
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+
+    def feed():
+        t = _stamp_now(probe)
+        pub_t.publish(belief_to_ros(TargetBelief((3.5, 1.2), stamp_s=t)))
+        pub_o.publish(observer_to_ros(ObserverState((1.5, 1.2), 0.0, 0.0, t)))
+        return len(got) == 4
+
+    probe.create_timer(0.05, feed)
+    assert _spin_until(ex, probe, lambda: len(got) == 4)
+    assert got['/planner/goal'].header.frame_id == 'map'
+    assert len(got['/planner/plan'].poses) >= 2
+    kv = diagnostics_from_ros(got['diag'])
+    assert kv['strategy'] == 'max_escape_time' and kv['score_name'] == 't_esc_s'
+    assert float(kv['decision_time_ms']) > 0
+    assert got['/planner/score'].data > 0
+
+
+def test_planner_drops_bad_messages_and_keeps_running(harness):
+    ctx, ex, add = harness
+    planner = add(PlannerNode(context=ctx, parameter_overrides=[
+        Parameter('strategy', value='chase'), Parameter('planning_period_s', value=0.1)]))
+    probe = add(Node('probe2', context=ctx))
+    goals = []
+    probe.create_subscription(PoseStamped, '/planner/goal', goals.append, COMMAND_QOS)
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    phase = {'good': False}
+
+    def feed():
+        t = _stamp_now(probe)
+        bad = belief_to_ros(TargetBelief((3.5, 1.2), stamp_s=t))
+        bad.pose.pose.position.x = math.nan
+        pub_t.publish(bad)
+        wrong = observer_to_ros(ObserverState((1.5, 1.2), 0.0, 0.0, t), frame_id='odom')
+        pub_o.publish(wrong)
+        if phase['good']:
+            pub_t.publish(belief_to_ros(TargetBelief((3.5, 1.2), stamp_s=t)))
+            pub_o.publish(observer_to_ros(ObserverState((1.5, 1.2), 0.0, 0.0, t)))
+
+    probe.create_timer(0.05, feed)
+    assert not _spin_until(ex, probe, lambda: goals, timeout_s=1.5)
+    assert planner.belief is None and planner.observer is None
+    phase['good'] = True
+    assert _spin_until(ex, probe, lambda: goals)
+
+
+def test_controller_follows_a_goal_and_holds_still_when_it_goes_stale(harness):
+    ctx, ex, add = harness
+    add(ControllerNode(context=ctx, parameter_overrides=[
+        Parameter('stale_after_s', value=0.6), Parameter('control_period_s', value=0.05)]))
+    probe = add(Node('probe3', context=ctx))
+    cmds = []
+    probe.create_subscription(Twist, '/cmd_vel_probe', cmds.append, COMMAND_QOS)
+    probe.create_subscription(Twist, '/observer/cmd_vel', cmds.append, COMMAND_QOS)
+    pub_g = probe.create_publisher(PoseStamped, '/planner/goal', COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    state = {'goals': True}
+
+    def feed():
+        t = _stamp_now(probe)
+        pub_o.publish(observer_to_ros(ObserverState((1.5, 1.2), 0.0, 0.0, t)))
+        if state['goals']:
+            g = PoseStamped()
+            g.header.frame_id = 'map'
+            g.pose.position.x, g.pose.position.y = 2.5, 1.2
+            g.pose.orientation.w = 1.0
+            pub_g.publish(g)
+
+    probe.create_timer(0.05, feed)
+    assert _spin_until(ex, probe, lambda: any(c.linear.x > 0.2 for c in cmds))
+    state['goals'] = False
+    n = len(cmds)
+    assert _spin_until(ex, probe, lambda: len(cmds) > n + 5 and cmds[-1].linear.x == 0.0
+                       and cmds[-1].angular.z == 0.0)

@@ -13,8 +13,10 @@ workspace size: a segment passing that close to a vertex or an edge counts as
 grazing it.  Scenario coordinates on a lattice (integers, multiples of 1/2^k)
 are decided exactly.
 
-The module is pure numpy/shapely (no ROS, no plotting).  Everything accepts a
-``Scenario`` or a ``Workspace``; per-workspace edge arrays are cached.
+The module uses numpy and shapely, plus a numba kernel for large segment
+batches (``_visibility_numba``, same decisions); no ROS, no plotting.
+Everything accepts a ``Scenario`` or a ``Workspace``; per-workspace geometry
+and edge arrays are cached.
 """
 
 from __future__ import annotations
@@ -496,14 +498,17 @@ ANG_EPS = 1e-12          # directions closer than this (rad) are one sweep event
 RANGE_QUAD_SEGS = 64     # chords per quarter circle of the sensor-range discs
 
 
-@functools.lru_cache(maxsize=64)
-def free_space(workspace: Workspace) -> BaseGeometry:
+def free_space(scenario_or_workspace: SceneLike) -> BaseGeometry:
     """
     Return the closed free space: the workspace rectangle minus the obstacles.
 
     Prepared and cached (do not modify it); a Polygon or MultiPolygon.
     """
-    ws = _workspace(workspace)
+    return _free_space(_workspace(scenario_or_workspace))
+
+
+@functools.lru_cache(maxsize=64)
+def _free_space(ws: Workspace) -> BaseGeometry:
     room = box(0.0, 0.0, ws.width, ws.height)
     geom = room.difference(_union(ws)) if ws.obstacles else room
     shapely.prepare(geom)
@@ -512,7 +517,7 @@ def free_space(workspace: Workspace) -> BaseGeometry:
 
 @functools.lru_cache(maxsize=64)
 def _free_edges(ws: Workspace) -> _Edges:
-    return _edges_of(free_space(ws), _scale(ws))
+    return _edges_of(_free_space(ws), _scale(ws))
 
 
 class _ActiveEdges:

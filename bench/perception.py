@@ -12,10 +12,16 @@ moves with its scenario behaviour.  Odometry at 50 Hz and the camera + scan at
 2. Target: tracker RMSE while the target is visible against the single-frame
    measurement (the baseline); error and predicted sigma by time since the
    target was last visible.
-3. Camera blackout 20-30 s: localization error and sigma growth, and recovery.
+3. Camera blackout 20-30 s: localization error and sigma growth, and recovery;
+   and a run with biased odometry (scale error and yaw drift) where it drifts far.
 4. Calibration: a 3 deg yaw offset and a 1.03 range scale injected; one spin on
    the spot at start-up; the recovered values, then the run with them applied
    against the same run left uncalibrated.
+
+``--system SECONDS`` instead starts sim_node (3 deg, x1.03 injected), both
+drivers, target_node and the three perception nodes as processes (sim time) and
+measures the /observer/pose and /target/estimate rates and errors against the
+ground-truth topics after calibration_node has handed its result over.
 """
 
 from __future__ import annotations
@@ -23,13 +29,22 @@ from __future__ import annotations
 import argparse
 from dataclasses import replace
 import math
+import os
+import subprocess
 import sys
+import tempfile
 import time
 
+from geometry_msgs.msg import PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry
 import numpy as np
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
 from sim_world.behaviours import make_behaviour
 from sim_world.camera import CameraConfig, HIT_TARGET
 from sim_world.world import World, WorldConfig
+from std_msgs.msg import Bool
+from tracker_planner.nodes.common import COMMAND_QOS, SENSOR_QOS
 from tracker_planner.perception.calibration import calibrate, CalibrationSample
 from tracker_planner.perception.detection import detect, TARGET
 from tracker_planner.perception.localizer import (compose, LandmarkLocalizer, PoseBelief,
@@ -40,11 +55,14 @@ from tracker_planner.perception.target_tracker import (target_measurement, Targe
 from tracker_planner.pose import wrap_angle
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
+import yaml
 
 STEP_S = 0.02
 CAMERA_EVERY = 5
 LOOP = [(5.7, 1.2), (5.8, 4.6), (8.0, 4.6), (8.0, 7.8), (4.0, 8.0), (1.2, 8.0), (1.2, 4.5),
         (1.5, 1.2)]
+ODOM_SCALE_ERROR = 0.02
+ODOM_YAW_DRIFT_RADPS = 0.005
 OCCLUSION_BINS_S = (0.0, 0.5, 1.0, 2.0, 4.0, math.inf)
 
 
@@ -100,7 +118,7 @@ def spin_calibration(world, pmap, spin_rate_radps=0.8):
 
 
 def run(seed: int, duration_s: float, yaw_offset_rad: float = 0.0, range_scale: float = 1.0,
-        calibration: str = 'none', blackout_s=None) -> dict:
+        calibration: str = 'none', blackout_s=None, odom_bias: bool = False) -> dict:
     """
     One run; calibration is 'none' (assume identity), 'spin' (fit, then apply).
 
@@ -108,7 +126,11 @@ def run(seed: int, duration_s: float, yaw_offset_rad: float = 0.0, range_scale: 
     """
     scenario = load_scenario(resolve_scenario('default'))
     cam = CameraConfig(camera_yaw_offset_rad=yaw_offset_rad, range_scale=range_scale)
-    world = World(scenario, WorldConfig(camera=cam), seed=seed)
+    wcfg = WorldConfig(camera=cam)
+    if odom_bias:
+        wcfg = replace(wcfg, odom_dist_scale_error=ODOM_SCALE_ERROR,
+                       odom_yaw_drift_radps=ODOM_YAW_DRIFT_RADPS)
+    world = World(scenario, wcfg, seed=seed)
     pmap = PerceptionMap.from_scenario(scenario)
     fit = None
     if calibration == 'spin':
@@ -211,28 +233,147 @@ def summarise(r: dict) -> dict:
     return out
 
 
+# ------------------------------------------------------------------ multi-process check
+
+def system_check(duration_s: float, yaw_offset_rad: float, range_scale: float,
+                 out_dir: str) -> dict:
+    """
+    Run sim_node, the drivers, target_node and the three perception nodes as processes.
+
+    Measures, over ``duration_s`` of sim time after the calibration spin, the
+    /observer/pose and /target/estimate rates (per sim second) and their errors
+    against the ground-truth topics; returns them with the calibration YAML.
+    """
+    env = dict(os.environ)
+    env.setdefault('ROS_DOMAIN_ID', str(40 + os.getpid() % 50))
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    calib_path = os.path.join(out_dir, 'calibration.yaml')
+    if os.path.exists(calib_path):
+        os.remove(calib_path)
+    sim_time = ['-p', 'use_sim_time:=true']
+    procs_spec = [
+        ('sim_node', ['-p', f'camera_yaw_offset_rad:={yaw_offset_rad}',
+                      '-p', f'range_scale:={range_scale}']),
+        ('driver_node', ['-r', '__ns:=/observer'] + sim_time),
+        ('driver_node', ['-r', '__ns:=/target'] + sim_time),
+        ('target_node', sim_time),
+        ('localizer_node', sim_time),
+        ('tracker_node', sim_time),
+        ('calibration_node', sim_time + ['-p', f'output_path:={calib_path}']),
+    ]
+    procs = [subprocess.Popen([sys.executable, '-m', f'tracker_planner.nodes.{name}',
+                               '--ros-args'] + args, env=env,
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+             for name, args in procs_spec]
+    os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx)
+    node = rclpy.create_node('perception_system_check', context=ctx)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    rec = {'pose': [], 'est': [], 'est_det': [], 'det': [], 'gt_obs': [], 'gt_tgt': []}
+
+    def stamp(msg):
+        return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+    node.create_subscription(PoseWithCovarianceStamped, '/observer/pose',
+                             lambda m: rec['pose'].append(
+                                 (stamp(m), m.pose.pose.position.x, m.pose.pose.position.y)),
+                             COMMAND_QOS)
+    node.create_subscription(Odometry, '/target/estimate',
+                             lambda m: rec['est'].append(
+                                 (stamp(m), m.pose.pose.position.x, m.pose.pose.position.y)),
+                             COMMAND_QOS)
+
+    def on_detected(msg):
+        rec['det'].append(msg.data)
+        if msg.data and rec['est']:
+            rec['est_det'].append(rec['est'][-1])   # tracker_node publishes the estimate first
+    node.create_subscription(Bool, '/target/detected', on_detected, COMMAND_QOS)
+    for key, topic in (('gt_obs', '/observer/ground_truth'), ('gt_tgt', '/target/ground_truth')):
+        node.create_subscription(Odometry, topic, lambda m, k=key: rec[k].append(
+            (stamp(m), m.pose.pose.position.x, m.pose.pose.position.y)), SENSOR_QOS)
+    try:
+        wall_end = time.monotonic() + 120.0 + 3 * duration_s
+        t_cal = None
+        while time.monotonic() < wall_end:
+            ex.spin_once(timeout_sec=0.05)
+            if t_cal is None and os.path.exists(calib_path) and rec['gt_obs']:
+                t_cal = rec['gt_obs'][-1][0] + 1.0     # leave a second for SetParameters
+            if t_cal is not None and rec['gt_obs'] and rec['gt_obs'][-1][0] > t_cal + duration_s:
+                break
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    if t_cal is None:
+        return {'error': 'calibration never finished'}
+
+    def errors(est, gt):
+        gt = np.asarray(gt)
+        e = np.asarray([r for r in est if t_cal <= r[0] <= t_cal + duration_s])
+        if len(e) == 0 or len(gt) == 0:
+            return e, np.array([])
+        gx = np.interp(e[:, 0], gt[:, 0], gt[:, 1])
+        gy = np.interp(e[:, 0], gt[:, 0], gt[:, 2])
+        return e, np.hypot(e[:, 1] - gx, e[:, 2] - gy)
+    pose, pose_err = errors(rec['pose'], rec['gt_obs'])
+    est, est_err = errors(rec['est'], rec['gt_tgt'])
+    _, det_err = errors(rec['est_det'], rec['gt_tgt'])
+    dt_pose = np.diff(pose[:, 0]) if len(pose) > 1 else np.array([math.nan])
+    with open(calib_path, encoding='utf-8') as f:
+        cal = yaml.safe_load(f)['tracker_node']['ros__parameters']
+    return {'pose_rate_hz': len(pose) / duration_s, 'estimate_rate_hz': len(est) / duration_s,
+            'pose_stamp_gap_median_s': float(np.median(dt_pose)),
+            'pose_stamp_gap_max_s': float(np.max(dt_pose)),
+            'pose_rmse_m': _rmse(pose_err), 'estimate_rmse_all_m': _rmse(est_err),
+            'estimate_rmse_detected_m': _rmse(det_err),
+            'detected_frac': float(np.mean(rec['det'])) if rec['det'] else math.nan,
+            'yaw_offset_deg': math.degrees(cal['camera_yaw_offset_rad']),
+            'range_scale': cal['range_scale']}
+
+
 def main(argv=None) -> int:
     """Run the benchmark and print markdown tables."""
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[1])
     ap.add_argument('--seeds', type=int, nargs='+', default=[0, 1, 2])
     ap.add_argument('--duration', type=float, default=60.0)
+    ap.add_argument('--system', type=float, default=0.0, metavar='SECONDS',
+                    help='instead: run the nodes as processes under sim_node for SECONDS '
+                    'of sim time after the calibration spin (3 deg, x1.03 injected)')
     args = ap.parse_args(argv)
+    if args.system > 0:
+        with tempfile.TemporaryDirectory() as tmp:
+            res = system_check(args.system, math.radians(3.0), 1.03, tmp)
+        print('| quantity | value |\n|---|---|')
+        for key, value in res.items():
+            print(f'| {key} | {value:.3f} |' if isinstance(value, float) else
+                  f'| {key} | {value} |')
+        return 0
     t_wall = time.perf_counter()
-    rows, occ_all, blackout, calib = [], [], [], []
+    rows, occ_all, blackout, calib, biased = [], [], [], [], []
     for seed in args.seeds:
         print(f'seed {seed}: nominal run', file=sys.stderr)
         s = summarise(run(seed, args.duration))
         rows.append((seed, s))
         occ_all.append(s['occlusion'])
+        print(f'seed {seed}: biased odometry run', file=sys.stderr)
+        biased.append((seed, summarise(run(seed, args.duration, odom_bias=True))))
         print(f'seed {seed}: camera blackout run', file=sys.stderr)
         b = run(seed, args.duration, blackout_s=(20.0, 30.0))
         t = b['t']
         i_before = int(np.searchsorted(t, 20.0)) - 1
         i_end = int(np.searchsorted(t, 30.0)) - 1
-        rec = np.flatnonzero((t > 30.0) & (b['loc_err'] < 0.05))
+        i_after = int(np.searchsorted(t, 30.5))
         blackout.append((seed, b['loc_err'][i_before], b['loc_sigma'][i_before],
                          b['loc_err'][i_end], b['loc_sigma'][i_end],
-                         (t[rec[0]] - 30.0) if len(rec) else math.nan,
+                         b['loc_err'][i_after], b['loc_sigma'][i_after],
                          _rmse(b['loc_err'][t > 35.0])))
         print(f'seed {seed}: calibration runs (3 deg, x1.03 injected)', file=sys.stderr)
         off, scale = math.radians(3.0), 1.03
@@ -248,6 +389,13 @@ def main(argv=None) -> int:
               f"{s['yaw_rmse_deg']:.2f} | {s['odom_rmse_m']:.3f} / {s['odom_final_m']:.3f} / "
               f"{s['odom_max_m']:.3f} | {s['tgt_rmse_visible_m']:.3f} | "
               f"{s['raw_rmse_visible_m']:.3f} | {100 * s['visible_frac']:.0f} % |")
+    print(f'\n### Biased odometry (distance scale error {ODOM_SCALE_ERROR:+.0%}, yaw drift '
+          f'{ODOM_YAW_DRIFT_RADPS} rad/s, on top of the default noise)\n')
+    print('| seed | loc RMSE (m) | loc max (m) | odometry RMSE / final / max (m) |')
+    print('|---|---|---|---|')
+    for seed, s in biased:
+        print(f"| {seed} | {s['loc_rmse_m']:.3f} | {s['loc_max_m']:.3f} | "
+              f"{s['odom_rmse_m']:.3f} / {s['odom_final_m']:.3f} / {s['odom_max_m']:.3f} |")
     print('\n### Target error by time since last seen (all seeds pooled)\n')
     print('| occluded for (s) | steps | RMSE (m) | mean predicted sigma (m) |')
     print('|---|---|---|---|')
@@ -261,10 +409,10 @@ def main(argv=None) -> int:
         print(f'| {key[0]:g}-{key[1]:g} | {n} | {err:.3f} | {sig:.3f} |')
     print('\n### Camera blackout 20-30 s (odometry only)\n')
     print('| seed | err / sigma at 20 s (m) | err / sigma at 30 s (m) '
-          '| back under 0.05 m after (s) | RMSE after 35 s (m) |')
+          '| err / sigma at 30.5 s (m) | RMSE after 35 s (m) |')
     print('|---|---|---|---|---|')
-    for seed, e0, s0, e1, s1, rec_s, after in blackout:
-        print(f'| {seed} | {e0:.3f} / {s0:.3f} | {e1:.3f} / {s1:.3f} | {rec_s:.1f} '
+    for seed, e0, s0, e1, s1, e2, s2, after in blackout:
+        print(f'| {seed} | {e0:.3f} / {s0:.3f} | {e1:.3f} / {s1:.3f} | {e2:.3f} / {s2:.3f} '
               f'| {after:.3f} |')
     print('\n### Calibration (3.00 deg yaw offset, range scale 1.030 injected)\n')
     print('| seed | yaw offset found (deg) | error (deg) | range scale found | '

@@ -10,5 +10,6 @@ calibration_node:
     target_nodes: [tracker_node, localizer_node]
     apply_timeout_s: 30.0
     image_width: 720
+    max_future_s: 0.5
     image_height: 32
     camera_frame: observer/camera

@@ -9,6 +9,7 @@ localizer_node:
     initial_sigma_xy_m: 0.1
     initial_sigma_yaw_rad: 0.05
     image_width: 720
+    max_future_s: 0.5
     image_height: 32
     camera_frame: observer/camera
     odom_frame: observer/odom

@@ -7,6 +7,7 @@ tracker_node:
     image_height: 32
     camera_frame: observer/camera
     max_pose_age_s: 0.5
+    max_future_s: 0.5
     target_radius_m: 0.0
     accel_sigma_mps2: 1.0
     bearing_sigma_rad: 0.006

@@ -124,3 +124,13 @@ def test_recovers_from_an_unseen_push():
     m = est.belief.mean
     assert est.recoveries >= 1
     assert math.hypot(m[0] - truth[0], m[1] - truth[1]) < 0.02
+
+
+def test_odometry_jump_is_a_reset_not_a_motion():
+    est = _make(_belief(1.0, 1.0, 0.0, 0.01, 0.01))
+    assert est.on_odometry(0.0, Pose2D(0.0, 0.0, 0.0))
+    assert not est.on_odometry(0.1, Pose2D(5e4, 0.0, 0.0))
+    assert est.belief.mean == pytest.approx((1.0, 1.0, 0.0))
+    assert est.on_odometry(0.2, Pose2D(5e4 + 0.1, 0.0, 0.0))
+    assert est.belief.mean[0] == pytest.approx(1.1)
+    assert not est.on_odometry(0.15, Pose2D(0.0, 0.0, 0.0))     # backwards in time

@@ -186,18 +186,18 @@ def test_calibration_spin_sets_parameters_and_writes_yaml(nodes, tmp_path):
         ex.add_node(n)
     assert _spin_until(ex, lambda: feed.image.get_subscription_count() >= 3)
     offset = math.radians(3.0)
-    t0, k = feed.now_s(), 0
+    t0, k = feed.now_s() - 12.0, 0      # a past spin, so no stamp is ahead of the clock
 
     def spun():
         nonlocal k
-        yaw = 0.8 * 0.25 * k
-        t = t0 + 0.25 * k
+        yaw = 0.8 * 0.4 * k
+        t = t0 + 0.4 * k
         feed.send(t, (1.5, 1.2, yaw), (1.5, 1.2, yaw), target=(3.5, 1.2),
                   offset_rad=offset, seed=k)
         k += 1
         _spin_for(ex, 0.03)
         return cal.phase in ('applying', 'done')
-    assert _spin_until(ex, spun, 20.0)
+    assert _spin_until(ex, spun, 60.0), (cal.phase, len(cal.samples), len(cal.odom), k)
     assert _spin_until(ex, lambda: cal.phase == 'done', 10.0), (cal.phase, cal.applied)
     assert cal.applied == {'tracker_node', 'localizer_node'}
     for node in (loc, trk):

@@ -67,6 +67,8 @@ class CalibrationNode(Node):
         self.apply_timeout_s = declare(self, 'apply_timeout_s', 30.0,
                                        'Give up setting parameters after this (s).')
         self.width = declare(self, 'image_width', 720, 'Expected image width / scan beams.')
+        self.max_future_s = declare(self, 'max_future_s', 0.5,
+                                    'Messages stamped further ahead of the clock are dropped (s).')
         self.height = declare(self, 'image_height', 32, 'Expected image height.')
         self.camera_frame = declare(self, 'camera_frame', 'observer/camera',
                                     'frame_id of image and scan.')
@@ -92,8 +94,18 @@ class CalibrationNode(Node):
 
     # ------------------------------------------------------------------ inputs
 
+    def _in_future(self, t_s: float, topic: str) -> bool:
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if t_s > now + self.max_future_s:
+            warn_throttled(self, f'{topic}: stamp {t_s:.3f} s is ahead of the clock '
+                           f'({now:.3f} s); dropped')
+            return True
+        return False
+
     def _on_odom(self, msg: RosOdometry) -> None:
         t, pose, _ = odometry_from_ros(msg)
+        if self._in_future(t, '/observer/odom'):
+            return
         if not all_finite(pose.x_m, pose.y_m, pose.yaw_rad):
             warn_throttled(self, '/observer/odom: non-finite pose; dropped')
             return
@@ -124,7 +136,10 @@ class CalibrationNode(Node):
         if image.shape[:2] != (self.height, self.width):
             warn_throttled(self, '/observer/camera/image_raw: wrong size; dropped')
             return
-        for frame in self.pairer.add_image(time_from_ros(msg.header.stamp), image):
+        t_s = time_from_ros(msg.header.stamp)
+        if self._in_future(t_s, '/observer/camera/image_raw'):
+            return
+        for frame in self.pairer.add_image(t_s, image):
             self._add_sample(*frame)
 
     def _on_scan(self, msg: RosLaserScan) -> None:
@@ -135,7 +150,10 @@ class CalibrationNode(Node):
         except ValueError as exc:
             warn_throttled(self, f'/observer/camera/scan: {exc}; dropped')
             return
-        for frame in self.pairer.add_scan(time_from_ros(msg.header.stamp), ranges):
+        t_s = time_from_ros(msg.header.stamp)
+        if self._in_future(t_s, '/observer/camera/scan'):
+            return
+        for frame in self.pairer.add_scan(t_s, ranges):
             self._add_sample(*frame)
 
     def _odom_at(self, t_s: float):

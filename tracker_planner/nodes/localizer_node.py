@@ -50,6 +50,8 @@ class LocalizerNode(Node):
         sx = declare(self, 'initial_sigma_xy_m', 0.1, 'Initial position std (m).')
         syaw = declare(self, 'initial_sigma_yaw_rad', 0.05, 'Initial yaw std (rad).')
         self.width = declare(self, 'image_width', 720, 'Expected image width / scan beams.')
+        self.max_future_s = declare(self, 'max_future_s', 0.5,
+                                    'Messages stamped further ahead of the clock are dropped (s).')
         self.height = declare(self, 'image_height', 32, 'Expected image height.')
         self.camera_frame = declare(self, 'camera_frame', 'observer/camera',
                                     'frame_id of image and scan.')
@@ -106,6 +108,14 @@ class LocalizerNode(Node):
                                  SENSOR_QOS)
         self.create_timer(self.period_s, self._publish)
 
+    def _in_future(self, t_s: float, topic: str) -> bool:
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if t_s > now + self.max_future_s:
+            warn_throttled(self, f'{topic}: stamp {t_s:.3f} s is ahead of the clock '
+                           f'({now:.3f} s); dropped')
+            return True
+        return False
+
     def _on_set_parameters(self, params) -> SetParametersResult:
         cfg = self.localizer.config
         for p in params:
@@ -124,6 +134,8 @@ class LocalizerNode(Node):
                            f'expected {self.odom_frame!r}; dropped')
             return
         t, pose, twist = odometry_from_ros(msg)
+        if self._in_future(t, '/observer/odom'):
+            return
         if not all_finite(pose.x_m, pose.y_m, pose.yaw_rad, twist.v_mps, twist.omega_radps) \
                 or max(abs(pose.x_m), abs(pose.y_m)) > 1e5:
             warn_throttled(self, '/observer/odom: non-finite or huge pose/twist; dropped')
@@ -131,7 +143,9 @@ class LocalizerNode(Node):
         if self.have_odom and t < self.localizer.belief.t_s:
             warn_throttled(self, '/observer/odom: stamp goes backwards; dropped')
             return
-        self.localizer.on_odometry(t, pose)
+        if not self.localizer.on_odometry(t, pose):
+            warn_throttled(self, '/observer/odom: jump longer than max_odom_step_m (odometry '
+                           'reset?); taken as the new reference')
         self.twist = (twist.v_mps, twist.omega_radps)
         self.have_odom = True
 
@@ -149,7 +163,10 @@ class LocalizerNode(Node):
             warn_throttled(self, f'/observer/camera/image_raw: size {image.shape[1]} x '
                            f'{image.shape[0]}, expected {self.width} x {self.height}; dropped')
             return
-        for frame in self.pairer.add_image(time_from_ros(msg.header.stamp), image):
+        t_s = time_from_ros(msg.header.stamp)
+        if self._in_future(t_s, '/observer/camera/image_raw'):
+            return
+        for frame in self.pairer.add_image(t_s, image):
             self._process(*frame)
 
     def _on_scan(self, msg: RosLaserScan) -> None:
@@ -162,7 +179,10 @@ class LocalizerNode(Node):
         except ValueError as exc:
             warn_throttled(self, f'/observer/camera/scan: {exc}; dropped')
             return
-        for frame in self.pairer.add_scan(time_from_ros(msg.header.stamp), ranges):
+        t_s = time_from_ros(msg.header.stamp)
+        if self._in_future(t_s, '/observer/camera/scan'):
+            return
+        for frame in self.pairer.add_scan(t_s, ranges):
             self._process(*frame)
 
     def _process(self, t_s: float, image: np.ndarray, ranges) -> None:

@@ -48,6 +48,8 @@ class TrackerNode(Node):
         self.period_s = declare(self, 'publish_period_s', 0.05,
                                 'Period of the predicted /target/estimate between images (s).')
         self.width = declare(self, 'image_width', 720, 'Expected image width / scan beams.')
+        self.max_future_s = declare(self, 'max_future_s', 0.5,
+                                    'Messages stamped further ahead of the clock are dropped (s).')
         self.height = declare(self, 'image_height', 32, 'Expected image height.')
         self.camera_frame = declare(self, 'camera_frame', 'observer/camera',
                                     'frame_id of image and scan.')
@@ -93,6 +95,14 @@ class TrackerNode(Node):
                                  SENSOR_QOS)
         self.create_timer(self.period_s, self._publish_prediction)
 
+    def _in_future(self, t_s: float, topic: str) -> bool:
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if t_s > now + self.max_future_s:
+            warn_throttled(self, f'{topic}: stamp {t_s:.3f} s is ahead of the clock '
+                           f'({now:.3f} s); dropped')
+            return True
+        return False
+
     def _on_set_parameters(self, params) -> SetParametersResult:
         cfg = self.tracker.config
         for p in params:
@@ -110,9 +120,12 @@ class TrackerNode(Node):
                            'expected map; dropped')
             return
         try:
-            self.poses.append(pose_belief_from_ros(msg))
+            belief = pose_belief_from_ros(msg)
         except ValueError as exc:
             warn_throttled(self, f'/observer/pose: {exc}; dropped')
+            return
+        if not self._in_future(belief.t_s, '/observer/pose'):
+            self.poses.append(belief)
 
     def _on_image(self, msg: RosImage) -> None:
         if msg.header.frame_id != self.camera_frame:
@@ -128,7 +141,10 @@ class TrackerNode(Node):
             warn_throttled(self, f'/observer/camera/image_raw: size {image.shape[1]} x '
                            f'{image.shape[0]}, expected {self.width} x {self.height}; dropped')
             return
-        for frame in self.pairer.add_image(time_from_ros(msg.header.stamp), image):
+        t_s = time_from_ros(msg.header.stamp)
+        if self._in_future(t_s, '/observer/camera/image_raw'):
+            return
+        for frame in self.pairer.add_image(t_s, image):
             self._process(*frame)
 
     def _on_scan(self, msg: RosLaserScan) -> None:
@@ -141,7 +157,10 @@ class TrackerNode(Node):
         except ValueError as exc:
             warn_throttled(self, f'/observer/camera/scan: {exc}; dropped')
             return
-        for frame in self.pairer.add_scan(time_from_ros(msg.header.stamp), ranges):
+        t_s = time_from_ros(msg.header.stamp)
+        if self._in_future(t_s, '/observer/camera/scan'):
+            return
+        for frame in self.pairer.add_scan(t_s, ranges):
             self._process(*frame)
 
     def _process(self, t_s: float, image: np.ndarray, ranges) -> None:

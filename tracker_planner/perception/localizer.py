@@ -48,6 +48,7 @@ class LocalizerConfig:
     camera_yaw_offset_rad: float = 0.0
     range_scale: float = 1.0
     history_s: float = 1.0
+    max_odom_step_m: float = 1.0
     recover_after_frames: int = 3
     recover_sigma_xy_m: float = 0.2
     recover_sigma_yaw_rad: float = 0.05
@@ -222,19 +223,31 @@ class LandmarkLocalizer:
         self.config = replace(self.config, camera_yaw_offset_rad=camera_yaw_offset_rad,
                               range_scale=range_scale)
 
-    def on_odometry(self, t_s: float, odom_pose: Pose2D) -> None:
-        """Predict with the motion since the previous odometry pose (any odom frame)."""
+    def on_odometry(self, t_s: float, odom_pose: Pose2D) -> bool:
+        """
+        Predict with the motion since the previous odometry pose (any odom frame).
+
+        Returns False (and predicts nothing) for a stamp older than the last one;
+        a step longer than ``max_odom_step_m`` is an odometry reset: the new pose
+        becomes the reference without a prediction, and False is returned.
+        """
         cur = np.array([odom_pose.x_m, odom_pose.y_m, odom_pose.yaw_rad])
         if self._odom:
             t_prev, prev = self._odom[-1]
             if t_s < t_prev:
-                return
-            self.belief = predict(self.belief, relative(prev, cur), t_s, self.config)
+                return False
+            delta = relative(prev, cur)
+            if math.hypot(delta[0], delta[1]) > self.config.max_odom_step_m:
+                self._odom.clear()
+                self._odom.append((t_s, cur))
+                return False
+            self.belief = predict(self.belief, delta, t_s, self.config)
         else:
             self.belief = replace(self.belief, t_s=max(self.belief.t_s, t_s))
         self._odom.append((t_s, cur))
         while self._odom and self._odom[0][0] < t_s - self.config.history_s:
             self._odom.popleft()
+        return True
 
     def _odom_at(self, t_s: float) -> Optional[np.ndarray]:
         if not self._odom:

@@ -1,9 +1,9 @@
 # Default strategy evaluation suite (issue 6): 20 seeded random cluttered maps
 # (tracker_planner.mapgen) plus paper-like scenarios; the target's speed bound equals
-# the observer's (target_speed_mps: null).  One 40 s trial per scenario x behaviour x
-# strategy; about 3-6 CPU-minutes in all (a few minutes on 2 free cores).
+# the observer's (target_speed_mps: null).  One 30 s trial per scenario x behaviour x
+# strategy: 483 trials, about 4 CPU-minutes in all (2-3 minutes on 2 free cores).
 name: default
-duration_s: 40
+duration_s: 30
 control_period_s: 0.1
 trials: 1
 seed: 0
@@ -12,11 +12,12 @@ perception: {sigma_m: 0.0, miss_prob: 0.0}
 behaviours: [random, evasive, waypoints]
 strategies:
   - chase
+  - chase_near
   - max_probability
   - max_probability_heading
   - max_escape_time
   - max_escape_time_geodesic
-  - escape_lookahead
+  - visibility_chase
 scenarios:
   - default
   - scenarios/pillars.yaml

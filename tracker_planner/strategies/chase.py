@@ -30,3 +30,12 @@ class Chase(Strategy):
         target = belief.predicted(time_s + actions.duration_s, 1.0).position
         dist = self.geodesic_to(actions, target)
         return -np.abs(dist - float(self.param('distance_m')))
+
+
+@register('chase_near')
+def _chase_near(scenario, **params):
+    """Build chase with a 0.8 m preferred distance (the distance visibility_chase keeps)."""
+    params.setdefault('distance_m', 0.8)
+    s = Chase(scenario, **params)
+    s.name = 'chase_near'
+    return s

@@ -1,0 +1,87 @@
+"""
+Decision latency of the on-line strategies (issue 6): p50/p99 for 64 moves + stay.
+
+Run: ``.venv/bin/python -m bench.planner_latency [--decisions N] [--strategies a,b]``
+
+On the default scenario, N (observer, target) pairs are drawn with a seeded
+generator: both free, the target visible from the observer at 0.8-3 m, a random
+target velocity.  Each strategy (16 headings x 4 speeds = 64 moves, plus stay)
+decides on every pair after one warm-up call; we report wall-clock and
+thread-CPU percentiles (the CPU figure is what the strategy costs on a loaded
+machine).  Baseline in the same run: ``candidate_actions`` alone (the 65
+collision checks every strategy starts with).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import time
+
+import numpy as np
+from tracker_planner.resources import resolve_scenario
+from tracker_planner.scenario import load_scenario
+from tracker_planner.strategies import (candidate_actions, make_strategy, ObserverState,
+                                        TargetBelief)
+from tracker_planner.strategies import geometry as geo
+
+DEFAULT = ('chase', 'max_probability', 'max_probability_heading', 'max_probability_cartesian',
+           'max_escape_time', 'max_escape_time_geodesic', 'escape_lookahead', 'visibility_chase')
+
+
+def _pairs(sc, n, rng):
+    obs = geo.obstacle_set(sc.workspace)
+    out = []
+    while len(out) < n:
+        o = rng.uniform([0.5, 0.5], [sc.workspace.width - 0.5, sc.workspace.height - 0.5])
+        ang = rng.uniform(0, 2 * math.pi)
+        t = o + rng.uniform(0.8, 3.0) * np.array([math.cos(ang), math.sin(ang)])
+        pts = np.array([o, t])
+        if not geo.segments_free(sc, sc.observer.radius, pts, pts).all():
+            continue
+        if not geo.visible_from(sc, o[None], t[None])[0, 0]:
+            continue
+        v = rng.normal(0, 0.3, 2)
+        out.append((ObserverState(tuple(o), ang), TargetBelief(tuple(t), tuple(v))))
+    del obs
+    return out
+
+
+def _measure(fn, pairs):
+    wall, cpu = [], []
+    for o, b in pairs:
+        w0, c0 = time.perf_counter(), time.thread_time()
+        fn(o, b)
+        cpu.append(time.thread_time() - c0)
+        wall.append(time.perf_counter() - w0)
+    w, c = np.array(wall) * 1e3, np.array(cpu) * 1e3
+    return np.percentile(w, 50), np.percentile(w, 99), np.percentile(c, 50), \
+        np.percentile(c, 99)
+
+
+def main() -> None:
+    """Print a markdown table of decision latencies."""
+    p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    p.add_argument('--decisions', type=int, default=300)
+    p.add_argument('--strategies', default=','.join(DEFAULT))
+    p.add_argument('--scenario', default='default')
+    args = p.parse_args()
+    sc = load_scenario(resolve_scenario(args.scenario))
+    pairs = _pairs(sc, args.decisions, np.random.default_rng(6))
+    print(f'scenario {sc.name}, {args.decisions} decisions, 16 headings x 4 speeds + stay; '
+          f'load average {os.getloadavg()[0]:.1f}')
+    print('| strategy | wall p50 ms | wall p99 ms | CPU p50 ms | CPU p99 ms |')
+    print('|---|---|---|---|---|')
+    base = _measure(lambda o, b: candidate_actions(sc, o), [pairs[0]] + pairs)
+    print('| (baseline: candidate_actions) | ' + ' | '.join(f'{x:.2f}' for x in base) + ' |')
+    for name in args.strategies.split(','):
+        s = make_strategy(name, sc, n_headings=16, n_speeds=4)
+        s.decide(*pairs[0], 0.0)
+        assert len(s.candidates(pairs[0][0])) <= 65
+        row = _measure(lambda o, b: s.decide(o, b, 0.0), pairs)
+        print(f'| {name} | ' + ' | '.join(f'{x:.2f}' for x in row) + ' |', flush=True)
+
+
+if __name__ == '__main__':
+    main()

@@ -21,17 +21,26 @@ import yaml
 
 DURATION_S = 15.0
 VISIBLE_AT_LEAST = 0.8
-#: Least rate of each topic (messages per simulated second) in the bag.
-MIN_RATE_HZ = {
-    '/clock': 40.0, '/observer/odom': 40.0, '/target/odom': 40.0,
-    '/observer/ground_truth': 40.0, '/target/ground_truth': 40.0,
-    '/observer/camera/image_raw': 8.0, '/observer/camera/scan': 8.0,
-    '/observer/drive/cmd_vel': 10.0, '/target/drive/cmd_vel': 10.0,
-    '/observer/cmd_vel': 5.0, '/target/cmd_vel': 5.0,
-    '/observer/pose': 5.0, '/target/estimate': 5.0, '/target/detected': 2.0,
-    '/planner/goal': 1.0, '/planner/plan': 1.0, '/planner/score': 1.0,
-    '/diagnostics': 0.5, '/gui/markers': 2.0,
+#: Nominal rate of each topic (Hz of simulated time, from the params files).
+NOMINAL_HZ = {
+    '/clock': 100.0, '/observer/odom': 50.0, '/target/odom': 50.0,
+    '/observer/ground_truth': 50.0, '/target/ground_truth': 50.0,
+    '/observer/camera/image_raw': 10.0, '/observer/camera/scan': 10.0,
+    '/observer/drive/cmd_vel': 20.0, '/target/drive/cmd_vel': 20.0,
+    '/observer/cmd_vel': 10.0, '/target/cmd_vel': 10.0,
+    '/observer/pose': 10.0, '/target/estimate': 10.0, '/target/detected': 10.0,
+    '/planner/goal': 2.0, '/planner/plan': 2.0, '/planner/score': 2.0,
+    '/diagnostics': 2.0, '/gui/markers': 5.0,
 }
+#: Least share of the nominal rate. sim_node publishes /clock, odometry and ground
+#: truth at most once per wall-clock tick, so on a loaded 2-core machine these come
+#: at a fraction of nominal (17 of 50 Hz measured at load average 36); the camera
+#: runs on simulated time and the rest follow it.
+MIN_SHARE = {'/clock': 0.15, '/observer/odom': 0.25, '/target/odom': 0.25,
+             '/observer/ground_truth': 0.25, '/target/ground_truth': 0.25,
+             '/observer/drive/cmd_vel': 0.4, '/target/drive/cmd_vel': 0.4,
+             '/observer/pose': 0.5}
+MIN_RATE_HZ = {t: hz * MIN_SHARE.get(t, 0.7) for t, hz in NOMINAL_HZ.items()}
 
 EASY = """
 name: easy

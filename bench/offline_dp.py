@@ -27,8 +27,7 @@ def _row(label: str, scenario: str, args: list[str]) -> dict:
                          check=True)
     d = json.loads(out.stdout)
     return {'case': label, 'grid': f'{d["grid"][0]}x{d["grid"][1]}', 'actions': d['actions'],
-            'stages': d['stages'], 'kernel': args[args.index('--kernel') + 1]
-            if '--kernel' in args else 'numba',
+            'stages': d['stages'], 'kernel': f'{d["kernel"]} {d["precision"]}',
             'dp_wall': d['seconds_dp'], 'dp_cpu': d['cpu_seconds_dp'],
             'vis_cpu': d['cpu_seconds_visibility'] + d['cpu_seconds_actions'],
             'extract_cpu': d['cpu_seconds_extract'],
@@ -60,9 +59,10 @@ def main() -> int:
     load0 = os.getloadavg()[0]
     rows = []
     for h, m in ((1.0, 16), (0.25, 32)):
-        for kern in ('numba', 'numpy'):
-            rows.append(_row(f'fig2 H={h:g} M={m}', fig2, ['--resolution', str(h), '--headings',
-                                                           str(m), '--kernel', kern]))
+        for kern, prec in (('numba', 'float32'), ('numba', 'float64'), ('numpy', 'float64')):
+            rows.append(_row(f'fig2 H={h:g} M={m}', fig2, [
+                '--resolution', str(h), '--headings', str(m), '--kernel', kern,
+                '--precision', prec]))
             sys.stderr.write(f'{rows[-1]}\n')
     if not args.quick:
         for h in (1.0, 0.5, 0.25):

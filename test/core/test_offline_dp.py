@@ -158,15 +158,17 @@ def test_stage_visibility_equals_exact_visibility(seed):
     assert Polygon(ring).is_valid
 
 
-def test_numba_kernel_equals_numpy_baseline():
+@pytest.mark.parametrize('dtype', [np.float64, np.float32])
+def test_numba_kernel_equals_numpy_baseline(dtype):
     rng = np.random.default_rng(3)
     values = rng.uniform(0, 50, size=(30, 40))
     values[rng.random(values.shape) < 0.1] = np.inf
+    values = values.astype(dtype)
     disp = np.array([[0, 0], [1, 0], [0.7, 0.7], [-2.3, 1.1], [0, -3], [1.5, -0.25]])
     st = kernel.make_stencil(disp, 0.5)
     cost = np.array([0, 1, 1, 2.5, 1, 0.3])
     allowed = (rng.random((len(disp), 30, 40)) < 0.8).astype(np.uint8)
-    stage = np.where(rng.random((30, 40)) < 0.5, 0.0, 7.0)
+    stage = np.where(rng.random((30, 40)) < 0.5, 0.0, 7.0).astype(dtype)
     pol_a = np.zeros((30, 40), np.uint8)
     pol_b = np.zeros((30, 40), np.uint8)
     a = kernel.backup_numba(values, st, cost, allowed, stage, pol_a)
@@ -186,7 +188,7 @@ def test_numba_kernel_equals_numpy_baseline():
         q = np.minimum(q, v)
     q = q.reshape(30, 40) + stage
     assert np.array_equal(np.isinf(q), np.isinf(a))
-    assert np.allclose(q[np.isfinite(q)], a[np.isfinite(a)])
+    assert np.allclose(q[np.isfinite(q)], a[np.isfinite(a)], rtol=1e-5)
 
 
 def test_interpolation_touching_inf_is_inf():
@@ -222,7 +224,7 @@ def test_grid8_equals_exhaustive_search(seed, motion, fixed):
     loss, lost = _exhaustive(probe, h, node)
     assert result.loss == pytest.approx(loss)
     assert len(result.lost_stages) == lost
-    assert result.loss_grid == pytest.approx(loss)
+    assert result.loss_grid == pytest.approx(loss, rel=1e-5, abs=1e-4)   # float32 arrays
     if fixed:
         assert np.allclose(result.observer_path[0], start)
     else:

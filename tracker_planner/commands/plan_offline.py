@@ -44,6 +44,8 @@ def _parser() -> ArgumentParser:
                         'view at every stage and from which initial positions')
     p.add_argument('--kernel', choices=('numba', 'numpy'), default='numba',
                    help='DP kernel (numpy is the plain per-action baseline)')
+    p.add_argument('--precision', choices=('float32', 'float64'), default='float32',
+                   help='float type of the cost-to-go arrays (default float32)')
     p.add_argument('--json', action='store_true', help='print one JSON object on stdout')
     p.add_argument('--plot', metavar='OUT.png', help='write a Figure-2-like picture')
     return p
@@ -79,6 +81,8 @@ def result_dict(result, seconds_total: float, source: str) -> dict:
         'headings': cfg.headings if cfg.actions != 'grid8' else None,
         'speeds': cfg.speeds if cfg.actions == 'speeds' else None,
         'mode': 'feasibility' if cfg.feasibility else 'optimal',
+        'precision': cfg.precision,
+        'kernel': cfg.kernel,
         'loss': num(r.loss),
         'loss_grid': num(r.loss_grid),
         'motion_loss': num(r.motion_loss),
@@ -182,7 +186,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     from tracker_planner.offline.dp import OfflineConfig, plan_offline
     config = OfflineConfig(resolution=args.resolution, actions=args.actions,
                            headings=args.headings, speeds=args.speeds,
-                           feasibility=args.feasibility, kernel=args.kernel)
+                           feasibility=args.feasibility, kernel=args.kernel,
+                           precision=args.precision)
 
     def progress(msg: str) -> None:
         sys.stderr.write(f'plan_offline: {msg}\n')

@@ -60,7 +60,10 @@ class OfflineConfig:
     ``ACTION_SETS``; ``headings`` M and ``speeds`` S of the action sets;
     ``feasibility`` backchains V_k intersected with A_k instead of optimising
     the penalty (Sec. 3, first paragraphs); ``kernel`` ``numba`` or ``numpy``
-    (the per-action baseline); ``store_budget_mb`` bounds the cost-to-go
+    (the per-action baseline); ``precision`` the cost-to-go arrays' float type
+    (float32 halves memory and doubles the SIMD width; costs up to 1e5 keep
+    about 0.01 absolute precision, and the reported loss is recomputed in
+    float64 from the path anyway); ``store_budget_mb`` bounds the cost-to-go
     arrays kept for extraction.
     """
 
@@ -70,6 +73,7 @@ class OfflineConfig:
     speeds: int = 3
     feasibility: bool = False
     kernel: str = 'numba'
+    precision: str = 'float32'
     store_budget_mb: float = 24.0
 
     def __post_init__(self) -> None:
@@ -84,6 +88,8 @@ class OfflineConfig:
             raise InputError(f'speeds: must be in [1, 32], got {self.speeds}')
         if self.kernel not in ('numba', 'numpy'):
             raise InputError(f'kernel: must be numba or numpy, got {self.kernel!r}')
+        if self.precision not in ('float32', 'float64'):
+            raise InputError(f'precision: must be float32 or float64, got {self.precision!r}')
 
 
 @dataclass(frozen=True)
@@ -292,6 +298,7 @@ class _Backward:
         self.feasibility = config.feasibility
         self.penalty = float(scenario.loss.visibility_penalty)
         self.costs = actions.costs
+        self.dtype = np.dtype(config.precision)
         self.backup = kernel.backup_numba if config.kernel == 'numba' else kernel.backup_numpy
         self.visible_count: Optional[np.ndarray] = np.zeros(free.shape, dtype=np.int32)
         # the compact per-stage policy: action index per node (uint8 below 255 actions)
@@ -305,7 +312,7 @@ class _Backward:
             self.visible_count += vis
         out = np.where(vis, 0.0, np.inf if self.feasibility else self.penalty)
         out[~self.free] = np.inf
-        return out
+        return out.astype(self.dtype)
 
     def step(self, k: int, next_cost: np.ndarray) -> np.ndarray:
         """Return L*_k from L*_{k+1} (eq. (3)), storing the minimising action of stage k."""
@@ -402,7 +409,7 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
 
         back = _Backward(scenario, config, actions, allowed, vis, free, grid)
         k_final = back.k_final
-        array_mb = n_cells * 8 / 1e6
+        array_mb = n_cells * np.dtype(config.precision).itemsize / 1e6
         store_all = (k_final + 1) * array_mb <= config.store_budget_mb
         block = 1 if store_all else max(2, int(math.ceil(math.sqrt(k_final))))
 

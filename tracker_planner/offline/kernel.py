@@ -67,7 +67,7 @@ def _backup_rows(padded, pad, fy, fx, w, kind, cost, allowed, stage_cost, out,
                  policy, none):  # noqa: C901
     ny, nx = out.shape
     n_act = cost.shape[0]
-    best = np.empty(nx)
+    best = np.empty(nx, dtype=out.dtype)
     arg = np.empty(nx, dtype=np.int32)
     for iy in range(ny):
         for ix in range(nx):
@@ -155,10 +155,12 @@ def backup_numba(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
     action is +inf) is written to ``policy`` (ny, nx), an unsigned integer
     array with room for A + 1 values.
     """
+    dtype = next_cost.dtype
     out = np.empty_like(next_cost)
     padded = pad_edge(next_cost, stencil.pad)
-    _backup_rows(padded, stencil.pad, stencil.fy, stencil.fx, stencil.w, stencil.kind,
-                 np.asarray(cost, dtype=float), allowed, stage_cost, out, policy,
+    _backup_rows(padded, stencil.pad, stencil.fy, stencil.fx, stencil.w.astype(dtype),
+                 stencil.kind, np.asarray(cost, dtype=dtype), allowed,
+                 stage_cost.astype(dtype, copy=False), out, policy,
                  np.iinfo(policy.dtype).max)
     return out
 
@@ -171,10 +173,12 @@ def evaluate_policy(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
     With the policy written by :func:`backup_numba` this reproduces L*_k bit for
     bit at 1/A of the cost (one action per node instead of A).
     """
+    dtype = next_cost.dtype
     out = np.empty_like(next_cost)
     padded = pad_edge(next_cost, stencil.pad)
-    _evaluate_rows(padded, stencil.pad, stencil.fy, stencil.fx, stencil.w, stencil.kind,
-                   np.asarray(cost, dtype=float), policy, stage_cost, out,
+    _evaluate_rows(padded, stencil.pad, stencil.fy, stencil.fx, stencil.w.astype(dtype),
+                   stencil.kind, np.asarray(cost, dtype=dtype), policy,
+                   stage_cost.astype(dtype, copy=False), out,
                    np.iinfo(policy.dtype).max)
     return out
 
@@ -182,11 +186,13 @@ def evaluate_policy(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
 def warm_up() -> None:
     """Load (or compile, the first time) the numba kernel so timings exclude the JIT."""
     st = make_stencil(np.array([[0.0, 0.0], [0.5, 0.25]]), 1.0)
-    for dtype in (np.uint8, np.uint16):
-        pol = np.zeros((3, 3), dtype)
-        cost = backup_numba(np.zeros((3, 3)), st, np.array([0.0, 1.0]),
-                            np.ones((2, 3, 3), np.uint8), np.zeros((3, 3)), pol)
-        evaluate_policy(cost, st, np.array([0.0, 1.0]), pol, np.zeros((3, 3)))
+    for ftype in (np.float32, np.float64):
+        for itype in (np.uint8, np.uint16):
+            pol = np.zeros((3, 3), itype)
+            zero = np.zeros((3, 3), ftype)
+            cost = backup_numba(zero, st, np.array([0.0, 1.0]),
+                                np.ones((2, 3, 3), np.uint8), zero, pol)
+            evaluate_policy(cost, st, np.array([0.0, 1.0]), pol, zero)
 
 
 def backup_numpy(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
@@ -196,20 +202,21 @@ def backup_numpy(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
     ny, nx = next_cost.shape
     pad = stencil.pad
     padded = pad_edge(next_cost, pad)
-    best = np.full((ny, nx), np.inf)
+    dtype = next_cost.dtype
+    best = np.full((ny, nx), np.inf, dtype=dtype)
     policy[...] = np.iinfo(policy.dtype).max
     for a in range(len(cost)):
         r0, c0 = pad + stencil.fy[a], pad + stencil.fx[a]
-        q = np.full((ny, nx), float(cost[a]))
+        q = np.full((ny, nx), cost[a], dtype=dtype)
         for n, (dy, dx) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
-            wn = stencil.w[a, n]
+            wn = dtype.type(stencil.w[a, n])
             if wn > 0:
                 q += wn * padded[r0 + dy:r0 + dy + ny, c0 + dx:c0 + dx + nx]
         q[allowed[a] == 0] = np.inf
         better = q < best
         policy[better] = a
         np.minimum(best, q, out=best)
-    return stage_cost + best
+    return stage_cost.astype(dtype, copy=False) + best
 
 
 def interpolate(values: np.ndarray, xy: np.ndarray, resolution: float) -> np.ndarray:

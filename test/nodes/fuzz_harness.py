@@ -334,10 +334,13 @@ def fuzz_node(module_name: str, context, *, total: int = 10_000,
         executor.add_node(helper)
         subs = [s for s in node.subscriptions if not s.raw and s.topic_name not in skip_topics]
         report = FuzzReport(node.get_name())
-        per_topic = math.ceil(total / max(1, len(subs)))
 
         def now_s():
             return node.get_clock().now().nanoseconds * 1e-9
+
+        # Topics with nothing to get wrong (std_msgs/Bool) do not count towards the total.
+        fuzzable = [s for s in subs if bad_variants(s.topic_name, s.msg_type, now_s())]
+        per_topic = math.ceil(total / max(1, len(fuzzable)))
 
         for sub in subs:
             topic = sub.topic_name

@@ -30,8 +30,9 @@ def plot_trial(data: TrialData, path: str | os.PathLike, n_frames: int = 6,
     """Write the trial picture to ``path`` (PNG) and return the path."""
     sc = data.scenario
     obs, tgt = data.observer_truth, data.target_truth
-    fig = Figure(figsize=(14.0, 7.5), dpi=100)
-    grid = fig.add_gridspec(3, 5, height_ratios=[1, 1, 0.45])
+    fig = Figure(figsize=(15.0, 7.5), dpi=100)
+    grid = fig.add_gridspec(3, 5, height_ratios=[1, 1, 0.4],
+                            width_ratios=[1.45, 1.45, 1, 1, 1])
     ax = fig.add_subplot(grid[0:2, 0:2])
     if sc is None or not len(obs) or not len(tgt):
         ax.text(0.5, 0.5, 'no scenario or no ground truth in the bag', ha='center',

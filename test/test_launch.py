@@ -28,7 +28,9 @@ def test_launch_file_mirrors_run_trial_nodes():
 
 def test_launch_description_builds_every_node(tmp_path, monkeypatch):
     """Where launch and launch_ros import: every node of trial.yaml is launched."""
-    pytest.importorskip('launch')
+    launch = pytest.importorskip('launch')
+    if not hasattr(launch, 'LaunchDescription'):  # only this repo's launch/ folder
+        pytest.skip('the ROS launch package is not installed')
     pytest.importorskip('launch_ros')
     import importlib.util
 

@@ -16,7 +16,7 @@ stage_period: 0.5
 
 
 @pytest.mark.parametrize('strategy', ['optimal_worst_case', 'optimal_expected'])
-def test_planner_node_publishes_the_optimal_goal(ros_context, tmp_path, strategy):
+def test_planner_node_publishes_the_optimal_goal(ros_context, tmp_path, monkeypatch, strategy):
     from geometry_msgs.msg import PoseStamped as RosPoseStamped
     from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseCov
     from msg_adapters.planning import belief_to_ros, goal_from_ros, observer_to_ros
@@ -28,6 +28,8 @@ def test_planner_node_publishes_the_optimal_goal(ros_context, tmp_path, strategy
     from tracker_planner.nodes.planner_node import PlannerNode
     from tracker_planner.strategies import ObserverState, TargetBelief
 
+    from tracker_planner.optimal import strategies as optimal_strategies
+    monkeypatch.setattr(optimal_strategies, 'AUTO_NODES', 48)  # a 8 x 6 grid: fast to solve
     path = tmp_path / 'small_room.yaml'
     path.write_text(SCENARIO)
     node = PlannerNode(context=ros_context, parameter_overrides=[

@@ -33,10 +33,11 @@ from tracker_planner.strategies.base import (Action, candidate_actions, Decision
 AUTO_NODES = 768
 
 
-def auto_resolution_m(scenario: Scenario, nodes: int = AUTO_NODES) -> float:
-    """Return the resolution giving about ``nodes`` grid nodes over the workspace."""
+def auto_resolution_m(scenario: Scenario, nodes: Optional[int] = None) -> float:
+    """Return the resolution giving about ``nodes`` (default AUTO_NODES) grid nodes."""
     ws = scenario.workspace
-    return float(math.sqrt(ws.width * ws.height / max(1, nodes)))
+    count = AUTO_NODES if nodes is None else nodes
+    return float(math.sqrt(ws.width * ws.height / max(1, count)))
 
 
 def game_key(scenario: Scenario) -> Scenario:

@@ -339,6 +339,32 @@ def system_check(duration_s: float, yaw_offset_rad: float, range_scale: float,
             'range_scale': cal['range_scale']}
 
 
+def plot_run(r: dict, path: str) -> None:
+    """Write a PNG of one run: localization vs odometry error, target error and sigma."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    fig, (ax1, ax2) = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    t = r['t']
+    ax1.plot(t, r['odom_err'], label='raw odometry', color='tab:gray')
+    ax1.plot(t, r['loc_err'], label='EKF localizer', color='tab:blue')
+    ax1.plot(t, r['loc_sigma'], ':', label='EKF sigma', color='tab:blue')
+    ax1.set_ylabel('observer position error (m)')
+    ax1.legend(loc='upper left')
+    vis = r['visible'] > 0
+    ax2.fill_between(t, 0, 1, where=~vis, color='0.9', transform=ax2.get_xaxis_transform(),
+                     label='target not visible')
+    ax2.plot(t, r['tgt_err'], label='tracker error', color='tab:red')
+    ax2.plot(t, r['tgt_sigma'], ':', label='tracker sigma', color='tab:red')
+    ax2.set_yscale('log')
+    ax2.set_ylabel('target position error (m)')
+    ax2.set_xlabel('time (s)')
+    ax2.legend(loc='upper left')
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def main(argv=None) -> int:
     """Run the benchmark and print markdown tables."""
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[1])
@@ -347,6 +373,8 @@ def main(argv=None) -> int:
     ap.add_argument('--system', type=float, default=0.0, metavar='SECONDS',
                     help='instead: run the nodes as processes under sim_node for SECONDS '
                     'of sim time after the calibration spin (3 deg, x1.03 injected)')
+    ap.add_argument('--plot', default='', metavar='PNG',
+                    help='also write the nominal run of the first seed as a picture')
     args = ap.parse_args(argv)
     if args.system > 0:
         with tempfile.TemporaryDirectory() as tmp:
@@ -360,7 +388,10 @@ def main(argv=None) -> int:
     rows, occ_all, blackout, calib, biased = [], [], [], [], []
     for seed in args.seeds:
         print(f'seed {seed}: nominal run', file=sys.stderr)
-        s = summarise(run(seed, args.duration))
+        nominal = run(seed, args.duration)
+        if args.plot and seed == args.seeds[0]:
+            plot_run(nominal, args.plot)
+        s = summarise(nominal)
         rows.append((seed, s))
         occ_all.append(s['occlusion'])
         print(f'seed {seed}: biased odometry run', file=sys.stderr)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import array
 import math
 
 from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovarianceStamped
@@ -64,7 +65,8 @@ def scan_to_ros(ranges_m: np.ndarray, t_s: float, frame_id: str, range_min_m: fl
     msg.angle_max = msg.angle_min + (w - 1) * msg.angle_increment
     msg.range_min = float(range_min_m)
     msg.range_max = float(range_max_m) if math.isfinite(range_max_m) else float('inf')
-    msg.ranges = [float(v) for v in r]
+    # float32 bytes straight into the array.array the field stores (no 720-float list).
+    msg.ranges = array.array('f', r.astype(np.float32).tobytes())
     return msg
 
 

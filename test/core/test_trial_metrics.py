@@ -124,3 +124,10 @@ def test_trial_report_rejects_non_bag(tmp_path, capsys):
     assert trial_report.main([str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and 'not a rosbag2 folder' in err[0]
+
+
+def test_animation_writes_a_gif(bag, tmp_path):
+    from tracker_planner.trial.plot import animate_trial
+    path = animate_trial(load_trial(bag), tmp_path / 'trial.gif', n_frames=3)
+    data = (tmp_path / 'trial.gif').read_bytes()
+    assert path and data[:6] in (b'GIF89a', b'GIF87a') and data.count(b'\x2c') >= 3

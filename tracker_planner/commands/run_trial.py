@@ -161,6 +161,7 @@ def build_parser() -> ArgumentParser:
     p.add_argument('--domain-id', type=int, default=None, metavar='N',
                    help='ROS_DOMAIN_ID to use (default: a fresh random one in 1..101)')
     p.add_argument('--no-plot', action='store_true', help='skip trial.png')
+    p.add_argument('--gif', action='store_true', help='also write an animated trial.gif')
     p.add_argument('--config', default=None, help='trial settings YAML (default '
                    'config/trial.yaml)')
     return p
@@ -583,7 +584,8 @@ def main(argv=None) -> int:
         return code or EXIT_TRIAL_FAILED
     from tracker_planner.trial.report import format_summary, write_report
     summary = write_report(trial.bag_dir, out, scenario=scenario,
-                           strategy=settings['strategy'], plot=not args.no_plot)
+                           strategy=settings['strategy'], plot=not args.no_plot,
+                           gif=args.gif)
     summary['trial'] = {'wall_s': round(wall_s, 2), 'domain_id': settings['domain_id'],
                         'seed': settings['seed'],
                         'real_time_factor': settings['real_time_factor'],
@@ -598,6 +600,7 @@ def main(argv=None) -> int:
     print(format_summary(summary))
     print(f'wrote {out / "bag"}, {out / "summary.json"}'
           + ('' if args.no_plot else f', {out / "trial.png"}')
+          + (f', {out / "trial.gif"}' if args.gif else '')
           + f' (trial {wall_s:.1f} s, total {time.monotonic() - _T0:.1f} s wall)')
     return code
 

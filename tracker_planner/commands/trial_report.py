@@ -28,6 +28,7 @@ def build_parser() -> ArgumentParser:
                         help='scenario name or file, if the bag does not carry one')
     parser.add_argument('--strategy', default=None, help='strategy name to report')
     parser.add_argument('--no-plot', action='store_true', help='skip trial.png')
+    parser.add_argument('--gif', action='store_true', help='also write an animated trial.gif')
     return parser
 
 
@@ -44,7 +45,7 @@ def main(argv=None) -> int:
     sys.stderr.write(f'trial_report: reading {bag} ...\n')
     try:
         summary = write_report(bag, out, scenario=scenario, strategy=args.strategy,
-                               plot=not args.no_plot)
+                               plot=not args.no_plot, gif=args.gif)
     except OSError as exc:
         raise InputError(f'{out}: cannot write the report ({exc})') from None
     except Exception as exc:  # noqa: B902 - a damaged bag is bad input, not a crash

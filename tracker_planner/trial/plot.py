@@ -99,3 +99,42 @@ def _save(fig: Figure, path: str | os.PathLike) -> str:
         os.makedirs(folder, exist_ok=True)
     fig.savefig(os.fspath(path), dpi=100)
     return os.fspath(path)
+
+
+def animate_trial(data: TrialData, path: str | os.PathLike, n_frames: int = 60,
+                  frame_period_s: float = 0.15) -> Optional[str]:
+    """
+    Write an animated GIF of the trial (observer, visible region, target, trails).
+
+    Returns the path, or None when the bag has no scenario or ground truth.
+    Uses matplotlib's Pillow writer; ``n_frames`` evenly spaced samples.
+    """
+    from matplotlib.animation import PillowWriter
+    sc = data.scenario
+    obs, tgt = data.observer_truth, data.target_truth
+    if sc is None or not len(obs) or not len(tgt):
+        return None
+    t, vis = visibility_samples(sc, obs, tgt)
+    obs_at = obs.at(t)
+    fig = Figure(figsize=(6.0, 6.0 * sc.workspace.height / sc.workspace.width + 0.4), dpi=80)
+    ax = fig.add_subplot(1, 1, 1)
+    fig.subplots_adjust(left=0.06, right=0.98, top=0.93, bottom=0.06)
+    writer = PillowWriter(fps=max(1, int(round(1.0 / frame_period_s))))
+    size = 0.02 * max(sc.workspace.width, sc.workspace.height)
+    with writer.saving(fig, os.fspath(path), dpi=80):
+        for i in np.linspace(0, len(t) - 1, n_frames).astype(int):
+            ax.clear()
+            draw_scenario(ax, sc, starts=False)
+            ax.add_patch(MplPolygon(visible_region_xy(sc, obs_at[i]), closed=True,
+                                    facecolor='#ffd84a', alpha=0.45, edgecolor='none',
+                                    zorder=1))
+            ax.plot(obs_at[:i + 1, 0], obs_at[:i + 1, 1], color='black', linewidth=1)
+            ax.plot(tgt.xy[:i + 1, 0], tgt.xy[:i + 1, 1], color='#1f5fbf', linewidth=1)
+            ax.add_patch(Circle(obs_at[i], max(sc.observer.radius, size), color='black',
+                                zorder=5))
+            ax.add_patch(Circle(tgt.xy[i], max(sc.target.radius, size),
+                                color=SEEN if vis[i] else LOST, zorder=5))
+            ax.set_title(f'{sc.name} / {data.strategy or "?"}  t = {t[i] - t[0]:.1f} s',
+                         fontsize=9)
+            writer.grab_frame()
+    return os.fspath(path)

@@ -12,7 +12,7 @@ from tracker_planner.trial.metrics import compute_summary, load_trial
 
 def write_report(bag_dir: str | os.PathLike, out_dir: str | os.PathLike,
                  scenario: Optional[Scenario] = None, strategy: Optional[str] = None,
-                 plot: bool = True) -> dict:
+                 plot: bool = True, gif: bool = False) -> dict:
     """
     Recompute the summary from the bag alone and write summary.json (and trial.png).
 
@@ -31,6 +31,9 @@ def write_report(bag_dir: str | os.PathLike, out_dir: str | os.PathLike,
     if plot:
         from tracker_planner.trial.plot import plot_trial
         plot_trial(data, os.path.join(out_dir, 'trial.png'))
+    if gif:
+        from tracker_planner.trial.plot import animate_trial
+        animate_trial(data, os.path.join(out_dir, 'trial.gif'))
     return summary
 
 

@@ -9,7 +9,10 @@ Run: ``.venv/bin/python -m bench.sim [--quick]``.
    decisions; real-time factor = sim seconds / wall seconds (goal >= 100).
 3. DDS: ``sim_node`` in a child process asked for real_time_factor R with every
    topic published at its default rate; this process subscribes to every topic
-   and measures the achieved factor from /clock (goal >= 10).
+   and measures the achieved factor from /clock (goal >= 10), plus sim seconds
+   per CPU second of the sim_node process. ``--baseline-node FILE`` runs the same
+   measurement, alternating, for another sim_node script (e.g. an older version:
+   ``git show <commit>:tracker_planner/nodes/sim_node.py > /tmp/sim_node_old.py``).
 """
 
 from __future__ import annotations
@@ -85,7 +88,7 @@ def _proc_cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def bench_dds(rtf: float, wall_s: float) -> dict:
+def bench_dds(rtf: float, wall_s: float, node_script: str | None = None) -> dict:
     import rclpy
     from rclpy.node import Node
     from nav_msgs.msg import Odometry
@@ -96,8 +99,10 @@ def bench_dds(rtf: float, wall_s: float) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', '91'),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     os.environ.update(env)
-    proc = subprocess.Popen([sys.executable, '-m', 'tracker_planner.nodes.sim_node',
-                             '--ros-args', '-p', f'real_time_factor:={rtf}'],
+    node_args = (['-m', 'tracker_planner.nodes.sim_node'] if node_script is None
+                 else [node_script])
+    proc = subprocess.Popen([sys.executable, *node_args, '--ros-args',
+                             '-p', f'real_time_factor:={rtf}'],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     topics = {'/clock': (Clock, CLOCK_QOS), '/observer/odom': (Odometry, SENSOR_QOS),
               '/target/odom': (Odometry, SENSOR_QOS),
@@ -150,28 +155,42 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--quick', action='store_true', help='shorter runs')
     parser.add_argument('--skip-dds', action='store_true', help='in-process figures only')
+    parser.add_argument('--dds-only', action='store_true', help='DDS figures only')
+    parser.add_argument('--baseline-node', metavar='FILE',
+                        help='also measure this sim_node script over DDS (alternating)')
     args = parser.parse_args()
+    if not args.dds_only:
+        bench_core(args.quick)
+    if not args.skip_dds:
+        runs = [('sim_node', None)]
+        if args.baseline_node:
+            runs.append(('baseline', args.baseline_node))
+        for rtf in (10.0, 20.0, 40.0):
+            for label, script in runs:
+                r = bench_dds(rtf, 6.0 if args.quick else 10.0, script)
+                rates = ', '.join(f'{t} {v:.0f}' for t, v in r['rates_per_sim_s'].items())
+                print(f'{label} over DDS, requested {rtf:g}: achieved real-time factor '
+                      f'{r["achieved"]:.1f} wall ({r["per_cpu_s"]:.1f} sim s per sim_node '
+                      f'CPU s) over {r["sim_s"]:.0f} sim s; msgs received per sim s: {rates}; '
+                      f'load average {os.getloadavg()[0]:.0f}', flush=True)
+
+
+def bench_core(quick: bool) -> None:
+    """Print the camera and in-process figures."""
     scenario = load_scenario(resolve_scenario('default'))
-    n = 200 if args.quick else 1000
+    n = 200 if quick else 1000
     cam = bench_camera(scenario, n)
     print(f'camera render 720x32: median {cam["render_ms_median"]:.2f} ms wall, '
           f'p95 {cam["render_ms_p95"]:.2f} ms, {cam["render_cpu_ms"]:.2f} ms CPU '
           f'(ray cast alone {cam["cast_only_ms_median"]:.2f} ms; numpy baseline cast '
           f'{cam["numpy_cast_ms_median"]:.2f} ms) over {n} renders')
-    sim_s = 60.0 if args.quick else 300.0
+    sim_s = 60.0 if quick else 300.0
     for label, motion in (('random', None), ('evasive', EvasiveMotion())):
         with_cam = bench_in_process(scenario, sim_s, motion, camera=True)
         without = bench_in_process(scenario, sim_s, motion, camera=False)
         print(f'in-process World + {label} behaviour, 10 Hz: real-time factor '
               f'{with_cam[0]:.0f} wall / {with_cam[1]:.0f} CPU with camera at 10 Hz, '
-              f'{without[0]:.0f} / {without[1]:.0f} without ({sim_s:.0f} sim s)')
-    if not args.skip_dds:
-        for rtf in (10.0, 20.0, 40.0):
-            r = bench_dds(rtf, 6.0 if args.quick else 10.0)
-            rates = ', '.join(f'{t} {v:.0f}' for t, v in r['rates_per_sim_s'].items())
-            print(f'sim_node over DDS, requested {rtf:g}: achieved real-time factor '
-                  f'{r["achieved"]:.1f} wall ({r["per_cpu_s"]:.1f} sim s per sim_node CPU s) '
-                  f'over {r["sim_s"]:.0f} sim s; msgs received per sim s: {rates}')
+              f'{without[0]:.0f} / {without[1]:.0f} without ({sim_s:.0f} sim s)', flush=True)
 
 
 if __name__ == '__main__':

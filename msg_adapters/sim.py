@@ -9,6 +9,7 @@ and panoramic LaserScan conversions themselves live in ``msg_adapters.perception
 from __future__ import annotations
 
 import math
+import struct
 from typing import Optional, Sequence
 
 from geometry_msgs.msg import Twist as RosTwist
@@ -16,6 +17,7 @@ from msg_adapters.geometry import odometry_to_ros, time_from_ros, time_to_ros
 from msg_adapters.perception import image_from_ros, image_to_ros, scan_from_ros, scan_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
 import numpy as np
+from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock as RosClock
 from sensor_msgs.msg import Image as RosImage
 from sensor_msgs.msg import LaserScan as RosLaserScan
@@ -23,7 +25,8 @@ from sim_world.camera import CameraFrame
 from sim_world.world import RobotState
 from tracker_planner.pose import Pose2D, Twist2D
 
-__all__ = ['camera_frame_to_ros', 'clock_from_ros', 'clock_to_ros', 'drive_command_from_ros',
+__all__ = ['CameraFrameBytes', 'ClockBytes', 'OdometryBytes', 'SerializedTemplate',
+           'camera_frame_to_ros', 'clock_from_ros', 'clock_to_ros', 'drive_command_from_ros',
            'drive_command_to_ros', 'fill_odometry_ros', 'odometry_message',
            'ground_truth_to_ros', 'image_from_ros', 'image_to_ros', 'sim_odometry_to_ros',
            'scan_from_ros', 'scan_to_ros', 'scan_ranges_from_ros']
@@ -134,3 +137,191 @@ def drive_command_to_ros(speed_mps: float, steer_rate_radps: float) -> RosTwist:
     msg.linear.x = float(speed_mps)
     msg.angular.z = float(steer_rate_radps)
     return msg
+
+
+# --- Pre-serialized messages (sim_node's publishing path) -----------------------------
+#
+# rclpy's publish(msg) converts the Python message field by field into C (about 25 us
+# for an Odometry, 70 us for a 720-beam LaserScan), and building or filling the
+# message costs as much again. Publisher.publish also accepts the serialized bytes,
+# so sim_node keeps one serialized message per topic and overwrites only the
+# fixed-size fields that change. The byte offsets come from the real serializer (a
+# message holding distinct sentinel values is serialized once and each sentinel is
+# looked up), not from hand-written CDR rules, and the result is byte for byte what
+# serialize_message gives for the equivalent message (test/adapters/test_sim_adapters.py).
+
+_INT_SENTINEL = 918_273_645      # < 1e9, so also a valid nanosec value
+_FLOAT_SENTINEL = -7654.3212890625
+
+
+def _find_once(data: bytes, pattern: bytes, what: str) -> int:
+    """Return the only offset of pattern in data; ValueError when absent or repeated."""
+    i = data.find(pattern)
+    if i < 0 or data.find(pattern, i + 1) >= 0:
+        raise ValueError(f'sentinel of {what} found {data.count(pattern)} times, expected once')
+    return i
+
+
+class SerializedTemplate:
+    """
+    A serialized message whose fixed-size fields and blocks are rewritten in place.
+
+    Build it from a message in which every field to rewrite holds a distinct
+    sentinel: ``fields`` lists (name, struct format of one value such as 'd', 'i',
+    'I', sentinel) and ``blocks`` (name, the sentinel bytes of a fixed-length array
+    payload). Every sentinel must occur exactly once in the serialization
+    (ValueError otherwise), and the encoding must be little-endian CDR. ``set_field``
+    and ``set_block`` then write new values; ``data()`` returns the bytes to
+    publish. Strings and sequence lengths stay as in the template.
+    """
+
+    def __init__(self, msg, fields: Sequence[tuple[str, str, float]] = (),
+                 blocks: Sequence[tuple[str, bytes]] = ()) -> None:
+        raw = serialize_message(msg)
+        if raw[:2] not in (b'\x00\x01', b'\x00\x03'):
+            raise ValueError(f'encapsulation {raw[:2]!r} is not little-endian CDR')
+        self._buf = bytearray(raw)
+        self._fields = {}
+        for name, fmt, sentinel in fields:
+            packer = struct.Struct('<' + fmt)
+            self._fields[name] = (packer.pack_into,
+                                  _find_once(raw, packer.pack(sentinel), name))
+        self._blocks = {name: (_find_once(raw, pattern, name), len(pattern))
+                        for name, pattern in blocks}
+
+    def set_field(self, name: str, value) -> None:
+        """Overwrite one field (struct.error when the value does not fit its format)."""
+        pack_into, offset = self._fields[name]
+        pack_into(self._buf, offset, value)
+
+    def set_block(self, name: str, payload) -> None:
+        """Overwrite a block with exactly its length of bytes (ValueError otherwise)."""
+        offset, size = self._blocks[name]
+        view = memoryview(payload).cast('B')
+        if view.nbytes != size:
+            raise ValueError(f'{name}: {view.nbytes} bytes, expected {size}')
+        self._buf[offset:offset + size] = view
+
+    def set_stamp(self, t_s: float) -> None:
+        """Overwrite the fields 'sec' and 'nanosec' with sim time t_s (s, >= 0)."""
+        ns = int(round(t_s * 1e9))
+        self.set_field('sec', ns // 1_000_000_000)
+        self.set_field('nanosec', ns % 1_000_000_000)
+
+    def data(self) -> bytes:
+        """Return the current serialized message (a copy, safe to publish)."""
+        return bytes(self._buf)
+
+
+def _stamp_sentinels(stamp) -> list[tuple[str, str, int]]:
+    stamp.sec, stamp.nanosec = _INT_SENTINEL, _INT_SENTINEL + 1
+    return [('sec', 'i', _INT_SENTINEL), ('nanosec', 'I', _INT_SENTINEL + 1)]
+
+
+class ClockBytes:
+    """Serialized rosgraph_msgs/Clock: ``clock(t_s)`` equals serialize(clock_to_ros(t_s))."""
+
+    def __init__(self) -> None:
+        msg = RosClock()
+        self._tpl = SerializedTemplate(msg, _stamp_sentinels(msg.clock))
+
+    def __call__(self, t_s: float) -> bytes:
+        """Return the serialized Clock of sim time t_s."""
+        self._tpl.set_stamp(t_s)
+        return self._tpl.data()
+
+
+#: (index into the 6x6 covariance, row, column of the 3x3 x/y/yaw block)
+_COV_SLOTS = tuple((ia * 6 + ib, a, b) for a, ia in enumerate((0, 1, 5))
+                   for b, ib in enumerate((0, 1, 5)))
+
+
+class OdometryBytes:
+    """
+    Serialized nav_msgs/Odometry of one topic (fixed frame names).
+
+    ``odom(t_s, pose, twist, pose_cov3)`` gives the same bytes as serializing
+    ``fill_odometry_ros(odometry_message(frame_id, child_frame_id), t_s, pose,
+    twist, pose_cov3)`` (with both covariances zeroed first when ``zero_covariance``,
+    as for ground truth), about 5 times cheaper than filling and publishing it.
+    """
+
+    _POSE = ('x', 'y', 'qz', 'qw', 'v', 'w')
+
+    def __init__(self, frame_id: str, child_frame_id: str,
+                 zero_covariance: bool = False) -> None:
+        msg = odometry_message(frame_id, child_frame_id)
+        if zero_covariance:
+            msg.pose.covariance[:] = 0.0
+            msg.twist.covariance[:] = 0.0
+        fields = _stamp_sentinels(msg.header.stamp)
+        s = [_FLOAT_SENTINEL + 0.125 * k for k in range(len(self._POSE) + len(_COV_SLOTS))]
+        p = msg.pose.pose
+        p.position.x, p.position.y, p.orientation.z, p.orientation.w = s[:4]
+        msg.twist.twist.linear.x, msg.twist.twist.angular.z = s[4:6]
+        fields += [(name, 'd', v) for name, v in zip(self._POSE, s)]
+        self._with_cov = not zero_covariance
+        if self._with_cov:
+            for k, (i, _, _) in enumerate(_COV_SLOTS):
+                msg.pose.covariance[i] = s[6 + k]
+                fields.append((f'cov{i}', 'd', s[6 + k]))
+        self._tpl = SerializedTemplate(msg, fields)
+        # Start as odometry_message does: zero pose and twist, zero x/y/yaw covariance
+        # block (the 1e6 z/roll/pitch variances were never overwritten).
+        self(0.0, Pose2D(0.0, 0.0, 0.0), Twist2D(), ((0.0,) * 3,) * 3 if self._with_cov else None)
+
+    def __call__(self, t_s: float, pose: Pose2D, twist: Twist2D,
+                 pose_cov3: Optional[Sequence[Sequence[float]]] = None) -> bytes:
+        """Return the serialized message with these values (as ``fill_odometry_ros``)."""
+        tpl = self._tpl
+        tpl.set_stamp(t_s)
+        tpl.set_field('x', float(pose.x_m))
+        tpl.set_field('y', float(pose.y_m))
+        tpl.set_field('qz', math.sin(pose.yaw_rad / 2))
+        tpl.set_field('qw', math.cos(pose.yaw_rad / 2))
+        tpl.set_field('v', float(twist.v_mps))
+        tpl.set_field('w', float(twist.omega_radps))
+        if pose_cov3 is not None:
+            if not self._with_cov:
+                raise ValueError('this Odometry template has a fixed zero covariance')
+            for i, a, b in _COV_SLOTS:
+                tpl.set_field(f'cov{i}', float(pose_cov3[a][b]))
+        return tpl.data()
+
+
+class CameraFrameBytes:
+    """
+    Serialized (rgb8 Image, LaserScan) of camera frames of one fixed size and frame.
+
+    ``camera(frame, t_s)`` gives the same bytes as serializing
+    ``camera_frame_to_ros(frame, t_s, frame_id, range_min_m, range_max_m)``.
+    Raises ValueError when the frame's image is not height x width x 3 or its
+    ranges not (width,).
+    """
+
+    def __init__(self, width: int, height: int, frame_id: str, range_min_m: float,
+                 range_max_m: float) -> None:
+        self.shape = (int(height), int(width), 3)
+        n = int(np.prod(self.shape))
+        # Sentinel pixels: a long non-periodic-looking byte pattern (found once).
+        pattern = (np.arange(n, dtype=np.int64) * 7919 % 251 + 1).astype(np.uint8)
+        image = image_to_ros(pattern.reshape(self.shape), 0.0, frame_id)
+        self._image = SerializedTemplate(image, _stamp_sentinels(image.header.stamp),
+                                         [('data', pattern.tobytes())])
+        beams = _FLOAT_SENTINEL + 0.25 * np.arange(width, dtype=np.float32)
+        scan = scan_to_ros(beams, 0.0, frame_id, range_min_m, range_max_m)
+        self._scan = SerializedTemplate(scan, _stamp_sentinels(scan.header.stamp),
+                                        [('ranges', beams.astype('<f4').tobytes())])
+
+    def __call__(self, frame: CameraFrame, t_s: float) -> tuple[bytes, bytes]:
+        """Return (image bytes, scan bytes) of one frame, both stamped t_s."""
+        image = np.ascontiguousarray(frame.image, dtype=np.uint8)
+        if image.shape != self.shape:
+            raise ValueError(f'image shape {image.shape}, expected {self.shape}')
+        self._image.set_stamp(t_s)
+        self._image.set_block('data', image)
+        # Beam i is image column W-1-i; float32 as LaserScan.ranges stores it.
+        ranges = np.asarray(frame.ranges_m, dtype=float)[::-1].astype('<f4')
+        self._scan.set_stamp(t_s)
+        self._scan.set_block('ranges', ranges)
+        return self._image.data(), self._scan.data()

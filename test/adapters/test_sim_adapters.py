@@ -8,6 +8,7 @@ from msg_adapters.sim import (camera_frame_to_ros, clock_from_ros, clock_to_ros,
                               drive_command_from_ros, drive_command_to_ros,
                               ground_truth_to_ros, image_from_ros, scan_ranges_from_ros,
                               sim_odometry_to_ros)
+from nav_msgs.msg import Odometry as RosOdometry
 import numpy as np
 import pytest
 from sim_world.camera import CameraFrame
@@ -69,3 +70,69 @@ def test_fill_odometry_matches_a_fresh_message():
     ref = odometry_to_ros(12.25, 'target/odom', 'target/base_link', Pose2D(1.0, -2.0, -0.7),
                           Twist2D(0.3, -0.1), cov)
     assert msg == ref
+
+
+def _decoded(data: bytes, kind):
+    from rclpy.serialization import deserialize_message
+    return deserialize_message(data, kind)
+
+
+def _same_message(data: bytes, msg) -> bool:
+    """Return True when data decodes to what serializing msg decodes to."""
+    from rclpy.serialization import serialize_message
+    return _decoded(data, type(msg)) == _decoded(serialize_message(msg), type(msg))
+
+
+def test_serialized_odometry_and_clock_equal_the_built_messages():
+    from msg_adapters.sim import ClockBytes, fill_odometry_ros, odometry_message, OdometryBytes
+    odom = OdometryBytes('target/odom', 'target/base_link')
+    assert _same_message(odom(0.0, Pose2D(0.0, 0.0, 0.0), Twist2D(), [[0.0] * 3] * 3),
+                         odometry_message('target/odom', 'target/base_link'))
+    ref = odometry_message('target/odom', 'target/base_link')
+    for k, t in enumerate((12.25, 0.0, 3600.123456789)):
+        cov = [[1e-4 * (k + 1), 2e-5, 0.0], [2e-5, 3e-4, 1e-7], [0.0, 1e-7, 5e-4 + k]]
+        pose, twist = Pose2D(1.0 + k, -2.0, -0.7 * k), Twist2D(0.3, -0.1 * k)
+        assert _same_message(odom(t, pose, twist, cov),
+                             fill_odometry_ros(ref, t, pose, twist, cov))
+    truth = OdometryBytes('map', 'target/base_link', zero_covariance=True)
+    msg = _decoded(truth(4.5, Pose2D(1.5, 2.0, -2.0), Twist2D(0.4, 0.3)), RosOdometry)
+    assert (msg.header.frame_id, msg.child_frame_id) == ('map', 'target/base_link')
+    assert not any(msg.pose.covariance) and not any(msg.twist.covariance)
+    t, pose, twist = odometry_from_ros(msg)
+    assert (t, pose.x_m, pose.y_m, pose.yaw_rad) == pytest.approx((4.5, 1.5, 2.0, -2.0))
+    assert (twist.v_mps, twist.omega_radps) == pytest.approx((0.4, 0.3))
+    with pytest.raises(ValueError):
+        truth(1.0, pose, twist, [[1.0] * 3] * 3)
+    clock = ClockBytes()
+    for t in (0.0, 0.01, 3600.123456789):
+        assert _same_message(clock(t), clock_to_ros(t))
+
+
+def test_serialized_camera_frame_equals_the_built_messages():
+    from msg_adapters.sim import CameraFrameBytes
+    from sensor_msgs.msg import Image, LaserScan
+    rng = np.random.default_rng(1)
+    camera = CameraFrameBytes(40, 6, 'observer/camera', 0.3, 6.0)
+    for t in (2.5, 7.0):
+        image = rng.integers(0, 256, size=(6, 40, 3), dtype=np.uint8)
+        ranges = rng.uniform(0.3, 6.0, 40)
+        ranges[::7] = np.inf
+        frame = CameraFrame(image=image, ranges_m=ranges, hit=np.zeros(40, int), dropped=False)
+        img_bytes, scan_bytes = camera(frame, t)
+        img_msg, scan_msg = camera_frame_to_ros(frame, t, 'observer/camera', 0.3, 6.0)
+        assert _same_message(img_bytes, img_msg) and _same_message(scan_bytes, scan_msg)
+        np.testing.assert_array_equal(image_from_ros(_decoded(img_bytes, Image)), image)
+        np.testing.assert_allclose(scan_ranges_from_ros(_decoded(scan_bytes, LaserScan), 40),
+                                   ranges, rtol=1e-6)
+    small = CameraFrame(image=image[:, :20], ranges_m=ranges[:20], hit=np.zeros(20, int),
+                        dropped=False)
+    with pytest.raises(ValueError):
+        camera(small, 1.0)
+
+
+def test_serialized_template_rejects_a_repeated_sentinel():
+    from msg_adapters.sim import SerializedTemplate
+    msg = clock_to_ros(0.0)
+    msg.clock.sec = msg.clock.nanosec = 7
+    with pytest.raises(ValueError):
+        SerializedTemplate(msg, [('sec', 'i', 7)])

@@ -19,8 +19,8 @@ import math
 import time
 
 from geometry_msgs.msg import Twist as RosTwist
-from msg_adapters.sim import (camera_frame_to_ros, clock_to_ros, drive_command_from_ros,
-                              fill_odometry_ros, odometry_message)
+from msg_adapters.sim import (CameraFrameBytes, ClockBytes, drive_command_from_ros,
+                              OdometryBytes)
 from nav_msgs.msg import Odometry as RosOdometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -138,12 +138,15 @@ class SimNode(Node):
 
         self.pub_clock = self.create_publisher(RosClock, '/clock', CLOCK_QOS)
         self.pub_odom, self.pub_truth, self.last_cmd_s = {}, {}, {}
-        # One reusable message per odometry topic (building one costs ~60 us).
-        self.msg_odom = {r: odometry_message(f'{r}/odom', f'{r}/base_link') for r in ROBOTS}
-        self.msg_truth = {r: odometry_message('map', f'{r}/base_link') for r in ROBOTS}
-        for msg in self.msg_truth.values():
-            msg.pose.covariance[:] = 0.0
-            msg.twist.covariance[:] = 0.0
+        # One pre-serialized message per topic, rewritten in place and published as
+        # bytes: the same messages as building them, ~5x cheaper (msg_adapters.sim).
+        self.odom_bytes = {r: OdometryBytes(f'{r}/odom', f'{r}/base_link') for r in ROBOTS}
+        self.truth_bytes = {r: OdometryBytes('map', f'{r}/base_link', zero_covariance=True)
+                            for r in ROBOTS}
+        self.clock_bytes = ClockBytes()
+        self.camera_bytes = CameraFrameBytes(camera.width, camera.height, 'observer/camera',
+                                             self.scenario.sensor.min_range,
+                                             self.scenario.sensor.max_range)
         for robot in ROBOTS:
             self.pub_odom[robot] = self.create_publisher(RosOdometry, f'/{robot}/odom',
                                                          SENSOR_QOS)
@@ -196,7 +199,7 @@ class SimNode(Node):
             # /clock at most once per wall tick (the latest time): at a high
             # real_time_factor every use_sim_time node would otherwise wake up
             # (real_time_factor / clock_period_s) times per wall second.
-            self.pub_clock.publish(clock_to_ros(self.world.time_s))
+            self.pub_clock.publish(self.clock_bytes(self.world.time_s))
             self._clock_due = False
 
     def publish_due(self, force: bool = False) -> None:
@@ -206,24 +209,22 @@ class SimNode(Node):
         if due['clock']:
             self._clock_due = True
         if force:
-            self.pub_clock.publish(clock_to_ros(t))
+            self.pub_clock.publish(self.clock_bytes(t))
             self._clock_due = False
         for robot in ROBOTS:
             if due['odom']:
                 pose, twist = self.world.odometry(robot)
-                self.pub_odom[robot].publish(fill_odometry_ros(
-                    self.msg_odom[robot], t, pose, twist, self.world.odometry_covariance(robot)))
+                self.pub_odom[robot].publish(self.odom_bytes[robot](
+                    t, pose, twist, self.world.odometry_covariance(robot)))
             if due['ground_truth']:
                 s = self.world.state(robot)
-                self.pub_truth[robot].publish(fill_odometry_ros(
-                    self.msg_truth[robot], t, Pose2D(s.x_m, s.y_m, s.yaw_rad),
+                self.pub_truth[robot].publish(self.truth_bytes[robot](
+                    t, Pose2D(s.x_m, s.y_m, s.yaw_rad),
                     Twist2D(s.speed_mps, s.steer_rate_radps)))
         if due['camera']:
             frame = self.world.render_camera()
             if not frame.dropped:
-                image, scan = camera_frame_to_ros(frame, t, 'observer/camera',
-                                                  self.scenario.sensor.min_range,
-                                                  self.scenario.sensor.max_range)
+                image, scan = self.camera_bytes(frame, t)
                 self.pub_image.publish(image)
                 self.pub_scan.publish(scan)
 

@@ -10,7 +10,7 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon
 from tracker_planner.commands import plan_offline as cli
 from tracker_planner.offline import kernel, OfflineConfig, plan_offline, trajectory_loss
-from tracker_planner.offline.dp import build_actions, stage_visibility, visibility_ring
+from tracker_planner.offline.dp import build_actions, stage_visibility
 from tracker_planner.offline.raster import oriented_rings, swept_mask, winding_numbers
 from tracker_planner.scenario import scenario_from_dict
 from tracker_planner.visibility import free_mask, Grid, segments_free, visible_mask
@@ -154,8 +154,6 @@ def test_stage_visibility_equals_exact_visibility(seed):
         got = np.unpackbits(packed[k], axis=1, count=grid.nx).astype(bool)
         exact = visible_mask(sc, t, xy, distance_band=band) & free
         assert np.array_equal(got, exact)
-    ring = visibility_ring(sc.workspace, targets[0])
-    assert Polygon(ring).is_valid
 
 
 @pytest.mark.parametrize('dtype', [np.float64, np.float32])

@@ -6,7 +6,8 @@ The four steps of Sec. 3.1:
 1. a grid of the observer's free configuration space (nodes at cell centres)
    times the stages k = 1..K+1;
 2. per stage, the nodes from which the target (at its known position) is
-   visible: the target's visibility polygon is scan-converted onto the grid,
+   visible: the target's visibility polygon (angular sweep, issue 2's
+   ``visibility_polygon``) is scan-converted onto the grid,
    then the sensor ranges and the distance band are applied exactly per node;
 3. the backward recursion of eq. (3) from stage K+1 down to 1, with L*_{k+1}
    evaluated at the continuous successor by bilinear interpolation
@@ -33,7 +34,6 @@ bit the same values): O(sqrt(K)) float arrays plus K bytes per node.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import functools
 import math
 import time
 import tracemalloc
@@ -42,12 +42,11 @@ from typing import Callable, Optional
 import numpy as np
 from tracker_planner.errors import InputError
 from tracker_planner.offline import ACTION_SETS, kernel
-from tracker_planner.offline.raster import oriented_rings, swept_mask, winding_numbers
-from tracker_planner.scenario import Scenario, Workspace
-from tracker_planner.visibility import (free_mask, Grid, grown_obstacles, obstacle_union,
-                                        segments_free, segments_visible)
+from tracker_planner.offline.raster import fill_geometry, oriented_rings, swept_mask
+from tracker_planner.scenario import Scenario
+from tracker_planner.visibility import (free_mask, Grid, grown_obstacles, segments_free,
+                                        segments_visible, visibility_polygon)
 
-_RAY_EPS_RAD = 1e-7     # rays just either side of every vertex (angular sweep)
 _TIE_REL = 1e-9         # extraction: costs this close count as equal (stay wins)
 
 
@@ -178,47 +177,16 @@ def build_actions(scenario: Scenario, config: OfflineConfig) -> ActionSet:
 
 # --------------------------------------------------------------------------- geometry
 
-@functools.lru_cache(maxsize=16)
-def _sight_edges(ws: Workspace) -> tuple[np.ndarray, np.ndarray]:
-    rings = oriented_rings(obstacle_union(ws))
-    rings.append(np.array([[0.0, 0.0], [ws.width, 0.0], [ws.width, ws.height],
-                           [0.0, ws.height]]))
-    u = np.concatenate(rings)
-    v = np.concatenate([np.roll(r, -1, axis=0) for r in rings])
-    return u, v
-
-
-def visibility_ring(ws: Workspace, p: np.ndarray) -> np.ndarray:
-    """
-    Return the visibility polygon of p (unbounded range) as a star-shaped ring (n, 2).
-
-    Angular sweep: rays just either side of every vertex, each cut at its first
-    obstacle or wall hit, in angular order (exact up to ``_RAY_EPS_RAD``).
-    """
-    u, v = _sight_edges(ws)
-    p = np.asarray(p, dtype=float)
-    base = np.arctan2(u[:, 1] - p[1], u[:, 0] - p[0])
-    ang = np.sort(np.concatenate([base - _RAY_EPS_RAD, base + _RAY_EPS_RAD]))
-    rx, ry = np.cos(ang)[:, None], np.sin(ang)[:, None]
-    ex, ey = (v[:, 0] - u[:, 0])[None], (v[:, 1] - u[:, 1])[None]
-    wx, wy = (u[:, 0] - p[0])[None], (u[:, 1] - p[1])[None]
-    den = rx * ey - ry * ex
-    with np.errstate(divide='ignore', invalid='ignore'):
-        t = (wx * ey - wy * ex) / den
-        s = (wx * ry - wy * rx) / den
-    hit = (np.abs(den) > 1e-15) & (t > 1e-12) & (s >= 0.0) & (s <= 1.0)
-    t = np.where(hit, t, np.inf).min(axis=1)
-    t = np.where(np.isfinite(t), t, 0.0)
-    return np.stack([p[0] + t * rx[:, 0], p[1] + t * ry[:, 0]], axis=1)
-
-
 def stage_visibility(scenario: Scenario, grid: Grid, free: np.ndarray,
                      targets: np.ndarray) -> np.ndarray:
     """
     Return bool (K+1, ny, nx), packed along x (``np.packbits`` axis 2): V_k on the grid.
 
-    A node is marked when it is free, inside the target's visibility polygon and
-    within the sensor ranges and the distance band (Sec. 3.1, step 2).
+    A node is marked when it is free, inside the target's visibility polygon
+    (:func:`tracker_planner.visibility.visibility_polygon`, unbounded range,
+    scan-converted by :func:`tracker_planner.offline.raster.fill_geometry`) and
+    within the sensor ranges and the distance band, applied exactly per node
+    (Sec. 3.1, step 2).
     """
     xs, ys = grid.xs(), grid.ys()
     sensor, band = scenario.sensor, scenario.loss.distance_band
@@ -226,7 +194,7 @@ def stage_visibility(scenario: Scenario, grid: Grid, free: np.ndarray,
     hi = min(sensor.max_range, band[1] if band else math.inf)
     packed = np.empty((len(targets), grid.ny, (grid.nx + 7) // 8), dtype=np.uint8)
     for k, t in enumerate(targets):
-        inside = winding_numbers([visibility_ring(scenario.workspace, t)], grid) != 0
+        inside = fill_geometry(visibility_polygon(scenario, t), grid)
         if lo > 0 or math.isfinite(hi):
             d2 = (xs[None, :] - t[0]) ** 2 + (ys[:, None] - t[1]) ** 2
             inside &= (d2 >= lo * lo) & (d2 <= hi * hi)

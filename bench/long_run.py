@@ -179,7 +179,8 @@ def _figures(duration_s, rtf, wall_s, rss, counter, window_s, code, stderr, out)
     for label, samples in sorted(rss.items()):
         after = [s for s in samples if s[1] >= warm] or samples
         first, last = after[0][2], after[-1][2]
-        mem[label] = {'rss_warm_mib': round(first / 1024, 1), 'rss_end_mib': round(last / 1024, 1),
+        mem[label] = {'series_mib': [round(x[2] / 1024, 1) for x in samples],
+                      'rss_warm_mib': round(first / 1024, 1), 'rss_end_mib': round(last / 1024, 1),
                       'rss_max_mib': round(max(s[2] for s in after) / 1024, 1),
                       'growth_pct': round(100.0 * (last - first) / max(first, 1), 1),
                       'samples': len(samples)}
@@ -189,7 +190,8 @@ def _figures(duration_s, rtf, wall_s, rss, counter, window_s, code, stderr, out)
         full = [bins.get(k, 0) / window_s for k in range(1, n_windows)]
         if not full or not any(full):
             continue
-        rates[topic] = {'first_hz': round(full[0], 2), 'last_hz': round(full[-1], 2),
+        rates[topic] = {'series_hz': [round(v, 2) for v in full],
+                        'first_hz': round(full[0], 2), 'last_hz': round(full[-1], 2),
                         'min_hz': round(min(full), 2), 'max_hz': round(max(full), 2),
                         'last_over_first': round(full[-1] / full[0], 3) if full[0] else None}
     m = re.findall(r'x(\d+\.\d+)\s*$', stderr, re.M)

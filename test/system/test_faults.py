@@ -264,15 +264,14 @@ def _wall_to_sim(clock, wall_ns: int) -> float:
 
 
 def _speeds(ground_truth):
-    """Return [(sim time s, planar speed m/s)] from ground-truth poses."""
-    pts = [(_stamp_s(m.header.stamp), m.pose.pose.position.x, m.pose.pose.position.y)
-           for _, m in ground_truth]
-    pts.sort()
-    out = []
-    for (t0, x0, y0), (t1, x1, y1) in zip(pts, pts[1:]):
-        if t1 > t0:
-            out.append((t1, math.hypot(x1 - x0, y1 - y0) / (t1 - t0)))
-    return out
+    """
+    Return [(sim time s, |drive speed| m/s)] from the ground truth's twist.
+
+    Not from position differences: best-effort samples lost by a loaded recorder
+    would make a stopped robot look as if it still moved across the gap.
+    """
+    return sorted((_stamp_s(m.header.stamp), abs(m.twist.twist.linear.x))
+                  for _, m in ground_truth)
 
 
 def _stop_delay_s(speeds, t_kill_s: float, until_s: float = math.inf):
@@ -383,8 +382,10 @@ def test_controller_killed_watchdog_stops_observer(trial_a):
     t_sim_kill = _wall_to_sim(data['/clock'], sim_kill_ns)
     speeds = _speeds(data['/observer/ground_truth'])
     v_kill, delay = _stop_delay_s(speeds, t_kill, t_sim_kill)
-    print(f'\nFIGURE controller kill: observer speed {v_kill:.3f} m/s at the kill, '
-          f'stopped {delay:.3f} s (sim) later')
+    stopped = [t for t, v in speeds if t > t_kill + delay and v < STOPPED_MPS]
+    print(f'\nFIGURE controller kill: observer speed {v_kill:.3f} m/s at the kill, last '
+          f'moving sample {delay:.3f} s (sim) later, first stopped sample '
+          f'{(stopped[0] - t_kill) if stopped else math.nan:.3f} s later')
     assert delay < math.inf, 'the observer never stopped after the controller died'
     # The drive commands themselves go to zero (the watchdog, not a lucky stop).
     cmds = [(t, m.linear.x) for t, m in data['/observer/drive/cmd_vel']

@@ -31,17 +31,10 @@ NODES = {
     'controller_node': ({}, None),
     'gui_node': ({}, None),
 }
-#: Findings reported to their owners: node -> (symptom, explanation). The test
-#: xfails only when every problem it finds is that symptom.
-_FUTURE_ODOM = (('/observer/odom: stamp goes backwards', 'image_raw: stale stamp'),
-                'one future-stamped /observer/odom (+1 h) is accepted, after which every '
-                'good odometry message is dropped as "stamp goes backwards" and every '
-                'camera frame as stale (issue 5)')
-KNOWN = {'localizer_node': _FUTURE_ODOM,
-         'calibration_node': (
-             ('/observer/odom: stamp goes backwards', 'no bad message was dropped'),
-             'one future-stamped /observer/odom (+1 h) ends the collection at once (0 frames)'
-             ' and later good odometry is dropped as "stamp goes backwards" (issue 5)')}
+#: Findings reported to their owners: node -> ((symptoms...), explanation). The test
+#: xfails only when every problem it finds is one of those symptoms. Empty now: the
+#: future-stamp finding (localizer_node, calibration_node) was fixed in 2f20328.
+KNOWN: dict = {}
 #: Topics where a node may legitimately accept everything (no field can be bad).
 NOTHING_TO_CHECK = {'std_msgs/Bool'}
 

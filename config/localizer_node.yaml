@@ -2,7 +2,7 @@
 localizer_node:
   ros__parameters:
     scenario: default
-    publish_period_s: 0.04
+    publish_period_s: 0.025   # 40 Hz: margin over the 20 Hz goal when the CPU is busy
     initial_x_m: .nan        # NaN: the scenario's observer start
     initial_y_m: .nan
     initial_yaw_rad: .nan

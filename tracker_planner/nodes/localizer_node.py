@@ -42,7 +42,7 @@ class LocalizerNode(Node):
         scenario = load_scenario(resolve_scenario(declare(
             self, 'scenario', 'default', 'Scenario name or path (landmarks, start pose).')))
         self.map = PerceptionMap.from_scenario(scenario)
-        self.period_s = declare(self, 'publish_period_s', 0.04,
+        self.period_s = declare(self, 'publish_period_s', 0.025,
                                 'Period of /observer/pose (s); >= 20 Hz needs <= 0.05.')
         start = [declare(self, f'initial_{k}', math.nan,
                          f'Initial {k} in map; NaN takes the scenario start.')

@@ -307,11 +307,15 @@ class _Backward:
 
 _MAX_NODES = 4_000_000
 _MAX_MASK_BYTES = 128_000_000
-_MAX_WORK = 2e10
+_MAX_WORK = 4e9
+_MAX_ACTIONS = 1024
 
 
 def _check_size(n_cells: int, n_actions: int, stages: int) -> None:
     """Refuse problems that would not fit in memory or would run for minutes."""
+    if n_actions > _MAX_ACTIONS:
+        raise InputError(f'actions: {n_actions} actions is too many (at most {_MAX_ACTIONS}); '
+                         'use fewer --headings or --speeds')
     if n_cells > _MAX_NODES:
         raise InputError(f'resolution: {n_cells} grid nodes is too many (at most '
                          f'{_MAX_NODES}); use a coarser --resolution')

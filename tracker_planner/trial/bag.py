@@ -129,7 +129,10 @@ class SplitBagWriter:
         self._seg_count += 1
         self._seg_start_ns = min(self._seg_start_ns, int(t_ns))
         self._seg_end_ns = max(self._seg_end_ns, int(t_ns))
-        self.poll()
+        if self._seg_end_ns - self._seg_start_ns >= self.split_period_s * 1e9:
+            self._close_segment()  # the open file already spans split_period_s of data
+        else:
+            self.poll()
 
     def poll(self) -> None:
         """Close the open file once it is ``split_period_s`` old (call periodically)."""
@@ -333,12 +336,13 @@ def _load_metadata(path: Path) -> dict:
 
 def read_messages(path: str | os.PathLike,
                   topics: Optional[Sequence[str]] = None) -> Iterator[tuple[str, int, object]]:
-    """Yield (topic, bag time ns, deserialized message) in time order (Jazzy types)."""
+    """
+    Yield (topic, bag time ns, deserialized message), Jazzy types, file by file.
+
+    Uses :func:`iter_raw` (the mcap library for MCAP bags): opening a split
+    bag with the rosbags Reader parses every file's QoS YAML, which takes
+    seconds for a trial of a few hundred files.
+    """
     store = jazzy_typestore()
-    reader = open_bag(path)
-    try:
-        conns = [c for c in reader.connections if topics is None or c.topic in topics]
-        for conn, t_ns, raw in reader.messages(connections=conns):
-            yield conn.topic, t_ns, store.deserialize_cdr(raw, conn.msgtype)
-    finally:
-        reader.close()
+    for topic, msgtype, t_ns, raw in iter_raw(path, topics):
+        yield topic, t_ns, store.deserialize_cdr(raw, msgtype)

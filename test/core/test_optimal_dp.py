@@ -223,3 +223,22 @@ def test_move_offsets():
     assert len(move_offsets(1.0, 'euclidean')) == 5
     assert len(move_offsets(1.5, 'euclidean')) == 9
     assert tuple(move_offsets(2.0, 'chebyshev')[0]) == (0, 0)
+
+
+def test_tie_break_keeps_worst_case_optimality(default_game):
+    game = default_game
+    expected = solve(game, 'expected', discount=0.9)
+    plain = solve(game, 'worst_case', discount=0.9)
+    broken = solve(game, 'worst_case', discount=0.9, tie_break=expected.target_reduced)
+    o = np.arange(len(game.obs_nodes))[:, None]
+    t = np.arange(len(game.tgt_nodes))[None, :]
+
+    def q(policy, m):
+        return 0.9 * m[game.obs_next[o, policy], t]
+
+    best = q(plain.policy, plain.target_reduced)
+    chosen = q(broken.policy, plain.target_reduced)
+    assert (chosen <= best + 1e-3 * np.maximum(1.0, best) + 1e-6).all()
+    # It changes something: somewhere the plain policy stays while the broken one moves.
+    assert ((plain.policy == 0) & (broken.policy != 0)).any()
+    assert _closure_ok(game, broken.policy, broken.invariant)

@@ -76,7 +76,7 @@ def _plot(path: str, scenario, game, tables: dict) -> str:
     first = next(iter(tables.values()))
     start_o = scenario.observer.start or tuple(game.obs_xy[0])
     _, t0 = first.snap(start_o, scenario.target.start)
-    panels = [(m, tab) for m, tab in tables.items()] + [('keepable', first)]
+    panels = [(m, tables[m]) for m in (WORST, EXPECTED) if m in tables] + [('keepable', first)]
     fig, _ = new_figure(scenario)
     fig.clear()
     ws = scenario.workspace
@@ -132,7 +132,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     t_build = time.perf_counter() - t0
     sys.stderr.write(f'solve_optimal: {game.n_states} joint states '
                      f'({len(game.obs_nodes)} x {len(game.tgt_nodes)})\n')
-    models = (WORST, EXPECTED) if args.model == 'both' else (args.model,)
+    models = (EXPECTED, WORST) if args.model == 'both' else (args.model,)
     out = args.out or f'optimal_{scenario.name}'
     if os.path.dirname(out):
         try:
@@ -141,10 +141,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             raise InputError(f'--out: cannot create {os.path.dirname(out)} '
                              f'({exc.strerror})') from None
     tables, results = {}, {}
+    expected_m = None
     for model in models:
         t1 = time.perf_counter()
+        tie_break = None
+        if model == WORST:
+            # Worst-case ties go to the least expected loss (as the strategies do).
+            if expected_m is None:
+                expected_m = solve(game, EXPECTED, horizon=args.horizon,
+                                   discount=args.discount).target_reduced
+            tie_break = expected_m
         sol = solve(game, model, horizon=args.horizon, discount=args.discount,
-                    progress=_progress)
+                    tie_break=tie_break, progress=_progress)
+        if model == EXPECTED:
+            expected_m = sol.target_reduced
         seconds = time.perf_counter() - t1
         table = PolicyTable.from_solution(game, sol, {'scenario': scenario.name,
                                                       'source': scenario.source,

@@ -28,6 +28,8 @@ from tracker_planner.optimal.game import JointGame
 WORST = 'worst_case'
 EXPECTED = 'expected'
 _MODES = {WORST: 0, EXPECTED: 1}
+#: Relative tolerance under which two actions tie when a tie-break criterion is given.
+TIE_TOLERANCE = 1e-3
 
 
 @numba.njit(cache=True)
@@ -100,17 +102,21 @@ def _observer_backup(m, loss, obs_next, obs_cost, discount, out):  # pragma: no 
 
 
 @numba.njit(cache=True)
-def _observer_policy(m, obs_next, obs_cost, discount, restrict, safe, policy):  # pragma: no cover
+def _observer_policy(m, obs_next, obs_cost, discount, restrict, safe, m2, tie_tol,
+                     policy):  # pragma: no cover - compiled
     """
-    policy[o, t] = argmin_u (cost[u] + discount * m[o + u, t]), first index on ties.
+    policy[o, t] = argmin_u (cost[u] + discount * m[o + u, t]).
 
-    Where ``restrict[o, t]``, only actions u with ``safe[o + u, t]`` are allowed.
+    Actions within ``tie_tol`` of the best are tied; ties go to the smaller
+    ``cost[u] + discount * m2[o + u, t]`` (a secondary criterion), then to the first
+    index.  Where ``restrict[o, t]``, only actions u with ``safe[o + u, t]`` are allowed.
     """
     n_o, n_t = m.shape
     n_a = obs_next.shape[1]
     for o in range(n_o):
         for t in range(n_t):
             best = np.inf
+            best2 = np.inf
             arg = -1
             for a in range(n_a):
                 j = obs_next[o, a]
@@ -119,8 +125,11 @@ def _observer_policy(m, obs_next, obs_cost, discount, restrict, safe, policy):  
                 if restrict[o, t] and not safe[j, t]:
                     continue
                 val = obs_cost[a] + discount * m[j, t]
-                if arg < 0 or val < best - 1e-6 * max(1.0, abs(best)):
-                    best = val
+                val2 = obs_cost[a] + discount * m2[j, t]
+                tol = tie_tol * max(1.0, abs(val))
+                if arg < 0 or val < best - tol or (val <= best + tol and val2 < best2 - 1e-9):
+                    best = min(val, best) if arg >= 0 and val <= best + tol else val
+                    best2 = val2
                     arg = a
             policy[o, t] = max(arg, 0)
 
@@ -204,7 +213,7 @@ def invariant_set(game: JointGame, max_iterations: int = 100_000,
 
 
 def _policy(game: JointGame, m: np.ndarray, discount: float, invariant: np.ndarray,
-            keep_invariant: bool) -> np.ndarray:
+            keep_invariant: bool, tie_break: Optional[np.ndarray] = None) -> np.ndarray:
     policy = np.zeros(m.shape, dtype=np.int8)
     if keep_invariant:
         safe = np.empty_like(m)
@@ -214,14 +223,19 @@ def _policy(game: JointGame, m: np.ndarray, discount: float, invariant: np.ndarr
     else:
         restrict = np.zeros(m.shape, dtype=np.bool_)
         safe_b = np.ones(m.shape, dtype=np.bool_)
+    if tie_break is None:
+        m2, tie_tol = np.zeros_like(m), 1e-6
+    else:
+        m2, tie_tol = np.asarray(tie_break, dtype=np.float32), TIE_TOLERANCE
     _observer_policy(m, game.obs_next, game.obs_cost, np.float32(discount), restrict, safe_b,
-                     policy)
+                     m2, tie_tol, policy)
     return policy
 
 
 def solve(game: JointGame, model: str = WORST, *, horizon: Optional[int] = None,
           discount: float = 0.95, tol: float = 1e-4, max_iterations: int = 10_000,
           keep_values: bool = False, keep_invariant: bool = True,
+          tie_break: Optional[np.ndarray] = None,
           progress: Optional[Callable[[str, int, float], None]] = None) -> Solution:
     """
     Solve eq. (5) (``model='worst_case'``) or eq. (6) (``'expected'``, uniform target moves).
@@ -234,7 +248,11 @@ def solve(game: JointGame, model: str = WORST, *, horizon: Optional[int] = None,
     4 float32 ulps of the largest value.
     With ``keep_invariant`` the policy only picks, from invariant states, actions that
     keep every target move inside the invariant set (the guarantee of the invariant set
-    holds for the policy itself), and is optimal among those.
+    holds for the policy itself), and is optimal among those.  ``tie_break`` (No, Nt),
+    e.g. the ``target_reduced`` of the expected-loss solution, splits actions whose loss
+    is within ``TIE_TOLERANCE`` (relative) of the best: in the worst case, once the target
+    can win whatever the observer does, every action has the same value and the first
+    (stay) would freeze the observer; the expected loss then picks a sensible move.
     """
     if model not in _MODES:
         raise ValueError(f'model must be {WORST} or {EXPECTED}, got {model!r}')
@@ -271,7 +289,7 @@ def solve(game: JointGame, model: str = WORST, *, horizon: Optional[int] = None,
         m = np.zeros_like(v)  # horizon 0: nothing to decide, stay
     # The last backup computed V_K from m = R_theta V_{K-1}: m gives the stage-1 policy.
     inv, stages, _ = invariant_set(game)
-    policy = _policy(game, m, gamma, inv, keep_invariant)
+    policy = _policy(game, m, gamma, inv, keep_invariant, tie_break)
     return Solution(model=model, horizon=horizon, discount=gamma, value=v, policy=policy,
                     invariant=inv, guaranteed_stages=stages, iterations=it,
                     residual=residual if math.isfinite(residual) else 0.0, target_reduced=m,

@@ -66,7 +66,12 @@ def _solve_table(scenario: Scenario, model: str, resolution_m: float, discount: 
     config = GameConfig(resolution_m=resolution_m, metric=metric, motion_cost=motion_cost,
                         motion=scenario.loss.motion)
     game = build_game(scenario, config)
-    solution = solve(game, model, discount=discount)
+    tie_break = None
+    if model == WORST:
+        # Worst-case ties (all actions lose against a perfect adversary) go to the least
+        # expected loss, so the observer does not freeze (see solver.solve).
+        tie_break = solve(game, EXPECTED, discount=discount).target_reduced
+    solution = solve(game, model, discount=discount, tie_break=tie_break)
     return PolicyTable.from_solution(game, solution, {'scenario': name,
                                                       'config': config.__dict__})
 

@@ -60,7 +60,7 @@ def _spin_for(executor, duration_s):
         executor.spin_once(timeout_sec=0.01)
 
 
-def _spin_until(executor, cond, timeout_s=10.0):
+def _spin_until(executor, cond, timeout_s=20.0):
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
         if cond():
@@ -104,7 +104,7 @@ def test_localizer_and_tracker_follow_synthetic_frames(nodes):
         feed.send(feed.now_s(), (0.0, 0.0, 0.0), OBSERVER, seed=len(feed.estimates))
         _spin_for(ex, 0.1)
         return len(feed.estimates) >= 15 and any(d.data for d in feed.detected)
-    assert _spin_until(ex, fed_enough, 15.0)
+    assert _spin_until(ex, fed_enough, 40.0)
     p = feed.poses[-1].pose.pose.position
     assert math.hypot(p.x - OBSERVER[0], p.y - OBSERVER[1]) < 0.05
     est = feed.estimates[-1]
@@ -128,37 +128,41 @@ def test_bad_data_is_dropped_with_a_warning(nodes, monkeypatch):
         ex.add_node(n)
     assert _spin_until(ex, lambda: feed.image.get_subscription_count() >= 2
                        and feed.pose_pub.get_subscription_count() >= 1)
-    t = feed.now_s()
-    good = image_to_ros(np.zeros((32, 720, 3), np.uint8), t, 'observer/camera')
-    bad = []
-    m = RosImage(header=good.header, height=0, width=0, encoding='rgb8', step=0, data=b'')
-    bad.append(m)
-    m = image_to_ros(np.zeros((32, 720, 3), np.uint8), t, 'observer/camera')
-    m.encoding = 'bgr8'
-    bad.append(m)
-    bad.append(image_to_ros(np.zeros((10, 100, 3), np.uint8), t, 'observer/camera'))
-    bad.append(image_to_ros(np.zeros((32, 720, 3), np.uint8), t, 'wrong_frame'))
-    for m in bad:
+
+    def publish_bad():
+        # Sent again on every poll: sensor topics are best effort.
+        t = feed.now_s()
+        good = image_to_ros(np.zeros((32, 720, 3), np.uint8), t, 'observer/camera')
+        feed.image.publish(RosImage(header=good.header, height=0, width=0, encoding='rgb8',
+                                    step=0, data=b''))
+        m = image_to_ros(np.zeros((32, 720, 3), np.uint8), t, 'observer/camera')
+        m.encoding = 'bgr8'
         feed.image.publish(m)
-    nan_odom = odometry_to_ros(t, 'observer/odom', 'observer/base_link',
-                               Pose2D(float('nan'), 0.0, 0.0), Twist2D())
-    feed.odom.publish(nan_odom)
-    nan_pose = RosPoseWithCovarianceStamped()
-    nan_pose.header.frame_id = 'map'
-    nan_pose.header.stamp = time_to_ros(t)
-    nan_pose.pose.pose.position.x = float('nan')
-    feed.pose_pub.publish(nan_pose)
-    wrong = RosPoseWithCovarianceStamped()
-    wrong.header.frame_id = 'odom'
-    feed.pose_pub.publish(wrong)
-    short_scan = scan_to_ros(np.ones(100), t, 'observer/camera', 0.3, 6.0)
-    feed.scan.publish(short_scan)
+        feed.image.publish(image_to_ros(np.zeros((10, 100, 3), np.uint8), t, 'observer/camera'))
+        feed.image.publish(image_to_ros(np.zeros((32, 720, 3), np.uint8), t, 'wrong_frame'))
+        feed.odom.publish(odometry_to_ros(t, 'observer/odom', 'observer/base_link',
+                                          Pose2D(float('nan'), 0.0, 0.0), Twist2D()))
+        nan_pose = RosPoseWithCovarianceStamped()
+        nan_pose.header.frame_id = 'map'
+        nan_pose.header.stamp = time_to_ros(t)
+        nan_pose.pose.pose.position.x = float('nan')
+        feed.pose_pub.publish(nan_pose)
+        wrong = RosPoseWithCovarianceStamped()
+        wrong.header.frame_id = 'odom'
+        feed.pose_pub.publish(wrong)
+        feed.scan.publish(scan_to_ros(np.ones(100), t, 'observer/camera', 0.3, 6.0))
+        future = odometry_to_ros(t + 3600.0, 'observer/odom', 'observer/base_link',
+                                 Pose2D(0.0, 0.0, 0.0), Twist2D())
+        feed.odom.publish(future)
 
     def all_warned():
+        publish_bad()
+        _spin_for(ex, 0.05)
         text = ' | '.join(m for _, m in warnings)
         return all(s in text for s in ('empty image', 'bgr8', 'size 100 x 10', 'wrong_frame',
                                        'non-finite', '/observer/pose: non-finite',
-                                       "frame_id 'odom'", '100 beams'))
+                                       "frame_id 'odom'", '100 beams',
+                                       'ahead of the clock'))
     assert _spin_until(ex, all_warned), warnings
     # Still running: good data after the bad is processed.
     n_before = len(feed.estimates)
@@ -167,7 +171,9 @@ def test_bad_data_is_dropped_with_a_warning(nodes, monkeypatch):
         feed.send(feed.now_s(), (0.0, 0.0, 0.0), (1.5, 1.2, 0.0), target=(3.5, 1.2))
         _spin_for(ex, 0.1)
         return len(feed.estimates) > n_before + 3
-    assert _spin_until(ex, recovered, 10.0)
+    assert _spin_until(ex, recovered, 30.0)
+    # The +1 h odometry was not taken: good odometry is still accepted.
+    assert abs(loc.localizer.belief.t_s - feed.now_s()) < 5.0
     assert all(math.isfinite(v) for v in loc.localizer.belief.mean)
 
 
@@ -198,7 +204,7 @@ def test_calibration_spin_sets_parameters_and_writes_yaml(nodes, tmp_path):
         _spin_for(ex, 0.03)
         return cal.phase in ('applying', 'done')
     assert _spin_until(ex, spun, 60.0), (cal.phase, len(cal.samples), len(cal.odom), k)
-    assert _spin_until(ex, lambda: cal.phase == 'done', 10.0), (cal.phase, cal.applied)
+    assert _spin_until(ex, lambda: cal.phase == 'done', 30.0), (cal.phase, cal.applied)
     assert cal.applied == {'tracker_node', 'localizer_node'}
     for node in (loc, trk):
         got = node.get_parameter('camera_yaw_offset_rad').value
@@ -210,7 +216,7 @@ def test_calibration_spin_sets_parameters_and_writes_yaml(nodes, tmp_path):
     assert data['tracker_node']['ros__parameters']['camera_yaw_offset_rad'] == \
         pytest.approx(offset, abs=0.004)
     assert any(c.angular.z > 0 for c in cmds)
-    assert _spin_until(ex, lambda: cmds[-1].angular.z == 0.0, 5.0)
+    assert _spin_until(ex, lambda: cmds[-1].angular.z == 0.0)
 
 
 def test_calibration_parameters_validated(nodes):

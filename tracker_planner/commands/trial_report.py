@@ -46,10 +46,13 @@ def main(argv=None) -> int:
     try:
         summary = write_report(bag, out, scenario=scenario, strategy=args.strategy,
                                plot=not args.no_plot, gif=args.gif)
+    except FileNotFoundError as exc:  # e.g. a file listed in metadata.yaml is missing
+        raise InputError(f'{bag}: unreadable bag ({exc})') from None
     except OSError as exc:
         raise InputError(f'{out}: cannot write the report ({exc})') from None
     except Exception as exc:  # noqa: B902 - a damaged bag is bad input, not a crash
-        if type(exc).__module__.startswith('rosbags'):
+        if type(exc).__module__.startswith(('rosbags', 'mcap', 'yaml')) \
+                or isinstance(exc, (ValueError, KeyError)):
             raise InputError(f'{bag}: unreadable bag ({exc})') from None
         raise
     print(format_summary(summary))

@@ -96,7 +96,10 @@ def bench_dds(rtf: float, wall_s: float, node_script: str | None = None) -> dict
     from sensor_msgs.msg import Image, LaserScan
     from tracker_planner.nodes.common import CLOCK_QOS, SENSOR_QOS
 
-    env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID', '91'),
+    # A private domain unless one is given: another sim_node on the same domain
+    # (another session's benchmark) would interleave its /clock with ours.
+    env = dict(os.environ, ROS_DOMAIN_ID=os.environ.get('ROS_DOMAIN_ID',
+                                                        str(100 + os.getpid() % 100)),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     os.environ.update(env)
     node_args = (['-m', 'tracker_planner.nodes.sim_node'] if node_script is None
@@ -142,7 +145,11 @@ def bench_dds(rtf: float, wall_s: float, node_script: str | None = None) -> dict
     finally:
         rclpy.try_shutdown(context=ctx)
         proc.terminate()
-        proc.wait(timeout=10)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout=10)
     sim_s = end[1] - start[1]
     wall = end[0] - start[0]
     per_sim_s = {t: (counts[t] - start_counts[t]) / max(sim_s, 1e-9) for t in topics}

@@ -3,8 +3,9 @@ sim_node: steps the sim_world World and publishes /clock, odometry, ground truth
 
 It runs on a wall-clock (steady) timer and is the source of sim time: every
 ``tick_period_s`` of wall time it advances the world by the elapsed wall time
-times ``real_time_factor`` (at most 4 ticks' worth, so an overloaded machine
-runs slower rather than jumping) in fixed ``step_period_s`` steps, publishing each
+times ``real_time_factor`` (at most ``MAX_CATCH_UP_S`` = 0.1 s of wall time, or 4
+ticks if longer: a timer that fires late under load is caught up, an overloaded
+machine runs slower rather than jumping) in fixed ``step_period_s`` steps, publishing each
 topic whenever its period (in sim time) is due, stamped with sim time. It never
 follows /clock itself. /clock goes out at most once per tick, after the tick's
 steps, with the latest time (so at real_time_factor 10 it advances in 0.1 s
@@ -37,6 +38,10 @@ from tracker_planner.nodes.common import (CLOCK_QOS, COMMAND_QOS, declare, SENSO
 from tracker_planner.pose import Pose2D, Twist2D
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
+
+#: Most wall time (s) one tick catches up (at least 4 ticks). On a loaded machine the
+#: 10 ms timer often fires 20-80 ms late; a 40 ms limit lost 14-27 % of the wall time.
+MAX_CATCH_UP_S = 0.1
 
 
 def _bad_settings(rtf: float, tick_s: float, step_s: float, config: WorldConfig) -> list[str]:
@@ -183,8 +188,8 @@ class SimNode(Node):
         """Advance the world by one tick of sim time, publishing whatever falls due."""
         now = time.monotonic()
         # Advance by the wall time really elapsed (timers fire late under load), but
-        # never catch up more than a few ticks: a slow machine just runs slower.
-        elapsed = min(now - self._last_tick, 4 * self.tick_s)
+        # never catch up more than MAX_CATCH_UP_S: a slow machine just runs slower.
+        elapsed = min(now - self._last_tick, max(MAX_CATCH_UP_S, 4 * self.tick_s))
         self._last_tick = now
         self.budget_s += elapsed * self.rtf
         while self.budget_s >= self.step_s - 1e-12:

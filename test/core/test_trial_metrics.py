@@ -131,3 +131,28 @@ def test_animation_writes_a_gif(bag, tmp_path):
     path = animate_trial(load_trial(bag), tmp_path / 'trial.gif', n_frames=3)
     data = (tmp_path / 'trial.gif').read_bytes()
     assert path and data[:6] in (b'GIF89a', b'GIF87a') and data.count(b'\x2c') >= 3
+
+
+def test_trial_report_takes_the_scenario_for_foreign_bags(tmp_path, capsys):
+    store = jazzy_typestore()
+    path = tmp_path / 'foreign'
+    w = SplitBagWriter(path)  # like `ros2 bag record`: no custom_data
+    odom = 'nav_msgs/msg/Odometry'
+    for topic in ('/observer/ground_truth', '/target/ground_truth'):
+        w.add_topic(topic, odom)
+    for i in range(11):
+        t = 5.0 + i * 0.1
+        w.write('/observer/ground_truth', int(t * 1e9),
+                store.serialize_cdr(_odom(store, t, 1.0, 5.0), odom))
+        w.write('/target/ground_truth', int(t * 1e9),
+                store.serialize_cdr(_odom(store, t, 9.0, 5.0), odom))
+    w.close()
+    scenario = tmp_path / 'wall.yaml'
+    scenario.write_text(yaml.safe_dump(SCENARIO))
+    assert trial_report.main([str(path), '--no-plot']) == 0
+    assert json.loads((tmp_path / 'summary.json').read_text())['visible_fraction'] is None
+    assert 'pass --scenario' in capsys.readouterr().err
+    assert trial_report.main([str(path), '--no-plot', '--scenario', str(scenario)]) == 0
+    summary = json.loads((tmp_path / 'summary.json').read_text())
+    assert summary['scenario'] == 'wall' and summary['visible_fraction'] == 0.0  # box between
+    assert summary['longest_loss_s'] == pytest.approx(1.0)

@@ -102,7 +102,7 @@ def pose_belief_from_ros(msg: RosPoseWithCovarianceStamped) -> PoseBelief:
     """
     Return a PoseWithCovarianceStamped as a PoseBelief.
 
-    Raises ValueError for non-finite or huge values.
+    Raises ValueError for non-finite or huge values and negative variances.
     """
     p = pose2d_from_ros(msg.pose.pose)
     cov = covariance3_from_ros6(msg.pose.covariance)
@@ -111,6 +111,8 @@ def pose_belief_from_ros(msg: RosPoseWithCovarianceStamped) -> PoseBelief:
         raise ValueError('non-finite pose or covariance')
     if max(abs(p.x_m), abs(p.y_m)) > MAX_ABS_M:
         raise ValueError(f'position ({p.x_m:g}, {p.y_m:g}) out of range')
+    if any(cov[i][i] < 0 for i in range(3)) or max(abs(v) for row in cov for v in row) > 1e6:
+        raise ValueError('covariance with a negative or huge (> 1e6) entry')
     return PoseBelief(time_from_ros(msg.header.stamp), (p.x_m, p.y_m, p.yaw_rad),
                       tuple(tuple(row) for row in cov))
 

@@ -68,6 +68,13 @@ def test_nan_pose_rejected():
     msg.pose.pose.position.x = float('nan')
     with pytest.raises(ValueError):
         pa.pose_belief_from_ros(msg)
+    msg.pose.pose.position.x = 0.0
+    msg.pose.covariance[0] = -1.0
+    with pytest.raises(ValueError):
+        pa.pose_belief_from_ros(msg)
+    msg.pose.covariance[0] = 1e300
+    with pytest.raises(ValueError):
+        pa.pose_belief_from_ros(msg)
 
 
 def test_track_round_trip():

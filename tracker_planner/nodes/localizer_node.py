@@ -137,7 +137,8 @@ class LocalizerNode(Node):
         if self._in_future(t, '/observer/odom'):
             return
         if not all_finite(pose.x_m, pose.y_m, pose.yaw_rad, twist.v_mps, twist.omega_radps) \
-                or max(abs(pose.x_m), abs(pose.y_m)) > 1e5:
+                or max(abs(pose.x_m), abs(pose.y_m)) > 1e5 \
+                or max(abs(twist.v_mps), abs(twist.omega_radps)) > 100.0:
             warn_throttled(self, '/observer/odom: non-finite or huge pose/twist; dropped')
             return
         if self.have_odom and t < self.localizer.belief.t_s:

@@ -186,7 +186,10 @@ class TargetTracker:
             e = mz[0] - pos
             return float(e @ np.linalg.solve(pcov + mz[1], e))
         z, z_cov = min(meas, key=dist2)
-        self.state, _ = update(pred, z, z_cov, self.config)
+        new, _ = update(pred, z, z_cov, self.config)
+        # A non-finite result (absurd inputs) is not taken: predict only.
+        ok = np.all(np.isfinite(new.mean_array())) and np.all(np.isfinite(new.cov_array()))
+        self.state = new if ok else replace(pred, misses=pred.misses + 1)
         return self.state
 
     def predict_to(self, t_s: float) -> Optional[TrackState]:

@@ -112,8 +112,11 @@ def read_custom_data(bag_dir: str | os.PathLike) -> dict[str, str]:
     path = os.path.join(bag_dir, 'metadata.yaml')
     try:
         with open(path, encoding='utf-8') as stream:
-            info = (yaml.safe_load(stream) or {}).get('rosbag2_bagfile_information', {})
+            top = yaml.safe_load(stream) or {}
     except (OSError, yaml.YAMLError):
+        return {}
+    info = top.get('rosbag2_bagfile_information') if isinstance(top, dict) else None
+    if not isinstance(info, dict):
         return {}
     data = info.get('custom_data') or {}
     return {str(k): str(v) for k, v in data.items()} if isinstance(data, dict) else {}

@@ -348,6 +348,7 @@ PROBES = [
     ('run_trial', ['--strategy', 'nope']),
     ('run_trial', ['--config', '/nonexistent/trial.yaml']),
     ('run_trial', ['--real-time-factor', '1e308', '--duration', 'inf']),
+    ('trial_report', ['--no-plot', '--', '/nonexistent/bag']),
     ('evaluate', ['--trials', '0']),
     ('evaluate', ['--strategies', 'nope']),
 ]
@@ -363,3 +364,18 @@ def test_semantic_probe(name, argv, tmp_path):
     finally:
         os.chdir(cwd)
     assert_clear_error(name, argv, code, stderr)
+
+
+@pytest.mark.parametrize('metadata', [
+    'rosbag2_bagfile_information: [\n', '{}\n', '- 1\n',
+    'rosbag2_bagfile_information:\n  storage_identifier: mcap\n  relative_file_paths: [x.mcap]\n',
+    'rosbag2_bagfile_information:\n  version: 9\n'])
+def test_trial_report_damaged_metadata(metadata, tmp_path):
+    main = _load_main('trial_report')
+    bag = tmp_path / 'bag'
+    bag.mkdir()
+    (bag / 'metadata.yaml').write_text(metadata)
+    (bag / 'x.mcap').write_bytes(b'\x89MCAP0\r\n' + b'\0' * 20)
+    argv = ['--no-plot', str(bag)]
+    code, _, stderr = run_in_process(main, argv)
+    assert_clear_error('trial_report', argv, code, stderr)

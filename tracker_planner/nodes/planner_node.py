@@ -135,7 +135,12 @@ class PlannerNode(Node):
         seen = self.detected and now - self.belief.stamp_s <= self.timeout_s
         belief = replace(self.belief, visible=seen)
         t0 = time.perf_counter()
-        decision = self.strategy.decide(self.observer, belief, now)
+        try:
+            decision = self.strategy.decide(self.observer, belief, now)
+        except (ValueError, FloatingPointError, IndexError) as exc:
+            warn_throttled(self, f'planner: {self.strategy_name} failed on this input '
+                           f'({type(exc).__name__}: {exc}); no goal this period')
+            return
         dt = time.perf_counter() - t0
         self.last_decision = decision
         self.pub_goal.publish(goal_to_ros(decision, now, self.frame_id))

@@ -546,6 +546,13 @@ def main(argv=None) -> int:
                        ('real_time_factor', args.real_time_factor), ('seed', args.seed)):
         if value is not None:
             settings[key] = value
+    if not 0 <= int(settings['seed']) < 2**31:
+        raise InputError(f'--seed: must be in [0, 2^31), got {settings["seed"]}')
+    if not 0 < float(settings['duration_s']) <= 1e6:
+        raise InputError(f'--duration: must be in (0, 1e6] s, got {settings["duration_s"]}')
+    if not 0 < float(settings['real_time_factor']) <= 1e3:
+        raise InputError('--real-time-factor: must be in (0, 1000], got '
+                         f'{settings["real_time_factor"]}')
     scenario_path = resolve_scenario(str(settings['scenario']))
     scenario = load_scenario(scenario_path)
     settings['scenario_path'] = str(Path(scenario_path).resolve())

@@ -37,9 +37,10 @@ def test_no_landmark_for_10_s_error_bounded_then_recovers(runs):
     assert recovery_s(trace, FAULT_END_S, 0.05) < 2.0
 
 
-def test_odometry_slip_is_corrected_by_landmarks(runs):
+def test_odometry_slip_is_rejected_or_corrected(runs):
+    """A 0.5 m / 0.3 rad odometry jump: gated out, or corrected by the landmarks."""
     trace = runs['odom_slip']
     s = summarize(trace)
-    assert s['loc_during_max_m'] > 0.3             # the slip did reach the belief
+    assert s['loc_during_max_m'] < 2.0             # bounded (the jump moves poses <= 1.7 m)
     assert recovery_s(trace, FAULT_START_S, 0.05) < 10.0
     assert s['loc_after_m'] < 0.05

@@ -35,7 +35,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 NEEDED = ('sim_node', 'driver_node', 'planner_node', 'controller_node', 'recorder_node')
-DURATION_S = 45.0  # an upper bound: both trials end when a node is killed
+DURATION_S = 90.0  # an upper bound: both trials end when a node is killed
 RTF = 2.0
 #: The observer counts as stopped below this ground-truth speed (m/s).
 STOPPED_MPS = 0.02

@@ -5,7 +5,8 @@ An AST scan of every node module and every message adapter for code loading
 or execution (eval, exec, compile, __import__, importlib, pickle, marshal,
 subprocess, os.system/popen/exec*, unsafe yaml.load, ctypes). The one known
 use, recorder_node importing ``<pkg>.msg`` for a type it sees in the ROS
-graph, is allowed only for message packages; a probe checks that.
+graph, is allowed only for message packages; a probe checks that (it failed
+until 216537f restricted the recorder to *_msgs / *_interfaces types).
 """
 
 import ast
@@ -97,10 +98,6 @@ def test_recorder_loads_real_message_types():
     assert message_class('nav_msgs/msg/Odometry') is Odometry
 
 
-@pytest.mark.xfail(reason='finding for issue 7: recorder_node.message_class imports any '
-                          '<pkg>.msg a remote publisher advertises (the parent package '
-                          'is imported first); restrict it to *_msgs / *_interfaces',
-                   strict=False)
 def test_recorder_does_not_import_arbitrary_packages(tmp_path, monkeypatch):
     message_class = _recorder_message_class()
     pkg = tmp_path / 'exposure_probe_pkg'

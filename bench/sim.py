@@ -121,9 +121,13 @@ def bench_dds(rtf: float, wall_s: float, node_script: str | None = None) -> dict
         node = Node('bench_sim', context=ctx)
 
         def on(topic, msg):
+            # Sim time = the latest stamp of any topic (a starved subscriber that
+            # misses /clock samples still sees the odometry and camera stamps).
             counts[topic] += 1
-            if topic == '/clock':
-                clock.append((time.monotonic(), msg.clock.sec + msg.clock.nanosec * 1e-9))
+            stamp = msg.clock if topic == '/clock' else msg.header.stamp
+            t_s = stamp.sec + stamp.nanosec * 1e-9
+            if not clock or t_s > clock[-1][1]:
+                clock.append((time.monotonic(), t_s))
         for topic, (kind, qos) in topics.items():
             node.create_subscription(kind, topic, lambda m, t=topic: on(t, m), qos)
         from rclpy.executors import SingleThreadedExecutor
@@ -138,7 +142,7 @@ def bench_dds(rtf: float, wall_s: float, node_script: str | None = None) -> dict
         end_wall = time.monotonic() + wall_s
         while time.monotonic() < end_wall:
             ex.spin_once(timeout_sec=0.05)
-        end = clock[-1]
+        end = clock[-1] if clock else start
         cpu1 = _proc_cpu_s(proc.pid)
         ex.shutdown()
         node.destroy_node()
@@ -151,7 +155,7 @@ def bench_dds(rtf: float, wall_s: float, node_script: str | None = None) -> dict
             proc.kill()
             proc.wait(timeout=10)
     sim_s = end[1] - start[1]
-    wall = end[0] - start[0]
+    wall = max(end[0] - start[0], 1e-9)  # no /clock at all gives 0
     per_sim_s = {t: (counts[t] - start_counts[t]) / max(sim_s, 1e-9) for t in topics}
     return {'requested': rtf, 'achieved': sim_s / wall, 'sim_s': sim_s,
             'per_cpu_s': sim_s / max(cpu1 - cpu0, 1e-9),
@@ -165,6 +169,9 @@ def main() -> None:
     parser.add_argument('--dds-only', action='store_true', help='DDS figures only')
     parser.add_argument('--baseline-node', metavar='FILE',
                         help='also measure this sim_node script over DDS (alternating)')
+    parser.add_argument('--rtf', type=float, nargs='+', default=[10.0, 20.0, 40.0],
+                        help='requested real-time factors of the DDS runs')
+    parser.add_argument('--repeat', type=int, default=1, help='repeat the DDS runs')
     args = parser.parse_args()
     if not args.dds_only:
         bench_core(args.quick)
@@ -172,7 +179,7 @@ def main() -> None:
         runs = [('sim_node', None)]
         if args.baseline_node:
             runs.append(('baseline', args.baseline_node))
-        for rtf in (10.0, 20.0, 40.0):
+        for rtf in [r for r in args.rtf for _ in range(args.repeat)]:
             for label, script in runs:
                 r = bench_dds(rtf, 6.0 if args.quick else 10.0, script)
                 rates = ', '.join(f'{t} {v:.0f}' for t, v in r['rates_per_sim_s'].items())

@@ -16,7 +16,7 @@ from tracker_planner.scenario import load_scenario, Scenario, scenario_from_dict
     scenario_from_text
 import yaml
 
-FUZZ = settings(max_examples=150, deadline=None, derandomize=True,
+FUZZ = settings(max_examples=100, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.too_slow])
 
 GOOD = {

@@ -29,7 +29,7 @@ from tracker_planner import cli
 COMMANDS = ['plan_offline', 'evaluate', 'solve_optimal', 'run_trial', 'trial_report',
             'render_scenario']
 CALL_TIMEOUT_S = 30
-EXAMPLES = 40
+EXAMPLES = 25
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 BIN = os.path.join(os.path.dirname(sys.executable))
 

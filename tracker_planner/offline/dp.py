@@ -261,13 +261,22 @@ class _Backward:
         self.nx = grid.nx
         self.free = free
         self.vis = vis_packed
-        self.allowed = allowed
         self.stencil = kernel.make_stencil(actions.displacements, grid.resolution)
+        if config.kernel == 'numba':
+            # obstacle nodes are +inf at every stage: only corner-cutting pairs need listing
+            self.blocked = kernel.blocked_lists(allowed, self.stencil, always_inf=~free)
+            self.allowed = None
+        else:
+            self.blocked = None
+            self.allowed = allowed
         self.feasibility = config.feasibility
         self.penalty = float(scenario.loss.visibility_penalty)
         self.costs = actions.costs
         self.dtype = np.dtype(config.precision)
-        self.backup = kernel.backup_numba if config.kernel == 'numba' else kernel.backup_numpy
+        self.use_numba = config.kernel == 'numba'
+        # stage cost off V_k: the penalty (or +inf in feasibility mode), +inf in obstacles
+        off = np.inf if self.feasibility else self.penalty
+        self.unseen_cost = np.where(free, off, np.inf).astype(self.dtype)
         self.visible_count: Optional[np.ndarray] = np.zeros(free.shape, dtype=np.int32)
         # the compact per-stage policy: action index per node (uint8 below 255 actions)
         dtype = np.uint8 if actions.count < 255 else np.uint16
@@ -275,17 +284,19 @@ class _Backward:
 
     def stage_cost(self, k: int) -> np.ndarray:
         """Return l_v at stage k per node: penalty (or +inf when feasibility) if not in V_k."""
-        vis = np.unpackbits(self.vis[k - 1], axis=1, count=self.nx).astype(bool)
+        vis = np.unpackbits(self.vis[k - 1], axis=1, count=self.nx).view(bool)
         if self.visible_count is not None:
             self.visible_count += vis
-        out = np.where(vis, 0.0, np.inf if self.feasibility else self.penalty)
-        out[~self.free] = np.inf
-        return out.astype(self.dtype)
+        # V_k holds free nodes only, so this equals penalty/inf off V_k and inf in obstacles
+        return np.where(vis, self.dtype.type(0), self.unseen_cost)
 
     def step(self, k: int, next_cost: np.ndarray) -> np.ndarray:
         """Return L*_k from L*_{k+1} (eq. (3)), storing the minimising action of stage k."""
-        return self.backup(next_cost, self.stencil, self.costs, self.allowed,
-                           self.stage_cost(k), self.policy[k - 1])
+        if self.use_numba:
+            return kernel.backup_numba(next_cost, self.stencil, self.costs, None,
+                                       self.stage_cost(k), self.policy[k - 1], self.blocked)
+        return kernel.backup_numpy(next_cost, self.stencil, self.costs, self.allowed,
+                                   self.stage_cost(k), self.policy[k - 1])
 
     def replay(self, k: int, next_cost: np.ndarray) -> np.ndarray:
         """Return L*_k again from L*_{k+1} and the stored policy (bit for bit, 1/A the work)."""
@@ -380,6 +391,7 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
             f'visibility {secs["seconds_visibility"]:.2f} s')
 
         back = _Backward(scenario, config, actions, allowed, vis, free, grid)
+        del allowed     # the numba kernel keeps only the short blocked lists
         k_final = back.k_final
         array_mb = n_cells * np.dtype(config.precision).itemsize / 1e6
         store_all = (k_final + 1) * array_mb <= config.store_budget_mb
@@ -396,7 +408,7 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
             else k_final
         back.visible_count = None
         back.allowed = None     # extraction checks segments exactly; free the masks
-        del allowed
+        back.blocked = None
         mode = 'all arrays kept' if store_all else f'checkpoints every {block} stages'
         say(f'dp {secs["seconds_dp"]:.2f} s ({mode})')
 

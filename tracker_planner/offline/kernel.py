@@ -3,10 +3,14 @@ Bellman backup kernels for eq. (3) with bilinear interpolation.
 
 For a fixed action the successor of every node is the node shifted by the
 same displacement, so interpolating L*_{k+1} at all successors is a weighted
-sum of (at most) four shifted slices of one padded array.  ``backup_numba``
-fuses all actions of one row into a single pass (cache-resident rows, SIMD
-inner loops); ``backup_numpy`` is the plain per-action numpy loop kept as the
-baseline for the benchmark and as a cross-check in the tests.
+sum of (at most) four shifted slices of one padded array with weights that
+are constants of the action.  ``backup_numba`` fuses all actions of one row
+into a single pass (cache-resident rows, branch-free SIMD inner loops over
+contiguous columns, a running minimum and its action); the whole-segment
+collision masks enter only as short per-action lists of the blocked nodes
+where masking changes anything (:func:`blocked_lists`).  ``backup_numpy`` is
+the plain per-action numpy loop kept as the baseline for the benchmark and as
+a cross-check in the tests.
 
 +inf rule: a successor whose interpolation stencil has a positive weight on
 an infinite node (obstacle, or unreachable) is itself +inf.  Zero-weight
@@ -17,6 +21,7 @@ obstacle next to it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import numba
 import numpy as np
@@ -61,61 +66,148 @@ def pad_edge(values: np.ndarray, pad: int) -> np.ndarray:
     return np.pad(values, pad, mode='edge')
 
 
-# fastmath stays off: the policy evaluation below must reproduce these sums bit for bit.
+@dataclass(frozen=True)
+class Blocked:
+    """
+    Per action and row, the nodes whose own action mask says "blocked".
+
+    CSR layout: the blocked columns of action a in row iy are
+    ``cols[row_ptr[a, iy]:row_ptr[a, iy + 1]]``.  Only nodes where masking
+    can change the result need to be listed (see :func:`blocked_lists`).
+    """
+
+    row_ptr: np.ndarray
+    cols: np.ndarray
+
+
+def blocked_lists(allowed: np.ndarray, stencil: Stencil,
+                  always_inf: Optional[np.ndarray] = None) -> Blocked:
+    """
+    Return the blocked (action, node) pairs of ``allowed`` (A, ny, nx) as :class:`Blocked`.
+
+    ``always_inf`` (ny, nx), if given, marks nodes where L*_{k+1} is +inf at
+    every stage (obstacle nodes).  Pairs whose start is such a node, or whose
+    successor stencil has a positive weight on one (clamped lookup, as the
+    kernel), get +inf anyway and are left out, so the lists hold only segments
+    that cut an obstacle between two usable nodes (a few % of the pairs).
+    """
+    n_act, ny, nx = allowed.shape
+    blocked = allowed == 0
+    if always_inf is not None:
+        usable = ~np.asarray(always_inf, dtype=bool)
+        pad = stencil.pad
+        up = np.pad(usable, pad, mode='edge')
+        for a in range(n_act):
+            reach = usable.copy()
+            r0, c0 = pad + stencil.fy[a], pad + stencil.fx[a]
+            for n, (dy, dx) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
+                if stencil.w[a, n] > 0:
+                    reach &= up[r0 + dy:r0 + dy + ny, c0 + dx:c0 + dx + nx]
+            blocked[a] &= reach
+    a_idx, iy, ix = np.nonzero(blocked)
+    counts = np.bincount(a_idx * ny + iy, minlength=n_act * ny)
+    row_ptr = np.zeros(n_act * ny + 1, dtype=np.int64)
+    np.cumsum(counts, out=row_ptr[1:])
+    starts = row_ptr[:-1].reshape(n_act, ny)
+    ptr = np.empty((n_act, ny + 1), dtype=np.int64)
+    ptr[:, :ny] = starts
+    ptr[:, ny] = row_ptr[ny::ny]
+    return Blocked(row_ptr=ptr, cols=ix.astype(np.int64))
+
+
+# fastmath stays off: the policy evaluation below must reproduce these sums bit for bit
+# (and without it LLVM does not contract to FMA).  The inner loops run over contiguous
+# row slices with no mask and no branch, so LLVM vectorises them; blocked (action, node)
+# pairs are handled outside the loop by saving and restoring the running minimum there.
 @numba.njit(cache=True, nogil=True)
-def _backup_rows(padded, pad, fy, fx, w, kind, cost, allowed, stage_cost, out,
+def _backup_rows(padded, pad, fy, fx, w, kind, cost, row_ptr, cols, stage_cost, out,
                  policy, none):  # noqa: C901
     ny, nx = out.shape
     n_act = cost.shape[0]
     best = np.empty(nx, dtype=out.dtype)
     arg = np.empty(nx, dtype=np.int32)
+    save_b = np.empty(nx, dtype=out.dtype)
+    save_a = np.empty(nx, dtype=np.int32)
+    inf = np.inf
     for iy in range(ny):
-        for ix in range(nx):
-            best[ix] = np.inf
-            arg[ix] = 0
+        srow = stage_cost[iy]
+        orow = out[iy]
+        prow = policy[iy]
+        # only the span of nodes with a finite stage cost can end finite
+        lo = 0
+        while lo < nx and not srow[lo] < inf:
+            lo += 1
+        hi = nx
+        while hi > lo and not srow[hi - 1] < inf:
+            hi -= 1
+        for ix in range(lo):
+            orow[ix] = inf
+            prow[ix] = none
+        for ix in range(hi, nx):
+            orow[ix] = inf
+            prow[ix] = none
+        n = hi - lo
+        if n == 0:
+            continue
+        b = best[:n]
+        g = arg[:n]
+        for j in range(n):
+            b[j] = inf
+            g[j] = 0
         for a in range(n_act):
             r0 = iy + pad + fy[a]
-            c0 = pad + fx[a]
-            p0 = padded[r0]
-            p1 = padded[r0 + 1]
-            ok = allowed[a, iy]
+            c0 = pad + fx[a] + lo
+            p0 = padded[r0, c0:c0 + n + 1]
+            p1 = padded[r0 + 1, c0:c0 + n + 1]
+            s = row_ptr[a, iy]
+            e = row_ptr[a, iy + 1]
+            m = 0
+            for t in range(s, e):
+                j = cols[t] - lo
+                if 0 <= j < n:
+                    save_b[m] = b[j]
+                    save_a[m] = g[j]
+                    m += 1
             c = cost[a]
             k = kind[a]
+            w0 = w[a, 0]
+            w1 = w[a, 1]
+            w2 = w[a, 2]
+            w3 = w[a, 3]
             if k == 0:
-                for ix in range(nx):
-                    v = c + p0[c0 + ix]
-                    v = v if ok[ix] != 0 else np.inf
-                    better = v < best[ix]
-                    best[ix] = v if better else best[ix]
-                    arg[ix] = a if better else arg[ix]
+                for j in range(n):
+                    v = c + p0[j]
+                    better = v < b[j]
+                    b[j] = v if better else b[j]
+                    g[j] = a if better else g[j]
             elif k == 1:
-                w0, w1 = w[a, 0], w[a, 1]
-                for ix in range(nx):
-                    v = c + w0 * p0[c0 + ix] + w1 * p0[c0 + ix + 1]
-                    v = v if ok[ix] != 0 else np.inf
-                    better = v < best[ix]
-                    best[ix] = v if better else best[ix]
-                    arg[ix] = a if better else arg[ix]
+                for j in range(n):
+                    v = c + w0 * p0[j] + w1 * p0[j + 1]
+                    better = v < b[j]
+                    b[j] = v if better else b[j]
+                    g[j] = a if better else g[j]
             elif k == 2:
-                w0, w2 = w[a, 0], w[a, 2]
-                for ix in range(nx):
-                    v = c + w0 * p0[c0 + ix] + w2 * p1[c0 + ix]
-                    v = v if ok[ix] != 0 else np.inf
-                    better = v < best[ix]
-                    best[ix] = v if better else best[ix]
-                    arg[ix] = a if better else arg[ix]
+                for j in range(n):
+                    v = c + w0 * p0[j] + w2 * p1[j]
+                    better = v < b[j]
+                    b[j] = v if better else b[j]
+                    g[j] = a if better else g[j]
             else:
-                w0, w1, w2, w3 = w[a, 0], w[a, 1], w[a, 2], w[a, 3]
-                for ix in range(nx):
-                    v = (c + w0 * p0[c0 + ix] + w1 * p0[c0 + ix + 1]
-                         + w2 * p1[c0 + ix] + w3 * p1[c0 + ix + 1])
-                    v = v if ok[ix] != 0 else np.inf
-                    better = v < best[ix]
-                    best[ix] = v if better else best[ix]
-                    arg[ix] = a if better else arg[ix]
-        for ix in range(nx):
-            out[iy, ix] = stage_cost[iy, ix] + best[ix]
-            policy[iy, ix] = arg[ix] if best[ix] < np.inf else none
+                for j in range(n):
+                    v = c + w0 * p0[j] + w1 * p0[j + 1] + w2 * p1[j] + w3 * p1[j + 1]
+                    better = v < b[j]
+                    b[j] = v if better else b[j]
+                    g[j] = a if better else g[j]
+            m = 0
+            for t in range(s, e):
+                j = cols[t] - lo
+                if 0 <= j < n:
+                    b[j] = save_b[m]
+                    g[j] = save_a[m]
+                    m += 1
+        for j in range(n):
+            orow[lo + j] = srow[lo + j] + b[j]
+            prow[lo + j] = g[j] if b[j] < inf else none
 
 
 @numba.njit(cache=True, nogil=True)
@@ -144,22 +236,27 @@ def _evaluate_rows(padded, pad, fy, fx, w, kind, cost, policy, stage_cost, out, 
 
 
 def backup_numba(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
-                 allowed: np.ndarray, stage_cost: np.ndarray,
-                 policy: np.ndarray) -> np.ndarray:
+                 allowed: Optional[np.ndarray], stage_cost: np.ndarray,
+                 policy: np.ndarray, blocked: Optional[Blocked] = None) -> np.ndarray:
     """
     Return L*_k = stage_cost + min_a (cost_a + L*_{k+1}(node + d_a)) over allowed actions.
 
-    ``next_cost`` (ny, nx) float64, ``allowed`` uint8 (A, ny, nx), ``stage_cost``
-    (ny, nx) float64 (+inf in obstacles).  Nodes with no allowed action get +inf.
-    The minimising action (the first on ties; the dtype's maximum where every
-    action is +inf) is written to ``policy`` (ny, nx), an unsigned integer
-    array with room for A + 1 values.
+    ``next_cost`` (ny, nx) float64 or float32, ``allowed`` uint8 (A, ny, nx)
+    (or None when ``blocked``, the same masks as :func:`blocked_lists`, is
+    given), ``stage_cost`` (ny, nx) (+inf in obstacles).  Nodes with no
+    allowed action, or an infinite stage cost, get +inf.  The minimising
+    action (the first on ties; the dtype's maximum where the result is +inf
+    because every action is, or at nodes outside the row's span of finite
+    stage costs) is written to ``policy`` (ny, nx), an unsigned integer array
+    with room for A + 1 values.
     """
     dtype = next_cost.dtype
+    if blocked is None:
+        blocked = blocked_lists(allowed, stencil)
     out = np.empty_like(next_cost)
     padded = pad_edge(next_cost, stencil.pad)
     _backup_rows(padded, stencil.pad, stencil.fy, stencil.fx, stencil.w.astype(dtype),
-                 stencil.kind, np.asarray(cost, dtype=dtype), allowed,
+                 stencil.kind, np.asarray(cost, dtype=dtype), blocked.row_ptr, blocked.cols,
                  stage_cost.astype(dtype, copy=False), out, policy,
                  np.iinfo(policy.dtype).max)
     return out

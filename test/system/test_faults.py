@@ -410,7 +410,14 @@ def _watchdog_limits():
     accel = float(params.get('max_accel_mps2', 0.0) or 0.0)
     if accel <= 0:
         accel = load_scenario(REPO / 'config' / 'scenarios' / 'default.yaml').observer.max_accel
-    return float(params.get('cmd_timeout_s', 0.5)), accel
+    # The watchdog brakes at watchdog_decel_mps2 (never below max_accel), and the World
+    # at most at its braking limit (WorldConfig.default_max_decel_mps2, never below
+    # max_accel); the older driver without that parameter braked at max_accel.
+    from sim_world.world import WorldConfig
+    watchdog = float(params.get('watchdog_decel_mps2', accel) or accel)
+    world = max(accel, getattr(WorldConfig(), 'default_max_decel_mps2', accel))
+    decel = min(max(watchdog, accel), world)
+    return float(params.get('cmd_timeout_s', 0.5)), decel
 
 
 @needs_trial

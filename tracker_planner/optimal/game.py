@@ -138,10 +138,10 @@ def move_offsets(reach_cells: float, metric: str) -> np.ndarray:
     >>> move_offsets(1.0, 'chebyshev').shape
     (9, 2)
     """
-    r = int(math.floor(reach_cells + 1e-9))
+    r = int(math.floor(reach_cells + 1e-6))
     d = np.array([(dx, dy) for dy in range(-r, r + 1) for dx in range(-r, r + 1)], dtype=int)
     norm = np.abs(d).max(axis=1) if metric == 'chebyshev' else np.hypot(d[:, 0], d[:, 1])
-    d = d[norm <= reach_cells + 1e-9]
+    d = d[norm <= reach_cells + 1e-6]
     length = np.hypot(d[:, 0], d[:, 1])
     angle = np.mod(np.arctan2(d[:, 1], d[:, 0]), 2 * np.pi)
     return d[np.lexsort((angle, length))]

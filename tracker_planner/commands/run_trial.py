@@ -494,13 +494,19 @@ class Trial:
         return out
 
     def stop_all(self) -> None:
-        """Stop everything but the recorder, then the recorder, escalating signals."""
+        """
+        Stop the recorder, then everything else, escalating signals.
+
+        The recorder goes first: on SIGINT it drains its queues up to that
+        moment while the publishers still exist (a middleware may drop the
+        queued samples of a publisher that has gone).
+        """
         self.final_usage = self.usage()
         recorder = [c for c in self.children if c.spec.name == 'recorder_node']
         others = [c for c in self.children if c not in recorder]
         try:
-            self.stop(others)
             self.stop(recorder)
+            self.stop(others)
         finally:  # whatever happened above (a second Ctrl-C, ...): nothing survives
             for child in self.children:
                 child.signal(signal.SIGKILL)

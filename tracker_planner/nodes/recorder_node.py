@@ -30,10 +30,13 @@ from tracker_planner.trial.metrics import SCENARIO_KEY, STRATEGY_KEY
 
 #: Subscription depth: deep enough that a slow disk write drops nothing reliable.
 RECORD_DEPTH = 100
-#: On shutdown, keep draining until no message came for this long (s) ...
+#: On shutdown, keep draining until caught up with the signal time, or no message
+#: came for this long (s) ...
 DRAIN_QUIET_S = 0.3
 #: ... but never longer than this (s).
-DRAIN_MAX_S = 3.0
+DRAIN_MAX_S = 5.0
+#: Once caught up on one topic, take what the other topics still queue for this long (s).
+DRAIN_TAIL_S = 0.2
 
 
 def _qos_time(duration) -> QosTime:
@@ -135,6 +138,7 @@ class RecorderNode(Node):
         self.store = jazzy_typestore()
         self.subs: dict[str, object] = {}
         self.received = 0
+        self.last_stamp_ns = 0
         self.skipped: set[str] = set()
         # Wall-clock timers: discovery and file rolling must not wait for /clock.
         self.create_timer(discovery_period_s, self.discover, clock=self.system_clock)
@@ -180,6 +184,7 @@ class RecorderNode(Node):
                 t_ns = info.get(key) or self.system_clock.now().nanoseconds
             self.writer.write(topic, t_ns, raw)
             self.received += 1
+            self.last_stamp_ns = t_ns
         return callback
 
     def roll(self) -> None:
@@ -202,12 +207,15 @@ def main(args=None) -> int:
 
     rclpy's own signal handler would shut the context down at once and lose
     the messages still queued in the middleware, so the recorder handles the
-    signals itself and keeps taking messages until none arrives for
-    DRAIN_QUIET_S (at most DRAIN_MAX_S).
+    signals itself. It then keeps taking messages until it has caught up with
+    the moment of the signal (a message published or received after it, with
+    ``stamp_source`` publish/receive), or until none came for DRAIN_QUIET_S,
+    at most DRAIN_MAX_S. Stop the recorder before the publishers: a middleware
+    may drop the queued samples of a publisher that has gone.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     stop = []
-    previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(signum))
+    previous = {sig: signal.signal(sig, lambda signum, frame: stop.append(time.time_ns()))
                 for sig in (signal.SIGINT, signal.SIGTERM)}
     node = None
     try:
@@ -216,13 +224,19 @@ def main(args=None) -> int:
         executor.add_node(node)
         while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
+        stop_ns = stop[0] if stop else time.time_ns()
+        wall_stamps = node.stamp_source in ('publish', 'receive')
         deadline = time.monotonic() + DRAIN_MAX_S
         quiet_since, seen = time.monotonic(), node.received
         while rclpy.ok() and time.monotonic() < deadline and \
-                time.monotonic() - quiet_since < DRAIN_QUIET_S:
+                time.monotonic() - quiet_since < DRAIN_QUIET_S and \
+                not (wall_stamps and node.last_stamp_ns >= stop_ns):
             executor.spin_once(timeout_sec=0.02)
             if node.received != seen:
                 quiet_since, seen = time.monotonic(), node.received
+        tail_end = min(deadline, time.monotonic() + DRAIN_TAIL_S)
+        while rclpy.ok() and time.monotonic() < tail_end:
+            executor.spin_once(timeout_sec=0.02)  # the other topics' last backlog
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:

@@ -129,10 +129,9 @@ class SplitBagWriter:
         self._seg_count += 1
         self._seg_start_ns = min(self._seg_start_ns, int(t_ns))
         self._seg_end_ns = max(self._seg_end_ns, int(t_ns))
-        if self._seg_end_ns - self._seg_start_ns >= self.split_period_s * 1e9:
-            self._close_segment()  # the open file already spans split_period_s of data
-        else:
-            self.poll()
+        # Roll on wall time only: with a backlog, messages of different topics carry
+        # times far apart, and rolling on their span would close a file per message.
+        self.poll()
 
     def poll(self) -> None:
         """Close the open file once it is ``split_period_s`` old (call periodically)."""

@@ -8,5 +8,11 @@
     max_speed_mps: 0.0           # <= 0: the scenario robot's max_speed
     max_accel_mps2: 0.0          # <= 0: the scenario robot's max_accel
     max_steer_rate_radps: 0.0    # <= 0: the scenario robot's max_turn_rate
-    cmd_timeout_s: 0.5           # watchdog: ramp to a stop without cmd_vel
+    # Watchdog: without cmd_vel for cmd_timeout_s, brake to a stop at watchdog_decel_mps2
+    # (may exceed max_accel; the World brakes at up to 4 m/s^2). 0.2 s = two periods of
+    # the 10 Hz controller; with 4 m/s^2 a robot at 0.6 m/s stops 0.2 + 0.6 / 4 = 0.35 s
+    # (+ <= 1 control period) after its last command (issue 8: <= 0.5 s; issue 4's 0.5 s
+    # timeout alone would use up that budget).
+    cmd_timeout_s: 0.2
+    watchdog_decel_mps2: 4.0
     control_period_s: 0.05

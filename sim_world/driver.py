@@ -4,7 +4,18 @@ The low-level drive limiter behind ``driver_node`` (the paper's control driver).
 It turns requested (speed, steer rate) commands into limited ones: speed within
 +-max_speed, changing by at most max_accel per second, steer rate within
 +-max_steer_rate. A watchdog replaces a command older than ``timeout_s`` by a
-stop request, so the speed ramps down to zero at the acceleration limit.
+stop request and brakes at ``watchdog_decel_mps2`` (an emergency stop, allowed to
+exceed the normal ramp limit; the World brakes at up to
+``WorldConfig.default_max_decel_mps2``).
+
+Commanded slow-downs keep the normal ``max_accel`` ramp on purpose: the
+controller (``tracker_planner.control``) plans its stops with max_accel, and a
+live controller that wants to stop sooner can say so; only a silent one needs the
+emergency brake. The defaults (timeout 0.2 s, 4 m/s^2) stop a robot from the
+0.6 m/s top speed 0.2 + 0.6 / 4 = 0.35 s after its last command, plus up to one
+driver period (0.05 s) until the timeout is noticed and a few ms of transport:
+inside issue 8's 0.5 s. (With 3 m/s^2 the worst case, 0.45 s + transport, measured
+0.46 s through sim_node, left no margin.)
 """
 
 from __future__ import annotations
@@ -16,12 +27,20 @@ from typing import Optional
 
 @dataclass(frozen=True)
 class DriveLimits:
-    """Limits of one robot's drive (+inf means unlimited)."""
+    """
+    Limits of one robot's drive (+inf means unlimited).
+
+    ``timeout_s`` defaults to 0.2 s, two periods of the 10 Hz controller (issue 4
+    gave 0.5 s as an example; issue 8 needs the stop within 0.5 s in all).
+    ``watchdog_decel_mps2`` is the braking deceleration after a timeout; the
+    effective value is never below ``max_accel_mps2``.
+    """
 
     max_speed_mps: float
     max_accel_mps2: float = math.inf
     max_steer_rate_radps: float = math.inf
-    timeout_s: float = 0.5
+    timeout_s: float = 0.2
+    watchdog_decel_mps2: float = 4.0
 
 
 class DriveLimiter:
@@ -30,8 +49,10 @@ class DriveLimiter:
 
     ``update(t_s)`` is called periodically with the current time; ``request``
     stores a new command. Guarantees: |speed| <= max_speed,
-    |speed change| <= max_accel * (t - t_prev), |steer rate| <= max_steer_rate,
-    and a target of (0, 0) once no request arrived for more than ``timeout_s``.
+    |speed change| <= max_accel * (t - t_prev) while a fresh command is followed,
+    |steer rate| <= max_steer_rate, and once no request arrived for more than
+    ``timeout_s`` a target of (0, 0) reached at
+    max(watchdog_decel, max_accel) * (t - t_prev) per update, never past zero.
     """
 
     def __init__(self, limits: DriveLimits) -> None:
@@ -58,9 +79,15 @@ class DriveLimiter:
         if self._t is not None and t_s < self._t:
             dt = 0.0  # time jumped back (sim restarted): hold, then continue
         self._t = t_s
-        v_req, w_req = (0.0, 0.0) if self.timed_out(t_s) else self._cmd
+        if self.timed_out(t_s):
+            # Emergency stop: brake toward zero, possibly harder than the ramp limit.
+            step = max(lim.watchdog_decel_mps2, lim.max_accel_mps2) * dt if dt > 0 else 0.0
+            self.speed_mps -= min(max(self.speed_mps, -step), step)
+            self.steer_rate_radps = 0.0
+            return self.speed_mps, self.steer_rate_radps
+        v_req, w_req = self._cmd
         v_req = min(max(v_req, -lim.max_speed_mps), lim.max_speed_mps)
-        step = lim.max_accel_mps2 * dt
+        step = lim.max_accel_mps2 * dt if dt > 0 else 0.0
         self.speed_mps += min(max(v_req - self.speed_mps, -step), step)
         self.steer_rate_radps = min(max(w_req, -lim.max_steer_rate_radps),
                                     lim.max_steer_rate_radps)

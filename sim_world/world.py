@@ -12,8 +12,11 @@ Model (issue 4; the paper's Sec. 5 experiments used two Nomad 200 robots):
 - Synchro drive: the command is ``(speed_mps, steer_rate_radps)``. The robot
   translates along its steering direction; the steering direction turns at the
   commanded rate clipped to ``max_turn_rate``; the speed moves toward the command
-  by at most ``max_accel * dt`` per substep and is clipped to ``max_speed``
-  (reverse allowed, same bound). The turret (= ``base_link`` yaw) follows the
+  by at most ``max_accel * dt`` per substep while its magnitude grows and by at
+  most ``max_decel * dt`` while it shrinks (braking: a real base brakes harder
+  than it accelerates), and is clipped to ``max_speed`` (reverse allowed, same
+  bound). Braking never crosses zero within a substep; reversing then
+  accelerates. The turret (= ``base_link`` yaw) follows the
   steering plus a turret offset that only changes when ``turret_rate_radps`` is
   commanded.
 - Wheel odometry integrates the measured motion with configurable noise and
@@ -75,6 +78,11 @@ class WorldConfig:
 
     Robot limits given as +inf in the scenario fall back to the Nomad 200
     defaults here (``default_max_accel_mps2``, ``default_max_turn_rate_radps``).
+    The braking limit is ``max(default_max_decel_mps2, max_accel)`` for every robot
+    (the scenario has no braking key): a robot always brakes at least as hard as
+    it accelerates. The 4 m/s^2 default (0.4 g, below the ~6 m/s^2 at which a
+    0.25 m radius base with its centre of mass ~0.4 m high would tip) lets the
+    driver's watchdog stop a robot from the 0.6 m/s top speed in 0.15 s (issue 8).
     """
 
     substep_s: float = 0.02
@@ -83,6 +91,7 @@ class WorldConfig:
     odom_dist_scale_error: float = 0.0
     odom_yaw_drift_radps: float = 0.0
     default_max_accel_mps2: float = 1.0
+    default_max_decel_mps2: float = 4.0
     default_max_turn_rate_radps: float = 2.0
     solver_iterations: int = 10
     collision_slop_m: float = 0.001
@@ -125,6 +134,7 @@ class _Robot:
     max_accel: float
     max_turn_rate: float
     steer: float
+    max_decel: float = math.inf
     turret_offset: float = 0.0
     speed: float = 0.0
     steer_rate: float = 0.0
@@ -141,6 +151,20 @@ class _Robot:
     travelled_m: float = 0.0
     odom_v: float = 0.0
     odom_w: float = 0.0
+
+
+def _ramp_speed(speed: float, target: float, accel_step: float, decel_step: float) -> float:
+    """
+    Return the drive speed after one substep toward ``target``.
+
+    While the magnitude shrinks (braking) the speed changes by at most
+    ``decel_step`` and stops at zero; otherwise by at most ``accel_step``.
+    """
+    if speed > 0.0 and target < speed:
+        return max(speed - decel_step, target, 0.0)
+    if speed < 0.0 and target > speed:
+        return min(speed + decel_step, target, 0.0)
+    return speed + min(max(target - speed, -accel_step), accel_step)
 
 
 def _velocity_control(robot: _Robot):
@@ -211,7 +235,8 @@ class World:
             turn = spec.max_turn_rate if math.isfinite(spec.max_turn_rate) \
                 else self.config.default_max_turn_rate_radps
             robot = _Robot(spec=spec, body=body, shape=shape, max_speed=spec.max_speed,
-                           max_accel=accel, max_turn_rate=turn, steer=float(spec.heading))
+                           max_accel=accel, max_turn_rate=turn, steer=float(spec.heading),
+                           max_decel=max(accel, self.config.default_max_decel_mps2))
             robot.odom = [float(start[0]), float(start[1]), float(spec.heading)]
             robot.prev_steer = robot.steer
             robot.px, robot.py = float(start[0]), float(start[1])
@@ -253,8 +278,7 @@ class World:
         robots = self._robots.values()
         for r in robots:
             target = min(max(r.cmd_speed, -r.max_speed), r.max_speed)
-            dv = min(max(target - r.speed, -r.max_accel * h), r.max_accel * h)
-            r.speed += dv
+            r.speed = _ramp_speed(r.speed, target, r.max_accel * h, r.max_decel * h)
             r.steer_rate = min(max(r.cmd_steer_rate, -r.max_turn_rate), r.max_turn_rate)
             r.steer = wrap_angle(r.steer + r.steer_rate * h)
             if r.cmd_turret_rate:
@@ -328,6 +352,10 @@ class World:
         """Return the effective (max_speed_mps, max_accel_mps2, max_turn_rate_radps)."""
         r = self._robots[robot]
         return r.max_speed, r.max_accel, r.max_turn_rate
+
+    def max_decel(self, robot: str) -> float:
+        """Return the effective braking limit (m/s^2) of a robot."""
+        return self._robots[robot].max_decel
 
     def set_pose(self, robot: str, x_m: float, y_m: float, yaw_rad: float) -> None:
         """Teleport a robot (stopped, turret aligned); its odometry restarts there."""

@@ -5,6 +5,7 @@ import math
 import numpy as np
 import pytest
 from sim_world import geometry
+from sim_world.driver import DriveLimiter, DriveLimits
 from sim_world.world import World, WorldConfig
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario, scenario_from_dict
@@ -81,11 +82,22 @@ def test_speed_accel_and_steer_limits_hold():
         speeds.append(s.speed_mps)
     assert speeds[-1] == pytest.approx(0.6)
     assert speeds[50] == pytest.approx(0.5 * 0.51, abs=1e-6)  # still accelerating
+    # Braking uses the separate (harder) limit, stops at zero, then reverses at max_accel.
+    decel = world.max_decel('observer')
+    assert decel == pytest.approx(WorldConfig().default_max_decel_mps2) and decel > 0.5
     world.command('observer', -10.0, 0.0)
-    for _ in range(10):
-        before = world.state('observer').speed_mps
+    trace = [world.state('observer').speed_mps]
+    for _ in range(60):
         world.step(0.01)
-        assert before - world.state('observer').speed_mps <= 0.5 * 0.01 + 1e-9
+        trace.append(world.state('observer').speed_mps)
+    for before, after in zip(trace, trace[1:]):
+        if before > 0:
+            assert before - after <= decel * 0.01 + 1e-9 and after >= 0.0
+        else:
+            assert before - after <= 0.5 * 0.01 + 1e-9
+    stop = next(k for k, v in enumerate(trace) if v == 0.0)
+    assert stop == math.ceil(0.6 / (decel * 0.01) - 1e-9)  # braked at the braking limit
+    assert trace[-1] < -0.1                                 # then reversed
 
 
 def test_turn_rate_gives_expected_heading():
@@ -175,3 +187,62 @@ def test_turret_turns_independently_of_the_steering():
     pose, twist = world.odometry('observer')
     assert pose.yaw_rad == pytest.approx(1.0)
     assert twist.omega_radps == pytest.approx(0.5)
+
+
+def test_braking_limit_is_never_below_the_acceleration_limit():
+    world = World(open_room(max_accel=100.0), config=QUIET)
+    assert world.max_decel('observer') == 100.0
+    world = World(open_room(max_accel=0.5), config=WorldConfig(default_max_decel_mps2=2.0))
+    assert world.max_decel('target') == 2.0
+
+
+def test_driver_ramps_commanded_slowdowns_at_max_accel():
+    lim = DriveLimiter(DriveLimits(0.6, max_accel_mps2=0.8, max_steer_rate_radps=1.0))
+    t, out = 0.0, []
+    for _ in range(30):
+        lim.request(t, 0.6, 0.0)
+        out.append(lim.update(t)[0])
+        t += 0.05
+    assert out[-1] == pytest.approx(0.6)
+    for _ in range(10):
+        lim.request(t, 0.0, 0.0)  # a live controller asking for a stop
+        out.append(lim.update(t)[0])
+        t += 0.05
+    steps = [a - b for a, b in zip(out[29:], out[30:])]
+    assert max(steps) == pytest.approx(0.8 * 0.05) and out[-1] > 0.0
+
+
+def _watchdog_stop_after_last_command(limits):
+    """
+    Drive a World at top speed through a DriveLimiter, then go silent.
+
+    Sim time in 10 ms ticks: the controller commands 0.6 m/s at 10 Hz until 3 s,
+    the driver updates at 20 Hz (its default period). Return (seconds from the
+    last command until the robot's drive speed is 0, speed at the last command).
+    """
+    world = World(open_room(max_accel=0.8, max_speed=0.6), config=QUIET)
+    lim = DriveLimiter(limits)
+    last_cmd_s, speed_at_last = None, None
+    for k in range(600):
+        t = k * 0.01
+        if k < 300 and k % 10 == 0:
+            lim.request(t, 0.6, 0.0)
+            last_cmd_s, speed_at_last = t, world.state('observer').speed_mps
+        if k % 5 == 0:
+            world.command('observer', *lim.update(t))
+        if k > 300 and world.state('observer').speed_mps == 0.0:
+            return t - last_cmd_s, speed_at_last
+        world.step(0.01)
+    return math.inf, speed_at_last
+
+
+def test_watchdog_stops_a_robot_at_top_speed_within_half_a_second():
+    delay, speed = _watchdog_stop_after_last_command(DriveLimits(0.6, 0.8, 1.0))
+    print(f'\nwatchdog stop (core, default limits): {delay:.3f} s after the last command '
+          f'at {speed:.3f} m/s')
+    assert speed == pytest.approx(0.6)
+    assert delay <= 0.5
+    # the same controller loss with the old design (0.5 s, braking at max_accel) is too slow
+    delay_old, _ = _watchdog_stop_after_last_command(
+        DriveLimits(0.6, 0.8, 1.0, timeout_s=0.5, watchdog_decel_mps2=0.8))
+    assert delay_old > 1.0

@@ -144,13 +144,49 @@ def test_driver_limits_and_watchdog_ramps_to_stop(ros_context, executor):
     assert out[-1].angular.z == pytest.approx(-1.0)
     speeds = [m.linear.x for m in out]
     assert max(speeds) <= 0.5 + 1e-9
-    # silence: the watchdog ramps the speed down to zero (not a jump) and stops turning
+    # silence: the watchdog brakes the speed down to zero (a ramp, not a jump, at
+    # watchdog_decel_mps2 = 4 m/s^2 > max_accel: 0.08 m/s per 0.02 s period)
     n0 = len(out)
     assert spin_until(executor, lambda: out[-1].linear.x == 0.0)
     tail = [m.linear.x for m in out[n0 - 1:]]
     assert all(b <= a + 1e-12 for a, b in zip(tail, tail[1:]))
     assert sum(1 for v in tail if 0.0 < v < 0.5) >= 2           # intermediate ramp values
+    assert max(a - b for a, b in zip(tail, tail[1:])) > 1.0 * 0.02 * 1.5  # harder than accel
     assert out[-1].angular.z == 0.0
+
+
+def test_driver_watchdog_stops_the_sim_robot_at_top_speed_within_half_a_second(
+        ros_context, executor):
+    # sim_node + observer driver_node with its shipped defaults (config/driver_node.yaml
+    # values are the declared defaults), all on sim time; the test is the controller.
+    # A slow real-time factor keeps sim_node's catch-up bursts short on a loaded machine.
+    sim = SimNode(context=ros_context, parameter_overrides=[_param('real_time_factor', 0.5)])
+    driver = DriverNode(context=ros_context, namespace='/observer',
+                        parameter_overrides=[_param('use_sim_time', True)])
+    talker = Node('controller', context=ros_context)
+    pub = talker.create_publisher(Twist, '/observer/cmd_vel', COMMAND_QOS)
+    for n in (sim, driver, talker):
+        executor.add_node(n)
+    assert driver.limiter.limits.timeout_s == pytest.approx(0.2)
+    top = sim.world.limits('observer')[0]
+    cmd = Twist()
+    cmd.linear.x = top
+    last_cmd_s = -1.0
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline and sim.world.state('observer').speed_mps < top - 1e-9:
+        if sim.world.time_s - last_cmd_s >= 0.1 - 1e-9:  # 10 Hz in sim time
+            pub.publish(cmd)
+            last_cmd_s = sim.world.time_s
+        executor.spin_once(timeout_sec=0.01)
+    assert sim.world.state('observer').speed_mps == pytest.approx(top)
+    pub.publish(cmd)
+    last_cmd_s = sim.world.time_s  # then silence: the controller is gone
+    assert spin_until(executor, lambda: sim.world.state('observer').speed_mps == 0.0)
+    delay_s = sim.world.time_s - last_cmd_s
+    print(f'\nwatchdog stop (sim_node + driver_node): {delay_s:.3f} sim s after the last '
+          f'command at {top:g} m/s')
+    assert delay_s <= 0.5
+    assert driver.limiter.speed_mps == 0.0 and driver.limiter.steer_rate_radps == 0.0
 
 
 @pytest.fixture

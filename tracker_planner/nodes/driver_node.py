@@ -4,8 +4,10 @@ driver_node: the low-level drive driver of one robot (run it in /observer or /ta
 Subscribes ``cmd_vel`` and publishes the limited ``drive/cmd_vel`` (relative names,
 so the namespace picks the robot) every ``control_period_s``: speed, acceleration
 and steering-rate limits (``sim_world.driver.DriveLimiter``), and a watchdog that
-ramps to a stop when no command arrived within ``cmd_timeout_s``. Timers and the
-watchdog use the node clock, so with ``use_sim_time`` it follows /clock.
+brakes to a stop at ``watchdog_decel_mps2`` when no command arrived within
+``cmd_timeout_s`` (0.2 s = two periods of the 10 Hz controller, 4 m/s^2: a stop
+from 0.6 m/s about 0.35-0.42 s after the last command, issue 8: <= 0.5 s). Timers and the watchdog
+use the node clock, so with ``use_sim_time`` it follows /clock.
 """
 
 from __future__ import annotations
@@ -39,8 +41,12 @@ class DriverNode(Node):
                                   'Acceleration limit (m/s^2); <= 0 = scenario max_accel.'))
         max_rate = float(declare(self, 'max_steer_rate_radps', 0.0,
                                  'Steering-rate limit (rad/s); <= 0 = scenario max_turn_rate.'))
-        timeout = float(declare(self, 'cmd_timeout_s', 0.5,
-                                'Watchdog: ramp to a stop when no cmd_vel within this (s).'))
+        timeout = float(declare(self, 'cmd_timeout_s', 0.2,
+                                'Watchdog: brake to a stop when no cmd_vel within this (s; '
+                                '0.2 = two periods of the 10 Hz controller).'))
+        decel = float(declare(self, 'watchdog_decel_mps2', 4.0,
+                              'Watchdog braking deceleration (m/s^2), may exceed the normal '
+                              'ramp limit; never below max_accel_mps2.'))
         period = float(declare(self, 'control_period_s', 0.05,
                                'Period of drive/cmd_vel (s, node clock).'))
         if max_speed <= 0 or max_accel <= 0 or max_rate <= 0:
@@ -53,14 +59,20 @@ class DriverNode(Node):
             max_speed = max_speed if max_speed > 0 else spec.max_speed
             max_accel = max_accel if max_accel > 0 else spec.max_accel
             max_rate = max_rate if max_rate > 0 else spec.max_turn_rate
-        self.limiter = DriveLimiter(DriveLimits(max_speed, max_accel, max_rate, timeout))
+        if not (math.isfinite(timeout) and timeout > 0 and decel > 0):
+            message = (f'driver_node: cmd_timeout_s ({timeout}) and watchdog_decel_mps2 '
+                       f'({decel}) must be > 0')
+            self.get_logger().error(message)
+            raise ValueError(message)
+        self.limiter = DriveLimiter(DriveLimits(max_speed, max_accel, max_rate, timeout, decel))
         self.pub = self.create_publisher(RosTwist, 'drive/cmd_vel', COMMAND_QOS)
         self.create_subscription(RosTwist, 'cmd_vel', self.on_cmd, COMMAND_QOS)
         self.timer = self.create_timer(period, self.on_timer)
-        self._stopped_logged = False
+        self._watchdog_on = False
         self.get_logger().info(
             f'driver_node for {robot}: max_speed {max_speed:g} m/s, max_accel {max_accel:g}, '
-            f'max_steer_rate {max_rate:g} rad/s, timeout {timeout:g} s')
+            f'max_steer_rate {max_rate:g} rad/s, timeout {timeout:g} s, '
+            f'watchdog_decel {decel:g} m/s^2')
 
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
@@ -76,7 +88,13 @@ class DriverNode(Node):
 
     def on_timer(self) -> None:
         """Publish the limited command."""
-        speed, rate = self.limiter.update(self._now_s())
+        now = self._now_s()
+        timed_out = self.limiter.timed_out(now)
+        if timed_out and not self._watchdog_on and self.limiter.speed_mps != 0.0:
+            warn_throttled(self, f'{self.resolve_topic_name("cmd_vel")}: no command for '
+                           f'{self.limiter.limits.timeout_s:g} s: watchdog stop')
+        self._watchdog_on = timed_out
+        speed, rate = self.limiter.update(now)
         if math.isfinite(speed) and math.isfinite(rate):
             self.pub.publish(drive_command_to_ros(speed, rate))
 

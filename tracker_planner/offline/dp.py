@@ -366,7 +366,10 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
     clock = _Clock(secs)
     clock.start('jit')
     if config.kernel == 'numba':
-        kernel.warm_up()
+        # only the specialisation this problem uses (policy uint8 below 255 actions)
+        n_act = build_actions(scenario, config).count
+        kernel.warm_up((np.dtype(config.precision).type,),
+                       (np.uint8 if n_act < 255 else np.uint16,))
     clock.stop('jit')
     meter = _PeakMemory()
     clock.start('total')

@@ -280,11 +280,16 @@ def evaluate_policy(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
     return out
 
 
-def warm_up() -> None:
-    """Load (or compile, the first time) the numba kernel so timings exclude the JIT."""
+def warm_up(precisions=(np.float32, np.float64), policy_types=(np.uint8, np.uint16)) -> None:
+    """
+    Load (or compile, the first time) the numba kernels so timings exclude the JIT.
+
+    Only the given cost-to-go float types and policy integer types are loaded:
+    each specialisation read from the cache costs tens of milliseconds.
+    """
     st = make_stencil(np.array([[0.0, 0.0], [0.5, 0.25]]), 1.0)
-    for ftype in (np.float32, np.float64):
-        for itype in (np.uint8, np.uint16):
+    for ftype in precisions:
+        for itype in policy_types:
             pol = np.zeros((3, 3), itype)
             zero = np.zeros((3, 3), ftype)
             cost = backup_numba(zero, st, np.array([0.0, 1.0]),

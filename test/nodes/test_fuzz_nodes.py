@@ -64,7 +64,7 @@ def test_node_survives_bad_messages(name, ros_context):
             problems.append(f'{name} {topic}: a good message after the fuzz was dropped: '
                             f'{rep.good_drop_message}')
     if problems and name in KNOWN and all(any(k in p for k in KNOWN[name][0])
-                                                   for p in problems):
+                                          for p in problems):
         pytest.xfail(KNOWN[name][1])
     assert not problems, '; '.join(problems)
     # Warnings are throttled: far fewer logged than dropped.

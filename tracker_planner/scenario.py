@@ -487,7 +487,7 @@ def _load_motion(r: _Reader, raw: Any, workspace: Workspace, blocked) -> Motion:
         'evasive': {'type': True, 'speed': False},
         'teleop': {'type': True},
     }
-    if kind not in allowed:
+    if not isinstance(kind, str) or kind not in allowed:
         r.fail(f'{fld}.type', f'must be one of {", ".join(allowed)}, got {_short(kind)}')
     r.mapping(raw, fld, allowed[kind])
     if kind == 'waypoints':

@@ -100,6 +100,7 @@ BAD = [
     (GOOD.replace('[50, 50]]', '[30, 40]]'), 'target.motion.points[2]: (30.0, 40.0) lies '
      'inside an obstacle'),
     (GOOD.replace('type: waypoints', 'type: teleport'), 'target.motion.type: must be one of'),
+    (GOOD.replace('type: waypoints', 'type: []'), 'target.motion.type: must be one of'),
     (GOOD.replace('max_range: .inf', 'max_range: -1'), 'sensor.max_range: must be > 0'),
     (GOOD.replace('distance_band: null', 'distance_band: [25, 10]'), 'loss.distance_band'),
     (GOOD.replace('motion: binary', 'motion: quadratic'), 'loss.motion: must be binary'),

@@ -136,3 +136,59 @@ def test_controller_follows_a_goal_and_holds_still_when_it_goes_stale(harness):
     n = len(cmds)
     assert _spin_until(ex, probe, lambda: len(cmds) > n + 5 and cmds[-1].linear.x == 0.0
                        and cmds[-1].angular.z == 0.0)
+
+
+def test_planner_decides_on_each_fresh_estimate_not_on_a_timer(harness):
+    ctx, ex, add = harness
+    # A fallback timer of 1000 s never fires here: every goal comes from an estimate.
+    add(PlannerNode(context=ctx, parameter_overrides=[
+        Parameter('strategy', value='chase'), Parameter('planning_period_s', value=0.01),
+        Parameter('fallback_period_s', value=1000.0)]))
+    probe = add(Node('probe4', context=ctx))
+    goals = []
+    probe.create_subscription(PoseStamped, '/planner/goal', goals.append, COMMAND_QOS)
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    fixed = {'stamp': None}
+
+    def feed():
+        t = _stamp_now(probe)
+        pub_o.publish(observer_to_ros(ObserverState((1.5, 1.2), 0.0, 0.0, t)))
+        pub_t.publish(belief_to_ros(TargetBelief((3.5, 1.2), stamp_s=fixed['stamp'] or t)))
+
+    probe.create_timer(0.05, feed)
+    assert _spin_until(ex, probe, lambda: len(goals) >= 3)
+    # Estimates repeating one image stamp (tracker predictions) trigger one decision only.
+    n0 = len(goals)
+    fixed['stamp'] = _stamp_now(probe)
+    assert _spin_until(ex, probe, lambda: len(goals) > n0)
+    n = len(goals)
+    assert not _spin_until(ex, probe, lambda: len(goals) > n, timeout_s=1.0)
+    fixed['stamp'] = None
+    assert _spin_until(ex, probe, lambda: len(goals) > n)
+
+
+def test_controller_publishes_at_once_when_a_goal_arrives(harness):
+    ctx, ex, add = harness
+    # A 1000 s control period: the timer never ticks, so commands come from goal events.
+    add(ControllerNode(context=ctx, parameter_overrides=[
+        Parameter('control_period_s', value=1000.0)]))
+    probe = add(Node('probe5', context=ctx))
+    cmds = []
+    probe.create_subscription(Twist, '/observer/cmd_vel', cmds.append, COMMAND_QOS)
+    pub_g = probe.create_publisher(PoseStamped, '/planner/goal', COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+
+    def feed():
+        t = _stamp_now(probe)
+        pub_o.publish(observer_to_ros(ObserverState((1.5, 1.2), 0.0, 0.0, t)))
+        g = PoseStamped()
+        g.header.frame_id = 'map'
+        g.header.stamp = probe.get_clock().now().to_msg()
+        g.pose.position.x, g.pose.position.y = 2.5, 1.2
+        g.pose.orientation.w = 1.0
+        pub_g.publish(g)
+
+    probe.create_timer(0.05, feed)
+    assert _spin_until(ex, probe, lambda: len(cmds) >= 3)
+    assert any(c.linear.x > 0 for c in cmds)

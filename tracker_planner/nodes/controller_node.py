@@ -1,9 +1,11 @@
 """
 controller_node: the control module (paper Sec. 4.2) that drives the observer to planner goals.
 
-Every ``control_period_s`` it runs ``tracker_planner.control.follow_goal`` on the
-latest /planner/goal, /observer/pose (map) and the speed from /observer/odom and
-publishes /observer/cmd_vel (linear.x = speed along the steering direction,
+Every ``control_period_s``, and at once when a new /planner/goal arrives (so an
+image's decision reaches the drive without waiting for the timer), it runs
+``tracker_planner.control.follow_goal`` on the latest /planner/goal,
+/observer/pose (map) and the speed from /observer/odom and publishes
+/observer/cmd_vel (linear.x = speed along the steering direction,
 angular.z = steering rate).  Speed, acceleration and turn-rate limits default to
 the scenario's observer; moves are checked against the scenario's obstacles
 (keep-clear); a goal older than ``stale_after_s`` or a pose older than
@@ -69,6 +71,7 @@ class ControllerNode(Node):
         self.pose_rx_s = -math.inf
         self.speed_mps = 0.0
         self.last_cmd = (0.0, 0.0)
+        self.last_cmd_s = None
         self.timer = self.create_timer(self.period_s, self.on_timer)
 
     def now_s(self) -> float:
@@ -87,6 +90,8 @@ class ControllerNode(Node):
             warn_throttled(self, f'/planner/goal: dropped: {exc}')
             return
         self.goal_rx_s = self.now_s()
+        # Event-driven: publish the command for the new goal now, not at the next tick.
+        self.on_timer()
 
     def on_pose(self, msg: RosPoseWithCovarianceStamped) -> None:
         """Keep the latest valid observer pose."""
@@ -112,15 +117,19 @@ class ControllerNode(Node):
     def on_timer(self) -> None:
         """Compute and publish the drive command."""
         now = self.now_s()
+        # Limits apply over the time since the last command (goal events come between ticks).
+        dt = self.period_s if self.last_cmd_s is None else \
+            min(max(now - self.last_cmd_s, 0.0), self.period_s)
+        self.last_cmd_s = now
         # The last command is what the drive tracks; use it when odometry lags.
         speed = self.speed_mps if abs(self.speed_mps) > 1e-6 else self.last_cmd[0]
         if self.pose is None or now - self.pose_rx_s > self.pose_timeout_s:
             state = DriveState(0.0, 0.0, 0.0, speed)
-            cmd = follow_goal(self.cfg, state, None, math.inf, self.period_s)
+            cmd = follow_goal(self.cfg, state, None, math.inf, dt)
         else:
             p = self.pose
             state = DriveState(p.position[0], p.position[1], p.yaw_rad, speed)
-            cmd = follow_goal(self.cfg, state, self.goal, now - self.goal_rx_s, self.period_s,
+            cmd = follow_goal(self.cfg, state, self.goal, now - self.goal_rx_s, dt,
                               self.scenario)
         self.last_cmd = cmd
         self.pub.publish(drive_command_to_ros(*cmd))

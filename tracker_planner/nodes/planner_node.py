@@ -1,14 +1,17 @@
 """
 planner_node: the on-line motion planner (paper Sec. 4) as a ROS node.
 
-Every ``planning_period_s`` it runs the strategy named by the ``strategy``
-parameter (any name in ``tracker_planner.strategies``, e.g. ``escape_lookahead``,
-``max_escape_time``, ``max_probability``, ``chase``) on the latest /observer/pose
+When a fresh /target/estimate arrives (one stamped with a new camera image) and
+at least ``planning_period_s`` passed since the last decision, it runs the
+strategy named by the ``strategy`` parameter (any name in
+``tracker_planner.strategies``, e.g. ``escape_lookahead``, ``max_escape_time``,
+``max_probability``, ``chase``) on the latest /observer/pose
 and /target/estimate and publishes /planner/goal (PoseStamped, map),
 /planner/plan (Path), /planner/score (Float64: the chosen action's score) and
 /diagnostics (strategy, score name, score, decision time in ms).  An estimate
 older than ``estimate_timeout_s`` (or /target/detected false) is planned from as
-"lost" (the strategies' search mode).
+"lost" (the strategies' search mode).  A timer of ``fallback_period_s`` keeps
+deciding (e.g. searching) when estimates stop arriving.
 """
 
 from __future__ import annotations
@@ -49,7 +52,10 @@ class PlannerNode(Node):
         vt = float(declare(self, 'target_speed_mps', 0.0,
                            'Target speed bound ||v_t|| (m/s); 0 = the scenario target max.'))
         period = float(declare(self, 'planning_period_s', 0.0,
-                               'Decision period (s); 0 = the scenario stage period.'))
+                               'Least time between decisions (s); 0 = the stage period.'))
+        fallback = float(declare(self, 'fallback_period_s', 0.0,
+                                 'Decide on this timer when no fresh estimate came for as long '
+                                 '(s); 0 = the scenario stage period.'))
         self.timeout_s = float(declare(self, 'estimate_timeout_s', 1.0,
                                        'Estimate age (s) after which the target counts as lost.'))
         self.max_age_s = float(declare(self, 'pose_timeout_s', 2.0,
@@ -79,8 +85,12 @@ class PlannerNode(Node):
         self.observer = None
         self.detected = True
         self.last_decision = None
-        self.timer = self.create_timer(period if period > 0 else self.scenario.stage_period,
-                                       self.on_timer)
+        self.period_s = period if period > 0 else self.scenario.stage_period
+        self.fallback_s = fallback if fallback > 0 else self.scenario.stage_period
+        self.decided_s = -float('inf')
+        self.estimate_rx_s = -float('inf')
+        self.decided_stamp_s = None
+        self.timer = self.create_timer(self.fallback_s, self.on_timer)
         self.get_logger().info(f'planner_node: strategy {self.strategy_name} on '
                                f'{self.scenario.name}')
 
@@ -109,6 +119,15 @@ class PlannerNode(Node):
             self.belief = belief_from_ros(msg)
         except ValueError as exc:
             warn_throttled(self, f'/target/estimate: dropped: {exc}')
+            return
+        now = self.now_s()
+        # Event-driven: decide on an estimate from a new image (the tracker keeps the
+        # image stamp; repeats of a stamp are predictions), at most once per period.
+        if self.belief.stamp_s == self.decided_stamp_s:
+            return
+        self.estimate_rx_s = now
+        if now - self.decided_s >= self.period_s - 1e-6:
+            self.decide(now)
 
     def on_pose(self, msg: RosPoseWithCovarianceStamped) -> None:
         """Keep the latest valid observer pose."""
@@ -124,10 +143,15 @@ class PlannerNode(Node):
         self.detected = bool(msg.data)
 
     def on_timer(self) -> None:
+        """Decide when no fresh estimate triggered a decision for a fallback period."""
+        now = self.now_s()
+        if min(now - self.decided_s, now - self.estimate_rx_s) >= self.fallback_s - 1e-6:
+            self.decide(now)
+
+    def decide(self, now: float) -> None:
         """Decide and publish (nothing until both inputs arrived)."""
         if self.belief is None or self.observer is None:
             return
-        now = self.now_s()
         if now - self.observer.stamp_s > self.max_age_s:
             warn_throttled(self, f'/observer/pose: stale ({now - self.observer.stamp_s:.2f} s '
                            'old): not planning')
@@ -143,6 +167,8 @@ class PlannerNode(Node):
             return
         dt = time.perf_counter() - t0
         self.last_decision = decision
+        self.decided_s = now
+        self.decided_stamp_s = self.belief.stamp_s
         self.pub_goal.publish(goal_to_ros(decision, now, self.frame_id))
         self.pub_plan.publish(path_to_ros(decision.path, now, self.frame_id))
         self.pub_score.publish(score_to_ros(decision.score))

@@ -4,6 +4,6 @@ recorder_node:
     bag_path: bag              # run_trial overrides this with <out>/bag
     topics: ['']               # [''] = every topic as it appears
     exclude: ['/rosout', '/parameter_events']
-    split_period_s: 0.5        # a complete MCAP file every 0.5 s: a kill loses < 1 s
+    split_period_s: 0.25       # a complete MCAP file every 0.25 s (own thread): a kill loses < 1 s
     discovery_period_s: 0.25
     stamp_source: publish      # bag time = publisher's send time; receive | sim also possible

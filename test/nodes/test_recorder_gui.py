@@ -75,6 +75,40 @@ def test_recorder_refuses_existing_bag(ros_context, tmp_path):
         _make_recorder(ros_context, tmp_path / 'bag')
 
 
+def test_split_writer_rolls_from_its_thread_and_lists_only_closed_files(tmp_path):
+    from rosbags.rosbag2 import Reader
+    from tracker_planner.trial.bag import iter_raw, SplitBagWriter
+    import yaml
+    bag = tmp_path / 'bag'
+    writer = SplitBagWriter(bag, split_period_s=0.05)
+    writer.add_topic('/test/flag', 'std_msgs/msg/Bool')
+    writer.start_rolling()
+    raw = bytes([0, 1, 0, 0, 1, 0, 0, 0])  # CDR header + Bool(data=True)
+    try:
+        for k in range(3):
+            writer.write('/test/flag', 1000 + k, raw)
+            # No further write, no executor: only the writer's thread can close the file.
+            deadline = time.monotonic() + 5.0
+            while writer.file_count < k + 1 and time.monotonic() < deadline:
+                time.sleep(0.01)
+            assert writer.file_count == k + 1
+            info = yaml.safe_load((bag / 'metadata.yaml').read_text())
+            info = info['rosbag2_bagfile_information']
+            listed = info['relative_file_paths']
+            assert listed == [f'bag_{i}.mcap' for i in range(k + 1)]
+            assert sorted(p.name for p in bag.glob('*.mcap')) == listed
+            assert info['message_count'] == k + 1 == len(list(iter_raw(bag)))
+        writer.write('/test/flag', 2000, raw)  # open file: not listed until closed
+        info = yaml.safe_load((bag / 'metadata.yaml').read_text())
+        assert info['rosbag2_bagfile_information']['message_count'] in (3, 4)
+    finally:
+        writer.close()
+    assert writer.counts() == {'/test/flag': 4}
+    with Reader(bag) as reader:
+        assert [t for _, t, _ in reader.messages()] == [1000, 1001, 1002, 2000]
+        assert reader.message_count == 4
+
+
 def _pose_msgs(observer_xy, target_xy, stamp, frame='map'):
     from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
     from nav_msgs.msg import Odometry, Path

@@ -5,7 +5,8 @@ It discovers topics as they appear (a given list, or all of them), subscribes
 to each with a raw (serialized) subscription whose QoS matches its publishers
 (reliable / transient-local only when every publisher offers it, as rosbag2
 does), and writes the bytes unchanged. The bag is split into one complete MCAP
-file per ``split_period_s`` so that a SIGKILLed recorder loses at most that much.
+file per ``split_period_s`` (rolled by a thread of the writer, independent of
+the executor) so that a SIGKILLed recorder loses little more than that.
 """
 
 from __future__ import annotations
@@ -102,9 +103,10 @@ class RecorderNode(Node):
         self.exclude = set(declare(self, 'exclude', ['/rosout', '/parameter_events'],
                                    'Topics never recorded (with all-topics mode).'))
         self.split_period_s = float(declare(
-            self, 'split_period_s', 0.5,
-            'Close the current bag file and start a new one this often (s): a killed '
-            'recorder loses at most this much data.'))
+            self, 'split_period_s', 0.25,
+            'Close the current bag file once its first message is this old (s), from a '
+            'thread of its own: a killed recorder loses about this much data, plus what '
+            'it had not received yet.'))
         discovery_period_s = float(declare(self, 'discovery_period_s', 0.25,
                                            'How often the graph is polled for new topics (s).'))
         self.stamp_source = declare(
@@ -142,8 +144,9 @@ class RecorderNode(Node):
         self.skipped: set[str] = set()
         # Wall-clock timers: discovery and file rolling must not wait for /clock.
         self.create_timer(discovery_period_s, self.discover, clock=self.system_clock)
-        self.create_timer(max(0.05, self.split_period_s / 4.0), self.roll,
-                          clock=self.system_clock)
+        # Files are rolled by the writer's own thread on the monotonic clock: a busy
+        # or starved executor cannot hold a file open (and lose it on a kill).
+        self.writer.start_rolling()
         self.discover()
         self.get_logger().info(f'recording into {self.bag_path}')
 
@@ -186,11 +189,6 @@ class RecorderNode(Node):
             self.received += 1
             self.last_stamp_ns = t_ns
         return callback
-
-    def roll(self) -> None:
-        """Close the bag file when it is old enough, so a kill loses little."""
-        if self.writer is not None:
-            self.writer.poll()
 
     def destroy_node(self) -> None:
         """Close the bag (final file and metadata) before the node goes."""

@@ -9,7 +9,7 @@ import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from std_msgs.msg import Float64
+from std_msgs.msg import Bool, Float64
 from tracker_planner.nodes.common import COMMAND_QOS
 from tracker_planner.nodes.controller_node import ControllerNode
 from tracker_planner.nodes.planner_node import PlannerNode
@@ -138,9 +138,9 @@ def test_controller_follows_a_goal_and_holds_still_when_it_goes_stale(harness):
                        and cmds[-1].angular.z == 0.0)
 
 
-def test_planner_decides_on_each_fresh_estimate_not_on_a_timer(harness):
+def test_planner_decides_on_each_new_image_not_on_a_timer(harness):
     ctx, ex, add = harness
-    # A fallback timer of 1000 s never fires here: every goal comes from an estimate.
+    # A fallback timer of 1000 s never fires here: every goal comes from an image event.
     add(PlannerNode(context=ctx, parameter_overrides=[
         Parameter('strategy', value='chase'), Parameter('planning_period_s', value=0.01),
         Parameter('fallback_period_s', value=1000.0)]))
@@ -148,24 +148,22 @@ def test_planner_decides_on_each_fresh_estimate_not_on_a_timer(harness):
     goals = []
     probe.create_subscription(PoseStamped, '/planner/goal', goals.append, COMMAND_QOS)
     pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
+    pub_d = probe.create_publisher(Bool, '/target/detected', COMMAND_QOS)
     pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
-    fixed = {'stamp': None}
+    mode = {'images': False}
 
     def feed():
         t = _stamp_now(probe)
         pub_o.publish(observer_to_ros(ObserverState((1.5, 1.2), 0.0, 0.0, t)))
-        pub_t.publish(belief_to_ros(TargetBelief((3.5, 1.2), stamp_s=fixed['stamp'] or t)))
+        pub_t.publish(belief_to_ros(TargetBelief((3.5, 1.2), stamp_s=t)))
+        if mode['images']:
+            pub_d.publish(Bool(data=True))
 
     probe.create_timer(0.05, feed)
+    # Estimates alone (the tracker's timer predictions) trigger no decision.
+    assert not _spin_until(ex, probe, lambda: goals, timeout_s=1.5)
+    mode['images'] = True
     assert _spin_until(ex, probe, lambda: len(goals) >= 3)
-    # Estimates repeating one image stamp (tracker predictions) trigger one decision only.
-    n0 = len(goals)
-    fixed['stamp'] = _stamp_now(probe)
-    assert _spin_until(ex, probe, lambda: len(goals) > n0)
-    n = len(goals)
-    assert not _spin_until(ex, probe, lambda: len(goals) > n, timeout_s=1.0)
-    fixed['stamp'] = None
-    assert _spin_until(ex, probe, lambda: len(goals) > n)
 
 
 def test_controller_publishes_at_once_when_a_goal_arrives(harness):

@@ -1,9 +1,10 @@
 """
 planner_node: the on-line motion planner (paper Sec. 4) as a ROS node.
 
-When a fresh /target/estimate arrives (one stamped with a new camera image) and
-at least ``planning_period_s`` passed since the last decision, it runs the
-strategy named by the ``strategy`` parameter (any name in
+When the tracker has processed a new camera image (its /target/detected, sent
+right after that image's /target/estimate) and at least ``planning_period_s``
+passed since the last decision, it runs the strategy named by the ``strategy``
+parameter (any name in
 ``tracker_planner.strategies``, e.g. ``escape_lookahead``, ``max_escape_time``,
 ``max_probability``, ``chase``) on the latest /observer/pose
 and /target/estimate and publishes /planner/goal (PoseStamped, map),
@@ -11,7 +12,7 @@ and /target/estimate and publishes /planner/goal (PoseStamped, map),
 /diagnostics (strategy, score name, score, decision time in ms).  An estimate
 older than ``estimate_timeout_s`` (or /target/detected false) is planned from as
 "lost" (the strategies' search mode).  A timer of ``fallback_period_s`` keeps
-deciding (e.g. searching) when estimates stop arriving.
+deciding (e.g. searching) when images stop arriving.
 """
 
 from __future__ import annotations
@@ -88,8 +89,7 @@ class PlannerNode(Node):
         self.period_s = period if period > 0 else self.scenario.stage_period
         self.fallback_s = fallback if fallback > 0 else self.scenario.stage_period
         self.decided_s = -float('inf')
-        self.estimate_rx_s = -float('inf')
-        self.decided_stamp_s = None
+        self.image_rx_s = -float('inf')
         self.timer = self.create_timer(self.fallback_s, self.on_timer)
         self.get_logger().info(f'planner_node: strategy {self.strategy_name} on '
                                f'{self.scenario.name}')
@@ -119,15 +119,6 @@ class PlannerNode(Node):
             self.belief = belief_from_ros(msg)
         except ValueError as exc:
             warn_throttled(self, f'/target/estimate: dropped: {exc}')
-            return
-        now = self.now_s()
-        # Event-driven: decide on an estimate from a new image (the tracker keeps the
-        # image stamp; repeats of a stamp are predictions), at most once per period.
-        if self.belief.stamp_s == self.decided_stamp_s:
-            return
-        self.estimate_rx_s = now
-        if now - self.decided_s >= self.period_s - 1e-6:
-            self.decide(now)
 
     def on_pose(self, msg: RosPoseWithCovarianceStamped) -> None:
         """Keep the latest valid observer pose."""
@@ -139,13 +130,20 @@ class PlannerNode(Node):
             warn_throttled(self, f'/observer/pose: dropped: {exc}')
 
     def on_detected(self, msg: RosBool) -> None:
-        """Track whether the tracker currently sees the target."""
+        """Note whether the target is seen, and decide: a new image was just processed."""
         self.detected = bool(msg.data)
+        # The tracker publishes /target/detected once per image, right after that image's
+        # /target/estimate (its timer predictions in between carry no /target/detected):
+        # event-driven, one decision per image, at most one per planning period.
+        now = self.now_s()
+        self.image_rx_s = now
+        if now - self.decided_s >= self.period_s - 1e-6:
+            self.decide(now)
 
     def on_timer(self) -> None:
         """Decide when no fresh estimate triggered a decision for a fallback period."""
         now = self.now_s()
-        if min(now - self.decided_s, now - self.estimate_rx_s) >= self.fallback_s - 1e-6:
+        if min(now - self.decided_s, now - self.image_rx_s) >= self.fallback_s - 1e-6:
             self.decide(now)
 
     def decide(self, now: float) -> None:
@@ -168,7 +166,6 @@ class PlannerNode(Node):
         dt = time.perf_counter() - t0
         self.last_decision = decision
         self.decided_s = now
-        self.decided_stamp_s = self.belief.stamp_s
         self.pub_goal.publish(goal_to_ros(decision, now, self.frame_id))
         self.pub_plan.publish(path_to_ros(decision.path, now, self.frame_id))
         self.pub_score.publish(score_to_ros(decision.score))

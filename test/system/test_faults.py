@@ -502,19 +502,9 @@ def test_recorder_killed_bag_reads_back_missing_at_most_1s(trial_b):
     last_ns = max(t for _, _, t, _ in iter_raw(bag))
     _, kill_ns = trial_b['recorder']
     lost_s = (kill_ns - last_ns) * 1e-9
-    trial_b['recorder_lost_s'] = lost_s
     print(f'\nFIGURE recorder SIGKILL: last bag message {lost_s:.3f} s before the kill')
-    assert lost_s <= 5.0
-
-
-@needs_trial
-@pytest.mark.xfail(reason='finding for issue 7: on a loaded 2-core machine the recorder '
-                          'loses 1.2-3.3 s (its split timer is starved); see '
-                          'docs/reliability.md', strict=False)
-def test_recorder_killed_loses_at_most_1s(trial_b):
-    lost_s = trial_b.get('recorder_lost_s')
-    if lost_s is None:
-        pytest.skip('the recorder test did not run')
+    # Issue 7/8: a killed recorder loses at most 1 s (bag files roll every 0.25 s from
+    # the writer's own thread; measured 0.10-0.38 s at load 9-17, docs/reliability.md).
     assert lost_s <= 1.0
 
 

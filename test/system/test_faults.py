@@ -504,7 +504,7 @@ def test_recorder_killed_bag_reads_back_missing_at_most_1s(trial_b):
     lost_s = (kill_ns - last_ns) * 1e-9
     print(f'\nFIGURE recorder SIGKILL: last bag message {lost_s:.3f} s before the kill')
     # Issue 7/8: a killed recorder loses at most 1 s (bag files roll every 0.25 s from
-    # the writer's own thread; measured 0.10-0.38 s at load 9-17, docs/reliability.md).
+    # the writer's own thread; measured 0.10-0.38 s at load 4-20, docs/reliability.md).
     assert lost_s <= 1.0
 
 

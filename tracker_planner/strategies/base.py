@@ -312,9 +312,12 @@ def register(name: str) -> Callable[[StrategyFactory], StrategyFactory]:
     return wrap
 
 
-def _load_modules() -> None:
+def _load_modules(until: Optional[str] = None) -> None:
+    """Import the registering modules in order; stop once ``until`` is registered."""
     from tracker_planner import strategies
     for module in strategies.STRATEGY_MODULES:
+        if until is not None and until in REGISTRY:
+            return
         importlib.import_module(module)
 
 
@@ -330,7 +333,9 @@ def make_strategy(name: str, scenario: Scenario, **params: Any) -> Strategy:
 
     Raises InputError naming the known strategies when ``name`` is unknown.
     """
-    _load_modules()
+    # Import only as far as the module that registers ``name``: a (re)starting node pays
+    # for one strategy's imports, not all of them (the optimal and offline ones are heavy).
+    _load_modules(until=name)
     if name not in REGISTRY:
         raise InputError(f'unknown strategy {name!r} (known: {", ".join(sorted(REGISTRY))})')
     return REGISTRY[name](scenario, **params)

@@ -99,15 +99,29 @@ class Watcher:
                                       lambda _m: self.cmd_wall_s.append(time.time()),
                                       COMMAND_QOS)
         self.goal_wall_s: list = []
-        self.node.create_subscription(PoseStamped, '/planner/goal',
-                                      lambda _m: self.goal_wall_s.append(time.time()),
-                                      COMMAND_QOS)
+        self.goals: list = []        # (wall receive time, sim stamp s) of /planner/goal
+        self.node.create_subscription(PoseStamped, '/planner/goal', self._on_goal, COMMAND_QOS)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
 
     def _on_gt(self, msg) -> None:
         self.speed_mps = abs(msg.twist.twist.linear.x)
         self.gt.append((_stamp_s(msg.header.stamp), self.speed_mps))
+
+    def _on_goal(self, msg) -> None:
+        self.goal_wall_s.append(time.time())
+        self.goals.append((self.goal_wall_s[-1], _stamp_s(msg.header.stamp)))
+
+    def wait_line(self, run, pattern: str, timeout_s: float = 30.0):
+        """Like ``run.wait_line`` but spinning meanwhile (no goal waits in the queue)."""
+        deadline = time.monotonic() + timeout_s
+        rx = re.compile(pattern)
+        while time.monotonic() < deadline and run.proc.poll() is None:
+            self.executor.spin_once(timeout_sec=0.02)
+            for t, line in list(run.lines):
+                if rx.search(line):
+                    return t, line
+        return run.wait_line(pattern, timeout_s=1.0)
 
     def _on_clock(self, msg) -> None:
         self.clock_s = _stamp_s(msg.clock)
@@ -122,12 +136,18 @@ class Watcher:
             if self.clock_s - start >= dt_s:
                 return
 
-    def wait_goal_after(self, run, wall_s: float, timeout_s: float = 60.0):
-        """Spin until a /planner/goal arrives after ``wall_s``; return its wall time."""
+    def wait_goal_after(self, run, wall_s: float, timeout_s: float = 60.0,
+                        min_stamp_s: float = -math.inf):
+        """
+        Spin until a /planner/goal arrives after ``wall_s``; return its wall time.
+
+        Only goals stamped after ``min_stamp_s`` (sim time) count: a goal the killed
+        planner sent just before its death, received late, is not the restarted one's.
+        """
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline and run.proc.poll() is None:
             self.executor.spin_once(timeout_sec=0.05)
-            later = [t for t in self.goal_wall_s if t > wall_s]
+            later = [t for t, stamp in self.goals if t > wall_s and stamp > min_stamp_s]
             if later:
                 return later[0]
         return None
@@ -355,14 +375,17 @@ def trial_b(tmp_path_factory):
         result['moving'] = watcher.wait_moving(run)
         victim = 'planner_node' if 'planner_node' in names else 'target_node'
         result['victim'] = victim
+        watcher.executor.spin_once(timeout_sec=0.0)
+        kill_sim_s = watcher.clock_s
         result['planner'] = run.kill_node(victim)
-        result['respawn_line'] = run.wait_line(rf'{victim} died .*respawning', timeout_s=30.0)
+        result['respawn_line'] = watcher.wait_line(run, rf'{victim} died .*respawning')
         deadline = time.monotonic() + 30.0
         while not run.child_pids(victim) and time.monotonic() < deadline:
             time.sleep(0.02)
         result['respawned_pids'] = run.child_pids(victim)
         if victim == 'planner_node':
-            result['goal_wall_s'] = watcher.wait_goal_after(run, result['respawn_line'][0])
+            result['goal_wall_s'] = watcher.wait_goal_after(run, result['respawn_line'][0],
+                                                            min_stamp_s=kill_sim_s)
         watcher.wait_sim_for(run, 3.0)
         result['cmd_wall_s'] = list(watcher.cmd_wall_s)
         result['goal_wall_s_all'] = list(watcher.goal_wall_s)

@@ -62,6 +62,22 @@ class PlannerNode(Node):
         self.max_age_s = float(declare(self, 'pose_timeout_s', 2.0,
                                        'Do not plan from an observer pose older than this (s).'))
         self.frame_id = str(declare(self, 'frame_id', 'map', 'Frame of inputs and outputs.'))
+        self.belief = None
+        self.observer = None
+        self.detected = True
+        self.last_decision = None
+        # Publishers and subscriptions first: DDS discovery (matching the tracker's,
+        # localizer's and controller's endpoints) then overlaps the strategy's imports and
+        # warm-up below, and the inputs that arrive meanwhile wait in the queues, so a
+        # restarted planner decides on its first spin (issue 8: resume within 2 s).
+        self.pub_goal = self.create_publisher(RosPoseStamped, '/planner/goal', COMMAND_QOS)
+        self.pub_plan = self.create_publisher(RosPath, '/planner/plan', COMMAND_QOS)
+        self.pub_score = self.create_publisher(RosFloat64, '/planner/score', COMMAND_QOS)
+        self.pub_diag = self.create_publisher(RosDiagnosticArray, '/diagnostics', COMMAND_QOS)
+        self.create_subscription(RosOdometry, '/target/estimate', self.on_estimate, COMMAND_QOS)
+        self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose', self.on_pose,
+                                 COMMAND_QOS)
+        self.create_subscription(RosBool, '/target/detected', self.on_detected, COMMAND_QOS)
         self.scenario = load_scenario(resolve_scenario(scenario))
         params = {'n_headings': n_headings, 'n_speeds': n_speeds}
         if horizon > 0:
@@ -74,18 +90,6 @@ class PlannerNode(Node):
             self.get_logger().error(str(exc))
             raise
         self._warm_up()
-        self.pub_goal = self.create_publisher(RosPoseStamped, '/planner/goal', COMMAND_QOS)
-        self.pub_plan = self.create_publisher(RosPath, '/planner/plan', COMMAND_QOS)
-        self.pub_score = self.create_publisher(RosFloat64, '/planner/score', COMMAND_QOS)
-        self.pub_diag = self.create_publisher(RosDiagnosticArray, '/diagnostics', COMMAND_QOS)
-        self.create_subscription(RosOdometry, '/target/estimate', self.on_estimate, COMMAND_QOS)
-        self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose', self.on_pose,
-                                 COMMAND_QOS)
-        self.create_subscription(RosBool, '/target/detected', self.on_detected, COMMAND_QOS)
-        self.belief = None
-        self.observer = None
-        self.detected = True
-        self.last_decision = None
         self.period_s = period if period > 0 else self.scenario.stage_period
         self.fallback_s = fallback if fallback > 0 else self.scenario.stage_period
         self.decided_s = -float('inf')

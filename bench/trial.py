@@ -5,9 +5,9 @@ Trial pipeline figures (issue 7): make-trial wall time, pipeline latency, visibi
 
 1. Wall time of ``make trial``'s command (``run_trial --out DIR --overwrite``,
    the default scenario, strategy and duration) from a prepared .venv.
-2. Pipeline latency from that trial's bag: camera image -> the tracker's
-   estimate stamped with it -> the next /observer/cmd_vel, on the recorder's
-   receive clock (p50/p95), plus the image -> estimate part alone.
+2. Pipeline latency from that trial's bag (publish times, p50/p95) per hop:
+   camera image -> the tracker's estimate stamped with it -> /target/detected
+   -> the planner's /planner/goal -> the controller's /observer/cmd_vel.
 3. The summary's visible_fraction for each strategy on the default scenario.
 """
 
@@ -32,22 +32,14 @@ def _run(out: str, *extra: str) -> tuple[float, int, str]:
 
 
 def _latency_parts(bag: str) -> dict:
-    from tracker_planner.trial.metrics import load_trial, pipeline_latencies_s
-    data = load_trial(bag)
-    full = pipeline_latencies_s(data) * 1e3
-    img_t = data.bag_times_s.get('/observer/camera/image_raw', np.zeros(0))
-    est_t = data.bag_times_s.get('/target/estimate', np.zeros(0))
-    first = {}
-    for stamp, t in zip(data.estimate_stamps_s, est_t):
-        first.setdefault(int(round(stamp * 1e6)), t)
-    tracker = np.array([first[k] - t for k, t in
-                        ((int(round(s * 1e6)), t) for s, t in zip(data.image_stamps_s, img_t))
-                        if k in first]) * 1e3
+    from tracker_planner.trial.metrics import load_trial, pipeline_hops_s
+    hops = pipeline_hops_s(load_trial(bag))
 
     def pct(a):
+        a = np.asarray(a) * 1e3
         return {'p50': round(float(np.percentile(a, 50)), 1),
                 'p95': round(float(np.percentile(a, 95)), 1), 'n': int(len(a))} if len(a) else None
-    return {'image_to_cmd_vel_ms': pct(full), 'image_to_estimate_ms': pct(tracker)}
+    return {f'{k}_ms': pct(v) for k, v in hops.items()}
 
 
 def main() -> int:

@@ -8,7 +8,8 @@ import pytest
 from tracker_planner.commands import trial_report
 from tracker_planner.trial.bag import BagExistsError, jazzy_typestore, SplitBagWriter
 from tracker_planner.trial.metrics import (compute_summary, load_trial, loss_periods,
-                                           SCENARIO_KEY, STRATEGY_KEY)
+                                           pipeline_hops_s, SCENARIO_KEY, STRATEGY_KEY,
+                                           TrialData)
 import yaml
 
 SCENARIO = {
@@ -95,6 +96,28 @@ def test_summary_matches_known_geometry(bag):
     assert s['topic_counts'] == {'/observer/ground_truth': N, '/observer/pose': N,
                                  '/target/estimate': N, '/target/ground_truth': N}
     assert s['topic_rates_hz']['/target/ground_truth'] == pytest.approx(10.1, abs=0.01)
+
+
+def test_pipeline_latency_follows_image_estimate_detected_goal_cmd_vel():
+    # Image at 0 s; its estimate at 0.010 s; detected 0.011; goal 0.030; cmd_vel at 0.035.
+    # The cmd_vel timer tick at 0.020 s (before the goal) must not count as the result.
+    data = TrialData(
+        scenario=None, strategy='', observer_truth=None, target_truth=None,
+        observer_pose=None, target_estimate=None, target_estimate_cov=np.zeros((0, 2, 2)),
+        plans=[], detected=(np.zeros(0), np.zeros(0, bool)), topic_counts={}, topic_types={},
+        bag_times_s={'/observer/camera/image_raw': np.array([100.0]),
+                     '/target/estimate': np.array([100.005, 100.010]),
+                     '/target/detected': np.array([100.011]),
+                     '/planner/goal': np.array([100.030]),
+                     '/observer/cmd_vel': np.array([100.020, 100.035])},
+        image_stamps_s=np.array([7.0]), estimate_stamps_s=np.array([6.95, 7.0]),
+        custom_data={})
+    hops = pipeline_hops_s(data)
+    assert hops['image_to_estimate'] == pytest.approx([0.010])
+    assert hops['estimate_to_detected'] == pytest.approx([0.001])
+    assert hops['detected_to_goal'] == pytest.approx([0.019])
+    assert hops['goal_to_cmd_vel'] == pytest.approx([0.005])
+    assert hops['total'] == pytest.approx([0.035])
 
 
 def test_loss_periods():

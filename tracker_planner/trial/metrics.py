@@ -254,36 +254,71 @@ def _rmse(estimate: Series, truth: Series) -> Optional[float]:
     return float(np.sqrt(np.mean(np.sum(err ** 2, axis=1))))
 
 
-def pipeline_latencies_s(data: TrialData) -> np.ndarray:
-    """
-    Image-to-command latencies (s) from the bag times.
+#: The hops of :func:`pipeline_hops_s`, in pipeline order.
+PIPELINE_HOPS = ('image_to_estimate', 'estimate_to_detected', 'detected_to_goal',
+                 'goal_to_cmd_vel')
 
-    For each camera image: from its bag time to the bag time of the first
-    /observer/cmd_vel at or after the first /target/estimate stamped with the
-    image's stamp (the tracker keeps the image stamp). With the recorder's
-    default ``stamp_source: publish`` the bag time is each message's publish
-    time (DDS source timestamp, one host clock), so this is image publish ->
-    resulting cmd_vel publish; with receive times it is receipt to receipt.
+
+def pipeline_hops_s(data: TrialData) -> dict[str, np.ndarray]:
     """
-    img_t = data.bag_times_s.get('/observer/camera/image_raw', np.zeros(0))
-    est_t = data.bag_times_s.get('/target/estimate', np.zeros(0))
-    cmd_t = data.bag_times_s.get('/observer/cmd_vel', np.zeros(0))
-    if not len(img_t) or not len(est_t) or not len(cmd_t) or \
+    Per-hop image-to-command latencies (s) from the bag times, one entry per image.
+
+    Each camera image is followed along the chain: the first /target/estimate
+    stamped with the image's stamp (the tracker keeps it), the first
+    /target/detected at or after that estimate (the tracker sends it right
+    after, and it triggers the planner), the first /planner/goal at or after
+    that (the planner's decision; when the planner skipped this image, the
+    next decision, the earliest the image can act), and the first
+    /observer/cmd_vel at or after the goal (the controller publishes at once
+    on a goal). Returns arrays aligned over the images that complete the
+    chain, keyed by :data:`PIPELINE_HOPS` plus ``'total'`` (image to cmd_vel).
+    With the recorder's default ``stamp_source: publish`` the bag time is
+    each message's publish time (DDS source timestamp, one host clock), so no
+    sim-time conversion enters; with receive times it is receipt to receipt.
+    """
+    t_of = data.bag_times_s.get
+    img_t, est_t = t_of('/observer/camera/image_raw', np.zeros(0)), \
+        t_of('/target/estimate', np.zeros(0))
+    det_t = np.sort(t_of('/target/detected', np.zeros(0)))
+    goal_t = np.sort(t_of('/planner/goal', np.zeros(0)))
+    cmd_t = np.sort(t_of('/observer/cmd_vel', np.zeros(0)))
+    empty = {k: np.zeros(0) for k in PIPELINE_HOPS + ('total',)}
+    if not all(len(a) for a in (img_t, est_t, det_t, goal_t, cmd_t)) or \
             len(data.image_stamps_s) != len(img_t) or len(data.estimate_stamps_s) != len(est_t):
-        return np.zeros(0)
+        return empty
     first_est: dict[int, float] = {}
     for stamp, t in zip(data.estimate_stamps_s, est_t):
         first_est.setdefault(int(round(stamp * 1e6)), t)
-    cmd_sorted = np.sort(cmd_t)
-    out = []
+    rows = []
     for stamp, t_img in zip(data.image_stamps_s, img_t):
         t_est = first_est.get(int(round(stamp * 1e6)))
         if t_est is None:
             continue
-        i = np.searchsorted(cmd_sorted, t_est, side='left')
-        if i < len(cmd_sorted):
-            out.append(cmd_sorted[i] - t_img)
-    return np.array(out)
+        chain = [t_img, t_est]
+        for series in (det_t, goal_t, cmd_t):
+            i = np.searchsorted(series, chain[-1], side='left')
+            if i >= len(series):
+                break
+            chain.append(series[i])
+        if len(chain) == 5:
+            rows.append(chain)
+    if not rows:
+        return empty
+    arr = np.array(rows)
+    out = {k: arr[:, i + 1] - arr[:, i] for i, k in enumerate(PIPELINE_HOPS)}
+    out['total'] = arr[:, -1] - arr[:, 0]
+    return out
+
+
+def pipeline_latencies_s(data: TrialData) -> np.ndarray:
+    """
+    Image-to-command latencies (s) from the bag times: image -> its resulting cmd_vel.
+
+    The total of :func:`pipeline_hops_s` (image, estimate, detected, goal,
+    cmd_vel). Until 2026-12-14 this took the first cmd_vel after the estimate,
+    which could be a controller timer tick still driving the previous goal.
+    """
+    return pipeline_hops_s(data)['total']
 
 
 def topic_rates_hz(data: TrialData, duration_s: float) -> dict[str, float]:

@@ -60,6 +60,7 @@ class ControllerNode(Node):
         self.frame_id = str(declare(self, 'frame_id', 'map', 'Frame of goals and poses.'))
         self.scenario = load_scenario(resolve_scenario(scenario))
         self.cfg = ControlConfig.for_scenario(self.scenario, **overrides)
+        self._warm_up()
         self.pub = self.create_publisher(RosTwist, '/observer/cmd_vel', COMMAND_QOS)
         self.create_subscription(RosPoseStamped, '/planner/goal', self.on_goal, COMMAND_QOS)
         self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose', self.on_pose,
@@ -73,6 +74,15 @@ class ControllerNode(Node):
         self.last_cmd = (0.0, 0.0)
         self.last_cmd_s = None
         self.timer = self.create_timer(self.period_s, self.on_timer)
+
+    def _warm_up(self) -> None:
+        # The first moving command loads the keep-clear kernels (numba) and the grown
+        # obstacles: seconds on a loaded machine. Do it now, not on the first goal,
+        # where it stalled /observer/cmd_vel for 1-10 s in trials.
+        sc = self.scenario
+        x, y = sc.observer.start or (sc.workspace.width / 2, sc.workspace.height / 2)
+        state = DriveState(x, y, 0.0, self.cfg.max_speed_mps)
+        follow_goal(self.cfg, state, (x + 1.0, y), 0.0, self.period_s, sc)
 
     def now_s(self) -> float:
         """Return the node clock (sim time under use_sim_time) in seconds."""

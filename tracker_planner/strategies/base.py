@@ -327,6 +327,20 @@ def strategy_names() -> Sequence[str]:
     return sorted(REGISTRY)
 
 
+def strategy_defaults(name: str) -> dict[str, Any]:
+    """
+    Return the strategy-specific parameters of ``name`` and their defaults, building nothing.
+
+    A factory that is not a Strategy class may say them with an ``extra_params``
+    attribute (a callable), else it has none.  Raises InputError for unknown names.
+    """
+    _load_modules(until=name)
+    if name not in REGISTRY:
+        raise InputError(f'unknown strategy {name!r} (known: {", ".join(sorted(REGISTRY))})')
+    extra = getattr(REGISTRY[name], 'extra_params', None)
+    return dict(extra()) if callable(extra) else {}
+
+
 def make_strategy(name: str, scenario: Scenario, **params: Any) -> Strategy:
     """
     Build the strategy registered as ``name`` for ``scenario``.

@@ -15,6 +15,10 @@ consists of
 d(x_k) is the distance from the target to the nearest escape boundary, Euclidean
 or geodesic (shortest path in the target's free space), and t_esc = d / ||v_t||
 (the paper writes ``t_esc <= ||v|| d``; a time is a distance over a speed).
+
+The kernels are numba (``strategies/_kernels.py``) with numpy twins making the same
+decisions, chosen by ``geometry.kernels()``; the geodesic variant imports scipy
+only when it is used.
 """
 
 from __future__ import annotations
@@ -23,13 +27,11 @@ from dataclasses import dataclass
 import math
 from typing import Optional
 
-import numba
 import numpy as np
 from tracker_planner.scenario import Scenario
 from tracker_planner.strategies import geometry as geo
 from tracker_planner.strategies.base import (ActionSet, ObserverState, register, Strategy,
                                              TargetBelief)
-from tracker_planner.strategies.geodesic import geodesic_grid
 
 #: Samples of the max-range circle (escape through an arc is located to R*pi/K).
 N_CIRCLE = 48
@@ -73,134 +75,112 @@ class Gaps:
     valid: np.ndarray
 
 
-@numba.njit(cache=True, nogil=True)
-def _blocked(px, py, qx, qy, a, b):  # pragma: no cover - compiled
-    dx, dy = qx - px, qy - py
-    for j in range(a.shape[0]):
-        ax, ay = a[j, 0], a[j, 1]
-        ex, ey = b[j, 0] - ax, b[j, 1] - ay
-        o1 = dx * (ay - py) - dy * (ax - px)
-        o2 = dx * (ay + ey - py) - dy * (ax + ex - px)
-        tol = 1e-9 * (abs(dx) + abs(dy) + 1.0) * (abs(ex) + abs(ey) + 1.0)
-        if o1 * o2 < -tol * tol:
-            o3 = ex * (py - ay) - ey * (px - ax)
-            o4 = ex * (py + dy - ay) - ey * (px + dx - ax)
-            if o3 * o4 < -tol * tol:
-                return True
-    return False
+#: ``kernels`` argument default: take ``geometry.kernels()`` (numba once loaded).
+_AUTO = object()
+#: Elements per (viewpoints x targets x vertices/circle samples) numpy block.
+_NP_BLOCK = 1 << 18
 
 
-@numba.njit(cache=True, nogil=True)
-def _ray(ox, oy, ux, uy, cap, a, b, width, height):  # pragma: no cover - compiled
-    best = cap
-    if ux > 1e-12:
-        best = min(best, (width - ox) / ux)
-    elif ux < -1e-12:
-        best = min(best, -ox / ux)
-    if uy > 1e-12:
-        best = min(best, (height - oy) / uy)
-    elif uy < -1e-12:
-        best = min(best, -oy / uy)
-    for j in range(a.shape[0]):
-        ax, ay = a[j, 0], a[j, 1]
-        ex, ey = b[j, 0] - ax, b[j, 1] - ay
-        den = ux * ey - uy * ex
-        if abs(den) <= 1e-12:
-            continue
-        wx, wy = ax - ox, ay - oy
-        s = (wx * ey - wy * ex) / den
-        t = (wx * uy - wy * ux) / den
-        if s > 1e-7 and s < best and t >= -1e-9 and t <= 1.0 + 1e-9:
-            best = s
-    return max(best, 0.0)
+def _gaps_np(q, vert, prev, nxt, a, b, width, height, rmin, rmax,
+             u_out, length, delta, valid) -> None:
+    """Numpy twin of ``_kernels.gaps_kernel`` (fills the same arrays)."""
+    rx = vert[None, :, 0] - q[:, 0:1]
+    ry = vert[None, :, 1] - q[:, 1:2]
+    dl = np.sqrt(rx * rx + ry * ry)
+    delta[...] = dl
+    valid[...] = False
+    length[...] = 0.0
+    inr = ~((dl <= 1e-9) | (dl > rmax) | (dl < rmin))
+    dls = np.where(inr, dl, 1.0)
+    ux, uy = rx / dls, ry / dls
+    u_out[..., 0] = np.where(inr, ux, u_out[..., 0])
+    u_out[..., 1] = np.where(inr, uy, u_out[..., 1])
+    pvx, pvy = (prev[:, 0] - vert[:, 0])[None], (prev[:, 1] - vert[:, 1])[None]
+    nvx, nvy = (nxt[:, 0] - vert[:, 0])[None], (nxt[:, 1] - vert[:, 1])[None]
+    s1 = ux * pvy - uy * pvx
+    s2 = ux * nvy - uy * nvx
+    tol = 1e-9 * (1.0 + dl)
+    z1, z2 = np.abs(s1) <= tol, np.abs(s2) <= tol
+    tangent = np.where(~z1 & ~z2, s1 * s2 > 0,
+                       np.where(z1 & ~z2, pvx * ux + pvy * uy < 0,
+                                np.where(z2 & ~z1, nvx * ux + nvy * uy < 0, False)))
+    ii, kk = np.nonzero(inr & tangent)
+    if len(ii) and len(a):
+        free = ~geo._blocked_np(q[ii], vert[kk], a, b)
+        ii, kk = ii[free], kk[free]
+    if not len(ii):
+        return
+    dirs = np.stack([ux[ii, kk], uy[ii, kk]], axis=1)
+    L = geo.ray_np(vert[kk], dirs, rmax - dl[ii, kk], a, b, width, height)
+    good = L > 1e-9
+    length[ii[good], kk[good]] = L[good]
+    valid[ii[good], kk[good]] = True
 
 
-@numba.njit(cache=True, nogil=True)
-def _gaps_kernel(q, vert, prev, nxt, a, b, width, height, rmin, rmax,
-                 u_out, length, delta, valid):  # pragma: no cover - compiled
-    for i in range(q.shape[0]):
-        qx, qy = q[i, 0], q[i, 1]
-        for k in range(vert.shape[0]):
-            vx, vy = vert[k, 0], vert[k, 1]
-            rx, ry = vx - qx, vy - qy
-            dl = np.sqrt(rx * rx + ry * ry)
-            delta[i, k] = dl
-            valid[i, k] = False
-            length[i, k] = 0.0
-            if dl <= 1e-9 or dl > rmax or dl < rmin:
-                continue
-            ux, uy = rx / dl, ry / dl
-            u_out[i, k, 0] = ux
-            u_out[i, k, 1] = uy
-            pvx, pvy = prev[k, 0] - vx, prev[k, 1] - vy
-            nvx, nvy = nxt[k, 0] - vx, nxt[k, 1] - vy
-            s1 = ux * pvy - uy * pvx
-            s2 = ux * nvy - uy * nvx
-            tol = 1e-9 * (1.0 + dl)
-            z1 = abs(s1) <= tol
-            z2 = abs(s2) <= tol
-            tangent = False
-            if not z1 and not z2:
-                tangent = s1 * s2 > 0
-            elif z1 and not z2:
-                tangent = pvx * ux + pvy * uy < 0
-            elif z2 and not z1:
-                tangent = nvx * ux + nvy * uy < 0
-            if not tangent or _blocked(qx, qy, vx, vy, a, b):
-                continue
-            L = _ray(vx, vy, ux, uy, rmax - dl, a, b, width, height)
-            if L > 1e-9:
-                length[i, k] = L
-                valid[i, k] = True
-
-
-@numba.njit(cache=True, nogil=True)
-def _escape_kernel(q, t, vert, u, length, delta, valid, a, b, width, height, rmin, rmax,
-                   rt, n_circle, vis, gap_m, lever, outer,
-                   circ_ok):  # pragma: no cover - compiled
-    two_pi = 2.0 * np.pi
+def _escape_np(q, t, vert, u, length, delta, valid, a, b, width, height, rmin, rmax,
+               rt, n_circle, vis, gap_m, lever, outer, circ_ok) -> None:
+    """Numpy twin of ``_kernels.escape_kernel`` (fills the same arrays)."""
+    n, p = len(q), len(t)
     finite = rmax < 1e300
-    for i in range(q.shape[0]):
-        qx, qy = q[i, 0], q[i, 1]
+    qx, qy = q[:, 0:1], q[:, 1:2]
+    if finite and n_circle:
+        ang = 2.0 * np.pi * (np.arange(n_circle) + 0.5) / n_circle
+        cos_a, sin_a = np.cos(ang)[None], np.sin(ang)[None]
+        cx, cy = qx + rmax * cos_a, qy + rmax * sin_a
+        ok = (cx >= rt) & (cy >= rt) & (cx <= width - rt) & (cy <= height - rt)
+        ii, cc = np.nonzero(ok)
+        if len(ii) and len(a):
+            ok[ii, cc] = ~geo._blocked_np(q[ii], np.stack([cx[ii, cc], cy[ii, cc]], axis=1),
+                                          a, b)
+        circ_ok[...] = ok
+    rx, ry = t[None, :, 0] - qx, t[None, :, 1] - qy
+    dist = np.sqrt(rx * rx + ry * ry)
+    seen = (dist >= rmin) & (dist <= rmax)
+    ii, jj = np.nonzero(seen)
+    if len(ii) and len(a):
+        seen[ii, jj] = ~geo._blocked_np(q[ii], t[jj], a, b)
+    vis[...] = seen
+    nv = vert.shape[0]
+    step = max(1, _NP_BLOCK // max(1, n * max(nv, n_circle if finite else 1)))
+    for s in range(0, p, step):
+        js = slice(s, min(p, s + step))
+        tx, ty = t[None, js, None, 0], t[None, js, None, 1]
+        if nv:
+            ux, uy = u[:, None, :, 0], u[:, None, :, 1]
+            vx, vy = vert[None, None, :, 0], vert[None, None, :, 1]
+            rho = (tx - vx) * ux + (ty - vy) * uy
+            rho = np.minimum(np.maximum(rho, 0.0), length[:, None, :])
+            gx, gy = vx + rho * ux - tx, vy + rho * uy - ty
+            dg = np.where(valid[:, None, :], np.sqrt(gx * gx + gy * gy), np.inf)
+            kb = np.argmin(dg, axis=2)[..., None]
+            best = np.take_along_axis(dg, kb, axis=2)[..., 0]
+            rho_b = np.take_along_axis(rho, kb, axis=2)[..., 0]
+            delta_b = np.take_along_axis(np.broadcast_to(delta[:, None, :], dg.shape), kb,
+                                         axis=2)[..., 0]
+            gap_m[:, js] = best
+            lever[:, js] = np.where(np.isfinite(best), rho_b / np.maximum(delta_b, 1e-9), 0.0)
+        else:
+            gap_m[:, js] = np.inf
+            lever[:, js] = 0.0
+        ob = np.full((n, len(range(p)[js])), np.inf)
         if finite:
-            for c in range(n_circle):
-                ang = two_pi * (c + 0.5) / n_circle
-                cx, cy = qx + rmax * np.cos(ang), qy + rmax * np.sin(ang)
-                circ_ok[i, c] = (cx >= rt and cy >= rt and cx <= width - rt
-                                 and cy <= height - rt and not _blocked(qx, qy, cx, cy, a, b))
-        for j in range(t.shape[0]):
-            tx, ty = t[j, 0], t[j, 1]
-            rx, ry = tx - qx, ty - qy
-            dist = np.sqrt(rx * rx + ry * ry)
-            vis[i, j] = dist >= rmin and dist <= rmax and not _blocked(qx, qy, tx, ty, a, b)
-            best, blev = np.inf, 0.0
-            for k in range(vert.shape[0]):
-                if not valid[i, k]:
-                    continue
-                vx, vy = vert[k, 0], vert[k, 1]
-                ux, uy = u[i, k, 0], u[i, k, 1]
-                rho = (tx - vx) * ux + (ty - vy) * uy
-                rho = min(max(rho, 0.0), length[i, k])
-                nx_, ny_ = vx + rho * ux - tx, vy + rho * uy - ty
-                dg = np.sqrt(nx_ * nx_ + ny_ * ny_)
-                if dg < best:
-                    best = dg
-                    blev = rho / max(delta[i, k], 1e-9)
-            gap_m[i, j] = best
-            lever[i, j] = blev
-            ob = np.inf
-            if finite:
-                for c in range(n_circle):
-                    if circ_ok[i, c]:
-                        ang = two_pi * (c + 0.5) / n_circle
-                        cx, cy = qx + rmax * np.cos(ang) - tx, qy + rmax * np.sin(ang) - ty
-                        ob = min(ob, np.sqrt(cx * cx + cy * cy))
-                if dist > 1e-12:
-                    px, py = qx + rmax * rx / dist, qy + rmax * ry / dist
-                    if (px >= rt and py >= rt and px <= width - rt and py <= height - rt
-                            and not _blocked(tx, ty, px, py, a, b)):
-                        ob = min(ob, rmax - dist)
-            outer[i, j] = max(ob, 0.0)
+            if n_circle:
+                dcx = qx[:, :, None] + rmax * cos_a[:, None, :] - tx
+                dcy = qy[:, :, None] + rmax * sin_a[:, None, :] - ty
+                dc = np.where(circ_ok[:, None, :], np.sqrt(dcx * dcx + dcy * dcy), np.inf)
+                ob = dc.min(axis=2)
+            d, bx_, by_ = dist[:, js], rx[:, js], ry[:, js]
+            far = d > 1e-12
+            ds = np.where(far, d, 1.0)
+            px, py = qx + rmax * bx_ / ds, qy + rmax * by_ / ds
+            inb = far & (px >= rt) & (py >= rt) & (px <= width - rt) & (py <= height - rt)
+            ii, jj = np.nonzero(inb)
+            if len(ii) and len(a):
+                free = ~geo._blocked_np(t[js][jj], np.stack([px[ii, jj], py[ii, jj]], axis=1),
+                                        a, b)
+                ii, jj = ii[free], jj[free]
+            ob[ii, jj] = np.minimum(ob[ii, jj], rmax - d[ii, jj])
+        outer[:, js] = np.maximum(ob, 0.0)
 
 
 def _walls(obs):
@@ -210,7 +190,7 @@ def _walls(obs):
     return z, z
 
 
-def occlusion_gaps(scenario: Scenario, viewpoints: np.ndarray) -> Gaps:
+def occlusion_gaps(scenario: Scenario, viewpoints: np.ndarray, kernels=_AUTO) -> Gaps:
     """Return the occlusion gaps of V(q) for each viewpoint q (see module docstring)."""
     obs = geo.obstacle_set(scenario.workspace)
     q = np.ascontiguousarray(viewpoints, dtype=float).reshape(-1, 2)
@@ -221,16 +201,18 @@ def occlusion_gaps(scenario: Scenario, viewpoints: np.ndarray) -> Gaps:
     a, b = _walls(obs)
     if nv:
         rmax = scenario.sensor.max_range
-        _gaps_kernel(q, obs.vert, obs.prev, obs.next, a, b, obs.width, obs.height,
-                     scenario.sensor.min_range, rmax if math.isfinite(rmax) else 1e308,
-                     u, length, delta, valid)
+        k = geo.kernels() if kernels is _AUTO else kernels
+        fill = _gaps_np if k is None else k.gaps_kernel
+        fill(q, obs.vert, obs.prev, obs.next, a, b, float(obs.width), float(obs.height),
+             float(scenario.sensor.min_range), float(rmax) if math.isfinite(rmax) else 1e308,
+             u, length, delta, valid)
     v = np.broadcast_to(obs.vert[None], (n, nv, 2)) if nv else np.zeros((n, 0, 2))
     return Gaps(v, u, length, delta, valid)
 
 
 def escape_distances(scenario: Scenario, viewpoints: np.ndarray, targets: np.ndarray,
                      target_radius_m: Optional[float] = None,
-                     gaps: Optional[Gaps] = None) -> EscapeDistances:
+                     gaps: Optional[Gaps] = None, kernels=_AUTO) -> EscapeDistances:
     """
     Return Euclidean escape distances for N viewpoints x P target points.
 
@@ -244,17 +226,19 @@ def escape_distances(scenario: Scenario, viewpoints: np.ndarray, targets: np.nda
     q = np.ascontiguousarray(viewpoints, dtype=float).reshape(-1, 2)
     t = np.ascontiguousarray(targets, dtype=float).reshape(-1, 2)
     n, p = len(q), len(t)
-    gaps = occlusion_gaps(sc, q) if gaps is None else gaps
+    k = geo.kernels() if kernels is _AUTO else kernels
+    gaps = occlusion_gaps(sc, q, k) if gaps is None else gaps
     vis = np.zeros((n, p), dtype=np.bool_)
     gap_m, lever, outer = np.zeros((n, p)), np.zeros((n, p)), np.zeros((n, p))
     circ_ok = np.zeros((n, N_CIRCLE), dtype=np.bool_)
     a, b = _walls(obs)
     rmax, rmin = sc.sensor.max_range, sc.sensor.min_range
     vert = obs.vert if len(obs.vert) else np.zeros((0, 2))
-    _escape_kernel(q, t, vert, np.ascontiguousarray(gaps.u), gaps.length, gaps.delta,
-                   gaps.valid, a, b, obs.width, obs.height, rmin,
-                   rmax if math.isfinite(rmax) else 1e308, rt, N_CIRCLE, vis, gap_m, lever,
-                   outer, circ_ok)
+    fill = _escape_np if k is None else k.escape_kernel
+    fill(q, t, vert, np.ascontiguousarray(gaps.u), gaps.length, gaps.delta, gaps.valid, a, b,
+         float(obs.width), float(obs.height), float(rmin),
+         float(rmax) if math.isfinite(rmax) else 1e308, float(rt), N_CIRCLE, vis, gap_m,
+         lever, outer, circ_ok)
     dist = np.hypot(t[None, :, 0] - q[:, None, 0], t[None, :, 1] - q[:, None, 1])
     inner = np.maximum(dist - rmin, 0.0) if rmin > 0 else np.full((n, p), np.inf)
     return EscapeDistances(vis, gap_m, lever, outer, inner)
@@ -271,6 +255,7 @@ def geodesic_escape_distance(scenario: Scenario, viewpoints: np.ndarray, target,
     the grid (8-connected, ~8% + one cell) and the boundary sampling.
     """
     sc = scenario
+    from tracker_planner.strategies.geodesic import geodesic_grid  # scipy: only when used
     q = np.asarray(viewpoints, dtype=float)
     t = np.asarray(target, dtype=float).reshape(2)
     gg = geodesic_grid(sc.workspace, sc.target.radius, resolution_m)

@@ -13,6 +13,16 @@ and /target/estimate and publishes /planner/goal (PoseStamped, map),
 older than ``estimate_timeout_s`` (or /target/detected false) is planned from as
 "lost" (the strategies' search mode).  A timer of ``fallback_period_s`` keeps
 deciding (e.g. searching) when images stop arriving.
+
+Strategy-specific parameters are ROS parameters named ``<strategy>.<key>``: for
+the chosen strategy every key of its ``extra_params()`` is declared (typed by its
+default, with a description) and read at start-up, e.g.
+``optimal_worst_case.policy_file`` (from ``solve_optimal``),
+``optimal_worst_case.execution``, ``offline.plan_file`` (``plan_offline --json``
+output), ``chase.distance_m``.  Only the keys that are set are passed to the
+strategy (the others keep the strategy's defaults).  A set key the strategy does
+not have, or a value of the wrong type, stops the node with an error naming the
+parameter; keys under other strategies' names are ignored.
 """
 
 from __future__ import annotations
@@ -27,6 +37,8 @@ from msg_adapters.planning import (belief_from_ros, diagnostics_to_ros, goal_to_
                                    observer_from_ros, path_to_ros, score_to_ros)
 from nav_msgs.msg import Odometry as RosOdometry
 from nav_msgs.msg import Path as RosPath
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from std_msgs.msg import Bool as RosBool
 from std_msgs.msg import Float64 as RosFloat64
@@ -34,7 +46,67 @@ from tracker_planner.errors import InputError
 from tracker_planner.nodes.common import COMMAND_QOS, declare, spin_node, warn_throttled
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
-from tracker_planner.strategies import make_strategy, ObserverState, TargetBelief
+from tracker_planner.strategies import geometry, make_strategy, ObserverState, TargetBelief
+from tracker_planner.strategies.base import strategy_defaults
+
+#: Descriptions of common strategy-specific keys (others get a generic one).
+PARAM_HELP = {
+    'policy_file': 'Policy table (.npz) written by solve_optimal; empty = solve at start-up.',
+    'plan_file': 'plan_offline --json output (observer_path, lost_stages) to follow; '
+                 'empty = plan at start-up.',
+    'resolution_m': 'Grid resolution (m) of the strategy grid or solve (0 = automatic).',
+    'execution': 'How the lookup policy is executed: snap | interpolate.',
+    'discount': 'Discount factor of the solved game.',
+    'motion_cost': 'Loss per moving stage in the solved game.',
+    'metric': 'Target move metric of the solved game: chebyshev | euclidean.',
+    'distance': 'Escape distance: euclidean | geodesic.',
+    'distance_m': 'Preferred observer-target distance (m).',
+    't_cap_s': 'Cap of the escape time score (s).',
+    'seed': 'Seed of the strategy random generator.',
+    'start_time_s': 'Time (s) of stage 1 of the plan.',
+    'path_stages': 'Plan stages published in /planner/plan.',
+}
+
+#: Python default types -> ROS parameter type names (for error messages).
+_ROS_TYPE = {bool: 'bool', int: 'integer', float: 'double', str: 'string'}
+
+
+def declare_strategy_params(node: Node, strategy: str) -> dict:
+    """
+    Declare ``<strategy>.<key>`` for every extra parameter of ``strategy``; return those set.
+
+    Raises InputError naming the parameter for a set key the strategy does not have or
+    a value of the wrong type (e.g. an integer for a double: write 1.0).
+    """
+    defaults = strategy_defaults(strategy)
+    prefix = f'{strategy}.'
+    # rclpy keeps the --ros-args / params-file / constructor overrides here.
+    overrides = dict(getattr(node, '_parameter_overrides', {}) or {})
+    declarable = {k: v for k, v in defaults.items() if type(v) in _ROS_TYPE}
+    unknown = sorted(n[len(prefix):] for n in overrides
+                     if n.startswith(prefix) and n[len(prefix):] not in declarable)
+    if unknown:
+        known = ', '.join(prefix + k for k in sorted(declarable)) or 'none'
+        raise InputError(f'planner_node: parameter {prefix}{unknown[0]}: strategy {strategy} '
+                         f'has no parameter {unknown[0]!r} (its parameters: {known})')
+    chosen = {}
+    for key, default in sorted(declarable.items()):
+        name = prefix + key
+        kind = _ROS_TYPE[type(default)]
+        help_text = PARAM_HELP.get(key, f'{strategy} strategy parameter')
+        desc = ParameterDescriptor(description=f'{help_text} ({kind}, default {default!r})')
+        try:
+            node.declare_parameter(name, default, desc)
+        except ParameterException as exc:
+            got = overrides.get(name)
+            shown = f'{got.type_.name.lower()} {got.value!r}' if got is not None else str(exc)
+            hint = ' (write a decimal point, e.g. 1.0)' if kind == 'double' and \
+                isinstance(getattr(got, 'value', None), int) else ''
+            raise InputError(f'planner_node: parameter {name}: expected a {kind}, '
+                             f'got {shown}{hint}') from None
+        if name in overrides:
+            chosen[key] = node.get_parameter(name).value
+    return chosen
 
 
 class PlannerNode(Node):
@@ -84,7 +156,15 @@ class PlannerNode(Node):
             params['horizon_s'] = horizon
         if vt > 0:
             params['target_speed_mps'] = vt
+        # Decide with the numpy geometry until the first goal is out, then load numba in
+        # the background (~1.2 s CPU a restarted planner must not wait for; issue 8).
+        geometry.defer_kernels()
+        self._kernels_pending = True
         try:
+            extra = declare_strategy_params(self, self.strategy_name)
+            if extra:
+                self.get_logger().info(f'planner_node: {self.strategy_name} parameters {extra}')
+            params.update(extra)
             self.strategy = make_strategy(self.strategy_name, self.scenario, **params)
         except InputError as exc:
             self.get_logger().error(str(exc))
@@ -175,6 +255,9 @@ class PlannerNode(Node):
         self.pub_score.publish(score_to_ros(decision.score))
         self.pub_diag.publish(diagnostics_to_ros(now, self.strategy_name, decision.score_name,
                                                  decision.score, dt, decision.n_candidates))
+        if self._kernels_pending:
+            self._kernels_pending = False
+            geometry.load_kernels_in_background()
 
 
 def main(args=None) -> int:

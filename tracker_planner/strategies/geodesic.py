@@ -11,14 +11,22 @@ cell; ``lookup`` reads the field at arbitrary points (nearest free node).
 
 from __future__ import annotations
 
+from collections import OrderedDict
 import functools
 import math
+from typing import Optional
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 from tracker_planner.scenario import Workspace
 from tracker_planner.visibility import free_mask, Grid
+
+#: Dijkstra fields kept per GeodesicGrid (one per source node, about 17 kB each on
+#: the default scenario at 0.15 m).
+FIELD_CACHE = 256
+#: Search limits (m) of ``min_distance``, tried in turn.
+LIMITS_M = (1.5, 4.5, math.inf)
 
 
 class GeodesicGrid:
@@ -42,34 +50,95 @@ class GeodesicGrid:
         r, c, ww = np.concatenate(rows), np.concatenate(cols), np.concatenate(w)
         ij = (np.concatenate([r, c]), np.concatenate([c, r]))
         self.graph = coo_matrix((np.concatenate([ww, ww]), ij), shape=(n, n)).tocsr()
-        xy = self.grid.node_xy().reshape(-1, 2)
-        self._free_xy = xy[self.free.ravel()]
+        self._xy = self.grid.node_xy().reshape(-1, 2)
+        self._free_xy = self._xy[self.free.ravel()]
         self._free_idx = np.flatnonzero(self.free.ravel())
+        self._free_flat = self.free.ravel()
+        self._fields: OrderedDict[int, tuple[np.ndarray, float]] = OrderedDict()
 
     def nearest_free(self, point) -> int:
         """Return the flat index of the free node nearest to ``point``."""
         p = np.asarray(point, dtype=float)
         if len(self._free_idx) == 0:
             return 0
-        iy, ix = self.grid.index_of(p)
-        flat = int(iy) * self.grid.nx + int(ix)
-        if self.free.ravel()[flat]:
+        h, nx, ny = self.grid.resolution, self.grid.nx, self.grid.ny
+        ix = min(max(int(math.floor(float(p[0]) / h)), 0), nx - 1)
+        iy = min(max(int(math.floor(float(p[1]) / h)), 0), ny - 1)
+        flat = iy * nx + ix
+        if self._free_flat[flat]:
             return flat
         d = np.hypot(*(self._free_xy - p).T)
         return int(self._free_idx[np.argmin(d)])
 
+    def node_field(self, node: int, limit_m: float = math.inf) -> tuple[np.ndarray, float]:
+        """
+        Return (d, limit): read-only flat Dijkstra distances (m) from grid node ``node``.
+
+        ``d`` is exact wherever it is <= ``limit`` (>= ``limit_m``) and +inf beyond.
+        Cached per node (the last FIELD_CACHE sources): a slowly moving target is
+        planned from the same cell for several decisions.
+        """
+        hit = self._fields.get(node)
+        if hit is not None and hit[1] >= limit_m:
+            self._fields.move_to_end(node)
+            return hit
+        # The graph holds both directions of every edge, so the directed search is the
+        # undirected one without scipy converting the matrix on each call.
+        d = dijkstra(self.graph, directed=True, indices=node, limit=limit_m)
+        d.setflags(write=False)
+        self._fields[node] = (d, limit_m)
+        self._fields.move_to_end(node)
+        if len(self._fields) > FIELD_CACHE:
+            self._fields.popitem(last=False)
+        return d, limit_m
+
     def field(self, source, limit_m: float = np.inf) -> np.ndarray:
         """Return geodesic distances (ny, nx) from ``source``; +inf beyond ``limit_m``."""
         src = self.nearest_free(source)
-        d = dijkstra(self.graph, directed=False, indices=src, limit=limit_m)
-        start = self.grid.node_xy().reshape(-1, 2)[src]
+        d, got = self.node_field(src, limit_m)
+        if got > limit_m:
+            d = np.where(d <= limit_m, d, np.inf)
+        start = self._xy[src]
         d = d + math.hypot(start[0] - source[0], start[1] - source[1])
         return d.reshape(self.grid.shape)
 
+    def min_distance(self, source, rows: np.ndarray, pts: np.ndarray, n: int,
+                     cap: Optional[np.ndarray] = None) -> np.ndarray:
+        """
+        Return (n,): ``min(cap[i], min over j with rows[j] == i of field(source) at pts[j])``.
+
+        Equal to reading the full ``field(source)`` with ``lookup`` (+inf for a row with
+        no point and no cap), but the Dijkstra search grows its limit (LIMITS_M) only
+        until every row is settled, so near boundaries cost a small search.
+        """
+        rows = np.asarray(rows, dtype=np.intp)
+        flat = self.flat_index(pts)
+        cap = np.full(n, np.inf) if cap is None else np.asarray(cap, dtype=float)
+        src = self.nearest_free(source)
+        start = self._xy[src]
+        off = math.hypot(start[0] - source[0], start[1] - source[1])
+        has = np.bincount(rows, minlength=n)[:n] > 0
+        for limit in LIMITS_M:
+            d, got = self.node_field(src, limit)
+            best = np.full(n, np.inf)
+            np.minimum.at(best, rows, d[flat])
+            # Rows whose nearest point is beyond the search limit may have a nearer
+            # point than the cap only past ``got``: search further unless the cap wins.
+            if math.isinf(got) or not np.any(has & np.isinf(best) & (cap > got + off)):
+                return np.minimum(best + off, cap)
+        return np.minimum(best + off, cap)  # pragma: no cover - LIMITS_M ends with inf
+
+    def flat_index(self, pts: np.ndarray) -> np.ndarray:
+        """Return the flat index of the node nearest each point (clipped to the grid)."""
+        p = np.asarray(pts, dtype=float)
+        inv = 1.0 / self.grid.resolution
+        ix = np.clip((p[..., 0] * inv).astype(np.intp), 0, self.grid.nx - 1)
+        iy = np.clip((p[..., 1] * inv).astype(np.intp), 0, self.grid.ny - 1)
+        return iy * self.grid.nx + ix
+
     def lookup(self, dist: np.ndarray, pts: np.ndarray) -> np.ndarray:
-        """Return the field at points (nearest node; blocked nodes are +inf)."""
-        iy, ix = self.grid.index_of(np.asarray(pts, dtype=float))
-        return dist[iy, ix]
+        """Return the field at points (nearest node, clipped to the grid; blocked: +inf)."""
+        return dist.reshape(-1)[self.flat_index(pts)]
 
 
 @functools.lru_cache(maxsize=32)

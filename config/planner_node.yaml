@@ -11,3 +11,23 @@ planner_node:
     estimate_timeout_s: 1.0
     pose_timeout_s: 2.0
     frame_id: map
+    # Strategy-specific parameters, <strategy>.<key> (a nested map in this file): declared for
+    # the chosen strategy only, typed by the default (write 1.0 for a double), read at start-up.
+    # Unset keys keep the strategy's defaults; an unknown key or a wrong type stops the node
+    # with an error naming the parameter; sections of other strategies are ignored.
+    # optimal_worst_case:
+    #   policy_file: /tmp/opt_worst_case.npz   # from `solve_optimal default --out /tmp/opt`; '' = solve at start-up (~5 CPU-s)
+    #   execution: snap                        # snap | interpolate
+    #   resolution_m: 0.0                      # 0 = automatic (~768 nodes); unused with policy_file
+    #   discount: 0.95
+    # optimal_expected:
+    #   policy_file: /tmp/opt_expected.npz
+    # offline:
+    #   plan_file: /tmp/fig2_plan.json         # from `plan_offline fig2 --json > /tmp/fig2_plan.json`
+    #   start_time_s: 0.0                      # time of the plan's stage 1
+    #   resolution_m: 0.25                     # used without plan_file: plan at start-up
+    # chase:
+    #   distance_m: 1.5
+    # max_escape_time:
+    #   distance: euclidean                    # euclidean | geodesic
+    #   t_cap_s: 1000.0

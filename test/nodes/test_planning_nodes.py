@@ -190,3 +190,139 @@ def test_controller_publishes_at_once_when_a_goal_arrives(harness):
     probe.create_timer(0.05, feed)
     assert _spin_until(ex, probe, lambda: len(cmds) >= 3)
     assert any(c.linear.x > 0 for c in cmds)
+
+
+# --------------------------------------------------------------- strategy-specific parameters
+
+def _described(node, name):
+    desc = node.describe_parameter(name)
+    return desc.description
+
+
+def test_planner_declares_and_passes_the_strategy_parameters(harness):
+    ctx, ex, add = harness
+    planner = add(PlannerNode(context=ctx, parameter_overrides=[
+        Parameter('strategy', value='chase'), Parameter('chase.distance_m', value=0.7),
+        # Another strategy's section in the same params file is ignored.
+        Parameter('offline.no_such_key', value=1)]))
+    assert planner.strategy.param('distance_m') == pytest.approx(0.7)
+    assert planner.get_parameter('chase.distance_m').value == pytest.approx(0.7)
+    assert 'double' in _described(planner, 'chase.distance_m')
+    assert not planner.has_parameter('offline.no_such_key')
+
+
+def test_planner_strategy_parameter_defaults_are_declared_not_forced(harness):
+    ctx, ex, add = harness
+    planner = add(PlannerNode(context=ctx, parameter_overrides=[
+        Parameter('strategy', value='max_escape_time'),
+        Parameter('planning_period_s', value=0.1)]))
+    for key in ('distance', 't_cap_s', 'resolution_m'):
+        assert planner.has_parameter(f'max_escape_time.{key}')
+    # Unset keys keep the strategy's own defaults (nothing passed to it).
+    assert planner.strategy.params == {}
+
+
+@pytest.mark.parametrize('override, words', [
+    (Parameter('chase.distanse_m', value=0.7), ['chase.distanse_m', 'chase.distance_m']),
+    (Parameter('chase.distance_m', value=1), ['chase.distance_m', 'double', '1.0']),
+    (Parameter('chase.distance_m', value='far'), ['chase.distance_m', 'double', 'far']),
+])
+def test_planner_rejects_unknown_or_ill_typed_strategy_parameters(ros_context, override, words):
+    from tracker_planner.errors import InputError
+    with pytest.raises(InputError) as err:
+        PlannerNode(context=ros_context, parameter_overrides=[
+            Parameter('strategy', value='chase'), override])
+    for w in words:
+        assert w in str(err.value)
+
+
+def test_planner_rejects_a_bad_strategy_value_naming_it(ros_context):
+    from tracker_planner.errors import InputError
+    with pytest.raises(InputError, match='execution'):
+        PlannerNode(context=ros_context, parameter_overrides=[
+            Parameter('strategy', value='optimal_worst_case'),
+            Parameter('optimal_worst_case.execution', value='teleport')])
+
+
+def _first_goal(ex, probe, observer=(1.5, 1.2), target=(3.5, 1.2)):
+    got = {}
+    probe.create_subscription(PoseStamped, '/planner/goal',
+                              lambda m: got.setdefault('goal', m), COMMAND_QOS)
+    probe.create_subscription(Float64, '/planner/score',
+                              lambda m: got.setdefault('score', m), COMMAND_QOS)
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+
+    def feed():
+        t = _stamp_now(probe)
+        pub_t.publish(belief_to_ros(TargetBelief(target, stamp_s=t)))
+        pub_o.publish(observer_to_ros(ObserverState(observer, 0.0, 0.0, t)))
+
+    probe.create_timer(0.05, feed)
+    assert _spin_until(ex, probe, lambda: len(got) == 2)
+    return got['goal'], got['score'].data
+
+
+def test_planner_optimal_worst_case_runs_from_a_policy_file(harness, tmp_path):
+    from dataclasses import replace
+    from tracker_planner.optimal.solver import WORST
+    from tracker_planner.optimal.strategies import make_optimal_table
+    from tracker_planner.resources import resolve_scenario
+    from tracker_planner.scenario import load_scenario
+    sc = load_scenario(resolve_scenario('default'))
+    table = make_optimal_table(sc, WORST, resolution_m=0.75, discount=0.9)
+    path = replace(table, meta={**table.meta, 'marker': 'from-file'}).save(tmp_path / 'p.npz')
+    ctx, ex, add = harness
+    planner = add(PlannerNode(context=ctx, parameter_overrides=[
+        Parameter('strategy', value='optimal_worst_case'),
+        Parameter('planning_period_s', value=0.1),
+        Parameter('optimal_worst_case.policy_file', value=str(path)),
+        Parameter('optimal_worst_case.execution', value='interpolate')]))
+    assert planner.strategy.table.meta['marker'] == 'from-file'
+    assert planner.strategy.execution == 'interpolate'
+    assert planner.strategy.table.resolution_m == pytest.approx(0.75)
+    goal, score = _first_goal(ex, add(Node('probe_opt', context=ctx)))
+    assert goal.header.frame_id == 'map' and score <= 0.0
+
+
+def test_planner_offline_follows_its_plan_file(harness, tmp_path):
+    import json
+    plan = tmp_path / 'plan.json'
+    # plan_offline --json keys: stage 3 (the last point) is a lost stage.
+    plan.write_text(json.dumps({'observer_path': [[1.0, 1.0], [2.0, 1.0], [2.5, 1.5]],
+                                'lost_stages': [3]}))
+    ctx, ex, add = harness
+    planner = add(PlannerNode(context=ctx, parameter_overrides=[
+        Parameter('strategy', value='offline'), Parameter('planning_period_s', value=0.1),
+        Parameter('offline.plan_file', value=str(plan))]))
+    assert planner.strategy.params == {'plan_file': str(plan)}
+    # The node clock is far past the plan's 3 stages: the goal is its last point.
+    goal, score = _first_goal(ex, add(Node('probe_off', context=ctx)))
+    assert (goal.pose.position.x, goal.pose.position.y) == pytest.approx((2.5, 1.5))
+    assert score == 0.0
+
+
+def test_planner_offline_bad_plan_file_names_the_file(ros_context, tmp_path):
+    from tracker_planner.errors import InputError
+    bad = tmp_path / 'bad.json'
+    bad.write_text('{"observer_path": [[1, 2, 3]]}')
+    with pytest.raises(InputError, match='bad.json: observer_path'):
+        PlannerNode(context=ros_context, parameter_overrides=[
+            Parameter('strategy', value='offline'),
+            Parameter('offline.plan_file', value=str(bad))])
+
+
+def test_planner_reads_strategy_parameters_from_a_params_file(tmp_path):
+    import rclpy
+    params = tmp_path / 'planner.yaml'
+    params.write_text('planner_node:\n  ros__parameters:\n    strategy: chase\n'
+                      '    chase:\n      distance_m: 0.9\n'
+                      '    offline:\n      plan_file: /nonexistent.json\n')
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=['--ros-args', '--params-file', str(params)])
+    try:
+        planner = PlannerNode(context=ctx)
+        assert planner.strategy.params == {'distance_m': pytest.approx(0.9)}
+        planner.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)

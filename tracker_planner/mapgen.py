@@ -7,6 +7,21 @@ that overlap (with a gap of at least ``min_gap_m`` so robots pass between them),
 then picks an observer start and a target start that see each other at 1-3 m,
 and a closed waypoint route for the target whose legs are free for its radius.
 Everything is a function of the seed (``numpy.random.default_rng(seed)``).
+
+``generate(style, seed, **opts)`` adds two structured layouts next to the convex
+clutter (``style='clutter'`` = :func:`random_map`):
+
+- ``rooms`` (:func:`rooms_map`): an ``nx x ny`` grid of rooms, 0.2 m walls, every
+  interior wall piece pierced by one door (width ``door_m``), plus up to
+  ``furniture`` small boxes per room.  A target at equal speed breaks line of sight
+  by walking through a door; the observer must reach the door first.
+- ``corridors`` (:func:`corridors_map`): an ``nx x ny`` grid of rectangular blocks
+  (offices) with jittered sizes, separated by corridors ``corridor_m`` wide (range
+  given), so the free space is a Manhattan network of T- and X-junctions where a
+  target turning a corner is hidden at once.
+
+All layouts keep the free space connected (every wall piece has a door; every
+corridor stays open) and use the same start placement as :func:`random_map`.
 """
 
 from __future__ import annotations
@@ -84,7 +99,15 @@ def random_map(seed: int, width_m: float = 12.0, height_m: float = 9.0,
             continue
         polys.append(poly)
         coords.append(pts.tolist())
-    base = {'name': f'random_{seed}', 'workspace': [width_m, height_m], 'obstacles': coords,
+    return _finish(rng, f'random_{seed}', seed, width_m, height_m, coords, polys,
+                   max_speed_mps, max_range_m, min_range_m, radius_m)
+
+
+def _finish(rng: np.random.Generator, name: str, seed: int, width_m: float, height_m: float,
+            coords: list, polys: list, max_speed_mps: float, max_range_m: float,
+            min_range_m: float, radius_m: float) -> Scenario:
+    """Return the scenario with observer/target starts that see each other at 1.2-2.5 m."""
+    base = {'name': name, 'workspace': [width_m, height_m], 'obstacles': coords,
             'observer': {'start': None, 'radius': radius_m, 'max_speed': max_speed_mps,
                          'max_accel': 1.0, 'max_turn_rate': 2.0},
             'target': {'start': [width_m / 2, height_m / 2], 'radius': radius_m,
@@ -107,7 +130,105 @@ def random_map(seed: int, width_m: float = 12.0, height_m: float = 9.0,
         base['target']['start'] = [round(float(t[0]), 3), round(float(t[1]), 3)]
         base['observer']['heading'] = round(float(ang), 3)
         break
-    return scenario_from_dict(base, f'<random_map {seed}>')
+    return scenario_from_dict(base, f'<{name}>')
+
+
+def _box(x0: float, y0: float, x1: float, y1: float) -> list[list[float]]:
+    return [[round(x0, 3), round(y0, 3)], [round(x1, 3), round(y0, 3)],
+            [round(x1, 3), round(y1, 3)], [round(x0, 3), round(y1, 3)]]
+
+
+def rooms_map(seed: int, width_m: float = 12.0, height_m: float = 9.0, nx: int = 3,
+              ny: int = 3, wall_m: float = 0.2, door_m: tuple = (0.9, 1.2),
+              furniture: int = 2, max_speed_mps: float = 0.5, max_range_m: float = 6.0,
+              min_range_m: float = 0.3, radius_m: float = 0.25) -> Scenario:
+    """
+    Return a seeded grid of rooms joined by doors (see module docstring).
+
+    Each interior wall piece between two junctions has exactly one door of a width
+    drawn from ``door_m`` (at least 0.35 m from the piece's ends); each room gets
+    0..``furniture`` boxes (0.3-0.9 m) at least 0.8 m from walls and doors' axes.
+    """
+    rng = np.random.default_rng([seed, 3])
+    xs = np.linspace(0.0, width_m, nx + 1)
+    ys = np.linspace(0.0, height_m, ny + 1)
+    h = wall_m / 2
+    coords: list = []
+
+    def pierce(lo: float, hi: float) -> list[tuple[float, float]]:
+        w = float(rng.uniform(*door_m))
+        d0 = float(rng.uniform(lo + 0.35, hi - 0.35 - w))
+        return [(lo, d0), (d0 + w, hi)]
+
+    for x in xs[1:-1]:
+        for j in range(ny):
+            # Vertical pieces run through the junctions (so no sight line slips
+            # through a junction); horizontal ones end at the vertical walls.
+            lo = ys[j] - (h if j > 0 else 0.0)
+            hi = ys[j + 1] + (h if j < ny - 1 else 0.0)
+            for a, b in pierce(lo, hi):
+                coords.append(_box(x - h, a, x + h, b))
+    for y in ys[1:-1]:
+        for i in range(nx):
+            lo = xs[i] + (h if i > 0 else 0.0)
+            hi = xs[i + 1] - (h if i < nx - 1 else 0.0)
+            for a, b in pierce(lo, hi):
+                coords.append(_box(a, y - h, b, y + h))
+    polys = [Polygon(c) for c in coords]
+    for i in range(nx):
+        for j in range(ny):
+            for _ in range(int(rng.integers(0, furniture + 1))):
+                for _ in range(30):
+                    s = rng.uniform(0.3, 0.9, 2)
+                    c = rng.uniform([xs[i] + 0.9 + s[0] / 2, ys[j] + 0.9 + s[1] / 2],
+                                    [xs[i + 1] - 0.9 - s[0] / 2, ys[j + 1] - 0.9 - s[1] / 2])
+                    box = _box(c[0] - s[0] / 2, c[1] - s[1] / 2, c[0] + s[0] / 2,
+                               c[1] + s[1] / 2)
+                    poly = Polygon(box)
+                    if all(poly.distance(p) >= 0.8 for p in polys):
+                        coords.append(box)
+                        polys.append(poly)
+                        break
+    return _finish(rng, f'rooms_{seed}', seed, width_m, height_m, coords, polys,
+                   max_speed_mps, max_range_m, min_range_m, radius_m)
+
+
+def corridors_map(seed: int, width_m: float = 12.0, height_m: float = 9.0, nx: int = 4,
+                  ny: int = 3, corridor_m: tuple = (0.9, 1.5), max_speed_mps: float = 0.5,
+                  max_range_m: float = 6.0, min_range_m: float = 0.3,
+                  radius_m: float = 0.25) -> Scenario:
+    """
+    Return a seeded office-block layout (see module docstring).
+
+    The workspace is cut into ``nx x ny`` cells; each holds one rectangular block
+    leaving half a corridor (width drawn from ``corridor_m``, per side) to the cell
+    border (a whole one on the workspace border), so neighbouring blocks are
+    0.9-1.5 m apart and every corridor is open.
+    """
+    rng = np.random.default_rng([seed, 5])
+    xs = np.linspace(0.0, width_m, nx + 1)
+    ys = np.linspace(0.0, height_m, ny + 1)
+    coords: list = []
+    for i in range(nx):
+        for j in range(ny):
+            g = rng.uniform(*corridor_m, 4) / 2
+            # A side on the workspace border keeps a whole corridor to the wall.
+            g *= np.array([1 + (i == 0), 1 + (j == 0), 1 + (i == nx - 1), 1 + (j == ny - 1)])
+            coords.append(_box(xs[i] + g[0], ys[j] + g[1], xs[i + 1] - g[2], ys[j + 1] - g[3]))
+    polys = [Polygon(c) for c in coords]
+    return _finish(rng, f'corridors_{seed}', seed, width_m, height_m, coords, polys,
+                   max_speed_mps, max_range_m, min_range_m, radius_m)
+
+
+#: Map generators by style name (the suite's ``random_maps: {style: ...}``).
+STYLES = {'clutter': random_map, 'rooms': rooms_map, 'corridors': corridors_map}
+
+
+def generate(style: str, seed: int, **opts) -> Scenario:
+    """Return the seeded map of ``style`` (a key of :data:`STYLES`); opts go to its generator."""
+    if style not in STYLES:
+        raise ValueError(f'unknown map style {style!r} (known: {", ".join(STYLES)})')
+    return STYLES[style](seed, **opts)
 
 
 def random_map_route(scenario: Scenario, seed: int) -> list[tuple[float, float]]:

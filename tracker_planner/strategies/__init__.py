@@ -12,6 +12,7 @@ STRATEGY_MODULES = [
     'tracker_planner.strategies.lookahead',
     'tracker_planner.strategies.probability',
     'tracker_planner.strategies.follow',
+    'tracker_planner.strategies.guard',
     'tracker_planner.strategies.offline',
     'tracker_planner.optimal.strategies',  # optimal_worst_case, optimal_expected (issue 9)
 ]

@@ -1,6 +1,9 @@
 """recorder_node and gui_node in a private context."""
 
 import math
+from pathlib import Path
+import shutil
+import subprocess
 import time
 
 import numpy as np
@@ -107,6 +110,63 @@ def test_split_writer_rolls_from_its_thread_and_lists_only_closed_files(tmp_path
     with Reader(bag) as reader:
         assert [t for _, t, _ in reader.messages()] == [1000, 1001, 1002, 2000]
         assert reader.message_count == 4
+
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope='module')
+def yaml_cpp_check(tmp_path_factory):
+    """Compile rosbag2_metadata_check.cpp (yaml-cpp, as rosbag2 parses metadata.yaml)."""
+    if shutil.which('g++') is None or not Path('/usr/include/yaml-cpp/yaml.h').is_file():
+        pytest.skip('g++ or yaml-cpp (libyaml-cpp-dev) not installed')
+    exe = tmp_path_factory.mktemp('yaml_cpp') / 'check'
+    src = Path(__file__).with_name('rosbag2_metadata_check.cpp')
+    subprocess.run(['g++', '-std=c++17', '-O0', '-o', str(exe), str(src), '-lyaml-cpp'],
+                   check=True, capture_output=True, timeout=120)
+    return lambda path: subprocess.run([str(exe), str(path)], capture_output=True, text=True,
+                                       timeout=30)
+
+
+def test_metadata_reads_with_yaml_cpp_as_rosbag2_does(ros_context, tmp_path, yaml_cpp_check):
+    """ros2 bag info's parser (yaml-cpp) reads metadata.yaml mid-recording and after close."""
+    import yaml
+    bag = tmp_path / 'bag'
+    pub_node = Node('pub', context=ros_context)
+    p_bool = pub_node.create_publisher(Bool, '/test/flag', COMMAND_QOS)
+    p_img = pub_node.create_publisher(Image, '/test/image', SENSOR_QOS)
+    scenario = REPO / 'config' / 'scenarios' / 'default.yaml'
+    rec = _make_recorder(ros_context, bag, scenario_file=str(scenario), strategy='chase')
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(pub_node)
+    ex.add_node(rec)
+    try:
+        assert _spin_until(ex, lambda: {'/test/flag', '/test/image'} <= set(rec.subs))
+        assert _spin_until(ex, lambda: p_bool.get_subscription_count() > 0
+                           and p_img.get_subscription_count() > 0)
+        for i in range(10):
+            p_bool.publish(Bool(data=bool(i % 2)))
+            p_img.publish(Image(height=1, width=1, encoding='rgb8', step=3, data=b'abc'))
+            ex.spin_once(timeout_sec=0.01)
+        assert _spin_until(ex, lambda: rec.writer.file_count >= 1)
+        # What a SIGKILL leaves: metadata.yaml lists the closed files only.
+        mid = yaml_cpp_check(bag / 'metadata.yaml')
+        assert mid.returncode == 0 and mid.stdout.startswith('ok version 9 mcap'), mid.stdout
+    finally:
+        ex.remove_node(rec)
+        rec.destroy_node()
+        pub_node.destroy_node()
+        ex.shutdown()
+    done = yaml_cpp_check(bag / 'metadata.yaml')
+    assert done.returncode == 0, done.stdout
+    assert ' 2 topics ' in done.stdout and ' 2 custom jazzy' in done.stdout, done.stdout
+    # The check can fail: the version-8 form (QoS profiles as one string) is refused.
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    topic = info['rosbag2_bagfile_information']['topics_with_message_count'][0]
+    topic['topic_metadata']['offered_qos_profiles'] = 'history: 1'
+    bad = tmp_path / 'v8.yaml'
+    bad.write_text(yaml.safe_dump(info))
+    assert yaml_cpp_check(bad).returncode == 1
 
 
 def _pose_msgs(observer_xy, target_xy, stamp, frame='map'):

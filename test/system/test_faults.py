@@ -270,6 +270,16 @@ def _alive(pid: int) -> bool:
         return False
 
 
+def _cpu_s(pids) -> float:
+    """Return the user + system CPU seconds of the first of ``pids`` (nan if gone)."""
+    try:
+        with open(f'/proc/{pids[0]}/stat', encoding='utf-8') as f:
+            fields = f.read().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    except (OSError, IndexError, ValueError):
+        return math.nan
+
+
 def _read_bag(bag: Path, topics):
     from tracker_planner.trial.bag import read_messages
     out = {t: [] for t in topics}
@@ -386,6 +396,10 @@ def trial_b(tmp_path_factory):
         if victim == 'planner_node':
             result['goal_wall_s'] = watcher.wait_goal_after(run, result['respawn_line'][0],
                                                             min_stamp_s=kill_sim_s)
+            # CPU the restarted planner used until its first goal (what a loaded machine
+            # stretches into wall time), and the load it ran under.
+            result['restart_cpu_s'] = _cpu_s(result['respawned_pids'])
+            result['load'] = os.getloadavg()
         watcher.wait_sim_for(run, 3.0)
         result['cmd_wall_s'] = list(watcher.cmd_wall_s)
         result['goal_wall_s_all'] = list(watcher.goal_wall_s)
@@ -504,7 +518,9 @@ def test_respawn_restarts_planner_and_tracking_resumes(trial_b):
     cmds = [t for t in trial_b['cmd_wall_s'] if t > trial_b['goal_wall_s']]
     print(f'\nFIGURE planner respawn: first /planner/goal {resume_s:.2f} s (wall) after the '
           f'restart; {len(gap)} goals between kill and restart; {len(cmds)} controller '
-          f'commands after it')
+          f'commands after it; the restarted planner had used '
+          f'{trial_b.get("restart_cpu_s", math.nan):.2f} s CPU by then; load average '
+          f'{" ".join(f"{x:.1f}" for x in trial_b.get("load", ()))}')
     assert not gap
     # Tracking resumes: the restarted planner plans again and the controller follows
     # (whether the observer must move depends on the strategy's decision).

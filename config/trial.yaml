@@ -12,13 +12,18 @@ shutdown_timeout_s: 5.0        # wall seconds per escalation step (SIGINT, SIGTE
 # Every node is its own process: python -m tracker_planner.nodes.<name>, with
 # --params-file config/<name>.yaml and use_sim_time true (except sim_node).
 # critical: the trial ends when such a node dies (its data or its clock is gone).
+# nice: added niceness (os.nice in the child; launch: a `nice -n` prefix). The image ->
+#   /target/estimate -> /planner/goal -> /observer/cmd_vel chain (sim, localizer,
+#   tracker, planner, controller) stays at 0, so on 2 busy cores it gets the CPU first;
+#   the recorder only a little (it must keep up: a SIGKILL may lose at most 1 s).
+# params: parameter overrides on top of config/<name>.yaml (optional).
 nodes:
-  - {name: recorder_node, namespace: /, critical: true}
-  - {name: gui_node, namespace: /}
-  - {name: driver_node, namespace: /observer}
-  - {name: driver_node, namespace: /target}
-  - {name: target_node, namespace: /}
-  - {name: calibration_node, namespace: /}
+  - {name: recorder_node, namespace: /, critical: true, nice: 2}
+  - {name: gui_node, namespace: /, nice: 10}
+  - {name: driver_node, namespace: /observer, nice: 5}
+  - {name: driver_node, namespace: /target, nice: 10}
+  - {name: target_node, namespace: /, nice: 10}
+  - {name: calibration_node, namespace: /, nice: 10}
   - {name: localizer_node, namespace: /}
   - {name: tracker_node, namespace: /}
   - {name: planner_node, namespace: /}

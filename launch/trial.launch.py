@@ -41,7 +41,7 @@ def _nodes(context, *args, **kwargs):
     actions = []
     for spec in trial['nodes']:
         name, ns = spec['name'], spec.get('namespace', '/')
-        params = [os.path.join(share, 'config', f'{name}.yaml'),
+        params = [os.path.join(share, 'config', f'{name}.yaml'), dict(spec.get('params', {})),
                   {'use_sim_time': bool(spec.get('sim_time', True)), 'scenario': scenario}]
         if name == 'sim_node':
             params.append({'seed': int(value['seed']),
@@ -53,8 +53,10 @@ def _nodes(context, *args, **kwargs):
         elif name == 'recorder_node':
             params.append({'bag_path': value['bag'], 'scenario_file': scenario,
                            'strategy': strategy})
+        nice = int(spec.get('nice', 0))
         actions.append(Node(package=PACKAGE, executable=name, name=name, namespace=ns,
                             parameters=params, output='screen',
+                            prefix=f'nice -n {nice}' if nice else None,
                             respawn=False))
     return actions
 

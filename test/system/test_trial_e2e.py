@@ -126,10 +126,11 @@ def test_full_trial_records_every_topic_and_cleans_up(tmp_path):
     assert not [p for p in pids if _alive(p)]
 
     # Every topic at its rate (simulated time), in a rosbag2 v9 MCAP.
-    # The bag may miss the first second or two: run_trial starts counting once the recorder's
-    # subscriptions are in the graph, and Fast DDS can take 2-3 s more to match a process that
-    # joins late (seen in about 40% of runs here). 13.98 s of 15 s was seen on a quiet machine.
-    assert summary['duration_s'] >= DURATION_S - 2.5
+    # The bag covers the whole trial: sim_node starts paused, run_trial unpauses it once the
+    # recorder subscribes to every topic, and sim_node then waits until each of its publishers
+    # is matched in DDS with every subscription in the graph (the recorder's too) before the
+    # first /clock. (Before that, late DDS matching cut 1-2 s off the start of the bag.)
+    assert summary['duration_s'] >= DURATION_S - 0.5
     rates = summary['topic_rates_hz']
     slow = {t: rates.get(t, 0.0) for t, hz in MIN_RATE_HZ.items() if rates.get(t, 0.0) < hz}
     assert not slow, f'topics below their rate: {slow}'

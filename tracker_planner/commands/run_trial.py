@@ -45,6 +45,11 @@ class NodeSpec:
     critical: bool = False
     sim_time: bool = True
     last: bool = False
+    #: Niceness added in the child (os.nice, no root needed): nodes outside the
+    #: image -> cmd_vel chain yield the CPU to it on a busy machine.
+    nice: int = 0
+    #: Parameter overrides on top of config/<name>.yaml (the trial's own settings win).
+    params: dict = field(default_factory=dict, hash=False, compare=False)
 
     @property
     def fqn(self) -> str:
@@ -71,10 +76,16 @@ class Child:
 
     def start(self, env: dict) -> None:
         """Start (or restart) the process in its own session, logging to its file."""
+        nice = int(self.spec.nice)
+
+        def preexec() -> None:
+            _die_with_parent()
+            if nice:
+                os.nice(nice)
         with open(self.log_path, 'ab') as log:
             self.proc = subprocess.Popen(self.cmd, stdin=subprocess.DEVNULL, stdout=log,
                                          stderr=subprocess.STDOUT, env=env,
-                                         start_new_session=True, preexec_fn=_die_with_parent)
+                                         start_new_session=True, preexec_fn=preexec)
         self.pids.append(self.proc.pid)
 
     def alive(self) -> bool:
@@ -257,9 +268,12 @@ def node_command(spec: NodeSpec, params: dict) -> list[str]:
 
 def node_params(spec: NodeSpec, settings: dict, bag_dir: Path) -> dict:
     """Per-node parameter overrides: the trial's scenario everywhere, plus specifics."""
-    params: dict = {'scenario': settings['scenario_path']}
+    params: dict = dict(spec.params)
+    params['scenario'] = settings['scenario_path']
     if spec.name == 'sim_node':
-        params.update(seed=int(settings['seed']),
+        # Paused until run_trial has seen the recorder subscribe to every topic
+        # (Trial.start_clock); then it waits for the DDS matches itself.
+        params.update(seed=int(settings['seed']), start_paused=True,
                       real_time_factor=float(settings['real_time_factor']))
     elif spec.name == 'target_node':
         params['seed'] = int(settings['seed'])
@@ -338,6 +352,7 @@ class Trial:
         self.failure: Optional[str] = None
         self.monitor = None
         self.final_usage: dict = {}
+        self.run_usage: dict = {}
 
     @property
     def pids(self) -> list[int]:
@@ -360,12 +375,13 @@ class Trial:
                 child.start(self.env)
             if not self.wait_for_graph(order):
                 return EXIT_TRIAL_FAILED
-            if not self.wait_for_clock():
-                return EXIT_TRIAL_FAILED
             self.wait_for_recorder()
+            if not self.start_clock() or not self.wait_for_clock():
+                return EXIT_TRIAL_FAILED
             self.monitor.spin_once(0.0)
             say(f'all {len(self.children)} nodes are up; running '
                 f'{self.settings["duration_s"]:g} s of simulated time')
+            self.run_usage = self.usage()
             if not self.follow_clock():
                 return EXIT_TRIAL_FAILED
             return 0
@@ -412,6 +428,25 @@ class Trial:
             if time.monotonic() > deadline:
                 say(f'warning: the recorder has not subscribed to {", ".join(missing)}')
                 return
+
+    def start_clock(self) -> bool:
+        """
+        Unpause sim_node (its ``start_paused`` parameter, SetParameters service).
+
+        sim_node then waits until every subscription the graph shows on its
+        topics (the recorder's among them) is matched in DDS, and starts the
+        clock: the bag holds the trial from its first simulated instant.
+        """
+        sim = [c for c in self.children if c.spec.name == 'sim_node']
+        if not sim:
+            return True
+        fqn = sim[0].spec.fqn
+        timeout_s = float(self.settings['first_clock_timeout_s'])
+        problem = self.monitor.set_parameter(fqn, 'start_paused', False, timeout_s,
+                                             alive=self.check_children)
+        if problem and not self.failure:
+            self.failure = f'cannot start {fqn}: {problem} (see {self.out / "logs"})'
+        return not problem
 
     def wait_for_clock(self) -> bool:
         """Wait for the first /clock message (bounded)."""
@@ -477,20 +512,31 @@ class Trial:
         return True
 
     def usage(self) -> dict[str, dict[str, float]]:
-        """Return CPU seconds and resident MB of each running node (from /proc)."""
+        """
+        Return CPU use of each running node (from /proc).
+
+        ``cpu_s`` (user + system) and ``rss_mb`` from /proc/<pid>/stat; from
+        /proc/<pid>/schedstat (all threads of the process): ``oncpu_s``,
+        ``runq_wait_s`` (time runnable but waiting for a CPU) and ``slices``
+        (times it was scheduled in). Missing files leave keys out.
+        """
         out = {}
         tick = os.sysconf('SC_CLK_TCK') if hasattr(os, 'sysconf') else 100
         page_mb = (os.sysconf('SC_PAGE_SIZE') if hasattr(os, 'sysconf') else 4096) / 2**20
         for child in self.children:
             if not child.alive():
                 continue
+            pid = child.proc.pid
             try:
-                with open(f'/proc/{child.proc.pid}/stat', encoding='utf-8') as stream:
+                with open(f'/proc/{pid}/stat', encoding='utf-8') as stream:
                     fields = stream.read().rsplit(')', 1)[1].split()
             except (OSError, IndexError):
                 continue
-            out[child.spec.fqn] = {'cpu_s': round((int(fields[11]) + int(fields[12])) / tick, 2),
-                                   'rss_mb': round(int(fields[21]) * page_mb, 1)}
+            row = {'cpu_s': round((int(fields[11]) + int(fields[12])) / tick, 2),
+                   'rss_mb': round(int(fields[21]) * page_mb, 1), 'nice': int(fields[16]),
+                   'pid': pid}
+            row.update(_schedstat(pid))
+            out[child.spec.fqn] = row
         return out
 
     def stop_all(self) -> None:
@@ -533,6 +579,45 @@ class Trial:
                     child.proc.wait(timeout=timeout_s)
                 except subprocess.TimeoutExpired:
                     say(f'{child.spec.fqn} (pid {child.proc.pid}) did not exit')
+
+
+def _schedstat(pid: int) -> dict[str, float]:
+    """Sum /proc/<pid>/task/*/schedstat: on-CPU s, run-queue wait s, timeslices."""
+    oncpu = wait = slices = 0
+    try:
+        tasks = os.listdir(f'/proc/{pid}/task')
+    except OSError:
+        return {}
+    for tid in tasks:
+        try:
+            with open(f'/proc/{pid}/task/{tid}/schedstat', encoding='utf-8') as stream:
+                a, b, c = stream.read().split()[:3]
+        except (OSError, ValueError):
+            continue
+        oncpu, wait, slices = oncpu + int(a), wait + int(b), slices + int(c)
+    return {'oncpu_s': round(oncpu * 1e-9, 3), 'runq_wait_s': round(wait * 1e-9, 3),
+            'slices': slices}
+
+
+def run_phase_usage(start: dict, end: dict) -> dict[str, dict[str, float]]:
+    """
+    Return per-node CPU figures of the simulated run only (``end - start``).
+
+    Per node: ``cpu_s``, ``oncpu_s``, ``runq_wait_s``, ``slices`` and
+    ``wait_per_slice_ms`` (mean run-queue wait each time it got a CPU: what a
+    wake-up costs in waiting); nodes missing in either snapshot are left out.
+    """
+    out = {}
+    for fqn, b in end.items():
+        a = start.get(fqn)
+        if a is None or a.get('pid') != b.get('pid'):  # absent, or restarted meanwhile
+            continue
+        row = {k: round(b[k] - a[k], 3) for k in ('cpu_s', 'oncpu_s', 'runq_wait_s', 'slices')
+               if k in a and k in b}
+        if row.get('slices'):
+            row['wait_per_slice_ms'] = round(1e3 * row['runq_wait_s'] / row['slices'], 3)
+        out[fqn] = row
+    return out
 
 
 def _raise_interrupt(signum, frame) -> None:
@@ -606,7 +691,8 @@ def main(argv=None) -> int:
                         'completed': code == 0, 'failure': trial.failure,
                         'restarts': {c.spec.fqn: c.restarts for c in trial.children
                                      if c.restarts},
-                        'pids': sorted(trial.pids), 'usage': trial.final_usage}
+                        'pids': sorted(trial.pids), 'usage': trial.final_usage,
+                        'run_usage': run_phase_usage(trial.run_usage, trial.final_usage)}
     with open(out / 'summary.json', 'w', encoding='utf-8') as stream:
         json.dump(summary, stream, indent=2)
         stream.write('\n')

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import sys
 import time
 from typing import Any, Optional, Sequence
@@ -69,13 +70,44 @@ def all_finite(*values: float) -> bool:
         return False
 
 
+#: Environment variable choosing the executor of spin_node: ``events`` (default) or
+#: ``single`` (rclpy's SingleThreadedExecutor).
+EXECUTOR_ENV = 'TRACKER_PLANNER_EXECUTOR'
+
+
+def make_executor(name: Optional[str] = None):
+    """
+    Return the executor spin_node uses: rclpy's EventsExecutor unless ``single``.
+
+    The EventsExecutor (rclpy.experimental, Jazzy >= 7.1.4) dispatches in C++:
+    an idle node with use_sim_time (a /clock message ~every 10-20 ms, a timer,
+    50 Hz odometry) costs about half the CPU of the Python
+    SingleThreadedExecutor (measured 4.3 vs 8.3 % of a core), and on 2 shared
+    cores every CPU-ms saved is a wait saved in the image -> cmd_vel chain.
+    ``name`` defaults to $TRACKER_PLANNER_EXECUTOR; a callback's exception still
+    propagates out of spin_once, as with the Python executor.
+    """
+    name = name or os.environ.get(EXECUTOR_ENV, 'events')
+    if name == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor()
+        except ImportError:  # pragma: no cover - rclpy older than 7.1.4
+            pass
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor()
+
+
 def spin_node(node_factory, args: Optional[Sequence[str]] = None) -> int:
     """Init, build the node, spin until shutdown, clean up; the Jazzy main form."""
     rclpy.init(args=args)
     node = None
     try:
         node = node_factory()
-        rclpy.spin(node)
+        executor = make_executor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.5)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RCLError:

@@ -12,6 +12,12 @@ steps, with the latest time (so at real_time_factor 10 it advances in 0.1 s
 jumps at 100 Hz wall; messages of the tick carry their own exact stamps, up to one
 tick ahead of /clock). Drive commands older than ``cmd_timeout_s`` (sim time)
 are replaced by a stop (a safety net behind driver_node's own watchdog).
+
+With ``start_paused`` it publishes nothing until the parameter is set false at
+run time (run_trial does it once the recorder subscribes to every topic); it
+then waits, at most ``start_match_timeout_s`` of wall time, until each of its
+publishers is matched (DDS) with every subscription the graph shows on its topic,
+so a recorder's late DDS matching cannot cut the start of a trial off the bag.
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from geometry_msgs.msg import Twist as RosTwist
 from msg_adapters.sim import (CameraFrameBytes, ClockBytes, drive_command_from_ros,
                               OdometryBytes)
 from nav_msgs.msg import Odometry as RosOdometry
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -101,6 +108,13 @@ class SimNode(Node):
         self.cmd_timeout_s = float(declare(self, 'cmd_timeout_s', 1.0,
                                            'Sim seconds after which an old drive command '
                                            'is replaced by a stop.'))
+        self.paused = bool(declare(self, 'start_paused', False,
+                                   'Publish nothing (no /clock) until this is set false at '
+                                   'run time; then start once the DDS matches are complete.'))
+        self.match_timeout_s = float(declare(
+            self, 'start_match_timeout_s', 5.0,
+            'Wall seconds to wait, on unpausing, for every subscription in the graph on our '
+            'topics to be matched by our publishers (then start anyway, with a warning).'))
         camera = CameraConfig(
             width=int(declare(self, 'image_width', 720, 'Panorama columns (360 deg).')),
             height=int(declare(self, 'image_height', 32, 'Panorama rows.')),
@@ -168,11 +182,42 @@ class SimNode(Node):
         self._clock_due = False
         self._last_tick = time.monotonic()
         self.steps = 0
+        self.started = False
+        self._unpaused_at = None
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.timer = self.create_timer(self.tick_s, self.on_tick,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.publish_due(force=True)
         self.get_logger().info(
-            f'sim_node: scenario {self.scenario.name!r}, real_time_factor {self.rtf:g}')
+            f'sim_node: scenario {self.scenario.name!r}, real_time_factor {self.rtf:g}'
+            + (', paused until start_paused is set false' if self.paused else ''))
+        if not self.paused:
+            self._start()
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        for p in params:
+            if p.name == 'start_paused':
+                if p.type_ != Parameter.Type.BOOL:
+                    return SetParametersResult(successful=False, reason='must be a bool')
+                if p.value and self.started:
+                    return SetParametersResult(successful=False,
+                                               reason='the simulation runs already')
+                if not p.value and self.paused:
+                    self.paused = False
+                    self._unpaused_at = time.monotonic()
+        return SetParametersResult(successful=True)
+
+    def unmatched_topics(self) -> list[str]:
+        """Return our topics with a subscription in the graph not yet matched in DDS."""
+        pubs = [self.pub_clock, self.pub_image, self.pub_scan, *self.pub_odom.values(),
+                *self.pub_truth.values()]
+        return [p.topic_name for p in pubs
+                if p.get_subscription_count() < self.count_subscribers(p.topic_name)]
+
+    def _start(self) -> None:
+        """Publish the initial state (time 0) and start stepping."""
+        self.started = True
+        self._last_tick = time.monotonic()
+        self.publish_due(force=True)
 
     def on_cmd(self, robot: str, msg: RosTwist) -> None:
         """Store a drive command (validated) for the robot."""
@@ -187,6 +232,22 @@ class SimNode(Node):
     def on_tick(self) -> None:
         """Advance the world by one tick of sim time, publishing whatever falls due."""
         now = time.monotonic()
+        if not self.started:
+            if self.paused:
+                return
+            unmatched = self.unmatched_topics()
+            waited_s = now - self._unpaused_at
+            if unmatched and waited_s < self.match_timeout_s:
+                return
+            if unmatched:
+                self.get_logger().warning(
+                    f'sim_node: starting with subscriptions still unmatched after '
+                    f'{waited_s:.1f} s on {", ".join(unmatched)}')
+            else:
+                self.get_logger().info(f'sim_node: every subscription matched after '
+                                       f'{waited_s:.2f} s; starting')
+            self._start()
+            return
         # Advance by the wall time really elapsed (timers fire late under load), but
         # never catch up more than MAX_CATCH_UP_S: a slow machine just runs slower.
         elapsed = min(now - self._last_tick, max(MAX_CATCH_UP_S, 4 * self.tick_s))

@@ -2,16 +2,20 @@
 The node run_trial uses to watch a trial: the node graph and the simulated clock.
 
 Not a stand-alone executable: run_trial builds it in its own private context.
-It only reads the graph (``get_node_names_and_namespaces``) and /clock.
+It reads the graph (``get_node_names_and_namespaces``) and /clock, and sets
+a node's parameter (the SetParameters service) to start sim_node's clock.
 """
 
 from __future__ import annotations
 
-from typing import Iterable, Optional
+import time
+from typing import Callable, Iterable, Optional
 
+from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from tracker_planner.nodes.common import CLOCK_QOS
 
@@ -61,6 +65,38 @@ class TrialMonitor:
             if not any(s.node_name == recorder for s in subs):
                 out.append(topic)
         return out
+
+    def set_parameter(self, node_fqn: str, name: str, value, timeout_s: float,
+                      alive: Callable[[], bool] = lambda: True) -> Optional[str]:
+        """
+        Set one parameter of a node through its SetParameters service.
+
+        Waits (spinning, bounded by ``timeout_s``) for the service and the
+        reply, and gives up early when ``alive()`` turns False. Returns None on
+        success, else what went wrong in a few words.
+        """
+        client = self.node.create_client(SetParameters, node_fqn.rstrip('/') + '/set_parameters')
+        try:
+            deadline = time.monotonic() + timeout_s
+            while not client.service_is_ready():
+                self.spin_once(0.05)
+                if not alive():
+                    return 'a node died'
+                if time.monotonic() > deadline:
+                    return f'no SetParameters service after {timeout_s:g} s'
+            request = SetParameters.Request()
+            request.parameters = [Parameter(name, value=value).to_parameter_msg()]
+            future = client.call_async(request)
+            while not future.done():
+                self.spin_once(0.05)
+                if not alive():
+                    return 'a node died'
+                if time.monotonic() > deadline:
+                    return f'no reply to SetParameters within {timeout_s:g} s'
+            result = future.result().results[0]
+            return None if result.successful else f'{name} refused: {result.reason}'
+        finally:
+            self.node.destroy_client(client)
 
     def close(self) -> None:
         """Destroy the node and shut the private context down."""

@@ -82,13 +82,17 @@ def load_suite(path: str) -> dict[str, Any]:
                 _fail(path, f'scenarios[{i}].random_maps', 'must be a mapping')
             opts = dict(spec)
             count, seed = opts.pop('count', 20), opts.pop('seed', 0)
+            style = opts.pop('style', 'clutter')
             if not isinstance(count, int) or not 1 <= count <= 1000:
                 _fail(path, f'scenarios[{i}].random_maps.count', 'must be an int in [1, 1000]')
+            if style not in mapgen.STYLES:
+                _fail(path, f'scenarios[{i}].random_maps.style',
+                      f'unknown style {style!r} (known: {", ".join(mapgen.STYLES)})')
             try:
                 for k in range(count):
-                    sc = mapgen.random_map(int(seed) + k, **opts)
+                    sc = mapgen.generate(style, int(seed) + k, **opts)
                     scenarios.append((sc.name, sc))
-            except TypeError as exc:
+            except (TypeError, ValueError) as exc:
                 _fail(path, f'scenarios[{i}].random_maps', str(exc))
         else:
             _fail(path, f'scenarios[{i}]', 'must be a scenario name/path or {random_maps: {...}}')

@@ -73,14 +73,22 @@ class Child:
     restarts: int = 0
     reported: bool = False
     pids: list[int] = field(default_factory=list)
+    boost_until: float = 0.0
 
     def start(self, env: dict) -> None:
         """Start (or restart) the process in its own session, logging to its file."""
         nice = int(self.spec.nice)
+        # A restarted node starts RESPAWN_BOOST niceness steps ahead of its peers for
+        # RESPAWN_BOOST_S (issue 8: resume within 2 s on a busy machine); check_children
+        # then renices it back. A negative niceness needs CAP_SYS_NICE: else no boost.
+        boost = RESPAWN_BOOST if self.restarts else 0
+        self.boost_until = time.monotonic() + RESPAWN_BOOST_S if boost else 0.0
 
         def preexec() -> None:
             _die_with_parent()
-            if nice:
+            try:
+                os.nice(nice - boost)
+            except OSError:
                 os.nice(nice)
         with open(self.log_path, 'ab') as log:
             self.proc = subprocess.Popen(self.cmd, stdin=subprocess.DEVNULL, stdout=log,
@@ -109,6 +117,11 @@ class Child:
             return ''
         tail = [ln.strip() for ln in text.strip().splitlines()[-lines:]]
         return ' | '.join(t for t in tail if t)
+
+
+#: Niceness steps a restarted node gets ahead of its configured value, and for how long (s).
+RESPAWN_BOOST = 5
+RESPAWN_BOOST_S = 10.0
 
 
 def _load_libc():
@@ -491,6 +504,9 @@ class Trial:
     def check_children(self) -> bool:
         """Handle dead processes: end the trial (critical), respawn, or warn once."""
         for child in self.children:
+            if child.boost_until and time.monotonic() > child.boost_until and child.alive():
+                child.boost_until = 0.0
+                _renice(child.proc.pid, int(child.spec.nice))
             if child.alive() or child.proc is None:
                 continue
             code = child.proc.returncode
@@ -579,6 +595,19 @@ class Trial:
                     child.proc.wait(timeout=timeout_s)
                 except subprocess.TimeoutExpired:
                     say(f'{child.spec.fqn} (pid {child.proc.pid}) did not exit')
+
+
+def _renice(pid: int, nice: int) -> None:
+    """Set the niceness of every thread of process ``pid`` (Linux: nice is per thread)."""
+    try:
+        tids = [int(t) for t in os.listdir(f'/proc/{pid}/task')]
+    except OSError:
+        tids = [pid]
+    for tid in tids:
+        try:
+            os.setpriority(os.PRIO_PROCESS, tid, nice)
+        except OSError:
+            pass
 
 
 def _schedstat(pid: int) -> dict[str, float]:

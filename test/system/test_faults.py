@@ -137,16 +137,19 @@ class Watcher:
                 return
 
     def wait_goal_after(self, run, wall_s: float, timeout_s: float = 60.0,
-                        min_stamp_s: float = -math.inf):
+                        min_stamp_s: float = -math.inf, sample=None):
         """
         Spin until a /planner/goal arrives after ``wall_s``; return its wall time.
 
         Only goals stamped after ``min_stamp_s`` (sim time) count: a goal the killed
         planner sent just before its death, received late, is not the restarted one's.
+        ``sample()`` is called between spins (e.g. to follow a process's CPU time).
         """
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline and run.proc.poll() is None:
             self.executor.spin_once(timeout_sec=0.05)
+            if sample is not None:
+                sample()
             later = [t for t, stamp in self.goals if t > wall_s and stamp > min_stamp_s]
             if later:
                 return later[0]
@@ -394,11 +397,14 @@ def trial_b(tmp_path_factory):
             time.sleep(0.02)
         result['respawned_pids'] = run.child_pids(victim)
         if victim == 'planner_node':
-            result['goal_wall_s'] = watcher.wait_goal_after(run, result['respawn_line'][0],
-                                                            min_stamp_s=kill_sim_s)
-            # CPU the restarted planner used until its first goal (what a loaded machine
-            # stretches into wall time), and the load it ran under.
-            result['restart_cpu_s'] = _cpu_s(result['respawned_pids'])
+            # The restarted planner's CPU time, followed (what a loaded machine stretches
+            # into wall time), and the load it ran under.
+            cpu = result['restart_cpu'] = []
+            pids = result['respawned_pids']
+            result['goal_wall_s'] = watcher.wait_goal_after(
+                run, result['respawn_line'][0], min_stamp_s=kill_sim_s,
+                sample=lambda: cpu.append((time.time(), _cpu_s(pids))))
+            result['restart_cpu_s'] = _cpu_s(pids)
             result['load'] = os.getloadavg()
         watcher.wait_sim_for(run, 3.0)
         result['cmd_wall_s'] = list(watcher.cmd_wall_s)
@@ -448,6 +454,20 @@ def test_controller_killed_watchdog_stops_observer(trial_a):
     # that needs cmd_timeout_s + v / max_accel <= 0.5; see docs/reliability.md.)
     assert delay <= timeout_s + braking_s + 0.35, \
         f'observer stopped {delay:.2f} s after the controller died'
+
+
+def _ready(trial) -> tuple[float, float]:
+    """Return (wall time, CPU s) when the restarted planner logged its start line."""
+    log = trial['out'] / 'logs' / 'planner_node.log'
+    try:
+        lines = [ln for ln in log.read_text(errors='replace').splitlines()
+                 if 'planner_node: strategy' in ln]
+        wall_s = float(re.search(r'\[(\d+\.\d+)\]', lines[-1]).group(1))
+    except (OSError, IndexError, AttributeError):
+        return math.nan, math.nan
+    before = [c for t, c in trial.get('restart_cpu', []) if t <= wall_s]
+    after = [c for t, c in trial.get('restart_cpu', []) if t >= wall_s]
+    return wall_s, (after[0] if after else before[-1] if before else math.nan)
 
 
 def _watchdog_limits():
@@ -516,10 +536,13 @@ def test_respawn_restarts_planner_and_tracking_resumes(trial_b):
     kill_wall_s = kill_ns * 1e-9
     gap = [t for t in trial_b['goal_wall_s_all'] if kill_wall_s + 0.2 < t < restart_wall_s]
     cmds = [t for t in trial_b['cmd_wall_s'] if t > trial_b['goal_wall_s']]
+    ready_wall_s, ready_cpu_s = _ready(trial_b)
     print(f'\nFIGURE planner respawn: first /planner/goal {resume_s:.2f} s (wall) after the '
           f'restart; {len(gap)} goals between kill and restart; {len(cmds)} controller '
-          f'commands after it; the restarted planner had used '
-          f'{trial_b.get("restart_cpu_s", math.nan):.2f} s CPU by then; load average '
+          f'commands after it; the restarted planner was up (its start line) '
+          f'{ready_wall_s - restart_wall_s:.2f} s after the restart with {ready_cpu_s:.2f} s '
+          f'CPU, and had used {trial_b.get("restart_cpu_s", math.nan):.2f} s CPU at its '
+          f'first goal; load average '
           f'{" ".join(f"{x:.1f}" for x in trial_b.get("load", ()))}')
     assert not gap
     # Tracking resumes: the restarted planner plans again and the controller follows

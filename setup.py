@@ -3,7 +3,7 @@
 from glob import glob
 import os
 
-from setuptools import find_packages, setup
+from setuptools import Extension, find_packages, setup
 
 PACKAGE = 'tracker_planner'
 
@@ -24,6 +24,16 @@ COMMANDS = {
 }
 
 
+# The offline DP's compiled kernel (issue 3).  Optional: without a C compiler the build
+# goes on and the planner falls back to its numba/numpy kernels with a one-line notice.
+# -ffp-contract=off keeps the DP's backup and its policy replay equal bit for bit.
+EXTENSIONS = [
+    Extension('tracker_planner.offline._ckernel', ['tracker_planner/offline/_ckernel.c'],
+              extra_compile_args=['-O3', '-ffp-contract=off'] if os.name == 'posix' else [],
+              optional=True),
+]
+
+
 def _data_tree(src):
     """Map every file under src to share/<pkg>/<its folder>, keeping the tree."""
     entries = {}
@@ -38,6 +48,7 @@ setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(exclude=['test', 'test.*', 'bench', 'bench.*']),
+    ext_modules=EXTENSIONS,
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),

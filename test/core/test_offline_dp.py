@@ -189,6 +189,69 @@ def test_numba_kernel_equals_numpy_baseline(dtype):
     assert np.allclose(q[np.isfinite(q)], a[np.isfinite(a)], rtol=1e-5)
 
 
+@pytest.mark.skipif(not kernel.have_compiled(), reason='compiled kernel not built')
+@pytest.mark.parametrize('dtype,vector_bytes,policy_type', [
+    (np.float32, 64, np.uint8), (np.float32, 32, np.uint16), (np.float32, 16, np.uint8),
+    (np.float64, 64, np.uint8), (np.float64, 32, np.uint8), (np.float64, 16, np.uint16)])
+def test_compiled_kernel_equals_numba_and_numpy(dtype, vector_bytes, policy_type):
+    from tracker_planner.offline import _ckernel
+    rng = np.random.default_rng(4)
+    ny, nx = 30, 43           # not a whole number of vector chunks
+    values = rng.uniform(0, 50, size=(ny, nx))
+    values[rng.random(values.shape) < 0.1] = np.inf
+    values = values.astype(dtype)
+    disp = np.array([[0, 0], [1, 0], [0.7, 0.7], [-2.3, 1.1], [0, -3], [1.5, -0.25],
+                     [0.25, 0], [0, 0.75]])
+    st = kernel.make_stencil(disp, 0.5)
+    cost = np.array([0, 1, 1, 2.5, 1, 0.3, 0.2, 0.5])
+    allowed = (rng.random((len(disp), ny, nx)) < 0.8).astype(np.uint8)
+    stage = np.where(rng.random((ny, nx)) < 0.5, 0.0, 7.0)
+    stage[3, :] = np.inf                        # an all-infinite row
+    stage[5, :20] = np.inf                      # a row whose finite span starts late
+    stage[7, 10:30] = np.inf                    # infinite chunks inside the span
+    stage = stage.astype(dtype)
+    ck = kernel.CompiledKernel(st, cost, (ny, nx), dtype, kernel.blocked_lists(allowed, st))
+    try:
+        assert _ckernel.vector_bytes(vector_bytes) <= vector_bytes
+        pol_c = np.zeros((ny, nx), policy_type)
+        got = ck.backup(values, stage, pol_c)
+    finally:
+        _ckernel.vector_bytes(64)
+    pol_n = np.zeros((ny, nx), policy_type)
+    want = kernel.backup_numba(values, st, cost, allowed, stage, pol_n)
+    assert np.array_equal(got, want)            # the same arithmetic, bit for bit
+    # the policy may differ only where L*_k is +inf (skipped chunks store "none")
+    assert np.all(np.isinf(got[pol_c != pol_n]))
+    assert np.all(pol_c[pol_c != pol_n] == np.iinfo(policy_type).max)
+    pol_b = np.zeros((ny, nx), policy_type)
+    base = kernel.backup_numpy(values, st, cost, allowed, stage, pol_b)
+    finite = np.isfinite(base)
+    assert np.array_equal(np.isfinite(got), finite)
+    assert np.allclose(got[finite], base[finite])
+    assert np.array_equal(pol_c[finite], pol_b[finite])
+    assert np.array_equal(ck.evaluate(values, pol_c, stage), got)
+
+
+def test_missing_compiled_kernel_falls_back_with_one_notice(monkeypatch):
+    rng = np.random.default_rng(7)
+    sc = _random_scene(rng, stages=5)
+    cfg = OfflineConfig(resolution=0.5)
+    ref = plan_offline(sc, cfg)
+    assert ref.kernel_used == ('c' if kernel.have_compiled() else 'numba')
+    monkeypatch.setattr(kernel, '_ckernel', None)
+    monkeypatch.setattr(kernel, 'C_MISSING_REASON', 'test')
+    notes = []
+    got = plan_offline(sc, cfg, progress=notes.append)
+    assert got.kernel_used == 'numba'
+    assert [n for n in notes if 'compiled DP kernel not built' in n] == [
+        'compiled DP kernel not built (test); using numba']
+    assert got.loss == ref.loss and got.lost_stages == ref.lost_stages
+    assert np.allclose(got.observer_path, ref.observer_path)
+    with pytest.raises(RuntimeError):
+        kernel.CompiledKernel(kernel.make_stencil(np.zeros((1, 2)), 1.0), np.zeros(1),
+                              (2, 2), np.float32)
+
+
 def test_interpolation_touching_inf_is_inf():
     values = np.array([[0.0, 1.0], [2.0, np.inf]])
     got = kernel.interpolate(values, np.array([[0.5, 0.5], [1.0, 0.5], [1.0, 1.0],

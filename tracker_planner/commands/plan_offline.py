@@ -42,8 +42,9 @@ def _parser() -> ArgumentParser:
     p.add_argument('--feasibility', action='store_true',
                    help='backchain V_k and A_k: report whether the target can be kept in '
                         'view at every stage and from which initial positions')
-    p.add_argument('--kernel', choices=('numba', 'numpy'), default='numba',
-                   help='DP kernel (numpy is the plain per-action baseline)')
+    p.add_argument('--kernel', choices=('c', 'numba', 'numpy'), default='c',
+                   help='DP kernel: c (compiled by setup.py; numba when it is not built), '
+                        'numba, or numpy (the plain per-action baseline)')
     p.add_argument('--precision', choices=('float32', 'float64'), default='float32',
                    help='float type of the cost-to-go arrays (default float32)')
     p.add_argument('--json', action='store_true', help='print one JSON object on stdout')
@@ -82,7 +83,7 @@ def result_dict(result, seconds_total: float, source: str) -> dict:
         'speeds': cfg.speeds if cfg.actions == 'speeds' else None,
         'mode': 'feasibility' if cfg.feasibility else 'optimal',
         'precision': cfg.precision,
-        'kernel': cfg.kernel,
+        'kernel': r.kernel_used or cfg.kernel,
         'loss': num(r.loss),
         'loss_grid': num(r.loss_grid),
         'motion_loss': num(r.motion_loss),

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import math
+import sys
 import time
 import tracemalloc
 from typing import Callable, Optional
@@ -48,6 +49,7 @@ from tracker_planner.visibility import (free_mask, Grid, grown_obstacles, segmen
                                         segments_visible, visibility_polygon)
 
 _TIE_REL = 1e-9         # extraction: costs this close count as equal (stay wins)
+KERNELS = ('c', 'numba', 'numpy')
 
 
 @dataclass(frozen=True)
@@ -58,12 +60,13 @@ class OfflineConfig:
     ``resolution`` grid spacing (scenario units); ``actions`` one of
     ``ACTION_SETS``; ``headings`` M and ``speeds`` S of the action sets;
     ``feasibility`` backchains V_k intersected with A_k instead of optimising
-    the penalty (Sec. 3, first paragraphs); ``kernel`` ``numba`` or ``numpy``
-    (the per-action baseline); ``precision`` the cost-to-go arrays' float type
-    (float32 halves memory and doubles the SIMD width; costs up to 1e5 keep
-    about 0.01 absolute precision, and the reported loss is recomputed in
-    float64 from the path anyway); ``store_budget_mb`` bounds the cost-to-go
-    arrays kept for extraction.
+    the penalty (Sec. 3, first paragraphs); ``kernel`` ``c`` (the compiled
+    ``_ckernel``; falls back to numba with a one-line notice when it is not
+    built), ``numba`` or ``numpy`` (the per-action baseline); ``precision``
+    the cost-to-go arrays' float type (float32 halves memory and doubles the
+    SIMD width; costs up to 1e5 keep about 0.01 absolute precision, and the
+    reported loss is recomputed in float64 from the path anyway);
+    ``store_budget_mb`` bounds the cost-to-go arrays kept for extraction.
     """
 
     resolution: float = 1.0
@@ -71,7 +74,7 @@ class OfflineConfig:
     headings: int = 16
     speeds: int = 3
     feasibility: bool = False
-    kernel: str = 'numba'
+    kernel: str = 'c'
     precision: str = 'float32'
     store_budget_mb: float = 24.0
 
@@ -85,8 +88,9 @@ class OfflineConfig:
             raise InputError(f'headings: must be in [1, 360], got {self.headings}')
         if not 1 <= self.speeds <= 32:
             raise InputError(f'speeds: must be in [1, 32], got {self.speeds}')
-        if self.kernel not in ('numba', 'numpy'):
-            raise InputError(f'kernel: must be numba or numpy, got {self.kernel!r}')
+        if self.kernel not in KERNELS:
+            raise InputError(f'kernel: must be one of {", ".join(KERNELS)}, '
+                             f'got {self.kernel!r}')
         if self.precision not in ('float32', 'float64'):
             raise InputError(f'precision: must be float32 or float64, got {self.precision!r}')
 
@@ -141,6 +145,7 @@ class OfflineResult:
     stationary_lost: int = 0
     seconds: dict = field(default_factory=dict)
     peak_memory_mb: float = 0.0
+    kernel_used: str = ''
 
 
 # --------------------------------------------------------------------------- actions
@@ -256,13 +261,13 @@ class _Backward:
 
     def __init__(self, scenario: Scenario, config: OfflineConfig, actions: ActionSet,
                  allowed: np.ndarray, vis_packed: np.ndarray, free: np.ndarray,
-                 grid: Grid) -> None:
+                 grid: Grid, kernel_name: str) -> None:
         self.k_final = scenario.stages + 1
         self.nx = grid.nx
         self.free = free
         self.vis = vis_packed
         self.stencil = kernel.make_stencil(actions.displacements, grid.resolution)
-        if config.kernel == 'numba':
+        if kernel_name in ('c', 'numba'):
             # obstacle nodes are +inf at every stage: only corner-cutting pairs need listing
             self.blocked = kernel.blocked_lists(allowed, self.stencil, always_inf=~free)
             self.allowed = None
@@ -273,7 +278,9 @@ class _Backward:
         self.penalty = float(scenario.loss.visibility_penalty)
         self.costs = actions.costs
         self.dtype = np.dtype(config.precision)
-        self.use_numba = config.kernel == 'numba'
+        self.kernel_name = kernel_name
+        self.compiled = kernel.CompiledKernel(self.stencil, self.costs, free.shape, self.dtype,
+                                              self.blocked) if kernel_name == 'c' else None
         # stage cost off V_k: the penalty (or +inf in feasibility mode), +inf in obstacles
         off = np.inf if self.feasibility else self.penalty
         self.unseen_cost = np.where(free, off, np.inf).astype(self.dtype)
@@ -284,15 +291,15 @@ class _Backward:
 
     def stage_cost(self, k: int) -> np.ndarray:
         """Return l_v at stage k per node: penalty (or +inf when feasibility) if not in V_k."""
-        vis = np.unpackbits(self.vis[k - 1], axis=1, count=self.nx).view(bool)
-        if self.visible_count is not None:
-            self.visible_count += vis
         # V_k holds free nodes only, so this equals penalty/inf off V_k and inf in obstacles
-        return np.where(vis, self.dtype.type(0), self.unseen_cost)
+        return kernel.stage_cost_packed(self.vis[k - 1], self.nx, self.unseen_cost,
+                                        self.visible_count)
 
     def step(self, k: int, next_cost: np.ndarray) -> np.ndarray:
         """Return L*_k from L*_{k+1} (eq. (3)), storing the minimising action of stage k."""
-        if self.use_numba:
+        if self.compiled is not None:
+            return self.compiled.backup(next_cost, self.stage_cost(k), self.policy[k - 1])
+        if self.kernel_name == 'numba':
             return kernel.backup_numba(next_cost, self.stencil, self.costs, None,
                                        self.stage_cost(k), self.policy[k - 1], self.blocked)
         return kernel.backup_numpy(next_cost, self.stencil, self.costs, self.allowed,
@@ -300,6 +307,8 @@ class _Backward:
 
     def replay(self, k: int, next_cost: np.ndarray) -> np.ndarray:
         """Return L*_k again from L*_{k+1} and the stored policy (bit for bit, 1/A the work)."""
+        if self.compiled is not None:
+            return self.compiled.evaluate(next_cost, self.policy[k - 1], self.stage_cost(k))
         return kernel.evaluate_policy(next_cost, self.stencil, self.costs, self.policy[k - 1],
                                       self.stage_cost(k))
 
@@ -365,7 +374,12 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
     secs: dict[str, float] = {}
     clock = _Clock(secs)
     clock.start('jit')
-    if config.kernel == 'numba':
+    kernel_name = config.kernel
+    if kernel_name == 'c' and not kernel.have_compiled():
+        kernel_name = 'numba'
+        (progress or _stderr)('compiled DP kernel not built '
+                              f'({kernel.C_MISSING_REASON}); using numba')
+    if kernel_name == 'numba':
         # only the specialisation this problem uses (policy uint8 below 255 actions)
         n_act = build_actions(scenario, config).count
         kernel.warm_up((np.dtype(config.precision).type,),
@@ -393,7 +407,7 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
         say(f'grid {grid.nx} x {grid.ny}, {actions.count} actions, {scenario.stages} stages; '
             f'visibility {secs["seconds_visibility"]:.2f} s')
 
-        back = _Backward(scenario, config, actions, allowed, vis, free, grid)
+        back = _Backward(scenario, config, actions, allowed, vis, free, grid, kernel_name)
         del allowed     # the numba kernel keeps only the short blocked lists
         k_final = back.k_final
         array_mb = n_cells * np.dtype(config.precision).itemsize / 1e6
@@ -412,6 +426,8 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
         back.visible_count = None
         back.allowed = None     # extraction checks segments exactly; free the masks
         back.blocked = None
+        if back.compiled is not None:
+            back.compiled.blocked = None
         mode = 'all arrays kept' if store_all else f'checkpoints every {block} stages'
         say(f'dp {secs["seconds_dp"]:.2f} s ({mode})')
 
@@ -464,7 +480,11 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
         motion_loss=motion, visibility_loss=vis_loss, lost_stages=lost,
         observer_distance=distance, feasible=feasible, feasible_initial=feasible_initial,
         fallback_stages=tuple(fallback), stationary_lost=stationary_lost, seconds=secs,
-        peak_memory_mb=peak)
+        peak_memory_mb=peak, kernel_used=kernel_name)
+
+
+def _stderr(msg: str) -> None:
+    sys.stderr.write(f'tracker_planner.offline: {msg}\n')
 
 
 class _Clock:

@@ -4,9 +4,10 @@ Bellman backup kernels for eq. (3) with bilinear interpolation.
 For a fixed action the successor of every node is the node shifted by the
 same displacement, so interpolating L*_{k+1} at all successors is a weighted
 sum of (at most) four shifted slices of one padded array with weights that
-are constants of the action.  ``backup_numba`` fuses all actions of one row
-into a single pass (cache-resident rows, branch-free SIMD inner loops over
-contiguous columns, a running minimum and its action); the whole-segment
+are constants of the action.  :class:`CompiledKernel` (C, ``_ckernel.c``,
+built by setup.py) and ``backup_numba`` (its fallback, numba) fuse all actions
+of one row into a single pass (cache-resident rows, branch-free SIMD inner
+loops over contiguous columns, a running minimum and its action); the whole-segment
 collision masks enter only as short per-action lists of the blocked nodes
 where masking changes anything (:func:`blocked_lists`).  ``backup_numpy`` is
 the plain per-action numpy loop kept as the baseline for the benchmark and as
@@ -23,8 +24,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Optional
 
-import numba
 import numpy as np
+
+try:    # the compiled kernels (setup.py builds them); numba/numpy are the fallback
+    from tracker_planner.offline import _ckernel
+except ImportError as exc:      # pragma: no cover - depends on the build
+    _ckernel = None
+    C_MISSING_REASON = str(exc)
+else:
+    C_MISSING_REASON = ''
 
 _SNAP = 1e-9   # shifts within this many cells of an integer are integers
 
@@ -115,126 +123,6 @@ def blocked_lists(allowed: np.ndarray, stencil: Stencil,
     return Blocked(row_ptr=ptr, cols=ix.astype(np.int64))
 
 
-# fastmath stays off: the policy evaluation below must reproduce these sums bit for bit
-# (and without it LLVM does not contract to FMA).  The inner loops run over contiguous
-# row slices with no mask and no branch, so LLVM vectorises them; blocked (action, node)
-# pairs are handled outside the loop by saving and restoring the running minimum there.
-@numba.njit(cache=True, nogil=True)
-def _backup_rows(padded, pad, fy, fx, w, kind, cost, row_ptr, cols, stage_cost, out,
-                 policy, none):  # noqa: C901
-    ny, nx = out.shape
-    n_act = cost.shape[0]
-    best = np.empty(nx, dtype=out.dtype)
-    arg = np.empty(nx, dtype=np.int32)
-    save_b = np.empty(nx, dtype=out.dtype)
-    save_a = np.empty(nx, dtype=np.int32)
-    inf = np.inf
-    for iy in range(ny):
-        srow = stage_cost[iy]
-        orow = out[iy]
-        prow = policy[iy]
-        # only the span of nodes with a finite stage cost can end finite
-        lo = 0
-        while lo < nx and not srow[lo] < inf:
-            lo += 1
-        hi = nx
-        while hi > lo and not srow[hi - 1] < inf:
-            hi -= 1
-        for ix in range(lo):
-            orow[ix] = inf
-            prow[ix] = none
-        for ix in range(hi, nx):
-            orow[ix] = inf
-            prow[ix] = none
-        n = hi - lo
-        if n == 0:
-            continue
-        b = best[:n]
-        g = arg[:n]
-        for j in range(n):
-            b[j] = inf
-            g[j] = 0
-        for a in range(n_act):
-            r0 = iy + pad + fy[a]
-            c0 = pad + fx[a] + lo
-            p0 = padded[r0, c0:c0 + n + 1]
-            p1 = padded[r0 + 1, c0:c0 + n + 1]
-            s = row_ptr[a, iy]
-            e = row_ptr[a, iy + 1]
-            m = 0
-            for t in range(s, e):
-                j = cols[t] - lo
-                if 0 <= j < n:
-                    save_b[m] = b[j]
-                    save_a[m] = g[j]
-                    m += 1
-            c = cost[a]
-            k = kind[a]
-            w0 = w[a, 0]
-            w1 = w[a, 1]
-            w2 = w[a, 2]
-            w3 = w[a, 3]
-            if k == 0:
-                for j in range(n):
-                    v = c + p0[j]
-                    better = v < b[j]
-                    b[j] = v if better else b[j]
-                    g[j] = a if better else g[j]
-            elif k == 1:
-                for j in range(n):
-                    v = c + w0 * p0[j] + w1 * p0[j + 1]
-                    better = v < b[j]
-                    b[j] = v if better else b[j]
-                    g[j] = a if better else g[j]
-            elif k == 2:
-                for j in range(n):
-                    v = c + w0 * p0[j] + w2 * p1[j]
-                    better = v < b[j]
-                    b[j] = v if better else b[j]
-                    g[j] = a if better else g[j]
-            else:
-                for j in range(n):
-                    v = c + w0 * p0[j] + w1 * p0[j + 1] + w2 * p1[j] + w3 * p1[j + 1]
-                    better = v < b[j]
-                    b[j] = v if better else b[j]
-                    g[j] = a if better else g[j]
-            m = 0
-            for t in range(s, e):
-                j = cols[t] - lo
-                if 0 <= j < n:
-                    b[j] = save_b[m]
-                    g[j] = save_a[m]
-                    m += 1
-        for j in range(n):
-            orow[lo + j] = srow[lo + j] + b[j]
-            prow[lo + j] = g[j] if b[j] < inf else none
-
-
-@numba.njit(cache=True, nogil=True)
-def _evaluate_rows(padded, pad, fy, fx, w, kind, cost, policy, stage_cost, out, none):
-    ny, nx = out.shape
-    for iy in range(ny):
-        for ix in range(nx):
-            a = policy[iy, ix]
-            if a == none:
-                out[iy, ix] = np.inf
-                continue
-            r0 = iy + pad + fy[a]
-            c0 = pad + fx[a] + ix
-            c = cost[a]
-            k = kind[a]
-            if k == 0:
-                v = c + padded[r0, c0]
-            elif k == 1:
-                v = c + w[a, 0] * padded[r0, c0] + w[a, 1] * padded[r0, c0 + 1]
-            elif k == 2:
-                v = c + w[a, 0] * padded[r0, c0] + w[a, 2] * padded[r0 + 1, c0]
-            else:
-                v = (c + w[a, 0] * padded[r0, c0] + w[a, 1] * padded[r0, c0 + 1]
-                     + w[a, 2] * padded[r0 + 1, c0] + w[a, 3] * padded[r0 + 1, c0 + 1])
-            out[iy, ix] = stage_cost[iy, ix] + v
-
-
 def backup_numba(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
                  allowed: Optional[np.ndarray], stage_cost: np.ndarray,
                  policy: np.ndarray, blocked: Optional[Blocked] = None) -> np.ndarray:
@@ -255,6 +143,7 @@ def backup_numba(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
         blocked = blocked_lists(allowed, stencil)
     out = np.empty_like(next_cost)
     padded = pad_edge(next_cost, stencil.pad)
+    from tracker_planner.offline._numba_kernel import _backup_rows
     _backup_rows(padded, stencil.pad, stencil.fy, stencil.fx, stencil.w.astype(dtype),
                  stencil.kind, np.asarray(cost, dtype=dtype), blocked.row_ptr, blocked.cols,
                  stage_cost.astype(dtype, copy=False), out, policy,
@@ -273,6 +162,7 @@ def evaluate_policy(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
     dtype = next_cost.dtype
     out = np.empty_like(next_cost)
     padded = pad_edge(next_cost, stencil.pad)
+    from tracker_planner.offline._numba_kernel import _evaluate_rows
     _evaluate_rows(padded, stencil.pad, stencil.fy, stencil.fx, stencil.w.astype(dtype),
                    stencil.kind, np.asarray(cost, dtype=dtype), policy,
                    stage_cost.astype(dtype, copy=False), out,
@@ -295,6 +185,128 @@ def warm_up(precisions=(np.float32, np.float64), policy_types=(np.uint8, np.uint
             cost = backup_numba(zero, st, np.array([0.0, 1.0]),
                                 np.ones((2, 3, 3), np.uint8), zero, pol)
             evaluate_policy(cost, st, np.array([0.0, 1.0]), pol, zero)
+
+
+def blocked_bits(blocked: Blocked, shape: tuple[int, int]) -> np.ndarray:
+    """
+    Return the blocked pairs as bits: uint8 (A, ny, 2 * ceil(nx / 16)).
+
+    Bit ix % 8 (least significant first) of byte ix // 8 of row (a, iy) is set
+    when (a, node (iy, ix)) is in ``blocked``; rows are padded to whole 16-bit words.
+    """
+    ny, nx = shape
+    n_act = blocked.row_ptr.shape[0]
+    nbw = 2 * ((nx + 15) // 16)
+    dense = np.zeros((n_act, ny, nbw * 8), dtype=bool)
+    counts = np.diff(blocked.row_ptr, axis=1).reshape(-1)
+    rows = np.repeat(np.arange(n_act * ny), counts)
+    starts = blocked.row_ptr[:, :ny].reshape(-1)
+    idx = np.repeat(starts, counts) + (np.arange(counts.sum()) - np.repeat(
+        np.cumsum(counts) - counts, counts))
+    dense.reshape(n_act * ny, -1)[rows, blocked.cols[idx]] = True
+    return np.packbits(dense, axis=2, bitorder='little')
+
+
+def have_compiled() -> bool:
+    """Return whether the compiled kernels (``_ckernel``) are built and importable."""
+    return _ckernel is not None
+
+
+class CompiledKernel:
+    """
+    The backup and policy replay of one problem with the compiled kernels.
+
+    Same contract as :func:`backup_numba` / :func:`evaluate_policy` (same
+    arithmetic in the same order, so the same values bit for bit; the policy
+    also stores "none" on vector chunks whose stage costs are all +inf), for
+    float32/float64 cost-to-go arrays and uint8/uint16 policies.  Holds the
+    converted stencil, the blocked lists and one padded scratch array, so a
+    stage costs one call.  Raises RuntimeError when ``_ckernel`` is missing.
+    """
+
+    def __init__(self, stencil: Stencil, cost: np.ndarray, shape: tuple[int, int],
+                 dtype, blocked: Optional[Blocked] = None) -> None:
+        if _ckernel is None:
+            raise RuntimeError(f'compiled DP kernel not built ({C_MISSING_REASON})')
+        self.dtype = np.dtype(dtype)
+        if self.dtype not in (np.float32, np.float64):
+            raise ValueError(f'dtype must be float32 or float64, got {self.dtype}')
+        self.ny, self.nx = shape
+        self.pad = stencil.pad
+        self.fy = np.ascontiguousarray(stencil.fy, dtype=np.int64)
+        self.fx = np.ascontiguousarray(stencil.fx, dtype=np.int64)
+        self.kind = np.ascontiguousarray(stencil.kind, dtype=np.int64)
+        self.w = np.ascontiguousarray(stencil.w, dtype=self.dtype)
+        self.cost = np.ascontiguousarray(cost, dtype=self.dtype)
+        self.blocked = blocked
+        self.bits = None if blocked is None else blocked_bits(blocked, shape)
+        self.any_bits = None if blocked is None else np.bitwise_or.reduce(self.bits, axis=0)
+        # the C side pads by ``pad`` and 16 more columns on the right (whole vector chunks)
+        self.scratch = np.empty((self.ny + 2 * self.pad, self.nx + 2 * self.pad + 16),
+                                self.dtype)
+
+    def release_masks(self) -> None:
+        """Drop the blocked-pair masks (only :meth:`evaluate` works afterwards)."""
+        self.blocked = None
+        self.bits = None
+        self.any_bits = None
+
+    def _check(self, *arrays: np.ndarray) -> None:
+        for arr in arrays:
+            if arr.dtype != self.dtype or arr.shape != (self.ny, self.nx):
+                raise ValueError(f'expected {self.dtype} {(self.ny, self.nx)}, got '
+                                 f'{arr.dtype} {arr.shape}')
+
+    def backup(self, next_cost: np.ndarray, stage_cost: np.ndarray,
+               policy: np.ndarray) -> np.ndarray:
+        """Return L*_k (see :func:`backup_numba`), writing the policy; needs ``blocked``."""
+        next_cost = np.ascontiguousarray(next_cost)
+        stage_cost = np.ascontiguousarray(stage_cost, dtype=self.dtype)
+        self._check(next_cost, stage_cost)
+        if policy.dtype not in (np.uint8, np.uint16) or policy.shape != (self.ny, self.nx):
+            raise ValueError('policy: uint8/uint16 of the grid shape needed')
+        if self.bits is None:
+            raise ValueError('backup needs the blocked lists')
+        out = np.empty_like(next_cost)
+        _ckernel.backup(next_cost, self.ny, self.nx, self.pad, self.fy, self.fx, self.w,
+                        self.kind, self.cost, self.bits, self.any_bits, stage_cost, out, policy,
+                        self.scratch, self.dtype.itemsize, policy.dtype.itemsize)
+        return out
+
+    def evaluate(self, next_cost: np.ndarray, policy: np.ndarray,
+                 stage_cost: np.ndarray) -> np.ndarray:
+        """Return L*_k from the stored policy (see :func:`evaluate_policy`)."""
+        next_cost = np.ascontiguousarray(next_cost)
+        stage_cost = np.ascontiguousarray(stage_cost, dtype=self.dtype)
+        self._check(next_cost, stage_cost)
+        if policy.dtype not in (np.uint8, np.uint16) or policy.shape != (self.ny, self.nx):
+            raise ValueError('policy: uint8/uint16 of the grid shape needed')
+        out = np.empty_like(next_cost)
+        _ckernel.evaluate(next_cost, self.ny, self.nx, self.pad, self.fy, self.fx, self.w,
+                          self.kind, self.cost, np.ascontiguousarray(policy), stage_cost, out,
+                          self.scratch, self.dtype.itemsize, policy.dtype.itemsize)
+        return out
+
+
+def stage_cost_packed(packed: np.ndarray, nx: int, unseen: np.ndarray,
+                      count: Optional[np.ndarray] = None) -> np.ndarray:
+    """
+    Return ``where(bits, 0, unseen)`` for the V_k bits packed along x (``np.packbits``).
+
+    ``count`` (int32, grid shape), if given, gets +1 where a bit is set.  Uses
+    the compiled kernel when built, numpy otherwise (same values).
+    """
+    if _ckernel is not None and unseen.dtype in (np.float32, np.float64) \
+            and unseen.flags.c_contiguous and (count is None or (
+                count.dtype == np.int32 and count.flags.c_contiguous)):
+        out = np.empty_like(unseen)
+        _ckernel.stage_cost(np.ascontiguousarray(packed), unseen.shape[0], nx, unseen, out,
+                            count, unseen.dtype.itemsize)
+        return out
+    vis = np.unpackbits(packed, axis=1, count=nx).view(bool)
+    if count is not None:
+        count += vis
+    return np.where(vis, unseen.dtype.type(0), unseen)
 
 
 def backup_numpy(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,

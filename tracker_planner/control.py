@@ -148,15 +148,19 @@ def _clearance(obs, pts: np.ndarray) -> np.ndarray:
 
 
 def turret_rate(cfg: ControlConfig, turret_yaw_rad: float, position: tuple[float, float],
-                target: Optional[tuple[float, float]], fov_rad: float) -> float:
+                target: Optional[tuple[float, float]], fov_rad: float,
+                steer_rate_radps: float = 0.0) -> float:
     """
-    Return the turret rate (rad/s) that points a cone camera at ``target``.
+    Return the turret rate (rad/s, relative to the steering) pointing a cone camera at ``target``.
 
     Zero for an omnidirectional sensor (``fov_rad >= 2*pi``) or without a target;
-    otherwise proportional to the bearing error, clipped to ``max_turret_rate_radps``.
+    otherwise the camera yaw rate ``turret_gain * bearing error`` minus the steering
+    rate ``steer_rate_radps`` (the turret turns with the steering, Sec. 4.2's synchro
+    drive), clipped to ``max_turret_rate_radps``.
     """
     if target is None or fov_rad >= 2 * math.pi - 1e-9:
         return 0.0
     err = wrap_angle(math.atan2(target[1] - position[1], target[0] - position[0])
                      - turret_yaw_rad)
-    return min(max(cfg.turret_gain * err, -cfg.max_turret_rate_radps), cfg.max_turret_rate_radps)
+    rate = cfg.turret_gain * err - steer_rate_radps
+    return min(max(rate, -cfg.max_turret_rate_radps), cfg.max_turret_rate_radps)

@@ -77,3 +77,12 @@ def test_turret_points_a_cone_camera_and_ignores_an_omni_one():
     assert turret_rate(CFG, 0.0, (0.0, 0.0), (0.0, 1.0), 1.0) > 0
     assert turret_rate(CFG, 0.0, (0.0, 0.0), (0.0, -1.0), 1.0) < 0
     assert turret_rate(CFG, 0.0, (0.0, 0.0), None, 1.0) == 0.0
+
+
+def test_turret_rate_cancels_the_steering_rate():
+    # On target already: the turret turns against the steering so the camera holds still.
+    assert turret_rate(CFG, 0.0, (0.0, 0.0), (1.0, 0.0), 1.0, steer_rate_radps=0.5) == \
+        pytest.approx(-0.5)
+    assert turret_rate(CFG, 0.0, (0.0, 0.0), (1.0, 0.0), 2 * math.pi, steer_rate_radps=0.5) == 0
+    big = turret_rate(CFG, 0.0, (0.0, 0.0), (0.0, 1.0), 1.0, steer_rate_radps=-50.0)
+    assert big == pytest.approx(CFG.max_turret_rate_radps)

@@ -23,13 +23,15 @@ from sensor_msgs.msg import Image as RosImage
 from sensor_msgs.msg import LaserScan as RosLaserScan
 from sim_world.camera import CameraFrame
 from sim_world.world import RobotState
+from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner.pose import Pose2D, Twist2D
 
 __all__ = ['CameraFrameBytes', 'ClockBytes', 'OdometryBytes', 'SerializedTemplate',
            'camera_frame_to_ros', 'clock_from_ros', 'clock_to_ros', 'drive_command_from_ros',
            'drive_command_to_ros', 'fill_odometry_ros', 'odometry_message',
            'ground_truth_to_ros', 'image_from_ros', 'image_to_ros', 'sim_odometry_to_ros',
-           'scan_from_ros', 'scan_to_ros', 'scan_ranges_from_ros']
+           'scan_from_ros', 'scan_to_ros', 'scan_ranges_from_ros', 'turret_command_from_ros',
+           'turret_command_to_ros']
 
 #: Largest |speed| (m/s) or |steer rate| (rad/s) accepted in a drive command.
 MAX_COMMAND = 100.0
@@ -137,6 +139,25 @@ def drive_command_to_ros(speed_mps: float, steer_rate_radps: float) -> RosTwist:
     msg.linear.x = float(speed_mps)
     msg.angular.z = float(steer_rate_radps)
     return msg
+
+
+def turret_command_from_ros(msg: RosFloat64) -> float:
+    """
+    Return the turret rate (rad/s, relative to the steering) from a std_msgs/Float64.
+
+    Raises ValueError for a non-finite or huge value (|x| > MAX_COMMAND).
+    """
+    w = float(msg.data)
+    if not math.isfinite(w):
+        raise ValueError(f'non-finite turret rate {w}')
+    if abs(w) > MAX_COMMAND:
+        raise ValueError(f'turret rate {w:g} beyond +-{MAX_COMMAND:g}')
+    return w
+
+
+def turret_command_to_ros(turret_rate_radps: float) -> RosFloat64:
+    """Return a turret rate (rad/s) as std_msgs/Float64."""
+    return RosFloat64(data=float(turret_rate_radps))
 
 
 # --- Pre-serialized messages (sim_node's publishing path) -----------------------------

@@ -7,7 +7,8 @@ from msg_adapters.geometry import odometry_from_ros
 from msg_adapters.sim import (camera_frame_to_ros, clock_from_ros, clock_to_ros,
                               drive_command_from_ros, drive_command_to_ros,
                               ground_truth_to_ros, image_from_ros, scan_ranges_from_ros,
-                              sim_odometry_to_ros)
+                              sim_odometry_to_ros, turret_command_from_ros,
+                              turret_command_to_ros)
 from nav_msgs.msg import Odometry as RosOdometry
 import numpy as np
 import pytest
@@ -58,6 +59,13 @@ def test_drive_command_round_trip_and_rejects_bad_values():
         msg.linear.x, msg.angular.z = v, w
         with pytest.raises(ValueError):
             drive_command_from_ros(msg)
+
+
+def test_turret_command_round_trip_and_rejects_bad_values():
+    assert turret_command_from_ros(turret_command_to_ros(-1.25)) == -1.25
+    for w in (math.nan, -math.inf, 1e3):
+        with pytest.raises(ValueError):
+            turret_command_from_ros(turret_command_to_ros(w))
 
 
 def test_fill_odometry_matches_a_fresh_message():

@@ -2,7 +2,7 @@
 tracker_node:
   ros__parameters:
     scenario: default
-    publish_period_s: 0.05
+    publish_period_s: 0.05     # predictions only after this long without an image
     image_width: 720
     image_height: 32
     camera_frame: observer/camera

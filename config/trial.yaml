@@ -28,4 +28,10 @@ nodes:
   - {name: tracker_node, namespace: /}
   - {name: planner_node, namespace: /}
   - {name: controller_node, namespace: /}
-  - {name: sim_node, namespace: /, critical: true, sim_time: false, last: true}
+  # sim_node: /clock and the stepping timer at 50 Hz, odometry and ground truth at 25 Hz
+  # (sim_node.yaml: 100/50 Hz): every use_sim_time node wakes for each /clock, and
+  # the localizer, controller, calibration, target_node and recorder for each
+  # odometry / ground-truth message; that CPU is taken from the image -> cmd_vel chain.
+  - {name: sim_node, namespace: /, critical: true, sim_time: false, last: true,
+     params: {tick_period_s: 0.02, clock_period_s: 0.02, odom_period_s: 0.04,
+              ground_truth_period_s: 0.04}}

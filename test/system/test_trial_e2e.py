@@ -21,10 +21,11 @@ import yaml
 
 DURATION_S = 15.0
 VISIBLE_AT_LEAST = 0.8
-#: Nominal rate of each topic (Hz of simulated time, from the params files).
+#: Nominal rate of each topic (Hz of simulated time, from the params files and the sim_node
+#: overrides in config/trial.yaml: /clock 50 Hz, odometry and ground truth 25 Hz).
 NOMINAL_HZ = {
-    '/clock': 100.0, '/observer/odom': 50.0, '/target/odom': 50.0,
-    '/observer/ground_truth': 50.0, '/target/ground_truth': 50.0,
+    '/clock': 50.0, '/observer/odom': 25.0, '/target/odom': 25.0,
+    '/observer/ground_truth': 25.0, '/target/ground_truth': 25.0,
     '/observer/camera/image_raw': 10.0, '/observer/camera/scan': 10.0,
     '/observer/drive/cmd_vel': 20.0, '/target/drive/cmd_vel': 20.0,
     '/observer/cmd_vel': 10.0, '/target/cmd_vel': 10.0,
@@ -36,7 +37,7 @@ NOMINAL_HZ = {
 #: truth at most once per wall-clock tick, so on a loaded 2-core machine these come
 #: at a fraction of nominal (17 of 50 Hz measured at load average 36); the camera
 #: runs on simulated time and the rest follow it.
-MIN_SHARE = {'/clock': 0.15, '/observer/odom': 0.25, '/target/odom': 0.25,
+MIN_SHARE = {'/clock': 0.3, '/observer/odom': 0.25, '/target/odom': 0.25,
              '/observer/ground_truth': 0.25, '/target/ground_truth': 0.25,
              '/observer/drive/cmd_vel': 0.4, '/target/drive/cmd_vel': 0.4,
              '/observer/pose': 0.5}

@@ -85,7 +85,10 @@ def make_executor(name: Optional[str] = None):
     SingleThreadedExecutor (measured 4.3 vs 8.3 % of a core), and on 2 shared
     cores every CPU-ms saved is a wait saved in the image -> cmd_vel chain.
     ``name`` defaults to $TRACKER_PLANNER_EXECUTOR; a callback's exception still
-    propagates out of spin_once, as with the Python executor.
+    propagates out of spin_once, as with the Python executor. Not for a node with
+    a subscription whose callback takes a MessageInfo (``lambda msg, info: ...``,
+    as recorder_node's): rclpy 7.1.6's EventsExecutor then raises ``SystemError:
+    null argument to internal routine`` from spin_once on the first message.
     """
     name = name or os.environ.get(EXECUTOR_ENV, 'events')
     if name == 'events':

@@ -6,8 +6,11 @@ Segments the target colour in /observer/camera/image_raw, takes its range from
 /observer/pose (the belief nearest the image stamp) and filters it with a
 constant-velocity Kalman filter with Mahalanobis gating.  Publishes
 /target/estimate (nav_msgs/Odometry, map, pose and twist covariance) and
-/target/detected (std_msgs/Bool) after every image and, predicted only, from a
-timer every ``publish_period_s``.
+/target/detected (std_msgs/Bool) after every image.  When no image has been
+processed for ``publish_period_s`` (camera gap, dropped frames), a timer publishes
+the predicted estimate every ``publish_period_s`` instead, so /target/estimate
+never goes silent; while images come, each estimate is an image's (10 Hz, not
+20 extra predictions a second for the planner, the GUI and the recorder to wake for).
 """
 
 from __future__ import annotations
@@ -46,7 +49,8 @@ class TrackerNode(Node):
             self, 'scenario', 'default', 'Scenario name or path (target radius).')))
         self.map = PerceptionMap.from_scenario(scenario)
         self.period_s = declare(self, 'publish_period_s', 0.05,
-                                'Period of the predicted /target/estimate between images (s).')
+                                'Period of the predicted /target/estimate when no image was '
+                                'processed for as long (s).')
         self.width = declare(self, 'image_width', 720, 'Expected image width / scan beams.')
         self.max_future_s = declare(self, 'max_future_s', 0.5,
                                     'Messages stamped further ahead of the clock are dropped (s).')
@@ -185,6 +189,9 @@ class TrackerNode(Node):
 
     def _publish_prediction(self) -> None:
         now = self.get_clock().now().nanoseconds * 1e-9
+        last = self.tracker.state
+        if last is None or now - last.t_s < self.period_s - 1e-9:
+            return  # images keep the estimate fresh: no prediction in between
         state = self.tracker.predict_to(now)
         if state is None or state.t_s <= self.tracker.state.t_s:
             return

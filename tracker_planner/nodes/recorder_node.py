@@ -18,6 +18,7 @@ from typing import Optional
 
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -170,8 +171,12 @@ class RecorderNode(Node):
                 continue
             profiles = [i.qos_profile for i in infos]
             self.writer.add_topic(topic, msgtype, [offered_qos(p) for p in profiles])
+            # No QoS-event handlers (rclpy adds two waitables per subscription by default,
+            # rebuilt into every wait set): the QoS is matched to the publishers already,
+            # and each message then costs the starved recorder less.
             self.subs[topic] = self.create_subscription(
-                cls, topic, self._make_callback(topic), matched_qos(profiles), raw=True)
+                cls, topic, self._make_callback(topic), matched_qos(profiles), raw=True,
+                event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
             self.get_logger().info(f'recording {topic} [{msgtype}]')
 
     def _make_callback(self, topic: str):

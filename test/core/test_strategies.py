@@ -11,7 +11,7 @@ from tracker_planner.strategies.escape import (escape_distances, geodesic_escape
                                                occlusion_gaps)
 
 SEEING = ['max_probability', 'max_probability_heading', 'max_probability_cartesian',
-          'max_escape_time', 'max_escape_time_geodesic', 'escape_lookahead']
+          'max_escape_time', 'max_escape_time_geodesic', 'escape_lookahead', 'reach_guard']
 
 
 def _scenario(obstacles=(), max_range=None, min_range=0.0, vmax=1.0, size=(10.0, 10.0)):
@@ -135,3 +135,88 @@ def test_lookahead_prefers_keeping_the_gap_covered():
     assert d.score > 0
     e = escape_distances(sc, np.array([d.goal, (2.0, 5.0)]), np.array([[5.6, 4.4]]))
     assert e.nearest_m()[0, 0] >= e.nearest_m()[1, 0] - 1e-9
+
+
+def test_reach_guard_stands_wide_of_the_corner():
+    # Target (5.4, 4.3) just past the slab's top-right corner (5, 4), observer (4.4, 4.8)
+    # above the slab.  Both see it now, but a one-stage move of the target south along
+    # the slab's right face to (5.4, 3.3) is hidden from the observer's spot.  The right
+    # answer is to step east, wide of the corner, so that escape stays in view.  The
+    # preferred distance is the current one, so the distance term alone says "stay"
+    # (chase with the same distance does not move east and loses that escape).
+    sc = _scenario([SLAB], max_range=6.0)
+    t, o = (5.4, 4.3), (4.4, 4.8)
+    escape = np.array([[5.4, 3.3]])
+    d = make_strategy('reach_guard', sc, distance_m=math.dist(t, o)).decide(
+        ObserverState(o), TargetBelief(t), 0.0)
+    end = np.array([d.action.end])
+    assert d.action.end[0] > o[0] + 0.5
+    assert geo.visible_from(sc, end, escape)[0, 0]
+    assert not geo.visible_from(sc, np.array([o]), escape)[0, 0]
+    c = make_strategy('chase', sc, distance_m=math.dist(t, o)).decide(
+        ObserverState(o), TargetBelief(t), 0.0)
+    assert not geo.visible_from(sc, np.array([c.action.end]), escape)[0, 0]
+    # The goal leads the chosen move by up to two stages along the same heading.
+    g = np.array(d.goal) - np.array(o)
+    assert np.hypot(*g) == pytest.approx(2 * np.hypot(*(end[0] - o)), rel=1e-6)
+
+
+def test_reach_guard_only_commands_moves_the_controller_drives():
+    # The controller's keep-clear needs radius + 0.02 m; a move that is free for the
+    # bare radius but ends 0.26 m from the box is dropped (it would stall for ever).
+    box = [(2.0, 5.26), (8.0, 5.26), (8.0, 7.0), (2.0, 7.0)]
+    sc = _scenario([box], max_range=6.0, vmax=0.2)
+    from tracker_planner.strategies.base import candidate_actions
+    from tracker_planner.strategies.guard import _clearance
+    o = ObserverState((5.0, 4.9))
+    base = candidate_actions(sc, o)
+    assert np.any(_clearance(sc, base.ends) < 0.27)
+    acts = make_strategy('reach_guard', sc).candidates(o)
+    assert 1 < len(acts) < len(base)
+    assert np.all(_clearance(sc, acts.ends[1:]) >= 0.28 - 1e-9)
+    # From inside the band only moves that keep or increase the clearance remain.
+    inside = ObserverState((5.0, 4.99))
+    acts = make_strategy('reach_guard', sc).candidates(inside)
+    assert len(acts) > 1
+    assert np.all(_clearance(sc, acts.ends) >= 0.27 - 1e-9)
+
+
+def test_ballistic_search_spreads_at_the_target_speed_and_drops_seen_particles():
+    from tracker_planner.strategies.search import BallisticSearch
+    sc = _scenario(max_range=1.0)
+    s = BallisticSearch(sc, seed=1)
+    far = np.array([1.0, 1.0])
+    p0 = s.update(far, (5.0, 5.0), (1.0, 0.0), 0.0, 1.0)
+    p = s.update(far, (5.0, 5.0), (1.0, 0.0), 2.0, 1.0)
+    r = np.hypot(*(p - [5.0, 5.0]).T)
+    assert len(p0) == len(p) == s.n
+    assert r.max() <= 2.0 + 0.5              # never faster than ||v_t|| (plus the jitter)
+    assert np.median(r) > 0.6                # ballistic, not a sqrt(t) random walk
+    # a third keeps the last seen heading (+x): more particles ahead than behind
+    assert np.sum(p[:, 0] > 5.5) > 1.3 * np.sum(p[:, 0] < 4.5)
+    # Negative information: an observer standing in the cloud rules out what it sees.
+    q = s.update(np.array([6.0, 5.0]), (5.0, 5.0), (1.0, 0.0), 2.5, 1.0)
+    assert not geo.visible_from(sc, np.array([[6.0, 5.0]]), q)[0].any()
+
+
+@pytest.mark.parametrize('style, opts', [
+    ('corridors', {}), ('rooms', {'nx': 4, 'ny': 3, 'furniture': 1}),
+    ('clutter', {'n_obstacles': 24, 'size_m': 1.6, 'min_gap_m': 0.6})])
+def test_suite_maps_are_seeded_connected_and_start_in_view(style, opts):
+    # The default suite's generated layouts (tracker_planner.mapgen): same seed, same
+    # map; the observer's free space is one connected region (every wall has a door,
+    # every corridor is open); the two robots start in view of each other.
+    from scipy import ndimage
+    from tracker_planner import mapgen
+    from tracker_planner.visibility import free_mask, Grid
+    sc = mapgen.generate(style, 5001, **opts)
+    assert sc.obstacles == mapgen.generate(style, 5001, **opts).obstacles
+    assert sc.obstacles != mapgen.generate(style, 5002, **opts).obstacles
+    grid = Grid(sc.workspace.width, sc.workspace.height, 0.1)
+    free = free_mask(sc, sc.observer.radius + 0.02, grid)
+    _, n = ndimage.label(free)
+    assert n == 1
+    assert geo.visible_from(sc, np.array([sc.observer.start]),
+                            np.array([sc.target.start]))[0, 0]
+    with pytest.raises(ValueError):
+        mapgen.generate('maze', 1)

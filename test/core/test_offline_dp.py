@@ -126,6 +126,22 @@ def test_winding_fill_matches_shapely(seed):
     assert np.array_equal(got, expect)
 
 
+@pytest.mark.skipif(not kernel.have_compiled(), reason='compiled kernel not built')
+def test_compiled_winding_equals_numpy(monkeypatch):
+    from tracker_planner.offline import raster
+    rng = np.random.default_rng(11)
+    grid = Grid(10.0, 8.0, 0.25)
+    # random rings, some far beyond the grid, some through node centres exactly
+    rings = [rng.uniform(-3, 13, size=(rng.integers(3, 9), 2)) for _ in range(20)]
+    rings.append(np.array([[0.125, 0.125], [5.125, 0.125], [5.125, 4.125]]))
+    rings.append(np.array([[-100.0, -50.0], [200.0, 3.0], [4.0, 300.0]]))
+    got = winding_numbers(rings, grid)
+    monkeypatch.setattr(raster, '_ckernel', None)
+    want = winding_numbers(rings, grid)
+    assert got.dtype == want.dtype and np.array_equal(got, want)
+    assert np.abs(want).max() > 1
+
+
 @pytest.mark.parametrize('seed', range(3))
 def test_swept_masks_equal_exact_segment_checks(seed):
     rng = np.random.default_rng(10 + seed)

@@ -282,40 +282,49 @@ static int vector_level(void)
 
 /* ------------------------------------------------------------------ evaluate */
 
+/*
+ * Branch-free per node (the action, hence the stencil kind, changes from node to node):
+ * every kind is evaluated as ((((c + w0 x0) + [w1 x1]) + [w2 x2]) + [w3 x3]) where a
+ * bracket is selected, or an exact + 0, which is the backup's sum for that kind.
+ */
 #define DEFINE_EVAL(T, P, NAME)                                                           \
     static void NAME(const T *padded, Py_ssize_t ny, Py_ssize_t nx, Py_ssize_t pad,       \
-                     const int64_t *fy, const int64_t *fx, const T *w,                    \
-                     const int64_t *kind, const T *cost, const P *policy, const T *stage, \
-                     T *out, P none)                                                      \
+                     const Py_ssize_t *off, const T *w, const int64_t *kind,              \
+                     const T *cost, const P *policy, const T *stage,                      \
+                     const uint8_t *packed, T *out, P none, Py_ssize_t r0, Py_ssize_t r1, \
+                     Py_ssize_t c0, Py_ssize_t c1)                                        \
     {                                                                                    \
-        Py_ssize_t px = PX(nx, pad);                                                    \
+        Py_ssize_t px = PX(nx, pad), nb = (nx + 7) / 8;                                  \
         for (Py_ssize_t iy = 0; iy < ny; iy++) {                                         \
-            for (Py_ssize_t ix = 0; ix < nx; ix++) {                                     \
-                P a = policy[iy * nx + ix];                                              \
-                if (a == none) {                                                         \
+            if (iy < r0 || iy >= r1) {                                                   \
+                for (Py_ssize_t ix = 0; ix < nx; ix++)                                   \
                     out[iy * nx + ix] = (T)INFINITY;                                     \
-                    continue;                                                            \
-                }                                                                        \
-                const T *p0 = padded + (iy + pad + fy[a]) * px + pad + fx[a] + ix;        \
+                continue;                                                                \
+            }                                                                            \
+            for (Py_ssize_t ix = 0; ix < c0; ix++)                                       \
+                out[iy * nx + ix] = (T)INFINITY;                                         \
+            for (Py_ssize_t ix = c1; ix < nx; ix++)                                      \
+                out[iy * nx + ix] = (T)INFINITY;                                         \
+            const T *row0 = padded + iy * px;                                            \
+            const uint8_t *prow = packed ? packed + iy * nb : NULL;                      \
+            for (Py_ssize_t ix = c0; ix < c1; ix++) {                                    \
+                P a = policy[iy * nx + ix];                                              \
+                int is_none = a == none;                                                 \
+                Py_ssize_t b = is_none ? 0 : a;                                          \
+                const T *p0 = row0 + off[b] + ix;                                        \
                 const T *p1 = p0 + px;                                                   \
-                const T *wa = w + 4 * a;                                                 \
-                T v;                                                                     \
-                switch (kind[a]) {                                                       \
-                case 0:                                                                  \
-                    v = cost[a] + p0[0];                                                 \
-                    break;                                                               \
-                case 1:                                                                  \
-                    v = cost[a] + wa[0] * p0[0] + wa[1] * p0[1];                         \
-                    break;                                                               \
-                case 2:                                                                  \
-                    v = cost[a] + wa[0] * p0[0] + wa[2] * p1[0];                         \
-                    break;                                                               \
-                default:                                                                 \
-                    v = cost[a] + wa[0] * p0[0] + wa[1] * p0[1] + wa[2] * p1[0]          \
-                        + wa[3] * p1[1];                                                 \
-                    break;                                                               \
-                }                                                                        \
-                out[iy * nx + ix] = stage[iy * nx + ix] + v;                             \
+                const T *wb = w + 4 * b;                                                 \
+                int k = (int)kind[b];                                                    \
+                T t1 = wb[1] * p0[1], t2 = wb[2] * p1[0], t3 = wb[3] * p1[1];            \
+                T v = cost[b] + wb[0] * p0[0];                                           \
+                v = v + ((k & 1) ? t1 : (T)0);                                           \
+                v = v + ((k & 2) ? t2 : (T)0);                                           \
+                v = v + (k == 3 ? t3 : (T)0);                                            \
+                T sc = stage[iy * nx + ix];                                              \
+                if (prow)                                                                \
+                    sc = (prow[ix >> 3] >> (7 - (ix & 7))) & 1 ? (T)0 : sc;              \
+                T r = sc + v;                                                            \
+                out[iy * nx + ix] = is_none ? (T)INFINITY : r;                           \
             }                                                                            \
         }                                                                                \
     }
@@ -436,21 +445,28 @@ static PyObject *py_backup(PyObject *self, PyObject *args)
 }
 
 static const char evaluate_doc[] =
-    "evaluate(next, ny, nx, pad, fy, fx, w, kind, cost, policy, stage, out, scratch, fsize,\n"
-    "         psize)\n\n"
+    "evaluate(next, ny, nx, pad, fy, fx, w, kind, cost, policy, stage, packed, out, scratch,\n"
+    "         fsize, psize, r0=0, r1=ny, c0=0, c1=nx)\n\n"
     "Write stage + cost_pi + L*_{k+1}(node + d_pi) to out for the stored policy (see\n"
-    "kernel._evaluate_rows); arguments as for backup.";
+    "kernel._evaluate_rows) on the nodes of rows r0..r1-1, columns c0..c1-1, and +inf\n"
+    "elsewhere; arguments as for backup.  When packed (V_k bits, np.packbits order) is not\n"
+    "None the stage cost is 0 where its bit is set and stage (the unseen cost) elsewhere.";
 
 static PyObject *py_evaluate(PyObject *self, PyObject *args)
 {
-    PyObject *o[10];
-    Py_ssize_t ny, nx, pad, fsize, psize;
-    if (!PyArg_ParseTuple(args, "OnnnOOOOOOOOOnn", &o[0], &ny, &nx, &pad, &o[1], &o[2], &o[3],
-                          &o[4], &o[5], &o[6], &o[7], &o[8], &o[9], &fsize, &psize))
+    PyObject *o[11];
+    Py_ssize_t ny, nx, pad, fsize, psize, r0 = 0, r1 = -1, c0 = 0, c1 = -1;
+    if (!PyArg_ParseTuple(args, "OnnnOOOOOOOOOOnn|nnnn", &o[0], &ny, &nx, &pad, &o[1], &o[2],
+                          &o[3], &o[4], &o[5], &o[6], &o[7], &o[10], &o[8], &o[9], &fsize,
+                          &psize, &r0, &r1, &c0, &c1))
         return NULL;
+    if (r1 < 0)
+        r1 = ny;
+    if (c1 < 0)
+        c1 = nx;
     if ((fsize != 4 && fsize != 8) || (psize != 1 && psize != 2) || ny <= 0 || nx <= 0
-        || pad < 1) {
-        PyErr_SetString(PyExc_ValueError, "evaluate: bad sizes");
+        || pad < 1 || r0 < 0 || r1 > ny || c0 < 0 || c1 > nx) {
+        PyErr_SetString(PyExc_ValueError, "evaluate: bad sizes or window");
         return NULL;
     }
     Views v = {.n = 0};
@@ -464,7 +480,11 @@ static PyObject *py_evaluate(PyObject *self, PyObject *args)
     const void *cost = kind ? get(&v, o[5], n_act * fsize, 0, "cost") : NULL;
     const void *policy = cost ? get(&v, o[6], cells * psize, 0, "policy") : NULL;
     const void *stage = policy ? get(&v, o[7], cells * fsize, 0, "stage") : NULL;
-    void *out = stage ? get(&v, o[8], cells * fsize, 1, "out") : NULL;
+    const uint8_t *packed = NULL;
+    if (stage && o[10] != Py_None)
+        packed = get(&v, o[10], ny * ((nx + 7) / 8), 0, "packed");
+    void *out = stage && (o[10] == Py_None || packed)
+        ? get(&v, o[8], cells * fsize, 1, "out") : NULL;
     void *scratch = out ? get(&v, o[9], pcells * fsize, 1, "scratch") : NULL;
     if (!scratch) {
         release(&v);
@@ -477,36 +497,49 @@ static PyObject *py_evaluate(PyObject *self, PyObject *args)
             return NULL;
         }
     }
+    Py_ssize_t *off = malloc(sizeof(Py_ssize_t) * (size_t)(n_act + 1));
+    if (!off) {
+        release(&v);
+        return PyErr_NoMemory();
+    }
+    for (Py_ssize_t a = 0; a < n_act; a++)
+        off[a] = (pad + fy[a]) * PX(nx, pad) + pad + fx[a];
     /* a policy entry must be an action or the "none" marker */
     Py_ssize_t none = psize == 1 ? UINT8_MAX : UINT16_MAX;
-    for (Py_ssize_t i = 0; i < cells; i++) {
-        Py_ssize_t a = psize == 1 ? ((const uint8_t *)policy)[i]
-                                  : ((const uint16_t *)policy)[i];
-        if (a >= n_act && a != none) {
-            PyErr_SetString(PyExc_ValueError, "evaluate: policy entry out of range");
-            release(&v);
-            return NULL;
+    int bad = 0;
+    for (Py_ssize_t iy = r0; iy < r1; iy++) {
+        for (Py_ssize_t ix = c0; ix < c1; ix++) {
+            Py_ssize_t a = psize == 1 ? ((const uint8_t *)policy)[iy * nx + ix]
+                                      : ((const uint16_t *)policy)[iy * nx + ix];
+            bad |= a >= n_act && a != none;
         }
+    }
+    if (bad) {
+        PyErr_SetString(PyExc_ValueError, "evaluate: policy entry out of range");
+        free(off);
+        release(&v);
+        return NULL;
     }
     Py_BEGIN_ALLOW_THREADS
     if (fsize == 4) {
         pad_f32(next, ny, nx, pad, scratch);
         if (psize == 1)
-            eval_f32_u8(scratch, ny, nx, pad, fy, fx, w, kind, cost, policy, stage, out,
-                        UINT8_MAX);
+            eval_f32_u8(scratch, ny, nx, pad, off, w, kind, cost, policy, stage, packed, out,
+                        UINT8_MAX, r0, r1, c0, c1);
         else
-            eval_f32_u16(scratch, ny, nx, pad, fy, fx, w, kind, cost, policy, stage, out,
-                         UINT16_MAX);
+            eval_f32_u16(scratch, ny, nx, pad, off, w, kind, cost, policy, stage, packed, out,
+                        UINT16_MAX, r0, r1, c0, c1);
     } else {
         pad_f64(next, ny, nx, pad, scratch);
         if (psize == 1)
-            eval_f64_u8(scratch, ny, nx, pad, fy, fx, w, kind, cost, policy, stage, out,
-                        UINT8_MAX);
+            eval_f64_u8(scratch, ny, nx, pad, off, w, kind, cost, policy, stage, packed, out,
+                        UINT8_MAX, r0, r1, c0, c1);
         else
-            eval_f64_u16(scratch, ny, nx, pad, fy, fx, w, kind, cost, policy, stage, out,
-                         UINT16_MAX);
+            eval_f64_u16(scratch, ny, nx, pad, off, w, kind, cost, policy, stage, packed, out,
+                        UINT16_MAX, r0, r1, c0, c1);
     }
     Py_END_ALLOW_THREADS
+    free(off);
     release(&v);
     Py_RETURN_NONE;
 }
@@ -556,17 +589,20 @@ static PyObject *py_stage_cost(PyObject *self, PyObject *args)
 }
 
 static const char winding_doc[] =
-    "winding(x0, y0, x1, y1, h, ny, nx, out)\n\n"
+    "winding(x0, y0, x1, y1, h, ny, nx, out, amb=None)\n\n"
     "Write to out (int32 (ny, nx)) the winding number of the edges\n"
     "(x0, y0) -> (x1, y1) (float64 arrays) around the nodes ((i + 0.5) h, (j + 0.5) h),\n"
-    "exactly as raster.winding_numbers computes it.";
+    "exactly as raster.winding_numbers computes it.  amb (uint8 (ny, nx)), if given,\n"
+    "gets 1 at nodes within 1e-7 h of an edge (their winding number is a rounding call).";
 
 static PyObject *py_winding(PyObject *self, PyObject *args)
 {
-    PyObject *o[5];
+    PyObject *o[6];
     double h;
     Py_ssize_t ny, nx;
-    if (!PyArg_ParseTuple(args, "OOOOdnnO", &o[0], &o[1], &o[2], &o[3], &h, &ny, &nx, &o[4]))
+    o[5] = Py_None;
+    if (!PyArg_ParseTuple(args, "OOOOdnnO|O", &o[0], &o[1], &o[2], &o[3], &h, &ny, &nx, &o[4],
+                          &o[5]))
         return NULL;
     if (!(h > 0) || ny <= 0 || nx <= 0) {
         PyErr_SetString(PyExc_ValueError, "winding: bad sizes");
@@ -579,7 +615,10 @@ static PyObject *py_winding(PyObject *self, PyObject *args)
     const double *x1 = y0 ? get(&v, o[2], n * 8, 0, "x1") : NULL;
     const double *y1 = x1 ? get(&v, o[3], n * 8, 0, "y1") : NULL;
     int32_t *out = y1 ? get(&v, o[4], ny * nx * 4, 1, "out") : NULL;
-    if (!out) {
+    uint8_t *amb = NULL;
+    if (out && o[5] != Py_None)
+        amb = get(&v, o[5], ny * nx, 1, "amb");
+    if (!out || (o[5] != Py_None && !amb)) {
         release(&v);
         return NULL;
     }
@@ -606,6 +645,14 @@ static PyObject *py_winding(PyObject *self, PyObject *args)
             double r = ceil(yx / h - 0.5);
             Py_ssize_t row = r < 0 ? 0 : (r > ny ? ny : (Py_ssize_t)r);
             acc[row * nx + col] += sign;
+            /* a node centre within rounding of the edge may go either way: flag it */
+            if (amb) {
+                double q = yx / h - 0.5;
+                if (r - q < 1e-7 && r >= 0 && r < ny)
+                    amb[(Py_ssize_t)r * nx + col] = 1;
+                if (r - q > 1.0 - 1e-7 && r >= 1 && r <= ny)
+                    amb[((Py_ssize_t)r - 1) * nx + col] = 1;
+            }
         }
     }
     for (Py_ssize_t iy = 0; iy < ny; iy++) {

@@ -6,7 +6,8 @@ The four steps of Sec. 3.1:
 1. a grid of the observer's free configuration space (nodes at cell centres)
    times the stages k = 1..K+1;
 2. per stage, the nodes from which the target (at its known position) is
-   visible: the target's visibility polygon (angular sweep, issue 2's
+   visible: the target's visibility polygon (the complement of the shadows
+   the obstacle edges cast, the same region as issue 2's
    ``visibility_polygon``) is scan-converted onto the grid,
    then the sensor ranges and the distance band are applied exactly per node;
 3. the backward recursion of eq. (3) from stage K+1 down to 1, with L*_{k+1}
@@ -41,12 +42,14 @@ import tracemalloc
 from typing import Callable, Optional
 
 import numpy as np
+import shapely
 from tracker_planner.errors import InputError
 from tracker_planner.offline import ACTION_SETS, kernel
-from tracker_planner.offline.raster import fill_geometry, oriented_rings, swept_mask
+from tracker_planner.offline.raster import (oriented_rings, shadow_polygons, swept_mask,
+                                            winding_of_polygons)
 from tracker_planner.scenario import Scenario
-from tracker_planner.visibility import (free_mask, Grid, grown_obstacles, segments_free,
-                                        segments_visible, visibility_polygon)
+from tracker_planner.visibility import (free_mask, Grid, grown_obstacles, obstacle_union,
+                                        segments_free, segments_visible)
 
 _TIE_REL = 1e-9         # extraction: costs this close count as equal (stay wins)
 KERNELS = ('c', 'numba', 'numpy')
@@ -187,23 +190,47 @@ def stage_visibility(scenario: Scenario, grid: Grid, free: np.ndarray,
     """
     Return bool (K+1, ny, nx), packed along x (``np.packbits`` axis 2): V_k on the grid.
 
-    A node is marked when it is free, inside the target's visibility polygon
-    (:func:`tracker_planner.visibility.visibility_polygon`, unbounded range,
-    scan-converted by :func:`tracker_planner.offline.raster.fill_geometry`) and
+    A node is marked when it is free, its segment to the target meets no
+    obstacle interior (the target's visibility polygon, scan-converted as the
+    complement of the union of the shadows the obstacle edges cast from the
+    target, :func:`tracker_planner.offline.raster.shadow_polygons`; the same
+    set as :func:`tracker_planner.visibility.visibility_polygon`) and it is
     within the sensor ranges and the distance band, applied exactly per node
-    (Sec. 3.1, step 2).
+    (Sec. 3.1, step 2).  No node sees a target outside the workspace or inside
+    an obstacle.
     """
     xs, ys = grid.xs(), grid.ys()
     sensor, band = scenario.sensor, scenario.loss.distance_band
     lo = max(sensor.min_range, band[0] if band else 0.0)
     hi = min(sensor.max_range, band[1] if band else math.inf)
-    packed = np.empty((len(targets), grid.ny, (grid.nx + 7) // 8), dtype=np.uint8)
+    ws = scenario.workspace
+    union = obstacle_union(scenario)
+    rings = oriented_rings(union) if not union.is_empty else []
+    # every node is within reach / sqrt(2) of any target in the workspace
+    reach = 2.0 * math.hypot(ws.width, ws.height) + 1.0
+    targets = np.asarray(targets, dtype=float)
+    usable = ((targets[:, 0] >= 0) & (targets[:, 0] <= ws.width) & (targets[:, 1] >= 0)
+              & (targets[:, 1] <= ws.height))
+    if rings:
+        usable &= ~shapely.contains_xy(union, targets[:, 0], targets[:, 1])
+    packed = np.zeros((len(targets), grid.ny, (grid.nx + 7) // 8), dtype=np.uint8)
     for k, t in enumerate(targets):
-        inside = fill_geometry(visibility_polygon(scenario, t), grid)
+        if not usable[k]:
+            continue
+        inside = free.copy()
+        if rings:
+            amb = np.zeros(free.shape, dtype=bool)
+            inside &= winding_of_polygons(shadow_polygons(rings, t, reach), grid, amb) <= 0
+            # nodes on a shadow's edge (a ray grazing a vertex): decide exactly
+            amb &= free
+            if amb.any():
+                iy, ix = np.nonzero(amb)
+                pts = np.stack([xs[ix], ys[iy]], axis=1)
+                inside[iy, ix] = segments_visible(scenario, pts, np.broadcast_to(t, pts.shape))
         if lo > 0 or math.isfinite(hi):
             d2 = (xs[None, :] - t[0]) ** 2 + (ys[:, None] - t[1]) ** 2
             inside &= (d2 >= lo * lo) & (d2 <= hi * hi)
-        packed[k] = np.packbits(inside & free, axis=1)
+        packed[k] = np.packbits(inside, axis=1)
     return packed
 
 
@@ -305,21 +332,35 @@ class _Backward:
         return kernel.backup_numpy(next_cost, self.stencil, self.costs, self.allowed,
                                    self.stage_cost(k), self.policy[k - 1])
 
-    def replay(self, k: int, next_cost: np.ndarray) -> np.ndarray:
-        """Return L*_k again from L*_{k+1} and the stored policy (bit for bit, 1/A the work)."""
+    def replay(self, k: int, next_cost: np.ndarray,
+               window: Optional[tuple[int, int, int, int]] = None) -> np.ndarray:
+        """
+        Return L*_k again from L*_{k+1} and the stored policy (bit for bit, 1/A the work).
+
+        With the compiled kernel and a ``window`` (r0, r1, c0, c1) only those
+        nodes are evaluated (+inf elsewhere).
+        """
         if self.compiled is not None:
-            return self.compiled.evaluate(next_cost, self.policy[k - 1], self.stage_cost(k))
+            return self.compiled.evaluate(next_cost, self.policy[k - 1], self.unseen_cost,
+                                          packed=self.vis[k - 1], window=window)
         return kernel.evaluate_policy(next_cost, self.stencil, self.costs, self.policy[k - 1],
                                       self.stage_cost(k))
 
     def run(self, k_top: int, cost_top: np.ndarray, k_low: int,
-            keep: Callable[[int], bool],
-            replay: bool = False) -> tuple[np.ndarray, dict[int, np.ndarray]]:
-        """Return (L*_{k_low}, kept arrays {k: L*_k}) going down from L*_{k_top}."""
+            keep: Callable[[int], bool], replay: bool = False,
+            windows: Optional[dict] = None) -> tuple[np.ndarray, dict[int, np.ndarray]]:
+        """
+        Return (L*_{k_low}, kept arrays {k: L*_k}) going down from L*_{k_top}.
+
+        ``windows`` {k: (r0, r1, c0, c1)} limits replayed stages to those nodes.
+        """
         kept = {k_top: cost_top} if keep(k_top) else {}
         cost = cost_top
         for k in range(k_top - 1, k_low - 1, -1):
-            cost = self.replay(k, cost) if replay else self.step(k, cost)
+            if replay:
+                cost = self.replay(k, cost, None if windows is None else windows.get(k))
+            else:
+                cost = self.step(k, cost)
             if keep(k):
                 kept[k] = cost
         return cost, kept
@@ -550,6 +591,44 @@ def _stage_visible(back: _Backward, grid: Grid, k: int, x: np.ndarray) -> bool:
     return bool(np.isfinite(kernel.interpolate(cost, x[None], grid.resolution)[0]))
 
 
+def _reach_windows(back: _Backward, grid: Grid, x: np.ndarray, k: int,
+                   top: int) -> Optional[dict]:
+    """
+    Return {m: (r0, r1, c0, c1)} for stages k+1..top-1: the nodes extraction can need.
+
+    From stage k on the observer moves at most ``pad - 2`` nodes per stage, and
+    a stencil reaches one node further, so L*_{m} is needed only within
+    ``pad * (m - k) + 2`` nodes of x_k's node; a replayed node reads L*_{m+1}
+    at most ``pad - 1`` nodes away, inside the next, larger window.  None
+    without the compiled kernel (the fallbacks replay whole arrays).
+    """
+    if back.compiled is None:
+        return None
+    pad = back.stencil.pad
+    g = np.asarray(x, dtype=float) / grid.resolution - 0.5
+    cx, cy = int(math.floor(g[0])), int(math.floor(g[1]))
+    out = {}
+    for m in range(k + 1, top):
+        r = pad * (m - k) + 2
+        out[m] = (max(0, cy - r), min(grid.ny, cy + r + 2), max(0, cx - r),
+                  min(grid.nx, cx + r + 2))
+    return out
+
+
+def _inside(box: tuple[int, int, int, int], x: np.ndarray, actions: ActionSet, grid: Grid,
+            pad: int) -> bool:
+    """Return whether every successor stencil of x lies in the window box."""
+    g = (x[None, :] + actions.displacements) / grid.resolution - 0.5
+    lo = np.floor(g).astype(np.int64)
+    lo[:, 0] = np.clip(lo[:, 0], 0, grid.nx - 1)
+    lo[:, 1] = np.clip(lo[:, 1], 0, grid.ny - 1)
+    hi_x = np.minimum(lo[:, 0] + 1, grid.nx - 1)
+    hi_y = np.minimum(lo[:, 1] + 1, grid.ny - 1)
+    r0, r1, c0, c1 = box
+    return bool(lo[:, 1].min() >= r0 and hi_y.max() < r1 and lo[:, 0].min() >= c0
+                and hi_x.max() < c1)
+
+
 def _extract(scenario: Scenario, back: _Backward, kept: dict, x1: np.ndarray,
              actions: ActionSet, grid: Grid) -> tuple[np.ndarray, list[int], bool]:
     """
@@ -566,18 +645,28 @@ def _extract(scenario: Scenario, back: _Backward, kept: dict, x1: np.ndarray,
     fallback = []
     all_finite = True
     block_costs: dict[int, np.ndarray] = {}
+    windows = None
     for k in range(1, k_final):
         if k + 1 in kept:
             nxt = kept[k + 1]
         else:
             if k + 1 not in block_costs:
-                # recompute L*_{k+1} .. from the next checkpoint above (O(block) arrays)
+                # recompute L*_{k+1} .. from the next checkpoint above (O(block) arrays),
+                # only in windows around x_k that the coming stages can reach
                 top = k + 2
                 while top not in kept:
                     top += 1
+                windows = _reach_windows(back, grid, x, k, top)
+                _, block_costs = back.run(top, kept[top], k + 1, lambda kk: kk < top,
+                                          replay=True, windows=windows)
+            nxt = block_costs.pop(k + 1)
+            box = None if windows is None else windows.get(k + 1)
+            if box is not None and not _inside(box, x, actions, grid, back.stencil.pad):
+                # cannot happen with the windows' margins; recompute exactly to be safe
                 _, block_costs = back.run(top, kept[top], k + 1, lambda kk: kk < top,
                                           replay=True)
-            nxt = block_costs.pop(k + 1)
+                windows = None
+                nxt = block_costs.pop(k + 1)
         kept.pop(k, None)
         cand = x[None, :] + actions.displacements
         ok = segments_free(scenario, radius, np.broadcast_to(x, cand.shape), cand)

@@ -273,18 +273,33 @@ class CompiledKernel:
                         self.scratch, self.dtype.itemsize, policy.dtype.itemsize)
         return out
 
-    def evaluate(self, next_cost: np.ndarray, policy: np.ndarray,
-                 stage_cost: np.ndarray) -> np.ndarray:
-        """Return L*_k from the stored policy (see :func:`evaluate_policy`)."""
+    def evaluate(self, next_cost: np.ndarray, policy: np.ndarray, stage_cost: np.ndarray,
+                 packed: Optional[np.ndarray] = None,
+                 window: Optional[tuple[int, int, int, int]] = None) -> np.ndarray:
+        """
+        Return L*_k from the stored policy (see :func:`evaluate_policy`).
+
+        With ``packed`` (the V_k bits, ``np.packbits`` along x) ``stage_cost``
+        is the cost off V_k and the stage cost is built on the fly.  With
+        ``window`` (r0, r1, c0, c1) only nodes in rows r0..r1-1 and columns
+        c0..c1-1 are evaluated (the rest is +inf); they need L*_{k+1} only
+        within ``pad`` nodes of the window.
+        """
         next_cost = np.ascontiguousarray(next_cost)
         stage_cost = np.ascontiguousarray(stage_cost, dtype=self.dtype)
         self._check(next_cost, stage_cost)
         if policy.dtype not in (np.uint8, np.uint16) or policy.shape != (self.ny, self.nx):
             raise ValueError('policy: uint8/uint16 of the grid shape needed')
+        if packed is not None:
+            packed = np.ascontiguousarray(packed, dtype=np.uint8)
+            if packed.shape != (self.ny, (self.nx + 7) // 8):
+                raise ValueError('packed: (ny, ceil(nx / 8)) bytes needed')
+        r0, r1, c0, c1 = window if window is not None else (0, self.ny, 0, self.nx)
         out = np.empty_like(next_cost)
         _ckernel.evaluate(next_cost, self.ny, self.nx, self.pad, self.fy, self.fx, self.w,
-                          self.kind, self.cost, np.ascontiguousarray(policy), stage_cost, out,
-                          self.scratch, self.dtype.itemsize, policy.dtype.itemsize)
+                          self.kind, self.cost, np.ascontiguousarray(policy), stage_cost,
+                          packed, out, self.scratch, self.dtype.itemsize,
+                          policy.dtype.itemsize, r0, r1, c0, c1)
         return out
 
 

@@ -11,22 +11,26 @@ scenarios used here).
 
 from __future__ import annotations
 
-from typing import Iterable
+from typing import Iterable, Optional
 
 import numpy as np
 import shapely
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
+from tracker_planner.offline.kernel import _ckernel
 from tracker_planner.visibility import Grid
 
 
-def winding_numbers(rings: Iterable[np.ndarray], grid: Grid) -> np.ndarray:
+def winding_numbers(rings: Iterable[np.ndarray], grid: Grid,
+                    ambiguous: Optional[np.ndarray] = None) -> np.ndarray:
     """
     Return int[ny, nx]: the winding number of the closed rings around each node.
 
     Each ring is an (n, 2) array of vertices (closing edge implied; a repeated
     first vertex is harmless).  Counter-clockwise rings count +1 inside,
     clockwise rings -1, so a union of CCW pieces is ``winding > 0``.
+    ``ambiguous`` (bool[ny, nx]), if given, is set True at nodes within 1e-7
+    cells (vertically) of an edge, where rounding decides.
     """
     ny, nx, h = grid.ny, grid.nx, grid.resolution
     us, vs = [], []
@@ -40,6 +44,16 @@ def winding_numbers(rings: Iterable[np.ndarray], grid: Grid) -> np.ndarray:
         return np.zeros((ny, nx), dtype=np.int32)
     u = np.concatenate(us)
     v = np.concatenate(vs)
+    if _ckernel is not None:
+        # the same arithmetic in C (one pass over the edges' columns, one cumulative sum)
+        out = np.empty((ny, nx), dtype=np.int32)
+        amb = None if ambiguous is None else np.zeros((ny, nx), dtype=np.uint8)
+        _ckernel.winding(np.ascontiguousarray(u[:, 0]), np.ascontiguousarray(u[:, 1]),
+                         np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1]),
+                         float(h), ny, nx, out, amb)
+        if amb is not None:
+            ambiguous |= amb.view(bool)
+        return out
     x0, y0, x1, y1 = u[:, 0], u[:, 1], v[:, 0], v[:, 1]
     lo = np.minimum(x0, x1)
     hi = np.maximum(x0, x1)
@@ -60,12 +74,57 @@ def winding_numbers(rings: Iterable[np.ndarray], grid: Grid) -> np.ndarray:
     yx = y0[edge] + t * (y1[edge] - y0[edge])
     # rows whose centre yc = (j + 0.5) h lies at or above the crossing
     row = np.clip(np.ceil(yx / h - 0.5), 0, ny).astype(np.int64)
+    if ambiguous is not None:
+        q = yx / h - 0.5
+        r = np.ceil(q)
+        for near, rr in ((r - q < 1e-7, r), (r - q > 1.0 - 1e-7, r - 1)):
+            ok = near & (rr >= 0) & (rr < ny)
+            ambiguous[rr[ok].astype(np.int64), col[ok]] = True
     sign = np.where(x1[edge] > x0[edge], 1, -1)
     flat = row * nx + col
     size = (ny + 1) * nx
     acc = (np.bincount(flat[sign > 0], minlength=size)
            - np.bincount(flat[sign < 0], minlength=size)).reshape(ny + 1, nx)
     return np.cumsum(acc[:ny], axis=0, dtype=np.int32)
+
+
+def shadow_polygons(rings: list[np.ndarray], t: np.ndarray, reach: float) -> np.ndarray:
+    """
+    Return (E, 5, 2) counter-clockwise polygons: the shadows the ring edges cast from t.
+
+    The shadow of edge (u, v) is the set of points q whose segment t-q crosses
+    the edge: the part of the cone from t through u and v beyond the edge,
+    closed by two chords at distance ``reach`` (along the two rays and the
+    bisector, so every chord stays at least 0.7 ``reach`` from t).  A point's
+    view of t meets the interior of the region bounded by ``rings`` exactly
+    when it lies in some edge's shadow (up to boundaries, measure zero), so
+    the visible set is the complement of their union.  Edges in line with t
+    cast none.
+    """
+    if not rings:
+        return np.zeros((0, 5, 2))
+    t = np.asarray(t, dtype=float)
+    u = np.concatenate(rings)
+    v = np.concatenate([np.roll(r, -1, axis=0) for r in rings])
+    du, dv = u - t, v - t
+    cross = du[:, 0] * dv[:, 1] - du[:, 1] * dv[:, 0]
+    lu = np.hypot(du[:, 0], du[:, 1])
+    lv = np.hypot(dv[:, 0], dv[:, 1])
+    keep = (np.abs(cross) > 1e-12 * np.maximum(lu * lv, 1e-300)) & (lu > 0) & (lv > 0)
+    u, v, du, dv, lu, lv, cross = (a[keep] for a in (u, v, du, dv, lu, lv, cross))
+    eu = du / lu[:, None]
+    ev = dv / lv[:, None]
+    mid = eu + ev          # the edge subtends less than 180 degrees, so this is not zero
+    mid /= np.hypot(mid[:, 0], mid[:, 1])[:, None]
+    poly = np.stack([u, v, t + reach * ev, t + reach * mid, t + reach * eu], axis=1)
+    # u -> v -> far v -> far mid -> far u is clockwise when u -> v turns CCW around t
+    return np.where((cross > 0)[:, None, None], poly[:, ::-1], poly)
+
+
+def winding_of_polygons(polygons: np.ndarray, grid: Grid,
+                        ambiguous: Optional[np.ndarray] = None) -> np.ndarray:
+    """Return int[ny, nx]: the winding number of polygons (E, n, 2) around each node."""
+    return winding_numbers(list(polygons), grid, ambiguous)
 
 
 def oriented_rings(geometry: BaseGeometry) -> list[np.ndarray]:

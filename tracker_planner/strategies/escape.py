@@ -256,29 +256,36 @@ def geodesic_escape_distance(scenario: Scenario, viewpoints: np.ndarray, target,
     """
     sc = scenario
     from tracker_planner.strategies.geodesic import geodesic_grid  # scipy: only when used
-    q = np.asarray(viewpoints, dtype=float)
+    q = np.asarray(viewpoints, dtype=float).reshape(-1, 2)
     t = np.asarray(target, dtype=float).reshape(2)
     gg = geodesic_grid(sc.workspace, sc.target.radius, resolution_m)
-    field = gg.field(t)
     visible = geo.visible_from(sc, q, t[None])[:, 0]
-    best = np.full(len(q), np.inf)
-    gaps = occlusion_gaps(sc, q)
-    if gaps.valid.any():
+    iv = np.flatnonzero(visible)
+    # Boundary samples as (viewpoint row, point), only for viewpoints that see the target
+    # and only on valid gaps; gg.min_distance reads the field from t at them.
+    rows, pts = [], []
+    gaps = occlusion_gaps(sc, q[iv])
+    gi, gk = np.nonzero(gaps.valid)
+    if len(gi):
         s = (np.arange(N_GAP_SAMPLES) + 0.5) / N_GAP_SAMPLES
-        pts = gaps.v[..., None, :] + (gaps.length[..., None] * s)[..., None] * gaps.u[..., None, :]
-        dg = gg.lookup(field, pts)
-        dg = np.where(gaps.valid[..., None], dg, np.inf)
-        best = np.minimum(best, dg.reshape(len(q), -1).min(axis=1))
+        p = gaps.v[gi, gk][:, None] + (gaps.length[gi, gk][:, None] * s)[..., None] \
+            * gaps.u[gi, gk][:, None]
+        rows.append(np.repeat(iv[gi], N_GAP_SAMPLES))
+        pts.append(p.reshape(-1, 2))
     obs = geo.obstacle_set(sc.workspace)
-    if math.isfinite(sc.sensor.max_range):
+    if math.isfinite(sc.sensor.max_range) and len(iv):
         ang = 2 * math.pi * (np.arange(N_CIRCLE) + 0.5) / N_CIRCLE
-        circ = q[:, None] + sc.sensor.max_range * geo.unit(ang)[None]
+        circ = q[iv][:, None] + sc.sensor.max_range * geo.unit(ang)[None]
         ok = geo.in_workspace(obs, circ, sc.target.radius) & ~geo.sight_blocked(
-            obs, q[:, None], circ)
-        dc = np.where(ok, gg.lookup(field, np.clip(circ, 0, [obs.width, obs.height])), np.inf)
-        best = np.minimum(best, dc.min(axis=1))
-    if sc.sensor.min_range > 0:
-        best = np.minimum(best, np.hypot(*(q - t).T) - sc.sensor.min_range)
+            obs, q[iv][:, None], circ)
+        ci, cj = np.nonzero(ok)
+        rows.append(iv[ci])
+        pts.append(np.clip(circ[ci, cj], 0, [obs.width, obs.height]))
+    cap = np.hypot(*(q - t).T) - sc.sensor.min_range if sc.sensor.min_range > 0 else None
+    if rows:
+        best = gg.min_distance(t, np.concatenate(rows), np.concatenate(pts), len(q), cap)
+    else:
+        best = np.full(len(q), np.inf) if cap is None else cap
     return np.where(visible, np.maximum(best, 0.0), 0.0)
 
 
@@ -326,3 +333,8 @@ def _max_escape_time_geodesic(scenario, **params):
     s = MaxEscapeTime(scenario, **params)
     s.name = 'max_escape_time_geodesic'
     return s
+
+
+# planner_node declares a strategy's parameters from its factory's extra_params.
+_max_escape_time_geodesic.extra_params = lambda: {**MaxEscapeTime.extra_params(),
+                                                  'distance': 'geodesic'}

@@ -12,6 +12,9 @@ steps, with the latest time (so at real_time_factor 10 it advances in 0.1 s
 jumps at 100 Hz wall; messages of the tick carry their own exact stamps, up to one
 tick ahead of /clock). Drive commands older than ``cmd_timeout_s`` (sim time)
 are replaced by a stop (a safety net behind driver_node's own watchdog).
+``/<robot>/drive/turret/cmd_vel`` (std_msgs/Float64, rad/s relative to the steering;
+cone sensors) turns the turret; it is held the same way and zeroed after
+``cmd_timeout_s``.
 
 With ``start_paused`` it publishes nothing until the parameter is set false at
 run time (run_trial does it once the recorder subscribes to every topic); it
@@ -27,7 +30,7 @@ import time
 
 from geometry_msgs.msg import Twist as RosTwist
 from msg_adapters.sim import (CameraFrameBytes, ClockBytes, drive_command_from_ros,
-                              OdometryBytes)
+                              OdometryBytes, turret_command_from_ros)
 from nav_msgs.msg import Odometry as RosOdometry
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -39,6 +42,7 @@ from sensor_msgs.msg import LaserScan as RosLaserScan
 from sim_world.camera import CameraConfig
 from sim_world.runner import Periodic
 from sim_world.world import ROBOTS, World, WorldConfig
+from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner.errors import ScenarioError
 from tracker_planner.nodes.common import (CLOCK_QOS, COMMAND_QOS, declare, SENSOR_QOS,
                                           spin_node, warn_throttled)
@@ -157,6 +161,7 @@ class SimNode(Node):
 
         self.pub_clock = self.create_publisher(RosClock, '/clock', CLOCK_QOS)
         self.pub_odom, self.pub_truth, self.last_cmd_s = {}, {}, {}
+        self.drive_cmd, self.turret_cmd, self.last_turret_s = {}, {}, {}
         # One pre-serialized message per topic, rewritten in place and published as
         # bytes: the same messages as building them, ~5x cheaper (msg_adapters.sim).
         self.odom_bytes = {r: OdometryBytes(f'{r}/odom', f'{r}/base_link') for r in ROBOTS}
@@ -174,6 +179,10 @@ class SimNode(Node):
             self.create_subscription(RosTwist, f'/{robot}/drive/cmd_vel',
                                      lambda msg, r=robot: self.on_cmd(r, msg), COMMAND_QOS)
             self.last_cmd_s[robot] = -math.inf
+            self.create_subscription(RosFloat64, f'/{robot}/drive/turret/cmd_vel',
+                                     lambda msg, r=robot: self.on_turret(r, msg), COMMAND_QOS)
+            self.drive_cmd[robot], self.turret_cmd[robot] = (0.0, 0.0), 0.0
+            self.last_turret_s[robot] = -math.inf
         self.pub_image = self.create_publisher(RosImage, '/observer/camera/image_raw',
                                                SENSOR_QOS)
         self.pub_scan = self.create_publisher(RosLaserScan, '/observer/camera/scan',
@@ -226,8 +235,20 @@ class SimNode(Node):
         except ValueError as exc:
             warn_throttled(self, f'/{robot}/drive/cmd_vel: dropped: {exc}')
             return
-        self.world.command(robot, speed, rate)
+        self.drive_cmd[robot] = (speed, rate)
+        self.world.command(robot, speed, rate, self.turret_cmd[robot])
         self.last_cmd_s[robot] = self.world.time_s
+
+    def on_turret(self, robot: str, msg: RosFloat64) -> None:
+        """Store a turret rate command (validated) for the robot."""
+        try:
+            rate = turret_command_from_ros(msg)
+        except ValueError as exc:
+            warn_throttled(self, f'/{robot}/drive/turret/cmd_vel: dropped: {exc}')
+            return
+        self.turret_cmd[robot] = rate
+        self.world.command(robot, *self.drive_cmd[robot], rate)
+        self.last_turret_s[robot] = self.world.time_s
 
     def on_tick(self) -> None:
         """Advance the world by one tick of sim time, publishing whatever falls due."""
@@ -256,8 +277,13 @@ class SimNode(Node):
         while self.budget_s >= self.step_s - 1e-12:
             self.budget_s -= self.step_s
             for robot in ROBOTS:
+                if self.turret_cmd[robot] and \
+                        self.world.time_s - self.last_turret_s[robot] > self.cmd_timeout_s:
+                    self.turret_cmd[robot] = 0.0
+                    self.world.command(robot, *self.drive_cmd[robot], 0.0)
                 if self.world.time_s - self.last_cmd_s[robot] > self.cmd_timeout_s:
-                    self.world.command(robot, 0.0, 0.0)
+                    self.drive_cmd[robot] = (0.0, 0.0)
+                    self.world.command(robot, 0.0, 0.0, self.turret_cmd[robot])
             self.world.step(self.step_s)
             self.steps += 1
             self.publish_due()

@@ -188,7 +188,8 @@ VTYPES(64)
                                 const uint8_t *any_bits, Py_ssize_t nbw,                  \
                                 const Py_ssize_t *off, const Py_ssize_t *run_start,       \
                                 Py_ssize_t n_runs,                                        \
-                                const T *stage, T *out, P *policy, P none)                \
+                                const T *stage, const uint8_t *packed, int32_t *count,    \
+                                T *rowbuf, T *out, P *policy, P none)                     \
     {                                                                                    \
         Py_ssize_t px = PX(nx, pad);                                                     \
         VI lane_bit;                                                                     \
@@ -196,6 +197,17 @@ VTYPES(64)
             lane_bit[i] = (I)1 << i;                                                     \
         for (Py_ssize_t iy = 0; iy < ny; iy++) {                                         \
             const T *srow = stage + iy * nx;                                             \
+            if (packed) {                                                                \
+                /* stage cost from the V_k bits: 0 where visible, else stage (unseen) */  \
+                const uint8_t *pr = packed + iy * ((nx + 7) / 8);                        \
+                for (Py_ssize_t ix = 0; ix < nx; ix++) {                                 \
+                    int bit = (pr[ix >> 3] >> (7 - (ix & 7))) & 1;                       \
+                    rowbuf[ix] = bit ? (T)0 : srow[ix];                                  \
+                    if (count)                                                           \
+                        count[iy * nx + ix] += bit;                                      \
+                }                                                                        \
+                srow = rowbuf;                                                           \
+            }                                                                            \
             T *orow = out + iy * nx;                                                     \
             P *prow = policy + iy * nx;                                                  \
             /* only the span of nodes with a finite stage cost can end finite */         \
@@ -344,15 +356,18 @@ static const char backup_doc[] =
     "scratch ((ny + 2 pad) * (nx + 2 pad + 16) items, overwritten with the padded next);\n"
     "psize 1 or 2 that of policy.  fy, fx, kind (A,) are int64, w (A, 4); bits (A, ny,\n"
     "2 * ceil(nx / 16)) uint8 has bit ix (little-endian) set where action a is blocked,\n"
-    "any_bits (ny, 2 * ceil(nx / 16)) their OR over the actions.";
+    "any_bits (ny, 2 * ceil(nx / 16)) their OR over the actions.  With packed (the V_k\n"
+    "bits, np.packbits order) stage is the cost off V_k and the stage cost is 0 on it;\n"
+    "count (int32 (ny, nx), needs packed) then gets +1 at the visible nodes.";
 
 static PyObject *py_backup(PyObject *self, PyObject *args)
 {
-    PyObject *o[12];
+    PyObject *o[14];
     Py_ssize_t ny, nx, pad, fsize, psize;
-    if (!PyArg_ParseTuple(args, "OnnnOOOOOOOOOOOnn", &o[0], &ny, &nx, &pad, &o[1], &o[2],
+    o[12] = o[13] = Py_None;
+    if (!PyArg_ParseTuple(args, "OnnnOOOOOOOOOOOnn|OO", &o[0], &ny, &nx, &pad, &o[1], &o[2],
                           &o[3], &o[4], &o[5], &o[6], &o[11], &o[7], &o[8], &o[9], &o[10],
-                          &fsize, &psize))
+                          &fsize, &psize, &o[12], &o[13]))
         return NULL;
     if ((fsize != 4 && fsize != 8) || (psize != 1 && psize != 2) || ny <= 0 || nx <= 0
         || pad < 1) {
@@ -375,7 +390,18 @@ static PyObject *py_backup(PyObject *self, PyObject *args)
     void *out = stage ? get(&v, o[8], cells * fsize, 1, "out") : NULL;
     void *policy = out ? get(&v, o[9], cells * psize, 1, "policy") : NULL;
     void *scratch = policy ? get(&v, o[10], pcells * fsize, 1, "scratch") : NULL;
-    if (!scratch) {
+    const uint8_t *packed = NULL;
+    int32_t *count = NULL;
+    if (scratch && o[12] != Py_None)
+        packed = get(&v, o[12], ny * ((nx + 7) / 8), 0, "packed");
+    if (scratch && o[13] != Py_None)
+        count = get(&v, o[13], cells * 4, 1, "count");
+    if (!scratch || (o[12] != Py_None && !packed) || (o[13] != Py_None && !count)) {
+        release(&v);
+        return NULL;
+    }
+    if (count && !packed) {
+        PyErr_SetString(PyExc_ValueError, "backup: count needs packed");
         release(&v);
         return NULL;
     }
@@ -393,7 +419,10 @@ static PyObject *py_backup(PyObject *self, PyObject *args)
     }
     /* per action the offset of its stencil's first node; runs of equal stencil kinds */
     Py_ssize_t *off = malloc(sizeof(Py_ssize_t) * (size_t)(2 * n_act + 2));
-    if (!off) {
+    void *rowbuf = malloc((size_t)fsize * (size_t)(nx + EXTRA));
+    if (!off || !rowbuf) {
+        free(off);
+        free(rowbuf);
         release(&v);
         return PyErr_NoMemory();
     }
@@ -402,6 +431,7 @@ static PyObject *py_backup(PyObject *self, PyObject *args)
         off[a] = (pad + fy[a]) * PX(nx, pad) + pad + fx[a];
         if (kind[a] < 0 || kind[a] > 3) {
             free(off);
+            free(rowbuf);
             release(&v);
             PyErr_SetString(PyExc_ValueError, "backup: kind must be 0..3");
             return NULL;
@@ -414,16 +444,16 @@ static PyObject *py_backup(PyObject *self, PyObject *args)
     do {                                                                                \
         if (fsize == 4 && psize == 1)                                                   \
             backup_f32_u8_##SUFFIX(scratch, ny, nx, pad, n_act, fy, fx, w, kind, cost,    \
-                                   bits, any_bits, nbw, off, run_start, n_runs, stage, out, policy, UINT8_MAX);           \
+                                   bits, any_bits, nbw, off, run_start, n_runs, stage, packed, count, rowbuf, out, policy, UINT8_MAX);           \
         else if (fsize == 4)                                                            \
             backup_f32_u16_##SUFFIX(scratch, ny, nx, pad, n_act, fy, fx, w, kind, cost,   \
-                                    bits, any_bits, nbw, off, run_start, n_runs, stage, out, policy, UINT16_MAX);         \
+                                    bits, any_bits, nbw, off, run_start, n_runs, stage, packed, count, rowbuf, out, policy, UINT16_MAX);         \
         else if (psize == 1)                                                            \
             backup_f64_u8_##SUFFIX(scratch, ny, nx, pad, n_act, fy, fx, w, kind, cost,    \
-                                   bits, any_bits, nbw, off, run_start, n_runs, stage, out, policy, UINT8_MAX);           \
+                                   bits, any_bits, nbw, off, run_start, n_runs, stage, packed, count, rowbuf, out, policy, UINT8_MAX);           \
         else                                                                            \
             backup_f64_u16_##SUFFIX(scratch, ny, nx, pad, n_act, fy, fx, w, kind, cost,   \
-                                    bits, any_bits, nbw, off, run_start, n_runs, stage, out, policy, UINT16_MAX);         \
+                                    bits, any_bits, nbw, off, run_start, n_runs, stage, packed, count, rowbuf, out, policy, UINT16_MAX);         \
     } while (0)
     Py_BEGIN_ALLOW_THREADS
     if (fsize == 4)
@@ -439,6 +469,7 @@ static PyObject *py_backup(PyObject *self, PyObject *args)
 #endif
         CALL_BACKUP(v16);
     Py_END_ALLOW_THREADS
+    free(rowbuf);
     free(off);
     release(&v);
     Py_RETURN_NONE;

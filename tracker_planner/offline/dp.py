@@ -45,8 +45,8 @@ import numpy as np
 import shapely
 from tracker_planner.errors import InputError
 from tracker_planner.offline import ACTION_SETS, kernel
-from tracker_planner.offline.raster import (oriented_rings, shadow_polygons, swept_mask,
-                                            winding_of_polygons)
+from tracker_planner.offline.raster import (oriented_rings, ring_edges, shadow_polygons,
+                                            swept_mask, winding_of_polygons)
 from tracker_planner.scenario import Scenario
 from tracker_planner.visibility import (free_mask, Grid, grown_obstacles, obstacle_union,
                                         segments_free, segments_visible)
@@ -206,6 +206,7 @@ def stage_visibility(scenario: Scenario, grid: Grid, free: np.ndarray,
     ws = scenario.workspace
     union = obstacle_union(scenario)
     rings = oriented_rings(union) if not union.is_empty else []
+    edges = ring_edges(rings)
     # every node is within reach / sqrt(2) of any target in the workspace
     reach = 2.0 * math.hypot(ws.width, ws.height) + 1.0
     targets = np.asarray(targets, dtype=float)
@@ -220,7 +221,7 @@ def stage_visibility(scenario: Scenario, grid: Grid, free: np.ndarray,
         inside = free.copy()
         if rings:
             amb = np.zeros(free.shape, dtype=bool)
-            inside &= winding_of_polygons(shadow_polygons(rings, t, reach), grid, amb) <= 0
+            inside &= winding_of_polygons(shadow_polygons(edges, t, reach), grid, amb) <= 0
             # nodes on a shadow's edge (a ray grazing a vertex): decide exactly
             amb &= free
             if amb.any():
@@ -325,7 +326,8 @@ class _Backward:
     def step(self, k: int, next_cost: np.ndarray) -> np.ndarray:
         """Return L*_k from L*_{k+1} (eq. (3)), storing the minimising action of stage k."""
         if self.compiled is not None:
-            return self.compiled.backup(next_cost, self.stage_cost(k), self.policy[k - 1])
+            return self.compiled.backup(next_cost, self.unseen_cost, self.policy[k - 1],
+                                        packed=self.vis[k - 1], count=self.visible_count)
         if self.kernel_name == 'numba':
             return kernel.backup_numba(next_cost, self.stencil, self.costs, None,
                                        self.stage_cost(k), self.policy[k - 1], self.blocked)
@@ -388,6 +390,22 @@ def _check_size(n_cells: int, n_actions: int, stages: int) -> None:
         raise InputError(f'stages: {stages} stages x {n_actions} actions x {n_cells} nodes '
                          f'is more than {_MAX_WORK:.0e} backups; use a coarser --resolution '
                          'or fewer actions')
+
+
+def _block_size(k_final: int, array_mb: float, budget_mb: float) -> int:
+    """
+    Return the checkpoint spacing c: the shortest blocks whose arrays fit the budget.
+
+    The pass keeps about k_final / c checkpoints and extraction rebuilds one
+    block of c arrays at a time, so c is the least c >= 2 with
+    ceil(k_final / c) + c arrays within ``budget_mb``; if none fits, the
+    O(sqrt(K)) spacing.
+    """
+    n_budget = budget_mb / array_mb if array_mb > 0 else math.inf
+    for c in range(2, k_final + 1):
+        if math.ceil(k_final / c) + 1 + c <= n_budget:
+            return c
+    return max(2, int(math.ceil(math.sqrt(k_final))))
 
 
 def _nearest_free_node(grid: Grid, free: np.ndarray, p) -> np.ndarray:
@@ -453,7 +471,7 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
         k_final = back.k_final
         array_mb = n_cells * np.dtype(config.precision).itemsize / 1e6
         store_all = (k_final + 1) * array_mb <= config.store_budget_mb
-        block = 1 if store_all else max(2, int(math.ceil(math.sqrt(k_final))))
+        block = 1 if store_all else _block_size(k_final, array_mb, config.store_budget_mb)
 
         def is_checkpoint(k: int) -> bool:
             return store_all or (k - 1) % block == 0 or k == k_final
@@ -629,6 +647,38 @@ def _inside(box: tuple[int, int, int, int], x: np.ndarray, actions: ActionSet, g
                 and hi_x.max() < c1)
 
 
+def _cheapest_free(scenario: Scenario, radius: float, x: np.ndarray, cand: np.ndarray,
+                   vals: np.ndarray) -> Optional[int]:
+    """
+    Return the first action whose segment is free and whose value is the least (ties).
+
+    Values within ``_TIE_REL`` of the least free one count as equal, so the
+    lowest index wins (stay first).  The exact segment checks run in order of
+    increasing value, a few at a time, and stop once the least free value and
+    everything tied with it are known: the same action as checking all.
+    None when no free action has a finite value.
+    """
+    order = np.argsort(vals, kind='stable')
+    order = order[np.isfinite(vals[order])]
+    ok = np.zeros(len(vals), dtype=bool)
+    i, chunk = 0, 4
+    while i < len(order):
+        idx = order[i:i + chunk]
+        i += len(idx)
+        ok[idx] = segments_free(scenario, radius, np.broadcast_to(x, (len(idx), 2)), cand[idx])
+        hit = idx[ok[idx]]
+        if len(hit):
+            best = float(vals[hit[0]])
+            lim = best + _TIE_REL * max(1.0, abs(best))
+            rest = order[i:][vals[order[i:]] <= lim]
+            if len(rest):
+                ok[rest] = segments_free(scenario, radius,
+                                         np.broadcast_to(x, (len(rest), 2)), cand[rest])
+            return int(np.flatnonzero(ok & (vals <= lim))[0])
+        chunk *= 2
+    return None
+
+
 def _extract(scenario: Scenario, back: _Backward, kept: dict, x1: np.ndarray,
              actions: ActionSet, grid: Grid) -> tuple[np.ndarray, list[int], bool]:
     """
@@ -669,15 +719,12 @@ def _extract(scenario: Scenario, back: _Backward, kept: dict, x1: np.ndarray,
                 nxt = block_costs.pop(k + 1)
         kept.pop(k, None)
         cand = x[None, :] + actions.displacements
-        ok = segments_free(scenario, radius, np.broadcast_to(x, cand.shape), cand)
         vals = actions.costs + kernel.interpolate(nxt, cand, grid.resolution)
-        vals[~ok] = np.inf
-        best = float(vals.min())
-        if math.isfinite(best):
-            a = int(np.flatnonzero(vals <= best + _TIE_REL * max(1.0, abs(best)))[0])
-        else:
+        a = _cheapest_free(scenario, radius, x, cand, vals)
+        if a is None:
             all_finite = False
             fallback.append(k)
+            ok = segments_free(scenario, radius, np.broadcast_to(x, cand.shape), cand)
             a = 0 if ok[0] else int(np.argmax(ok)) if ok.any() else 0
         x = cand[a]
         path[k] = x

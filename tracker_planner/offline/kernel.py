@@ -257,9 +257,16 @@ class CompiledKernel:
                 raise ValueError(f'expected {self.dtype} {(self.ny, self.nx)}, got '
                                  f'{arr.dtype} {arr.shape}')
 
-    def backup(self, next_cost: np.ndarray, stage_cost: np.ndarray,
-               policy: np.ndarray) -> np.ndarray:
-        """Return L*_k (see :func:`backup_numba`), writing the policy; needs ``blocked``."""
+    def backup(self, next_cost: np.ndarray, stage_cost: np.ndarray, policy: np.ndarray,
+               packed: Optional[np.ndarray] = None,
+               count: Optional[np.ndarray] = None) -> np.ndarray:
+        """
+        Return L*_k (see :func:`backup_numba`), writing the policy; needs ``blocked``.
+
+        With ``packed`` (the V_k bits, ``np.packbits`` along x) ``stage_cost``
+        is the cost off V_k and the stage cost is built on the fly; ``count``
+        (int32, grid shape) then gets +1 at the nodes of V_k.
+        """
         next_cost = np.ascontiguousarray(next_cost)
         stage_cost = np.ascontiguousarray(stage_cost, dtype=self.dtype)
         self._check(next_cost, stage_cost)
@@ -267,10 +274,18 @@ class CompiledKernel:
             raise ValueError('policy: uint8/uint16 of the grid shape needed')
         if self.bits is None:
             raise ValueError('backup needs the blocked lists')
+        if packed is not None:
+            packed = np.ascontiguousarray(packed, dtype=np.uint8)
+            if packed.shape != (self.ny, (self.nx + 7) // 8):
+                raise ValueError('packed: (ny, ceil(nx / 8)) bytes needed')
+        if count is not None and (packed is None or count.dtype != np.int32
+                                  or count.shape != (self.ny, self.nx)
+                                  or not count.flags.c_contiguous):
+            raise ValueError('count: int32 of the grid shape, with packed, needed')
         out = np.empty_like(next_cost)
         _ckernel.backup(next_cost, self.ny, self.nx, self.pad, self.fy, self.fx, self.w,
                         self.kind, self.cost, self.bits, self.any_bits, stage_cost, out, policy,
-                        self.scratch, self.dtype.itemsize, policy.dtype.itemsize)
+                        self.scratch, self.dtype.itemsize, policy.dtype.itemsize, packed, count)
         return out
 
     def evaluate(self, next_cost: np.ndarray, policy: np.ndarray, stage_cost: np.ndarray,

@@ -32,7 +32,7 @@ def winding_numbers(rings: Iterable[np.ndarray], grid: Grid,
     ``ambiguous`` (bool[ny, nx]), if given, is set True at nodes within 1e-7
     cells (vertically) of an edge, where rounding decides.
     """
-    ny, nx, h = grid.ny, grid.nx, grid.resolution
+    ny, nx = grid.ny, grid.nx
     us, vs = [], []
     for ring in rings:
         ring = np.asarray(ring, dtype=float)
@@ -42,8 +42,13 @@ def winding_numbers(rings: Iterable[np.ndarray], grid: Grid,
         vs.append(np.roll(ring, -1, axis=0))
     if not us:
         return np.zeros((ny, nx), dtype=np.int32)
-    u = np.concatenate(us)
-    v = np.concatenate(vs)
+    return _winding_edges(np.concatenate(us), np.concatenate(vs), grid, ambiguous)
+
+
+def _winding_edges(u: np.ndarray, v: np.ndarray, grid: Grid,
+                   ambiguous: Optional[np.ndarray]) -> np.ndarray:
+    """Return the winding numbers of the edges u -> v (see :func:`winding_numbers`)."""
+    ny, nx, h = grid.ny, grid.nx, grid.resolution
     if _ckernel is not None:
         # the same arithmetic in C (one pass over the edges' columns, one cumulative sum)
         out = np.empty((ny, nx), dtype=np.int32)
@@ -88,24 +93,33 @@ def winding_numbers(rings: Iterable[np.ndarray], grid: Grid,
     return np.cumsum(acc[:ny], axis=0, dtype=np.int32)
 
 
-def shadow_polygons(rings: list[np.ndarray], t: np.ndarray, reach: float) -> np.ndarray:
+def ring_edges(rings: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Return (u, v), each (E, 2): the edges u -> v of closed rings (see winding_numbers)."""
+    if not rings:
+        return np.zeros((0, 2)), np.zeros((0, 2))
+    rings = [np.asarray(r, dtype=float) for r in rings]
+    return (np.concatenate(rings),
+            np.concatenate([np.roll(r, -1, axis=0) for r in rings]))
+
+
+def shadow_polygons(edges: tuple[np.ndarray, np.ndarray], t: np.ndarray,
+                    reach: float) -> np.ndarray:
     """
-    Return (E, 5, 2) counter-clockwise polygons: the shadows the ring edges cast from t.
+    Return (E, 5, 2) counter-clockwise polygons: the shadows the edges (u, v) cast from t.
 
     The shadow of edge (u, v) is the set of points q whose segment t-q crosses
     the edge: the part of the cone from t through u and v beyond the edge,
     closed by two chords at distance ``reach`` (along the two rays and the
     bisector, so every chord stays at least 0.7 ``reach`` from t).  A point's
-    view of t meets the interior of the region bounded by ``rings`` exactly
-    when it lies in some edge's shadow (up to boundaries, measure zero), so
-    the visible set is the complement of their union.  Edges in line with t
-    cast none.
+    view of t meets the interior of the region bounded by the edges (closed
+    rings, see :func:`ring_edges`) exactly when it lies in some edge's shadow
+    (up to boundaries, measure zero), so the visible set is the complement of
+    their union.  Edges in line with t cast none.
     """
-    if not rings:
+    u, v = edges
+    if not len(u):
         return np.zeros((0, 5, 2))
     t = np.asarray(t, dtype=float)
-    u = np.concatenate(rings)
-    v = np.concatenate([np.roll(r, -1, axis=0) for r in rings])
     du, dv = u - t, v - t
     cross = du[:, 0] * dv[:, 1] - du[:, 1] * dv[:, 0]
     lu = np.hypot(du[:, 0], du[:, 1])
@@ -124,7 +138,12 @@ def shadow_polygons(rings: list[np.ndarray], t: np.ndarray, reach: float) -> np.
 def winding_of_polygons(polygons: np.ndarray, grid: Grid,
                         ambiguous: Optional[np.ndarray] = None) -> np.ndarray:
     """Return int[ny, nx]: the winding number of polygons (E, n, 2) around each node."""
-    return winding_numbers(list(polygons), grid, ambiguous)
+    polygons = np.asarray(polygons, dtype=float)
+    if not len(polygons):
+        return np.zeros((grid.ny, grid.nx), dtype=np.int32)
+    u = polygons.reshape(-1, 2)
+    v = np.roll(polygons, -1, axis=1).reshape(-1, 2)
+    return _winding_edges(u, v, grid, ambiguous)
 
 
 def oriented_rings(geometry: BaseGeometry) -> list[np.ndarray]:

@@ -11,3 +11,7 @@ controller_node:
     allow_reverse: true
     pose_timeout_s: 1.0
     frame_id: map
+    # Cone sensors only (scenario sensor.fov < 2*pi): /observer/turret/cmd_vel aims the camera.
+    turret_gain: 3.0              # rad/s per rad of bearing error
+    max_turret_rate_radps: 3.0
+    estimate_timeout_s: 1.0       # hold the turret when the estimate is older (s)

@@ -16,3 +16,4 @@
     cmd_timeout_s: 0.2
     watchdog_decel_mps2: 4.0
     control_period_s: 0.05
+    max_turret_rate_radps: 3.0    # clip of drive/turret/cmd_vel (cone sensors only)

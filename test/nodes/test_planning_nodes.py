@@ -326,3 +326,112 @@ def test_planner_reads_strategy_parameters_from_a_params_file(tmp_path):
         planner.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+# ------------------------------------------------------------------------------- turret
+
+def _cone_scenario(tmp_path, fov=1.2):
+    from tracker_planner.resources import resolve_scenario
+    text = resolve_scenario('default').read_text()
+    assert 'sensor: {min_range: 0.3, max_range: 6.0}' in text
+    path = tmp_path / 'cone.yaml'
+    path.write_text(text.replace('sensor: {min_range: 0.3, max_range: 6.0}',
+                                 f'sensor: {{min_range: 0.3, max_range: 6.0, fov: {fov}}}'))
+    return str(path)
+
+
+def test_controller_turns_a_cone_turret_toward_the_estimate(harness, tmp_path):
+    from tracker_planner.nodes.driver_node import DriverNode
+    ctx, ex, add = harness
+    cone = _cone_scenario(tmp_path)
+    add(ControllerNode(context=ctx, parameter_overrides=[
+        Parameter('scenario', value=cone), Parameter('control_period_s', value=0.05)]))
+    add(DriverNode(context=ctx, namespace='/observer',
+                   parameter_overrides=[Parameter('scenario', value=cone)]))
+    probe = add(Node('probe_turret', context=ctx))
+    turret, relayed = [], []
+    probe.create_subscription(Float64, '/observer/turret/cmd_vel',
+                              lambda m: turret.append(m.data), COMMAND_QOS)
+    probe.create_subscription(Float64, '/observer/drive/turret/cmd_vel',
+                              lambda m: relayed.append(m.data), COMMAND_QOS)
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    # The camera looks along +x; the estimate is straight to the left (+90 deg).
+    state = {'yaw': 0.0}
+
+    def feed():
+        t = _stamp_now(probe)
+        pub_t.publish(belief_to_ros(TargetBelief((1.5, 3.2), stamp_s=t)))
+        pub_o.publish(observer_to_ros(ObserverState((1.5, 1.2), state['yaw'], 0.0, t)))
+
+    probe.create_timer(0.05, feed)
+    assert _spin_until(ex, probe, lambda: any(r > 1.0 for r in turret)
+                       and any(r > 1.0 for r in relayed))
+    # Past the target's bearing the turret turns back: it aims at the estimate.
+    state['yaw'] = math.pi / 2 + 0.4
+    n = len(turret)
+    assert _spin_until(ex, probe, lambda: len(turret) > n + 3 and turret[-1] < -0.5)
+    assert max(abs(r) for r in relayed) <= 3.0 + 1e-9
+
+
+def test_driver_turret_watchdog_clips_and_stops(harness, tmp_path):
+    from tracker_planner.nodes.driver_node import DriverNode
+    ctx, ex, add = harness
+    add(DriverNode(context=ctx, namespace='/observer', parameter_overrides=[
+        Parameter('scenario', value=_cone_scenario(tmp_path))]))
+    probe = add(Node('probe_watchdog', context=ctx))
+    relayed = []
+    probe.create_subscription(Float64, '/observer/drive/turret/cmd_vel',
+                              lambda m: relayed.append(m.data), COMMAND_QOS)
+    pub = probe.create_publisher(Float64, '/observer/turret/cmd_vel', COMMAND_QOS)
+    state = {'on': True}
+    probe.create_timer(0.05, lambda: state['on'] and pub.publish(Float64(data=5.0)))
+    assert _spin_until(ex, probe, lambda: relayed and relayed[-1] == pytest.approx(3.0))
+    state['on'] = False
+    assert _spin_until(ex, probe, lambda: relayed[-1] == 0.0)
+
+
+def test_controller_sends_no_turret_command_for_an_omni_sensor(harness):
+    ctx, ex, add = harness
+    ctrl = add(ControllerNode(context=ctx, parameter_overrides=[
+        Parameter('control_period_s', value=0.05)]))
+    probe = add(Node('probe_omni', context=ctx))
+    turret, cmds = [], []
+    probe.create_subscription(Float64, '/observer/turret/cmd_vel', turret.append, COMMAND_QOS)
+    probe.create_subscription(Twist, '/observer/cmd_vel', cmds.append, COMMAND_QOS)
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+
+    def feed():
+        t = _stamp_now(probe)
+        pub_t.publish(belief_to_ros(TargetBelief((1.5, 3.2), stamp_s=t)))
+        pub_o.publish(observer_to_ros(ObserverState((1.5, 1.2), 0.0, 0.0, t)))
+
+    probe.create_timer(0.05, feed)
+    assert _spin_until(ex, probe, lambda: len(cmds) >= 10)
+    assert turret == [] and ctrl.pub_turret is None
+    assert ctrl.count_publishers('/observer/turret/cmd_vel') == 0
+
+
+def test_sim_turns_the_turret_on_command_and_stops_it_after_the_timeout(harness):
+    from tracker_planner.nodes.sim_node import SimNode
+    ctx, ex, add = harness
+    sim = add(SimNode(context=ctx, parameter_overrides=[
+        Parameter('real_time_factor', value=4.0), Parameter('cmd_timeout_s', value=0.5)]))
+    probe = add(Node('probe_sim_turret', context=ctx))
+    pub = probe.create_publisher(Float64, '/observer/drive/turret/cmd_vel', COMMAND_QOS)
+    state = {'on': True}
+    probe.create_timer(0.05, lambda: state['on'] and pub.publish(Float64(data=1.0)))
+    yaw0 = sim.world.state('observer').yaw_rad
+    start = sim.scenario.observer.start
+    # The turret (base_link yaw) turns CCW while the robot stays where it is.
+    assert _spin_until(ex, probe, lambda: sim.world.state('observer').yaw_rad > yaw0 + 0.5)
+    s = sim.world.state('observer')
+    assert (s.x_m, s.y_m) == pytest.approx(start, abs=1e-3)
+    state['on'] = False
+    # No turret command for cmd_timeout_s (sim time): the turret stops.
+    assert _spin_until(ex, probe, lambda: sim.turret_cmd['observer'] == 0.0)
+    y1 = sim.world.state('observer').yaw_rad
+    t1 = sim.world.time_s
+    assert _spin_until(ex, probe, lambda: sim.world.time_s > t1 + 0.5)
+    assert sim.world.state('observer').yaw_rad == pytest.approx(y1, abs=1e-6)

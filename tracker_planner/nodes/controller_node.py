@@ -10,6 +10,15 @@ angular.z = steering rate).  Speed, acceleration and turn-rate limits default to
 the scenario's observer; moves are checked against the scenario's obstacles
 (keep-clear); a goal older than ``stale_after_s`` or a pose older than
 ``pose_timeout_s`` brings the robot to rest and holds it still.
+
+When the scenario's sensor is a cone (``sensor.fov`` < 2*pi) it also points the
+camera turret at the target: each command tick it publishes
+/observer/turret/cmd_vel (std_msgs/Float64, turret rate in rad/s relative to the
+steering, COMMAND QoS; the observer's driver_node relays it to the simulator) from
+``tracker_planner.control.turret_rate`` on the latest /target/estimate (map,
+predicted to now) and the /observer/pose yaw (base_link = turret yaw); 0 when the
+estimate is older than ``estimate_timeout_s`` or the pose is stale.  With an
+omnidirectional sensor the topic is not even advertised.
 """
 
 from __future__ import annotations
@@ -20,15 +29,19 @@ from geometry_msgs.msg import PoseStamped as RosPoseStamped
 from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovarianceStamped
 from geometry_msgs.msg import Twist as RosTwist
 from msg_adapters.geometry import odometry_from_ros
-from msg_adapters.planning import goal_from_ros, observer_from_ros
-from msg_adapters.sim import drive_command_to_ros
+from msg_adapters.planning import belief_from_ros, goal_from_ros, observer_from_ros
+from msg_adapters.sim import drive_command_to_ros, turret_command_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
 from rclpy.node import Node
-from tracker_planner.control import ControlConfig, DriveState, follow_goal
+from std_msgs.msg import Float64 as RosFloat64
+from tracker_planner.control import ControlConfig, DriveState, follow_goal, turret_rate
 from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
                                           spin_node, warn_throttled)
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
+
+#: Turret command topic (cone sensors only).
+TURRET_TOPIC = '/observer/turret/cmd_vel'
 
 
 class ControllerNode(Node):
@@ -57,6 +70,14 @@ class ControllerNode(Node):
             self, 'allow_reverse', True, 'Reach goals behind by driving backwards.'))
         self.pose_timeout_s = float(declare(self, 'pose_timeout_s', 1.0,
                                             'Hold still when the pose is older than this (s).'))
+        overrides['turret_gain'] = float(declare(
+            self, 'turret_gain', 3.0, 'Turret rate per rad of camera bearing error (1/s); '
+            'cone sensors only.'))
+        overrides['max_turret_rate_radps'] = float(declare(
+            self, 'max_turret_rate_radps', 3.0, 'Turret rate limit (rad/s); cone sensors only.'))
+        self.estimate_timeout_s = float(declare(
+            self, 'estimate_timeout_s', 1.0,
+            'Hold the turret when the target estimate is older than this (s).'))
         self.frame_id = str(declare(self, 'frame_id', 'map', 'Frame of goals and poses.'))
         self.scenario = load_scenario(resolve_scenario(scenario))
         self.cfg = ControlConfig.for_scenario(self.scenario, **overrides)
@@ -66,6 +87,16 @@ class ControllerNode(Node):
         self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose', self.on_pose,
                                  COMMAND_QOS)
         self.create_subscription(RosOdometry, '/observer/odom', self.on_odom, SENSOR_QOS)
+        # A cone camera (fov < 2 pi) is turned toward the target; an omnidirectional one
+        # needs no turret command, so the topic is not advertised at all.
+        self.fov_rad = float(self.scenario.sensor.fov)
+        self.turret = self.fov_rad < 2 * math.pi - 1e-9
+        self.pub_turret = None
+        self.belief = None
+        if self.turret:
+            self.pub_turret = self.create_publisher(RosFloat64, TURRET_TOPIC, COMMAND_QOS)
+            self.create_subscription(RosOdometry, '/target/estimate', self.on_estimate,
+                                     COMMAND_QOS)
         self.goal = None
         self.goal_rx_s = -math.inf
         self.pose = None
@@ -116,6 +147,17 @@ class ControllerNode(Node):
             return
         self.pose_rx_s = self.now_s()
 
+    def on_estimate(self, msg: RosOdometry) -> None:
+        """Keep the latest valid target estimate (cone sensors: the turret's aim)."""
+        if msg.header.frame_id != self.frame_id:
+            warn_throttled(self, f'/target/estimate: dropped: frame_id '
+                           f'{msg.header.frame_id!r} != {self.frame_id}')
+            return
+        try:
+            self.belief = belief_from_ros(msg)
+        except ValueError as exc:
+            warn_throttled(self, f'/target/estimate: dropped: {exc}')
+
     def on_odom(self, msg: RosOdometry) -> None:
         """Keep the measured drive speed."""
         _, _, twist = odometry_from_ros(msg)
@@ -143,6 +185,18 @@ class ControllerNode(Node):
                               self.scenario)
         self.last_cmd = cmd
         self.pub.publish(drive_command_to_ros(*cmd))
+        if self.turret:
+            self.pub_turret.publish(turret_command_to_ros(self._turret_rate(now, cmd[1])))
+
+    def _turret_rate(self, now: float, steer_rate_radps: float) -> float:
+        """Return the turret rate toward the (predicted) estimate; 0 when inputs are stale."""
+        b, p = self.belief, self.pose
+        if b is None or p is None or now - self.pose_rx_s > self.pose_timeout_s \
+                or now - b.stamp_s > self.estimate_timeout_s:
+            return 0.0
+        target = b.predicted(now, self.estimate_timeout_s).position
+        return turret_rate(self.cfg, p.yaw_rad, p.position, target, self.fov_rad,
+                           steer_rate_radps)
 
 
 def main(args=None) -> int:

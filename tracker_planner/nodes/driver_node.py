@@ -8,6 +8,12 @@ brakes to a stop at ``watchdog_decel_mps2`` when no command arrived within
 ``cmd_timeout_s`` (0.2 s = two periods of the 10 Hz controller, 4 m/s^2: a stop
 from 0.6 m/s about 0.35-0.42 s after the last command, issue 8: <= 0.5 s). Timers and the watchdog
 use the node clock, so with ``use_sim_time`` it follows /clock.
+
+It relays the turret command the same way: ``turret/cmd_vel`` (std_msgs/Float64,
+rad/s relative to the steering; the controller sends it for cone sensors only)
+to ``drive/turret/cmd_vel``, clipped to ``max_turret_rate_radps`` and 0 once no
+turret command arrived within ``cmd_timeout_s``.  Nothing is published on it
+before the first turret command (an omnidirectional robot never sees the topic).
 """
 
 from __future__ import annotations
@@ -15,9 +21,11 @@ from __future__ import annotations
 import math
 
 from geometry_msgs.msg import Twist as RosTwist
-from msg_adapters.sim import drive_command_from_ros, drive_command_to_ros
+from msg_adapters.sim import (drive_command_from_ros, drive_command_to_ros,
+                              turret_command_from_ros, turret_command_to_ros)
 from rclpy.node import Node
 from sim_world.driver import DriveLimiter, DriveLimits
+from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner.errors import ScenarioError
 from tracker_planner.nodes.common import COMMAND_QOS, declare, spin_node, warn_throttled
 from tracker_planner.resources import resolve_scenario
@@ -49,6 +57,9 @@ class DriverNode(Node):
                               'ramp limit; never below max_accel_mps2.'))
         period = float(declare(self, 'control_period_s', 0.05,
                                'Period of drive/cmd_vel (s, node clock).'))
+        self.max_turret_rate = float(declare(
+            self, 'max_turret_rate_radps', 3.0, 'Turret rate limit of drive/turret/cmd_vel '
+            '(rad/s).'))
         if max_speed <= 0 or max_accel <= 0 or max_rate <= 0:
             try:
                 scen = load_scenario(resolve_scenario(str(scenario_name)))
@@ -67,6 +78,9 @@ class DriverNode(Node):
         self.limiter = DriveLimiter(DriveLimits(max_speed, max_accel, max_rate, timeout, decel))
         self.pub = self.create_publisher(RosTwist, 'drive/cmd_vel', COMMAND_QOS)
         self.create_subscription(RosTwist, 'cmd_vel', self.on_cmd, COMMAND_QOS)
+        self.pub_turret = self.create_publisher(RosFloat64, 'drive/turret/cmd_vel', COMMAND_QOS)
+        self.create_subscription(RosFloat64, 'turret/cmd_vel', self.on_turret, COMMAND_QOS)
+        self.turret_cmd = None  # (rate, received at) of the last turret command
         self.timer = self.create_timer(period, self.on_timer)
         self._watchdog_on = False
         self.get_logger().info(
@@ -86,6 +100,15 @@ class DriverNode(Node):
             return
         self.limiter.request(self._now_s(), speed, rate)
 
+    def on_turret(self, msg: RosFloat64) -> None:
+        """Store a validated turret rate request."""
+        try:
+            rate = turret_command_from_ros(msg)
+        except ValueError as exc:
+            warn_throttled(self, f'{self.resolve_topic_name("turret/cmd_vel")}: dropped: {exc}')
+            return
+        self.turret_cmd = (rate, self._now_s())
+
     def on_timer(self) -> None:
         """Publish the limited command."""
         now = self._now_s()
@@ -97,6 +120,12 @@ class DriverNode(Node):
         speed, rate = self.limiter.update(now)
         if math.isfinite(speed) and math.isfinite(rate):
             self.pub.publish(drive_command_to_ros(speed, rate))
+        if self.turret_cmd is not None:
+            turret, at = self.turret_cmd
+            if now - at > self.limiter.limits.timeout_s:
+                turret = 0.0  # watchdog: a silent controller stops the turret too
+            lim = self.max_turret_rate
+            self.pub_turret.publish(turret_command_to_ros(min(max(turret, -lim), lim)))
 
 
 def main(args=None) -> int:

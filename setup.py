@@ -24,16 +24,6 @@ COMMANDS = {
 }
 
 
-# The offline DP's compiled kernel (issue 3).  Optional: without a C compiler the build
-# goes on and the planner falls back to its numba/numpy kernels with a one-line notice.
-# -ffp-contract=off keeps the DP's backup and its policy replay equal bit for bit.
-EXTENSIONS = [
-    Extension('tracker_planner.offline._ckernel', ['tracker_planner/offline/_ckernel.c'],
-              extra_compile_args=['-O3', '-ffp-contract=off'] if os.name == 'posix' else [],
-              optional=True),
-]
-
-
 def _data_tree(src):
     """Map every file under src to share/<pkg>/<its folder>, keeping the tree."""
     entries = {}
@@ -42,6 +32,16 @@ def _data_tree(src):
             dest = os.path.join('share', PACKAGE, os.path.dirname(path))
             entries.setdefault(dest, []).append(path)
     return sorted(entries.items())
+
+
+# The offline DP's compiled kernel (issue 3).  Optional: without a C compiler the build
+# goes on and the planner falls back to its numba/numpy kernels with a one-line notice.
+# -ffp-contract=off keeps the DP's backup and its policy replay equal bit for bit.
+EXTENSIONS = [
+    Extension('tracker_planner.offline._ckernel', ['tracker_planner/offline/_ckernel.c'],
+              extra_compile_args=['-O3', '-ffp-contract=off'] if os.name == 'posix' else [],
+              optional=True),
+]
 
 
 setup(

@@ -1,10 +1,13 @@
 """
-Benchmark of the offline DP (issue 3): time and peak memory, numba kernel vs numpy baseline.
+Benchmark of the offline DP (issue 3): time and peak memory, C kernel vs numba and numpy.
 
 Run as ``.venv/bin/python -m bench.offline_dp`` (``--quick`` skips the growth
 series).  Prints a markdown table: wall and CPU seconds of each phase (CPU
 time is what one core spent, which is what matters on a shared machine), the
 peak memory of the planning itself, and the load average during the run.
+The plain per-action numpy loop (``--kernel numpy``) is the baseline measured
+in the same run; the C kernel's backup is also timed with its vectors capped
+at 32 bytes (AVX2) and 16 bytes (SSE2/NEON) for machines without AVX-512.
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -46,20 +50,47 @@ def _command(args: list[str]) -> dict:
     data = json.loads(out.stdout)
     cpu = (c1.children_user - c0.children_user) + (c1.children_system - c0.children_system)
     return {'wall': wall, 'cpu': cpu, 'inside_wall': data['seconds_total'],
-            'plan_cpu': data['cpu_seconds_plan'], 'jit_cpu': data['cpu_seconds_jit'],
-            'peak_mb': data['peak_memory_mb'], 'max_rss_mb': data['max_rss_mb']}
+            'plan_cpu': data['cpu_seconds_plan'], 'dp_cpu': data['cpu_seconds_dp'],
+            'dp_wall': data['seconds_dp'], 'peak_mb': data['peak_memory_mb'],
+            'max_rss_mb': data['max_rss_mb'], 'kernel': data['kernel'],
+            'load': os.getloadavg()[0]}
+
+
+def _vector_widths(fig2: str) -> list[tuple[int, float]]:
+    """Return [(vector bytes, dp CPU s)] of fig2 H=0.25 M=32 in this process, per width cap."""
+    from tracker_planner.offline import kernel
+    if not kernel.have_compiled():
+        return []
+    from tracker_planner.offline._ckernel import vector_bytes
+    from tracker_planner.offline.dp import OfflineConfig, plan_offline
+    from tracker_planner.scenario import load_scenario
+    scenario = load_scenario(fig2)
+    config = OfflineConfig(resolution=0.25, headings=32)
+    out = []
+    try:
+        for cap in (64, 32, 16):
+            used = vector_bytes(cap)
+            if out and used == out[-1][0]:
+                continue
+            out.append((used, plan_offline(scenario, config).seconds['cpu_seconds_dp']))
+    finally:
+        vector_bytes(64)
+    return out
 
 
 def main() -> int:
     """Run the benchmark and print the markdown table."""
     p = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     p.add_argument('--quick', action='store_true', help='only the two fig2 headline cases')
+    p.add_argument('--repeat', type=int, default=5,
+                   help='runs of the whole fig2 H=0.25 command (default 5)')
     args = p.parse_args()
     fig2 = str(resolve_scenario('fig2'))
     load0 = os.getloadavg()[0]
     rows = []
     for h, m in ((1.0, 16), (0.25, 32)):
-        for kern, prec in (('numba', 'float32'), ('numba', 'float64'), ('numpy', 'float64')):
+        for kern, prec in (('c', 'float32'), ('c', 'float64'), ('numba', 'float32'),
+                           ('numpy', 'float64')):
             rows.append(_row(f'fig2 H={h:g} M={m}', fig2, [
                 '--resolution', str(h), '--headings', str(m), '--kernel', kern,
                 '--precision', prec]))
@@ -76,7 +107,9 @@ def main() -> int:
         for m in (8, 16, 32, 64):
             rows.append(_row(f'actions: M={m}', fig2, ['--resolution', '0.5', '--headings',
                                                        str(m)]))
-    cmd = _command([fig2, '--resolution', '0.25', '--headings', '32'])
+    widths = _vector_widths(fig2)
+    cmds = [_command([fig2, '--resolution', '0.25', '--headings', '32'])
+            for _ in range(max(1, args.repeat))]
     load1 = os.getloadavg()[0]
     print('| case | grid | actions | stages | kernel | dp wall s | dp CPU s | vis+masks CPU s |'
           ' extract CPU s | plan wall s | plan CPU s | peak MB | loss | lost |')
@@ -87,11 +120,24 @@ def main() -> int:
               f'{r["extract_cpu"]:.3f} | {r["total_wall"]:.3f} | {r["total_cpu"]:.3f} | '
               f'{r["peak_mb"]:.1f} | {r["loss"]:g} | {r["lost"]} |')
     print()
-    print(f'Whole command `plan_offline fig2 --resolution 0.25 --headings 32 --json`: '
-          f'{cmd["wall"]:.2f} s wall, {cmd["cpu"]:.2f} s CPU in all (interpreter, imports, '
-          f'numba cache load {cmd["jit_cpu"]:.2f} s CPU, planning {cmd["plan_cpu"]:.2f} s CPU; '
-          f'{cmd["inside_wall"]:.2f} s wall inside main), planning '
-          f'peak {cmd["peak_mb"]:.1f} MB, process max RSS {cmd["max_rss_mb"]:.0f} MB.')
+    if widths:
+        print('C backup of fig2 H=0.25 M=32 by vector width (dp CPU s, in one process): '
+              + ', '.join(f'{b} bytes {t:.3f}' for b, t in widths) + '.')
+        print()
+    print(f'Whole command `plan_offline fig2 --resolution 0.25 --headings 32 --json` '
+          f'({cmds[0]["kernel"]} kernel), {len(cmds)} runs, process start to exit:')
+    print()
+    print('| run | wall s | CPU s | planning CPU s | dp CPU s | dp wall s | planning peak MB |'
+          ' max RSS MB | load (1 min) |')
+    print('|---|---|---|---|---|---|---|---|---|')
+    for i, c in enumerate(cmds, start=1):
+        print(f'| {i} | {c["wall"]:.2f} | {c["cpu"]:.2f} | {c["plan_cpu"]:.2f} | '
+              f'{c["dp_cpu"]:.3f} | {c["dp_wall"]:.3f} | {c["peak_mb"]:.1f} | '
+              f'{c["max_rss_mb"]:.0f} | {c["load"]:.1f} |')
+    med = {key: statistics.median(c[key] for c in cmds) for key in ('wall', 'cpu', 'dp_cpu')}
+    print()
+    print(f'Median: {med["wall"]:.2f} s wall, {med["cpu"]:.2f} s CPU, dp {med["dp_cpu"]:.3f} s '
+          'CPU.')
     print(f'Load average (1 min) {load0:.1f} at start, {load1:.1f} at end, on 2 cores.')
     return 0
 

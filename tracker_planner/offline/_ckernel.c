@@ -67,7 +67,10 @@ static void *get(Views *v, PyObject *obj, Py_ssize_t need, int writable, const c
  * lookup, as np.pad mode 'edge'), plus EXTRA columns on the right so that whole vector
  * chunks may read past the last node (those lanes are computed and thrown away).
  */
-#define EXTRA 16
+#define EXTRA 32
+/* 32 blocked bits of a row, little-endian, from 4 bytes */
+#define WORD32(p) ((uint32_t)(p)[0] | ((uint32_t)(p)[1] << 8) | ((uint32_t)(p)[2] << 16)      \
+                   | ((uint32_t)(p)[3] << 24))
 #define PX(nx, pad) ((nx) + 2 * (pad) + EXTRA)
 
 #define DEFINE_PAD(T, NAME)                                                              \
@@ -96,7 +99,7 @@ DEFINE_PAD(double, pad_f64)
  * lowered to AVX-512, AVX2 or SSE2 registers by the clone chosen at load time.  One
  * chunk of L adjacent nodes of a row keeps its running minimum and argmin in registers
  * while all actions are tried (rows outer, actions inner).  Blocked (action, node) pairs
- * come as one bit per node (little-endian 16-bit words per row) and mask the compare.
+ * come as one bit per node (little-endian 32-bit words per row) and mask the compare.
  */
 #define VTYPES(BYTES)                                                                    \
     typedef float vf32_##BYTES __attribute__((vector_size(BYTES)));                       \
@@ -139,7 +142,7 @@ VTYPES(64)
     {                                                                                    \
         const T *p0 = row0 + off[a];                                                     \
         const T *p1 = p0 + px;                                                           \
-        const uint8_t *wb = bits + (a * ny + iy) * nbw + (c / 16) * 2;                    \
+        const uint8_t *wb = bits + (a * ny + iy) * nbw + (c / 32) * 4;                    \
         const I word = WORD;                                                             \
         const T ca = cost[a], w0 = w[4 * a], w1 = w[4 * a + 1], w2 = w[4 * a + 2],        \
                 w3 = w[4 * a + 3];                                                       \
@@ -243,11 +246,12 @@ VTYPES(64)
                     }                                                                    \
                     continue;                                                            \
                 }                                                                        \
-                const uint8_t *ab = any_bits + iy * nbw + (c / 16) * 2;                  \
+                const uint8_t *ab = any_bits + iy * nbw + (c / 32) * 4;                  \
                 const T *row0 = padded + iy * px + c;                                    \
-                if (((ab[0] | (ab[1] << 8)) >> (c % 16)) & (((uint32_t)1 << CL) - 1)) { \
+                if ((WORD32(ab) >> (c % 32)) & (CL >= 32 ? ~(uint32_t)0                \
+                                                 : (((uint32_t)1 << (CL % 32)) - 1))) {  \
                     ACTION_LOOP(T, VT, VI, I, L, CL,                                     \
-                                (I)((wb[0] | (wb[1] << 8)) >> (c % 16)))                 \
+                                (I)(WORD32(wb) >> (c % 32)))                             \
                 } else {                                                                 \
                     ACTION_LOOP(T, VT, VI, I, L, CL, (I)0)                               \
                 }                                                                        \
@@ -261,20 +265,21 @@ VTYPES(64)
     }
 
 /* one version per vector width: generic vectors wider than the registers are slow */
-#define DEFINE_BACKUPS(BYTES, SUFFIX, ATTR)                                                \
-    DEFINE_BACKUP(float, vf32_##BYTES, vi32_##BYTES, int32_t, (BYTES / 4), 16, uint8_t,      \
+#define DEFINE_BACKUPS(BYTES, SUFFIX, ATTR, CLF, CLD)                                      \
+    DEFINE_BACKUP(float, vf32_##BYTES, vi32_##BYTES, int32_t, (BYTES / 4), CLF, uint8_t,     \
                   backup_f32_u8_##SUFFIX, ATTR)                                           \
-    DEFINE_BACKUP(float, vf32_##BYTES, vi32_##BYTES, int32_t, (BYTES / 4), 16, uint16_t,     \
+    DEFINE_BACKUP(float, vf32_##BYTES, vi32_##BYTES, int32_t, (BYTES / 4), CLF, uint16_t,    \
                   backup_f32_u16_##SUFFIX, ATTR)                                          \
-    DEFINE_BACKUP(double, vf64_##BYTES, vi64_##BYTES, int64_t, (BYTES / 8), 8, uint8_t,      \
+    DEFINE_BACKUP(double, vf64_##BYTES, vi64_##BYTES, int64_t, (BYTES / 8), CLD, uint8_t,    \
                   backup_f64_u8_##SUFFIX, ATTR)                                           \
-    DEFINE_BACKUP(double, vf64_##BYTES, vi64_##BYTES, int64_t, (BYTES / 8), 8, uint16_t,     \
+    DEFINE_BACKUP(double, vf64_##BYTES, vi64_##BYTES, int64_t, (BYTES / 8), CLD, uint16_t,   \
                   backup_f64_u16_##SUFFIX, ATTR)
 
-DEFINE_BACKUPS(16, v16, )
+/* chunks of two vectors (four of 16 bytes) give the compare-blend chains some overlap */
+DEFINE_BACKUPS(16, v16, , 16, 8)
 #if HAVE_X86_TARGETS
-DEFINE_BACKUPS(32, v32, __attribute__((target("avx2"))))
-DEFINE_BACKUPS(64, v64, __attribute__((target("avx512f"))))
+DEFINE_BACKUPS(32, v32, __attribute__((target("avx2"))), 16, 8)
+DEFINE_BACKUPS(64, v64, __attribute__((target("avx512f"))), 32, 16)
 #endif
 
 /* the widest version the CPU runs: 0 16-byte, 1 AVX2, 2 AVX-512F vectors */
@@ -353,10 +358,10 @@ static const char backup_doc[] =
     "       scratch, fsize, psize)\n\n"
     "Write L*_k to out and the minimising action to policy (see kernel._backup_rows).\n"
     "fsize 4 (float32) or 8 (float64) is the item size of next, w, cost, stage, out and\n"
-    "scratch ((ny + 2 pad) * (nx + 2 pad + 16) items, overwritten with the padded next);\n"
+    "scratch ((ny + 2 pad) * (nx + 2 pad + 32) items, overwritten with the padded next);\n"
     "psize 1 or 2 that of policy.  fy, fx, kind (A,) are int64, w (A, 4); bits (A, ny,\n"
-    "2 * ceil(nx / 16)) uint8 has bit ix (little-endian) set where action a is blocked,\n"
-    "any_bits (ny, 2 * ceil(nx / 16)) their OR over the actions.  With packed (the V_k\n"
+    "4 * ceil(nx / 32)) uint8 has bit ix (little-endian) set where action a is blocked,\n"
+    "any_bits (ny, 4 * ceil(nx / 32)) their OR over the actions.  With packed (the V_k\n"
     "bits, np.packbits order) stage is the cost off V_k and the stage cost is 0 on it;\n"
     "count (int32 (ny, nx), needs packed) then gets +1 at the visible nodes.";
 
@@ -376,7 +381,7 @@ static PyObject *py_backup(PyObject *self, PyObject *args)
     }
     Views v = {.n = 0};
     Py_ssize_t cells = ny * nx, pcells = (ny + 2 * pad) * PX(nx, pad);
-    Py_ssize_t nbw = 2 * ((nx + 15) / 16);
+    Py_ssize_t nbw = 4 * ((nx + 31) / 32);
     const void *next = get(&v, o[0], cells * fsize, 0, "next");
     const int64_t *fy = next ? get(&v, o[1], 0, 0, "fy") : NULL;
     Py_ssize_t n_act = fy ? v.view[v.n - 1].len / 8 : 0;

@@ -189,14 +189,14 @@ def warm_up(precisions=(np.float32, np.float64), policy_types=(np.uint8, np.uint
 
 def blocked_bits(blocked: Blocked, shape: tuple[int, int]) -> np.ndarray:
     """
-    Return the blocked pairs as bits: uint8 (A, ny, 2 * ceil(nx / 16)).
+    Return the blocked pairs as bits: uint8 (A, ny, 4 * ceil(nx / 32)).
 
     Bit ix % 8 (least significant first) of byte ix // 8 of row (a, iy) is set
-    when (a, node (iy, ix)) is in ``blocked``; rows are padded to whole 16-bit words.
+    when (a, node (iy, ix)) is in ``blocked``; rows are padded to whole 32-bit words.
     """
     ny, nx = shape
     n_act = blocked.row_ptr.shape[0]
-    nbw = 2 * ((nx + 15) // 16)
+    nbw = 4 * ((nx + 31) // 32)
     dense = np.zeros((n_act, ny, nbw * 8), dtype=bool)
     counts = np.diff(blocked.row_ptr, axis=1).reshape(-1)
     rows = np.repeat(np.arange(n_act * ny), counts)
@@ -241,8 +241,8 @@ class CompiledKernel:
         self.blocked = blocked
         self.bits = None if blocked is None else blocked_bits(blocked, shape)
         self.any_bits = None if blocked is None else np.bitwise_or.reduce(self.bits, axis=0)
-        # the C side pads by ``pad`` and 16 more columns on the right (whole vector chunks)
-        self.scratch = np.empty((self.ny + 2 * self.pad, self.nx + 2 * self.pad + 16),
+        # the C side pads by ``pad`` and 32 more columns on the right (whole vector chunks)
+        self.scratch = np.empty((self.ny + 2 * self.pad, self.nx + 2 * self.pad + 32),
                                 self.dtype)
 
     def release_masks(self) -> None:

@@ -173,16 +173,17 @@ def swept_mask(rings: list[np.ndarray], d: np.ndarray, grid: Grid) -> np.ndarray
     edge swept along -d (all CCW, so their union is winding > 0).
     """
     d = np.asarray(d, dtype=float)
-    pieces = list(rings) + [r - d for r in rings]
+    if not rings:
+        return np.zeros((grid.ny, grid.nx), dtype=bool)
+    u, v = ring_edges(rings)
+    # the region and its copy shifted by -d, edge by edge
+    us, vs = [u, u - d], [v, v - d]
     if np.any(d != 0):
-        u = np.concatenate(rings)
-        v = np.concatenate([np.roll(r, -1, axis=0) for r in rings])
-        a, b, c, e = u, v, v - d, u - d
         # signed area of the parallelogram u, v, v-d, u-d is -(v-u) x d
         cross = (v[:, 0] - u[:, 0]) * d[1] - (v[:, 1] - u[:, 1]) * d[0]
-        quads = np.stack([a, b, c, e], axis=1)
-        ccw = cross < 0
-        quads = np.where(ccw[:, None, None], quads, quads[:, ::-1])
+        quads = np.stack([u, v, v - d, u - d], axis=1)
+        quads = np.where((cross < 0)[:, None, None], quads, quads[:, ::-1])
         quads = quads[np.abs(cross) > 0]
-        pieces.extend(quads)
-    return winding_numbers(pieces, grid) > 0
+        us.append(quads.reshape(-1, 2))
+        vs.append(np.roll(quads, -1, axis=1).reshape(-1, 2))
+    return _winding_edges(np.concatenate(us), np.concatenate(vs), grid, None) > 0

@@ -297,7 +297,10 @@ class _Backward:
         self.stencil = kernel.make_stencil(actions.displacements, grid.resolution)
         if kernel_name in ('c', 'numba'):
             # obstacle nodes are +inf at every stage: only corner-cutting pairs need listing
-            self.blocked = kernel.blocked_lists(allowed, self.stencil, always_inf=~free)
+            if kernel_name == 'c':     # the compiled kernel takes them as a dense bit mask
+                self.blocked = kernel.blocked_mask(allowed, self.stencil, always_inf=~free)
+            else:
+                self.blocked = kernel.blocked_lists(allowed, self.stencil, always_inf=~free)
             self.allowed = None
         else:
             self.blocked = None
@@ -309,6 +312,8 @@ class _Backward:
         self.kernel_name = kernel_name
         self.compiled = kernel.CompiledKernel(self.stencil, self.costs, free.shape, self.dtype,
                                               self.blocked) if kernel_name == 'c' else None
+        if self.compiled is not None:
+            self.blocked = None     # the kernel keeps them as bits
         # stage cost off V_k: the penalty (or +inf in feasibility mode), +inf in obstacles
         off = np.inf if self.feasibility else self.penalty
         self.unseen_cost = np.where(free, off, np.inf).astype(self.dtype)
@@ -486,7 +491,7 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
         back.allowed = None     # extraction checks segments exactly; free the masks
         back.blocked = None
         if back.compiled is not None:
-            back.compiled.blocked = None
+            back.compiled.release_masks()       # extraction only replays the policy
         mode = 'all arrays kept' if store_all else f'checkpoints every {block} stages'
         say(f'dp {secs["seconds_dp"]:.2f} s ({mode})')
 

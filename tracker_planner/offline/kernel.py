@@ -88,17 +88,9 @@ class Blocked:
     cols: np.ndarray
 
 
-def blocked_lists(allowed: np.ndarray, stencil: Stencil,
-                  always_inf: Optional[np.ndarray] = None) -> Blocked:
-    """
-    Return the blocked (action, node) pairs of ``allowed`` (A, ny, nx) as :class:`Blocked`.
-
-    ``always_inf`` (ny, nx), if given, marks nodes where L*_{k+1} is +inf at
-    every stage (obstacle nodes).  Pairs whose start is such a node, or whose
-    successor stencil has a positive weight on one (clamped lookup, as the
-    kernel), get +inf anyway and are left out, so the lists hold only segments
-    that cut an obstacle between two usable nodes (a few % of the pairs).
-    """
+def blocked_mask(allowed: np.ndarray, stencil: Stencil,
+                 always_inf: Optional[np.ndarray] = None) -> np.ndarray:
+    """Return bool (A, ny, nx): the pairs :func:`blocked_lists` lists, as a dense mask."""
     n_act, ny, nx = allowed.shape
     blocked = allowed == 0
     if always_inf is not None:
@@ -112,6 +104,22 @@ def blocked_lists(allowed: np.ndarray, stencil: Stencil,
                 if stencil.w[a, n] > 0:
                     reach &= up[r0 + dy:r0 + dy + ny, c0 + dx:c0 + dx + nx]
             blocked[a] &= reach
+    return blocked
+
+
+def blocked_lists(allowed: np.ndarray, stencil: Stencil,
+                  always_inf: Optional[np.ndarray] = None) -> Blocked:
+    """
+    Return the blocked (action, node) pairs of ``allowed`` (A, ny, nx) as :class:`Blocked`.
+
+    ``always_inf`` (ny, nx), if given, marks nodes where L*_{k+1} is +inf at
+    every stage (obstacle nodes).  Pairs whose start is such a node, or whose
+    successor stencil has a positive weight on one (clamped lookup, as the
+    kernel), get +inf anyway and are left out, so the lists hold only segments
+    that cut an obstacle between two usable nodes (a few % of the pairs).
+    """
+    blocked = blocked_mask(allowed, stencil, always_inf)
+    n_act, ny, nx = blocked.shape
     a_idx, iy, ix = np.nonzero(blocked)
     counts = np.bincount(a_idx * ny + iy, minlength=n_act * ny)
     row_ptr = np.zeros(n_act * ny + 1, dtype=np.int64)
@@ -187,16 +195,21 @@ def warm_up(precisions=(np.float32, np.float64), policy_types=(np.uint8, np.uint
             evaluate_policy(cost, st, np.array([0.0, 1.0]), pol, zero)
 
 
-def blocked_bits(blocked: Blocked, shape: tuple[int, int]) -> np.ndarray:
+def blocked_bits(blocked, shape: tuple[int, int]) -> np.ndarray:
     """
     Return the blocked pairs as bits: uint8 (A, ny, 4 * ceil(nx / 32)).
 
     Bit ix % 8 (least significant first) of byte ix // 8 of row (a, iy) is set
-    when (a, node (iy, ix)) is in ``blocked``; rows are padded to whole 32-bit words.
+    when (a, node (iy, ix)) is in ``blocked`` (:class:`Blocked` lists, or a dense
+    bool mask (A, ny, nx)); rows are padded to whole 32-bit words.
     """
     ny, nx = shape
-    n_act = blocked.row_ptr.shape[0]
     nbw = 4 * ((nx + 31) // 32)
+    if isinstance(blocked, np.ndarray):       # a dense mask (A, ny, nx), see blocked_mask
+        dense = np.zeros((blocked.shape[0], ny, nbw * 8), dtype=bool)
+        dense[:, :, :nx] = blocked
+        return np.packbits(dense, axis=2, bitorder='little')
+    n_act = blocked.row_ptr.shape[0]
     dense = np.zeros((n_act, ny, nbw * 8), dtype=bool)
     counts = np.diff(blocked.row_ptr, axis=1).reshape(-1)
     rows = np.repeat(np.arange(n_act * ny), counts)
@@ -220,12 +233,13 @@ class CompiledKernel:
     arithmetic in the same order, so the same values bit for bit; the policy
     also stores "none" on vector chunks whose stage costs are all +inf), for
     float32/float64 cost-to-go arrays and uint8/uint16 policies.  Holds the
-    converted stencil, the blocked lists and one padded scratch array, so a
+    converted stencil, the blocked pairs (:class:`Blocked` lists or the dense
+    mask of :func:`blocked_mask`) as bits, and one padded scratch array, so a
     stage costs one call.  Raises RuntimeError when ``_ckernel`` is missing.
     """
 
     def __init__(self, stencil: Stencil, cost: np.ndarray, shape: tuple[int, int],
-                 dtype, blocked: Optional[Blocked] = None) -> None:
+                 dtype, blocked=None) -> None:
         if _ckernel is None:
             raise RuntimeError(f'compiled DP kernel not built ({C_MISSING_REASON})')
         self.dtype = np.dtype(dtype)
@@ -238,7 +252,7 @@ class CompiledKernel:
         self.kind = np.ascontiguousarray(stencil.kind, dtype=np.int64)
         self.w = np.ascontiguousarray(stencil.w, dtype=self.dtype)
         self.cost = np.ascontiguousarray(cost, dtype=self.dtype)
-        self.blocked = blocked
+        # blocked: Blocked lists or a dense bool mask (A, ny, nx); only its bits are kept
         self.bits = None if blocked is None else blocked_bits(blocked, shape)
         self.any_bits = None if blocked is None else np.bitwise_or.reduce(self.bits, axis=0)
         # the C side pads by ``pad`` and 32 more columns on the right (whole vector chunks)
@@ -247,7 +261,6 @@ class CompiledKernel:
 
     def release_masks(self) -> None:
         """Drop the blocked-pair masks (only :meth:`evaluate` works afterwards)."""
-        self.blocked = None
         self.bits = None
         self.any_bits = None
 

@@ -316,10 +316,10 @@ def fuzz_node(module_name: str, context, *, total: int = 10_000,
     original_warn = module.warn_throttled
     counter = {'calls': 0, 'emitted': 0, 'last': ''}
 
-    def counting_warn(node, message):
+    def counting_warn(node, message, key=None):
         counter['calls'] += 1
         counter['last'] = message
-        emitted = original_warn(node, message)
+        emitted = original_warn(node, message, key=key)
         counter['emitted'] += bool(emitted)
         return emitted
 

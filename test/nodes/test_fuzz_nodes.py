@@ -131,6 +131,24 @@ def test_throttle_is_per_call_site(ros_context):
     assert second[0], 'a second call site was silenced by the first one'
 
 
+def test_shared_validator_throttles_per_topic_and_problem(ros_context):
+    from tracker_planner.nodes.camera_input import CameraInput
+    node = Node('camera_input_probe', context=ros_context)
+    emitted = []
+    camera = CameraInput(node, 'observer/camera', 720, 32, 0.5,
+                         lambda m, k: emitted.append(warn_throttled(node, m, key=k)))
+    try:
+        future_s = node.get_clock().now().nanoseconds * 1e-9 + 100.0
+        for _ in range(3):
+            assert camera.in_future(future_s, '/observer/odom')
+        for _ in range(3):
+            assert camera.in_future(future_s, '/observer/camera/scan')
+    finally:
+        node.destroy_node()
+    # One call site inside CameraInput, yet each topic gets its own throttle.
+    assert emitted == [True, False, False, True, False, False]
+
+
 def test_spin_until_times_out(ros_context):
     from rclpy.executors import SingleThreadedExecutor
     ex = SingleThreadedExecutor(context=ros_context)

@@ -119,7 +119,7 @@ def test_bad_data_is_dropped_with_a_warning(nodes, monkeypatch):
     warnings = []
     for mod in (localizer_node, tracker_node):
         monkeypatch.setattr(mod, 'warn_throttled',
-                            lambda node, msg: warnings.append((node.get_name(), msg)))
+                            lambda node, msg, key=None: warnings.append((node.get_name(), msg)))
     make, ex = nodes
     loc = make(localizer_node.LocalizerNode)
     trk = make(tracker_node.TrackerNode)

@@ -19,8 +19,7 @@ from collections import deque
 import os
 
 from geometry_msgs.msg import Twist as RosTwist
-from msg_adapters.geometry import odometry_from_ros, time_from_ros
-from msg_adapters.perception import image_from_ros, scan_from_ros
+from msg_adapters.geometry import odometry_from_ros
 from nav_msgs.msg import Odometry as RosOdometry
 import numpy as np
 from rcl_interfaces.msg import Parameter as RosParameter
@@ -29,6 +28,7 @@ from rcl_interfaces.srv import SetParameters as RosSetParameters
 from rclpy.node import Node
 from sensor_msgs.msg import Image as RosImage
 from sensor_msgs.msg import LaserScan as RosLaserScan
+from tracker_planner.nodes.camera_input import CameraInput
 from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
                                           spin_node, warn_throttled)
 from tracker_planner.perception.calibration import (calibrate, CalibrationResult,
@@ -66,12 +66,7 @@ class CalibrationNode(Node):
             'Nodes whose camera_yaw_offset_rad / range_scale are set.') if n]
         self.apply_timeout_s = declare(self, 'apply_timeout_s', 30.0,
                                        'Give up setting parameters after this (s).')
-        self.width = declare(self, 'image_width', 720, 'Expected image width / scan beams.')
-        self.max_future_s = declare(self, 'max_future_s', 0.5,
-                                    'Messages stamped further ahead of the clock are dropped (s).')
-        self.height = declare(self, 'image_height', 32, 'Expected image height.')
-        self.camera_frame = declare(self, 'camera_frame', 'observer/camera',
-                                    'frame_id of image and scan.')
+        self.camera = CameraInput.declared(self, lambda m, k: warn_throttled(self, m, key=k))
         self.radii = self.map.radii_by_label()
         self.pairer = FramePairer()
         self.odom: deque = deque(maxlen=400)
@@ -94,17 +89,9 @@ class CalibrationNode(Node):
 
     # ------------------------------------------------------------------ inputs
 
-    def _in_future(self, t_s: float, topic: str) -> bool:
-        now = self.get_clock().now().nanoseconds * 1e-9
-        if t_s > now + self.max_future_s:
-            warn_throttled(self, f'{topic}: stamp {t_s:.3f} s is ahead of the clock '
-                           f'({now:.3f} s); dropped')
-            return True
-        return False
-
     def _on_odom(self, msg: RosOdometry) -> None:
         t, pose, _ = odometry_from_ros(msg)
-        if self._in_future(t, '/observer/odom'):
+        if self.camera.in_future(t, '/observer/odom'):
             return
         if not all_finite(pose.x_m, pose.y_m, pose.yaw_rad):
             warn_throttled(self, '/observer/odom: non-finite pose; dropped')
@@ -118,43 +105,21 @@ class CalibrationNode(Node):
             self.phase = 'collecting'
         self.odom.append((t, p))
 
-    def _frame_ok(self, msg, topic: str) -> bool:
-        if msg.header.frame_id != self.camera_frame:
-            warn_throttled(self, f'{topic}: frame_id {msg.header.frame_id!r}, expected '
-                           f'{self.camera_frame!r}; dropped')
-            return False
-        return True
-
     def _on_image(self, msg: RosImage) -> None:
-        if self.phase != 'collecting' or not self._frame_ok(msg, '/observer/camera/image_raw'):
+        if self.phase != 'collecting':
             return
-        try:
-            image = image_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/observer/camera/image_raw: {exc}; dropped')
-            return
-        if image.shape[:2] != (self.height, self.width):
-            warn_throttled(self, '/observer/camera/image_raw: wrong size; dropped')
-            return
-        t_s = time_from_ros(msg.header.stamp)
-        if self._in_future(t_s, '/observer/camera/image_raw'):
-            return
-        for frame in self.pairer.add_image(t_s, image):
-            self._add_sample(*frame)
+        checked = self.camera.image(msg)
+        if checked is not None:
+            for frame in self.pairer.add_image(*checked):
+                self._add_sample(*frame)
 
     def _on_scan(self, msg: RosLaserScan) -> None:
-        if self.phase != 'collecting' or not self._frame_ok(msg, '/observer/camera/scan'):
+        if self.phase != 'collecting':
             return
-        try:
-            ranges = scan_from_ros(msg, self.width)
-        except ValueError as exc:
-            warn_throttled(self, f'/observer/camera/scan: {exc}; dropped')
-            return
-        t_s = time_from_ros(msg.header.stamp)
-        if self._in_future(t_s, '/observer/camera/scan'):
-            return
-        for frame in self.pairer.add_scan(t_s, ranges):
-            self._add_sample(*frame)
+        checked = self.camera.scan(msg)
+        if checked is not None:
+            for frame in self.pairer.add_scan(*checked):
+                self._add_sample(*frame)
 
     def _odom_at(self, t_s: float):
         items = list(self.odom)

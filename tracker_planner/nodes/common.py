@@ -6,7 +6,7 @@ import math
 import os
 import sys
 import time
-from typing import Any, Optional, Sequence
+from typing import Any, Hashable, Optional, Sequence
 
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
@@ -43,17 +43,20 @@ def declare(node: Node, name: str, default: Any, description: str) -> Any:
 _last_warning_s: dict = {}
 
 
-def warn_throttled(node: Node, message: str) -> bool:
+def warn_throttled(node: Node, message: str, key: Optional[Hashable] = None) -> bool:
     """
     Log a dropped-input warning at most every WARN_THROTTLE_S per node and call site.
 
     rclpy's own ``throttle_duration_sec`` keys on the first frame outside rclpy,
     which would be this function: one shared throttle for every topic of a node,
     so a stream of bad odometry would hide a bad image. Keyed on our caller
-    instead. Return True when the warning was emitted.
+    instead, or on ``key`` when a shared validator (``camera_input``) names the topic and
+    the problem itself. Return True when the warning was emitted.
     """
-    caller = sys._getframe(1)
-    key = (id(node), caller.f_code.co_filename, caller.f_lineno)
+    if key is None:
+        caller = sys._getframe(1)
+        key = (caller.f_code.co_filename, caller.f_lineno)
+    key = (id(node), key)
     now_s = time.monotonic()
     if now_s - _last_warning_s.get(key, -math.inf) < WARN_THROTTLE_S:
         return False

@@ -15,14 +15,15 @@ from dataclasses import replace
 import math
 
 from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovarianceStamped
-from msg_adapters.geometry import odometry_from_ros, time_from_ros
-from msg_adapters.perception import image_from_ros, pose_belief_to_ros, scan_from_ros
+from msg_adapters.geometry import odometry_from_ros
+from msg_adapters.perception import pose_belief_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import Image as RosImage
 from sensor_msgs.msg import LaserScan as RosLaserScan
+from tracker_planner.nodes.camera_input import CameraInput
 from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
                                           spin_node, warn_throttled)
 from tracker_planner.perception.detection import detect
@@ -49,12 +50,7 @@ class LocalizerNode(Node):
                  for k in ('x_m', 'y_m', 'yaw_rad')]
         sx = declare(self, 'initial_sigma_xy_m', 0.1, 'Initial position std (m).')
         syaw = declare(self, 'initial_sigma_yaw_rad', 0.05, 'Initial yaw std (rad).')
-        self.width = declare(self, 'image_width', 720, 'Expected image width / scan beams.')
-        self.max_future_s = declare(self, 'max_future_s', 0.5,
-                                    'Messages stamped further ahead of the clock are dropped (s).')
-        self.height = declare(self, 'image_height', 32, 'Expected image height.')
-        self.camera_frame = declare(self, 'camera_frame', 'observer/camera',
-                                    'frame_id of image and scan.')
+        self.camera = CameraInput.declared(self, lambda m, k: warn_throttled(self, m, key=k))
         self.odom_frame = declare(self, 'odom_frame', 'observer/odom',
                                   'frame_id of /observer/odom.')
         self.max_image_age_s = declare(self, 'max_image_age_s', 0.8,
@@ -108,14 +104,6 @@ class LocalizerNode(Node):
                                  SENSOR_QOS)
         self.create_timer(self.period_s, self._publish)
 
-    def _in_future(self, t_s: float, topic: str) -> bool:
-        now = self.get_clock().now().nanoseconds * 1e-9
-        if t_s > now + self.max_future_s:
-            warn_throttled(self, f'{topic}: stamp {t_s:.3f} s is ahead of the clock '
-                           f'({now:.3f} s); dropped')
-            return True
-        return False
-
     def _on_set_parameters(self, params) -> SetParametersResult:
         cfg = self.localizer.config
         for p in params:
@@ -134,7 +122,7 @@ class LocalizerNode(Node):
                            f'expected {self.odom_frame!r}; dropped')
             return
         t, pose, twist = odometry_from_ros(msg)
-        if self._in_future(t, '/observer/odom'):
+        if self.camera.in_future(t, '/observer/odom'):
             return
         if not all_finite(pose.x_m, pose.y_m, pose.yaw_rad, twist.v_mps, twist.omega_radps) \
                 or max(abs(pose.x_m), abs(pose.y_m)) > 1e5 \
@@ -151,40 +139,16 @@ class LocalizerNode(Node):
         self.have_odom = True
 
     def _on_image(self, msg: RosImage) -> None:
-        if msg.header.frame_id != self.camera_frame:
-            warn_throttled(self, f'/observer/camera/image_raw: frame_id '
-                           f'{msg.header.frame_id!r}, expected {self.camera_frame!r}; dropped')
-            return
-        try:
-            image = image_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/observer/camera/image_raw: {exc}; dropped')
-            return
-        if image.shape[:2] != (self.height, self.width):
-            warn_throttled(self, f'/observer/camera/image_raw: size {image.shape[1]} x '
-                           f'{image.shape[0]}, expected {self.width} x {self.height}; dropped')
-            return
-        t_s = time_from_ros(msg.header.stamp)
-        if self._in_future(t_s, '/observer/camera/image_raw'):
-            return
-        for frame in self.pairer.add_image(t_s, image):
-            self._process(*frame)
+        checked = self.camera.image(msg)
+        if checked is not None:
+            for frame in self.pairer.add_image(*checked):
+                self._process(*frame)
 
     def _on_scan(self, msg: RosLaserScan) -> None:
-        if msg.header.frame_id != self.camera_frame:
-            warn_throttled(self, f'/observer/camera/scan: frame_id {msg.header.frame_id!r}, '
-                           f'expected {self.camera_frame!r}; dropped')
-            return
-        try:
-            ranges = scan_from_ros(msg, self.width)
-        except ValueError as exc:
-            warn_throttled(self, f'/observer/camera/scan: {exc}; dropped')
-            return
-        t_s = time_from_ros(msg.header.stamp)
-        if self._in_future(t_s, '/observer/camera/scan'):
-            return
-        for frame in self.pairer.add_scan(t_s, ranges):
-            self._process(*frame)
+        checked = self.camera.scan(msg)
+        if checked is not None:
+            for frame in self.pairer.add_scan(*checked):
+                self._process(*frame)
 
     def _process(self, t_s: float, image: np.ndarray, ranges) -> None:
         if self.have_odom and t_s < self.localizer.belief.t_s - self.max_image_age_s:

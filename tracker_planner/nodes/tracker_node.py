@@ -19,9 +19,7 @@ from collections import deque
 from dataclasses import replace
 
 from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovarianceStamped
-from msg_adapters.geometry import time_from_ros
-from msg_adapters.perception import (detected_to_ros, image_from_ros, pose_belief_from_ros,
-                                     scan_from_ros, track_to_ros)
+from msg_adapters.perception import detected_to_ros, pose_belief_from_ros, track_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
@@ -29,6 +27,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image as RosImage
 from sensor_msgs.msg import LaserScan as RosLaserScan
 from std_msgs.msg import Bool as RosBool
+from tracker_planner.nodes.camera_input import CameraInput
 from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
                                           spin_node, warn_throttled)
 from tracker_planner.perception.detection import detect
@@ -51,12 +50,7 @@ class TrackerNode(Node):
         self.period_s = declare(self, 'publish_period_s', 0.05,
                                 'Period of the predicted /target/estimate when no image was '
                                 'processed for as long (s).')
-        self.width = declare(self, 'image_width', 720, 'Expected image width / scan beams.')
-        self.max_future_s = declare(self, 'max_future_s', 0.5,
-                                    'Messages stamped further ahead of the clock are dropped (s).')
-        self.height = declare(self, 'image_height', 32, 'Expected image height.')
-        self.camera_frame = declare(self, 'camera_frame', 'observer/camera',
-                                    'frame_id of image and scan.')
+        self.camera = CameraInput.declared(self, lambda m, k: warn_throttled(self, m, key=k))
         self.max_pose_age_s = declare(self, 'max_pose_age_s', 0.5,
                                       'Largest |image stamp - pose stamp| accepted (s).')
         d = TrackerConfig()
@@ -99,14 +93,6 @@ class TrackerNode(Node):
                                  SENSOR_QOS)
         self.create_timer(self.period_s, self._publish_prediction)
 
-    def _in_future(self, t_s: float, topic: str) -> bool:
-        now = self.get_clock().now().nanoseconds * 1e-9
-        if t_s > now + self.max_future_s:
-            warn_throttled(self, f'{topic}: stamp {t_s:.3f} s is ahead of the clock '
-                           f'({now:.3f} s); dropped')
-            return True
-        return False
-
     def _on_set_parameters(self, params) -> SetParametersResult:
         cfg = self.tracker.config
         for p in params:
@@ -128,44 +114,20 @@ class TrackerNode(Node):
         except ValueError as exc:
             warn_throttled(self, f'/observer/pose: {exc}; dropped')
             return
-        if not self._in_future(belief.t_s, '/observer/pose'):
+        if not self.camera.in_future(belief.t_s, '/observer/pose'):
             self.poses.append(belief)
 
     def _on_image(self, msg: RosImage) -> None:
-        if msg.header.frame_id != self.camera_frame:
-            warn_throttled(self, f'/observer/camera/image_raw: frame_id '
-                           f'{msg.header.frame_id!r}, expected {self.camera_frame!r}; dropped')
-            return
-        try:
-            image = image_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/observer/camera/image_raw: {exc}; dropped')
-            return
-        if image.shape[:2] != (self.height, self.width):
-            warn_throttled(self, f'/observer/camera/image_raw: size {image.shape[1]} x '
-                           f'{image.shape[0]}, expected {self.width} x {self.height}; dropped')
-            return
-        t_s = time_from_ros(msg.header.stamp)
-        if self._in_future(t_s, '/observer/camera/image_raw'):
-            return
-        for frame in self.pairer.add_image(t_s, image):
-            self._process(*frame)
+        checked = self.camera.image(msg)
+        if checked is not None:
+            for frame in self.pairer.add_image(*checked):
+                self._process(*frame)
 
     def _on_scan(self, msg: RosLaserScan) -> None:
-        if msg.header.frame_id != self.camera_frame:
-            warn_throttled(self, f'/observer/camera/scan: frame_id {msg.header.frame_id!r}, '
-                           f'expected {self.camera_frame!r}; dropped')
-            return
-        try:
-            ranges = scan_from_ros(msg, self.width)
-        except ValueError as exc:
-            warn_throttled(self, f'/observer/camera/scan: {exc}; dropped')
-            return
-        t_s = time_from_ros(msg.header.stamp)
-        if self._in_future(t_s, '/observer/camera/scan'):
-            return
-        for frame in self.pairer.add_scan(t_s, ranges):
-            self._process(*frame)
+        checked = self.camera.scan(msg)
+        if checked is not None:
+            for frame in self.pairer.add_scan(*checked):
+                self._process(*frame)
 
     def _process(self, t_s: float, image: np.ndarray, ranges) -> None:
         if not self.poses:

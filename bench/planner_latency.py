@@ -1,7 +1,8 @@
 """
 Decision latency of the on-line strategies (issue 6): p50/p99 for 64 moves + stay.
 
-Run: ``.venv/bin/python -m bench.planner_latency [--decisions N] [--strategies a,b]``
+Run: ``.venv/bin/python -m bench.planner_latency [--decisions N] [--repeat R]
+[--strategies a,b]``
 
 On the default scenario, N (observer, target) pairs are drawn with a seeded
 generator: both free, the target visible from the observer at 0.8-3 m, a random
@@ -10,6 +11,13 @@ decides on every pair after one warm-up call; we report wall-clock and
 thread-CPU percentiles (the CPU figure is what the strategy costs on a loaded
 machine).  Baseline in the same run: ``candidate_actions`` alone (the 65
 collision checks every strategy starts with).
+
+Every pair is decided in R passes (default 3) with the geodesic field caches
+cleared before each decision (cold: no cached Dijkstra field helps).  The main
+columns take, per pair, the least time over the passes: on a shared VM a single
+decision's CPU time also carries other jobs' interference (cache refills, steal
+time), which made the single-pass p99 swing 3-19 ms between identical runs.  The
+last column is the p99 of the first pass alone, for comparison.
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ from tracker_planner.scenario import load_scenario
 from tracker_planner.strategies import (candidate_actions, make_strategy, ObserverState,
                                         TargetBelief)
 from tracker_planner.strategies import geometry as geo
+from tracker_planner.strategies.geodesic import clear_field_caches
 
 DEFAULT = ('chase', 'max_probability', 'max_probability_heading', 'max_probability_cartesian',
            'max_escape_time', 'max_escape_time_geodesic', 'escape_lookahead', 'visibility_chase')
@@ -48,16 +57,19 @@ def _pairs(sc, n, rng):
     return out
 
 
-def _measure(fn, pairs):
-    wall, cpu = [], []
-    for o, b in pairs:
-        w0, c0 = time.perf_counter(), time.thread_time()
-        fn(o, b)
-        cpu.append(time.thread_time() - c0)
-        wall.append(time.perf_counter() - w0)
-    w, c = np.array(wall) * 1e3, np.array(cpu) * 1e3
+def _measure(fn, pairs, repeat):
+    wall = np.zeros((repeat, len(pairs)))
+    cpu = np.zeros((repeat, len(pairs)))
+    for r in range(repeat):
+        for i, (o, b) in enumerate(pairs):
+            clear_field_caches()
+            w0, c0 = time.perf_counter(), time.thread_time()
+            fn(o, b)
+            cpu[r, i] = time.thread_time() - c0
+            wall[r, i] = time.perf_counter() - w0
+    w, c = wall.min(axis=0) * 1e3, cpu.min(axis=0) * 1e3
     return np.percentile(w, 50), np.percentile(w, 99), np.percentile(c, 50), \
-        np.percentile(c, 99)
+        np.percentile(c, 99), np.percentile(cpu[0] * 1e3, 99)
 
 
 def main() -> None:
@@ -66,20 +78,23 @@ def main() -> None:
     p.add_argument('--decisions', type=int, default=300)
     p.add_argument('--strategies', default=','.join(DEFAULT))
     p.add_argument('--scenario', default='default')
+    p.add_argument('--repeat', type=int, default=3,
+                   help='passes per pair; the least time per pair is reported (default 3)')
     args = p.parse_args()
     sc = load_scenario(resolve_scenario(args.scenario))
     pairs = _pairs(sc, args.decisions, np.random.default_rng(6))
-    print(f'scenario {sc.name}, {args.decisions} decisions, 16 headings x 4 speeds + stay; '
-          f'load average {os.getloadavg()[0]:.1f}')
-    print('| strategy | wall p50 ms | wall p99 ms | CPU p50 ms | CPU p99 ms |')
-    print('|---|---|---|---|---|')
-    base = _measure(lambda o, b: candidate_actions(sc, o), [pairs[0]] + pairs)
+    print(f'scenario {sc.name}, {args.decisions} decisions x {args.repeat} passes (least '
+          f'per pair), 16 headings x 4 speeds + stay; load average {os.getloadavg()[0]:.1f}')
+    print('| strategy | wall p50 ms | wall p99 ms | CPU p50 ms | CPU p99 ms | '
+          'CPU p99 ms, 1 pass |')
+    print('|---|---|---|---|---|---|')
+    base = _measure(lambda o, b: candidate_actions(sc, o), [pairs[0]] + pairs, args.repeat)
     print('| (baseline: candidate_actions) | ' + ' | '.join(f'{x:.2f}' for x in base) + ' |')
     for name in args.strategies.split(','):
         s = make_strategy(name, sc, n_headings=16, n_speeds=4)
         s.decide(*pairs[0], 0.0)
         assert len(s.candidates(pairs[0][0])) <= 65
-        row = _measure(lambda o, b: s.decide(o, b, 0.0), pairs)
+        row = _measure(lambda o, b: s.decide(o, b, 0.0), pairs, args.repeat)
         print(f'| {name} | ' + ' | '.join(f'{x:.2f}' for x in row) + ' |', flush=True)
 
 

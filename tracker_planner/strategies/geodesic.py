@@ -15,6 +15,7 @@ from collections import OrderedDict
 import functools
 import math
 from typing import Optional
+import weakref
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -26,7 +27,9 @@ from tracker_planner.visibility import free_mask, Grid
 #: the default scenario at 0.15 m).
 FIELD_CACHE = 256
 #: Search limits (m) of ``min_distance``, tried in turn.
-LIMITS_M = (1.5, 4.5, math.inf)
+LIMITS_M = (3.0, math.inf)
+#: Every GeodesicGrid alive (for clear_field_caches).
+_GRIDS: 'weakref.WeakSet[GeodesicGrid]' = weakref.WeakSet()
 
 
 class GeodesicGrid:
@@ -55,6 +58,7 @@ class GeodesicGrid:
         self._free_idx = np.flatnonzero(self.free.ravel())
         self._free_flat = self.free.ravel()
         self._fields: OrderedDict[int, tuple[np.ndarray, float]] = OrderedDict()
+        _GRIDS.add(self)
 
     def nearest_free(self, point) -> int:
         """Return the flat index of the free node nearest to ``point``."""
@@ -139,6 +143,12 @@ class GeodesicGrid:
     def lookup(self, dist: np.ndarray, pts: np.ndarray) -> np.ndarray:
         """Return the field at points (nearest node, clipped to the grid; blocked: +inf)."""
         return dist.reshape(-1)[self.flat_index(pts)]
+
+
+def clear_field_caches() -> None:
+    """Forget every grid's cached Dijkstra fields (benchmarks: measure cold decisions)."""
+    for g in list(_GRIDS):
+        g._fields.clear()
 
 
 @functools.lru_cache(maxsize=32)

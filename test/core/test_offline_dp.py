@@ -212,7 +212,7 @@ def test_numba_kernel_equals_numpy_baseline(dtype):
 def test_compiled_kernel_equals_numba_and_numpy(dtype, vector_bytes, policy_type):
     from tracker_planner.offline import _ckernel
     rng = np.random.default_rng(4)
-    ny, nx = 30, 43           # not a whole number of vector chunks
+    ny, nx = 31, 43           # not a whole number of vector chunks, an odd row count
     values = rng.uniform(0, 50, size=(ny, nx))
     values[rng.random(values.shape) < 0.1] = np.inf
     values = values.astype(dtype)

@@ -111,39 +111,57 @@ VTYPES(32)
 VTYPES(64)
 
 /*
- * One action on one chunk of CL nodes (CL / L vectors of L lanes): x0..x3 are the four
- * stencil nodes (only those EXPR uses are loaded), EXPR the successor's value; a lane
- * takes the action when it is strictly better (the first action wins ties) and not
- * blocked.
+ * One action on one chunk of CL nodes (CL / L vectors of L lanes) of two rows at once:
+ * rows iy and iy + 1 share the padded row between them, so six loads serve both.  For
+ * each row x0..x3 are its four stencil nodes, EXPR the successor's value; a lane takes the
+ * action when it is strictly better (the first action wins ties) and not blocked.
  */
 #define CHUNK_STEP(T, VT, VI, I, L, CL, EXPR)                                            \
     for (int u = 0; u < CL / L; u++) {                                                   \
-        VT x0, x1, x2, x3;                                                               \
-        memcpy(&x0, p0 + u * L, sizeof x0);                                              \
-        memcpy(&x1, p0 + u * L + 1, sizeof x1);                                          \
-        memcpy(&x2, p1 + u * L, sizeof x2);                                              \
-        memcpy(&x3, p1 + u * L + 1, sizeof x3);                                          \
-        (void)x1;                                                                        \
-        (void)x2;                                                                        \
-        (void)x3;                                                                        \
-        VT v = EXPR;                                                                     \
-        VI blocked = ((VI){} + (I)(word >> (u * L))) & lane_bit;                         \
-        VI better = (VI)(v < best[u]) & (blocked == 0);                                  \
-        best[u] = (VT)(((VI)v & better) | ((VI)best[u] & ~better));                      \
-        arg[u] = (ai & better) | (arg[u] & ~better);                                     \
+        VT q0, q1, q2, q3, q4, q5;                                                       \
+        memcpy(&q0, p0 + u * L, sizeof q0);                                              \
+        memcpy(&q1, p0 + u * L + 1, sizeof q1);                                          \
+        memcpy(&q2, p1 + u * L, sizeof q2);                                              \
+        memcpy(&q3, p1 + u * L + 1, sizeof q3);                                          \
+        memcpy(&q4, p2 + u * L, sizeof q4);                                              \
+        memcpy(&q5, p2 + u * L + 1, sizeof q5);                                          \
+        {                                                                                \
+            VT x0 = q0, x1 = q1, x2 = q2, x3 = q3;                                       \
+            (void)x1;                                                                    \
+            (void)x2;                                                                    \
+            (void)x3;                                                                    \
+            VT v = EXPR;                                                                 \
+            VI blocked = ((VI){} + (I)(word0 >> (u * L))) & lane_bit;                    \
+            VI better = (VI)(v < best[0][u]) & (blocked == 0);                           \
+            best[0][u] = (VT)(((VI)v & better) | ((VI)best[0][u] & ~better));            \
+            arg[0][u] = (ai & better) | (arg[0][u] & ~better);                           \
+        }                                                                                \
+        {                                                                                \
+            VT x0 = q2, x1 = q3, x2 = q4, x3 = q5;                                       \
+            (void)x1;                                                                    \
+            (void)x2;                                                                    \
+            (void)x3;                                                                    \
+            VT v = EXPR;                                                                 \
+            VI blocked = ((VI){} + (I)(word1 >> (u * L))) & lane_bit;                    \
+            VI better = (VI)(v < best[1][u]) & (blocked == 0);                           \
+            best[1][u] = (VT)(((VI)v & better) | ((VI)best[1][u] & ~better));            \
+            arg[1][u] = (ai & better) | (arg[1][u] & ~better);                           \
+        }                                                                                \
     }
 
 /*
- * One action a on one chunk: p0/p1 its two stencil rows, WORD the chunk's blocked bits
- * for the action (the constant 0 on chunks where no action is blocked, so the mask folds
- * away), EXPR its successor value.
+ * One action a on one chunk of the row pair: p0/p1/p2 the three padded rows its stencils
+ * read, WORD0/WORD1 the chunk's blocked bits for the action in each row (the constant 0
+ * on chunks where no action is blocked, so the mask folds away), EXPR its value.
  */
-#define ACTION_BODY(T, VT, VI, I, L, CL, WORD, EXPR)                                     \
+#define ACTION_BODY(T, VT, VI, I, L, CL, WORD0, WORD1, EXPR)                             \
     {                                                                                    \
-        const T *p0 = row0 + off[a];                                                     \
+        const T *p0 = row0 + off[a] + c;                                                 \
         const T *p1 = p0 + px;                                                           \
+        const T *p2 = p1 + px;                                                           \
         const uint8_t *wb = bits + (a * ny + iy) * nbw + (c / 32) * 4;                    \
-        const I word = WORD;                                                             \
+        const I word0 = WORD0;                                                           \
+        const I word1 = WORD1;                                                           \
         const T ca = cost[a], w0 = w[4 * a], w1 = w[4 * a + 1], w2 = w[4 * a + 2],        \
                 w3 = w[4 * a + 3];                                                       \
         const VI ai = (VI){} + (I)a;                                                     \
@@ -159,106 +177,143 @@ VTYPES(64)
  * All actions on one chunk, in index order (so the first action wins ties), as runs of
  * actions with the same stencil kind (no switch per action).
  */
-#define ACTION_LOOP(T, VT, VI, I, L, CL, WORD)                                           \
+#define ACTION_LOOP(T, VT, VI, I, L, CL, WORD0, WORD1)                                   \
     for (Py_ssize_t r = 0; r < n_runs; r++) {                                            \
         const Py_ssize_t a_end = run_start[r + 1];                                       \
         switch (kind[run_start[r]]) {                                                    \
         case 0:                                                                          \
             for (Py_ssize_t a = run_start[r]; a < a_end; a++)                            \
-                ACTION_BODY(T, VT, VI, I, L, CL, WORD, ca + x0)                          \
+                ACTION_BODY(T, VT, VI, I, L, CL, WORD0, WORD1, ca + x0)                  \
             break;                                                                       \
         case 1:                                                                          \
             for (Py_ssize_t a = run_start[r]; a < a_end; a++)                            \
-                ACTION_BODY(T, VT, VI, I, L, CL, WORD, ca + w0 * x0 + w1 * x1)           \
+                ACTION_BODY(T, VT, VI, I, L, CL, WORD0, WORD1, ca + w0 * x0 + w1 * x1)   \
             break;                                                                       \
         case 2:                                                                          \
             for (Py_ssize_t a = run_start[r]; a < a_end; a++)                            \
-                ACTION_BODY(T, VT, VI, I, L, CL, WORD, ca + w0 * x0 + w2 * x2)           \
+                ACTION_BODY(T, VT, VI, I, L, CL, WORD0, WORD1, ca + w0 * x0 + w2 * x2)   \
             break;                                                                       \
         default:                                                                         \
             for (Py_ssize_t a = run_start[r]; a < a_end; a++)                            \
-                ACTION_BODY(T, VT, VI, I, L, CL, WORD,                                   \
+                ACTION_BODY(T, VT, VI, I, L, CL, WORD0, WORD1,                           \
                             ca + w0 * x0 + w1 * x1 + w2 * x2 + w3 * x3)                  \
             break;                                                                       \
         }                                                                                \
     }
 
+#define CHUNK_MASK(CL) (CL >= 32 ? ~(uint32_t)0 : (((uint32_t)1 << (CL % 32)) - 1))
+
+/*
+ * Rows are processed in pairs (iy, iy + 1); a last odd row pairs with a dummy row whose
+ * results are dropped (it reads padded rows that exist and blocked bits of 0).
+ */
 #define DEFINE_BACKUP(T, VT, VI, I, L, CL, P, NAME, ATTR)                                 \
-    ATTR static void NAME(const T *padded, Py_ssize_t ny, Py_ssize_t nx,            \
-                                Py_ssize_t pad, Py_ssize_t n_act, const int64_t *fy,      \
-                                const int64_t *fx, const T *w, const int64_t *kind,       \
-                                const T *cost, const uint8_t *bits,                       \
-                                const uint8_t *any_bits, Py_ssize_t nbw,                  \
-                                const Py_ssize_t *off, const Py_ssize_t *run_start,       \
-                                Py_ssize_t n_runs,                                        \
-                                const T *stage, const uint8_t *packed, int32_t *count,    \
-                                T *rowbuf, T *out, P *policy, P none)                     \
+    ATTR static void NAME(const T *padded, Py_ssize_t ny, Py_ssize_t nx,                  \
+                          Py_ssize_t pad, Py_ssize_t n_act, const int64_t *fy,            \
+                          const int64_t *fx, const T *w, const int64_t *kind,             \
+                          const T *cost, const uint8_t *bits,                             \
+                          const uint8_t *any_bits, Py_ssize_t nbw,                        \
+                          const Py_ssize_t *off, const Py_ssize_t *run_start,             \
+                          Py_ssize_t n_runs,                                              \
+                          const T *stage, const uint8_t *packed, int32_t *count,          \
+                          T *rowbuf, T *out, P *policy, P none)                           \
     {                                                                                    \
         Py_ssize_t px = PX(nx, pad);                                                     \
         VI lane_bit;                                                                     \
         for (int i = 0; i < L; i++)                                                      \
             lane_bit[i] = (I)1 << i;                                                     \
-        for (Py_ssize_t iy = 0; iy < ny; iy++) {                                         \
-            const T *srow = stage + iy * nx;                                             \
-            if (packed) {                                                                \
-                /* stage cost from the V_k bits: 0 where visible, else stage (unseen) */  \
-                const uint8_t *pr = packed + iy * ((nx + 7) / 8);                        \
-                for (Py_ssize_t ix = 0; ix < nx; ix++) {                                 \
-                    int bit = (pr[ix >> 3] >> (7 - (ix & 7))) & 1;                       \
-                    rowbuf[ix] = bit ? (T)0 : srow[ix];                                  \
-                    if (count)                                                           \
-                        count[iy * nx + ix] += bit;                                      \
+        for (Py_ssize_t iy = 0; iy < ny; iy += 2) {                                      \
+            const int nr = iy + 1 < ny ? 2 : 1;                                          \
+            const T *srow[2];                                                            \
+            T *orow[2];                                                                  \
+            P *prow[2];                                                                  \
+            Py_ssize_t lo[2] = {nx, nx}, hi[2] = {0, 0};                                 \
+            for (int q = 0; q < nr; q++) {                                               \
+                Py_ssize_t y = iy + q;                                                   \
+                srow[q] = stage + y * nx;                                                \
+                if (packed) {                                                            \
+                    /* stage cost from the V_k bits: 0 where visible, else stage */      \
+                    const uint8_t *pr = packed + y * ((nx + 7) / 8);                     \
+                    T *rb = rowbuf + q * (nx + EXTRA);                                   \
+                    for (Py_ssize_t ix = 0; ix < nx; ix++) {                             \
+                        int bit = (pr[ix >> 3] >> (7 - (ix & 7))) & 1;                   \
+                        rb[ix] = bit ? (T)0 : srow[q][ix];                               \
+                        if (count)                                                       \
+                            count[y * nx + ix] += bit;                                   \
+                    }                                                                    \
+                    srow[q] = rb;                                                        \
                 }                                                                        \
-                srow = rowbuf;                                                           \
-            }                                                                            \
-            T *orow = out + iy * nx;                                                     \
-            P *prow = policy + iy * nx;                                                  \
-            /* only the span of nodes with a finite stage cost can end finite */         \
-            Py_ssize_t lo = 0, hi = nx;                                                  \
-            while (lo < nx && !(srow[lo] < (T)INFINITY))                                 \
-                lo++;                                                                    \
-            while (hi > lo && !(srow[hi - 1] < (T)INFINITY))                             \
-                hi--;                                                                    \
-            for (Py_ssize_t ix = 0; ix < lo; ix++) {                                     \
-                orow[ix] = (T)INFINITY;                                                  \
-                prow[ix] = none;                                                         \
-            }                                                                            \
-            for (Py_ssize_t ix = hi; ix < nx; ix++) {                                    \
-                orow[ix] = (T)INFINITY;                                                  \
-                prow[ix] = none;                                                         \
-            }                                                                            \
-            for (Py_ssize_t c = lo - lo % CL; c < hi; c += CL) {                         \
-                VT best[CL / L];                                                         \
-                VI arg[CL / L];                                                          \
-                for (int u = 0; u < CL / L; u++) {                                       \
-                    best[u] = (VT){} + (T)INFINITY;                                      \
-                    arg[u] = (VI){};                                                     \
+                orow[q] = out + y * nx;                                                  \
+                prow[q] = policy + y * nx;                                               \
+                /* only the span of nodes with a finite stage cost can end finite */     \
+                Py_ssize_t l = 0, h = nx;                                                \
+                while (l < nx && !(srow[q][l] < (T)INFINITY))                            \
+                    l++;                                                                 \
+                while (h > l && !(srow[q][h - 1] < (T)INFINITY))                         \
+                    h--;                                                                 \
+                for (Py_ssize_t ix = 0; ix < l; ix++) {                                  \
+                    orow[q][ix] = (T)INFINITY;                                           \
+                    prow[q][ix] = none;                                                  \
                 }                                                                        \
+                for (Py_ssize_t ix = h; ix < nx; ix++) {                                 \
+                    orow[q][ix] = (T)INFINITY;                                           \
+                    prow[q][ix] = none;                                                  \
+                }                                                                        \
+                lo[q] = l;                                                               \
+                hi[q] = h;                                                               \
+            }                                                                            \
+            if (nr == 1)                                                                 \
+                srow[1] = srow[0];                                                       \
+            Py_ssize_t LO = lo[0] < lo[1] ? lo[0] : lo[1];                               \
+            Py_ssize_t HI = hi[0] > hi[1] ? hi[0] : hi[1];                               \
+            const T *row0 = padded + iy * px;                                            \
+            for (Py_ssize_t c = LO - LO % CL; c < HI; c += CL) {                         \
                 /* chunks with no finite stage cost (inside obstacles) end +inf */       \
-                Py_ssize_t j0 = c < lo ? lo : c, j1 = c + CL < hi ? c + CL : hi;         \
-                int any_finite = 0;                                                      \
-                for (Py_ssize_t j = j0; j < j1; j++)                                     \
-                    any_finite |= srow[j] < (T)INFINITY;                                 \
-                if (!any_finite) {                                                       \
-                    for (Py_ssize_t j = j0; j < j1; j++) {                               \
-                        orow[j] = (T)INFINITY;                                           \
-                        prow[j] = none;                                                  \
+                Py_ssize_t j0[2], j1[2];                                                 \
+                int any_finite[2] = {0, 0};                                              \
+                for (int q = 0; q < 2; q++) {                                            \
+                    j0[q] = c < lo[q] ? lo[q] : c;                                       \
+                    j1[q] = c + CL < hi[q] ? c + CL : hi[q];                             \
+                    for (Py_ssize_t j = j0[q]; j < j1[q]; j++)                           \
+                        any_finite[q] |= srow[q][j] < (T)INFINITY;                       \
+                }                                                                        \
+                if (!any_finite[0] && !any_finite[1]) {                                  \
+                    for (int q = 0; q < nr; q++) {                                       \
+                        for (Py_ssize_t j = j0[q]; j < j1[q]; j++) {                     \
+                            orow[q][j] = (T)INFINITY;                                    \
+                            prow[q][j] = none;                                           \
+                        }                                                                \
                     }                                                                    \
                     continue;                                                            \
                 }                                                                        \
-                const uint8_t *ab = any_bits + iy * nbw + (c / 32) * 4;                  \
-                const T *row0 = padded + iy * px + c;                                    \
-                if ((WORD32(ab) >> (c % 32)) & (CL >= 32 ? ~(uint32_t)0                \
-                                                 : (((uint32_t)1 << (CL % 32)) - 1))) {  \
-                    ACTION_LOOP(T, VT, VI, I, L, CL,                                     \
-                                (I)(WORD32(wb) >> (c % 32)))                             \
-                } else {                                                                 \
-                    ACTION_LOOP(T, VT, VI, I, L, CL, (I)0)                               \
+                VT best[2][CL / L];                                                      \
+                VI arg[2][CL / L];                                                       \
+                for (int u = 0; u < CL / L; u++) {                                       \
+                    best[0][u] = best[1][u] = (VT){} + (T)INFINITY;                      \
+                    arg[0][u] = arg[1][u] = (VI){};                                      \
                 }                                                                        \
-                for (Py_ssize_t j = j0; j < j1; j++) {                                   \
-                    T bj = best[(j - c) / L][(j - c) % L];                               \
-                    orow[j] = srow[j] + bj;                                              \
-                    prow[j] = bj < (T)INFINITY ? (P)arg[(j - c) / L][(j - c) % L] : none; \
+                const uint8_t *ab = any_bits + iy * nbw + (c / 32) * 4;                  \
+                uint32_t any0 = (WORD32(ab) >> (c % 32)) & CHUNK_MASK(CL);               \
+                uint32_t any1 = nr == 2 ? (WORD32(ab + nbw) >> (c % 32)) & CHUNK_MASK(CL) \
+                                        : 0;                                             \
+                if (any0 | any1) {                                                       \
+                    ACTION_LOOP(T, VT, VI, I, L, CL, (I)(WORD32(wb) >> (c % 32)),        \
+                                nr == 2 ? (I)(WORD32(wb + nbw) >> (c % 32)) : (I)0)       \
+                } else {                                                                 \
+                    ACTION_LOOP(T, VT, VI, I, L, CL, (I)0, (I)0)                         \
+                }                                                                        \
+                for (int q = 0; q < nr; q++) {                                           \
+                    for (Py_ssize_t j = j0[q]; j < j1[q]; j++) {                         \
+                        T bj = best[q][(j - c) / L][(j - c) % L];                        \
+                        if (!any_finite[q]) {                                            \
+                            orow[q][j] = (T)INFINITY;                                    \
+                            prow[q][j] = none;                                           \
+                            continue;                                                    \
+                        }                                                                \
+                        orow[q][j] = srow[q][j] + bj;                                    \
+                        prow[q][j] = bj < (T)INFINITY ? (P)arg[q][(j - c) / L][(j - c) % L] \
+                                                      : none;                            \
+                    }                                                                    \
                 }                                                                        \
             }                                                                            \
         }                                                                                \
@@ -424,7 +479,7 @@ static PyObject *py_backup(PyObject *self, PyObject *args)
     }
     /* per action the offset of its stencil's first node; runs of equal stencil kinds */
     Py_ssize_t *off = malloc(sizeof(Py_ssize_t) * (size_t)(2 * n_act + 2));
-    void *rowbuf = malloc((size_t)fsize * (size_t)(nx + EXTRA));
+    void *rowbuf = malloc((size_t)fsize * (size_t)(2 * (nx + EXTRA)));
     if (!off || !rowbuf) {
         free(off);
         free(rowbuf);

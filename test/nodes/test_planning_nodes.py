@@ -435,3 +435,43 @@ def test_sim_turns_the_turret_on_command_and_stops_it_after_the_timeout(harness)
     t1 = sim.world.time_s
     assert _spin_until(ex, probe, lambda: sim.world.time_s > t1 + 0.5)
     assert sim.world.state('observer').yaw_rad == pytest.approx(y1, abs=1e-6)
+
+
+def test_cone_turret_closed_loop_through_driver_and_sim_faces_the_estimate(harness, tmp_path):
+    # controller -> /observer/turret/cmd_vel -> driver -> drive/turret/cmd_vel -> sim; the
+    # probe stands in for the localizer (ground truth as /observer/pose).
+    from msg_adapters.geometry import odometry_from_ros
+    from tracker_planner.nodes.common import SENSOR_QOS
+    from tracker_planner.nodes.driver_node import DriverNode
+    from tracker_planner.nodes.sim_node import SimNode
+    from tracker_planner.pose import wrap_angle
+    ctx, ex, add = harness
+    cone = _cone_scenario(tmp_path)
+    sim = add(SimNode(context=ctx, parameter_overrides=[
+        Parameter('scenario', value=cone), Parameter('real_time_factor', value=2.0)]))
+    add(DriverNode(context=ctx, namespace='/observer',
+                   parameter_overrides=[Parameter('scenario', value=cone)]))
+    add(ControllerNode(context=ctx, parameter_overrides=[
+        Parameter('scenario', value=cone), Parameter('control_period_s', value=0.05)]))
+    probe = add(Node('probe_turret_loop', context=ctx))
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
+    target = (1.5, 3.2)  # straight to the left of the observer's start (1.5, 1.2), heading 0
+
+    def relay(msg):
+        _, pose, _ = odometry_from_ros(msg)
+        t = _stamp_now(probe)
+        pub_o.publish(observer_to_ros(ObserverState((pose.x_m, pose.y_m), pose.yaw_rad, 0.0, t)))
+        pub_t.publish(belief_to_ros(TargetBelief(target, stamp_s=t)))
+
+    probe.create_subscription(Odometry, '/observer/ground_truth', relay, SENSOR_QOS)
+    bearing = math.atan2(target[1] - 1.2, target[0] - 1.5)
+
+    def error():
+        return abs(wrap_angle(sim.world.state('observer').yaw_rad - bearing))
+    assert error() > 1.0
+    assert _spin_until(ex, probe, lambda: error() < 0.05)
+    t1 = sim.world.time_s
+    assert _spin_until(ex, probe, lambda: sim.world.time_s > t1 + 1.0)
+    s = sim.world.state('observer')
+    assert error() < 0.05 and (s.x_m, s.y_m) == pytest.approx((1.5, 1.2), abs=0.01)

@@ -23,8 +23,8 @@ from scipy.sparse.csgraph import dijkstra
 from tracker_planner.scenario import Workspace
 from tracker_planner.visibility import free_mask, Grid
 
-#: Dijkstra fields kept per GeodesicGrid (one per source node, about 17 kB each on
-#: the default scenario at 0.15 m).
+#: Dijkstra fields kept per GeodesicGrid (one per source node, 38 kB each on
+#: the default scenario at 0.15 m: at most ~10 MB per grid).
 FIELD_CACHE = 256
 #: Search limits (m) of ``min_distance``, tried in turn.
 LIMITS_M = (3.0, math.inf)

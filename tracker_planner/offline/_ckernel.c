@@ -230,19 +230,29 @@ VTYPES(64)
             Py_ssize_t lo[2] = {nx, nx}, hi[2] = {0, 0};                                 \
             for (int q = 0; q < nr; q++) {                                               \
                 Py_ssize_t y = iy + q;                                                   \
-                srow[q] = stage + y * nx;                                                \
+                /* the row's stage cost in a buffer padded with +inf, so whole vector */ \
+                /* chunks can be read; from the V_k bits: 0 where visible, else stage */  \
+                const T *st = stage + y * nx;                                            \
+                T *rb = rowbuf + q * (nx + EXTRA);                                       \
                 if (packed) {                                                            \
-                    /* stage cost from the V_k bits: 0 where visible, else stage */      \
                     const uint8_t *pr = packed + y * ((nx + 7) / 8);                     \
-                    T *rb = rowbuf + q * (nx + EXTRA);                                   \
-                    for (Py_ssize_t ix = 0; ix < nx; ix++) {                             \
-                        int bit = (pr[ix >> 3] >> (7 - (ix & 7))) & 1;                   \
-                        rb[ix] = bit ? (T)0 : srow[q][ix];                               \
-                        if (count)                                                       \
-                            count[y * nx + ix] += bit;                                   \
+                    int32_t *cn = count ? count + y * nx : NULL;                         \
+                    for (Py_ssize_t k8 = 0; k8 < nx; k8 += 8) {                          \
+                        unsigned byte = pr[k8 >> 3];                                     \
+                        Py_ssize_t kn = nx - k8 < 8 ? nx - k8 : 8;                       \
+                        for (Py_ssize_t i = 0; i < kn; i++) {                            \
+                            int bit = (byte >> (7 - i)) & 1;                             \
+                            rb[k8 + i] = bit ? (T)0 : st[k8 + i];                        \
+                            if (cn)                                                      \
+                                cn[k8 + i] += bit;                                       \
+                        }                                                                \
                     }                                                                    \
-                    srow[q] = rb;                                                        \
+                } else {                                                                 \
+                    memcpy(rb, st, (size_t)nx * sizeof(T));                              \
                 }                                                                        \
+                for (Py_ssize_t ix = nx; ix < nx + EXTRA; ix++)                          \
+                    rb[ix] = (T)INFINITY;                                                \
+                srow[q] = rb;                                                            \
                 orow[q] = out + y * nx;                                                  \
                 prow[q] = policy + y * nx;                                               \
                 /* only the span of nodes with a finite stage cost can end finite */     \
@@ -262,20 +272,32 @@ VTYPES(64)
                 lo[q] = l;                                                               \
                 hi[q] = h;                                                               \
             }                                                                            \
-            if (nr == 1)                                                                 \
-                srow[1] = srow[0];                                                       \
+            if (nr == 1) {                                                               \
+                /* the dummy row: all +inf, so it never counts as finite */              \
+                T *rb = rowbuf + (nx + EXTRA);                                           \
+                for (Py_ssize_t ix = 0; ix < nx + EXTRA; ix++)                           \
+                    rb[ix] = (T)INFINITY;                                                \
+                srow[1] = rb;                                                            \
+            }                                                                            \
             Py_ssize_t LO = lo[0] < lo[1] ? lo[0] : lo[1];                               \
             Py_ssize_t HI = hi[0] > hi[1] ? hi[0] : hi[1];                               \
             const T *row0 = padded + iy * px;                                            \
             for (Py_ssize_t c = LO - LO % CL; c < HI; c += CL) {                         \
                 /* chunks with no finite stage cost (inside obstacles) end +inf */       \
+                /* (the buffers are +inf outside each row's span and past nx) */        \
                 Py_ssize_t j0[2], j1[2];                                                 \
                 int any_finite[2] = {0, 0};                                              \
                 for (int q = 0; q < 2; q++) {                                            \
                     j0[q] = c < lo[q] ? lo[q] : c;                                       \
                     j1[q] = c + CL < hi[q] ? c + CL : hi[q];                             \
-                    for (Py_ssize_t j = j0[q]; j < j1[q]; j++)                           \
-                        any_finite[q] |= srow[q][j] < (T)INFINITY;                       \
+                    VI fin = (VI){};                                                     \
+                    for (int u = 0; u < CL / L; u++) {                                   \
+                        VT sv;                                                           \
+                        memcpy(&sv, srow[q] + c + u * L, sizeof sv);                     \
+                        fin |= (VI)(sv < (T)INFINITY);                                   \
+                    }                                                                    \
+                    for (int i = 0; i < L; i++)                                          \
+                        any_finite[q] |= fin[i] != 0;                                    \
                 }                                                                        \
                 if (!any_finite[0] && !any_finite[1]) {                                  \
                     for (int q = 0; q < nr; q++) {                                       \
@@ -303,6 +325,22 @@ VTYPES(64)
                     ACTION_LOOP(T, VT, VI, I, L, CL, (I)0, (I)0)                         \
                 }                                                                        \
                 for (int q = 0; q < nr; q++) {                                           \
+                    if (any_finite[q] && c + CL <= nx) {                                 \
+                        /* whole chunk: L*_k = stage + best, +inf (and no action) off */  \
+                        /* the row's span, where the stage cost is +inf */                \
+                        typedef P VP __attribute__((vector_size(L * sizeof(P))));        \
+                        for (int u = 0; u < CL / L; u++) {                               \
+                            VT sv, ov;                                                   \
+                            memcpy(&sv, srow[q] + c + u * L, sizeof sv);                 \
+                            ov = sv + best[q][u];                                        \
+                            VI fin = (VI)(ov < (T)INFINITY);                             \
+                            VI pa = (arg[q][u] & fin) | (((VI){} + (I)none) & ~fin);     \
+                            VP pv = __builtin_convertvector(pa, VP);                     \
+                            memcpy(orow[q] + c + u * L, &ov, sizeof ov);                 \
+                            memcpy(prow[q] + c + u * L, &pv, sizeof pv);                 \
+                        }                                                                \
+                        continue;                                                        \
+                    }                                                                    \
                     for (Py_ssize_t j = j0[q]; j < j1[q]; j++) {                         \
                         T bj = best[q][(j - c) / L][(j - c) % L];                        \
                         if (!any_finite[q]) {                                            \

@@ -1,7 +1,7 @@
 """
 A full simulated trial on a real ROS 2 Jazzy install, mirroring run_trial.
 
-    ros2 launch tracker_planner trial.launch.py strategy:=max_escape_time
+    ros2 launch tracker_planner trial.launch.py strategy:=reach_guard
 
 Arguments: scenario (name or file), strategy, seed, real_time_factor, bag
 (recorder output folder, must not exist). The nodes, namespaces and params

@@ -100,6 +100,7 @@ class ControllerNode(Node):
         self.goal = None
         self.goal_rx_s = -math.inf
         self.pose = None
+        self.yaw_rate_radps = 0.0
         self.pose_rx_s = -math.inf
         self.speed_mps = 0.0
         self.last_cmd = (0.0, 0.0)
@@ -159,12 +160,14 @@ class ControllerNode(Node):
             warn_throttled(self, f'/target/estimate: dropped: {exc}')
 
     def on_odom(self, msg: RosOdometry) -> None:
-        """Keep the measured drive speed."""
+        """Keep the measured drive speed and base_link (turret) yaw rate."""
         _, _, twist = odometry_from_ros(msg)
-        if not all_finite(twist.v_mps) or abs(twist.v_mps) > 100.0:
-            warn_throttled(self, '/observer/odom: dropped: bad speed')
+        if not all_finite(twist.v_mps, twist.omega_radps) or abs(twist.v_mps) > 100.0 \
+                or abs(twist.omega_radps) > 100.0:
+            warn_throttled(self, '/observer/odom: dropped: bad speed or yaw rate')
             return
         self.speed_mps = float(twist.v_mps)
+        self.yaw_rate_radps = float(twist.omega_radps)
 
     def on_timer(self) -> None:
         """Compute and publish the drive command."""
@@ -195,7 +198,11 @@ class ControllerNode(Node):
                 or now - b.stamp_s > self.estimate_timeout_s:
             return 0.0
         target = b.predicted(now, self.estimate_timeout_s).position
-        return turret_rate(self.cfg, p.yaw_rad, p.position, target, self.fov_rad,
+        # The pose is late by its transport and the localizer's delay: bring the turret yaw
+        # forward to now with the odometry's yaw rate, or the aim loop overshoots and rings.
+        age_s = min(max(now - p.stamp_s, 0.0), self.pose_timeout_s)
+        yaw_now = p.yaw_rad + self.yaw_rate_radps * age_s
+        return turret_rate(self.cfg, yaw_now, p.position, target, self.fov_rad,
                            steer_rate_radps)
 
 

@@ -5,7 +5,7 @@ When the tracker has processed a new camera image (its /target/detected, sent
 right after that image's /target/estimate) and at least ``planning_period_s``
 passed since the last decision, it runs the strategy named by the ``strategy``
 parameter (any name in
-``tracker_planner.strategies``, e.g. ``escape_lookahead``, ``max_escape_time``,
+``tracker_planner.strategies``, e.g. ``reach_guard``, ``max_escape_time``,
 ``max_probability``, ``chase``) on the latest /observer/pose
 and /target/estimate and publishes /planner/goal (PoseStamped, map),
 /planner/plan (Path), /planner/score (Float64: the chosen action's score) and
@@ -116,7 +116,7 @@ class PlannerNode(Node):
         super().__init__('planner_node', **node_kwargs)
         scenario = str(declare(self, 'scenario', 'default',
                                'Scenario file path or name under config/scenarios/.'))
-        self.strategy_name = str(declare(self, 'strategy', 'escape_lookahead',
+        self.strategy_name = str(declare(self, 'strategy', 'reach_guard',
                                          'Strategy name (tracker_planner.strategies registry).'))
         n_headings = int(declare(self, 'n_headings', 16, 'Candidate headings M.'))
         n_speeds = int(declare(self, 'n_speeds', 4, 'Candidate speeds S (M*S moves + stay).'))

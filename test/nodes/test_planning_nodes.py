@@ -166,6 +166,44 @@ def test_planner_decides_on_each_new_image_not_on_a_timer(harness):
     assert _spin_until(ex, probe, lambda: len(goals) >= 3)
 
 
+def test_lost_target_is_planned_from_the_last_image_that_saw_it(harness):
+    ctx, ex, add = harness
+    planner = add(PlannerNode(context=ctx, parameter_overrides=[
+        Parameter('strategy', value='chase'), Parameter('planning_period_s', value=0.01)]))
+    seen_by_strategy = []
+    decide = planner.strategy.decide
+
+    def spy(observer, belief, time_s):
+        seen_by_strategy.append(belief)
+        return decide(observer, belief, time_s)
+    planner.strategy.decide = spy
+    probe = add(Node('probe_lost', context=ctx))
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
+    pub_d = probe.create_publisher(Bool, '/target/detected', COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    mode = {'seen': True, 'stamp_seen': None}
+
+    def feed():
+        t = _stamp_now(probe)
+        pub_o.publish(observer_to_ros(ObserverState((1.5, 1.2), 0.0, 0.0, t)))
+        if mode['seen']:
+            mode['stamp_seen'] = t
+            pub_t.publish(belief_to_ros(TargetBelief((3.5, 1.2), (0.4, 0.0), stamp_s=t)))
+        else:   # the tracker's prediction drifts on (here into the wall at x = 12)
+            pub_t.publish(belief_to_ros(TargetBelief((30.0, 1.2), (0.4, 0.0), stamp_s=t)))
+        pub_d.publish(Bool(data=mode['seen']))
+
+    probe.create_timer(0.05, feed)
+    assert _spin_until(ex, probe, lambda: any(b.visible for b in seen_by_strategy))
+    mode['seen'] = False
+    n = len(seen_by_strategy)
+    assert _spin_until(ex, probe, lambda: sum(not b.visible
+                                              for b in seen_by_strategy[n:]) >= 3)
+    lost = [b for b in seen_by_strategy[n:] if not b.visible]
+    assert all(b.position == pytest.approx((3.5, 1.2)) for b in lost), lost
+    assert all(b.stamp_s <= mode['stamp_seen'] + 1e-6 for b in lost)
+
+
 def test_controller_publishes_at_once_when_a_goal_arrives(harness):
     ctx, ex, add = harness
     # A 1000 s control period: the timer never ticks, so commands come from goal events.

@@ -11,7 +11,10 @@ and /target/estimate and publishes /planner/goal (PoseStamped, map),
 /planner/plan (Path), /planner/score (Float64: the chosen action's score) and
 /diagnostics (strategy, score name, score, decision time in ms).  An estimate
 older than ``estimate_timeout_s`` (or /target/detected false) is planned from as
-"lost" (the strategies' search mode).  A timer of ``fallback_period_s`` keeps
+"lost" (the strategies' search mode), from the estimate of the last image that saw the
+target (its position, velocity and stamp), as ``evaluate`` does: the tracker's
+constant-velocity predictions during an occlusion drift through walls and would
+restart the search, with a fresh stamp, somewhere the target cannot be.  A timer of ``fallback_period_s`` keeps
 deciding (e.g. searching) when images stop arriving.
 
 Strategy-specific parameters are ROS parameters named ``<strategy>.<key>``: for
@@ -135,6 +138,7 @@ class PlannerNode(Node):
                                        'Do not plan from an observer pose older than this (s).'))
         self.frame_id = str(declare(self, 'frame_id', 'map', 'Frame of inputs and outputs.'))
         self.belief = None
+        self.seen_belief = None   # the estimate of the last image that saw the target
         self.observer = None
         self.detected = True
         self.last_decision = None
@@ -216,6 +220,8 @@ class PlannerNode(Node):
     def on_detected(self, msg: RosBool) -> None:
         """Note whether the target is seen, and decide: a new image was just processed."""
         self.detected = bool(msg.data)
+        if self.detected and self.belief is not None:
+            self.seen_belief = self.belief
         # The tracker publishes /target/detected once per image, right after that image's
         # /target/estimate (its timer predictions in between carry no /target/detected):
         # event-driven, one decision per image, at most one per planning period.
@@ -239,7 +245,8 @@ class PlannerNode(Node):
                            'old): not planning')
             return
         seen = self.detected and now - self.belief.stamp_s <= self.timeout_s
-        belief = replace(self.belief, visible=seen)
+        last = self.belief if seen or self.seen_belief is None else self.seen_belief
+        belief = replace(last, visible=seen)
         t0 = time.perf_counter()
         try:
             decision = self.strategy.decide(self.observer, belief, now)

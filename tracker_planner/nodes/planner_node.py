@@ -14,8 +14,8 @@ older than ``estimate_timeout_s`` (or /target/detected false) is planned from as
 "lost" (the strategies' search mode), from the estimate of the last image that saw the
 target (its position, velocity and stamp), as ``evaluate`` does: the tracker's
 constant-velocity predictions during an occlusion drift through walls and would
-restart the search, with a fresh stamp, somewhere the target cannot be.  A timer of ``fallback_period_s`` keeps
-deciding (e.g. searching) when images stop arriving.
+restart the search, with a fresh stamp, somewhere the target cannot be.  A timer of
+``fallback_period_s`` keeps deciding (e.g. searching) when images stop arriving.
 
 Strategy-specific parameters are ROS parameters named ``<strategy>.<key>``: for
 the chosen strategy every key of its ``extra_params()`` is declared (typed by its

@@ -206,6 +206,9 @@ def test_calibration_spin_sets_parameters_and_writes_yaml(nodes, tmp_path):
     assert _spin_until(ex, spun, 60.0), (cal.phase, len(cal.samples), len(cal.odom), k)
     assert _spin_until(ex, lambda: cal.phase == 'done', 30.0), (cal.phase, cal.applied)
     assert cal.applied == {'tracker_node', 'localizer_node'}
+    # Calibrated: no more sensor subscriptions (no wake-ups for every image).
+    assert not {s.topic_name for s in cal.subscriptions} & {
+        '/observer/camera/image_raw', '/observer/camera/scan', '/observer/odom'}
     for node in (loc, trk):
         got = node.get_parameter('camera_yaw_offset_rad').value
         assert math.degrees(got) == pytest.approx(3.0, abs=0.2)

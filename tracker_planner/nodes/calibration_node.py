@@ -80,11 +80,14 @@ class CalibrationNode(Node):
         self._param_clients = {}
         self.t_done = None
         self.pub_cmd = self.create_publisher(RosTwist, '/observer/cmd_vel', COMMAND_QOS)
-        self.create_subscription(RosOdometry, '/observer/odom', self._on_odom, SENSOR_QOS)
-        self.create_subscription(RosImage, '/observer/camera/image_raw', self._on_image,
-                                 SENSOR_QOS)
-        self.create_subscription(RosLaserScan, '/observer/camera/scan', self._on_scan,
-                                 SENSOR_QOS)
+        # Sensor subscriptions only while collecting: dropped once the samples are in, so a
+        # calibrated node no longer wakes (and deserialises every image) with the camera.
+        self._sensor_subs = [
+            self.create_subscription(RosOdometry, '/observer/odom', self._on_odom, SENSOR_QOS)]
+        self._sensor_subs.append(self.create_subscription(
+            RosImage, '/observer/camera/image_raw', self._on_image, SENSOR_QOS))
+        self._sensor_subs.append(self.create_subscription(
+            RosLaserScan, '/observer/camera/scan', self._on_scan, SENSOR_QOS))
         self.create_timer(0.1, self._tick)
 
     # ------------------------------------------------------------------ inputs
@@ -174,6 +177,9 @@ class CalibrationNode(Node):
             with open(self.output_path, 'w', encoding='utf-8') as f:
                 f.write(params_yaml(r, tuple(self.target_nodes) or ('tracker_node',)))
         self.phase = 'applying' if self.target_nodes else 'done'
+        for sub in self._sensor_subs:
+            self.destroy_subscription(sub)
+        self._sensor_subs = []
 
     def _apply(self, now: float) -> None:
         r = self.result

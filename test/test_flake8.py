@@ -1,8 +1,9 @@
 """flake8 with the Jazzy ament configuration (99 columns, single quotes, ...)."""
 
 import os
+import subprocess
+import sys
 
-from ament_flake8.main import main_with_errors
 import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -13,7 +14,11 @@ PATHS = ['tracker_planner', 'sim_world', 'msg_adapters', 'test', 'bench', 'launc
 @pytest.mark.flake8
 @pytest.mark.linter
 def test_flake8():
+    # ament_flake8 in its own process: flake8 forks a worker pool, and children forked from
+    # this pytest process (rclpy contexts, EventsExecutors and numba threads of earlier
+    # tests) crash when their garbage collector finalises those objects.
     paths = [os.path.join(REPO, p) for p in PATHS if os.path.exists(os.path.join(REPO, p))]
-    rc, errors = main_with_errors(argv=paths)
-    assert rc == 0, 'Found %d code style errors / warnings:\n' % len(errors) + \
-        '\n'.join(errors)
+    res = subprocess.run([sys.executable, '-m', 'ament_flake8.main', *paths],
+                         capture_output=True, text=True, timeout=500)
+    assert res.returncode == 0, f'ament_flake8 exit code {res.returncode}:\n' \
+        f'{res.stdout[-20000:]}\n{res.stderr[-5000:]}'

@@ -132,19 +132,10 @@ def _free_speed(cfg: ControlConfig, state: DriveState, speed: float,
                              start[None])[0]:
         # Already inside the clearance band: allow moves that increase clearance only.
         obs = geo.obstacle_set(scenario.workspace)
-        d0 = _clearance(obs, start[None])[0]
-        d1 = _clearance(obs, ends)
+        d0 = geo.clearance(obs, start[None])[0]
+        d1 = geo.clearance(obs, ends)
         ok = d1 >= d0
     return float(abs(speed) * fractions[np.argmax(ok)]) if ok.any() else 0.0
-
-
-def _clearance(obs, pts: np.ndarray) -> np.ndarray:
-    walls = np.minimum(np.minimum(pts[:, 0], obs.width - pts[:, 0]),
-                       np.minimum(pts[:, 1], obs.height - pts[:, 1]))
-    if len(obs.a) == 0:
-        return walls
-    d = geo.point_segment_distance(pts[:, None], obs.a[None], obs.b[None]).min(axis=1)
-    return np.minimum(walls, d)
 
 
 def turret_rate(cfg: ControlConfig, turret_yaw_rad: float, position: tuple[float, float],

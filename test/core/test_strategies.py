@@ -167,7 +167,10 @@ def test_reach_guard_only_commands_moves_the_controller_drives():
     box = [(2.0, 5.26), (8.0, 5.26), (8.0, 7.0), (2.0, 7.0)]
     sc = _scenario([box], max_range=6.0, vmax=0.2)
     from tracker_planner.strategies.base import candidate_actions
-    from tracker_planner.strategies.guard import _clearance
+    from tracker_planner.strategies import geometry as geo
+
+    def _clearance(scenario, pts):
+        return geo.clearance(geo.obstacle_set(scenario.workspace), pts)
     o = ObserverState((5.0, 4.9))
     base = candidate_actions(sc, o)
     assert np.any(_clearance(sc, base.ends) < 0.27)

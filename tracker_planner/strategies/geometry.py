@@ -267,6 +267,16 @@ def _inside_obstacle(k, obs: ObstacleSet, pts) -> np.ndarray:
     return out.reshape(shape)
 
 
+def clearance(obs: ObstacleSet, pts: np.ndarray) -> np.ndarray:
+    """Return the distance from each (N, 2) point to the nearest obstacle edge or wall."""
+    walls = np.minimum(np.minimum(pts[:, 0], obs.width - pts[:, 0]),
+                       np.minimum(pts[:, 1], obs.height - pts[:, 1]))
+    if len(obs.a) == 0:
+        return walls
+    d = point_segment_distance(pts[:, None], obs.a[None], obs.b[None]).min(axis=1)
+    return np.minimum(walls, d)
+
+
 def point_segment_distance(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Return the distance from points to segments a-b (all broadcast over leading axes)."""
     d = b - a

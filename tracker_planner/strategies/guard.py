@@ -88,17 +88,6 @@ def _visible(scenario, obs: geo.ObstacleSet, views: np.ndarray, pts: np.ndarray)
     return ok & ~geo.sight_blocked(obs, v, p)
 
 
-def _clearance(scenario, pts: np.ndarray) -> np.ndarray:
-    """Return the distance from each point to the nearest obstacle edge or wall."""
-    obs = geo.obstacle_set(scenario.workspace)
-    walls = np.minimum(np.minimum(pts[:, 0], obs.width - pts[:, 0]),
-                       np.minimum(pts[:, 1], obs.height - pts[:, 1]))
-    if len(obs.a) == 0:
-        return walls
-    d = geo.point_segment_distance(pts[:, None], obs.a[None], obs.b[None]).min(axis=1)
-    return np.minimum(walls, d)
-
-
 @register('reach_guard')
 class ReachGuard(VisibilityChase):
     """Two-stage worst-case look-ahead with the observer's reply (module docstring)."""
@@ -140,8 +129,9 @@ class ReachGuard(VisibilityChase):
         r = sc.observer.radius + float(self.param('clearance_m'))
         ok = geo.segments_free(sc, r, np.broadcast_to(acts.start, acts.ends.shape), acts.ends)
         if not ok[1:].any():
-            c0 = _clearance(sc, acts.start[None])[0]
-            ok = _clearance(sc, acts.ends) >= c0 - 1e-9
+            obs = geo.obstacle_set(sc.workspace)
+            c0 = geo.clearance(obs, acts.start[None])[0]
+            ok = geo.clearance(obs, acts.ends) >= c0 - 1e-9
         ok[0] = True
         return ActionSet(acts.start, acts.ends[ok], acts.headings_rad[ok], acts.speeds_mps[ok],
                          acts.duration_s)

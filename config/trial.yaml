@@ -5,6 +5,7 @@ strategy: reach_guard          # tracker_planner.strategies registry name (docs/
 duration_s: 50.0               # simulated seconds (make trial: <= 90 s wall in all)
 real_time_factor: 1.0          # simulated seconds per wall second
 seed: 0
+realtime: true                 # SCHED_RR for the nodes with rt_priority (when permitted; --no-realtime)
 startup_timeout_s: 40.0        # wall seconds for every node to join the graph
 first_clock_timeout_s: 20.0    # wall seconds for /clock to start after sim_node joined
 stall_timeout_s: 40.0          # wall seconds without /clock progress ends the trial (first JIT compiles)
@@ -16,6 +17,15 @@ shutdown_timeout_s: 5.0        # wall seconds per escalation step (SIGINT, SIGTE
 #   /target/estimate -> /planner/goal -> /observer/cmd_vel chain (sim, localizer,
 #   tracker, planner, controller) stays at 0, so on 2 busy cores it gets the CPU first;
 #   the recorder only a little (it must keep up: a SIGKILL may lose at most 1 s).
+# rt_priority: SCHED_RR priority (1-99) for the image -> cmd_vel chain, set on every
+#   thread once the graph is up, and at spawn for a restarted node (needs CAP_SYS_NICE
+#   or an rtprio rlimit; else a warning and niceness 0). A chain node waits for
+#   nothing but the CPU the other chain nodes use: on 2 cores this halves the p95
+#   image -> cmd_vel latency (docs/benchmarks.md). Each runs for milliseconds per
+#   message, far below the kernel's real-time throttling (95 % of each CPU).
+# ready_status: a /diagnostics status name the node reports 'ready' under when its
+#   start-up is done; the clock starts only then (the planner loads numba and scipy
+#   in the background: a decision meanwhile waits for the GIL).
 # params: parameter overrides on top of config/<name>.yaml (optional).
 nodes:
   - {name: recorder_node, namespace: /, critical: true, nice: 2}
@@ -24,14 +34,15 @@ nodes:
   - {name: driver_node, namespace: /target, nice: 10}
   - {name: target_node, namespace: /, nice: 10}
   - {name: calibration_node, namespace: /, nice: 10}
-  - {name: localizer_node, namespace: /}
-  - {name: tracker_node, namespace: /}
-  - {name: planner_node, namespace: /}
-  - {name: controller_node, namespace: /}
+  - {name: localizer_node, namespace: /, rt_priority: 11}
+  - {name: tracker_node, namespace: /, rt_priority: 12}
+  - {name: planner_node, namespace: /, rt_priority: 13, ready_status: 'planner_node: start-up'}
+  - {name: controller_node, namespace: /, rt_priority: 14}
   # sim_node: /clock and the stepping timer at 50 Hz, odometry and ground truth at 25 Hz
   # (sim_node.yaml: 100/50 Hz): every use_sim_time node wakes for each /clock, and
   # the localizer, controller, calibration, target_node and recorder for each
   # odometry / ground-truth message; that CPU is taken from the image -> cmd_vel chain.
   - {name: sim_node, namespace: /, critical: true, sim_time: false, last: true,
+     rt_priority: 10,
      params: {tick_period_s: 0.02, clock_period_s: 0.02, odom_period_s: 0.04,
               ground_truth_period_s: 0.04}}

@@ -4,7 +4,10 @@ A full simulated trial on a real ROS 2 Jazzy install, mirroring run_trial.
     ros2 launch tracker_planner trial.launch.py strategy:=reach_guard
 
 Arguments: scenario (name or file), strategy, seed, real_time_factor, bag
-(recorder output folder, must not exist). The nodes, namespaces and params
+(recorder output folder, must not exist), realtime (true: start the image ->
+cmd_vel chain, trial.yaml's rt_priority nodes, under ``chrt -r``; needs
+CAP_SYS_NICE or an rtprio limit, e.g. ``@realtime - rtprio 20`` in
+/etc/security/limits.conf; default false). The nodes, namespaces and params
 files are the ones of run_trial (config/trial.yaml and config/<node>.yaml);
 use_sim_time is true everywhere except sim_node, the /clock source. Unlike
 run_trial, the launch runs until Ctrl-C and does not write the summary: run
@@ -35,7 +38,8 @@ def _nodes(context, *args, **kwargs):
     with open(os.path.join(share, 'config', 'trial.yaml'), encoding='utf-8') as stream:
         trial = yaml.safe_load(stream)
     value = {k: LaunchConfiguration(k).perform(context)
-             for k in ('scenario', 'strategy', 'seed', 'real_time_factor', 'bag')}
+             for k in ('scenario', 'strategy', 'seed', 'real_time_factor', 'bag', 'realtime')}
+    realtime = value['realtime'].strip().lower() in ('true', '1', 'yes')
     scenario = _scenario_path(share, value['scenario'] or trial['scenario'])
     strategy = value['strategy'] or trial['strategy']
     actions = []
@@ -53,10 +57,10 @@ def _nodes(context, *args, **kwargs):
         elif name == 'recorder_node':
             params.append({'bag_path': value['bag'], 'scenario_file': scenario,
                            'strategy': strategy})
-        nice = int(spec.get('nice', 0))
+        nice, rt = int(spec.get('nice', 0)), int(spec.get('rt_priority', 0))
+        prefix = f'chrt -r {rt}' if realtime and rt else f'nice -n {nice}' if nice else None
         actions.append(Node(package=PACKAGE, executable=name, name=name, namespace=ns,
-                            parameters=params, output='screen',
-                            prefix=f'nice -n {nice}' if nice else None,
+                            parameters=params, output='screen', prefix=prefix,
                             respawn=False))
     return actions
 
@@ -73,5 +77,7 @@ def generate_launch_description():
                               description='simulated seconds per wall second'),
         DeclareLaunchArgument('bag', default_value='trial_bag',
                               description='rosbag2 folder to record (must not exist)'),
+        DeclareLaunchArgument('realtime', default_value='false',
+                              description='SCHED_RR (chrt -r) for the image -> cmd_vel chain'),
         OpaqueFunction(function=_nodes),
     ])

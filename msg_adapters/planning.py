@@ -172,6 +172,28 @@ def diagnostics_to_ros(t_s: float, strategy: str, score_name: str, score: float,
     return msg
 
 
+#: DiagnosticStatus name of planner_node's start-up state (run_trial waits for READY).
+STARTUP_STATUS = 'planner_node: start-up'
+READY = 'ready'
+
+
+def startup_status_to_ros(t_s: float, ready: bool, kernels: str,
+                          name: str = STARTUP_STATUS) -> RosDiagnosticArray:
+    """
+    Return a DiagnosticArray with the start-up status: 'ready' or 'loading kernels'.
+
+    ``kernels``: what decides now (e.g. 'numba + scipy' or 'numpy + python dijkstra').
+    """
+    status = RosDiagnosticStatus(level=RosDiagnosticStatus.OK, name=name,
+                                 message=READY if ready else 'loading kernels',
+                                 hardware_id='tracker_planner')
+    status.values = [RosKeyValue(key='kernels', value=kernels)]
+    msg = RosDiagnosticArray()
+    msg.header.stamp = time_to_ros(max(t_s, 0.0))
+    msg.status = [status]
+    return msg
+
+
 def diagnostics_from_ros(msg: RosDiagnosticArray) -> dict[str, str]:
     """Return the key/values of the first status of a DiagnosticArray."""
     return {kv.key: kv.value for kv in msg.status[0].values} if msg.status else {}

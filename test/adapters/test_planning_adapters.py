@@ -58,3 +58,14 @@ def test_goal_path_score_and_diagnostics_round_trip():
     assert kv['strategy'] == 'x' and kv['score_name'] == 't_esc_s'
     assert float(kv['decision_time_ms']) == pytest.approx(2.1)
     assert float(kv['score']) == 3.25 and kv['n_candidates'] == '65'
+
+
+def test_startup_status_round_trip():
+    """planner_node's start-up status: 'loading kernels', then 'ready' (run_trial waits)."""
+    from msg_adapters.planning import READY, STARTUP_STATUS, startup_status_to_ros
+    loading = startup_status_to_ros(-1.0, False, 'numpy + python dijkstra')
+    ready = startup_status_to_ros(2.5, True, 'numba + scipy')
+    assert loading.status[0].name == ready.status[0].name == STARTUP_STATUS
+    assert loading.status[0].message != READY and ready.status[0].message == READY
+    assert diagnostics_from_ros(ready) == {'kernels': 'numba + scipy'}
+    assert (loading.header.stamp.sec, ready.header.stamp.sec) == (0, 2)

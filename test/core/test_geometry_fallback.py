@@ -6,6 +6,7 @@ A restarting planner decides with numpy until numba has loaded in the background
 agree exactly: predicates bit for bit, distances to 1e-12, decisions equal.
 """
 
+import math
 import os
 from pathlib import Path
 import subprocess
@@ -148,3 +149,49 @@ def test_deferred_planner_imports_neither_numba_nor_scipy_before_the_first_decis
                          timeout=120, cwd=str(REPO), env=env)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split('\n')[:2] == ['False False None', 'True True']
+
+
+def test_deferred_reach_guard_decides_without_scipy_then_loads_it():
+    """reach_guard's geodesic field: pure-Python Dijkstra until scipy loads in the background."""
+    code = '\n'.join([
+        'import sys',
+        'from tracker_planner.resources import resolve_scenario',
+        'from tracker_planner.scenario import load_scenario',
+        'from tracker_planner.strategies import geodesic, geometry, make_strategy, '
+        'ObserverState, TargetBelief',
+        'geometry.defer_kernels()',
+        'geodesic.defer_scipy()',
+        "sc = load_scenario(resolve_scenario('default'))",
+        "s = make_strategy('reach_guard', sc)",
+        'obs, tgt = ObserverState(sc.observer.start), TargetBelief(sc.target.start)',
+        'a = s.decide(obs, tgt, 0.0)',
+        "print('numba' in sys.modules, 'scipy' in sys.modules)",
+        'geometry.load_kernels_in_background().join()',
+        'geodesic.clear_field_caches()',
+        's.reset()',
+        'b = s.decide(obs, tgt, 0.0)',
+        'print(geodesic.load_scipy_done(), a.goal == b.goal, a.score == b.score)',
+    ])
+    env = {k: v for k, v in os.environ.items() if k != geo.NO_NUMBA_ENV}
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=120, cwd=str(REPO), env=env)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split('\n')[:2] == ['False False', 'True True True']
+
+
+@pytest.mark.parametrize('limit_m', [1.0, 3.0, math.inf])
+def test_python_dijkstra_matches_scipy_bit_for_bit(limit_m):
+    """The stand-in Dijkstra gives scipy's distances exactly, limit included."""
+    from tracker_planner.resources import resolve_scenario
+    from tracker_planner.scenario import load_scenario
+    from tracker_planner.strategies import geodesic
+    sc = load_scenario(resolve_scenario('default'))
+    gg = geodesic.GeodesicGrid(sc.workspace, sc.observer.radius, 0.15)
+    csgraph = geodesic.load_scipy()
+    rng = np.random.default_rng(3)
+    for node in rng.choice(gg._free_idx, 8):
+        ours = geodesic.dijkstra_py(gg._indptr.tolist(), gg._indices.tolist(),
+                                    gg._weights.tolist(), int(node), limit_m)
+        ref = csgraph.dijkstra(gg.graph, directed=True, indices=int(node), limit=limit_m)
+        assert np.isfinite(ours).sum() > 1
+        assert np.array_equal(ours, ref)

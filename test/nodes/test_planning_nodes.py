@@ -58,8 +58,11 @@ def test_planner_publishes_goal_plan_score_and_diagnostics(harness):
         probe.create_subscription(kind, topic, lambda m, t=topic: got.__setitem__(t, m),
                                   COMMAND_QOS)
     from diagnostic_msgs.msg import DiagnosticArray
+    # The decision's status (the start-up statuses before it say 'ready' or 'loading').
     probe.create_subscription(DiagnosticArray, '/diagnostics',
-                              lambda m: got.__setitem__('diag', m), COMMAND_QOS)
+                              lambda m: got.__setitem__('diag', m)
+                              if m.status and m.status[0].name == 'planner_node: decision'
+                              else None, COMMAND_QOS)
     pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
     pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
 

@@ -100,6 +100,7 @@ class Watcher:
                                       COMMAND_QOS)
         self.goal_wall_s: list = []
         self.goals: list = []        # (wall receive time, sim stamp s) of /planner/goal
+        self.goal_pub_s: list = []   # their DDS source timestamps (publish, wall clock s)
         self.node.create_subscription(PoseStamped, '/planner/goal', self._on_goal, COMMAND_QOS)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
@@ -108,9 +109,10 @@ class Watcher:
         self.speed_mps = abs(msg.twist.twist.linear.x)
         self.gt.append((_stamp_s(msg.header.stamp), self.speed_mps))
 
-    def _on_goal(self, msg) -> None:
+    def _on_goal(self, msg, info) -> None:
         self.goal_wall_s.append(time.time())
         self.goals.append((self.goal_wall_s[-1], _stamp_s(msg.header.stamp)))
+        self.goal_pub_s.append(info['source_timestamp'] * 1e-9)
 
     def wait_line(self, run, pattern: str, timeout_s: float = 30.0):
         """Like ``run.wait_line`` but spinning meanwhile (no goal waits in the queue)."""
@@ -139,10 +141,11 @@ class Watcher:
     def wait_goal_after(self, run, wall_s: float, timeout_s: float = 60.0,
                         min_stamp_s: float = -math.inf, sample=None):
         """
-        Spin until a /planner/goal arrives after ``wall_s``; return its wall time.
+        Spin until a /planner/goal *published* after ``wall_s`` arrives; return its publish time.
 
-        Only goals stamped after ``min_stamp_s`` (sim time) count: a goal the killed
-        planner sent just before its death, received late, is not the restarted one's.
+        Publish times are the DDS source timestamps (wall clock): a goal the killed
+        planner sent before its death never counts, however late it is received.
+        Only goals stamped after ``min_stamp_s`` (sim time) count as well.
         ``sample()`` is called between spins (e.g. to follow a process's CPU time).
         """
         deadline = time.monotonic() + timeout_s
@@ -150,7 +153,8 @@ class Watcher:
             self.executor.spin_once(timeout_sec=0.05)
             if sample is not None:
                 sample()
-            later = [t for t, stamp in self.goals if t > wall_s and stamp > min_stamp_s]
+            later = [p for (_, stamp), p in zip(self.goals, self.goal_pub_s)
+                     if p > wall_s and stamp > min_stamp_s]
             if later:
                 return later[0]
         return None
@@ -271,6 +275,18 @@ def _alive(pid: int) -> bool:
             return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
     except OSError:
         return False
+
+
+def _start_wall_s(pid: int) -> float:
+    """Return when process ``pid`` started (wall clock s, /proc: 1/CLK_TCK resolution)."""
+    try:
+        with open(f'/proc/{pid}/stat', encoding='utf-8') as f:
+            ticks = int(f.read().rsplit(')', 1)[1].split()[19])
+    except (OSError, IndexError, ValueError):
+        return math.nan
+    # starttime counts from boot (CLOCK_BOOTTIME); /proc/stat's btime is whole seconds.
+    age_s = time.clock_gettime(time.CLOCK_BOOTTIME) - ticks / os.sysconf('SC_CLK_TCK')
+    return time.time() - age_s
 
 
 def _cpu_s(pids) -> float:
@@ -401,14 +417,16 @@ def trial_b(tmp_path_factory):
             # into wall time), and the load it ran under.
             cpu = result['restart_cpu'] = []
             pids = result['respawned_pids']
+            result['restart_start_s'] = _start_wall_s(pids[0])
             result['goal_wall_s'] = watcher.wait_goal_after(
-                run, result['respawn_line'][0], min_stamp_s=kill_sim_s,
+                run, result['restart_start_s'], min_stamp_s=kill_sim_s,
                 sample=lambda: cpu.append((time.time(), _cpu_s(pids))))
             result['restart_cpu_s'] = _cpu_s(pids)
             result['load'] = os.getloadavg()
         watcher.wait_sim_for(run, 3.0)
         result['cmd_wall_s'] = list(watcher.cmd_wall_s)
         result['goal_wall_s_all'] = list(watcher.goal_wall_s)
+        result['goal_pub_s_all'] = list(watcher.goal_pub_s)
         result['recorder'] = run.kill_node('recorder_node')
         result['code'] = run.finish()
     finally:
@@ -531,14 +549,18 @@ def test_respawn_restarts_planner_and_tracking_resumes(trial_b):
     old_pid, kill_ns = trial_b['planner']
     assert old_pid not in trial_b['respawned_pids']
     assert trial_b.get('goal_wall_s'), 'no /planner/goal after the restart:\n' + run.text()
-    restart_wall_s = trial_b['respawn_line'][0]
+    # From the restarted process's start to the publish time of its first goal (both
+    # wall clock: /proc and the DDS source timestamp; receive times would add the
+    # watcher's own scheduling delays, and could count a late goal of the dead planner).
+    restart_wall_s = trial_b['restart_start_s']
     resume_s = trial_b['goal_wall_s'] - restart_wall_s
     kill_wall_s = kill_ns * 1e-9
-    gap = [t for t in trial_b['goal_wall_s_all'] if kill_wall_s + 0.2 < t < restart_wall_s]
+    gap = [t for t in trial_b['goal_pub_s_all'] if kill_wall_s + 0.01 < t < restart_wall_s]
     cmds = [t for t in trial_b['cmd_wall_s'] if t > trial_b['goal_wall_s']]
     ready_wall_s, ready_cpu_s = _ready(trial_b)
-    print(f'\nFIGURE planner respawn: first /planner/goal {resume_s:.2f} s (wall) after the '
-          f'restart; {len(gap)} goals between kill and restart; {len(cmds)} controller '
+    print(f'\nFIGURE planner respawn: first /planner/goal published {resume_s:.2f} s (wall) '
+          f'after the restarted process started ({trial_b["restart_start_s"] - kill_wall_s:.2f}'
+          f' s after the kill); {len(gap)} goals between kill and restart; {len(cmds)} controller '
           f'commands after it; the restarted planner was up (its start line) '
           f'{ready_wall_s - restart_wall_s:.2f} s after the restart with {ready_cpu_s:.2f} s '
           f'CPU, and had used {trial_b.get("restart_cpu_s", math.nan):.2f} s CPU at its '

@@ -19,6 +19,7 @@ from tracker_planner.trial.bag import iter_raw, jazzy_typestore
 from tracker_planner.trial.metrics import EXPECTED_TOPICS
 import yaml
 
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 DURATION_S = 15.0
 VISIBLE_AT_LEAST = 0.8
 #: Nominal rate of each topic (Hz of simulated time, from the params files and the sim_node
@@ -160,10 +161,63 @@ def test_full_trial_records_every_topic_and_cleans_up(tmp_path):
         counts[topic] = counts.get(topic, 0) + 1
     assert counts == summary['topic_counts']
 
+    # The image -> cmd_vel chain ran under SCHED_RR where the system allows it, else
+    # run_trial said why (and the nodes kept the normal scheduler).
+    usage = summary['trial']['usage']
+    chain = {n.fqn: n.rt_priority for n in load_trial_config()['nodes'] if n.rt_priority}
+    if _realtime_allowed():
+        assert 'SCHED_RR for' in res.stderr
+        assert {f: usage[f]['rt_priority'] for f in chain if f in usage} == \
+            {f: p for f, p in chain.items() if f in usage}
+        assert all(usage[f]['rt_priority'] == 0 for f in usage if f not in chain)
+    else:
+        assert 'no real-time scheduling' in res.stderr
+
     # The observer moved and kept the target in sight on this easy scenario.
     assert summary['observer_distance_m'] > 0.5
     assert summary['visible_fraction'] >= VISIBLE_AT_LEAST
     assert summary['tracking_rmse_m'] is not None and summary['tracking_rmse_m'] < 1.0
+
+
+def _realtime_allowed() -> bool:
+    import resource
+    soft = resource.getrlimit(resource.RLIMIT_RTPRIO)[0]
+    return os.geteuid() == 0 or soft == resource.RLIM_INFINITY or soft >= 99
+
+
+def test_rt_priority_out_of_range_is_refused(tmp_path):
+    from tracker_planner.errors import InputError
+    cfg = yaml.safe_load(open(os.path.join(REPO, 'config', 'trial.yaml'), encoding='utf-8'))
+    cfg['nodes'][0]['rt_priority'] = 120
+    path = tmp_path / 'trial.yaml'
+    path.write_text(yaml.safe_dump(cfg))
+    with pytest.raises(InputError, match=r'trial\.yaml: nodes: /recorder_node: rt_priority '
+                                         r'must be an integer in \[0, 99\]'):
+        load_trial_config(str(path))
+
+
+def test_set_realtime_covers_every_thread_or_says_why():
+    from tracker_planner.commands.run_trial import _set_normal, set_realtime
+    assert 'cannot list its threads' in (set_realtime(2**22 + 12345, 5) or '')
+    code = 'import threading, time; threading.Thread(target=time.sleep, args=(30,)).start(); ' \
+           'print(1, flush=True); time.sleep(30)'
+    child = subprocess.Popen([sys.executable, '-c', code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert child.stdout.readline().strip() == '1'
+        problem = set_realtime(child.pid, 7)
+        tids = [int(t) for t in os.listdir(f'/proc/{child.pid}/task')]
+        assert len(tids) >= 2
+        policies = {os.sched_getscheduler(t) for t in tids}
+        if problem is None:
+            assert policies == {os.SCHED_RR}
+            assert {os.sched_getparam(t).sched_priority for t in tids} == {7}
+            _set_normal(child.pid)
+            assert {os.sched_getscheduler(t) for t in tids} == {os.SCHED_OTHER}
+        else:
+            assert not _realtime_allowed() and policies == {os.SCHED_OTHER}
+    finally:
+        child.kill()
+        child.wait()
 
 
 def test_overwrite_removes_only_what_a_trial_writes(tmp_path):

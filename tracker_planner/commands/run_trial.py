@@ -48,6 +48,14 @@ class NodeSpec:
     #: Niceness added in the child (os.nice, no root needed): nodes outside the
     #: image -> cmd_vel chain yield the CPU to it on a busy machine.
     nice: int = 0
+    #: SCHED_RR priority (1-99) of the image -> cmd_vel chain, 0 for the normal
+    #: scheduler. Set on every thread once the graph is up (after the start-up
+    #: imports), at spawn for a restarted node; needs CAP_SYS_NICE or an rtprio
+    #: rlimit, else the node keeps its niceness (one warning). --no-realtime: off.
+    rt_priority: int = 0
+    #: A /diagnostics status name the node reports 'ready' under once its start-up is
+    #: done (planner_node: numba and scipy loaded); the clock starts after it.
+    ready_status: str = ''
     #: Parameter overrides on top of config/<name>.yaml (the trial's own settings win).
     params: dict = field(default_factory=dict, hash=False, compare=False)
 
@@ -75,9 +83,15 @@ class Child:
     pids: list[int] = field(default_factory=list)
     boost_until: float = 0.0
 
-    def start(self, env: dict) -> None:
-        """Start (or restart) the process in its own session, logging to its file."""
+    def start(self, env: dict, realtime: bool = False) -> None:
+        """
+        Start (or restart) the process in its own session, logging to its file.
+
+        ``realtime``: start it under SCHED_RR at ``spec.rt_priority`` (a
+        restarted chain node; failing that, the niceness boost below).
+        """
         nice = int(self.spec.nice)
+        rt = int(self.spec.rt_priority) if realtime else 0
         # A restarted node starts RESPAWN_BOOST niceness steps ahead of its peers for
         # RESPAWN_BOOST_S (issue 8: resume within 2 s on a busy machine); check_children
         # then renices it back. A negative niceness needs CAP_SYS_NICE: else no boost.
@@ -86,6 +100,13 @@ class Child:
 
         def preexec() -> None:
             _die_with_parent()
+            if rt:
+                try:
+                    os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(rt))
+                    os.nice(nice)
+                    return
+                except OSError:
+                    pass
             try:
                 os.nice(nice - boost)
             except OSError:
@@ -160,6 +181,10 @@ def load_trial_config(path: Optional[str] = None) -> dict:
         raise InputError(f'{src}: cannot read the trial settings ({exc})') from None
     if not cfg['nodes']:
         raise InputError(f'{src}: nodes: empty list')
+    for spec in cfg['nodes']:
+        if not isinstance(spec.rt_priority, int) or not 0 <= spec.rt_priority <= 99:
+            raise InputError(f'{src}: nodes: {spec.fqn}: rt_priority must be an integer in '
+                             f'[0, 99] (0: normal scheduler), got {spec.rt_priority!r}')
     return cfg
 
 
@@ -184,6 +209,9 @@ def build_parser() -> ArgumentParser:
                    help='restart a node that dies (sim_node and recorder_node end the trial)')
     p.add_argument('--domain-id', type=int, default=None, metavar='N',
                    help='ROS_DOMAIN_ID to use (default: a fresh random one in 1..101)')
+    p.add_argument('--no-realtime', action='store_true',
+                   help='keep the image -> cmd_vel chain on the normal scheduler (default: '
+                        'SCHED_RR when permitted, config/trial.yaml realtime)')
     p.add_argument('--no-plot', action='store_true', help='skip trial.png')
     p.add_argument('--gif', action='store_true', help='also write an animated trial.gif')
     p.add_argument('--config', default=None, help='trial settings YAML (default '
@@ -356,6 +384,9 @@ class Trial:
         self.out = out
         self.bag_dir = out / 'bag'
         self.respawn = respawn
+        #: SCHED_RR for the chain nodes (trial.yaml ``realtime``, run_trial --no-realtime);
+        #: False after the first refusal.
+        self.realtime = bool(settings.get('realtime', False))
         self.env = dict(os.environ)
         self.env['ROS_DOMAIN_ID'] = str(settings['domain_id'])
         self.env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -389,6 +420,9 @@ class Trial:
             if not self.wait_for_graph(order):
                 return EXIT_TRIAL_FAILED
             self.wait_for_recorder()
+            if not self.wait_for_ready(order):
+                return EXIT_TRIAL_FAILED
+            self.apply_realtime(order)
             if not self.start_clock() or not self.wait_for_clock():
                 return EXIT_TRIAL_FAILED
             self.monitor.spin_once(0.0)
@@ -427,6 +461,59 @@ class Trial:
                 self.failure = (f'nodes not in the graph after {timeout_s:g} s: '
                                 f'{", ".join(missing)} (see {self.out / "logs"})')
                 return False
+
+    def wait_for_ready(self, group: list[Child]) -> bool:
+        """
+        Wait (bounded) for every ``ready_status`` of the group to say 'ready'.
+
+        A planner still loading its kernels when the clock starts would decide
+        its first images slowly (the loading holds the GIL). After the timeout
+        the trial starts anyway, with a warning.
+        """
+        waiting = {c.spec.ready_status: c for c in group if c.spec.ready_status}
+        if not waiting:
+            return True
+        deadline = time.monotonic() + float(self.settings['startup_timeout_s'])
+        while True:
+            self.monitor.spin_once(0.1)
+            if not self.check_children():
+                return False
+            missing = [n for n in waiting if not self.monitor.ready(n)]
+            if not missing:
+                return True
+            if time.monotonic() > deadline:
+                say('warning: not ready after '
+                    f'{self.settings["startup_timeout_s"]:g} s: '
+                    + ', '.join(f'{waiting[n].spec.fqn} ({n}: '
+                                f'{self.monitor.status.get(n, "no status")})' for n in missing)
+                    + '; starting the clock anyway')
+                return True
+
+    def apply_realtime(self, group: list[Child]) -> None:
+        """
+        Give the chain nodes (``rt_priority`` > 0) SCHED_RR before the clock starts.
+
+        Only now, after their start-up (imports, caches): a busy real-time
+        start-up would take the CPU from everything else. Warns once, naming
+        the reason, when the system refuses; the nodes then keep their niceness.
+        """
+        if not self.realtime:
+            return
+        chain = [c for c in group if c.spec.rt_priority > 0 and c.alive()]
+        for child in chain:
+            problem = set_realtime(child.proc.pid, int(child.spec.rt_priority))
+            if problem:
+                self.realtime = False
+                say(f'warning: no real-time scheduling for the image -> cmd_vel chain '
+                    f'({child.spec.fqn}: {problem}; needs CAP_SYS_NICE or `ulimit -r`): '
+                    'the chain runs at niceness 0, with higher latency on a busy machine '
+                    '(docs/benchmarks.md)')
+                for done in chain[:chain.index(child)]:
+                    _set_normal(done.proc.pid)
+                return
+        if chain:
+            say('SCHED_RR for ' + ', '.join(f'{c.spec.fqn} ({c.spec.rt_priority})'
+                                            for c in chain))
 
     def wait_for_recorder(self) -> None:
         """Wait (bounded) until the recorder subscribes to every published topic."""
@@ -520,7 +607,7 @@ class Trial:
                 child.restarts += 1
                 say(f'{child.spec.fqn} died (exit code {code}); respawning '
                     f'(restart {child.restarts})')
-                child.start(self.env)
+                child.start(self.env, realtime=self.realtime and child.spec.rt_priority > 0)
             elif not child.reported:
                 child.reported = True
                 say(f'warning: {child.spec.fqn} died (exit code {code}); the trial goes on '
@@ -550,7 +637,7 @@ class Trial:
                 continue
             row = {'cpu_s': round((int(fields[11]) + int(fields[12])) / tick, 2),
                    'rss_mb': round(int(fields[21]) * page_mb, 1), 'nice': int(fields[16]),
-                   'pid': pid}
+                   'rt_priority': int(fields[37]) if len(fields) > 37 else 0, 'pid': pid}
             row.update(_schedstat(pid))
             out[child.spec.fqn] = row
         return out
@@ -597,6 +684,19 @@ class Trial:
                     say(f'{child.spec.fqn} (pid {child.proc.pid}) did not exit')
 
 
+def _set_normal(pid: int) -> None:
+    """Put every thread of process ``pid`` back under SCHED_OTHER."""
+    try:
+        tids = [int(t) for t in os.listdir(f'/proc/{pid}/task')]
+    except OSError:
+        return
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_OTHER, os.sched_param(0))
+        except OSError:
+            pass
+
+
 def _renice(pid: int, nice: int) -> None:
     """Set the niceness of every thread of process ``pid`` (Linux: nice is per thread)."""
     try:
@@ -608,6 +708,35 @@ def _renice(pid: int, nice: int) -> None:
             os.setpriority(os.PRIO_PROCESS, tid, nice)
         except OSError:
             pass
+
+
+def set_realtime(pid: int, priority: int) -> Optional[str]:
+    """
+    Put every thread of process ``pid`` under SCHED_RR at ``priority``.
+
+    Linux schedules threads: the executor's and the DDS receive threads all
+    need it (threads started later inherit it). Returns None, or the reason it
+    could not (e.g. no CAP_SYS_NICE), leaving the process as it was.
+    """
+    try:
+        tids = [int(t) for t in os.listdir(f'/proc/{pid}/task')]
+    except OSError as exc:
+        return f'cannot list its threads ({exc.strerror})'
+    done = []
+    for tid in tids:
+        try:
+            os.sched_setscheduler(tid, os.SCHED_RR, os.sched_param(priority))
+            done.append(tid)
+        except ProcessLookupError:
+            continue  # the thread ended meanwhile
+        except OSError as exc:
+            for t in done:  # all or nothing
+                try:
+                    os.sched_setscheduler(t, os.SCHED_OTHER, os.sched_param(0))
+                except OSError:
+                    pass
+            return exc.strerror or str(exc)
+    return None
 
 
 def _schedstat(pid: int) -> dict[str, float]:
@@ -666,6 +795,8 @@ def main(argv=None) -> int:
                        ('real_time_factor', args.real_time_factor), ('seed', args.seed)):
         if value is not None:
             settings[key] = value
+    if args.no_realtime:
+        settings['realtime'] = False
     if not 0 <= int(settings['seed']) < 2**31:
         raise InputError(f'--seed: must be in [0, 2^31), got {settings["seed"]}')
     if not 0 < float(settings['duration_s']) <= 1e6:

@@ -31,16 +31,19 @@ parameter; keys under other strategies' names are ignored.
 from __future__ import annotations
 
 from dataclasses import replace
+import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
 from geometry_msgs.msg import PoseStamped as RosPoseStamped
 from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovarianceStamped
 from msg_adapters.planning import (belief_from_ros, diagnostics_to_ros, goal_to_ros,
-                                   observer_from_ros, path_to_ros, score_to_ros)
+                                   observer_from_ros, path_to_ros, score_to_ros,
+                                   startup_status_to_ros)
 from nav_msgs.msg import Odometry as RosOdometry
 from nav_msgs.msg import Path as RosPath
 from rcl_interfaces.msg import ParameterDescriptor
+import rclpy.clock
 from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from std_msgs.msg import Bool as RosBool
@@ -49,7 +52,8 @@ from tracker_planner.errors import InputError
 from tracker_planner.nodes.common import COMMAND_QOS, declare, spin_node, warn_throttled
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
-from tracker_planner.strategies import geometry, make_strategy, ObserverState, TargetBelief
+from tracker_planner.strategies import (geodesic, geometry, make_strategy, ObserverState,
+                                        TargetBelief)
 from tracker_planner.strategies.base import strategy_defaults
 
 #: Descriptions of common strategy-specific keys (others get a generic one).
@@ -160,10 +164,14 @@ class PlannerNode(Node):
             params['horizon_s'] = horizon
         if vt > 0:
             params['target_speed_mps'] = vt
-        # Decide with the numpy geometry until the first goal is out, then load numba in
-        # the background (~1.2 s CPU a restarted planner must not wait for; issue 8).
+        # Decide with the numpy geometry and the pure-Python Dijkstra until numba's kernels
+        # and scipy are loaded in the background (~1.6 s CPU a restarted planner must not
+        # wait for; issue 8): see _load_kernels.
         geometry.defer_kernels()
+        geodesic.defer_scipy()
         self._kernels_pending = True
+        self._first_goal = threading.Event()
+        self._estimate_seen = False
         try:
             extra = declare_strategy_params(self, self.strategy_name)
             if extra:
@@ -181,6 +189,37 @@ class PlannerNode(Node):
         self.timer = self.create_timer(self.fallback_s, self.on_timer)
         self.get_logger().info(f'planner_node: strategy {self.strategy_name} on '
                                f'{self.scenario.name}')
+        # Until its first decision the planner says on /diagnostics (wall-clock timer: the
+        # sim clock may be paused) whether it is still loading: run_trial starts the clock
+        # only once it is ready, so no decision of a fresh trial waits for the loading.
+        self._ready = False
+        self._status_timer = self.create_timer(
+            self.STATUS_PERIOD_S, self._publish_startup,
+            clock=rclpy.clock.Clock(clock_type=rclpy.clock.ClockType.STEADY_TIME))
+        threading.Thread(target=self._load_kernels, name='kernel-loader', daemon=True).start()
+
+    #: Wall seconds between start-up statuses.
+    STATUS_PERIOD_S = 0.25
+
+    def _publish_startup(self) -> None:
+        kernels = ('numba' if geometry.kernels() is not None else 'numpy') + ' + ' + \
+            ('scipy' if geodesic.load_scipy_done() else 'python dijkstra')
+        self.pub_diag.publish(startup_status_to_ros(self.now_s(), self._ready, kernels))
+
+    #: Wall seconds after start-up without an estimate after which the planner is idle.
+    IDLE_START_S = 0.3
+
+    def _load_kernels(self) -> None:
+        # Load the kernels when they cannot delay a decision (their import holds the GIL
+        # for ~1 s): at once when no estimate came within IDLE_START_S of the start (a
+        # fresh trial: its clock starts later), else after the first goal (a restarted
+        # planner, whose inputs are waiting: it decides with numpy first).
+        if not self._first_goal.wait(self.IDLE_START_S) and self._estimate_seen:
+            self._first_goal.wait()
+        loader = geometry.load_kernels_in_background()
+        if loader is not None:
+            loader.join()
+        self._ready = True
 
     def _warm_up(self) -> None:
         # Compile kernels and build grids now, not in the first decision.
@@ -203,6 +242,7 @@ class PlannerNode(Node):
         """Keep the latest valid target estimate."""
         if not self._frame_ok('/target/estimate', msg.header.frame_id):
             return
+        self._estimate_seen = True
         try:
             self.belief = belief_from_ros(msg)
         except ValueError as exc:
@@ -264,7 +304,8 @@ class PlannerNode(Node):
                                                  decision.score, dt, decision.n_candidates))
         if self._kernels_pending:
             self._kernels_pending = False
-            geometry.load_kernels_in_background()
+            self._first_goal.set()
+            self._status_timer.cancel()
 
 
 def main(args=None) -> int:

@@ -2,7 +2,8 @@
 The node run_trial uses to watch a trial: the node graph and the simulated clock.
 
 Not a stand-alone executable: run_trial builds it in its own private context.
-It reads the graph (``get_node_names_and_namespaces``) and /clock, and sets
+It reads the graph (``get_node_names_and_namespaces``), /clock and the
+/diagnostics statuses (a node's start-up state), and sets
 a node's parameter (the SetParameters service) to start sim_node's clock.
 """
 
@@ -11,13 +12,14 @@ from __future__ import annotations
 import time
 from typing import Callable, Iterable, Optional
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
-from tracker_planner.nodes.common import CLOCK_QOS
+from tracker_planner.nodes.common import CLOCK_QOS, COMMAND_QOS
 
 
 class TrialMonitor:
@@ -31,12 +33,25 @@ class TrialMonitor:
         self.clock_s: Optional[float] = None
         self.clock_count = 0
         self.node.create_subscription(Clock, '/clock', self._on_clock, CLOCK_QOS)
+        #: The latest message of every /diagnostics status name (e.g. start-up states).
+        self.status: dict[str, str] = {}
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                      COMMAND_QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
     def _on_clock(self, msg: Clock) -> None:
         self.clock_s = msg.clock.sec + msg.clock.nanosec * 1e-9
         self.clock_count += 1
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            self.status[status.name] = status.message
+
+    def ready(self, status_name: str) -> bool:
+        """Return True once the status named ``status_name`` has said 'ready'."""
+        from msg_adapters.planning import READY
+        return self.status.get(status_name) == READY
 
     def spin_once(self, timeout_s: float) -> None:
         """Process pending callbacks, waiting at most ``timeout_s``."""

@@ -3,8 +3,13 @@ Geodesic (shortest free path) distance fields on a grid, for strategies.
 
 ``GeodesicGrid(scenario, radius, resolution)`` builds, once per workspace, the
 8-connected graph of free grid nodes (a disc of ``radius`` centred on the node is
-free, ``visibility.free_mask``); ``field(source)`` runs Dijkstra (scipy) from the
-node nearest the source and returns distances in metres, +inf where unreachable.
+free, ``visibility.free_mask``); ``field(source)`` runs Dijkstra from the node
+nearest the source and returns distances in metres, +inf where unreachable.
+Dijkstra is scipy's (csgraph, C); after ``defer_scipy()`` (a restarted planner:
+the scipy import costs ~0.4 s of CPU before its first goal) a pure-Python heap
+Dijkstra on the same CSR graph stands in until ``load_scipy()`` has run, e.g.
+in the background. Both give the same distances, bit for bit: a node's
+distance is the minimum of ``d[u] + w`` over its settled neighbours either way.
 Distances overestimate the true geodesic by at most ~8% (8-connectivity) plus one
 cell; ``lookup`` reads the field at arbitrary points (nearest free node).
 """
@@ -13,13 +18,13 @@ from __future__ import annotations
 
 from collections import OrderedDict
 import functools
+import heapq
 import math
+import threading
 from typing import Optional
 import weakref
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import dijkstra
 from tracker_planner.scenario import Workspace
 from tracker_planner.visibility import free_mask, Grid
 
@@ -30,6 +35,73 @@ FIELD_CACHE = 256
 LIMITS_M = (3.0, math.inf)
 #: Every GeodesicGrid alive (for clear_field_caches).
 _GRIDS: 'weakref.WeakSet[GeodesicGrid]' = weakref.WeakSet()
+#: scipy.sparse.csgraph once imported (load_scipy), and whether to wait for it.
+_CSGRAPH = None
+_DEFERRED = False
+_LOCK = threading.Lock()
+
+
+def defer_scipy() -> None:
+    """Use the pure-Python Dijkstra until ``load_scipy`` (e.g. in the background) has run."""
+    global _DEFERRED
+    _DEFERRED = True
+
+
+def load_scipy():
+    """Import scipy's csgraph (blocking, ~0.4 s CPU); return it, or None without scipy."""
+    global _CSGRAPH
+    with _LOCK:
+        if _CSGRAPH is None:
+            try:
+                from scipy.sparse import csgraph
+            except ImportError:  # pragma: no cover - scipy is a declared dependency
+                return None
+            _CSGRAPH = csgraph
+    return _CSGRAPH
+
+
+#: Directed edges above which the pure-Python Dijkstra (~0.3 µs per edge) would
+#: cost more than importing scipy: such graphs load scipy even when deferred.
+PY_MAX_EDGES = 100_000
+
+
+def load_scipy_done() -> bool:
+    """Return True once ``load_scipy`` has imported scipy's csgraph."""
+    return _CSGRAPH is not None
+
+
+def _csgraph(n_edges: int = 0):
+    if _DEFERRED and n_edges <= PY_MAX_EDGES:
+        return _CSGRAPH
+    return load_scipy()
+
+
+def dijkstra_py(indptr, indices, weights, source: int, limit_m: float = math.inf) -> np.ndarray:
+    """
+    Return Dijkstra distances from ``source`` on a CSR graph (Python lists), as scipy's.
+
+    Distances above ``limit_m`` are +inf (scipy's ``limit``). A heap of
+    (distance, node) with lazy deletion; ~0.3 µs per edge (8 ms for the default
+    scenario's 0.15 m grid, 27,000 edges).
+    """
+    inf = math.inf
+    dist = [inf] * (len(indptr) - 1)
+    dist[source] = 0.0
+    done = bytearray(len(dist))
+    heap = [(0.0, source)]
+    pop, push = heapq.heappop, heapq.heappush
+    while heap:
+        d, u = pop(heap)
+        if done[u]:
+            continue
+        done[u] = 1
+        for k in range(indptr[u], indptr[u + 1]):
+            v = indices[k]
+            nd = d + weights[k]
+            if nd < dist[v] and nd <= limit_m:
+                dist[v] = nd
+                push(heap, (nd, v))
+    return np.array(dist)
 
 
 class GeodesicGrid:
@@ -51,8 +123,14 @@ class GeodesicGrid:
             w.append(np.full(int(ok.sum()), h * math.hypot(dx, dy)))
         n = ny * nx
         r, c, ww = np.concatenate(rows), np.concatenate(cols), np.concatenate(w)
-        ij = (np.concatenate([r, c]), np.concatenate([c, r]))
-        self.graph = coo_matrix((np.concatenate([ww, ww]), ij), shape=(n, n)).tocsr()
+        # Both directions of every edge, in CSR order (by source node).
+        src, dst, wt = np.concatenate([r, c]), np.concatenate([c, r]), np.concatenate([ww, ww])
+        order = np.lexsort((dst, src))
+        self._indices, self._weights = dst[order].astype(np.int32), wt[order]
+        self._indptr = np.searchsorted(src[order], np.arange(n + 1)).astype(np.int32)
+        self._n = n
+        self._graph = None   # scipy csr_matrix, built on first use
+        self._py_graph = None  # the same as Python lists, for dijkstra_py
         self._xy = self.grid.node_xy().reshape(-1, 2)
         self._free_xy = self._xy[self.free.ravel()]
         self._free_idx = np.flatnonzero(self.free.ravel())
@@ -86,15 +164,33 @@ class GeodesicGrid:
         if hit is not None and hit[1] >= limit_m:
             self._fields.move_to_end(node)
             return hit
-        # The graph holds both directions of every edge, so the directed search is the
-        # undirected one without scipy converting the matrix on each call.
-        d = dijkstra(self.graph, directed=True, indices=node, limit=limit_m)
+        d = self._dijkstra(node, limit_m)
         d.setflags(write=False)
         self._fields[node] = (d, limit_m)
         self._fields.move_to_end(node)
         if len(self._fields) > FIELD_CACHE:
             self._fields.popitem(last=False)
         return d, limit_m
+
+    @property
+    def graph(self):
+        """Return the graph as a scipy CSR matrix (imports scipy)."""
+        if self._graph is None:
+            from scipy.sparse import csr_matrix
+            self._graph = csr_matrix((self._weights, self._indices, self._indptr),
+                                     shape=(self._n, self._n))
+        return self._graph
+
+    def _dijkstra(self, node: int, limit_m: float) -> np.ndarray:
+        csgraph = _csgraph(len(self._indices))
+        if csgraph is not None:
+            # The graph holds both directions of every edge, so the directed search is
+            # the undirected one without scipy converting the matrix on each call.
+            return csgraph.dijkstra(self.graph, directed=True, indices=node, limit=limit_m)
+        if self._py_graph is None:
+            self._py_graph = (self._indptr.tolist(), self._indices.tolist(),
+                              self._weights.tolist())
+        return dijkstra_py(*self._py_graph, node, limit_m)
 
     def field(self, source, limit_m: float = np.inf) -> np.ndarray:
         """Return geodesic distances (ny, nx) from ``source``; +inf beyond ``limit_m``."""

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import functools
-import importlib
 import math
 import os
 import threading
@@ -135,25 +134,21 @@ def load_kernels():
     return _KERNELS
 
 
-#: Modules the strategies import lazily (search mode: scipy's Dijkstra), preloaded by
-#: ``load_kernels_in_background`` so a first lost target does not pay for the import.
-PRELOAD = ('tracker_planner.strategies.geodesic',)
-
-
-def load_kernels_in_background(preload=PRELOAD) -> Optional[threading.Thread]:
+def load_kernels_in_background() -> Optional[threading.Thread]:
     """
-    Start a daemon thread running ``load_kernels()``, then importing ``preload``.
+    Start a daemon thread running ``load_kernels()``, then ``geodesic.load_scipy()``.
 
-    Returns the thread, or None when the kernels are loaded already.  The numpy
-    paths stay in use until the kernels are ready, so callers never wait.
+    Returns the thread, or None when both are loaded already.  The numpy (and
+    pure-Python Dijkstra) paths stay in use until they are ready, so callers
+    never wait; a first lost target (search mode) then finds scipy loaded.
     """
-    if _KERNELS is not None:
+    from tracker_planner.strategies import geodesic
+    if _KERNELS is not None and geodesic.load_scipy_done():
         return None
 
     def run():
         load_kernels()
-        for name in preload:
-            importlib.import_module(name)
+        geodesic.load_scipy()
     thread = threading.Thread(target=run, name='numba-kernels', daemon=True)
     thread.start()
     return thread

@@ -27,6 +27,8 @@ shutdown_timeout_s: 5.0        # wall seconds per escalation step (SIGINT, SIGTE
 #   start-up is done; the clock starts only then (the planner loads numba and scipy
 #   in the background: a decision meanwhile waits for the GIL).
 # params: parameter overrides on top of config/<name>.yaml (optional).
+# restart_params: more overrides for a process restarted by --respawn (the planner then
+#   decides at once with numpy, and loads numba and scipy after its first goal).
 nodes:
   - {name: recorder_node, namespace: /, critical: true, nice: 2}
   - {name: gui_node, namespace: /, nice: 10}
@@ -36,7 +38,8 @@ nodes:
   - {name: calibration_node, namespace: /, nice: 10}
   - {name: localizer_node, namespace: /, rt_priority: 11}
   - {name: tracker_node, namespace: /, rt_priority: 12}
-  - {name: planner_node, namespace: /, rt_priority: 13, ready_status: 'planner_node: start-up'}
+  - {name: planner_node, namespace: /, rt_priority: 13, ready_status: 'planner_node: start-up',
+     restart_params: {preload_kernels: false}}
   - {name: controller_node, namespace: /, rt_priority: 14}
   # sim_node: /clock and the stepping timer at 50 Hz, odometry and ground truth at 25 Hz
   # (sim_node.yaml: 100/50 Hz): every use_sim_time node wakes for each /clock, and

@@ -58,6 +58,8 @@ class NodeSpec:
     ready_status: str = ''
     #: Parameter overrides on top of config/<name>.yaml (the trial's own settings win).
     params: dict = field(default_factory=dict, hash=False, compare=False)
+    #: More overrides for a restarted process (--respawn), e.g. a faster start-up.
+    restart_params: dict = field(default_factory=dict, hash=False, compare=False)
 
     @property
     def fqn(self) -> str:
@@ -77,6 +79,8 @@ class Child:
     spec: NodeSpec
     cmd: list[str]
     log_path: Path
+    #: The command of a restart (spec.restart_params on top); None: cmd.
+    restart_cmd: Optional[list[str]] = None
     proc: Optional[subprocess.Popen] = None
     restarts: int = 0
     reported: bool = False
@@ -111,8 +115,9 @@ class Child:
                 os.nice(nice - boost)
             except OSError:
                 os.nice(nice)
+        cmd = self.restart_cmd if self.restarts and self.restart_cmd else self.cmd
         with open(self.log_path, 'ab') as log:
-            self.proc = subprocess.Popen(self.cmd, stdin=subprocess.DEVNULL, stdout=log,
+            self.proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=log,
                                          stderr=subprocess.STDOUT, env=env,
                                          start_new_session=True, preexec_fn=preexec)
         self.pids.append(self.proc.pid)
@@ -391,8 +396,12 @@ class Trial:
         self.env['ROS_DOMAIN_ID'] = str(settings['domain_id'])
         self.env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
         self.env['PYTHONUNBUFFERED'] = '1'
-        self.children = [Child(n, node_command(n, node_params(n, settings, self.bag_dir)),
-                               out / 'logs' / f'{n.label}.log') for n in nodes]
+        self.children = []
+        for n in nodes:
+            params = node_params(n, settings, self.bag_dir)
+            self.children.append(Child(
+                n, node_command(n, params), out / 'logs' / f'{n.label}.log',
+                node_command(n, {**params, **n.restart_params}) if n.restart_params else None))
         self.failure: Optional[str] = None
         self.monitor = None
         self.final_usage: dict = {}

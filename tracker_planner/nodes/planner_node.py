@@ -141,6 +141,11 @@ class PlannerNode(Node):
         self.max_age_s = float(declare(self, 'pose_timeout_s', 2.0,
                                        'Do not plan from an observer pose older than this (s).'))
         self.frame_id = str(declare(self, 'frame_id', 'map', 'Frame of inputs and outputs.'))
+        self.preload = bool(declare(
+            self, 'preload_kernels', True,
+            "Load numba's kernels and scipy in the background at start-up, then say 'ready' "
+            "on /diagnostics (true); or only after the first goal (false: a restarted "
+            'planner decides at once with numpy and a pure-Python Dijkstra).'))
         self.belief = None
         self.seen_belief = None   # the estimate of the last image that saw the target
         self.observer = None
@@ -171,7 +176,6 @@ class PlannerNode(Node):
         geodesic.defer_scipy()
         self._kernels_pending = True
         self._first_goal = threading.Event()
-        self._estimate_seen = False
         try:
             extra = declare_strategy_params(self, self.strategy_name)
             if extra:
@@ -206,20 +210,21 @@ class PlannerNode(Node):
             ('scipy' if geodesic.load_scipy_done() else 'python dijkstra')
         self.pub_diag.publish(startup_status_to_ros(self.now_s(), self._ready, kernels))
 
-    #: Wall seconds after start-up without an estimate after which the planner is idle.
-    IDLE_START_S = 0.3
-
     def _load_kernels(self) -> None:
-        # Load the kernels when they cannot delay a decision (their import holds the GIL
-        # for ~1 s): at once when no estimate came within IDLE_START_S of the start (a
-        # fresh trial: its clock starts later), else after the first goal (a restarted
-        # planner, whose inputs are waiting: it decides with numpy first).
-        if not self._first_goal.wait(self.IDLE_START_S) and self._estimate_seen:
+        # Their import holds the GIL for ~1 s, so a decision meanwhile waits: at start-up
+        # (preload_kernels; run_trial starts the clock once this planner says 'ready'), or
+        # after the first goal (a restarted planner, whose inputs are flowing; issue 8).
+        when = 'at start-up'
+        if not self.preload:
             self._first_goal.wait()
+            when = 'after the first goal'
+        t0 = time.monotonic()
         loader = geometry.load_kernels_in_background()
         if loader is not None:
             loader.join()
         self._ready = True
+        self.get_logger().info(f'planner_node: kernels loaded ({when}) in '
+                               f'{time.monotonic() - t0:.2f} s')
 
     def _warm_up(self) -> None:
         # Compile kernels and build grids now, not in the first decision.
@@ -242,7 +247,6 @@ class PlannerNode(Node):
         """Keep the latest valid target estimate."""
         if not self._frame_ok('/target/estimate', msg.header.frame_id):
             return
-        self._estimate_seen = True
         try:
             self.belief = belief_from_ros(msg)
         except ValueError as exc:
@@ -306,6 +310,8 @@ class PlannerNode(Node):
             self._kernels_pending = False
             self._first_goal.set()
             self._status_timer.cancel()
+            self.get_logger().info(f'planner_node: first goal ({dt * 1e3:.0f} ms decision, '
+                                   f'{time.thread_time():.2f} s CPU since start)')
 
 
 def main(args=None) -> int:

@@ -84,6 +84,29 @@ def test_predicates_match_bit_for_bit(kern, index):
 
 
 @pytest.mark.parametrize('index', range(len(SCENARIOS) + 1))
+def test_reach_guard_kernels_match_bit_for_bit(kern, index):
+    """reach_guard's visibility pairs and reply maxima: numba and numpy agree exactly."""
+    from tracker_planner.strategies import guard
+    sc = _scenarios()[index]
+    obs = geo.obstacle_set(sc.workspace)
+    rng = np.random.default_rng(20 + index)
+    views = np.concatenate([_points(sc, rng, 70), _vertex_points(sc, rng, 10)])
+    pts = np.concatenate([_points(sc, rng, 90), _vertex_points(sc, rng, 10)])
+    # Points exactly at the sensor's range limits too.
+    ring = views[:5, None, :] + np.stack([np.cos(np.arange(4.0)), np.sin(np.arange(4.0))],
+                                         axis=1)[None] * sc.sensor.max_range
+    if np.isfinite(sc.sensor.max_range):
+        pts = np.concatenate([pts, ring.reshape(-1, 2)])
+    ours = guard._visible(sc, obs, views, pts)
+    assert np.array_equal(ours, guard._visible_np(sc, obs, views, pts))
+    assert ours.any() and (not ours.all() or not sc.obstacles)
+    value = rng.uniform(0.0, 1.0, (len(pts), 6))
+    for reach in (0.0, 0.4, 2.0):
+        got = guard._reach_max(views, pts, value, reach)
+        assert np.array_equal(got, guard._reach_max_np(views, pts, value, reach))
+
+
+@pytest.mark.parametrize('index', range(len(SCENARIOS) + 1))
 def test_escape_distances_match(kern, index):
     sc = _scenarios()[index]
     rng = np.random.default_rng(10 + index)
@@ -104,7 +127,7 @@ def test_escape_distances_match(kern, index):
 
 
 @pytest.mark.parametrize('name', ['max_escape_time', 'escape_lookahead', 'max_probability',
-                                  'chase'])
+                                  'chase', 'reach_guard'])
 def test_decisions_equal_with_numpy_and_numba(kern, name, monkeypatch):
     sc = load_scenario(resolve_scenario('default'))
     rng = np.random.default_rng(3)

@@ -8,6 +8,8 @@ background (issue 8: tracking resumes within 2 s of a restart).  Each kernel
 makes exactly the decisions of its numpy twin in geometry.py / escape.py.
 """
 
+import math
+
 import numba
 import numpy as np
 
@@ -120,6 +122,30 @@ def seg_blocked(px, py, qx, qy, a, b):  # pragma: no cover - compiled
             if o3 * o4 < -tol * tol:
                 return True
     return False
+
+
+@numba.njit(cache=True, nogil=True)
+def visible_pairs_kernel(views, pts, a, b, rmin, rmax, out):  # pragma: no cover - compiled
+    """Set out[i, j]: pts_j within [rmin, rmax] of views_i and not occluded (guard._visible)."""
+    for i in range(views.shape[0]):
+        vx, vy = views[i, 0], views[i, 1]
+        for j in range(pts.shape[0]):
+            qx, qy = pts[j, 0], pts[j, 1]
+            d = math.hypot(qx - vx, qy - vy)
+            out[i, j] = rmin <= d <= rmax and not seg_blocked(vx, vy, qx, qy, a, b)
+
+
+@numba.njit(cache=True, nogil=True)
+def reach_max_kernel(ends, grid, value, reach, out):  # pragma: no cover - compiled
+    """Set out[n, p] = max(0, max of value[g, p] over grid_g within reach of ends_n)."""
+    for n in range(ends.shape[0]):
+        for p in range(value.shape[1]):
+            out[n, p] = 0.0
+        for g in range(grid.shape[0]):
+            if math.hypot(ends[n, 0] - grid[g, 0], ends[n, 1] - grid[g, 1]) <= reach:
+                for p in range(value.shape[1]):
+                    if value[g, p] > out[n, p]:
+                        out[n, p] = value[g, p]
 
 
 @numba.njit(cache=True, nogil=True)

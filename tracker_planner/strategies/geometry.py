@@ -163,6 +163,8 @@ def _warm(k) -> None:
     k.blocked_kernel(pts, pts[::-1].copy(), a, b, np.zeros(2, dtype=np.bool_))
     k.inside_kernel(pts, a, b, np.array([4], dtype=np.int64), np.zeros(2, dtype=np.bool_))
     k.free_kernel(pts, pts[::-1].copy(), a, b, 0.1, np.ones(2, dtype=np.bool_))
+    k.visible_pairs_kernel(pts, pts, a, b, 0.1, 3.0, np.zeros((2, 2), dtype=np.bool_))
+    k.reach_max_kernel(pts, pts, f2, 1.0, np.zeros((2, 2)))
     k.ray_kernel(pts, np.array([[1.0, 0.0], [0.0, 1.0]]), np.ones(2), a, b, 3.0, 3.0,
                  np.zeros(2))
     n, nv = 2, len(sq)

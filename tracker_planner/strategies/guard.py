@@ -82,10 +82,43 @@ def _near_edges(obs: geo.ObstacleSet, pts: np.ndarray) -> geo.ObstacleSet:
 
 def _visible(scenario, obs: geo.ObstacleSet, views: np.ndarray, pts: np.ndarray) -> np.ndarray:
     """Return bool (N, P) as ``geometry.visible_from`` with a (culled) obstacle set."""
+    k = geo.kernels()
+    if k is not None:
+        out = np.empty((len(views), len(pts)), dtype=np.bool_)
+        k.visible_pairs_kernel(np.ascontiguousarray(views, dtype=float),
+                               np.ascontiguousarray(pts, dtype=float), obs.a, obs.b,
+                               float(scenario.sensor.min_range),
+                               float(scenario.sensor.max_range), out)
+        return out
+    return _visible_np(scenario, obs, views, pts)
+
+
+def _visible_np(scenario, obs: geo.ObstacleSet, views: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """Numpy twin of ``_kernels.visible_pairs_kernel``."""
     v, p = views[:, None, :], pts[None, :, :]
     dist = np.hypot(*(p - v).transpose(2, 0, 1))
     ok = (dist >= scenario.sensor.min_range) & (dist <= scenario.sensor.max_range)
     return ok & ~geo.sight_blocked(obs, v, p)
+
+
+def _reach_max(ends: np.ndarray, grid: np.ndarray, value: np.ndarray,
+               reach: float) -> np.ndarray:
+    """Return (N, P): the largest ``value[g]`` (and 0) over grid points within ``reach`` of each end."""
+    k = geo.kernels()
+    if k is not None:
+        out = np.empty((len(ends), value.shape[1]))
+        k.reach_max_kernel(np.ascontiguousarray(ends, dtype=float),
+                           np.ascontiguousarray(grid, dtype=float),
+                           np.ascontiguousarray(value, dtype=float), float(reach), out)
+        return out
+    return _reach_max_np(ends, grid, value, reach)
+
+
+def _reach_max_np(ends: np.ndarray, grid: np.ndarray, value: np.ndarray,
+                  reach: float) -> np.ndarray:
+    """Numpy twin of ``_kernels.reach_max_kernel``."""
+    near = np.hypot(*(ends[:, None, :] - grid[None]).transpose(2, 0, 1)) <= reach
+    return np.where(near[:, :, None], value[None], 0.0).max(axis=1)
 
 
 @register('reach_guard')
@@ -159,8 +192,7 @@ class ReachGuard(VisibilityChase):
         v2 = _visible(sc, obs, grid, t2.reshape(-1, 2)).reshape(len(grid), len(t1), n2)
         v2 = v2.mean(axis=2)                                            # (G, P1)
         reach = float(self.param('reply_reach')) * vo * dt + 1e-6
-        near = np.hypot(*(actions.ends[:, None, :] - grid[None]).transpose(2, 0, 1)) <= reach
-        best = np.where(near[:, :, None], v2[None], 0.0).max(axis=1)   # (N, P1)
+        best = _reach_max(actions.ends, grid, v2, reach)                # (N, P1)
         val = vis1 * best
         guarded = val.mean(axis=1) + float(self.param('w_min')) * val.min(axis=1)
         dist = self.geodesic_to(actions, tuple(c))
@@ -205,8 +237,7 @@ class ReachGuard(VisibilityChase):
         seen_e = _visible(sc, obs, actions.ends, particles).mean(axis=1)
         seen_g = _visible(sc, obs, grid, particles).mean(axis=1)
         reach = float(self.param('reply_reach')) * sc.observer.max_speed * actions.duration_s
-        near = np.hypot(*(actions.ends[:, None, :] - grid[None]).transpose(2, 0, 1)) <= reach
-        return seen_e + np.where(near, seen_g[None], 0.0).max(axis=1)
+        return seen_e + _reach_max(actions.ends, grid, seen_g[:, None], reach)[:, 0]
 
     def decide(self, observer: ObserverState, belief: TargetBelief, time_s: float) -> Decision:
         """Track with the two-stage look-ahead; when lost search with ballistic particles."""

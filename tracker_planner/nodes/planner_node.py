@@ -143,8 +143,8 @@ class PlannerNode(Node):
         self.frame_id = str(declare(self, 'frame_id', 'map', 'Frame of inputs and outputs.'))
         self.preload = bool(declare(
             self, 'preload_kernels', True,
-            "Load numba's kernels and scipy in the background at start-up, then say 'ready' "
-            "on /diagnostics (true); or only after the first goal (false: a restarted "
+            'Load the numba kernels and scipy in the background at start-up, then report '
+            'ready on /diagnostics (true); or only after the first goal (false: a restarted '
             'planner decides at once with numpy and a pure-Python Dijkstra).'))
         self.belief = None
         self.seen_belief = None   # the estimate of the last image that saw the target

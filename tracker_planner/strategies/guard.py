@@ -103,7 +103,7 @@ def _visible_np(scenario, obs: geo.ObstacleSet, views: np.ndarray, pts: np.ndarr
 
 def _reach_max(ends: np.ndarray, grid: np.ndarray, value: np.ndarray,
                reach: float) -> np.ndarray:
-    """Return (N, P): the largest ``value[g]`` (and 0) over grid points within ``reach`` of each end."""
+    """Return (N, P): the largest ``value[g]`` (or 0) over the grid within ``reach`` of an end."""
     k = geo.kernels()
     if k is not None:
         out = np.empty((len(ends), value.shape[1]))

@@ -2,13 +2,16 @@
 Trial pipeline figures (issue 7): make-trial wall time, pipeline latency, visibility per strategy.
 
     .venv/bin/python -m bench.trial [--duration S] [--strategies a,b,...] [--skip-make]
-                                    [--executors events,single] [--bag DIR]
+                                    [--executors events,single] [--realtime on,off]
+                                    [--bag DIR]
 
 1. Wall time of ``make trial``'s command (``run_trial --out DIR --overwrite``,
    the default scenario, strategy and duration) from a prepared .venv, once per
    executor of ``--executors`` (``TRACKER_PLANNER_EXECUTOR``: ``events`` is the
    default, ``single`` rclpy's Python SingleThreadedExecutor), with the 1-minute
-   load average before and after.
+   load average before and after; and once per ``--realtime`` value (``on``: the
+   chain nodes under SCHED_RR as config/trial.yaml says, ``off``: run_trial
+   --no-realtime), so both are measured in the same run, on the same machine state.
 2. Pipeline latency from that trial's bag (publish times, p50/p95) per hop:
    camera image -> the tracker's estimate stamped with it -> /target/detected
    -> the planner's /planner/goal -> the controller's /observer/cmd_vel; the
@@ -213,6 +216,9 @@ def main() -> int:
     parser.add_argument('--executors', default='events',
                         help='comma-separated TRACKER_PLANNER_EXECUTOR values for the '
                              'make-trial runs (events, single)')
+    parser.add_argument('--realtime', default='on,off',
+                        help='comma-separated on/off: make-trial runs with the chain under '
+                             'SCHED_RR (on) and without (off, run_trial --no-realtime)')
     parser.add_argument('--bag', default=None, metavar='DIR',
                         help='only analyse this trial folder (summary.json + bag/)')
     args = parser.parse_args()
@@ -224,14 +230,23 @@ def main() -> int:
           f'{os.cpu_count()} CPUs, load {_load()}, output {root}')
     if not args.skip_make:
         for ex in args.executors.split(','):
-            out = os.path.join(root, f'make_{ex}')
-            wall, code, err, load = _run(out, executor=ex)
-            if not os.path.isfile(os.path.join(out, 'summary.json')):
-                print(f'make trial ({ex}) failed (exit {code}): {err.strip()[-500:]}')
-                continue
-            print(f'\nmake trial (run_trial --out DIR --overwrite, executor {ex}): {wall:.1f} s '
-                  f'wall, exit {code}, load {load}')
-            analyse(out, f'make trial, executor {ex}')
+            for rt in args.realtime.split(','):
+                if rt not in ('on', 'off'):
+                    print(f'--realtime: expected on or off, got {rt!r}', file=sys.stderr)
+                    return 2
+                label = f'executor {ex}, realtime {rt}'
+                out = os.path.join(root, f'make_{ex}_rt{rt}')
+                extra = () if rt == 'on' else ('--no-realtime',)
+                wall, code, err, load = _run(out, *extra, executor=ex)
+                if not os.path.isfile(os.path.join(out, 'summary.json')):
+                    print(f'make trial ({label}) failed (exit {code}): {err.strip()[-500:]}')
+                    continue
+                rt_note = [ln for ln in err.splitlines() if 'SCHED_RR' in ln or 'real-time' in ln]
+                shown = ' '.join(('run_trial --out DIR --overwrite',) + extra)
+                print(f'\nmake trial ({shown}, {label}): {wall:.1f} s wall, exit {code}, '
+                      f'load {load}'
+                      + (f'\n{rt_note[0].strip()}' if rt_note else ''))
+                analyse(out, f'make trial, {label}')
     from tracker_planner.strategies import strategy_names
     if args.strategies == 'none':
         return 0

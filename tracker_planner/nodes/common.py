@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import sys
+import threading
 import time
 from typing import Any, Hashable, Optional, Sequence
 
@@ -15,6 +17,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
+from rclpy.signals import SignalHandlerOptions
 
 #: Sensors (camera, scan, odometry, ground truth): best effort, keep last 5.
 SENSOR_QOS: QoSProfile = qos_profile_sensor_data
@@ -104,16 +107,92 @@ def make_executor(name: Optional[str] = None):
     return SingleThreadedExecutor()
 
 
+class ShutdownRequest:
+    """
+    SIGINT/SIGTERM as a request the spin loop honours between callbacks.
+
+    rclpy's own handlers shut the context down from another thread at once, so a
+    callback that is running publishes on an invalid context (an RCLError the
+    EventsExecutor logs as FATAL with a traceback), and Python's SIGINT handler
+    raises KeyboardInterrupt wherever the main thread is, a callback included.
+    Instead the Python handlers here only set ``requested``, and a daemon thread
+    reading the signal wakeup fd calls ``wake`` (the executor's ``wake``) so a
+    blocked ``spin_once`` returns at once. Install from the main
+    thread only (``install`` returns False elsewhere and changes nothing).
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self.requested = threading.Event()
+        self.wake = None
+        self._lock = threading.Lock()
+
+    def install(self) -> bool:
+        """Install the handlers and the wakeup thread; return False off the main thread."""
+        if threading.current_thread() is not threading.main_thread():
+            return False
+        read_fd, write_fd = os.pipe()
+        os.set_blocking(write_fd, False)
+        for sig in self.SIGNALS:
+            signal.signal(sig, self._on_signal)
+        signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+        threading.Thread(target=self._watch, args=(read_fd,), name='shutdown-signals',
+                         daemon=True).start()
+        return True
+
+    def _on_signal(self, signum, frame) -> None:
+        self.requested.set()
+
+    def _watch(self, read_fd: int) -> None:
+        while os.read(read_fd, 64):
+            self.requested.set()
+            self.trigger()
+
+    def set_wake(self, wake) -> None:
+        """Call ``wake()`` (or nothing, for None) when a signal arrives."""
+        with self._lock:
+            self.wake = wake
+        if wake is not None and self.requested.is_set():
+            self.trigger()
+
+    def trigger(self) -> None:
+        """Wake the executor if a wake-up is set (never raises)."""
+        with self._lock:
+            if self.wake is None:
+                return
+            try:
+                self.wake()
+            except Exception:  # noqa: B902 - a node being destroyed; the loop polls anyway
+                pass
+
+
+#: spin_node's timeout per spin_once (s): how often the loop polls without a wake-up.
+SPIN_TIMEOUT_S = 0.5
+
+
 def spin_node(node_factory, args: Optional[Sequence[str]] = None) -> int:
-    """Init, build the node, spin until shutdown, clean up; the Jazzy main form."""
-    rclpy.init(args=args)
+    """
+    Init, build the node, spin until shutdown, clean up; the Jazzy main form.
+
+    SIGINT and SIGTERM (any number of them, at any moment after the call) end the
+    spin between callbacks: the callback running finishes, the node is destroyed,
+    the context shut down, and 0 returned, without a traceback or a FATAL log
+    (see ShutdownRequest). Off the main thread rclpy's own handlers apply.
+    """
+    stop = ShutdownRequest()
+    if stop.install():
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    else:
+        rclpy.init(args=args)
     node = None
     try:
         node = node_factory()
         executor = make_executor()
         executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.5)
+        stop.set_wake(executor.wake)
+        while rclpy.ok() and not stop.requested.is_set():
+            executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RCLError:
@@ -122,6 +201,7 @@ def spin_node(node_factory, args: Optional[Sequence[str]] = None) -> int:
         if rclpy.ok():
             raise
     finally:
+        stop.set_wake(None)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -1,11 +1,16 @@
-"""The control law: limits, stale goals, reverse, keep-clear and turret pointing."""
+"""The control law: limits, stale goals, reverse, keep-clear (numpy = numba), turret pointing."""
 
 import math
+import os
+from pathlib import Path
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 from tracker_planner.control import ControlConfig, DriveState, follow_goal, turret_rate
-from tracker_planner.scenario import scenario_from_dict
+from tracker_planner.resources import resolve_scenario
+from tracker_planner.scenario import load_scenario, scenario_from_dict
 from tracker_planner.strategies import geometry as geo
 
 CFG = ControlConfig(max_speed_mps=0.6, max_accel_mps2=0.8, max_turn_rate_radps=1.6,
@@ -86,3 +91,64 @@ def test_turret_rate_cancels_the_steering_rate():
     assert turret_rate(CFG, 0.0, (0.0, 0.0), (1.0, 0.0), 2 * math.pi, steer_rate_radps=0.5) == 0
     big = turret_rate(CFG, 0.0, (0.0, 0.0), (0.0, 1.0), 1.0, steer_rate_radps=-50.0)
     assert big == pytest.approx(CFG.max_turret_rate_radps)
+
+
+# ------------------------------------------------- numpy keep-clear == numba keep-clear
+
+@pytest.mark.parametrize('name', ['default', 'fig2', 'fig3a'])
+def test_commands_equal_with_the_numpy_and_the_numba_keep_clear(name, monkeypatch):
+    """A controller commands with numpy until numba loads (issue 8): the same commands."""
+    kern = geo.load_kernels()
+    if kern is None:
+        pytest.skip('numba unavailable or TRACKER_PLANNER_NO_NUMBA set')
+    sc = load_scenario(resolve_scenario(name))
+    cfg = ControlConfig.for_scenario(sc)
+    rng = np.random.default_rng(7)
+    w, h = sc.workspace.width, sc.workspace.height
+    cases = []
+    obs = geo.obstacle_set(sc.workspace)
+    for i in range(400):
+        if i % 2 and len(obs.a):  # next to an obstacle edge (blocked and in-band cases)
+            j = rng.integers(len(obs.a))
+            p = obs.a[j] + rng.uniform() * (obs.b[j] - obs.a[j]) + rng.normal(0, 0.3, 2)
+        else:
+            p = rng.uniform([0, 0], [w, h])
+        state = DriveState(float(p[0]), float(p[1]), rng.uniform(-math.pi, math.pi),
+                           rng.uniform(-cfg.max_speed_mps, cfg.max_speed_mps))
+        cases.append((state, tuple(p + rng.normal(0, 1.5, 2))))
+
+    def run():
+        return [follow_goal(cfg, s, g, 0.1, 0.1, sc) for s, g in cases]
+    with_numba = run()
+    monkeypatch.setattr(geo, '_KERNELS', None)
+    monkeypatch.setattr(geo, '_DEFERRED', True)
+    assert geo.kernels() is None
+    with_numpy = run()
+    assert with_numpy == with_numba  # bit for bit
+    open_room = [follow_goal(cfg, s, g, 0.1, 0.1) for s, g in cases]
+    assert sum(a != b for a, b in zip(open_room, with_numpy)) >= 10  # keep-clear acted
+
+
+def test_deferred_controller_commands_before_numba_is_loaded():
+    """A fresh process: defer, command (numpy), then the kernels arrive in the background."""
+    code = '\n'.join([
+        'import sys',
+        'from tracker_planner import control',
+        'from tracker_planner.resources import resolve_scenario',
+        'from tracker_planner.scenario import load_scenario',
+        'from tracker_planner.strategies import geometry',
+        'control.defer_kernels()',
+        "sc = load_scenario(resolve_scenario('default'))",
+        'cfg = control.ControlConfig.for_scenario(sc)',
+        'x, y = sc.observer.start',
+        'cmd = control.follow_goal(cfg, control.DriveState(x, y, 0.0, 0.3), (x + 1, y), '
+        '0.0, 0.1, sc)',
+        "print('numba' in sys.modules, geometry.kernels(), cmd[0] > 0)",
+        'control.load_kernels_in_background().join()',
+        'print(geometry.kernels() is not None)',
+    ])
+    env = {k: v for k, v in os.environ.items() if k != geo.NO_NUMBA_ENV}
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=120, cwd=str(Path(__file__).resolve().parents[2]), env=env)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split('\n')[:2] == ['False None True', 'True']

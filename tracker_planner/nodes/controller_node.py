@@ -34,6 +34,7 @@ from msg_adapters.sim import drive_command_to_ros, turret_command_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
 from rclpy.node import Node
 from std_msgs.msg import Float64 as RosFloat64
+from tracker_planner import control
 from tracker_planner.control import ControlConfig, DriveState, follow_goal, turret_rate
 from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
                                           spin_node, warn_throttled)
@@ -108,9 +109,12 @@ class ControllerNode(Node):
         self.timer = self.create_timer(self.period_s, self.on_timer)
 
     def _warm_up(self) -> None:
-        # The first moving command loads the keep-clear kernels (numba) and the grown
-        # obstacles: seconds on a loaded machine. Do it now, not on the first goal,
-        # where it stalled /observer/cmd_vel for 1-10 s in trials.
+        # The keep-clear check decides with numpy (~1 ms) until numba's kernels (~1.4 s
+        # of CPU to load) are in, loaded in the background: a restarted controller
+        # commands at once (issue 8). The obstacle arrays are built now, not on the
+        # first goal.
+        control.defer_kernels()
+        control.load_kernels_in_background()
         sc = self.scenario
         x, y = sc.observer.start or (sc.workspace.width / 2, sc.workspace.height / 2)
         state = DriveState(x, y, 0.0, self.cfg.max_speed_mps)

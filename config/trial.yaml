@@ -27,6 +27,10 @@ shutdown_timeout_s: 5.0        # wall seconds per escalation step (SIGINT, SIGTE
 #   start-up is done; the clock starts only then (the planner loads numba and scipy
 #   in the background: a decision meanwhile waits for the GIL).
 # params: parameter overrides on top of config/<name>.yaml (optional).
+# calibration_node spin: false in trials: it calibrates from the motion the controller makes
+#   anyway (5 s of frames). Its start-up spin commanded /observer/cmd_vel for 7.9 s against the
+#   controller: the observer chattered on the spot (+0.8 / -1.6 rad/s) while the target walked
+#   away, which cost make trial about half its visible fraction (34-84 %, lost at ~8 s).
 # restart_params: more overrides for a process restarted by --respawn (the planner then
 #   decides at once with numpy, and loads numba and scipy after its first goal).
 nodes:
@@ -35,7 +39,7 @@ nodes:
   - {name: driver_node, namespace: /observer, nice: 5}
   - {name: driver_node, namespace: /target, nice: 10}
   - {name: target_node, namespace: /, nice: 10}
-  - {name: calibration_node, namespace: /, nice: 10}
+  - {name: calibration_node, namespace: /, nice: 10, params: {spin: false}}
   - {name: localizer_node, namespace: /, rt_priority: 11}
   - {name: tracker_node, namespace: /, rt_priority: 12}
   - {name: planner_node, namespace: /, rt_priority: 13, ready_status: 'planner_node: start-up',

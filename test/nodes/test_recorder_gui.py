@@ -248,3 +248,68 @@ def test_gui_draws_scene_estimate_plan_and_line_of_sight(ros_context, target_xy,
     assert ellipse[:, 0].max() - target_xy[0] == pytest.approx(0.6, abs=0.01)  # 2 sigma
     assert ellipse[:, 1].max() - target_xy[1] == pytest.approx(0.4, abs=0.01)
     assert all(math.isfinite(p.x) for ms in by_ns.values() for m in ms for p in m.points)
+    assert 'view_cone' not in by_ns  # an omnidirectional sensor has no turret to draw
+
+
+def _bearings(points, origin):
+    xy = np.array([[p.x, p.y] for p in points]).reshape(-1, 2) - np.asarray(origin)
+    return np.arctan2(xy[:, 1], xy[:, 0]), np.hypot(xy[:, 0], xy[:, 1])
+
+
+@pytest.mark.parametrize('yaw', [math.pi / 2, -2.5])
+def test_gui_draws_a_cone_sensors_view_cone_at_the_turret_yaw(ros_context, tmp_path, yaw):
+    from geometry_msgs.msg import PoseWithCovarianceStamped
+    from msg_adapters.geometry import yaw_to_quaternion
+    from tracker_planner.nodes.gui_node import GuiNode
+    from tracker_planner.resources import resolve_scenario
+    from visualization_msgs.msg import MarkerArray
+    fov = 1.2
+    text = resolve_scenario('default').read_text()
+    assert 'sensor: {min_range: 0.3, max_range: 6.0}' in text
+    cone_yaml = tmp_path / 'cone.yaml'
+    cone_yaml.write_text(text.replace('sensor: {min_range: 0.3, max_range: 6.0}',
+                                      f'sensor: {{min_range: 0.3, max_range: 6.0, fov: {fov}}}'))
+    gui = GuiNode(context=ros_context, parameter_overrides=[
+        Parameter('publish_period_s', value=0.05), Parameter('scenario', value=str(cone_yaml))])
+    io = Node('io', context=ros_context)
+    got = []
+    io.create_subscription(MarkerArray, '/gui/markers', got.append, LATCHED_QOS)
+    pub = io.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(gui)
+    ex.add_node(io)
+    pose = _pose_msgs((1.5, 1.2), (3.0, 1.2), gui.get_clock().now().to_msg())[0]
+    pose.pose.pose.orientation = yaw_to_quaternion(yaw)
+
+    def cone_markers():
+        if not got:
+            return None
+        by_ns = {m.ns: m for m in got[-1].markers if m.action == 0}
+        return by_ns if {'view_cone', 'visibility'} <= set(by_ns) else None
+
+    try:
+        assert _spin_until(ex, lambda: pub.get_subscription_count() > 0)
+        assert not _spin_until(ex, cone_markers, 0.3)  # no pose yet: no cone
+        pub.publish(pose)
+        assert _spin_until(ex, cone_markers)
+        by_ns = cone_markers()
+    finally:
+        gui.destroy_node()
+        io.destroy_node()
+        ex.shutdown()
+    cone = by_ns['view_cone']
+    assert cone.header.frame_id == 'map'
+    assert (cone.points[0].x, cone.points[0].y) == (cone.points[-1].x, cone.points[-1].y)
+    bearing, dist = _bearings(cone.points, (1.5, 1.2))
+    off = np.abs((bearing - yaw + math.pi) % (2 * math.pi) - math.pi)
+    assert off.max() == pytest.approx(fov / 2, abs=1e-9)  # the sector's two edges
+    assert dist.min() == pytest.approx(0.3) and dist.max() == pytest.approx(6.0)
+    far = dist > 5.9
+    mean = math.atan2(np.sin(bearing[far]).mean(), np.cos(bearing[far]).mean())
+    assert abs((mean - yaw + math.pi) % (2 * math.pi) - math.pi) < 1e-6  # centred on yaw
+    # The visibility region is what the camera sees now: inside the cone only.
+    tri = np.array([[p.x, p.y] for p in by_ns['visibility'].points]).reshape(-1, 3, 2)
+    assert len(tri)
+    centre = tri.mean(axis=1)
+    c_bearing = np.arctan2(centre[:, 1] - 1.2, centre[:, 0] - 1.5)
+    assert np.all(np.abs((c_bearing - yaw + math.pi) % (2 * math.pi) - math.pi) <= fov / 2)

@@ -6,10 +6,18 @@ localised pose) with its current visibility region, the target estimate with
 its 2-sigma covariance ellipse, the planned path, and the line of sight from
 the observer to the target estimate, green while it is clear within sensor
 range and red while it is blocked.
+
+With a cone sensor (the scenario's ``sensor.fov`` < 2*pi) it also draws the
+turret: the camera's view cone (namespace ``view_cone``, the sector of half-angle
+fov/2 between the sensor's min and max range, the max capped at the workspace
+diagonal) around the turret yaw, and the visibility region is clipped to it (what
+the camera sees now). The turret yaw is the /observer/pose yaw: ``base_link``
+turns with the turret (the simulator's contract; controller_node aims with it).
 """
 
 from __future__ import annotations
 
+import math
 from typing import Optional
 
 from geometry_msgs.msg import PoseWithCovarianceStamped
@@ -21,6 +29,8 @@ from msg_adapters.gui import (delete_to_ros, disc_to_ros, line_list_to_ros,
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 from rclpy.node import Node
+import shapely
+from shapely.geometry import Polygon
 from tracker_planner.colours import landmark_code
 from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, LATCHED_QOS,
                                           spin_node, warn_throttled)
@@ -39,7 +49,36 @@ TARGET = (0.15, 0.4, 0.85, 1.0)
 PLAN = (0.2, 0.7, 0.9, 1.0)
 SEEN = (0.16, 0.62, 0.23, 1.0)
 LOST = (0.84, 0.16, 0.16, 1.0)
+CONE = (0.85, 0.55, 0.05, 1.0)
 MAX_COORD_M = 1e4
+
+
+def view_cone_xy(xy, yaw_rad: float, fov_rad: float, min_range_m: float,
+                 max_range_m: float, n_arc: int = 24) -> np.ndarray:
+    """
+    Return the closed outline (M, 2) of a camera's view cone (an annular sector).
+
+    Centred on ``yaw_rad``, half-angle ``fov_rad / 2``; from ``min_range_m`` (the
+    apex itself when 0) to ``max_range_m`` (finite). First point == last point.
+    """
+    ang = yaw_rad + np.linspace(-fov_rad / 2, fov_rad / 2, n_arc + 1)
+    arc = np.column_stack([np.cos(ang), np.sin(ang)])
+    p = np.asarray(xy, dtype=float)
+    outer = p + max_range_m * arc
+    inner = p + min_range_m * arc[::-1] if min_range_m > 0 else p[None, :]
+    ring = np.concatenate([inner, outer])
+    return np.concatenate([ring, ring[:1]])
+
+
+def _clipped_triangles(region_xy: np.ndarray, cone_xy: np.ndarray) -> np.ndarray:
+    """Return the triangles tiling the part of the region inside the cone (simple outlines)."""
+    region = Polygon(region_xy)
+    if not region.is_valid:
+        region = region.buffer(0)
+    parts = [g for g in shapely.get_parts(region.intersection(Polygon(cone_xy)))
+             if g.geom_type == 'Polygon' and not g.is_empty]
+    tris = [triangles_xy(np.asarray(g.exterior.coords)) for g in parts]
+    return np.concatenate(tris) if tris else np.zeros((0, 3, 2))
 
 
 class GuiNode(Node):
@@ -53,6 +92,9 @@ class GuiNode(Node):
         self.stale_s = float(declare(self, 'stale_after_s', 2.0,
                                      'Inputs older than this (s, node clock) are not drawn.'))
         self.scenario = load_scenario(resolve_scenario(scenario))
+        sensor, ws = self.scenario.sensor, self.scenario.workspace
+        self.cone = sensor.fov < 2 * math.pi - 1e-9
+        self.cone_range_m = min(sensor.max_range, math.hypot(ws.width, ws.height))
         self.observer: Optional[tuple[float, float, float, float]] = None  # t, x, y, yaw
         self.target: Optional[tuple[float, np.ndarray, np.ndarray]] = None  # t, xy, cov
         self.plan: Optional[np.ndarray] = None
@@ -139,13 +181,21 @@ class GuiNode(Node):
         if obs is not None:
             xy = np.array(obs[1:3])
             region = visible_region_xy(sc, xy)
-            out.append(triangles_to_ros('visibility', 0, triangles_xy(region), VIEW, FRAME,
-                                        stamp, z_m=0.01))
+            if self.cone:
+                cone = view_cone_xy(xy, obs[3], sc.sensor.fov, sc.sensor.min_range,
+                                    self.cone_range_m)
+                tris = _clipped_triangles(region, cone)
+                out.append(line_strip_to_ros('view_cone', 0, cone, CONE, 0.03, FRAME, stamp))
+            else:
+                tris = triangles_xy(region)
+            out.append(triangles_to_ros('visibility', 0, tris, VIEW, FRAME, stamp, z_m=0.01))
             out.append(disc_to_ros('observer', 0, xy, max(sc.observer.radius, 0.1), 0.5,
                                    OBSERVER, FRAME, stamp, obs[3]))
         else:
             out += [delete_to_ros('visibility', 0, FRAME, stamp),
                     delete_to_ros('observer', 0, FRAME, stamp)]
+            if self.cone:
+                out.append(delete_to_ros('view_cone', 0, FRAME, stamp))
         if tgt is not None:
             out.append(disc_to_ros('target_estimate', 0, tgt[1], max(sc.target.radius, 0.1),
                                    0.4, TARGET, FRAME, stamp))

@@ -248,4 +248,12 @@ def test_node_commands_follow_the_node_table(tmp_path):
     assert '__ns:=/observer' in cmds['/observer/driver_node']
     assert 'real_time_factor:=2.0' in cmds['/sim_node'] and 'seed:=4' in cmds['/sim_node']
     assert 'strategy:=chase' in cmds['/planner_node']
+    # A restarted planner decides at once and loads its kernels after the first goal.
+    from tracker_planner.commands.run_trial import Trial
+    trial = Trial({**settings, 'domain_id': 7}, cfg['nodes'], tmp_path, respawn=True)
+    planner = next(c for c in trial.children if c.spec.name == 'planner_node')
+    assert 'preload_kernels:=false' in planner.restart_cmd
+    assert 'preload_kernels:=false' not in planner.cmd
+    assert planner.spec.ready_status == 'planner_node: start-up' and planner.spec.rt_priority
+    assert all(c.restart_cmd is None for c in trial.children if not c.spec.restart_params)
     assert f'bag_path:={tmp_path / "bag"}' in cmds['/recorder_node']

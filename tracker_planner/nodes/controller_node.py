@@ -177,11 +177,15 @@ class ControllerNode(Node):
         """Compute and publish the drive command."""
         now = self.now_s()
         # Limits apply over the time since the last command (goal events come between ticks).
-        dt = self.period_s if self.last_cmd_s is None else \
-            min(max(now - self.last_cmd_s, 0.0), self.period_s)
+        recent = self.last_cmd_s is not None and 0.0 <= now - self.last_cmd_s <= 2 * self.period_s
+        dt = min(max(now - self.last_cmd_s, 0.0), self.period_s) if recent else self.period_s
         self.last_cmd_s = now
-        # The last command is what the drive tracks; use it when odometry lags.
-        speed = self.speed_mps if abs(self.speed_mps) > 1e-6 else self.last_cmd[0]
+        # The speed ramp continues from the last command (what the drive tracks), over the
+        # time since it. Ramping from the measured speed would undo the ramp each time a goal
+        # event follows a tick within milliseconds: the odometry lags the command, so the
+        # observer crawled at ~0.1 m/s (seen in trials). The measured speed is the start
+        # only after a pause in commands (start-up, a restart).
+        speed = self.last_cmd[0] if recent else self.speed_mps
         if self.pose is None or now - self.pose_rx_s > self.pose_timeout_s:
             state = DriveState(0.0, 0.0, 0.0, speed)
             cmd = follow_goal(self.cfg, state, None, math.inf, dt)

@@ -516,3 +516,37 @@ def test_cone_turret_closed_loop_through_driver_and_sim_faces_the_estimate(harne
     assert _spin_until(ex, probe, lambda: sim.world.time_s > t1 + 1.0)
     s = sim.world.state('observer')
     assert error() < 0.05 and (s.x_m, s.y_m) == pytest.approx((1.5, 1.2), abs=0.01)
+
+
+def test_controller_speed_ramp_survives_goal_events_right_after_ticks(ros_context,
+                                                                       monkeypatch):
+    """Goal events 5 ms after each tick, odometry lagging at 0.05 m/s: the ramp still climbs."""
+    node = ControllerNode(context=ros_context)
+    try:
+        clock = [10.0]
+        sent = []
+        monkeypatch.setattr(node, 'now_s', lambda: clock[0])
+        monkeypatch.setattr(node.pub, 'publish', sent.append)
+        odom = Odometry()
+        odom.header.frame_id, odom.child_frame_id = 'observer/odom', 'observer/base_link'
+        odom.pose.pose.orientation.w = 1.0
+        odom.twist.twist.linear.x = 0.05
+        goal = PoseStamped()
+        goal.header.frame_id = 'map'
+        goal.pose.position.x, goal.pose.position.y = 5.5, 1.2
+        goal.pose.orientation.w = 1.0
+        for _ in range(20):
+            clock[0] += 0.1
+            node.on_pose(observer_to_ros(ObserverState((1.5, 1.2), 0.0, 0.0, clock[0])))
+            node.on_odom(odom)
+            node.on_timer()
+            clock[0] += 0.005
+            goal.header.stamp.sec = int(clock[0])
+            goal.header.stamp.nanosec = int((clock[0] % 1.0) * 1e9)
+            node.on_goal(goal)
+        speeds = [m.linear.x for m in sent]
+        # 0.8 m/s^2 over 2 s of ticks reaches the scenario's 0.6 m/s top speed.
+        assert max(speeds) == pytest.approx(0.6, abs=1e-9)
+        assert all(b - a <= 0.8 * 0.1 + 1e-9 for a, b in zip(speeds, speeds[1:]))
+    finally:
+        node.destroy_node()

@@ -518,8 +518,7 @@ def test_cone_turret_closed_loop_through_driver_and_sim_faces_the_estimate(harne
     assert error() < 0.05 and (s.x_m, s.y_m) == pytest.approx((1.5, 1.2), abs=0.01)
 
 
-def test_controller_speed_ramp_survives_goal_events_right_after_ticks(ros_context,
-                                                                       monkeypatch):
+def test_controller_speed_ramp_survives_goal_events_after_ticks(ros_context, monkeypatch):
     """Goal events 5 ms after each tick, odometry lagging at 0.05 m/s: the ramp still climbs."""
     node = ControllerNode(context=ros_context)
     try:

@@ -255,7 +255,14 @@ def main() -> int:
     print('\n| strategy | visible_fraction | longest_loss_s | observer_distance_m | '
           'tracking_rmse_m | latency p50 / p95 ms | wall s | load |')
     print('|---|---|---|---|---|---|---|---|')
+    from tracker_planner.resources import resolve_scenario
+    from tracker_planner.scenario import load_scenario
+    default = load_scenario(resolve_scenario('default'))
     for name in names:
+        if name == 'offline' and default.target.motion.type != 'waypoints':
+            print(f'| {name} | n/a: plans for a predictable (waypoints) target; the default '
+                  f'scenario\'s is {default.target.motion.type} | | | | | | |')
+            continue
         out = os.path.join(root, name)
         wall, code, err, load = _run(out, '--strategy', name, '--no-plot', *extra)
         try:

@@ -261,7 +261,7 @@ def main() -> int:
     for name in names:
         if name == 'offline' and default.target.motion.type != 'waypoints':
             print(f'| {name} | n/a: plans for a predictable (waypoints) target; the default '
-                  f'scenario\'s is {default.target.motion.type} | | | | | | |')
+                  f'one is {default.target.motion.type} | | | | | | |')
             continue
         out = os.path.join(root, name)
         wall, code, err, load = _run(out, '--strategy', name, '--no-plot', *extra)

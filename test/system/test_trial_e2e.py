@@ -257,3 +257,38 @@ def test_node_commands_follow_the_node_table(tmp_path):
     assert planner.spec.ready_status == 'planner_node: start-up' and planner.spec.rt_priority
     assert all(c.restart_cmd is None for c in trial.children if not c.spec.restart_params)
     assert f'bag_path:={tmp_path / "bag"}' in cmds['/recorder_node']
+
+
+def test_refused_realtime_warns_once_and_leaves_nodes_normal(tmp_path, monkeypatch, capsys):
+    """Without CAP_SYS_NICE: one warning naming the node and the reason, nothing half-done."""
+    from tracker_planner.commands import run_trial as rt
+    cfg = load_trial_config()
+    settings = {'scenario_path': '/x/easy.yaml', 'seed': 4, 'real_time_factor': 1.0,
+                'strategy': 'chase', 'domain_id': 7, 'realtime': True}
+    trial = rt.Trial(settings, cfg['nodes'], tmp_path, respawn=False)
+
+    class Proc:
+        def __init__(self, pid):
+            self.pid = pid
+
+        def poll(self):
+            return None
+    for i, child in enumerate(trial.children):
+        child.proc = Proc(1000 + i)
+    chain = [c for c in trial.children if c.spec.rt_priority]
+    calls, reset = [], []
+    refuse_at = chain[2].proc.pid
+
+    def fake_set(pid, priority):
+        calls.append(pid)
+        return 'Operation not permitted' if pid == refuse_at else None
+    monkeypatch.setattr(rt, 'set_realtime', fake_set)
+    monkeypatch.setattr(rt, '_set_normal', reset.append)
+    trial.apply_realtime(trial.children)
+    err = capsys.readouterr().err
+    assert err.count('warning: no real-time scheduling') == 1
+    assert f'{chain[2].spec.fqn}: Operation not permitted' in err
+    assert reset == [c.proc.pid for c in chain[:2]] and calls[-1] == refuse_at
+    assert trial.realtime is False
+    trial.apply_realtime(trial.children)  # refused once: not tried again
+    assert calls[-1] == refuse_at and len(calls) == 3

@@ -157,6 +157,23 @@ def _progress(done: int, total: int, start: float) -> None:
     sys.stderr.flush()
 
 
+#: Start method of the trial workers on POSIX. forkserver: a worker forks from a clean
+#: single-threaded server that imported the evaluation modules once (a fork of the
+#: caller would copy whatever threads and locks it holds); spawn elsewhere.
+START_METHOD = 'forkserver'
+#: Imported once by the fork server, so a worker starts with them loaded.
+_PRELOAD = ['tracker_planner.evaluation', 'tracker_planner.strategies']
+
+
+def _pool_context():
+    if os.name != 'posix':
+        return multiprocessing.get_context('spawn')
+    ctx = multiprocessing.get_context(START_METHOD)
+    if START_METHOD == 'forkserver':
+        ctx.set_forkserver_preload(_PRELOAD)
+    return ctx
+
+
 def run_specs(specs: Sequence[TrialSpec], jobs: int, progress: bool = True) -> list:
     """Run trials (in a process pool when jobs > 1) and return results in spec order."""
     start = time.monotonic()
@@ -167,8 +184,7 @@ def run_specs(specs: Sequence[TrialSpec], jobs: int, progress: bool = True) -> l
             if progress:
                 _progress(i + 1, len(specs), start)
     else:
-        ctx = multiprocessing.get_context('fork' if os.name == 'posix' else 'spawn')
-        with ctx.Pool(jobs) as pool:
+        with _pool_context().Pool(jobs) as pool:
             for n, (i, r) in enumerate(pool.imap_unordered(_indexed, enumerate(specs)), 1):
                 results[i] = r
                 if progress:

@@ -4,9 +4,10 @@ Ctrl-C / SIGTERM end a busy node process quietly (spin_node's ShutdownRequest).
 Each case starts a node with ``python -m`` (the test's private ROS_DOMAIN_ID, localhost
 discovery, both inherited from conftest), keeps it busy (sim_node stepping at 20x with a
 100 Hz camera; planner_node fed an estimate and a pose every 50 ms, deciding on each),
-then sends SIGINT (and a SIGTERM) several times at random moments.  Before the fix a
-signal inside a callback gave ``[FATAL] ... Exception in 'timers' callback`` (a publish
-on the context rclpy's handler had just shut down) or a KeyboardInterrupt traceback.
+then sends SIGINT (and a SIGTERM) several times at random moments, then SIGINT every
+50 ms until the process has gone.  Before the fix a signal inside a callback gave
+``[FATAL] ... Exception in 'timers' callback`` (a publish on the context rclpy's
+handler had just shut down) or a KeyboardInterrupt traceback.
 """
 
 import os
@@ -95,6 +96,15 @@ def test_signals_end_a_busy_node_quietly(ros_context, tmp_path, name, executor_n
                 break
             proc.send_signal(sig)
             _spin_for(executor, rng.uniform(0.0, 0.08))
+        # And through the whole teardown (the middleware's takes ~1 s after Python's
+        # finalisation has reset the handlers), every 50 ms until the process is gone.
+        deadline = time.monotonic() + EXIT_TIMEOUT_S
+        while proc.poll() is None and time.monotonic() < deadline:
+            try:
+                proc.send_signal(signal.SIGINT)
+            except ProcessLookupError:  # pragma: no cover - gone in between
+                break
+            _spin_for(executor, 0.05)
         code = proc.wait(timeout=EXIT_TIMEOUT_S)
     finally:
         if proc.poll() is None:

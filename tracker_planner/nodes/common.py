@@ -117,8 +117,8 @@ class ShutdownRequest:
     raises KeyboardInterrupt wherever the main thread is, a callback included.
     Instead the Python handlers here only set ``requested``, and a daemon thread
     reading the signal wakeup fd calls ``wake`` (the executor's ``wake``) so a
-    blocked ``spin_once`` returns at once. Install from the main
-    thread only (``install`` returns False elsewhere and changes nothing).
+    blocked ``spin_once`` returns at once. Install from the main thread only
+    (``install`` returns False elsewhere and changes nothing).
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -141,13 +141,30 @@ class ShutdownRequest:
                          daemon=True).start()
         return True
 
+    def ignore(self) -> None:
+        """
+        Ignore further SIGINT/SIGTERM (the node is down; the process is ending).
+
+        Python's finalisation resets a signal with a Python handler to its default
+        action, and the middleware's teardown after it takes ~1 s: a signal then
+        killed the process (exit -2). An ignored signal is left ignored.
+        """
+        for sig in self.SIGNALS:
+            signal.signal(sig, signal.SIG_IGN)
+
     def _on_signal(self, signum, frame) -> None:
         self.requested.set()
 
     def _watch(self, read_fd: int) -> None:
-        while os.read(read_fd, 64):
-            self.requested.set()
-            self.trigger()
+        # Python writes the number of every signal it handles: react to ours only.
+        ours = {int(sig) for sig in self.SIGNALS}
+        while True:
+            data = os.read(read_fd, 64)
+            if not data:
+                return
+            if ours.intersection(data):
+                self.requested.set()
+                self.trigger()
 
     def set_wake(self, wake) -> None:
         """Call ``wake()`` (or nothing, for None) when a signal arrives."""
@@ -181,7 +198,8 @@ def spin_node(node_factory, args: Optional[Sequence[str]] = None) -> int:
     (see ShutdownRequest). Off the main thread rclpy's own handlers apply.
     """
     stop = ShutdownRequest()
-    if stop.install():
+    installed = stop.install()
+    if installed:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     else:
         rclpy.init(args=args)
@@ -205,4 +223,6 @@ def spin_node(node_factory, args: Optional[Sequence[str]] = None) -> int:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        if installed:
+            stop.ignore()
     return 0

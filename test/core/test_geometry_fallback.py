@@ -151,6 +151,15 @@ def test_decisions_equal_with_numpy_and_numba(kern, name, monkeypatch):
         assert a.score == pytest.approx(b.score, rel=1e-9, abs=1e-12)
 
 
+def _fresh_process(code: str) -> list[str]:
+    """Run ``code`` in a fresh interpreter (numba allowed); return its stdout lines."""
+    env = {k: v for k, v in os.environ.items() if k != geo.NO_NUMBA_ENV}
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                         timeout=120, cwd=str(REPO), env=env)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.split('\n')
+
+
 def test_deferred_planner_imports_neither_numba_nor_scipy_before_the_first_decision():
     """A fresh process: defer, build max_escape_time, decide; numba comes in the background."""
     code = '\n'.join([
@@ -167,11 +176,7 @@ def test_deferred_planner_imports_neither_numba_nor_scipy_before_the_first_decis
         'geometry.load_kernels_in_background().join()',
         "print(geometry.kernels() is not None, 'scipy.sparse.csgraph' in sys.modules)",
     ])
-    env = {k: v for k, v in os.environ.items() if k != geo.NO_NUMBA_ENV}
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         timeout=120, cwd=str(REPO), env=env)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split('\n')[:2] == ['False False None', 'True True']
+    assert _fresh_process(code)[:2] == ['False False None', 'True True']
 
 
 def test_deferred_reach_guard_decides_without_scipy_then_loads_it():
@@ -195,11 +200,7 @@ def test_deferred_reach_guard_decides_without_scipy_then_loads_it():
         'b = s.decide(obs, tgt, 0.0)',
         'print(geodesic.load_scipy_done(), a.goal == b.goal, a.score == b.score)',
     ])
-    env = {k: v for k, v in os.environ.items() if k != geo.NO_NUMBA_ENV}
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         timeout=120, cwd=str(REPO), env=env)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split('\n')[:2] == ['False False', 'True True True']
+    assert _fresh_process(code)[:2] == ['False False', 'True True True']
 
 
 @pytest.mark.parametrize('limit_m', [1.0, 3.0, math.inf])

@@ -136,7 +136,10 @@ def test_metadata_reads_with_yaml_cpp_as_rosbag2_does(ros_context, tmp_path, yam
     p_bool = pub_node.create_publisher(Bool, '/test/flag', COMMAND_QOS)
     p_img = pub_node.create_publisher(Image, '/test/image', SENSOR_QOS)
     scenario = REPO / 'config' / 'scenarios' / 'default.yaml'
-    rec = _make_recorder(ros_context, bag, scenario_file=str(scenario), strategy='chase')
+    # An explicit topic list: recording all topics would also pick up the graph entries that
+    # earlier tests of this process left behind for a moment (a fresh-clone run saw 6 topics).
+    rec = _make_recorder(ros_context, bag, scenario_file=str(scenario), strategy='chase',
+                         topics=['/test/flag', '/test/image'])
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(pub_node)
     ex.add_node(rec)

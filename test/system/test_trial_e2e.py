@@ -180,9 +180,9 @@ def test_full_trial_records_every_topic_and_cleans_up(tmp_path):
 
 
 def _realtime_allowed() -> bool:
-    import resource
-    soft = resource.getrlimit(resource.RLIMIT_RTPRIO)[0]
-    return os.geteuid() == 0 or soft == resource.RLIM_INFINITY or soft >= 99
+    """Return True if this machine lets a process take SCHED_RR (tried in a child)."""
+    probe = 'import os; os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(14))'
+    return subprocess.run([sys.executable, '-c', probe], capture_output=True).returncode == 0
 
 
 def test_rt_priority_out_of_range_is_refused(tmp_path):

@@ -693,10 +693,15 @@ class Trial:
                     say(f'{child.spec.fqn} (pid {child.proc.pid}) did not exit')
 
 
+def _thread_ids(pid: int) -> list[int]:
+    """Return the thread ids of process ``pid`` (raises OSError when it is gone)."""
+    return [int(t) for t in os.listdir(f'/proc/{pid}/task')]
+
+
 def _set_normal(pid: int) -> None:
     """Put every thread of process ``pid`` back under SCHED_OTHER."""
     try:
-        tids = [int(t) for t in os.listdir(f'/proc/{pid}/task')]
+        tids = _thread_ids(pid)
     except OSError:
         return
     for tid in tids:
@@ -709,7 +714,7 @@ def _set_normal(pid: int) -> None:
 def _renice(pid: int, nice: int) -> None:
     """Set the niceness of every thread of process ``pid`` (Linux: nice is per thread)."""
     try:
-        tids = [int(t) for t in os.listdir(f'/proc/{pid}/task')]
+        tids = _thread_ids(pid)
     except OSError:
         tids = [pid]
     for tid in tids:
@@ -728,22 +733,16 @@ def set_realtime(pid: int, priority: int) -> Optional[str]:
     could not (e.g. no CAP_SYS_NICE), leaving the process as it was.
     """
     try:
-        tids = [int(t) for t in os.listdir(f'/proc/{pid}/task')]
+        tids = _thread_ids(pid)
     except OSError as exc:
         return f'cannot list its threads ({exc.strerror})'
-    done = []
     for tid in tids:
         try:
             os.sched_setscheduler(tid, os.SCHED_RR, os.sched_param(priority))
-            done.append(tid)
         except ProcessLookupError:
             continue  # the thread ended meanwhile
         except OSError as exc:
-            for t in done:  # all or nothing
-                try:
-                    os.sched_setscheduler(t, os.SCHED_OTHER, os.sched_param(0))
-                except OSError:
-                    pass
+            _set_normal(pid)  # all or nothing
             return exc.strerror or str(exc)
     return None
 

@@ -174,7 +174,6 @@ class PlannerNode(Node):
         # wait for; issue 8): see _load_kernels.
         geometry.defer_kernels()
         geodesic.defer_scipy()
-        self._kernels_pending = True
         self._first_goal = threading.Event()
         try:
             extra = declare_strategy_params(self, self.strategy_name)
@@ -219,9 +218,7 @@ class PlannerNode(Node):
             self._first_goal.wait()
             when = 'after the first goal'
         t0 = time.monotonic()
-        loader = geometry.load_kernels_in_background()
-        if loader is not None:
-            loader.join()
+        geometry.load_deferred()
         self._ready = True
         self.get_logger().info(f'planner_node: kernels loaded ({when}) in '
                                f'{time.monotonic() - t0:.2f} s')
@@ -306,8 +303,7 @@ class PlannerNode(Node):
         self.pub_score.publish(score_to_ros(decision.score))
         self.pub_diag.publish(diagnostics_to_ros(now, self.strategy_name, decision.score_name,
                                                  decision.score, dt, decision.n_candidates))
-        if self._kernels_pending:
-            self._kernels_pending = False
+        if not self._first_goal.is_set():
             self._first_goal.set()
             self._status_timer.cancel()
             self.get_logger().info(f'planner_node: first goal ({dt * 1e3:.0f} ms decision, '

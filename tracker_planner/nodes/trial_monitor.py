@@ -13,6 +13,7 @@ import time
 from typing import Callable, Iterable, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
+from msg_adapters.planning import READY
 from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -50,7 +51,6 @@ class TrialMonitor:
 
     def ready(self, status_name: str) -> bool:
         """Return True once the status named ``status_name`` has said 'ready'."""
-        from msg_adapters.planning import READY
         return self.status.get(status_name) == READY
 
     def spin_once(self, timeout_s: float) -> None:

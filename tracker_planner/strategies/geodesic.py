@@ -60,14 +60,14 @@ def load_scipy():
     return _CSGRAPH
 
 
-#: Directed edges above which the pure-Python Dijkstra (~0.3 µs per edge) would
-#: cost more than importing scipy: such graphs load scipy even when deferred.
-PY_MAX_EDGES = 100_000
-
-
 def load_scipy_done() -> bool:
     """Return True once ``load_scipy`` has imported scipy's csgraph."""
     return _CSGRAPH is not None
+
+
+#: Directed edges above which the pure-Python Dijkstra (~0.3 µs per edge) would
+#: cost more than importing scipy: such graphs load scipy even when deferred.
+PY_MAX_EDGES = 100_000
 
 
 def _csgraph(n_edges: int = 0):

@@ -134,9 +134,16 @@ def load_kernels():
     return _KERNELS
 
 
+def load_deferred() -> None:
+    """Load what the deferral put off (blocking): the numba kernels, then scipy's csgraph."""
+    from tracker_planner.strategies import geodesic
+    load_kernels()
+    geodesic.load_scipy()
+
+
 def load_kernels_in_background() -> Optional[threading.Thread]:
     """
-    Start a daemon thread running ``load_kernels()``, then ``geodesic.load_scipy()``.
+    Start a daemon thread running ``load_deferred()``.
 
     Returns the thread, or None when both are loaded already.  The numpy (and
     pure-Python Dijkstra) paths stay in use until they are ready, so callers
@@ -145,11 +152,7 @@ def load_kernels_in_background() -> Optional[threading.Thread]:
     from tracker_planner.strategies import geodesic
     if _KERNELS is not None and geodesic.load_scipy_done():
         return None
-
-    def run():
-        load_kernels()
-        geodesic.load_scipy()
-    thread = threading.Thread(target=run, name='numba-kernels', daemon=True)
+    thread = threading.Thread(target=load_deferred, name='numba-kernels', daemon=True)
     thread.start()
     return thread
 

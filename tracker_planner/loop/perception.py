@@ -1,0 +1,275 @@
+"""
+The perception steps of the closed loop: image + scan + odometry in, pose and target out.
+
+Two steps, one per perception node, with the same classes those nodes use
+(``detect``, ``LandmarkLocalizer``, ``TargetTracker``, ``FramePairer``):
+
+- ``LocalizerStep``: odometry predicts, each camera frame's landmark posts correct, and
+  ``pose(now)`` is the belief predicted to now with the last odometry twist (what
+  localizer_node publishes every ``publish_period_s``). Frames older than the odometry
+  by more than ``max_image_age_s`` are dropped.
+- ``TrackerStep``: keeps the recent published poses and processes each frame with the
+  pose nearest the image stamp (none within ``max_pose_age_s``: dropped); a frame older
+  than the track is dropped; ``prediction(now)`` is the constant-velocity prediction
+  published when no image came for ``publish_period_s``.
+
+Each input method returns what went wrong (a short message naming the topic), or an
+empty string; the nodes log those messages throttled, the evaluator counts them.
+Frames can be offered as image and scan messages (paired by stamp) or, in process,
+as one frame whose detections are computed once and given to both steps.
+
+``target_belief`` turns a track into the planner's ``TargetBelief`` (what the
+/target/estimate message carries).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, replace
+import math
+from typing import Optional, Sequence
+
+import numpy as np
+from tracker_planner.perception.detection import Detection, detect
+from tracker_planner.perception.localizer import (LandmarkLocalizer, LocalizerConfig,
+                                                  PoseBelief)
+from tracker_planner.perception.pipeline import FramePairer, PerceptionMap
+from tracker_planner.perception.target_tracker import TargetTracker, TrackerConfig, TrackState
+from tracker_planner.pose import Pose2D
+from tracker_planner.strategies.base import ObserverState, TargetBelief
+
+IMAGE_TOPIC = '/observer/camera/image_raw'
+
+#: Largest |coordinate| (m) and |speed| (m/s, rad/s) accepted from odometry.
+MAX_ABS_M = 1e5
+MAX_ABS_RATE = 100.0
+
+
+def target_belief(state: TrackState) -> TargetBelief:
+    """Return a track as the planner's belief (map: position, velocity, covariances)."""
+    m, p = state.mean_array(), state.cov_array()
+    return TargetBelief((m[0], m[1]), (m[2], m[3]), p[:2, :2], p[2:, 2:], state.t_s,
+                        state.detected)
+
+
+def observer_state(belief: PoseBelief) -> ObserverState:
+    """Return a pose belief as the planner's observer state (speed not carried)."""
+    return ObserverState((belief.mean[0], belief.mean[1]), belief.mean[2], 0.0, belief.t_s)
+
+
+def initial_pose(perception_map: PerceptionMap, x_m: float = math.nan, y_m: float = math.nan,
+                 yaw_rad: float = math.nan, sigma_xy_m: float = 0.1,
+                 sigma_yaw_rad: float = 0.05) -> PoseBelief:
+    """Return the localizer's initial belief at time 0 (NaN: the scenario's start)."""
+    x0, y0, yaw0 = (s if math.isfinite(s) else d
+                    for s, d in zip((x_m, y_m, yaw_rad), perception_map.start_xyyaw))
+    return PoseBelief(0.0, (x0, y0, yaw0), ((sigma_xy_m ** 2, 0.0, 0.0),
+                                            (0.0, sigma_xy_m ** 2, 0.0),
+                                            (0.0, 0.0, sigma_yaw_rad ** 2)))
+
+
+class _Frames:
+    """Pair image and scan messages, and run a callback on each ready frame."""
+
+    def __init__(self, radii: dict[int, float]) -> None:
+        self.pairer = FramePairer()
+        self.radii = radii
+
+    def detect(self, image: np.ndarray, ranges) -> list[Detection]:
+        return detect(image, ranges, radii_m=self.radii)
+
+    def image(self, step, t_s: float, image: np.ndarray) -> list[str]:
+        return [step.on_frame(*frame) for frame in self.pairer.add_image(t_s, image)]
+
+    def scan(self, step, t_s: float, ranges: np.ndarray) -> list[str]:
+        return [step.on_frame(*frame) for frame in self.pairer.add_scan(t_s, ranges)]
+
+
+class LocalizerStep:
+    """EKF localization from wheel odometry and colour-coded landmark posts."""
+
+    def __init__(self, perception_map: PerceptionMap, initial: PoseBelief,
+                 config: LocalizerConfig = LocalizerConfig(),
+                 max_image_age_s: float = 0.8) -> None:
+        self.map = perception_map
+        self.localizer = LandmarkLocalizer(perception_map.landmarks_xy,
+                                           perception_map.landmark_radii_m, initial, config)
+        self.max_image_age_s = float(max_image_age_s)
+        self.twist = (0.0, 0.0)
+        self.have_odom = False
+        self._frames = _Frames(perception_map.radii_by_label())
+
+    #: localizer_node parameters that are LocalizerConfig fields of the same name.
+    CONFIG_PARAMS = ('bearing_sigma_rad', 'range_sigma_m', 'range_sigma_frac', 'use_range',
+                     'odom_trans_sigma_per_m', 'odom_rot_sigma_per_rad',
+                     'odom_rot_sigma_per_m', 'gate_chi2', 'recover_after_frames',
+                     'camera_yaw_offset_rad', 'range_scale')
+
+    @classmethod
+    def from_params(cls, perception_map: PerceptionMap, params: dict) -> 'LocalizerStep':
+        """Build the step from localizer_node's parameters (``initial_x_m``, ...)."""
+        d = LocalizerConfig()
+        cfg = LocalizerConfig(**{k: type(getattr(d, k))(params[k]) for k in cls.CONFIG_PARAMS})
+        initial = initial_pose(perception_map, *(float(params[f'initial_{k}'])
+                                                 for k in ('x_m', 'y_m', 'yaw_rad')),
+                               float(params['initial_sigma_xy_m']),
+                               float(params['initial_sigma_yaw_rad']))
+        return cls(perception_map, initial, cfg, float(params['max_image_age_s']))
+
+    def set_calibration(self, **values: float) -> None:
+        """Replace calibration values (camera_yaw_offset_rad, range_scale) of the config."""
+        self.localizer.config = replace(self.localizer.config, **values)
+
+    def on_odometry(self, t_s: float, pose: Pose2D, v_mps: float, omega_radps: float) -> str:
+        """Predict with one odometry message; return the problem ('' when none)."""
+        if not all(math.isfinite(v) for v in (t_s, pose.x_m, pose.y_m, pose.yaw_rad,
+                                               v_mps, omega_radps)) \
+                or max(abs(pose.x_m), abs(pose.y_m)) > MAX_ABS_M \
+                or max(abs(v_mps), abs(omega_radps)) > MAX_ABS_RATE:
+            return '/observer/odom: non-finite or huge pose/twist; dropped'
+        if self.have_odom and t_s < self.localizer.belief.t_s:
+            return '/observer/odom: stamp goes backwards; dropped'
+        problem = ''
+        if not self.localizer.on_odometry(t_s, pose):
+            problem = ('/observer/odom: jump longer than max_odom_step_m (odometry reset?); '
+                       'taken as the new reference')
+        self.twist = (float(v_mps), float(omega_radps))
+        self.have_odom = True
+        return problem
+
+    def on_image(self, t_s: float, image: np.ndarray) -> list[str]:
+        """Offer an image message (paired with its scan); return the frames' problems."""
+        return self._frames.image(self, t_s, image)
+
+    def on_scan(self, t_s: float, ranges: np.ndarray) -> list[str]:
+        """Offer a scan message (paired with its image); return the frames' problems."""
+        return self._frames.scan(self, t_s, ranges)
+
+    def on_frame(self, t_s: float, image: np.ndarray, ranges) -> str:
+        """Process one frame (image, scan or None); return the problem ('' when none)."""
+        if self._stale(t_s):
+            return f'{IMAGE_TOPIC}: stale stamp; dropped'
+        return self.on_detections(t_s, self._frames.detect(image, ranges))
+
+    def on_detections(self, t_s: float, detections: Sequence[Detection]) -> str:
+        """Correct with one frame's detections; return the problem ('' when none)."""
+        if self._stale(t_s):
+            return f'{IMAGE_TOPIC}: stale stamp; dropped'
+        self.localizer.on_detections(t_s, detections)
+        return ''
+
+    def _stale(self, t_s: float) -> bool:
+        return self.have_odom and t_s < self.localizer.belief.t_s - self.max_image_age_s
+
+    def pose(self, now_s: float) -> Optional[PoseBelief]:
+        """Return the belief predicted to now_s (None when it is not finite)."""
+        belief = self.localizer.extrapolated(now_s, *self.twist) if self.have_odom \
+            else replace(self.localizer.belief, t_s=now_s)
+        if not all(math.isfinite(v) for v in belief.mean) \
+                or not math.isfinite(float(np.trace(belief.cov_array()))):
+            return None
+        return belief
+
+
+@dataclass(frozen=True)
+class TrackOutput:
+    """One processed image: the track (None before any sighting) and whether it saw the target."""
+
+    state: Optional[TrackState]
+    detected: bool
+
+
+class TrackerStep:
+    """Constant-velocity Kalman tracking of the target seen by the panoramic camera."""
+
+    #: Poses kept for the pose-by-stamp lookup (5 s at 40 Hz).
+    POSE_HISTORY = 200
+
+    def __init__(self, perception_map: PerceptionMap, config: TrackerConfig = TrackerConfig(),
+                 max_pose_age_s: float = 0.5, publish_period_s: float = 0.05) -> None:
+        self.map = perception_map
+        self.tracker = TargetTracker(config)
+        self.max_pose_age_s = float(max_pose_age_s)
+        self.publish_period_s = float(publish_period_s)
+        self.poses: deque = deque(maxlen=self.POSE_HISTORY)
+        self._frames = _Frames(perception_map.radii_by_label())
+        #: Outputs of the frames processed by the last on_image / on_scan call.
+        self.outputs: list[TrackOutput] = []
+
+    #: tracker_node parameters that are TrackerConfig fields of the same name.
+    CONFIG_PARAMS = ('accel_sigma_mps2', 'bearing_sigma_rad', 'range_sigma_m',
+                     'range_sigma_frac', 'gate_chi2', 'reinit_after_rejects',
+                     'reacquire_after_misses', 'camera_yaw_offset_rad', 'range_scale')
+
+    @classmethod
+    def from_params(cls, perception_map: PerceptionMap, params: dict) -> 'TrackerStep':
+        """Build the step from tracker_node's parameters (target radius 0: the map's)."""
+        d = TrackerConfig()
+        kw = {k: type(getattr(d, k))(params[k]) for k in cls.CONFIG_PARAMS}
+        radius = float(params['target_radius_m'])
+        cfg = TrackerConfig(target_radius_m=radius if radius > 0
+                            else perception_map.target_radius_m, **kw)
+        return cls(perception_map, cfg, float(params['max_pose_age_s']),
+                   float(params['publish_period_s']))
+
+    def set_calibration(self, **values: float) -> None:
+        """Replace calibration values (camera_yaw_offset_rad, range_scale) of the config."""
+        self.tracker.config = replace(self.tracker.config, **values)
+
+    def on_pose(self, belief: PoseBelief) -> None:
+        """Keep a published observer pose for the pose-by-stamp lookup."""
+        self.poses.append(belief)
+
+    def on_image(self, t_s: float, image: np.ndarray) -> list[str]:
+        """Offer an image message; the processed frames' outputs go to ``outputs``."""
+        self.outputs = []
+        return self._frames.image(self, t_s, image)
+
+    def on_scan(self, t_s: float, ranges: np.ndarray) -> list[str]:
+        """Offer a scan message; the processed frames' outputs go to ``outputs``."""
+        self.outputs = []
+        return self._frames.scan(self, t_s, ranges)
+
+    def on_frame(self, t_s: float, image: np.ndarray, ranges) -> str:
+        """Process one frame (image, scan or None); its output is appended to ``outputs``."""
+        pose, problem = self._pose_for(t_s)
+        if pose is None:
+            return problem
+        out = self._track(t_s, self._frames.detect(image, ranges), pose)
+        self.outputs.append(out)
+        return ''
+
+    def on_detections(self, t_s: float,
+                      detections: Sequence[Detection]) -> tuple[Optional[TrackOutput], str]:
+        """Process one frame's detections; return (output or None, problem)."""
+        pose, problem = self._pose_for(t_s)
+        if pose is None:
+            return None, problem
+        return self._track(t_s, detections, pose), ''
+
+    def _pose_for(self, t_s: float) -> tuple[Optional[PoseBelief], str]:
+        if not self.poses:
+            return None, f'{IMAGE_TOPIC}: no /observer/pose yet; image dropped'
+        pose = min(self.poses, key=lambda b: abs(b.t_s - t_s))
+        if abs(pose.t_s - t_s) > self.max_pose_age_s:
+            return None, (f'{IMAGE_TOPIC}: no /observer/pose within {self.max_pose_age_s} s '
+                          'of the image; dropped')
+        if self.tracker.state is not None and t_s < self.tracker.state.t_s:
+            return None, f'{IMAGE_TOPIC}: stamp older than the track; dropped'
+        return pose, ''
+
+    def _track(self, t_s: float, detections: Sequence[Detection],
+               pose: PoseBelief) -> TrackOutput:
+        state = self.tracker.step(t_s, list(detections), np.asarray(pose.mean),
+                                  pose.cov_array())
+        return TrackOutput(state, state is not None and state.detected)
+
+    def prediction(self, now_s: float) -> Optional[TrackState]:
+        """Return the prediction to publish at now_s: None while images keep it fresh."""
+        last = self.tracker.state
+        if last is None or now_s - last.t_s < self.publish_period_s - 1e-9:
+            return None
+        state = self.tracker.predict_to(now_s)
+        if state is None or state.t_s <= last.t_s:
+            return None
+        return replace(state, detected=False)

@@ -1,0 +1,173 @@
+"""
+The planning step of the closed loop (paper Sec. 4): belief + pose in, decision out.
+
+``PlanningStep`` holds everything planner_node decides with, so that the node and the
+in-process evaluator run the same rules:
+
+- the latest target estimate and observer pose (``on_estimate``, ``on_pose``);
+- one decision per processed camera image (``on_detected``, sent by the tracker right
+  after that image's estimate), at most one per ``period_s``;
+- a fallback schedule (``on_timer``): decide when neither a decision nor an image came
+  for ``fallback_period_s`` (images stopped: keep searching);
+- lost-target handling: an estimate older than ``estimate_timeout_s``, or an image
+  without the target, is planned from as lost (``visible`` False), from the estimate of
+  the last image that saw the target (its position, velocity and stamp). The tracker's
+  constant-velocity predictions during an occlusion drift through walls and would
+  restart the search, with a fresh stamp, somewhere the target cannot be;
+- no decision from an observer pose older than ``pose_timeout_s``;
+- a strategy that fails on an input (ValueError, FloatingPointError, IndexError) gives
+  no goal for that period, and the loop goes on.
+
+Times are explicit inputs (seconds of the loop's clock); the decision's compute time is
+measured with the ``clock`` callable passed in (none: 0), so the step stays clock-free.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Callable, Optional
+
+from tracker_planner.scenario import Scenario
+from tracker_planner.strategies.base import Decision, ObserverState, Strategy, TargetBelief
+
+#: Exceptions of a strategy on an unusual input that cost one period, not the loop.
+STRATEGY_ERRORS = (ValueError, FloatingPointError, IndexError)
+
+#: Slack (s) of the schedule comparisons (clock stamps are rounded to ns).
+_EPS_S = 1e-6
+
+
+@dataclass(frozen=True)
+class PlanningConfig:
+    """Schedule and input ages of the planning step (seconds)."""
+
+    period_s: float
+    fallback_period_s: float
+    estimate_timeout_s: float = 1.0
+    pose_timeout_s: float = 2.0
+
+    @classmethod
+    def for_scenario(cls, scenario: Scenario, planning_period_s: float = 0.0,
+                     fallback_period_s: float = 0.0, estimate_timeout_s: float = 1.0,
+                     pose_timeout_s: float = 2.0) -> 'PlanningConfig':
+        """Return the config with periods <= 0 replaced by the scenario's stage period."""
+        stage = float(scenario.stage_period)
+        return cls(planning_period_s if planning_period_s > 0 else stage,
+                   fallback_period_s if fallback_period_s > 0 else stage,
+                   float(estimate_timeout_s), float(pose_timeout_s))
+
+    @classmethod
+    def from_params(cls, scenario: Scenario, params: dict) -> 'PlanningConfig':
+        """Return the config from planner_node's parameters (``planning_period_s``, ...)."""
+        return cls.for_scenario(scenario, float(params['planning_period_s']),
+                                float(params['fallback_period_s']),
+                                float(params['estimate_timeout_s']),
+                                float(params['pose_timeout_s']))
+
+
+def strategy_kwargs(params: dict) -> dict:
+    """Return the strategy arguments from planner_node's parameters (0 = the default)."""
+    out = {'n_headings': int(params['n_headings']), 'n_speeds': int(params['n_speeds'])}
+    if float(params['horizon_s']) > 0:
+        out['horizon_s'] = float(params['horizon_s'])
+    if float(params['target_speed_mps']) > 0:
+        out['target_speed_mps'] = float(params['target_speed_mps'])
+    return out
+
+
+def warm_up(strategy: Strategy, scenario: Scenario) -> None:
+    """Decide once from the scenario's start (compile kernels, build grids), then reset."""
+    ws = scenario.workspace
+    obs = scenario.observer.start or (ws.width / 2, ws.height / 2)
+    strategy.decide(ObserverState(obs), TargetBelief(scenario.target.start or obs), 0.0)
+    strategy.reset()
+
+
+@dataclass(frozen=True)
+class PlanOutcome:
+    """
+    What one decision attempt gave.
+
+    ``decision`` is None when the step refused (``problem`` says why: a stale pose, a
+    failing strategy); ``elapsed_s`` is the decision's compute time by the clock given.
+    """
+
+    t_s: float
+    decision: Optional[Decision] = None
+    elapsed_s: float = 0.0
+    problem: str = ''
+
+
+class PlanningStep:
+    """Decide with a strategy on the planner's schedule (see the module docstring)."""
+
+    def __init__(self, strategy: Strategy, config: PlanningConfig, name: str = '',
+                 clock: Optional[Callable[[], float]] = None) -> None:
+        self.strategy = strategy
+        self.config = config
+        self.name = name or getattr(strategy, 'name', type(strategy).__name__)
+        self.clock = clock
+        self.belief: Optional[TargetBelief] = None
+        #: The estimate of the last image that saw the target.
+        self.seen_belief: Optional[TargetBelief] = None
+        self.observer: Optional[ObserverState] = None
+        self.detected = True
+        self.last_decision: Optional[Decision] = None
+        self.decided_s = -float('inf')
+        self.image_rx_s = -float('inf')
+
+    def on_estimate(self, belief: TargetBelief) -> None:
+        """Keep the latest target estimate."""
+        self.belief = belief
+
+    def on_pose(self, observer: ObserverState) -> None:
+        """Keep the latest observer pose."""
+        self.observer = observer
+
+    def on_detected(self, detected: bool, now_s: float) -> Optional[PlanOutcome]:
+        """
+        Note whether the latest image saw the target and decide if the period allows.
+
+        Returns the outcome of the decision, or None when none was due (or an input is
+        still missing).
+        """
+        self.detected = bool(detected)
+        if self.detected and self.belief is not None:
+            self.seen_belief = self.belief
+        self.image_rx_s = now_s
+        if now_s - self.decided_s >= self.config.period_s - _EPS_S:
+            return self.decide(now_s)
+        return None
+
+    def on_timer(self, now_s: float) -> Optional[PlanOutcome]:
+        """Decide when neither a decision nor an image came for a fallback period."""
+        if min(now_s - self.decided_s, now_s - self.image_rx_s) >= \
+                self.config.fallback_period_s - _EPS_S:
+            return self.decide(now_s)
+        return None
+
+    def planning_belief(self, now_s: float) -> TargetBelief:
+        """Return the belief the strategy plans from at now_s (lost: the last one seen)."""
+        seen = self.detected and now_s - self.belief.stamp_s <= self.config.estimate_timeout_s
+        last = self.belief if seen or self.seen_belief is None else self.seen_belief
+        return replace(last, visible=seen)
+
+    def decide(self, now_s: float) -> Optional[PlanOutcome]:
+        """Decide now (None until both inputs arrived); a refusal names its problem."""
+        if self.belief is None or self.observer is None:
+            return None
+        age = now_s - self.observer.stamp_s
+        if age > self.config.pose_timeout_s:
+            return PlanOutcome(now_s, problem=f'/observer/pose: stale ({age:.2f} s old): '
+                               'not planning')
+        belief = self.planning_belief(now_s)
+        t0 = self.clock() if self.clock else 0.0
+        try:
+            decision = self.strategy.decide(self.observer, belief, now_s)
+        except STRATEGY_ERRORS as exc:
+            return PlanOutcome(now_s, problem=f'planner: {self.name} failed on this input '
+                               f'({type(exc).__name__}: {exc}); no goal this period')
+        elapsed = (self.clock() - t0) if self.clock else 0.0
+        self.last_decision = decision
+        self.decided_s = now_s
+        return PlanOutcome(now_s, decision, elapsed)

@@ -1,0 +1,336 @@
+"""
+The whole simulated system in one process, on the nodes' schedule (``evaluate --perception camera``).
+
+``LoopSystem`` wires what a DDS trial runs as separate processes, with the same code
+and the same settings (``LoopSettings``, read from config/):
+
+- the simulator (sim_node): ``World`` stepped every ``step_period_s``; odometry, ground
+  truth and the camera image + scan rendered when their periods fall due, with the
+  simulator's odometry noise, camera noise and seed; a drive command older than its
+  ``cmd_timeout_s`` replaced by a stop;
+- the drivers (driver_node, one per robot): ``DriveLimiter`` speed, acceleration and
+  steering-rate limits with their watchdog, on their control period; the turret
+  rate clipped and zeroed after the timeout;
+- the target (target_node): the scenario's behaviour on the latest ground truth;
+- the chain: ``LocalizerStep``, ``TrackerStep``, ``PlanningStep`` and ``DrivingStep``
+  (the localizer, tracker, planner and controller nodes' own steps).
+
+Time runs in ticks of the simulator's ``tick_period_s``: each tick steps the world
+(publishing what falls due, stamped with the exact time), then the node clock moves
+to the tick's time (the /clock the nodes follow is published once per tick) and every
+node handles its messages and fires its timers (ROS timer semantics: due at
+multiples of the period, missed calls skipped). The drivers fire first: a command
+made in a tick reaches the world at the drivers' next call, as over DDS where the
+chain's callbacks take milliseconds after /clock. Transport takes no time here;
+that is the model's difference from a DDS trial at real-time factor 1.
+
+Everything is deterministic for a seed (decision times aside, which are measured by
+the ``clock`` passed in and change nothing).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import math
+from typing import Callable, Optional
+
+import numpy as np
+from sim_world.behaviours import make_behaviour
+from sim_world.camera import CameraConfig
+from sim_world.driver import DriveLimiter, DriveLimits
+from sim_world.runner import Periodic
+from sim_world.world import RobotState, World, WorldConfig
+from tracker_planner.loop.driving import DrivingConfig, DrivingStep
+from tracker_planner.loop.perception import (LocalizerStep, observer_state, target_belief,
+                                             TrackerStep)
+from tracker_planner.loop.planning import PlanningConfig, PlanningStep, strategy_kwargs, warm_up
+from tracker_planner.loop.settings import LoopSettings
+from tracker_planner.perception.detection import detect
+from tracker_planner.perception.pipeline import PerceptionMap
+from tracker_planner.scenario import Scenario
+from tracker_planner.strategies import make_strategy, Strategy
+from tracker_planner.visibility import visible_mask
+
+
+class Timer:
+    """A ROS timer on the node clock: due at k * period_s, missed calls skipped."""
+
+    def __init__(self, period_s: float, start_s: float = 0.0) -> None:
+        self.period_s = float(period_s)
+        self.next_s = float(start_s) + self.period_s
+
+    def due(self, now_s: float) -> bool:
+        """Return True (and schedule the next call) when a call is due at now_s."""
+        if now_s < self.next_s - 1e-9:
+            return False
+        self.next_s += self.period_s
+        if self.next_s < now_s - 1e-9:
+            ahead = math.ceil((now_s - self.next_s) / self.period_s - 1e-9)
+            self.next_s += ahead * self.period_s
+        return True
+
+
+def world_config(sim: dict) -> WorldConfig:
+    """Return sim_node's WorldConfig (odometry noise, camera) from its parameters."""
+    camera = CameraConfig(
+        width=int(sim['image_width']), height=int(sim['image_height']),
+        pixel_noise_std=float(sim['pixel_noise_std']),
+        camera_yaw_offset_rad=float(sim['camera_yaw_offset_rad']),
+        frame_drop_rate=float(sim['frame_drop_rate']), range_scale=float(sim['range_scale']),
+        range_noise_std_m=float(sim['range_noise_std_m']))
+    return WorldConfig(
+        odom_dist_noise_per_sqrt_m=float(sim['odom_dist_noise_per_sqrt_m']),
+        odom_yaw_noise_per_sqrt_m=float(sim['odom_yaw_noise_per_sqrt_m']),
+        odom_dist_scale_error=float(sim['odom_dist_scale_error']),
+        odom_yaw_drift_radps=float(sim['odom_yaw_drift_radps']), camera=camera)
+
+
+def driver_limits(scenario: Scenario, robot: str, driver: dict) -> DriveLimits:
+    """Return driver_node's limits for ``robot`` (parameters <= 0: the scenario's)."""
+    spec = scenario.target if robot == 'target' else scenario.observer
+    speed, accel, rate = (float(driver[k]) for k in ('max_speed_mps', 'max_accel_mps2',
+                                                     'max_steer_rate_radps'))
+    return DriveLimits(speed if speed > 0 else spec.max_speed,
+                       accel if accel > 0 else spec.max_accel,
+                       rate if rate > 0 else spec.max_turn_rate,
+                       float(driver['cmd_timeout_s']), float(driver['watchdog_decel_mps2']))
+
+
+class _Driver:
+    """driver_node of one robot: limits, watchdog, turret relay."""
+
+    def __init__(self, limits: DriveLimits, period_s: float, max_turret_rate: float) -> None:
+        self.limiter = DriveLimiter(limits)
+        self.timer = Timer(period_s)
+        self.max_turret_rate = float(max_turret_rate)
+        self.turret: Optional[tuple[float, float]] = None
+
+    def command(self, now_s: float) -> tuple[float, float, Optional[float]]:
+        speed, rate = self.limiter.update(now_s)
+        turret = None
+        if self.turret is not None:
+            turret, at = self.turret
+            if now_s - at > self.limiter.limits.timeout_s:
+                turret = 0.0
+            turret = min(max(turret, -self.max_turret_rate), self.max_turret_rate)
+        return speed, rate, turret
+
+
+@dataclass
+class LoopRecord:
+    """What a run of the loop leaves: visibility samples at the ground-truth stamps."""
+
+    t_s: list = field(default_factory=list)
+    visible: list = field(default_factory=list)
+    distance_m: list = field(default_factory=list)
+    decision_times_s: list = field(default_factory=list)
+    problems: dict = field(default_factory=dict)
+    detected: list = field(default_factory=list)
+
+
+class LoopSystem:
+    """The simulated system of one trial, stepped in process (see the module docstring)."""
+
+    def __init__(self, scenario: Scenario, strategy: Strategy, seed: int,
+                 settings: Optional[LoopSettings] = None, strategy_name: str = '',
+                 clock: Optional[Callable[[], float]] = None) -> None:
+        s = settings if settings is not None else LoopSettings.from_config()
+        self.settings = s
+        self.scenario = scenario
+        sim = s.sim
+        self.world = World(scenario, world_config(sim), seed=int(seed))
+        self.step_s = float(sim['step_period_s'])
+        self.tick_s = max(float(sim['tick_period_s']), self.step_s)
+        self.cmd_timeout_s = float(sim['cmd_timeout_s'])
+        self.periodic = {k: Periodic(float(sim[f'{k}_period_s']) or self.step_s)
+                         for k in ('odom', 'ground_truth', 'camera')}
+        self.drivers = {r: _Driver(driver_limits(scenario, r, s.driver),
+                                   float(s.driver['control_period_s']),
+                                   float(s.driver['max_turret_rate_radps']))
+                        for r in ('observer', 'target')}
+        # sim_node: the commands the world holds, and when they came.
+        self.sim_cmd = {r: (0.0, 0.0) for r in self.drivers}
+        self.sim_cmd_s = {r: -math.inf for r in self.drivers}
+        self.sim_turret = 0.0
+        self.sim_turret_s = -math.inf
+        # target_node
+        self.behaviour = make_behaviour(scenario, seed=int(seed))
+        self.target_timer = Timer(float(s.target['control_period_s']))
+        self.truth: dict[str, RobotState] = {}
+        self.truth_t_s = 0.0
+        # The chain.
+        pmap = PerceptionMap.from_scenario(scenario)
+        self.radii = pmap.radii_by_label()
+        self.localizer = LocalizerStep.from_params(pmap, s.localizer)
+        self.localizer_timer = Timer(float(s.localizer['publish_period_s']))
+        self.tracker = TrackerStep.from_params(pmap, s.tracker)
+        self.tracker_timer = Timer(self.tracker.publish_period_s)
+        self.planning = PlanningStep(strategy, PlanningConfig.from_params(scenario, s.planner),
+                                     strategy_name, clock)
+        self.planner_timer = Timer(self.planning.config.fallback_period_s)
+        self.driving = DrivingStep(DrivingConfig.from_params(scenario, s.controller), scenario)
+        self.controller_timer = Timer(self.driving.config.control_period_s)
+        self.now_s = 0.0
+        self.record = LoopRecord()
+        self._pending: list = []
+        self._publish(force=True)
+        self._deliver()
+
+    # ----------------------------------------------------------------- simulator
+    def _publish(self, force: bool = False) -> None:
+        """Queue what sim_node publishes at the world's time."""
+        w = self.world
+        t = w.time_s
+        due = {k: p.due(t) or force for k, p in self.periodic.items()}
+        if due['odom']:
+            pose, twist = w.odometry('observer')
+            self._pending.append(('odom', t, pose, twist))
+        if due['ground_truth']:
+            self._pending.append(('truth', t, w.state('observer'), w.state('target')))
+        if due['camera']:
+            frame = w.render_camera()
+            if not frame.dropped:
+                self._pending.append(('camera', t, frame.image, frame.scan_ranges()))
+
+    def _sim_step(self) -> None:
+        w = self.world
+        for robot in self.drivers:
+            if w.time_s - self.sim_cmd_s[robot] > self.cmd_timeout_s:
+                self.sim_cmd[robot] = (0.0, 0.0)
+            turret = self.sim_turret if robot == 'observer' else 0.0
+            if robot == 'observer' and w.time_s - self.sim_turret_s > self.cmd_timeout_s:
+                turret = self.sim_turret = 0.0
+            w.command(robot, *self.sim_cmd[robot], turret)
+        w.step(self.step_s)
+        self._publish()
+
+    # ----------------------------------------------------------------- nodes
+    def _deliver(self) -> None:
+        """Hand the queued simulator messages to the nodes at the node clock."""
+        pending, self._pending = self._pending, []
+        for msg in pending:
+            kind, t = msg[0], msg[1]
+            if kind == 'odom':
+                pose, twist = msg[2], msg[3]
+                self._problem(self.localizer.on_odometry(t, pose, twist.v_mps,
+                                                         twist.omega_radps))
+                self.driving.on_odometry(twist.v_mps, twist.omega_radps)
+            elif kind == 'truth':
+                self._sample(t, msg[2], msg[3])
+                self.truth = {'observer': _as_truth(msg[2]), 'target': _as_truth(msg[3])}
+                self.truth_t_s = t
+            else:
+                self._frame(t, msg[2], msg[3])
+
+    def _frame(self, t_s: float, image: np.ndarray, ranges: np.ndarray) -> None:
+        """One camera frame through localizer, tracker, planner and controller."""
+        # Both perception nodes detect the same frame: detect it once.
+        detections = detect(image, ranges, radii_m=self.radii)
+        self._problem(self.localizer.on_detections(t_s, detections))
+        out, problem = self.tracker.on_detections(t_s, detections)
+        self._problem(problem)
+        if out is None:
+            return
+        if out.state is not None:
+            belief = target_belief(out.state)
+            self.planning.on_estimate(belief)
+            self.driving.on_estimate(belief)
+        self.record.detected.append(out.detected)
+        self._plan(self.planning.on_detected(out.detected, self.now_s))
+
+    def _plan(self, outcome) -> None:
+        if outcome is None:
+            return
+        if outcome.decision is None:
+            self._problem(outcome.problem)
+            return
+        self.record.decision_times_s.append(outcome.elapsed_s)
+        self.driving.on_goal(outcome.decision.goal, self.now_s)
+        self._drive()
+
+    def _drive(self) -> None:
+        cmd = self.driving.tick(self.now_s)
+        obs = self.drivers['observer']
+        obs.limiter.request(self.now_s, cmd.speed_mps, cmd.steer_rate_radps)
+        if cmd.turret_rate_radps is not None:
+            obs.turret = (cmd.turret_rate_radps, self.now_s)
+
+    def _timers(self) -> None:
+        now = self.now_s
+        for robot, driver in self.drivers.items():
+            if driver.timer.due(now):
+                speed, rate, turret = driver.command(now)
+                self.sim_cmd[robot] = (speed, rate)
+                self.sim_cmd_s[robot] = self.world.time_s
+                if turret is not None and robot == 'observer':
+                    self.sim_turret, self.sim_turret_s = turret, self.world.time_s
+        self._deliver()
+        if self.localizer_timer.due(now):
+            pose = self.localizer.pose(now)
+            if pose is None:
+                self._problem('/observer/pose: estimate not finite; not published')
+            else:
+                self.tracker.on_pose(pose)
+                obs = observer_state(pose)
+                self.planning.on_pose(obs)
+                self.driving.on_pose(obs, now)
+        if self.tracker_timer.due(now):
+            state = self.tracker.prediction(now)
+            if state is not None:
+                belief = target_belief(state)
+                self.planning.on_estimate(belief)
+                self.driving.on_estimate(belief)
+        if self.planner_timer.due(now):
+            self._plan(self.planning.on_timer(now))
+        if self.controller_timer.due(now):
+            self._drive()
+        if self.target_timer.due(now) and self.truth:
+            speed, rate = self.behaviour.command(self.truth_t_s, self.truth['target'],
+                                                 self.truth['observer'])
+            self.drivers['target'].limiter.request(now, speed, rate)
+
+    def _problem(self, text: str) -> None:
+        if text:
+            self.record.problems[text] = self.record.problems.get(text, 0) + 1
+
+    def _sample(self, t_s: float, observer: RobotState, target: RobotState) -> None:
+        sensor = self.scenario.sensor
+        o, q = np.array(observer.position), np.array([target.position])
+        self.record.t_s.append(t_s)
+        self.record.visible.append(bool(visible_mask(self.scenario, o, q, sensor.min_range,
+                                                     sensor.max_range)[0]))
+        self.record.distance_m.append(math.dist(observer.position, target.position))
+
+    # ----------------------------------------------------------------- running
+    def run(self, duration_s: float) -> LoopRecord:
+        """Run until the world's time reaches duration_s; return the record."""
+        steps_per_tick = max(1, int(round(self.tick_s / self.step_s)))
+        n_steps = int(round(duration_s / self.step_s))
+        done = 0
+        while done < n_steps:
+            for _ in range(min(steps_per_tick, n_steps - done)):
+                self._sim_step()
+                done += 1
+            self.now_s = self.world.time_s
+            self._timers()
+        return self.record
+
+
+def _as_truth(state: RobotState) -> RobotState:
+    """Return a ground-truth state as target_node reads it from its message."""
+    return RobotState(x_m=state.x_m, y_m=state.y_m, yaw_rad=state.yaw_rad,
+                      speed_mps=state.speed_mps, steer_rate_radps=state.steer_rate_radps,
+                      steer_rad=state.yaw_rad)
+
+
+def make_system(scenario: Scenario, strategy_name: str, seed: int,
+                strategy_params: Optional[dict] = None,
+                settings: Optional[LoopSettings] = None,
+                clock: Optional[Callable[[], float]] = None) -> LoopSystem:
+    """Build the system with planner_node's strategy parameters (n_headings, ...)."""
+    s = settings if settings is not None else LoopSettings.from_config()
+    params = dict(strategy_kwargs(s.planner))
+    params.update(strategy_params or {})
+    strategy = make_strategy(strategy_name, scenario, **params)
+    warm_up(strategy, scenario)
+    return LoopSystem(scenario, strategy, seed, s, strategy_name, clock)

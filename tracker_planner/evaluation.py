@@ -1,20 +1,33 @@
 """
-In-process strategy trials on the simulator's World (no DDS), and their statistics.
+In-process strategy trials (no DDS) and their statistics: ``evaluate``'s engine.
 
-One trial: a :class:`sim_world.world.World` built from a scenario whose target
-motion is replaced by the behaviour under test (``random`` / ``evasive`` /
-``waypoints``), the target speed bound set per the suite, the observer driven by
-``control.follow_goal`` toward the strategy's goal.  The strategy decides every
-``stage_period`` from a belief built by a perception model (perfect, or Gaussian
-position noise and missed detections), and only while the target is seen;
-otherwise it keeps the last belief (last seen position and velocity, marked unseen).
+A trial is described by a :class:`TrialSpec` (scenario, behaviour, strategy, seed,
+duration); the same description is what ``run_trial`` runs over DDS with every node
+its own process. ``run_trial(spec)`` runs it in process, in one of two perception
+modes (``spec.perception``):
 
-Ground-truth visibility (the sight line meets no obstacle interior, sensor ranges
-hold; the same predicate as ``visibility.is_visible``, through the strategies'
-compiled kernel for speed) is sampled every control period.  The physics substep
-is 25 ms (World default 10 ms) to keep a full suite within minutes.  Decision
-times are measured by the caller's ``clock`` (``time.perf_counter`` in the
-evaluate command), so the core stays clock-free.
+- ``camera``: the whole system as the nodes run it (``tracker_planner.loop.system``):
+  the simulator renders the camera image and scan and applies its odometry noise, the
+  drivers limit the commands, and the localizer, tracker, planner and controller steps
+  run on the nodes' schedule (camera, pose, decision and control periods from config/).
+  The same scenario and seed give the same trial as ``run_trial --scenario ... --seed``.
+- ``ideal``: the fast model. Perception is the ground truth (optionally with Gaussian
+  position noise and missed detections, ``PerceptionNoise``) with a simple velocity
+  filter, and the world is stepped once per ``control_period_s`` with a 25 ms physics
+  substep; the strategy decides once per stage period. It drives the same planning and
+  driving steps (``PlanningStep``: lost-target handling from the last belief seen;
+  ``DrivingStep``: the controller's ramp), without the camera, localizer, tracker,
+  drivers or the nodes' schedule.
+
+The behaviour under test (``random`` / ``evasive`` / ``waypoints``) sets the target's
+motion, with the suite's target speed bound; when the scenario file's own motion is of
+that kind, its parameters (the waypoint route, the evasive speed, the random seed and
+turn schedule) are kept, so a scenario file runs the same target in both modes.
+
+Visibility (the sight line crosses no obstacle edge, the sensor's range annulus holds)
+is sampled every control period (ideal) or at the ground-truth stamps, as the trial
+report does from a bag (camera). Decision times are measured by the caller's
+``clock`` (``time.perf_counter`` in the evaluate command), so the core stays clock-free.
 """
 
 from __future__ import annotations
@@ -25,12 +38,16 @@ from typing import Callable, Optional
 
 import numpy as np
 from tracker_planner import mapgen
-from tracker_planner.control import ControlConfig, DriveState, follow_goal
+from tracker_planner.control import ControlConfig
+from tracker_planner.loop.driving import DrivingConfig, DrivingStep
+from tracker_planner.loop.planning import PlanningConfig, PlanningStep, warm_up
 from tracker_planner.scenario import (EvasiveMotion, RandomMotion, Scenario, WaypointMotion)
 from tracker_planner.strategies import geometry as geo
 from tracker_planner.strategies import make_strategy, ObserverState, TargetBelief
 
 BEHAVIOURS = ('random', 'evasive', 'waypoints')
+#: Perception modes of an in-process trial (see the module docstring).
+PERCEPTION_MODES = ('camera', 'ideal')
 
 
 @dataclass(frozen=True)
@@ -43,7 +60,13 @@ class PerceptionNoise:
 
 @dataclass(frozen=True)
 class TrialSpec:
-    """Everything that defines one trial (picklable for multiprocessing)."""
+    """
+    Everything that defines one trial (picklable for multiprocessing).
+
+    ``perception`` is the in-process mode (``camera`` or ``ideal``); ``noise``,
+    ``control_period_s`` and ``substep_s`` apply to ``ideal`` only (``camera`` runs on
+    the nodes' settings).
+    """
 
     strategy: str
     behaviour: str
@@ -53,9 +76,10 @@ class TrialSpec:
     control_period_s: float = 0.1
     substep_s: float = 0.025
     target_speed_mps: Optional[float] = None
-    perception: PerceptionNoise = PerceptionNoise()
+    noise: PerceptionNoise = PerceptionNoise()
     strategy_params: tuple = ()
     scenario_label: str = ''
+    perception: str = 'ideal'
 
 
 @dataclass(frozen=True)
@@ -70,25 +94,36 @@ class TrialResult:
     first_loss_s: float
     mean_distance_m: float
     decision_times_s: tuple = field(default=(), repr=False)
+    perception: str = 'ideal'
 
 
 def trial_scenario(spec: TrialSpec) -> Scenario:
-    """Return the scenario with the behaviour's motion and the target speed bound applied."""
+    """
+    Return the scenario with the behaviour's motion and the target speed bound applied.
+
+    A file motion of the behaviour's kind is kept (speed capped at the bound; a route
+    loops); otherwise the behaviour's default motion replaces it.
+    """
     sc = spec.scenario
-    vt = sc.observer.max_speed if spec.target_speed_mps is None else spec.target_speed_mps
-    target = replace(sc.target, max_speed=float(vt))
+    vt = float(sc.observer.max_speed if spec.target_speed_mps is None
+               else spec.target_speed_mps)
+    target = replace(sc.target, max_speed=vt)
+    old = sc.target.motion
     if spec.behaviour == 'random':
-        motion = RandomMotion(seed=int(spec.seed), speed=float(vt), turn_period=2.0,
-                              max_turn=math.pi / 2)
+        if isinstance(old, RandomMotion):
+            motion = replace(old, speed=min(old.speed if old.speed is not None else vt, vt))
+        else:
+            motion = RandomMotion(seed=int(spec.seed), speed=vt, turn_period=2.0,
+                                  max_turn=math.pi / 2)
     elif spec.behaviour == 'evasive':
-        motion = EvasiveMotion(speed=float(vt))
+        speed = old.speed if isinstance(old, EvasiveMotion) and old.speed is not None else vt
+        motion = EvasiveMotion(speed=min(speed, vt))
     elif spec.behaviour == 'waypoints':
-        old = sc.target.motion
         if isinstance(old, WaypointMotion):
-            motion = replace(old, speed=min(old.speed, float(vt)), loop=True)
+            motion = replace(old, speed=min(old.speed, vt), loop=True)
         else:
             pts = mapgen.random_map_route(replace(sc, target=target), spec.seed)
-            motion = WaypointMotion(speed=0.8 * float(vt), points=tuple(pts), loop=True)
+            motion = WaypointMotion(speed=0.8 * vt, points=tuple(pts), loop=True)
             target = replace(target, start=pts[0])
     else:
         raise ValueError(f'unknown behaviour {spec.behaviour!r} (known: {BEHAVIOURS})')
@@ -96,67 +131,95 @@ def trial_scenario(spec: TrialSpec) -> Scenario:
 
 
 def run_trial(spec: TrialSpec, clock: Optional[Callable[[], float]] = None) -> TrialResult:
-    """Run one trial and return its metrics (deterministic apart from decision times)."""
+    """Run one trial in process and return its metrics (deterministic but decision times)."""
+    if spec.perception == 'camera':
+        return _run_camera(spec, clock)
+    if spec.perception == 'ideal':
+        return _run_ideal(spec, clock)
+    raise ValueError(f'unknown perception mode {spec.perception!r} (known: '
+                     f'{", ".join(PERCEPTION_MODES)})')
+
+
+def _result(spec: TrialSpec, sc: Scenario, t_s, visible, distance_m, times) -> TrialResult:
+    visible = np.asarray(visible, dtype=bool)
+    lost = np.flatnonzero(~visible)
+    first_loss = float(t_s[lost[0]]) if len(lost) else float(spec.duration_s)
+    return TrialResult(spec.strategy, spec.behaviour, spec.scenario_label or sc.name,
+                       spec.seed, float(np.mean(visible)), first_loss,
+                       float(np.mean(distance_m)), tuple(times), spec.perception)
+
+
+def visible_pairs(scenario: Scenario, observer_xy, target_xy) -> np.ndarray:
+    """Return, per (observer, target) pair of (N, 2) arrays, whether the target is visible."""
+    o, q = np.asarray(observer_xy, dtype=float), np.asarray(target_xy, dtype=float)
+    dist = np.hypot(*(q - o).T)
+    sensor = scenario.sensor
+    return (dist >= sensor.min_range) & (dist <= sensor.max_range) & \
+        ~geo.sight_blocked(geo.obstacle_set(scenario.workspace), o, q)
+
+
+def _run_camera(spec: TrialSpec, clock) -> TrialResult:
+    from tracker_planner.loop.system import make_system
+    sc = trial_scenario(spec)
+    system = make_system(sc, spec.strategy, spec.seed, dict(spec.strategy_params),
+                         clock=clock)
+    rec = system.run(spec.duration_s)
+    visible = visible_pairs(sc, rec.observer_xy, rec.target_xy)
+    return _result(spec, sc, rec.t_s, visible, rec.distance_m, rec.decision_times_s)
+
+
+def _run_ideal(spec: TrialSpec, clock) -> TrialResult:
     from sim_world.behaviours import make_behaviour
     from sim_world.world import World, WorldConfig
     sc = trial_scenario(spec)
     world = World(sc, WorldConfig(substep_s=spec.substep_s), seed=spec.seed)
-    obstacles = geo.obstacle_set(sc.workspace)
     behaviour = make_behaviour(sc, seed=spec.seed)
     strategy = make_strategy(spec.strategy, sc, **dict(spec.strategy_params))
-    cfg = ControlConfig.for_scenario(sc)
-    rng = np.random.default_rng([spec.seed, 99])
-    dt = spec.control_period_s
-    n_steps = int(round(spec.duration_s / dt))
-    sensor = sc.sensor
-    t0, o0 = world.state('target'), world.state('observer')
-    belief = TargetBelief(t0.position, (0.0, 0.0), np.eye(2) * 0.01, np.eye(2) * 0.01, 0.0)
     # Warm-up (JIT, caches, geodesic grids) outside the timed decisions.
-    strategy.decide(ObserverState(o0.position, o0.steer_rad, 0.0, 0.0), belief, 0.0)
-    strategy.reset()
+    warm_up(strategy, sc)
+    stage = float(sc.stage_period)
+    planning = PlanningStep(strategy, PlanningConfig(stage, stage), spec.strategy, clock)
+    dt = spec.control_period_s
+    driving = DrivingStep(DrivingConfig(ControlConfig.for_scenario(sc), dt), sc)
+    rng = np.random.default_rng([spec.seed, 99])
+    noise = spec.noise
+    n_steps = int(round(spec.duration_s / dt))
+    t0 = world.state('target')
+    planning.on_estimate(TargetBelief(t0.position, (0.0, 0.0), np.eye(2) * 0.01,
+                                      np.eye(2) * 0.01, 0.0))
     last_meas: Optional[tuple[float, np.ndarray]] = None
     vel = np.zeros(2)
-    goal, goal_t = None, -math.inf
-    next_decision = 0.0
-    seen, dists, times = [], [], []
-    first_loss = spec.duration_s
-    for k in range(n_steps):
+    times, seen, dist = [], [], []
+    for _ in range(n_steps):
         t = world.time_s
         o, g = world.state('observer'), world.state('target')
-        dist = math.dist(o.position, g.position)
-        vis = bool(sensor.min_range <= dist <= sensor.max_range and not geo.sight_blocked(
-            obstacles, np.array(o.position), np.array(g.position)))
+        vis = bool(visible_pairs(sc, np.array([o.position]), np.array([g.position]))[0])
         seen.append(vis)
-        dists.append(dist)
-        if not vis and first_loss == spec.duration_s:
-            first_loss = t
-        detected = vis and rng.random() >= spec.perception.miss_prob
+        dist.append(math.dist(o.position, g.position))
+        detected = vis and rng.random() >= noise.miss_prob
         if detected:
-            z = np.array(g.position) + spec.perception.sigma_m * rng.standard_normal(2)
+            z = np.array(g.position) + noise.sigma_m * rng.standard_normal(2)
             if last_meas is not None and t - last_meas[0] > 1e-9:
                 raw = (z - last_meas[1]) / (t - last_meas[0])
                 vel = 0.6 * vel + 0.4 * raw if t - last_meas[0] < 0.5 else np.zeros(2)
             last_meas = (t, z)
-            s2 = spec.perception.sigma_m ** 2 + 1e-4
-            belief = TargetBelief(tuple(z), tuple(vel), np.eye(2) * s2, np.eye(2) * 0.01, t,
-                                  True)
-        elif belief.visible:
-            belief = replace(belief, visible=False)
-        if t >= next_decision - 1e-9:
-            obs_state = ObserverState(o.position, o.steer_rad, o.speed_mps, t)
-            c0 = clock() if clock else 0.0
-            decision = strategy.decide(obs_state, belief, t)
-            if clock:
-                times.append(clock() - c0)
-            goal, goal_t = decision.goal, t
-            next_decision += sc.stage_period
+            s2 = noise.sigma_m ** 2 + 1e-4
+            planning.on_estimate(TargetBelief(tuple(z), tuple(vel), np.eye(2) * s2,
+                                              np.eye(2) * 0.01, t, True))
+        pose = ObserverState(o.position, o.steer_rad, o.speed_mps, t)
+        planning.on_pose(pose)
+        outcome = planning.on_detected(detected, t)
+        if outcome is not None and outcome.decision is not None:
+            times.append(outcome.elapsed_s)
+            driving.on_goal(outcome.decision.goal, t)
+        driving.on_pose(pose, t)
+        driving.on_odometry(o.speed_mps, o.steer_rate_radps)
+        cmd = driving.tick(t)
         world.command('target', *behaviour.command(t, g, o))
-        world.command('observer', *follow_goal(
-            cfg, DriveState(o.x_m, o.y_m, o.steer_rad, o.speed_mps), goal, t - goal_t, dt, sc))
+        world.command('observer', cmd.speed_mps, cmd.steer_rate_radps,
+                      cmd.turret_rate_radps or 0.0)
         world.step(dt)
-    return TrialResult(spec.strategy, spec.behaviour, spec.scenario_label or sc.name,
-                       spec.seed, float(np.mean(seen)), float(first_loss),
-                       float(np.mean(dists)), tuple(times))
+    return _result(spec, sc, np.arange(n_steps) * dt, seen, dist, times)
 
 
 def mean_ci95(values) -> tuple[float, float, float]:

@@ -6,8 +6,18 @@ Usage::
     evaluate --suite config/suites/default.yaml --markdown
     evaluate default --strategies chase,max_escape_time --trials 3 --seed 1 --json out.json
 
-Each trial runs the simulator's World without DDS (see tracker_planner.evaluation);
-trials are spread over the cores (``--jobs``, default all) with a progress bar on
+Each trial runs in process, without DDS (see tracker_planner.evaluation), in one of
+two perception modes (``--perception``):
+
+- ``camera`` (the default): the whole system as the nodes run it, in one process: the
+  simulator's camera image and scan and its odometry noise, the drivers' limits, and the
+  localizer, tracker, planner and controller steps on the nodes' schedule. A trial here
+  is the same trial as ``run_trial`` over DDS with the same scenario, seed and duration.
+- ``ideal``: the fast model: ground-truth perception (``--noise`` adds position noise
+  and missed detections), one decision per stage period, no camera or drivers; about
+  five times faster, and an upper bound rather than a prediction of the nodes.
+
+Trials are spread over the cores (``--jobs``, default all) with a progress bar on
 stderr.  Output per strategy x behaviour: visible fraction (mean, 95% CI), mean time
 to first loss, mean observer-target distance, decision time p50/p99.
 """
@@ -26,8 +36,8 @@ from typing import Any, Optional, Sequence
 from tracker_planner import mapgen
 from tracker_planner.cli import ArgumentParser, command, positive_float, positive_int
 from tracker_planner.errors import InputError
-from tracker_planner.evaluation import (BEHAVIOURS, PerceptionNoise, run_trial, summarise,
-                                        TrialResult, TrialSpec)
+from tracker_planner.evaluation import (BEHAVIOURS, PERCEPTION_MODES, PerceptionNoise,
+                                        run_trial, summarise, TrialResult, TrialSpec)
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario, Scenario
 from tracker_planner.strategies import strategy_names
@@ -114,7 +124,7 @@ def load_suite(path: str) -> dict[str, Any]:
     out['target_speed_mps'] = vt
     pn = data.get('perception') or {}
     try:
-        out['perception'] = PerceptionNoise(**pn)
+        out['noise'] = PerceptionNoise(**pn)
     except TypeError as exc:
         _fail(path, 'perception', str(exc))
     sp = data.get('strategy_params') or {}
@@ -162,7 +172,8 @@ def _progress(done: int, total: int, start: float) -> None:
 #: caller would copy whatever threads and locks it holds); spawn elsewhere.
 START_METHOD = 'forkserver'
 #: Imported once by the fork server, so a worker starts with them loaded.
-_PRELOAD = ['tracker_planner.evaluation', 'tracker_planner.strategies']
+_PRELOAD = ['tracker_planner.evaluation', 'tracker_planner.loop.system',
+            'tracker_planner.strategies']
 
 
 def _pool_context():
@@ -263,8 +274,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument('--trials', type=positive_int, help='seeds per scenario x behaviour')
     p.add_argument('--seed', type=int, help='base seed (trial seeds are seed, seed+1, ...)')
     p.add_argument('--duration', type=positive_float, help='trial duration in s')
+    p.add_argument('--perception', choices=PERCEPTION_MODES, default='camera',
+                   help="camera: the nodes' perception, planning and control on their "
+                        'schedule (default); ideal: the fast ground-truth model')
     p.add_argument('--noise', type=float, metavar='SIGMA_M',
-                   help='perception noise: position std (m); misses at 10%% when > 0')
+                   help='ideal perception noise: position std (m); misses at 10%% when > 0')
     p.add_argument('--jobs', type=positive_int, default=os.cpu_count() or 1,
                    help='worker processes (default: all cores)')
     p.add_argument('--json', metavar='PATH',
@@ -281,7 +295,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         suite = {'name': 'cli', 'scenarios': [], 'duration_s': 40.0, 'control_period_s': 0.1,
                  'trials': 1, 'seed': 0, 'strategies': list(DEFAULT_STRATEGIES),
                  'behaviours': list(BEHAVIOURS), 'target_speed_mps': None,
-                 'perception': PerceptionNoise(), 'strategy_params': {}}
+                 'noise': PerceptionNoise(), 'strategy_params': {}}
         for entry in args.scenarios:
             sc = load_scenario(_resolve(entry, Path.cwd()))
             suite['scenarios'].append((sc.name, sc))
@@ -296,7 +310,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.noise is not None:
         if not 0 <= args.noise < 10:
             raise InputError(f'--noise: must be in [0, 10) m, got {args.noise}')
-        suite['perception'] = PerceptionNoise(args.noise, 0.1 if args.noise > 0 else 0.0)
+        suite['noise'] = PerceptionNoise(args.noise, 0.1 if args.noise > 0 else 0.0)
+    if args.perception == 'camera' and suite['noise'] != PerceptionNoise():
+        raise InputError("--noise / the suite's perception noise applies to --perception "
+                         "ideal only (camera perception has the simulator's noise)")
     _check_names(suite['strategies'], suite['behaviours'])
     specs = []
     for si, (label, sc) in enumerate(suite['scenarios']):
@@ -309,9 +326,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         strat, beh, sc, seed, duration_s=suite['duration_s'],
                         control_period_s=suite['control_period_s'],
                         target_speed_mps=suite['target_speed_mps'],
-                        perception=suite['perception'], strategy_params=params,
+                        noise=suite['noise'], strategy_params=params,
+                        perception=args.perception,
                         scenario_label=label))
-    sys.stderr.write(f'evaluate: {len(specs)} trials ({len(suite["strategies"])} strategies x '
+    sys.stderr.write(f'evaluate: {len(specs)} {args.perception} trials '
+                     f'({len(suite["strategies"])} strategies x '
                      f'{len(suite["behaviours"])} behaviours x {len(suite["scenarios"])} '
                      f'scenarios x {suite["trials"]} seeds), {suite["duration_s"]:g} s each, '
                      f'{args.jobs} jobs\n')
@@ -320,6 +339,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(table(summaries, args.markdown))
     if args.json:
         payload = {'suite': suite['name'], 'duration_s': suite['duration_s'],
+                   'perception': args.perception,
                    'summary': [s.__dict__ for s in summaries],
                    'trials': [dict(r.__dict__, decision_times_s=None) for r in results]}
         text = json.dumps(payload, indent=1, default=float)

@@ -30,7 +30,7 @@ import math
 from typing import Optional, Sequence
 
 import numpy as np
-from tracker_planner.perception.detection import Detection, detect
+from tracker_planner.perception.detection import detect, Detection
 from tracker_planner.perception.localizer import (LandmarkLocalizer, LocalizerConfig,
                                                   PoseBelief)
 from tracker_planner.perception.pipeline import FramePairer, PerceptionMap
@@ -122,8 +122,8 @@ class LocalizerStep:
 
     def on_odometry(self, t_s: float, pose: Pose2D, v_mps: float, omega_radps: float) -> str:
         """Predict with one odometry message; return the problem ('' when none)."""
-        if not all(math.isfinite(v) for v in (t_s, pose.x_m, pose.y_m, pose.yaw_rad,
-                                               v_mps, omega_radps)) \
+        values = (t_s, pose.x_m, pose.y_m, pose.yaw_rad, v_mps, omega_radps)
+        if not all(math.isfinite(v) for v in values) \
                 or max(abs(pose.x_m), abs(pose.y_m)) > MAX_ABS_M \
                 or max(abs(v_mps), abs(omega_radps)) > MAX_ABS_RATE:
             return '/observer/odom: non-finite or huge pose/twist; dropped'

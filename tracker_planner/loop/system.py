@@ -1,5 +1,5 @@
 """
-The whole simulated system in one process, on the nodes' schedule (``evaluate --perception camera``).
+The whole simulated system in one process, on the nodes' schedule (evaluate, camera mode).
 
 ``LoopSystem`` wires what a DDS trial runs as separate processes, with the same code
 and the same settings (``LoopSettings``, read from config/):
@@ -49,7 +49,6 @@ from tracker_planner.perception.detection import detect
 from tracker_planner.perception.pipeline import PerceptionMap
 from tracker_planner.scenario import Scenario
 from tracker_planner.strategies import make_strategy, Strategy
-from tracker_planner.visibility import visible_mask
 
 
 class Timer:
@@ -118,10 +117,11 @@ class _Driver:
 
 @dataclass
 class LoopRecord:
-    """What a run of the loop leaves: visibility samples at the ground-truth stamps."""
+    """What a run of the loop leaves: both robots' positions at the ground-truth stamps."""
 
     t_s: list = field(default_factory=list)
-    visible: list = field(default_factory=list)
+    observer_xy: list = field(default_factory=list)
+    target_xy: list = field(default_factory=list)
     distance_m: list = field(default_factory=list)
     decision_times_s: list = field(default_factory=list)
     problems: dict = field(default_factory=dict)
@@ -294,11 +294,9 @@ class LoopSystem:
             self.record.problems[text] = self.record.problems.get(text, 0) + 1
 
     def _sample(self, t_s: float, observer: RobotState, target: RobotState) -> None:
-        sensor = self.scenario.sensor
-        o, q = np.array(observer.position), np.array([target.position])
         self.record.t_s.append(t_s)
-        self.record.visible.append(bool(visible_mask(self.scenario, o, q, sensor.min_range,
-                                                     sensor.max_range)[0]))
+        self.record.observer_xy.append(observer.position)
+        self.record.target_xy.append(target.position)
         self.record.distance_m.append(math.dist(observer.position, target.position))
 
     # ----------------------------------------------------------------- running

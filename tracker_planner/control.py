@@ -153,10 +153,12 @@ def _free_speed(cfg: ControlConfig, state: DriveState, speed: float,
     start = np.array([state.x_m, state.y_m])
     ends = start + reach[:, None] * np.array([math.cos(state.steer_rad),
                                               math.sin(state.steer_rad)])
-    ok = geo.segments_free(scenario, cfg.radius_m + cfg.clearance_m,
-                           np.broadcast_to(start, ends.shape), ends)
-    if not geo.segments_free(scenario, cfg.radius_m + cfg.clearance_m, start[None],
-                             start[None])[0]:
+    # One query: the moves, then the point itself (is it inside the clearance band?).
+    free = geo.segments_free(scenario, cfg.radius_m + cfg.clearance_m,
+                             np.broadcast_to(start, (len(ends) + 1, 2)),
+                             np.concatenate([ends, start[None]]))
+    ok = free[:-1]
+    if not free[-1]:
         # Already inside the clearance band: allow moves that increase clearance only.
         obs = geo.obstacle_set(scenario.workspace)
         d0 = geo.clearance(obs, start[None])[0]

@@ -250,7 +250,8 @@ class TrackerStep:
     def _pose_for(self, t_s: float) -> tuple[Optional[PoseBelief], str]:
         if not self.poses:
             return None, f'{IMAGE_TOPIC}: no /observer/pose yet; image dropped'
-        pose = min(self.poses, key=lambda b: abs(b.t_s - t_s))
+        stamps = np.fromiter((b.t_s for b in self.poses), float, len(self.poses))
+        pose = self.poses[int(np.argmin(np.abs(stamps - t_s)))]  # the first of equals
         if abs(pose.t_s - t_s) > self.max_pose_age_s:
             return None, (f'{IMAGE_TOPIC}: no /observer/pose within {self.max_pose_age_s} s '
                           'of the image; dropped')

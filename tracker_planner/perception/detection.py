@@ -91,6 +91,10 @@ def _code_table() -> dict[tuple[int, int], int]:
 
 
 _CODE_TABLE = _code_table()
+#: _CODE_TABLE as an array indexed [top palette index, bottom palette index] (NONE: no code).
+_CODE_LUT = np.full((len(colours.LANDMARK_PALETTE),) * 2, NONE, dtype=int)
+for (_top, _bottom), _code in _CODE_TABLE.items():
+    _CODE_LUT[_top, _bottom] = _code
 _REFERENCES = np.array(list(colours.LANDMARK_PALETTE)
                        + [colours.TARGET_RGB, colours.OBSTACLE_RGB], dtype=float)
 _REF_LABELS = np.array(list(range(len(colours.LANDMARK_PALETTE))) + [TARGET, OBSTACLE])
@@ -103,12 +107,14 @@ def classify(mean_rgb: np.ndarray, config: DetectorConfig) -> np.ndarray:
 
     Nearest reference in chromaticity within ``chroma_tol``; too dark is NONE.
     """
-    ch = _chroma(mean_rgb)
-    d = np.linalg.norm(ch[:, None, :] - _REF_CHROMA[None, :, :], axis=-1)
-    best = np.argmin(d, axis=1)
-    labels = _REF_LABELS[best].copy()
-    labels[d[np.arange(len(best)), best] > config.chroma_tol] = NONE
-    labels[mean_rgb.max(axis=1) < config.min_brightness] = NONE
+    r, g, b = mean_rgb[:, 0], mean_rgb[:, 1], mean_rgb[:, 2]
+    total = np.maximum(r + g + b, 1e-9)
+    d2 = (r[:, None] / total[:, None] - _REF_CHROMA[:, 0]) ** 2 \
+        + (g[:, None] / total[:, None] - _REF_CHROMA[:, 1]) ** 2
+    best = np.argmin(d2, axis=1)
+    labels = _REF_LABELS[best]
+    labels[d2[np.arange(len(best)), best] > config.chroma_tol ** 2] = NONE
+    labels[np.maximum(np.maximum(r, g), b) < config.min_brightness] = NONE
     return labels
 
 
@@ -120,20 +126,23 @@ def column_labels(image: np.ndarray, config: DetectorConfig) -> np.ndarray:
     different palette colours forming a known code.
     """
     h = image.shape[0]
-    img = image.astype(float)
-    top = classify(img[:h // 2].mean(axis=0), config)
-    bottom = classify(img[h // 2:].mean(axis=0), config)
+    top = classify(image[:h // 2].mean(axis=0, dtype=np.float64), config)
+    bottom = classify(image[h // 2:].mean(axis=0, dtype=np.float64), config)
     out = np.full(image.shape[1], NONE, dtype=int)
     out[(top == TARGET) & (bottom == TARGET)] = TARGET
     out[(top == OBSTACLE) & (bottom == OBSTACLE)] = OBSTACLE
     both = (top >= 0) & (bottom >= 0) & (top != bottom)
-    for c in np.flatnonzero(both):
-        out[c] = _CODE_TABLE.get((int(top[c]), int(bottom[c])), NONE)
+    out[both] = _CODE_LUT[top[both], bottom[both]]
     return out
 
 
 def _runs(labels: np.ndarray, max_gap: int) -> list[tuple[int, int, int]]:
-    """Return (label, first column, length) runs of labels != NONE/OBSTACLE, wrapping."""
+    """
+    Return (label, first column, length) runs of labels != NONE/OBSTACLE, wrapping.
+
+    Consecutive wanted columns of one label separated by at most ``max_gap`` other
+    columns form one run; a different label in between ends it.
+    """
     w = len(labels)
     wanted = (labels == TARGET) | (labels >= 0)
     if not wanted.any():
@@ -142,17 +151,14 @@ def _runs(labels: np.ndarray, max_gap: int) -> list[tuple[int, int, int]]:
     free = np.flatnonzero(~wanted)
     start = int(free[0]) if len(free) else 0
     order = (np.arange(w) + start) % w
-    runs: list[list[int]] = []
-    for k, c in enumerate(order):
-        lab = int(labels[c])
-        if lab != TARGET and lab < 0:
-            continue
-        if runs and runs[-1][0] == lab and k - runs[-1][3] - 1 <= max_gap:
-            runs[-1][2] = k - runs[-1][1] + 1
-            runs[-1][3] = k
-        else:
-            runs.append([lab, k, 1, k])
-    return [(lab, int(order[k0]), n) for lab, k0, n, _ in runs]
+    ks = np.flatnonzero(wanted[order])
+    labs = labels[order[ks]]
+    new = np.ones(len(ks), dtype=bool)
+    new[1:] = (labs[1:] != labs[:-1]) | (np.diff(ks) - 1 > max_gap)
+    firsts = np.flatnonzero(new)
+    lasts = np.append(firsts[1:], len(ks)) - 1
+    return [(int(labs[i]), int(order[ks[i]]), int(ks[j] - ks[i] + 1))
+            for i, j in zip(firsts, lasts)]
 
 
 def _edge_bearing(col_ranges: np.ndarray, first: int, n: int, radius_m: float,

@@ -106,7 +106,7 @@ def test_planner_drops_bad_messages_and_keeps_running(harness):
 
     probe.create_timer(0.05, feed)
     assert not _spin_until(ex, probe, lambda: goals, timeout_s=1.5)
-    assert planner.belief is None and planner.observer is None
+    assert planner.step.belief is None and planner.step.observer is None
     phase['good'] = True
     assert _spin_until(ex, probe, lambda: goals)
 

@@ -7,28 +7,30 @@ publishes /observer/pose (PoseWithCovarianceStamped, frame map) from a timer
 every ``publish_period_s``, predicted to the current time with the last
 odometry twist.  ``camera_yaw_offset_rad`` and ``range_scale`` may be changed at
 run time (SetParameters), e.g. by calibration_node.
+
+The odometry bookkeeping, the frame pairing and the filter are
+``tracker_planner.loop.perception.LocalizerStep``'s, which ``evaluate`` runs too; the
+node converts messages, calls the step and publishes.
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
 import math
 
 from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovarianceStamped
 from msg_adapters.geometry import odometry_from_ros
 from msg_adapters.perception import pose_belief_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
-import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import Image as RosImage
 from sensor_msgs.msg import LaserScan as RosLaserScan
+from tracker_planner.loop.perception import LocalizerStep
 from tracker_planner.nodes.camera_input import CameraInput
 from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
                                           spin_node, warn_throttled)
-from tracker_planner.perception.detection import detect
-from tracker_planner.perception.localizer import LandmarkLocalizer, LocalizerConfig, PoseBelief
-from tracker_planner.perception.pipeline import FramePairer, PerceptionMap
+from tracker_planner.perception.localizer import LocalizerConfig
+from tracker_planner.perception.pipeline import PerceptionMap
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 
@@ -45,55 +47,34 @@ class LocalizerNode(Node):
         self.map = PerceptionMap.from_scenario(scenario)
         self.period_s = declare(self, 'publish_period_s', 0.025,
                                 'Period of /observer/pose (s); >= 20 Hz needs <= 0.05.')
-        start = [declare(self, f'initial_{k}', math.nan,
-                         f'Initial {k} in map; NaN takes the scenario start.')
-                 for k in ('x_m', 'y_m', 'yaw_rad')]
-        sx = declare(self, 'initial_sigma_xy_m', 0.1, 'Initial position std (m).')
-        syaw = declare(self, 'initial_sigma_yaw_rad', 0.05, 'Initial yaw std (rad).')
+        params = {f'initial_{k}': declare(self, f'initial_{k}', math.nan,
+                                          f'Initial {k} in map; NaN takes the scenario start.')
+                  for k in ('x_m', 'y_m', 'yaw_rad')}
+        params['initial_sigma_xy_m'] = declare(self, 'initial_sigma_xy_m', 0.1,
+                                               'Initial position std (m).')
+        params['initial_sigma_yaw_rad'] = declare(self, 'initial_sigma_yaw_rad', 0.05,
+                                                  'Initial yaw std (rad).')
         self.camera = CameraInput.declared(self, lambda m, k: warn_throttled(self, m, key=k))
         self.odom_frame = declare(self, 'odom_frame', 'observer/odom',
                                   'frame_id of /observer/odom.')
-        self.max_image_age_s = declare(self, 'max_image_age_s', 0.8,
-                                       'Images older than this (vs odometry) are dropped.')
+        params['max_image_age_s'] = declare(self, 'max_image_age_s', 0.8,
+                                            'Images older than this (vs odometry) are dropped.')
         d = LocalizerConfig()
-        cfg = LocalizerConfig(
-            bearing_sigma_rad=declare(self, 'bearing_sigma_rad', d.bearing_sigma_rad,
-                                      'Landmark bearing noise std (rad).'),
-            range_sigma_m=declare(self, 'range_sigma_m', d.range_sigma_m,
-                                  'Landmark range noise std, constant part (m).'),
-            range_sigma_frac=declare(self, 'range_sigma_frac', d.range_sigma_frac,
-                                     'Landmark range noise std, proportional part.'),
-            use_range=declare(self, 'use_range', d.use_range,
-                              'Use scan ranges to landmarks (else bearings only).'),
-            odom_trans_sigma_per_m=declare(self, 'odom_trans_sigma_per_m',
-                                           d.odom_trans_sigma_per_m,
-                                           'Odometry position noise per metre travelled.'),
-            odom_rot_sigma_per_rad=declare(self, 'odom_rot_sigma_per_rad',
-                                           d.odom_rot_sigma_per_rad,
-                                           'Odometry yaw noise per radian turned.'),
-            odom_rot_sigma_per_m=declare(self, 'odom_rot_sigma_per_m',
-                                         d.odom_rot_sigma_per_m,
-                                         'Odometry yaw noise per metre travelled (rad/m).'),
-            gate_chi2=declare(self, 'gate_chi2', d.gate_chi2,
-                              'Mahalanobis gate (chi-square) for landmark measurements.'),
-            recover_after_frames=declare(
-                self, 'recover_after_frames', d.recover_after_frames,
-                'Inflate the covariance after this many images whose landmarks mostly '
-                'fail the gate.'),
-            camera_yaw_offset_rad=declare(self, 'camera_yaw_offset_rad', 0.0,
-                                          'Camera yaw relative to base_link (calibration).'),
-            range_scale=declare(self, 'range_scale', 1.0,
-                                'Scan range scale bias (measured / true; calibration).'))
-        x0, y0, yaw0 = (s if math.isfinite(s) else d
-                        for s, d in zip(start, self.map.start_xyyaw))
-        initial = PoseBelief(0.0, (x0, y0, yaw0), ((sx ** 2, 0.0, 0.0), (0.0, sx ** 2, 0.0),
-                                                   (0.0, 0.0, syaw ** 2)))
-        self.localizer = LandmarkLocalizer(self.map.landmarks_xy, self.map.landmark_radii_m,
-                                           initial, cfg)
-        self.radii = self.map.radii_by_label()
-        self.twist = (0.0, 0.0)
-        self.have_odom = False
-        self.pairer = FramePairer()
+        for name, desc in (
+                ('bearing_sigma_rad', 'Landmark bearing noise std (rad).'),
+                ('range_sigma_m', 'Landmark range noise std, constant part (m).'),
+                ('range_sigma_frac', 'Landmark range noise std, proportional part.'),
+                ('use_range', 'Use scan ranges to landmarks (else bearings only).'),
+                ('odom_trans_sigma_per_m', 'Odometry position noise per metre travelled.'),
+                ('odom_rot_sigma_per_rad', 'Odometry yaw noise per radian turned.'),
+                ('odom_rot_sigma_per_m', 'Odometry yaw noise per metre travelled (rad/m).'),
+                ('gate_chi2', 'Mahalanobis gate (chi-square) for landmark measurements.'),
+                ('recover_after_frames', 'Inflate the covariance after this many images whose '
+                 'landmarks mostly fail the gate.'),
+                ('camera_yaw_offset_rad', 'Camera yaw relative to base_link (calibration).'),
+                ('range_scale', 'Scan range scale bias (measured / true; calibration).')):
+            params[name] = declare(self, name, getattr(d, name), desc)
+        self.step = LocalizerStep.from_params(self.map, params)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.pub = self.create_publisher(RosPoseWithCovarianceStamped, '/observer/pose',
                                          COMMAND_QOS)
@@ -104,16 +85,20 @@ class LocalizerNode(Node):
                                  SENSOR_QOS)
         self.create_timer(self.period_s, self._publish)
 
+    @property
+    def localizer(self):
+        """Return the step's LandmarkLocalizer."""
+        return self.step.localizer
+
     def _on_set_parameters(self, params) -> SetParametersResult:
-        cfg = self.localizer.config
+        values = {}
         for p in params:
             if p.name in CALIBRATION_PARAMS:
-                value = p.value
-                if not all_finite(value) or (p.name == 'range_scale' and value <= 0):
+                if not all_finite(p.value) or (p.name == 'range_scale' and p.value <= 0):
                     return SetParametersResult(successful=False,
                                                reason=f'{p.name} must be finite (and > 0)')
-                cfg = replace(cfg, **{p.name: float(value)})
-        self.localizer.config = cfg
+                values[p.name] = float(p.value)
+        self.step.set_calibration(**values)
         return SetParametersResult(successful=True)
 
     def _on_odom(self, msg: RosOdometry) -> None:
@@ -124,44 +109,26 @@ class LocalizerNode(Node):
         t, pose, twist = odometry_from_ros(msg)
         if self.camera.in_future(t, '/observer/odom'):
             return
-        if not all_finite(pose.x_m, pose.y_m, pose.yaw_rad, twist.v_mps, twist.omega_radps) \
-                or max(abs(pose.x_m), abs(pose.y_m)) > 1e5 \
-                or max(abs(twist.v_mps), abs(twist.omega_radps)) > 100.0:
-            warn_throttled(self, '/observer/odom: non-finite or huge pose/twist; dropped')
-            return
-        if self.have_odom and t < self.localizer.belief.t_s:
-            warn_throttled(self, '/observer/odom: stamp goes backwards; dropped')
-            return
-        if not self.localizer.on_odometry(t, pose):
-            warn_throttled(self, '/observer/odom: jump longer than max_odom_step_m (odometry '
-                           'reset?); taken as the new reference')
-        self.twist = (twist.v_mps, twist.omega_radps)
-        self.have_odom = True
+        self._warn([self.step.on_odometry(t, pose, twist.v_mps, twist.omega_radps)])
 
     def _on_image(self, msg: RosImage) -> None:
         checked = self.camera.image(msg)
         if checked is not None:
-            for frame in self.pairer.add_image(*checked):
-                self._process(*frame)
+            self._warn(self.step.on_image(*checked))
 
     def _on_scan(self, msg: RosLaserScan) -> None:
         checked = self.camera.scan(msg)
         if checked is not None:
-            for frame in self.pairer.add_scan(*checked):
-                self._process(*frame)
+            self._warn(self.step.on_scan(*checked))
 
-    def _process(self, t_s: float, image: np.ndarray, ranges) -> None:
-        if self.have_odom and t_s < self.localizer.belief.t_s - self.max_image_age_s:
-            warn_throttled(self, '/observer/camera/image_raw: stale stamp; dropped')
-            return
-        detections = detect(image, ranges, radii_m=self.radii)
-        self.localizer.on_detections(t_s, detections)
+    def _warn(self, problems: list[str]) -> None:
+        for problem in problems:
+            if problem:
+                warn_throttled(self, problem, key=problem)
 
     def _publish(self) -> None:
-        now = self.get_clock().now().nanoseconds * 1e-9
-        belief = self.localizer.extrapolated(now, *self.twist) if self.have_odom \
-            else replace(self.localizer.belief, t_s=now)
-        if not all_finite(*belief.mean) or not math.isfinite(float(np.trace(belief.cov_array()))):
+        belief = self.step.pose(self.get_clock().now().nanoseconds * 1e-9)
+        if belief is None:
             warn_throttled(self, '/observer/pose: estimate not finite; not published')
             return
         self.pub.publish(pose_belief_to_ros(belief))

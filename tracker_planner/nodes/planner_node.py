@@ -12,10 +12,9 @@ and /target/estimate and publishes /planner/goal (PoseStamped, map),
 /diagnostics (strategy, score name, score, decision time in ms).  An estimate
 older than ``estimate_timeout_s`` (or /target/detected false) is planned from as
 "lost" (the strategies' search mode), from the estimate of the last image that saw the
-target (its position, velocity and stamp), as ``evaluate`` does: the tracker's
-constant-velocity predictions during an occlusion drift through walls and would
-restart the search, with a fresh stamp, somewhere the target cannot be.  A timer of
-``fallback_period_s`` keeps deciding (e.g. searching) when images stop arriving.
+target.  A timer of ``fallback_period_s`` keeps deciding (e.g. searching) when images
+stop arriving.  These rules are ``tracker_planner.loop.planning.PlanningStep``'s, which
+``evaluate`` runs too; the node converts messages, calls the step and publishes.
 
 Strategy-specific parameters are ROS parameters named ``<strategy>.<key>``: for
 the chosen strategy every key of its ``extra_params()`` is declared (typed by its
@@ -30,7 +29,6 @@ parameter; keys under other strategies' names are ignored.
 
 from __future__ import annotations
 
-from dataclasses import replace
 import threading
 import time
 
@@ -49,11 +47,12 @@ from rclpy.node import Node
 from std_msgs.msg import Bool as RosBool
 from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner.errors import InputError
+from tracker_planner.loop.planning import (PlanningConfig, PlanningStep, strategy_kwargs,
+                                           warm_up)
 from tracker_planner.nodes.common import COMMAND_QOS, declare, spin_node, warn_throttled
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
-from tracker_planner.strategies import (geodesic, geometry, make_strategy, ObserverState,
-                                        TargetBelief)
+from tracker_planner.strategies import geodesic, geometry, make_strategy
 from tracker_planner.strategies.base import strategy_defaults
 
 #: Descriptions of common strategy-specific keys (others get a generic one).
@@ -125,32 +124,29 @@ class PlannerNode(Node):
                                'Scenario file path or name under config/scenarios/.'))
         self.strategy_name = str(declare(self, 'strategy', 'reach_guard',
                                          'Strategy name (tracker_planner.strategies registry).'))
-        n_headings = int(declare(self, 'n_headings', 16, 'Candidate headings M.'))
-        n_speeds = int(declare(self, 'n_speeds', 4, 'Candidate speeds S (M*S moves + stay).'))
-        horizon = float(declare(self, 'horizon_s', 0.0,
-                                'Action duration (s); 0 = the scenario stage period.'))
-        vt = float(declare(self, 'target_speed_mps', 0.0,
-                           'Target speed bound ||v_t|| (m/s); 0 = the scenario target max.'))
-        period = float(declare(self, 'planning_period_s', 0.0,
-                               'Least time between decisions (s); 0 = the stage period.'))
-        fallback = float(declare(self, 'fallback_period_s', 0.0,
-                                 'Decide on this timer when no fresh estimate came for as long '
-                                 '(s); 0 = the scenario stage period.'))
-        self.timeout_s = float(declare(self, 'estimate_timeout_s', 1.0,
-                                       'Estimate age (s) after which the target counts as lost.'))
-        self.max_age_s = float(declare(self, 'pose_timeout_s', 2.0,
-                                       'Do not plan from an observer pose older than this (s).'))
+        params = {
+            'n_headings': declare(self, 'n_headings', 16, 'Candidate headings M.'),
+            'n_speeds': declare(self, 'n_speeds', 4, 'Candidate speeds S (M*S moves + stay).'),
+            'horizon_s': declare(self, 'horizon_s', 0.0,
+                                 'Action duration (s); 0 = the scenario stage period.'),
+            'target_speed_mps': declare(self, 'target_speed_mps', 0.0, 'Target speed bound '
+                                        '||v_t|| (m/s); 0 = the scenario target max.'),
+            'planning_period_s': declare(self, 'planning_period_s', 0.0, 'Least time between '
+                                         'decisions (s); 0 = the stage period.'),
+            'fallback_period_s': declare(self, 'fallback_period_s', 0.0,
+                                         'Decide on this timer when no fresh estimate came '
+                                         'for as long (s); 0 = the scenario stage period.'),
+            'estimate_timeout_s': declare(self, 'estimate_timeout_s', 1.0, 'Estimate age (s) '
+                                          'after which the target counts as lost.'),
+            'pose_timeout_s': declare(self, 'pose_timeout_s', 2.0,
+                                      'Do not plan from an observer pose older than this (s).'),
+        }
         self.frame_id = str(declare(self, 'frame_id', 'map', 'Frame of inputs and outputs.'))
         self.preload = bool(declare(
             self, 'preload_kernels', True,
             'Load the numba kernels and scipy in the background at start-up, then report '
             'ready on /diagnostics (true); or only after the first goal (false: a restarted '
             'planner decides at once with numpy and a pure-Python Dijkstra).'))
-        self.belief = None
-        self.seen_belief = None   # the estimate of the last image that saw the target
-        self.observer = None
-        self.detected = True
-        self.last_decision = None
         # Publishers and subscriptions first: DDS discovery (matching the tracker's,
         # localizer's and controller's endpoints) then overlaps the strategy's imports and
         # warm-up below, and the inputs that arrive meanwhile wait in the queues, so a
@@ -164,11 +160,7 @@ class PlannerNode(Node):
                                  COMMAND_QOS)
         self.create_subscription(RosBool, '/target/detected', self.on_detected, COMMAND_QOS)
         self.scenario = load_scenario(resolve_scenario(scenario))
-        params = {'n_headings': n_headings, 'n_speeds': n_speeds}
-        if horizon > 0:
-            params['horizon_s'] = horizon
-        if vt > 0:
-            params['target_speed_mps'] = vt
+        kwargs = strategy_kwargs(params)
         # Decide with the numpy geometry and the pure-Python Dijkstra until numba's kernels
         # and scipy are loaded in the background (~1.6 s CPU a restarted planner must not
         # wait for; issue 8): see _load_kernels.
@@ -179,17 +171,16 @@ class PlannerNode(Node):
             extra = declare_strategy_params(self, self.strategy_name)
             if extra:
                 self.get_logger().info(f'planner_node: {self.strategy_name} parameters {extra}')
-            params.update(extra)
-            self.strategy = make_strategy(self.strategy_name, self.scenario, **params)
+            kwargs.update(extra)
+            self.strategy = make_strategy(self.strategy_name, self.scenario, **kwargs)
         except InputError as exc:
             self.get_logger().error(str(exc))
             raise
-        self._warm_up()
-        self.period_s = period if period > 0 else self.scenario.stage_period
-        self.fallback_s = fallback if fallback > 0 else self.scenario.stage_period
-        self.decided_s = -float('inf')
-        self.image_rx_s = -float('inf')
-        self.timer = self.create_timer(self.fallback_s, self.on_timer)
+        # Compile kernels and build grids now, not in the first decision.
+        warm_up(self.strategy, self.scenario)
+        self.step = PlanningStep(self.strategy, PlanningConfig.from_params(self.scenario, params),
+                                 self.strategy_name, time.perf_counter)
+        self.timer = self.create_timer(self.step.config.fallback_period_s, self.on_timer)
         self.get_logger().info(f'planner_node: strategy {self.strategy_name} on '
                                f'{self.scenario.name}')
         # Until its first decision the planner says on /diagnostics (wall-clock timer: the
@@ -223,13 +214,6 @@ class PlannerNode(Node):
         self.get_logger().info(f'planner_node: kernels loaded ({when}) in '
                                f'{time.monotonic() - t0:.2f} s')
 
-    def _warm_up(self) -> None:
-        # Compile kernels and build grids now, not in the first decision.
-        sc = self.scenario
-        obs = sc.observer.start or (sc.workspace.width / 2, sc.workspace.height / 2)
-        self.strategy.decide(ObserverState(obs), TargetBelief(sc.target.start or obs), 0.0)
-        self.strategy.reset()
-
     def now_s(self) -> float:
         """Return the node clock (sim time under use_sim_time) in seconds."""
         return self.get_clock().now().nanoseconds * 1e-9
@@ -240,12 +224,17 @@ class PlannerNode(Node):
             return False
         return True
 
+    @property
+    def last_decision(self):
+        """Return the step's last decision (None before the first)."""
+        return self.step.last_decision
+
     def on_estimate(self, msg: RosOdometry) -> None:
         """Keep the latest valid target estimate."""
         if not self._frame_ok('/target/estimate', msg.header.frame_id):
             return
         try:
-            self.belief = belief_from_ros(msg)
+            self.step.on_estimate(belief_from_ros(msg))
         except ValueError as exc:
             warn_throttled(self, f'/target/estimate: dropped: {exc}')
 
@@ -254,50 +243,26 @@ class PlannerNode(Node):
         if not self._frame_ok('/observer/pose', msg.header.frame_id):
             return
         try:
-            self.observer = observer_from_ros(msg)
+            self.step.on_pose(observer_from_ros(msg))
         except ValueError as exc:
             warn_throttled(self, f'/observer/pose: dropped: {exc}')
 
     def on_detected(self, msg: RosBool) -> None:
-        """Note whether the target is seen, and decide: a new image was just processed."""
-        self.detected = bool(msg.data)
-        if self.detected and self.belief is not None:
-            self.seen_belief = self.belief
-        # The tracker publishes /target/detected once per image, right after that image's
-        # /target/estimate (its timer predictions in between carry no /target/detected):
-        # event-driven, one decision per image, at most one per planning period.
-        now = self.now_s()
-        self.image_rx_s = now
-        if now - self.decided_s >= self.period_s - 1e-6:
-            self.decide(now)
+        """A new image was just processed (its estimate came first): decide if due."""
+        self.publish(self.step.on_detected(bool(msg.data), self.now_s()))
 
     def on_timer(self) -> None:
         """Decide when no fresh estimate triggered a decision for a fallback period."""
-        now = self.now_s()
-        if min(now - self.decided_s, now - self.image_rx_s) >= self.fallback_s - 1e-6:
-            self.decide(now)
+        self.publish(self.step.on_timer(self.now_s()))
 
-    def decide(self, now: float) -> None:
-        """Decide and publish (nothing until both inputs arrived)."""
-        if self.belief is None or self.observer is None:
+    def publish(self, outcome) -> None:
+        """Publish a decision (goal, plan, score, diagnostics) or warn about a refusal."""
+        if outcome is None:
             return
-        if now - self.observer.stamp_s > self.max_age_s:
-            warn_throttled(self, f'/observer/pose: stale ({now - self.observer.stamp_s:.2f} s '
-                           'old): not planning')
+        if outcome.decision is None:
+            warn_throttled(self, outcome.problem, key=outcome.problem.split(':')[0])
             return
-        seen = self.detected and now - self.belief.stamp_s <= self.timeout_s
-        last = self.belief if seen or self.seen_belief is None else self.seen_belief
-        belief = replace(last, visible=seen)
-        t0 = time.perf_counter()
-        try:
-            decision = self.strategy.decide(self.observer, belief, now)
-        except (ValueError, FloatingPointError, IndexError) as exc:
-            warn_throttled(self, f'planner: {self.strategy_name} failed on this input '
-                           f'({type(exc).__name__}: {exc}); no goal this period')
-            return
-        dt = time.perf_counter() - t0
-        self.last_decision = decision
-        self.decided_s = now
+        decision, now, dt = outcome.decision, outcome.t_s, outcome.elapsed_s
         self.pub_goal.publish(goal_to_ros(decision, now, self.frame_id))
         self.pub_plan.publish(path_to_ros(decision.path, now, self.frame_id))
         self.pub_score.publish(score_to_ros(decision.score))

@@ -11,28 +11,28 @@ processed for ``publish_period_s`` (camera gap, dropped frames), a timer publish
 the predicted estimate every ``publish_period_s`` instead, so /target/estimate
 never goes silent; while images come, each estimate is an image's (10 Hz, not
 20 extra predictions a second for the planner, the GUI and the recorder to wake for).
+
+The frame pairing, the pose-by-stamp lookup and the filter are
+``tracker_planner.loop.perception.TrackerStep``'s, which ``evaluate`` runs too; the
+node converts messages, calls the step and publishes.
 """
 
 from __future__ import annotations
 
-from collections import deque
-from dataclasses import replace
-
 from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovarianceStamped
 from msg_adapters.perception import detected_to_ros, pose_belief_from_ros, track_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
-import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import Image as RosImage
 from sensor_msgs.msg import LaserScan as RosLaserScan
 from std_msgs.msg import Bool as RosBool
+from tracker_planner.loop.perception import TrackerStep
 from tracker_planner.nodes.camera_input import CameraInput
 from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
                                           spin_node, warn_throttled)
-from tracker_planner.perception.detection import detect
-from tracker_planner.perception.pipeline import FramePairer, PerceptionMap
-from tracker_planner.perception.target_tracker import TargetTracker, TrackerConfig
+from tracker_planner.perception.pipeline import PerceptionMap
+from tracker_planner.perception.target_tracker import TrackerConfig
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 
@@ -47,41 +47,30 @@ class TrackerNode(Node):
         scenario = load_scenario(resolve_scenario(declare(
             self, 'scenario', 'default', 'Scenario name or path (target radius).')))
         self.map = PerceptionMap.from_scenario(scenario)
-        self.period_s = declare(self, 'publish_period_s', 0.05,
-                                'Period of the predicted /target/estimate when no image was '
-                                'processed for as long (s).')
+        params = {'publish_period_s': declare(
+            self, 'publish_period_s', 0.05,
+            'Period of the predicted /target/estimate when no image was processed for as '
+            'long (s).')}
         self.camera = CameraInput.declared(self, lambda m, k: warn_throttled(self, m, key=k))
-        self.max_pose_age_s = declare(self, 'max_pose_age_s', 0.5,
-                                      'Largest |image stamp - pose stamp| accepted (s).')
+        params['max_pose_age_s'] = declare(self, 'max_pose_age_s', 0.5,
+                                           'Largest |image stamp - pose stamp| accepted (s).')
         d = TrackerConfig()
-        radius = declare(self, 'target_radius_m', 0.0,
-                         'Target radius (m); 0 takes the scenario value.')
-        cfg = TrackerConfig(
-            accel_sigma_mps2=declare(self, 'accel_sigma_mps2', d.accel_sigma_mps2,
-                                     'White-acceleration std of the CV model (m/s^2).'),
-            bearing_sigma_rad=declare(self, 'bearing_sigma_rad', d.bearing_sigma_rad,
-                                      'Target bearing noise std (rad).'),
-            range_sigma_m=declare(self, 'range_sigma_m', d.range_sigma_m,
-                                  'Target scan range noise std, constant part (m).'),
-            range_sigma_frac=declare(self, 'range_sigma_frac', d.range_sigma_frac,
-                                     'Target scan range noise std, proportional part.'),
-            gate_chi2=declare(self, 'gate_chi2', d.gate_chi2,
-                              'Mahalanobis gate (chi-square, 2 dof).'),
-            reinit_after_rejects=declare(self, 'reinit_after_rejects', d.reinit_after_rejects,
-                                         'Restart the track after this many rejections.'),
-            reacquire_after_misses=declare(
-                self, 'reacquire_after_misses', d.reacquire_after_misses,
-                'After this many images without the target, a rejected detection restarts '
-                'the track at once.'),
-            target_radius_m=radius if radius > 0 else self.map.target_radius_m,
-            camera_yaw_offset_rad=declare(self, 'camera_yaw_offset_rad', 0.0,
-                                          'Camera yaw relative to base_link (calibration).'),
-            range_scale=declare(self, 'range_scale', 1.0,
-                                'Scan range scale bias (measured / true; calibration).'))
-        self.tracker = TargetTracker(cfg)
-        self.radii = self.map.radii_by_label()
-        self.poses: deque = deque(maxlen=200)
-        self.pairer = FramePairer()
+        params['target_radius_m'] = declare(self, 'target_radius_m', 0.0,
+                                            'Target radius (m); 0 takes the scenario value.')
+        for name, desc in (
+                ('accel_sigma_mps2', 'White-acceleration std of the CV model (m/s^2).'),
+                ('bearing_sigma_rad', 'Target bearing noise std (rad).'),
+                ('range_sigma_m', 'Target scan range noise std, constant part (m).'),
+                ('range_sigma_frac', 'Target scan range noise std, proportional part.'),
+                ('gate_chi2', 'Mahalanobis gate (chi-square, 2 dof).'),
+                ('reinit_after_rejects', 'Restart the track after this many rejections.'),
+                ('reacquire_after_misses', 'After this many images without the target, a '
+                 'rejected detection restarts the track at once.'),
+                ('camera_yaw_offset_rad', 'Camera yaw relative to base_link (calibration).'),
+                ('range_scale', 'Scan range scale bias (measured / true; calibration).')):
+            params[name] = declare(self, name, getattr(d, name), desc)
+        self.step = TrackerStep.from_params(self.map, params)
+        self.period_s = self.step.publish_period_s
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.pub_estimate = self.create_publisher(RosOdometry, '/target/estimate', COMMAND_QOS)
         self.pub_detected = self.create_publisher(RosBool, '/target/detected', COMMAND_QOS)
@@ -93,15 +82,20 @@ class TrackerNode(Node):
                                  SENSOR_QOS)
         self.create_timer(self.period_s, self._publish_prediction)
 
+    @property
+    def tracker(self):
+        """Return the step's TargetTracker."""
+        return self.step.tracker
+
     def _on_set_parameters(self, params) -> SetParametersResult:
-        cfg = self.tracker.config
+        values = {}
         for p in params:
             if p.name in CALIBRATION_PARAMS:
                 if not all_finite(p.value) or (p.name == 'range_scale' and p.value <= 0):
                     return SetParametersResult(successful=False,
                                                reason=f'{p.name} must be finite (and > 0)')
-                cfg = replace(cfg, **{p.name: float(p.value)})
-        self.tracker.config = cfg
+                values[p.name] = float(p.value)
+        self.step.set_calibration(**values)
         return SetParametersResult(successful=True)
 
     def _on_pose(self, msg: RosPoseWithCovarianceStamped) -> None:
@@ -115,49 +109,32 @@ class TrackerNode(Node):
             warn_throttled(self, f'/observer/pose: {exc}; dropped')
             return
         if not self.camera.in_future(belief.t_s, '/observer/pose'):
-            self.poses.append(belief)
+            self.step.on_pose(belief)
 
     def _on_image(self, msg: RosImage) -> None:
         checked = self.camera.image(msg)
         if checked is not None:
-            for frame in self.pairer.add_image(*checked):
-                self._process(*frame)
+            self._publish(self.step.on_image(*checked))
 
     def _on_scan(self, msg: RosLaserScan) -> None:
         checked = self.camera.scan(msg)
         if checked is not None:
-            for frame in self.pairer.add_scan(*checked):
-                self._process(*frame)
+            self._publish(self.step.on_scan(*checked))
 
-    def _process(self, t_s: float, image: np.ndarray, ranges) -> None:
-        if not self.poses:
-            warn_throttled(self, '/observer/camera/image_raw: no /observer/pose yet; '
-                           'image dropped')
-            return
-        pose = min(self.poses, key=lambda b: abs(b.t_s - t_s))
-        if abs(pose.t_s - t_s) > self.max_pose_age_s:
-            warn_throttled(self, f'/observer/camera/image_raw: no /observer/pose within '
-                           f'{self.max_pose_age_s} s of the image; dropped')
-            return
-        if self.tracker.state is not None and t_s < self.tracker.state.t_s:
-            warn_throttled(self, '/observer/camera/image_raw: stamp older than the track; '
-                           'dropped')
-            return
-        detections = detect(image, ranges, radii_m=self.radii)
-        state = self.tracker.step(t_s, detections, np.asarray(pose.mean), pose.cov_array())
-        if state is not None:
-            self.pub_estimate.publish(track_to_ros(state))
-        self.pub_detected.publish(detected_to_ros(state is not None and state.detected))
+    def _publish(self, problems: list[str]) -> None:
+        """Publish each processed frame's estimate and detected flag; warn about drops."""
+        for problem in problems:
+            if problem:
+                warn_throttled(self, problem, key=problem)
+        for out in self.step.outputs:
+            if out.state is not None:
+                self.pub_estimate.publish(track_to_ros(out.state))
+            self.pub_detected.publish(detected_to_ros(out.detected))
 
     def _publish_prediction(self) -> None:
-        now = self.get_clock().now().nanoseconds * 1e-9
-        last = self.tracker.state
-        if last is None or now - last.t_s < self.period_s - 1e-9:
-            return  # images keep the estimate fresh: no prediction in between
-        state = self.tracker.predict_to(now)
-        if state is None or state.t_s <= self.tracker.state.t_s:
-            return
-        self.pub_estimate.publish(track_to_ros(replace(state, detected=False)))
+        state = self.step.prediction(self.get_clock().now().nanoseconds * 1e-9)
+        if state is not None:
+            self.pub_estimate.publish(track_to_ros(state))
 
 
 def main(args=None) -> int:

@@ -17,12 +17,12 @@ and the same settings (``LoopSettings``, read from config/):
 
 Time runs in ticks of the simulator's ``tick_period_s``: each tick steps the world
 (publishing what falls due, stamped with the exact time), then the node clock moves
-to the tick's time (the /clock the nodes follow is published once per tick) and every
-node handles its messages and fires its timers (ROS timer semantics: due at
-multiples of the period, missed calls skipped). The drivers fire first: a command
-made in a tick reaches the world at the drivers' next call, as over DDS where the
-chain's callbacks take milliseconds after /clock. Transport takes no time here;
-that is the model's difference from a DDS trial at real-time factor 1.
+to the tick's time (the /clock the nodes follow is published once per tick, after the
+tick's sensor messages) and the nodes run in the order their callbacks run over DDS
+(see ``LoopSystem._tick_nodes``): timers fire on the tick (ROS timer semantics: due
+at multiples of the period, missed calls skipped), the image's decision reaches the
+driver after the driver's own timer of that tick. Transport and computing take no
+time here; that is the model's difference from a DDS trial at real-time factor 1.
 
 Everything is deterministic for a seed (decision times aside, which are measured by
 the ``clock`` passed in and change nothing).
@@ -126,6 +126,9 @@ class LoopRecord:
     decision_times_s: list = field(default_factory=list)
     problems: dict = field(default_factory=dict)
     detected: list = field(default_factory=list)
+    #: (stamp, x, y) of every published observer pose and target estimate.
+    poses: list = field(default_factory=list)
+    estimates: list = field(default_factory=list)
 
 
 class LoopSystem:
@@ -174,7 +177,7 @@ class LoopSystem:
         self.record = LoopRecord()
         self._pending: list = []
         self._publish(force=True)
-        self._deliver()
+        self._tick_nodes()
 
     # ----------------------------------------------------------------- simulator
     def _publish(self, force: bool = False) -> None:
@@ -205,9 +208,21 @@ class LoopSystem:
         self._publish()
 
     # ----------------------------------------------------------------- nodes
-    def _deliver(self) -> None:
-        """Hand the queued simulator messages to the nodes at the node clock."""
+    def _tick_nodes(self) -> None:
+        """
+        Run the nodes for one tick, in the order their callbacks run over DDS.
+
+        The simulator publishes the tick's sensor messages before /clock. So the
+        localizer predicts with the odometry and corrects with the image first, the
+        tracker processes the image with the poses published before this tick (the
+        localizer's pose of this tick follows its image work), and the timers fire on
+        /clock; the planner decides once the tracker's estimate arrives (with the pose
+        of this tick) and its goal reaches the controller and the driver's request after
+        the driver's own timer has fired.
+        """
+        now = self.now_s
         pending, self._pending = self._pending, []
+        frames = []
         for msg in pending:
             kind, t = msg[0], msg[1]
             if kind == 'odom':
@@ -220,23 +235,57 @@ class LoopSystem:
                 self.truth = {'observer': _as_truth(msg[2]), 'target': _as_truth(msg[3])}
                 self.truth_t_s = t
             else:
-                self._frame(t, msg[2], msg[3])
+                frames.append(self._perceive(t, msg[2], msg[3]))
+        for robot, driver in self.drivers.items():
+            if driver.timer.due(now):
+                speed, rate, turret = driver.command(now)
+                self.sim_cmd[robot] = (speed, rate)
+                self.sim_cmd_s[robot] = self.world.time_s
+                if turret is not None and robot == 'observer':
+                    self.sim_turret, self.sim_turret_s = turret, self.world.time_s
+        if self.target_timer.due(now) and self.truth:
+            speed, rate = self.behaviour.command(self.truth_t_s, self.truth['target'],
+                                                 self.truth['observer'])
+            self.drivers['target'].limiter.request(now, speed, rate)
+        if self.controller_timer.due(now):
+            self._drive()
+        if self.tracker_timer.due(now):
+            state = self.tracker.prediction(now)
+            if state is not None:
+                self._estimate(target_belief(state))
+        if self.planner_timer.due(now):
+            self._plan(self.planning.on_timer(now))
+        if self.localizer_timer.due(now):
+            pose = self.localizer.pose(now)
+            if pose is None:
+                self._problem('/observer/pose: estimate not finite; not published')
+            else:
+                self.tracker.on_pose(pose)
+                self.record.poses.append((pose.t_s, pose.mean[0], pose.mean[1]))
+                obs = observer_state(pose)
+                self.planning.on_pose(obs)
+                self.driving.on_pose(obs, now)
+        for out in frames:
+            if out is None:
+                continue
+            if out.state is not None:
+                self._estimate(target_belief(out.state))
+            self.record.detected.append(out.detected)
+            self._plan(self.planning.on_detected(out.detected, now))
 
-    def _frame(self, t_s: float, image: np.ndarray, ranges: np.ndarray) -> None:
-        """One camera frame through localizer, tracker, planner and controller."""
+    def _perceive(self, t_s: float, image: np.ndarray, ranges: np.ndarray):
+        """One camera frame through the localizer and the tracker; the tracker's output."""
         # Both perception nodes detect the same frame: detect it once.
         detections = detect(image, ranges, radii_m=self.radii)
         self._problem(self.localizer.on_detections(t_s, detections))
         out, problem = self.tracker.on_detections(t_s, detections)
         self._problem(problem)
-        if out is None:
-            return
-        if out.state is not None:
-            belief = target_belief(out.state)
-            self.planning.on_estimate(belief)
-            self.driving.on_estimate(belief)
-        self.record.detected.append(out.detected)
-        self._plan(self.planning.on_detected(out.detected, self.now_s))
+        return out
+
+    def _estimate(self, belief) -> None:
+        self.record.estimates.append((belief.stamp_s, *belief.position))
+        self.planning.on_estimate(belief)
+        self.driving.on_estimate(belief)
 
     def _plan(self, outcome) -> None:
         if outcome is None:
@@ -254,40 +303,6 @@ class LoopSystem:
         obs.limiter.request(self.now_s, cmd.speed_mps, cmd.steer_rate_radps)
         if cmd.turret_rate_radps is not None:
             obs.turret = (cmd.turret_rate_radps, self.now_s)
-
-    def _timers(self) -> None:
-        now = self.now_s
-        for robot, driver in self.drivers.items():
-            if driver.timer.due(now):
-                speed, rate, turret = driver.command(now)
-                self.sim_cmd[robot] = (speed, rate)
-                self.sim_cmd_s[robot] = self.world.time_s
-                if turret is not None and robot == 'observer':
-                    self.sim_turret, self.sim_turret_s = turret, self.world.time_s
-        self._deliver()
-        if self.localizer_timer.due(now):
-            pose = self.localizer.pose(now)
-            if pose is None:
-                self._problem('/observer/pose: estimate not finite; not published')
-            else:
-                self.tracker.on_pose(pose)
-                obs = observer_state(pose)
-                self.planning.on_pose(obs)
-                self.driving.on_pose(obs, now)
-        if self.tracker_timer.due(now):
-            state = self.tracker.prediction(now)
-            if state is not None:
-                belief = target_belief(state)
-                self.planning.on_estimate(belief)
-                self.driving.on_estimate(belief)
-        if self.planner_timer.due(now):
-            self._plan(self.planning.on_timer(now))
-        if self.controller_timer.due(now):
-            self._drive()
-        if self.target_timer.due(now) and self.truth:
-            speed, rate = self.behaviour.command(self.truth_t_s, self.truth['target'],
-                                                 self.truth['observer'])
-            self.drivers['target'].limiter.request(now, speed, rate)
 
     def _problem(self, text: str) -> None:
         if text:
@@ -310,7 +325,7 @@ class LoopSystem:
                 self._sim_step()
                 done += 1
             self.now_s = self.world.time_s
-            self._timers()
+            self._tick_nodes()
         return self.record
 
 

@@ -1,0 +1,143 @@
+"""The planning step: schedule, lost-target handling, stale poses, a failing strategy."""
+
+import math
+
+import pytest
+from tracker_planner.loop.planning import PlanningConfig, PlanningStep, strategy_kwargs
+from tracker_planner.resources import resolve_scenario
+from tracker_planner.scenario import load_scenario
+from tracker_planner.strategies import make_strategy
+from tracker_planner.strategies.base import Action, Decision, ObserverState, TargetBelief
+
+CFG = PlanningConfig(period_s=0.05, fallback_period_s=0.5, estimate_timeout_s=1.0,
+                     pose_timeout_s=2.0)
+
+
+class Spy:
+    """A strategy that records what it is asked and goes to the belief's position."""
+
+    name = 'spy'
+
+    def __init__(self, fail_on=()):
+        self.calls = []
+        self.fail_on = set(fail_on)
+
+    def decide(self, observer, belief, time_s):
+        self.calls.append((observer, belief, time_s))
+        if len(self.calls) in self.fail_on:
+            raise ValueError('degenerate input')
+        action = Action(0.0, 0.0, 0.5, observer.position, observer.position)
+        return Decision(belief.position, (observer.position, belief.position), 1.0, 's',
+                        action)
+
+
+def _step(spy=None, config=CFG):
+    step = PlanningStep(spy or Spy(), config, 'spy')
+    return step, step.strategy
+
+
+def _pose(t):
+    return ObserverState((1.0, 1.0), 0.0, 0.0, t)
+
+
+def test_nothing_is_decided_before_both_inputs():
+    step, spy = _step()
+    assert step.on_detected(True, 0.0) is None
+    step.on_pose(_pose(0.0))
+    assert step.on_detected(True, 0.1) is None
+    step.on_estimate(TargetBelief((3.0, 1.0), stamp_s=0.2))
+    out = step.on_detected(True, 0.2)
+    assert out.decision.goal == (3.0, 1.0) and out.t_s == 0.2
+    assert len(spy.calls) == 1 and spy.calls[0][1].visible
+
+
+def test_one_decision_per_image_at_most_one_per_period():
+    step, spy = _step()
+    step.on_pose(_pose(0.0))
+    decided = []
+    for k in range(10):  # images every 30 ms: the 50 ms period skips every other one
+        t = 0.03 * k
+        step.on_estimate(TargetBelief((3.0, 1.0), stamp_s=t))
+        decided.append(step.on_detected(True, t) is not None)
+    assert decided == [True, False, True, False, True, False, True, False, True, False]
+    assert step.decided_s == pytest.approx(0.24)
+
+
+def test_the_fallback_timer_decides_only_when_images_stop():
+    step, spy = _step()
+    step.on_pose(_pose(0.0))
+    step.on_estimate(TargetBelief((3.0, 1.0), stamp_s=0.0))
+    assert step.on_detected(True, 0.0) is not None
+    assert step.on_timer(0.3) is None          # an image came 0.3 s ago
+    step.on_detected(True, 0.4)                # decides (period passed)
+    assert step.on_timer(0.8) is None          # 0.4 s since the last image and decision
+    out = step.on_timer(0.9)
+    assert out is not None and out.decision is not None
+    assert step.on_timer(1.0) is None
+
+
+def test_a_lost_target_is_planned_from_the_last_image_that_saw_it():
+    step, spy = _step()
+    step.on_pose(_pose(0.0))
+    seen = TargetBelief((3.0, 1.0), (0.4, 0.0), stamp_s=1.0)
+    step.on_estimate(seen)
+    step.on_detected(True, 1.0)
+    # The tracker's prediction drifts on (through a wall, say), then an image misses.
+    step.on_estimate(TargetBelief((3.5, 1.0), (0.4, 0.0), stamp_s=1.5, visible=False))
+    step.on_pose(_pose(1.5))
+    step.on_detected(False, 1.5)
+    belief = spy.calls[-1][1]
+    assert belief.position == seen.position and belief.stamp_s == seen.stamp_s
+    assert belief.visible is False
+
+
+def test_an_old_estimate_counts_as_lost_even_when_detected():
+    step, spy = _step()
+    step.on_pose(_pose(5.0))
+    step.on_estimate(TargetBelief((3.0, 1.0), stamp_s=1.0))
+    step.on_detected(True, 5.0)
+    assert spy.calls[-1][1].visible is False
+
+
+def test_a_stale_pose_is_refused_and_the_schedule_does_not_advance():
+    step, spy = _step()
+    step.on_pose(_pose(0.0))
+    step.on_estimate(TargetBelief((3.0, 1.0), stamp_s=3.0))
+    out = step.on_detected(True, 3.0)
+    assert out.decision is None and 'stale' in out.problem and '/observer/pose' in out.problem
+    assert not spy.calls and step.decided_s == -math.inf
+    step.on_pose(_pose(3.0))
+    assert step.on_detected(True, 3.01).decision is not None
+
+
+def test_a_failing_strategy_costs_one_period_not_the_loop():
+    step, spy = _step(Spy(fail_on={1}))
+    step.on_pose(_pose(0.0))
+    step.on_estimate(TargetBelief((3.0, 1.0), stamp_s=0.0))
+    out = step.on_detected(True, 0.0)
+    assert out.decision is None and 'spy failed on this input (ValueError' in out.problem
+    out = step.on_detected(True, 0.01)  # no decision was made: not held back by the period
+    assert out.decision is not None and step.last_decision is out.decision
+
+
+def test_config_from_planner_parameters_uses_the_stage_period_for_zero():
+    sc = load_scenario(resolve_scenario('default'))
+    params = {'planning_period_s': 0.0, 'fallback_period_s': 0.0, 'estimate_timeout_s': 0.7,
+              'pose_timeout_s': 1.5, 'n_headings': 8, 'n_speeds': 2, 'horizon_s': 0.0,
+              'target_speed_mps': 0.3}
+    cfg = PlanningConfig.from_params(sc, params)
+    assert cfg == PlanningConfig(sc.stage_period, sc.stage_period, 0.7, 1.5)
+    assert strategy_kwargs(params) == {'n_headings': 8, 'n_speeds': 2, 'target_speed_mps': 0.3}
+
+
+def test_a_real_strategy_plans_a_search_when_the_target_is_lost():
+    sc = load_scenario(resolve_scenario('default'))
+    step = PlanningStep(make_strategy('chase', sc), CFG, 'chase')
+    step.on_pose(ObserverState((1.5, 1.2), 0.0, 0.0, 0.0))
+    step.on_estimate(TargetBelief((3.5, 1.2), stamp_s=0.0))
+    seen = step.on_detected(True, 0.0).decision
+    step.on_estimate(TargetBelief((9.0, 8.0), stamp_s=0.1))  # a drifted prediction
+    lost = step.on_detected(False, 0.1).decision
+    # Planned from the last sighting, not the drifted prediction: the goal moves toward
+    # (3.5, 1.2), as when the target was seen.
+    assert math.dist(lost.goal, seen.goal) < 0.2

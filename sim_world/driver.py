@@ -1,20 +1,24 @@
 """
-The low-level drive limiter behind ``driver_node`` (the paper's control driver).
+The core of ``driver_node`` (the paper's control driver): command arbitration and limits.
 
-It turns requested (speed, steer rate) commands into limited ones: speed within
-+-max_speed, changing by at most max_accel per second, steer rate within
-+-max_steer_rate. A watchdog replaces a command older than ``timeout_s`` by a
-stop request and brakes at ``watchdog_decel_mps2`` (an emergency stop, allowed to
-exceed the normal ramp limit; the World brakes at up to
-``WorldConfig.default_max_decel_mps2``).
+``CommandMux`` arbitrates named velocity-command sources in the style of twist_mux:
+each source has a priority and a timeout, and the driver follows the
+highest-priority source whose latest command is younger than its timeout (for
+example teleop > calibration > controller). ``DriveLimiter`` turns the chosen
+(speed, steer rate) into a limited one: speed within +-max_speed, changing by at
+most max_accel per second, steer rate within +-max_steer_rate. ``Driver`` joins
+the two, with the watchdog: when every source is silent the target is a stop,
+braked at ``watchdog_decel_mps2`` (an emergency stop, allowed to exceed the normal
+ramp limit; the World brakes at up to ``WorldConfig.default_max_decel_mps2``).
 
 Commanded slow-downs keep the normal ``max_accel`` ramp on purpose: the
 controller (``tracker_planner.control``) plans its stops with max_accel, and a
 live controller that wants to stop sooner can say so; only a silent one needs the
-emergency brake. The defaults (timeout 0.2 s, 4 m/s^2) stop a robot from the
-0.6 m/s top speed 0.2 + 0.6 / 4 = 0.35 s after its last command, plus up to one
-driver period (0.05 s) until the timeout is noticed and a few ms of transport:
-inside issue 8's 0.5 s. (With 3 m/s^2 the worst case, 0.45 s + transport, measured
+emergency brake. A hand-over between sources ramps the same way. The defaults
+(controller timeout 0.2 s, 4 m/s^2) stop a robot from the 0.6 m/s top speed
+0.2 + 0.6 / 4 = 0.35 s after its last command, plus up to one driver period
+(0.05 s) until the timeout is noticed and a few ms of transport: inside the 0.5 s
+stop requirement. (With 3 m/s^2 the worst case, 0.45 s + transport, measured
 0.46 s through sim_node, left no margin.)
 """
 
@@ -22,7 +26,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-from typing import Optional
+from typing import NamedTuple, Optional, Sequence
 
 
 @dataclass(frozen=True)
@@ -30,65 +34,202 @@ class DriveLimits:
     """
     Limits of one robot's drive (+inf means unlimited).
 
-    ``timeout_s`` defaults to 0.2 s, two periods of the 10 Hz controller (issue 4
-    gave 0.5 s as an example; issue 8 needs the stop within 0.5 s in all).
-    ``watchdog_decel_mps2`` is the braking deceleration after a timeout; the
-    effective value is never below ``max_accel_mps2``.
+    ``watchdog_decel_mps2`` is the braking deceleration once every command source
+    is silent; the effective value is never below ``max_accel_mps2``.
     """
 
     max_speed_mps: float
     max_accel_mps2: float = math.inf
     max_steer_rate_radps: float = math.inf
-    timeout_s: float = 0.2
     watchdog_decel_mps2: float = 4.0
+
+
+@dataclass(frozen=True)
+class CommandSource:
+    """
+    One named velocity-command source of the driver.
+
+    ``topic`` is where its commands come from (relative names resolve in the
+    driver's namespace); a higher ``priority`` wins; the source is alive while its
+    latest command is at most ``timeout_s`` old.
+    """
+
+    name: str
+    topic: str
+    priority: int
+    timeout_s: float = 0.2
+
+    def __post_init__(self) -> None:
+        """Refuse an empty name or topic and a timeout that is not finite and > 0."""
+        if not self.name or not self.topic:
+            raise ValueError(f'command source {self.name!r}: name and topic must be set')
+        if not (math.isfinite(self.timeout_s) and self.timeout_s > 0):
+            raise ValueError(f'command source {self.name!r}: timeout_s ({self.timeout_s}) '
+                             'must be finite and > 0')
+
+
+#: The sources of driver_node's YAML: a person's teleop overrides a calibration spin,
+#: which overrides the controller. The controller's timeout is two periods of the
+#: 10 Hz controller (the stop budget above); teleop and calibration (10 Hz) get 0.5 s,
+#: as twist_mux's joystick example, so a late message does not hand over for a moment.
+DEFAULT_COMMAND_SOURCES = (
+    CommandSource('teleop', 'teleop/cmd_vel', 30, 0.5),
+    CommandSource('calibration', 'calibration/cmd_vel', 20, 0.5),
+    CommandSource('controller', 'cmd_vel', 10, 0.2),
+)
+
+
+class Selection(NamedTuple):
+    """The command a CommandMux chose: its source and the (speed, steer rate) asked."""
+
+    source: CommandSource
+    speed_mps: float
+    steer_rate_radps: float
+
+
+class SourceStatus(NamedTuple):
+    """One source's state at a time: the age of its latest command (inf: none yet)."""
+
+    source: CommandSource
+    age_s: float
+    alive: bool
+
+
+class CommandMux:
+    """
+    Highest-priority-alive arbitration of named command sources (twist_mux style).
+
+    Guarantees: ``select(t)`` returns the latest command of the alive source with
+    the highest priority, or None when none is alive. A source is alive at t when
+    it offered a command at t0 with 0 <= t - t0 <= its timeout_s: a command from
+    the future (the clock jumped back, e.g. a restarted simulation) is stale, so a
+    reset clock brakes instead of following an old command for a long time.
+    Only finite commands are taken (``offer`` raises ValueError otherwise), so a bad
+    message never makes a source alive.
+    """
+
+    def __init__(self, sources: Sequence[CommandSource]) -> None:
+        sources = tuple(sources)
+        if not sources:
+            raise ValueError('command sources: at least one is needed')
+        for field in ('name', 'topic', 'priority'):
+            values = [getattr(s, field) for s in sources]
+            dup = sorted({str(v) for v in values if values.count(v) > 1})
+            if dup:
+                raise ValueError(f'command sources: {field} {", ".join(dup)} given twice')
+        #: Highest priority first.
+        self.sources = tuple(sorted(sources, key=lambda s: -s.priority))
+        self._by_name = {s.name: s for s in sources}
+        self._latest: dict[str, tuple[float, float, float]] = {}
+
+    def source(self, name: str) -> CommandSource:
+        """Return the source called ``name`` (KeyError naming it otherwise)."""
+        try:
+            return self._by_name[name]
+        except KeyError:
+            raise KeyError(f'no command source {name!r}') from None
+
+    def offer(self, name: str, t_s: float, speed_mps: float, steer_rate_radps: float) -> None:
+        """Store source ``name``'s command received at t_s (ValueError if not finite)."""
+        self.source(name)
+        values = (float(t_s), float(speed_mps), float(steer_rate_radps))
+        if not all(math.isfinite(v) for v in values):
+            raise ValueError(f'command source {name!r}: non-finite command {values}')
+        self._latest[name] = values
+
+    def age_s(self, name: str, t_s: float) -> float:
+        """Return the age of source ``name``'s latest command at t_s (inf: none yet)."""
+        latest = self._latest.get(self.source(name).name)
+        return math.inf if latest is None else t_s - latest[0]
+
+    def alive(self, name: str, t_s: float) -> bool:
+        """Return True when source ``name``'s latest command is fresh at t_s."""
+        age = self.age_s(name, t_s)
+        return 0.0 <= age <= self.source(name).timeout_s
+
+    def select(self, t_s: float) -> Optional[Selection]:
+        """Return the highest-priority alive source's command, or None (all silent)."""
+        for source in self.sources:
+            if self.alive(source.name, t_s):
+                _, speed, rate = self._latest[source.name]
+                return Selection(source, speed, rate)
+        return None
+
+    def status(self, t_s: float) -> tuple[SourceStatus, ...]:
+        """Return every source's status at t_s, highest priority first."""
+        return tuple(SourceStatus(s, self.age_s(s.name, t_s), self.alive(s.name, t_s))
+                     for s in self.sources)
 
 
 class DriveLimiter:
     """
-    Rate and magnitude limiter with a command watchdog.
+    Rate and magnitude limiter with an emergency brake.
 
-    ``update(t_s)`` is called periodically with the current time; ``request``
-    stores a new command. Guarantees: |speed| <= max_speed,
-    |speed change| <= max_accel * (t - t_prev) while a fresh command is followed,
-    |steer rate| <= max_steer_rate, and once no request arrived for more than
-    ``timeout_s`` a target of (0, 0) reached at
-    max(watchdog_decel, max_accel) * (t - t_prev) per update, never past zero.
+    ``update(t_s, command)`` is called periodically with the current time and
+    the requested (speed, steer rate), or None for a stop by the watchdog.
+    Guarantees: |speed| <= max_speed, |speed change| <= max_accel * (t - t_prev)
+    while a command is followed, |steer rate| <= max_steer_rate, and for None a
+    target of (0, 0) reached at max(watchdog_decel, max_accel) * (t - t_prev) per
+    update, never past zero. A time that goes back counts as no time passed.
     """
 
     def __init__(self, limits: DriveLimits) -> None:
         self.limits = limits
         self.speed_mps = 0.0
         self.steer_rate_radps = 0.0
-        self._cmd = (0.0, 0.0)
-        self._cmd_t: Optional[float] = None
         self._t: Optional[float] = None
 
-    def request(self, t_s: float, speed_mps: float, steer_rate_radps: float) -> None:
-        """Store a requested command received at t_s."""
-        self._cmd = (float(speed_mps), float(steer_rate_radps))
-        self._cmd_t = float(t_s)
-
-    def timed_out(self, t_s: float) -> bool:
-        """Return True when no request arrived within timeout_s before t_s."""
-        return self._cmd_t is None or t_s - self._cmd_t > self.limits.timeout_s
-
-    def update(self, t_s: float) -> tuple[float, float]:
-        """Advance to t_s and return the limited (speed_mps, steer_rate_radps)."""
+    def update(self, t_s: float,
+               command: Optional[tuple[float, float]]) -> tuple[float, float]:
+        """Advance to t_s toward ``command`` (None: brake) and return the limited one."""
         lim = self.limits
         dt = 0.0 if self._t is None else max(0.0, t_s - self._t)
-        if self._t is not None and t_s < self._t:
-            dt = 0.0  # time jumped back (sim restarted): hold, then continue
         self._t = t_s
-        if self.timed_out(t_s):
+        if command is None:
             # Emergency stop: brake toward zero, possibly harder than the ramp limit.
-            step = max(lim.watchdog_decel_mps2, lim.max_accel_mps2) * dt if dt > 0 else 0.0
+            step = max(lim.watchdog_decel_mps2, lim.max_accel_mps2) * dt
             self.speed_mps -= min(max(self.speed_mps, -step), step)
             self.steer_rate_radps = 0.0
             return self.speed_mps, self.steer_rate_radps
-        v_req, w_req = self._cmd
+        v_req, w_req = float(command[0]), float(command[1])
         v_req = min(max(v_req, -lim.max_speed_mps), lim.max_speed_mps)
-        step = lim.max_accel_mps2 * dt if dt > 0 else 0.0
+        step = lim.max_accel_mps2 * dt
         self.speed_mps += min(max(v_req - self.speed_mps, -step), step)
         self.steer_rate_radps = min(max(w_req, -lim.max_steer_rate_radps),
                                     lim.max_steer_rate_radps)
         return self.speed_mps, self.steer_rate_radps
+
+
+class DriveOutput(NamedTuple):
+    """One driver update: the limited command and the source followed (None: watchdog)."""
+
+    speed_mps: float
+    steer_rate_radps: float
+    active: Optional[str]
+
+
+class Driver:
+    """
+    A robot's driver: a CommandMux feeding a DriveLimiter, braking when all are silent.
+
+    ``offer`` stores a source's command; ``update(t)`` follows the highest-priority
+    alive source through the limits, or brakes at the watchdog deceleration when
+    no source is alive.
+    """
+
+    def __init__(self, limits: DriveLimits,
+                 sources: Sequence[CommandSource] = DEFAULT_COMMAND_SOURCES) -> None:
+        self.mux = CommandMux(sources)
+        self.limiter = DriveLimiter(limits)
+
+    def offer(self, name: str, t_s: float, speed_mps: float, steer_rate_radps: float) -> None:
+        """Store source ``name``'s command received at t_s (ValueError if not finite)."""
+        self.mux.offer(name, t_s, speed_mps, steer_rate_radps)
+
+    def update(self, t_s: float) -> DriveOutput:
+        """Advance to t_s and return the limited command and the source followed."""
+        chosen = self.mux.select(t_s)
+        if chosen is None:
+            return DriveOutput(*self.limiter.update(t_s, None), None)
+        command = (chosen.speed_mps, chosen.steer_rate_radps)
+        return DriveOutput(*self.limiter.update(t_s, command), chosen.source.name)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 from sim_world import geometry
-from sim_world.driver import DriveLimiter, DriveLimits
+from sim_world.driver import CommandSource, DriveLimiter, DriveLimits, Driver
 from sim_world.world import World, WorldConfig
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario, scenario_from_dict
@@ -200,36 +200,34 @@ def test_driver_ramps_commanded_slowdowns_at_max_accel():
     lim = DriveLimiter(DriveLimits(0.6, max_accel_mps2=0.8, max_steer_rate_radps=1.0))
     t, out = 0.0, []
     for _ in range(30):
-        lim.request(t, 0.6, 0.0)
-        out.append(lim.update(t)[0])
+        out.append(lim.update(t, (0.6, 0.0))[0])
         t += 0.05
     assert out[-1] == pytest.approx(0.6)
     for _ in range(10):
-        lim.request(t, 0.0, 0.0)  # a live controller asking for a stop
-        out.append(lim.update(t)[0])
+        out.append(lim.update(t, (0.0, 0.0))[0])  # a live controller asking for a stop
         t += 0.05
     steps = [a - b for a, b in zip(out[29:], out[30:])]
     assert max(steps) == pytest.approx(0.8 * 0.05) and out[-1] > 0.0
 
 
-def _watchdog_stop_after_last_command(limits):
+def _watchdog_stop_after_last_command(limits, timeout_s=0.2):
     """
-    Drive a World at top speed through a DriveLimiter, then go silent.
+    Drive a World at top speed through a Driver (one source), then go silent.
 
     Sim time in 10 ms ticks: the controller commands 0.6 m/s at 10 Hz until 3 s,
     the driver updates at 20 Hz (its default period). Return (seconds from the
     last command until the robot's drive speed is 0, speed at the last command).
     """
     world = World(open_room(max_accel=0.8, max_speed=0.6), config=QUIET)
-    lim = DriveLimiter(limits)
+    driver = Driver(limits, [CommandSource('controller', 'cmd_vel', 0, timeout_s)])
     last_cmd_s, speed_at_last = None, None
     for k in range(600):
         t = k * 0.01
         if k < 300 and k % 10 == 0:
-            lim.request(t, 0.6, 0.0)
+            driver.offer('controller', t, 0.6, 0.0)
             last_cmd_s, speed_at_last = t, world.state('observer').speed_mps
         if k % 5 == 0:
-            world.command('observer', *lim.update(t))
+            world.command('observer', *driver.update(t)[:2])
         if k > 300 and world.state('observer').speed_mps == 0.0:
             return t - last_cmd_s, speed_at_last
         world.step(0.01)
@@ -244,5 +242,5 @@ def test_watchdog_stops_a_robot_at_top_speed_within_half_a_second():
     assert delay <= 0.5
     # the same controller loss with the old design (0.5 s, braking at max_accel) is too slow
     delay_old, _ = _watchdog_stop_after_last_command(
-        DriveLimits(0.6, 0.8, 1.0, timeout_s=0.5, watchdog_decel_mps2=0.8))
+        DriveLimits(0.6, 0.8, 1.0, watchdog_decel_mps2=0.8), timeout_s=0.5)
     assert delay_old > 1.0

@@ -1,6 +1,8 @@
 """
 Simulator <-> ROS messages: /clock, camera frames, ground truth, odometry, drive commands.
 
+Also the driver's command arbitration status (/diagnostics and its active source).
+
 The image and scan layouts are the camera contract of HELPERS.md; the rgb8 image
 and panoramic LaserScan conversions themselves live in ``msg_adapters.perception``
 (issue 5) and are reused here, so both sides share one implementation.
@@ -12,6 +14,9 @@ import math
 import struct
 from typing import Optional, Sequence
 
+from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
+from diagnostic_msgs.msg import DiagnosticStatus as RosDiagnosticStatus
+from diagnostic_msgs.msg import KeyValue as RosKeyValue
 from geometry_msgs.msg import Twist as RosTwist
 from msg_adapters.geometry import odometry_to_ros, time_from_ros, time_to_ros
 from msg_adapters.perception import image_from_ros, image_to_ros, scan_from_ros, scan_to_ros
@@ -22,12 +27,16 @@ from rosgraph_msgs.msg import Clock as RosClock
 from sensor_msgs.msg import Image as RosImage
 from sensor_msgs.msg import LaserScan as RosLaserScan
 from sim_world.camera import CameraFrame
+from sim_world.driver import CommandSource, SourceStatus
 from sim_world.world import RobotState
 from std_msgs.msg import Float64 as RosFloat64
+from std_msgs.msg import String as RosString
 from tracker_planner.pose import Pose2D, Twist2D
 
 __all__ = ['CameraFrameBytes', 'ClockBytes', 'OdometryBytes', 'SerializedTemplate',
-           'camera_frame_to_ros', 'clock_from_ros', 'clock_to_ros', 'drive_command_from_ros',
+           'active_source_from_ros', 'active_source_to_ros', 'camera_frame_to_ros',
+           'clock_from_ros', 'clock_to_ros', 'command_status_from_ros',
+           'command_status_to_ros', 'drive_command_from_ros',
            'drive_command_to_ros', 'fill_odometry_ros', 'odometry_message',
            'ground_truth_to_ros', 'image_from_ros', 'image_to_ros', 'sim_odometry_to_ros',
            'scan_from_ros', 'scan_to_ros', 'scan_ranges_from_ros', 'turret_command_from_ros',
@@ -158,6 +167,71 @@ def turret_command_from_ros(msg: RosFloat64) -> float:
 def turret_command_to_ros(turret_rate_radps: float) -> RosFloat64:
     """Return a turret rate (rad/s) as std_msgs/Float64."""
     return RosFloat64(data=float(turret_rate_radps))
+
+
+def active_source_to_ros(name: Optional[str]) -> RosString:
+    """Return the active command source as std_msgs/String ('' when none is alive)."""
+    return RosString(data=name or '')
+
+
+def active_source_from_ros(msg: RosString) -> Optional[str]:
+    """Return the active command source of a std_msgs/String (None for '')."""
+    return msg.data or None
+
+
+def command_status_to_ros(t_s: float, name: str, active: Optional[str],
+                          sources: Sequence[SourceStatus],
+                          braking: bool = False) -> RosDiagnosticArray:
+    """
+    Return a DiagnosticArray with one status: the active source and every source's state.
+
+    Level OK while a source is followed or the robot is at rest with none, WARN while
+    the watchdog brakes (every source silent, robot moving). Keys: ``active`` (''
+    for none), ``sources`` (names, highest priority first) and per source
+    ``<name>.topic``, ``.priority``, ``.timeout_s``, ``.age_s`` ('inf': none yet)
+    and ``.alive``.
+    """
+    if active:
+        level, message = RosDiagnosticStatus.OK, f'active: {active}'
+    elif braking:
+        level, message = RosDiagnosticStatus.WARN, 'no command source alive: watchdog stop'
+    else:
+        level, message = RosDiagnosticStatus.OK, 'idle: no command source alive'
+    status = RosDiagnosticStatus(level=level, name=name, message=message,
+                                 hardware_id='tracker_planner')
+    values = [RosKeyValue(key='active', value=active or ''),
+              RosKeyValue(key='sources', value=','.join(s.source.name for s in sources))]
+    for s in sources:
+        src = s.source
+        values += [RosKeyValue(key=f'{src.name}.topic', value=src.topic),
+                   RosKeyValue(key=f'{src.name}.priority', value=str(int(src.priority))),
+                   RosKeyValue(key=f'{src.name}.timeout_s', value=repr(float(src.timeout_s))),
+                   RosKeyValue(key=f'{src.name}.age_s', value=repr(float(s.age_s))),
+                   RosKeyValue(key=f'{src.name}.alive', value=str(bool(s.alive)).lower())]
+    status.values = values
+    msg = RosDiagnosticArray()
+    msg.header.stamp = time_to_ros(max(t_s, 0.0))
+    msg.status = [status]
+    return msg
+
+
+def command_status_from_ros(
+        status: RosDiagnosticStatus) -> tuple[Optional[str], tuple[SourceStatus, ...]]:
+    """
+    Return (active source or None, source statuses) of a command_status_to_ros status.
+
+    Raises ValueError when a key is missing or a value does not parse.
+    """
+    kv = {v.key: v.value for v in status.values}
+    try:
+        names = [n for n in kv['sources'].split(',') if n]
+        out = tuple(SourceStatus(
+            CommandSource(n, kv[f'{n}.topic'], int(kv[f'{n}.priority']),
+                          float(kv[f'{n}.timeout_s'])),
+            float(kv[f'{n}.age_s']), kv[f'{n}.alive'] == 'true') for n in names)
+    except KeyError as exc:
+        raise ValueError(f'{status.name}: no key {exc}') from None
+    return kv.get('active') or None, out
 
 
 # --- Pre-serialized messages (sim_node's publishing path) -----------------------------

@@ -68,17 +68,6 @@ class CommandSource:
                              'must be finite and > 0')
 
 
-#: The sources of driver_node's YAML: a person's teleop overrides a calibration spin,
-#: which overrides the controller. The controller's timeout is two periods of the
-#: 10 Hz controller (the stop budget above); teleop and calibration (10 Hz) get 0.5 s,
-#: as twist_mux's joystick example, so a late message does not hand over for a moment.
-DEFAULT_COMMAND_SOURCES = (
-    CommandSource('teleop', 'teleop/cmd_vel', 30, 0.5),
-    CommandSource('calibration', 'calibration/cmd_vel', 20, 0.5),
-    CommandSource('controller', 'cmd_vel', 10, 0.2),
-)
-
-
 class Selection(NamedTuple):
     """The command a CommandMux chose: its source and the (speed, steer rate) asked."""
 
@@ -217,8 +206,7 @@ class Driver:
     no source is alive.
     """
 
-    def __init__(self, limits: DriveLimits,
-                 sources: Sequence[CommandSource] = DEFAULT_COMMAND_SOURCES) -> None:
+    def __init__(self, limits: DriveLimits, sources: Sequence[CommandSource]) -> None:
         self.mux = CommandMux(sources)
         self.limiter = DriveLimiter(limits)
 

@@ -2,9 +2,12 @@
 
 import math
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist
 from msg_adapters.geometry import odometry_from_ros
-from msg_adapters.sim import (camera_frame_to_ros, clock_from_ros, clock_to_ros,
+from msg_adapters.sim import (active_source_from_ros, active_source_to_ros,
+                              camera_frame_to_ros, clock_from_ros, clock_to_ros,
+                              command_status_from_ros, command_status_to_ros,
                               drive_command_from_ros, drive_command_to_ros,
                               ground_truth_to_ros, image_from_ros, scan_ranges_from_ros,
                               sim_odometry_to_ros, turret_command_from_ros,
@@ -13,6 +16,7 @@ from nav_msgs.msg import Odometry as RosOdometry
 import numpy as np
 import pytest
 from sim_world.camera import CameraFrame
+from sim_world.driver import CommandMux, CommandSource
 from sim_world.world import RobotState
 from tracker_planner.pose import Pose2D, Twist2D
 
@@ -144,3 +148,31 @@ def test_serialized_template_rejects_a_repeated_sentinel():
     msg.clock.sec = msg.clock.nanosec = 7
     with pytest.raises(ValueError):
         SerializedTemplate(msg, [('sec', 'i', 7)])
+
+
+@pytest.mark.parametrize('name', ['teleop', None])
+def test_active_source_round_trip(name):
+    assert active_source_from_ros(active_source_to_ros(name)) == name
+
+
+def test_command_status_round_trip_and_levels():
+    mux = CommandMux([CommandSource('teleop', '/observer/teleop/cmd_vel', 30, 0.5),
+                      CommandSource('controller', '/observer/cmd_vel', 10, 0.2)])
+    mux.offer('controller', 1.0, 0.4, 0.1)
+    status = mux.status(1.125)
+    msg = command_status_to_ros(1.125, '/observer/driver_node: command source',
+                                'controller', status)
+    assert msg.header.stamp.sec == 1 and msg.header.stamp.nanosec == 125_000_000
+    (st,) = msg.status
+    assert (st.level, st.message) == (DiagnosticStatus.OK, 'active: controller')
+    active, back = command_status_from_ros(st)
+    assert active == 'controller'
+    assert back == status
+    assert back[0].age_s == math.inf and back[1].age_s == pytest.approx(0.125)
+    idle = command_status_to_ros(9.0, 'x', None, mux.status(9.0)).status[0]
+    assert idle.level == DiagnosticStatus.OK and command_status_from_ros(idle)[0] is None
+    braking = command_status_to_ros(9.0, 'x', None, mux.status(9.0), braking=True).status[0]
+    assert braking.level == DiagnosticStatus.WARN and 'watchdog' in braking.message
+    del braking.values[2]
+    with pytest.raises(ValueError, match='teleop.topic'):
+        command_status_from_ros(braking)

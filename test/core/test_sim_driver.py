@@ -4,8 +4,7 @@ import math
 
 import numpy as np
 import pytest
-from sim_world.driver import (CommandMux, CommandSource, DEFAULT_COMMAND_SOURCES,
-                              DriveLimits, Driver)
+from sim_world.driver import CommandMux, CommandSource, DriveLimits, Driver
 
 TELEOP = CommandSource('teleop', 'teleop/cmd_vel', 30, 0.5)
 CALIBRATION = CommandSource('calibration', 'calibration/cmd_vel', 20, 0.5)
@@ -13,10 +12,10 @@ CONTROLLER = CommandSource('controller', 'cmd_vel', 10, 0.2)
 THREE = (CONTROLLER, TELEOP, CALIBRATION)  # any order: the priority decides
 
 
-def test_default_sources_rank_teleop_over_calibration_over_controller():
-    mux = CommandMux(DEFAULT_COMMAND_SOURCES)
+def test_sources_are_ranked_by_priority_whatever_their_order():
+    mux = CommandMux(THREE)
     assert [s.name for s in mux.sources] == ['teleop', 'calibration', 'controller']
-    assert mux.source('controller').topic == 'cmd_vel'
+    assert mux.source('controller') is CONTROLLER
 
 
 @pytest.mark.parametrize('alive, expected', [

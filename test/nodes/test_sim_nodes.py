@@ -167,7 +167,7 @@ def test_driver_watchdog_stops_the_sim_robot_at_top_speed_within_half_a_second(
     pub = talker.create_publisher(Twist, '/observer/cmd_vel', COMMAND_QOS)
     for n in (sim, driver, talker):
         executor.add_node(n)
-    assert driver.limiter.limits.timeout_s == pytest.approx(0.2)
+    assert driver.driver.mux.source('controller').timeout_s == pytest.approx(0.2)
     top = sim.world.limits('observer')[0]
     cmd = Twist()
     cmd.linear.x = top
@@ -186,7 +186,8 @@ def test_driver_watchdog_stops_the_sim_robot_at_top_speed_within_half_a_second(
     print(f'\nwatchdog stop (sim_node + driver_node): {delay_s:.3f} sim s after the last '
           f'command at {top:g} m/s')
     assert delay_s <= 0.5
-    assert driver.limiter.speed_mps == 0.0 and driver.limiter.steer_rate_radps == 0.0
+    limiter = driver.driver.limiter
+    assert limiter.speed_mps == 0.0 and limiter.steer_rate_radps == 0.0
 
 
 @pytest.fixture

@@ -1,13 +1,30 @@
 """
 driver_node: the low-level drive driver of one robot (run it in /observer or /target).
 
-Subscribes ``cmd_vel`` and publishes the limited ``drive/cmd_vel`` (relative names,
-so the namespace picks the robot) every ``control_period_s``: speed, acceleration
-and steering-rate limits (``sim_world.driver.DriveLimiter``), and a watchdog that
-brakes to a stop at ``watchdog_decel_mps2`` when no command arrived within
-``cmd_timeout_s`` (0.2 s = two periods of the 10 Hz controller, 4 m/s^2: a stop
-from 0.6 m/s about 0.35-0.42 s after the last command, issue 8: <= 0.5 s). Timers and the watchdog
-use the node clock, so with ``use_sim_time`` it follows /clock.
+It arbitrates velocity commands (geometry_msgs/Twist) from named sources in the style
+of twist_mux (``sim_world.driver.CommandMux``): each source in ``sources`` has a
+topic, a priority and a timeout (``source.<name>.topic``, ``.priority``,
+``.timeout_s``), and the driver follows the highest-priority source whose latest
+command is at most its timeout old. The shipped sources (config/driver_node.yaml;
+relative topics, so the namespace picks the robot): ``teleop`` (``teleop/cmd_vel``,
+a person) over ``calibration`` (``calibration/cmd_vel``, calibration_node's spin)
+over ``controller`` (``cmd_vel``, controller_node or target_node). A bad command
+(NaN, Inf, huge) is dropped with a throttled warning naming the topic and does not
+make its source alive.
+
+It publishes the limited ``drive/cmd_vel`` every ``control_period_s``: speed,
+acceleration and steering-rate limits (``sim_world.driver.DriveLimiter``), and a
+watchdog that brakes to a stop at ``watchdog_decel_mps2`` when every source is
+silent. ``cmd_timeout_s`` is the timeout of a source with ``timeout_s`` <= 0 (the
+controller's: 0.2 s = two periods of the 10 Hz controller, 4 m/s^2: a stop from
+0.6 m/s about 0.35-0.42 s after the last command, within the 0.5 s requirement).
+Timers and the watchdog use the node clock, so with ``use_sim_time`` it follows
+/clock.
+
+The active source goes out on ``/diagnostics`` (a status named
+``<node>: command source``: the active source, every source's topic, priority,
+timeout, age and liveness; when it changes and every ``diagnostics_period_s``) and
+on the latched ``active_source`` (std_msgs/String, '' when none is alive).
 
 It relays the turret command the same way: ``turret/cmd_vel`` (std_msgs/Float64,
 rad/s relative to the steering; the controller sends it for cone sensors only)
@@ -19,21 +36,35 @@ before the first turret command (an omnidirectional robot never sees the topic).
 from __future__ import annotations
 
 import math
+from typing import Optional
 
+from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
 from geometry_msgs.msg import Twist as RosTwist
-from msg_adapters.sim import (drive_command_from_ros, drive_command_to_ros,
+from msg_adapters.sim import (active_source_to_ros, command_status_to_ros,
+                              drive_command_from_ros, drive_command_to_ros,
                               turret_command_from_ros, turret_command_to_ros)
 from rclpy.node import Node
-from sim_world.driver import DriveLimiter, DriveLimits
+from sim_world.driver import CommandSource, DriveLimits, Driver
 from std_msgs.msg import Float64 as RosFloat64
+from std_msgs.msg import String as RosString
 from tracker_planner.errors import ScenarioError
-from tracker_planner.nodes.common import COMMAND_QOS, declare, spin_node, warn_throttled
+from tracker_planner.nodes.common import (COMMAND_QOS, declare, LATCHED_QOS, spin_node,
+                                          warn_throttled)
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 
+#: Declared defaults of the command sources (as config/driver_node.yaml): name ->
+#: (topic, priority, timeout_s; <= 0 = cmd_timeout_s). A source not listed here
+#: needs its topic and priority set.
+SOURCE_DEFAULTS = {
+    'teleop': ('teleop/cmd_vel', 30, 0.5),
+    'calibration': ('calibration/cmd_vel', 20, 0.5),
+    'controller': ('cmd_vel', 10, 0.0),
+}
+
 
 class DriverNode(Node):
-    """Limit cmd_vel into drive/cmd_vel with a stop watchdog."""
+    """Arbitrate command sources, limit into drive/cmd_vel, brake when all are silent."""
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('driver_node', **node_kwargs)
@@ -50,16 +81,22 @@ class DriverNode(Node):
         max_rate = float(declare(self, 'max_steer_rate_radps', 0.0,
                                  'Steering-rate limit (rad/s); <= 0 = scenario max_turn_rate.'))
         timeout = float(declare(self, 'cmd_timeout_s', 0.2,
-                                'Watchdog: brake to a stop when no cmd_vel within this (s; '
-                                '0.2 = two periods of the 10 Hz controller).'))
+                                'Watchdog timeout (s) of the turret command and of every '
+                                'command source whose timeout_s is <= 0 (0.2 = two periods '
+                                'of the 10 Hz controller).'))
         decel = float(declare(self, 'watchdog_decel_mps2', 4.0,
-                              'Watchdog braking deceleration (m/s^2), may exceed the normal '
-                              'ramp limit; never below max_accel_mps2.'))
+                              'Braking deceleration (m/s^2) once every command source is '
+                              'silent; may exceed the normal ramp limit, never below '
+                              'max_accel_mps2.'))
         period = float(declare(self, 'control_period_s', 0.05,
                                'Period of drive/cmd_vel (s, node clock).'))
         self.max_turret_rate = float(declare(
             self, 'max_turret_rate_radps', 3.0, 'Turret rate limit of drive/turret/cmd_vel '
             '(rad/s).'))
+        self.diag_period_s = float(declare(
+            self, 'diagnostics_period_s', 1.0,
+            'Period of the command-source status on /diagnostics (s, node clock); it also '
+            'goes out at once when the active source changes.'))
         if max_speed <= 0 or max_accel <= 0 or max_rate <= 0:
             try:
                 scen = load_scenario(resolve_scenario(str(scenario_name)))
@@ -71,34 +108,80 @@ class DriverNode(Node):
             max_accel = max_accel if max_accel > 0 else spec.max_accel
             max_rate = max_rate if max_rate > 0 else spec.max_turn_rate
         if not (math.isfinite(timeout) and timeout > 0 and decel > 0):
-            message = (f'driver_node: cmd_timeout_s ({timeout}) and watchdog_decel_mps2 '
-                       f'({decel}) must be > 0')
-            self.get_logger().error(message)
-            raise ValueError(message)
-        self.limiter = DriveLimiter(DriveLimits(max_speed, max_accel, max_rate, timeout, decel))
+            self._refuse(f'driver_node: cmd_timeout_s ({timeout}) and watchdog_decel_mps2 '
+                         f'({decel}) must be > 0')
+        self.cmd_timeout_s = timeout
+        sources = self._declare_sources(timeout)
+        try:
+            self.driver = Driver(DriveLimits(max_speed, max_accel, max_rate, decel), sources)
+        except ValueError as exc:
+            self._refuse(f'driver_node: parameter sources: {exc}')
         self.pub = self.create_publisher(RosTwist, 'drive/cmd_vel', COMMAND_QOS)
-        self.create_subscription(RosTwist, 'cmd_vel', self.on_cmd, COMMAND_QOS)
+        self.pub_diag = self.create_publisher(RosDiagnosticArray, '/diagnostics', COMMAND_QOS)
+        self.pub_active = self.create_publisher(RosString, 'active_source', LATCHED_QOS)
+        for source in self.driver.mux.sources:
+            self.create_subscription(RosTwist, source.topic,
+                                     lambda m, s=source: self.on_cmd(s, m), COMMAND_QOS)
         self.pub_turret = self.create_publisher(RosFloat64, 'drive/turret/cmd_vel', COMMAND_QOS)
         self.create_subscription(RosFloat64, 'turret/cmd_vel', self.on_turret, COMMAND_QOS)
         self.turret_cmd = None  # (rate, received at) of the last turret command
+        self.status_name = f'{self.get_fully_qualified_name()}: command source'
+        self.active: Optional[str] = None
+        self._braking = False
+        self._diag_s: Optional[float] = None
+        self.pub_active.publish(active_source_to_ros(None))
         self.timer = self.create_timer(period, self.on_timer)
-        self._watchdog_on = False
+        ranking = ' > '.join(f'{s.name} ({s.topic}, {s.timeout_s:g} s)'
+                             for s in self.driver.mux.sources)
         self.get_logger().info(
             f'driver_node for {robot}: max_speed {max_speed:g} m/s, max_accel {max_accel:g}, '
-            f'max_steer_rate {max_rate:g} rad/s, timeout {timeout:g} s, '
-            f'watchdog_decel {decel:g} m/s^2')
+            f'max_steer_rate {max_rate:g} rad/s, watchdog_decel {decel:g} m/s^2; '
+            f'sources {ranking}')
+
+    def _refuse(self, message: str) -> None:
+        self.get_logger().error(message)
+        raise ValueError(message)
+
+    def _declare_sources(self, default_timeout_s: float) -> list[CommandSource]:
+        """Declare ``sources`` and every source's parameters; return the sources."""
+        names = declare(self, 'sources', list(SOURCE_DEFAULTS),
+                        'Names of the velocity-command sources; each has source.<name>.topic, '
+                        '.priority and .timeout_s. The alive source of highest priority is '
+                        'followed.')
+        sources = []
+        for name in names:
+            topic, priority, timeout_s = SOURCE_DEFAULTS.get(name, ('', 0, 0.0))
+            prefix = f'source.{name}'
+            topic = declare(self, f'{prefix}.topic', topic,
+                            f'Twist topic of command source {name} (relative: in the '
+                            'namespace).')
+            priority = declare(self, f'{prefix}.priority', priority,
+                               f'Priority of command source {name} (higher wins; unique).')
+            timeout_s = float(declare(
+                self, f'{prefix}.timeout_s', timeout_s,
+                f'Command source {name} is alive while its latest command is at most this '
+                'old (s, node clock); <= 0 = cmd_timeout_s.'))
+            if not topic:
+                self._refuse(f'driver_node: parameter {prefix}.topic: must be set')
+            try:
+                sources.append(CommandSource(
+                    name, self.resolve_topic_name(topic), int(priority),
+                    timeout_s if timeout_s > 0 or math.isnan(timeout_s) else default_timeout_s))
+            except ValueError as exc:
+                self._refuse(f'driver_node: parameter {prefix}: {exc}')
+        return sources
 
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
-    def on_cmd(self, msg: RosTwist) -> None:
-        """Store a validated cmd_vel request."""
+    def on_cmd(self, source: CommandSource, msg: RosTwist) -> None:
+        """Offer a validated command of ``source`` to the arbitration."""
         try:
             speed, rate = drive_command_from_ros(msg)
         except ValueError as exc:
-            warn_throttled(self, f'{self.resolve_topic_name("cmd_vel")}: dropped: {exc}')
+            warn_throttled(self, f'{source.topic}: dropped: {exc}', key=('cmd', source.name))
             return
-        self.limiter.request(self._now_s(), speed, rate)
+        self.driver.offer(source.name, self._now_s(), speed, rate)
 
     def on_turret(self, msg: RosFloat64) -> None:
         """Store a validated turret rate request."""
@@ -110,19 +193,31 @@ class DriverNode(Node):
         self.turret_cmd = (rate, self._now_s())
 
     def on_timer(self) -> None:
-        """Publish the limited command."""
+        """Publish the limited command of the active source, and its status."""
         now = self._now_s()
-        timed_out = self.limiter.timed_out(now)
-        if timed_out and not self._watchdog_on and self.limiter.speed_mps != 0.0:
-            warn_throttled(self, f'{self.resolve_topic_name("cmd_vel")}: no command for '
-                           f'{self.limiter.limits.timeout_s:g} s: watchdog stop')
-        self._watchdog_on = timed_out
-        speed, rate = self.limiter.update(now)
+        was_moving = self.driver.limiter.speed_mps != 0.0
+        speed, rate, active = self.driver.update(now)
+        braking = active is None and (was_moving or speed != 0.0)
+        if braking and not self._braking:
+            topics = ', '.join(s.topic for s in self.driver.mux.sources)
+            warn_throttled(self, f'no command on {topics} within their timeouts: '
+                           'watchdog stop')
         if math.isfinite(speed) and math.isfinite(rate):
             self.pub.publish(drive_command_to_ros(speed, rate))
+        changed = active != self.active or braking != self._braking
+        if active != self.active:
+            self.get_logger().info(f'command source: {self.active or "none"} -> '
+                                   f'{active or "none"}')
+            self.pub_active.publish(active_source_to_ros(active))
+        self.active, self._braking = active, braking
+        if changed or self._diag_s is None or not 0.0 <= now - self._diag_s < \
+                self.diag_period_s:
+            self._diag_s = now
+            self.pub_diag.publish(command_status_to_ros(
+                now, self.status_name, active, self.driver.mux.status(now), braking))
         if self.turret_cmd is not None:
             turret, at = self.turret_cmd
-            if now - at > self.limiter.limits.timeout_s:
+            if now - at > self.cmd_timeout_s:
                 turret = 0.0  # watchdog: a silent controller stops the turret too
             lim = self.max_turret_rate
             self.pub_turret.publish(turret_command_to_ros(min(max(turret, -lim), lim)))

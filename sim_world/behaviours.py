@@ -18,7 +18,7 @@ for the scenario's ``target.motion`` (or the given ``motion``):
   corner, as seen from the observer, that the observer cannot see), with the
   same look-ahead avoidance; when hidden it stops (the paper's reactive target
   that "attempts to avoid being observed").
-- ``teleop``: not a behaviour (the node passes cmd_vel through); raises ValueError.
+- ``teleop``: not a behaviour (a person drives the target's driver); raises ValueError.
 
 Each call costs well under a millisecond; behaviours are deterministic for a seed.
 """
@@ -289,5 +289,5 @@ def make_behaviour(scenario: Scenario, motion: Optional[Motion] = None, seed: in
     if isinstance(motion, EvasiveMotion):
         return EvasiveBehaviour(scenario, motion)
     if isinstance(motion, TeleopMotion):
-        raise ValueError('teleop motion has no behaviour: pass cmd_vel through')
+        raise ValueError('teleop motion has no behaviour: a person drives the target')
     raise ValueError(f'unknown motion {motion!r}')

@@ -2,8 +2,11 @@
 calibration_node: camera yaw offset and scan range scale by least squares (issue 5).
 
 At start-up it spins the observer on the spot (``spin``: commands
-/observer/cmd_vel with angular.z = ``spin_rate_radps`` for ``spin_turns``
-turns; with ``spin: false`` it only watches for ``collect_duration_s``), pairing
+/observer/calibration/cmd_vel with angular.z = ``spin_rate_radps`` for
+``spin_turns`` turns, then one stop; the observer's driver_node ranks that source
+over the controller's /observer/cmd_vel, so the spin overrides the controller and
+the controller takes over once it ends; with ``spin: false`` it only watches for
+``collect_duration_s``), pairing
 each image + scan with the odometry yaw at its stamp.  The robot's map pose is
 the scenario start pose composed with the odometry since the first message.
 It then fits the offset and scale (tracker_planner.perception.calibration),
@@ -54,7 +57,8 @@ class CalibrationNode(Node):
             self, 'scenario', 'default', 'Scenario name or path (landmarks, start pose, map).')))
         self.map = PerceptionMap.from_scenario(scenario)
         self.spin = declare(self, 'spin', True,
-                            'Spin on the spot at start-up (commands /observer/cmd_vel).')
+                            'Spin on the spot at start-up (commands '
+                            '/observer/calibration/cmd_vel, over the controller).')
         self.spin_rate = declare(self, 'spin_rate_radps', 0.8, 'Spin rate (rad/s).')
         self.spin_turns = declare(self, 'spin_turns', 1.0, 'Turns to spin.')
         self.collect_s = declare(self, 'collect_duration_s', 5.0,
@@ -79,7 +83,8 @@ class CalibrationNode(Node):
         self.applied: set[str] = set()
         self._param_clients = {}
         self.t_done = None
-        self.pub_cmd = self.create_publisher(RosTwist, '/observer/cmd_vel', COMMAND_QOS)
+        self.pub_cmd = self.create_publisher(RosTwist, '/observer/calibration/cmd_vel',
+                                             COMMAND_QOS)
         # Sensor subscriptions only while collecting: dropped once the samples are in, so a
         # calibrated node no longer wakes (and deserialises every image) with the camera.
         self._sensor_subs = [

@@ -4,15 +4,17 @@ target_node: drives the target by the scenario's ``target.motion``.
 For ``waypoints`` / ``random`` / ``evasive`` it runs the sim_world behaviour every
 ``control_period_s`` on the latest /target/ground_truth and /observer/ground_truth
 (time = the ground-truth stamp, i.e. sim time since the simulation started, which
-is the offline planner's schedule time) and publishes /target/cmd_vel. For
-``teleop`` it passes /target/teleop/cmd_vel through unchanged.
+is the offline planner's schedule time) and publishes /target/cmd_vel, the
+controller source of the target's driver_node. For ``teleop`` it publishes
+nothing: the target's driver_node takes /target/teleop/cmd_vel itself, as its
+teleop source (which also lets a person take the target over from any motion).
 """
 
 from __future__ import annotations
 
 from geometry_msgs.msg import Twist as RosTwist
 from msg_adapters.geometry import odometry_from_ros
-from msg_adapters.sim import drive_command_from_ros, drive_command_to_ros
+from msg_adapters.sim import drive_command_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
 from rclpy.node import Node
 from sim_world.behaviours import make_behaviour
@@ -50,9 +52,7 @@ class TargetNode(Node):
         self.truth: dict[str, tuple[float, RobotState]] = {}
         self.received_s: dict[str, float] = {}
         if isinstance(self.motion, TeleopMotion):
-            self.behaviour = None
-            self.create_subscription(RosTwist, '/target/teleop/cmd_vel', self.on_teleop,
-                                     COMMAND_QOS)
+            self.behaviour = None  # the driver's teleop source: /target/teleop/cmd_vel
         else:
             self.behaviour = make_behaviour(self.scenario, seed=seed)
             for robot in ('target', 'observer'):
@@ -60,15 +60,6 @@ class TargetNode(Node):
                                          lambda m, r=robot: self.on_truth(r, m), SENSOR_QOS)
             self.timer = self.create_timer(period, self.on_timer)
         self.get_logger().info(f'target_node: motion {self.motion.type}')
-
-    def on_teleop(self, msg: RosTwist) -> None:
-        """Pass a teleop command through (validated)."""
-        try:
-            speed, rate = drive_command_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/target/teleop/cmd_vel: dropped: {exc}')
-            return
-        self.pub.publish(drive_command_to_ros(speed, rate))
 
     def on_truth(self, robot: str, msg: RosOdometry) -> None:
         """Keep the latest valid ground truth of a robot."""

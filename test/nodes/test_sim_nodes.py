@@ -200,21 +200,31 @@ def teleop_scenario(tmp_path, repo_root):
     return str(path)
 
 
-def test_target_node_teleop_passes_through(ros_context, executor, teleop_scenario):
+def test_target_teleop_drives_the_target_driver_directly(ros_context, executor,
+                                                        teleop_scenario):
+    # With motion teleop, target_node publishes nothing: the target's driver takes the
+    # person's /target/teleop/cmd_vel as its teleop source.
     node = TargetNode(context=ros_context,
                       parameter_overrides=[_param('scenario', teleop_scenario)])
-    probe = Probe(ros_context, {'/target/cmd_vel': (Twist, COMMAND_QOS)})
+    driver = DriverNode(context=ros_context, namespace='/target', parameter_overrides=[
+        _param('scenario', teleop_scenario), _param('control_period_s', 0.02)])
+    probe = Probe(ros_context, {'/target/cmd_vel': (Twist, COMMAND_QOS),
+                                '/target/drive/cmd_vel': (Twist, COMMAND_QOS)})
     talker = Node('person', context=ros_context)
     pub = talker.create_publisher(Twist, '/target/teleop/cmd_vel', COMMAND_QOS)
-    for n in (node, probe.node, talker):
+    for n in (node, driver, probe.node, talker):
         executor.add_node(n)
     assert spin_until(executor, lambda: pub.get_subscription_count() > 0)
     cmd = Twist()
-    cmd.linear.x, cmd.angular.z = 0.3, 0.2
-    pub.publish(cmd)
-    assert spin_until(executor, lambda: probe.msgs['/target/cmd_vel'])
-    out = probe.msgs['/target/cmd_vel'][-1]
-    assert (out.linear.x, out.angular.z) == pytest.approx((0.3, 0.2))
+    cmd.linear.x, cmd.angular.z = 0.1, 0.2
+    out = probe.msgs['/target/drive/cmd_vel']
+
+    def following():
+        pub.publish(cmd)
+        return out and out[-1].linear.x == pytest.approx(0.1)
+    assert spin_until(executor, following)
+    assert out[-1].angular.z == pytest.approx(0.2) and driver.active == 'teleop'
+    assert probe.msgs['/target/cmd_vel'] == []
 
 
 def test_target_node_drives_the_target_through_the_driver(ros_context, executor):

@@ -1,0 +1,235 @@
+"""driver_node's command arbitration under a private context and executor."""
+
+import math
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Twist
+from msg_adapters.sim import command_status_from_ros
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import String
+from tracker_planner.nodes import driver_node
+from tracker_planner.nodes.common import COMMAND_QOS, LATCHED_QOS
+from tracker_planner.nodes.driver_node import DriverNode
+
+TIMEOUT_S = 10.0
+STATUS = '/observer/driver_node: command source'
+#: The three sources' commands: (speed m/s, steer rate rad/s), each distinct.
+COMMANDS = {'controller': (0.3, -0.2), 'calibration': (0.0, 0.8), 'teleop': (0.1, -0.5)}
+TOPICS = {'controller': '/observer/cmd_vel', 'calibration': '/observer/calibration/cmd_vel',
+          'teleop': '/observer/teleop/cmd_vel'}
+
+
+def _twist(speed, rate):
+    msg = Twist()
+    msg.linear.x, msg.angular.z = float(speed), float(rate)
+    return msg
+
+
+@pytest.fixture
+def executor(ros_context):
+    ex = SingleThreadedExecutor(context=ros_context)
+    yield ex
+    for node in list(ex.get_nodes()):
+        ex.remove_node(node)
+        node.destroy_node()
+    ex.shutdown()
+
+
+class Bench:
+    """The observer's driver, publishers for the three sources and a probe."""
+
+    def __init__(self, ctx, executor, **params):
+        overrides = [Parameter('control_period_s', value=0.02),
+                     Parameter('diagnostics_period_s', value=0.5)]
+        overrides += [Parameter(k, value=v) for k, v in params.items()]
+        self.driver = DriverNode(context=ctx, namespace='/observer',
+                                 parameter_overrides=overrides)
+        self.node = Node('sources', context=ctx)
+        self.pubs = {n: self.node.create_publisher(Twist, t, COMMAND_QOS)
+                     for n, t in TOPICS.items()}
+        self.out, self.active, self.status = [], [], []
+        self.node.create_subscription(Twist, '/observer/drive/cmd_vel',
+                                      lambda m: self.out.append(m), COMMAND_QOS)
+        self.node.create_subscription(String, '/observer/active_source',
+                                      lambda m: self.active.append(m.data), LATCHED_QOS)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag,
+                                      COMMAND_QOS)
+        self.executor = executor
+        for n in (self.driver, self.node):
+            executor.add_node(n)
+        used = {s.topic for s in self.driver.driver.mux.sources}
+        assert self.spin(lambda: all(p.get_subscription_count() > 0 for n, p in
+                                     self.pubs.items() if TOPICS[n] in used) and self.active)
+
+    def _on_diag(self, msg):
+        for st in msg.status:
+            if st.name == STATUS:
+                self.status.append(st)
+
+    def spin(self, condition, timeout_s=TIMEOUT_S, sending=(), bad=()):
+        """Publish ``sending``'s commands (and NaN ones on ``bad``) at 20 Hz until done."""
+        deadline = time.monotonic() + timeout_s
+        next_s = 0.0
+        while time.monotonic() < deadline:
+            if time.monotonic() >= next_s:
+                next_s = time.monotonic() + 0.05
+                for name in sending:
+                    self.pubs[name].publish(_twist(*COMMANDS[name]))
+                for name in bad:
+                    self.pubs[name].publish(_twist(math.nan, 0.0))
+                if sending:
+                    self.last_sent_s = time.monotonic()
+            self.executor.spin_once(timeout_sec=0.01)
+            if condition():
+                return True
+        return False
+
+    def now_active(self):
+        return self.active[-1] if self.active else None
+
+    def following(self, name):
+        """True once the latest drive command carries source ``name``'s steer rate."""
+        return self.out and self.out[-1].angular.z == pytest.approx(COMMANDS[name][1])
+
+
+def _dedup(seq):
+    return [x for i, x in enumerate(seq) if i == 0 or x != seq[i - 1]]
+
+
+def test_three_interleaved_sources_hand_over_by_priority_and_back(ros_context, executor,
+                                                                monkeypatch):
+    warnings = []
+    original = driver_node.warn_throttled
+    monkeypatch.setattr(driver_node, 'warn_throttled',
+                        lambda node, msg, **kw: warnings.append(msg) or original(node, msg,
+                                                                                  **kw))
+    b = Bench(ros_context, executor)
+    assert b.active == ['']
+    # The controller alone; NaN teleop commands are dropped, naming the topic, and do not
+    # make teleop alive.
+    assert b.spin(lambda: b.now_active() == 'controller' and b.following('controller'),
+                  sending=['controller'], bad=['teleop'])
+    assert b.spin(lambda: len(warnings) >= 1, sending=['controller'], bad=['teleop'])
+    assert any('/observer/teleop/cmd_vel' in w and 'non-finite' in w for w in warnings)
+    assert b.now_active() == 'controller'
+    # Calibration's spin overrides the controller while both publish ...
+    assert b.spin(lambda: b.now_active() == 'calibration' and b.following('calibration'),
+                  sending=['controller', 'calibration'])
+    n = len(b.out)
+    b.spin(lambda: len(b.out) > n + 15, sending=['controller', 'calibration'])
+    assert {round(m.angular.z, 9) for m in b.out[n:]} == {0.8}  # no chatter
+    # ... and teleop overrides both.
+    assert b.spin(lambda: b.now_active() == 'teleop' and b.following('teleop'),
+                  sending=['controller', 'calibration', 'teleop'])
+    n = len(b.out)
+    b.spin(lambda: len(b.out) > n + 15, sending=['controller', 'calibration', 'teleop'])
+    assert {round(m.angular.z, 9) for m in b.out[n:]} == {-0.5}
+    # Teleop stops: calibration again, after teleop's 0.5 s timeout.
+    teleop_last_s = b.last_sent_s
+    assert b.spin(lambda: b.now_active() == 'calibration', sending=['controller',
+                                                                    'calibration'])
+    handover_s = time.monotonic() - teleop_last_s
+    assert 0.45 <= handover_s <= 0.5 + 1.0, handover_s
+    # Calibration ends with a stop: the controller again, after calibration's timeout.
+    b.pubs['calibration'].publish(_twist(0.0, 0.0))
+    assert b.spin(lambda: b.now_active() == 'controller' and b.following('controller'),
+                  sending=['controller'])
+    assert b.spin(lambda: b.out[-1].linear.x == pytest.approx(0.3), sending=['controller'])
+    # Every source silent: the watchdog brakes to a stop, nothing is followed.
+    assert b.spin(lambda: b.now_active() == '' and b.out[-1].linear.x == 0.0)
+    assert b.out[-1].angular.z == 0.0
+    assert _dedup(b.active) == ['', 'controller', 'calibration', 'teleop', 'calibration',
+                                'controller', '']
+    # /diagnostics told the same story, on every change and periodically in between.
+    assert b.spin(lambda: b.status and b.status[-1].message.startswith('idle'))
+    actives = [command_status_from_ros(st)[0] or '' for st in b.status]
+    assert _dedup(actives) == _dedup(b.active)
+    assert actives.count('calibration') >= 2  # a periodic status while it was active
+    levels = [st.level for st in b.status]
+    assert DiagnosticStatus.WARN in levels and levels[-1] == DiagnosticStatus.OK
+    _, sources = command_status_from_ros(b.status[-1])
+    assert [(s.source.name, s.source.topic, s.source.priority) for s in sources] == [
+        ('teleop', TOPICS['teleop'], 30), ('calibration', TOPICS['calibration'], 20),
+        ('controller', TOPICS['controller'], 10)]
+    assert not any(s.alive for s in sources)
+
+
+def test_the_speed_ramps_across_a_hand_over(ros_context, executor):
+    # The controller at 0.3 m/s, then teleop at 0.1 m/s: no jump, max_accel per period.
+    b = Bench(ros_context, executor, max_accel_mps2=0.5)
+    assert b.spin(lambda: b.out and b.out[-1].linear.x == pytest.approx(0.3),
+                  sending=['controller'])
+    n = len(b.out)
+    assert b.spin(lambda: b.out[-1].linear.x == pytest.approx(0.1),
+                  sending=['controller', 'teleop'])
+    speeds = [m.linear.x for m in b.out[n - 1:]]
+    assert sum(1 for v in speeds if 0.1 + 1e-6 < v < 0.3 - 1e-6) >= 2  # a ramp, not a jump
+    assert all(b2 <= a + 1e-12 for a, b2 in zip(speeds, speeds[1:]))
+
+
+def test_the_shipped_yaml_gives_the_declared_sources(repo_root):
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, args=['--ros-args', '--params-file',
+                                  f'{repo_root}/config/driver_node.yaml'])
+    try:
+        node = DriverNode(context=ctx, namespace='/observer')
+        plain = DriverNode(context=ctx, namespace='/target')
+        got = [(s.name, s.topic, s.priority, s.timeout_s) for s in node.driver.mux.sources]
+        assert got == [('teleop', '/observer/teleop/cmd_vel', 30, 0.5),
+                       ('calibration', '/observer/calibration/cmd_vel', 20, 0.5),
+                       ('controller', '/observer/cmd_vel', 10, 0.2)]
+        assert node.get_parameter('use_sim_time').value is True
+        assert [s.topic for s in plain.driver.mux.sources] == [
+            '/target/teleop/cmd_vel', '/target/calibration/cmd_vel', '/target/cmd_vel']
+        node.destroy_node()
+        plain.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def test_declared_defaults_match_the_shipped_yaml(ros_context, repo_root):
+    import yaml
+    with open(f'{repo_root}/config/driver_node.yaml', encoding='utf-8') as f:
+        params = yaml.safe_load(f)['/**/driver_node']['ros__parameters']
+    node = DriverNode(context=ros_context, namespace='/observer')
+    try:
+        flat = {k: v for k, v in params.items() if k not in ('source', 'use_sim_time')}
+        for name, fields in params['source'].items():
+            flat.update({f'source.{name}.{k}': v for k, v in fields.items()})
+        for key, value in flat.items():
+            assert node.get_parameter(key).value == value, key
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.parametrize('params, match', [
+    ({'sources': ['controller', 'nav']}, 'source.nav.topic'),
+    ({'sources': ['controller', 'nav'], 'source.nav.topic': 'nav/cmd_vel',
+      'source.nav.priority': 10}, 'priority 10'),
+    ({'source.teleop.topic': 'cmd_vel'}, 'topic /observer/cmd_vel'),
+    ({'source.teleop.timeout_s': math.inf}, 'source.teleop'),
+    ({'source.teleop.timeout_s': math.nan}, 'source.teleop'),
+])
+def test_bad_source_parameters_are_refused_naming_the_parameter(ros_context, params, match):
+    with pytest.raises(ValueError, match=match):
+        DriverNode(context=ros_context, namespace='/observer',
+                   parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+
+
+def test_a_custom_source_list_is_arbitrated(ros_context, executor):
+    # Two sources of a user's own: nav (priority 5) under joystick (priority 50).
+    b = Bench(ros_context, executor, **{
+        'sources': ['nav', 'joystick'],
+        'source.nav.topic': 'cmd_vel', 'source.nav.priority': 5,
+        'source.joystick.topic': 'teleop/cmd_vel', 'source.joystick.priority': 50,
+        'source.joystick.timeout_s': 0.3})
+    assert [s.name for s in b.driver.driver.mux.sources] == ['joystick', 'nav']
+    assert b.driver.driver.mux.source('nav').timeout_s == pytest.approx(0.2)  # cmd_timeout_s
+    assert b.spin(lambda: b.now_active() == 'nav', sending=['controller'])
+    assert b.spin(lambda: b.now_active() == 'joystick', sending=['controller', 'teleop'])
+    assert b.spin(lambda: b.now_active() == 'nav', sending=['controller'])

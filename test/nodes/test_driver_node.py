@@ -101,13 +101,15 @@ def _dedup(seq):
     return [x for i, x in enumerate(seq) if i == 0 or x != seq[i - 1]]
 
 
-def test_three_interleaved_sources_hand_over_by_priority_and_back(ros_context, executor,
-                                                                monkeypatch):
+def test_three_interleaved_sources_hand_over_by_priority_and_back(
+        ros_context, executor, monkeypatch):
     warnings = []
     original = driver_node.warn_throttled
-    monkeypatch.setattr(driver_node, 'warn_throttled',
-                        lambda node, msg, **kw: warnings.append(msg) or original(node, msg,
-                                                                                  **kw))
+
+    def recording(node, msg, **kw):
+        warnings.append(msg)
+        return original(node, msg, **kw)
+    monkeypatch.setattr(driver_node, 'warn_throttled', recording)
     b = Bench(ros_context, executor)
     assert b.active == ['']
     # The controller alone; NaN teleop commands are dropped, naming the topic, and do not
@@ -233,3 +235,61 @@ def test_a_custom_source_list_is_arbitrated(ros_context, executor):
     assert b.spin(lambda: b.now_active() == 'nav', sending=['controller'])
     assert b.spin(lambda: b.now_active() == 'joystick', sending=['controller', 'teleop'])
     assert b.spin(lambda: b.now_active() == 'nav', sending=['controller'])
+
+
+def test_a_stand_alone_calibration_spin_overrides_the_controller_then_hands_back(
+        ros_context, executor):
+    # sim_node, the observer's driver, calibration_node with spin true, and a controller
+    # that keeps asking for the opposite turn all along: the spin is followed alone (no
+    # chatter between the two), then the controller takes over again.
+    from tracker_planner.nodes.calibration_node import CalibrationNode
+    from tracker_planner.nodes.sim_node import SimNode
+    sim = SimNode(context=ros_context, parameter_overrides=[
+        Parameter('real_time_factor', value=1.0)])
+    sim_time = [Parameter('use_sim_time', value=True)]
+    driver = DriverNode(context=ros_context, namespace='/observer', parameter_overrides=[
+        *sim_time, Parameter('control_period_s', value=0.02)])
+    calib = CalibrationNode(context=ros_context, parameter_overrides=[
+        *sim_time, Parameter('spin', value=True), Parameter('spin_turns', value=0.3),
+        Parameter('output_path', value=''), Parameter('target_nodes', value=[''])])
+    controller = Node('controller', context=ros_context)
+    pub = controller.create_publisher(Twist, '/observer/cmd_vel', COMMAND_QOS)
+    controller.create_timer(0.1, lambda: pub.publish(_twist(0.0, -0.6)))
+    out, active = [], []
+    probe = Node('probe', context=ros_context)
+    probe.create_subscription(Twist, '/observer/drive/cmd_vel',
+                              lambda m: out.append((driver.active, m.angular.z)), COMMAND_QOS)
+    probe.create_subscription(String, '/observer/active_source',
+                              lambda m: active.append(m.data), LATCHED_QOS)
+    for n in (sim, driver, controller, probe):
+        executor.add_node(n)
+    deadline = time.monotonic() + TIMEOUT_S
+    while time.monotonic() < deadline and 'controller' not in active:
+        executor.spin_once(timeout_sec=0.01)
+    assert active[-1] == 'controller'
+    executor.add_node(calib)  # the calibration starts while the controller drives
+    yaw = []
+
+    def back_to_the_controller():
+        yaw.append((driver.active, sim.world.state('observer').yaw_rad))
+        return calib.phase == 'done' and active and active[-1] == 'controller' and \
+            len([a for a in _dedup(active) if a]) >= 3
+    deadline = time.monotonic() + 40.0
+    while time.monotonic() < deadline and not back_to_the_controller():
+        executor.spin_once(timeout_sec=0.01)
+    assert back_to_the_controller(), (calib.phase, active)
+    assert [a for a in _dedup(active) if a] == ['controller', 'calibration', 'controller']
+    spin = [w for a, w in out if a == 'calibration']
+    # the spin's rate until its final stop, and never the controller's turn in between
+    assert spin and {round(w, 9) for w in spin} <= {0.8, 0.0}
+    assert spin.count(0.8) >= 0.3 * 2 * math.pi / 0.8 / 0.02 * 0.5
+    first_stop = spin.index(0.0)
+    assert all(w == 0.0 for w in spin[first_stop:])
+    assert [w for a, w in out if a == 'controller'][-1] == pytest.approx(-0.6)
+    # the robot turned about the spin (0.3 turn) while calibration drove it
+    turned = [y for a, y in yaw if a == 'calibration']
+    unwrapped = [0.0]
+    for y0, y1 in zip(turned, turned[1:]):
+        unwrapped.append(unwrapped[-1] + math.remainder(y1 - y0, 2 * math.pi))
+    assert unwrapped[-1] == pytest.approx(0.3 * 2 * math.pi, abs=0.35)
+    assert calib.result is not None and calib.result.n_bearings > 0

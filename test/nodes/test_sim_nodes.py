@@ -200,8 +200,8 @@ def teleop_scenario(tmp_path, repo_root):
     return str(path)
 
 
-def test_target_teleop_drives_the_target_driver_directly(ros_context, executor,
-                                                        teleop_scenario):
+def test_target_teleop_drives_the_target_driver_directly(
+        ros_context, executor, teleop_scenario):
     # With motion teleop, target_node publishes nothing: the target's driver takes the
     # person's /target/teleop/cmd_vel as its teleop source.
     node = TargetNode(context=ros_context,

@@ -28,9 +28,13 @@ shutdown_timeout_s: 5.0        # wall seconds per escalation step (SIGINT, SIGTE
 #   in the background: a decision meanwhile waits for the GIL).
 # params: parameter overrides on top of config/<name>.yaml (optional).
 # calibration_node spin: false in trials: it calibrates from the motion the controller makes
-#   anyway (5 s of frames). Its start-up spin commanded /observer/cmd_vel for 7.9 s against the
-#   controller: the observer chattered on the spot (+0.8 / -1.6 rad/s) while the target walked
-#   away, which cost make trial about half its visible fraction (34-84 %, lost at ~8 s).
+#   anyway (5 s of frames). The spin no longer fights the controller (it is its own source,
+#   /observer/calibration/cmd_vel, which the observer's driver ranks over the controller), but
+#   it still holds the observer on the spot for 7.6 s while the target walks away: seeds 0/1
+#   kept the target in view 86.5/100 % with it (lost 7.8-14.6 s) against 100/100 % without.
+#   The spin calibrates better (yaw offset -0.0004 rad, range scale 1.00000, against
+#   -0.006..-0.008 rad and 0.997-0.998 from the motion; the truth is 0 and 1): use it for a
+#   stand-alone calibration (docs/trial.md).
 # restart_params: more overrides for a process restarted by --respawn (the planner then
 #   decides at once with numpy, and loads numba and scipy after its first goal).
 nodes:

@@ -216,6 +216,7 @@ def test_declared_defaults_match_the_shipped_yaml(ros_context, repo_root):
     ({'source.teleop.topic': 'cmd_vel'}, 'topic /observer/cmd_vel'),
     ({'source.teleop.timeout_s': math.inf}, 'source.teleop'),
     ({'source.teleop.timeout_s': math.nan}, 'source.teleop'),
+    ({'diagnostics_period_s': 0.0}, 'diagnostics_period_s'),
 ])
 def test_bad_source_parameters_are_refused_naming_the_parameter(ros_context, params, match):
     with pytest.raises(ValueError, match=match):

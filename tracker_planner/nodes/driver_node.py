@@ -110,6 +110,8 @@ class DriverNode(Node):
         if not (math.isfinite(timeout) and timeout > 0 and decel > 0):
             self._refuse(f'driver_node: cmd_timeout_s ({timeout}) and watchdog_decel_mps2 '
                          f'({decel}) must be > 0')
+        if not self.diag_period_s > 0:
+            self._refuse(f'driver_node: diagnostics_period_s ({self.diag_period_s}) must be > 0')
         self.cmd_timeout_s = timeout
         sources = self._declare_sources(timeout)
         try:

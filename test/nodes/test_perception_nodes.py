@@ -187,7 +187,8 @@ def test_calibration_spin_sets_parameters_and_writes_yaml(nodes, tmp_path):
     feed = make(Feeder)
     cmds = []
     from geometry_msgs.msg import Twist as RosTwist
-    feed.create_subscription(RosTwist, '/observer/cmd_vel', cmds.append, COMMAND_QOS)
+    feed.create_subscription(RosTwist, '/observer/calibration/cmd_vel', cmds.append,
+                             COMMAND_QOS)
     for n in (loc, trk, cal, feed):
         ex.add_node(n)
     assert _spin_until(ex, lambda: feed.image.get_subscription_count() >= 3)

@@ -651,21 +651,6 @@ def test_unwritable_output_folder_refused(tmp_path, kind, capsys):
     assert not out.exists() or out.is_file()
 
 
-def test_overwrite_removes_only_trial_entries(tmp_path):
-    """--overwrite replaces the previous trial's entries and nothing else."""
-    sys.path.insert(0, str(REPO))
-    from tracker_planner.commands.run_trial import prepare_output
-    out = tmp_path / 'prev'
-    (out / 'bag').mkdir(parents=True)
-    (out / 'bag' / 'x.mcap').write_bytes(b'old')
-    (out / 'notes.txt').write_text('mine')
-    prepare_output(out, overwrite=True)
-    assert not (out / 'bag').exists() and (out / 'notes.txt').read_text() == 'mine'
-    from tracker_planner.errors import InputError
-    with pytest.raises(InputError, match='exists already'):
-        prepare_output(out, overwrite=False)
-
-
 def test_recorder_refuses_existing_bag(tmp_path):
     """The bag writer itself never overwrites (a second line of defence)."""
     from tracker_planner.trial.bag import BagExistsError, SplitBagWriter

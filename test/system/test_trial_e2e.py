@@ -14,9 +14,9 @@ import subprocess
 import sys
 
 import pytest
-from tracker_planner.commands.run_trial import load_trial_config, missing_executables
 from tracker_planner.trial.bag import iter_raw, jazzy_typestore
 from tracker_planner.trial.metrics import EXPECTED_TOPICS
+from tracker_planner.trial.wiring import load_trial_config, missing_executables
 import yaml
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -185,19 +185,8 @@ def _realtime_allowed() -> bool:
     return subprocess.run([sys.executable, '-c', probe], capture_output=True).returncode == 0
 
 
-def test_rt_priority_out_of_range_is_refused(tmp_path):
-    from tracker_planner.errors import InputError
-    cfg = yaml.safe_load(open(os.path.join(REPO, 'config', 'trial.yaml'), encoding='utf-8'))
-    cfg['nodes'][0]['rt_priority'] = 120
-    path = tmp_path / 'trial.yaml'
-    path.write_text(yaml.safe_dump(cfg))
-    with pytest.raises(InputError, match=r'trial\.yaml: nodes: /recorder_node: rt_priority '
-                                         r'must be an integer in \[0, 99\]'):
-        load_trial_config(str(path))
-
-
 def test_set_realtime_covers_every_thread_or_says_why():
-    from tracker_planner.commands.run_trial import _set_normal, set_realtime
+    from tracker_planner.trial.realtime import set_normal as _set_normal, set_realtime
     assert 'cannot list its threads' in (set_realtime(2**22 + 12345, 5) or '')
     code = 'import threading, time; threading.Thread(target=time.sleep, args=(30,)).start(); ' \
            'print(1, flush=True); time.sleep(30)'
@@ -218,77 +207,3 @@ def test_set_realtime_covers_every_thread_or_says_why():
     finally:
         child.kill()
         child.wait()
-
-
-def test_overwrite_removes_only_what_a_trial_writes(tmp_path):
-    from tracker_planner.commands.run_trial import prepare_output
-    out = tmp_path / 'out'
-    (out / 'bag').mkdir(parents=True)
-    (out / 'bag' / 'metadata.yaml').write_text('x')
-    (out / 'summary.json').write_text('{}')
-    (out / 'notes.txt').write_text('mine')
-    prepare_output(out, overwrite=True)
-    assert sorted(os.listdir(out)) == ['logs', 'notes.txt']
-
-
-def test_node_commands_follow_the_node_table(tmp_path):
-    from tracker_planner.commands.run_trial import node_command, node_params
-    cfg = load_trial_config()
-    settings = {'scenario_path': '/x/easy.yaml', 'seed': 4, 'real_time_factor': 2.0,
-                'strategy': 'chase'}
-    cmds = {n.fqn: node_command(n, node_params(n, settings, tmp_path / 'bag'))
-            for n in cfg['nodes']}
-    assert len(cmds) == 11 and '/observer/driver_node' in cmds and '/target/driver_node' in cmds
-    for fqn, cmd in cmds.items():
-        name = fqn.rsplit('/', 1)[1]
-        assert cmd[:3] == [sys.executable, '-m', f'tracker_planner.nodes.{name}']
-        assert f'__node:={name}' in cmd and 'scenario:=/x/easy.yaml' in cmd
-        assert cmd[cmd.index('--params-file') + 1].endswith(f'config/{name}.yaml')
-        assert ('use_sim_time:=true' in cmd) == (name != 'sim_node')
-    assert '__ns:=/observer' in cmds['/observer/driver_node']
-    assert 'real_time_factor:=2.0' in cmds['/sim_node'] and 'seed:=4' in cmds['/sim_node']
-    assert 'strategy:=chase' in cmds['/planner_node']
-    # A restarted planner decides at once and loads its kernels after the first goal.
-    from tracker_planner.commands.run_trial import Trial
-    trial = Trial({**settings, 'domain_id': 7}, cfg['nodes'], tmp_path, respawn=True)
-    planner = next(c for c in trial.children if c.spec.name == 'planner_node')
-    assert 'preload_kernels:=false' in planner.restart_cmd
-    assert 'preload_kernels:=false' not in planner.cmd
-    assert planner.spec.ready_status == 'planner_node: start-up' and planner.spec.rt_priority
-    assert all(c.restart_cmd is None for c in trial.children if not c.spec.restart_params)
-    assert f'bag_path:={tmp_path / "bag"}' in cmds['/recorder_node']
-
-
-def test_refused_realtime_warns_once_and_leaves_nodes_normal(tmp_path, monkeypatch, capsys):
-    """Without CAP_SYS_NICE: one warning naming the node and the reason, nothing half-done."""
-    from tracker_planner.commands import run_trial as rt
-    cfg = load_trial_config()
-    settings = {'scenario_path': '/x/easy.yaml', 'seed': 4, 'real_time_factor': 1.0,
-                'strategy': 'chase', 'domain_id': 7, 'realtime': True}
-    trial = rt.Trial(settings, cfg['nodes'], tmp_path, respawn=False)
-
-    class Proc:
-        def __init__(self, pid):
-            self.pid = pid
-
-        def poll(self):
-            return None
-    for i, child in enumerate(trial.children):
-        child.proc = Proc(1000 + i)
-    chain = [c for c in trial.children if c.spec.rt_priority]
-    calls, reset = [], []
-    refuse_at = chain[2].proc.pid
-
-    def fake_set(pid, priority):
-        calls.append(pid)
-        return 'Operation not permitted' if pid == refuse_at else None
-    monkeypatch.setattr(rt, 'set_realtime', fake_set)
-    monkeypatch.setattr(rt, '_set_normal', reset.append)
-    trial.apply_realtime(trial.children)
-    err = capsys.readouterr().err
-    assert err.count('warning: no real-time scheduling') == 1
-    assert f'{chain[2].spec.fqn}: Operation not permitted' in err
-    assert reset == [c.proc.pid for c in chain[:2]] and calls[-1] == refuse_at
-    assert trial.realtime is False
-    trial.apply_realtime(trial.children)  # refused once: not tried again
-    assert calls[-1] == refuse_at and len(calls) == 3

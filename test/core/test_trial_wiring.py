@@ -1,0 +1,121 @@
+"""The node wiring of a trial: one table for run_trial's commands and the launch file."""
+
+import os
+import sys
+
+import pytest
+from tracker_planner.errors import InputError
+from tracker_planner.trial.wiring import (launch_node_kwargs, load_trial_config, node_command,
+                                          node_wiring, select_nodes)
+import yaml
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+SETTINGS = {'scenario_path': '/x/easy.yaml', 'seed': 4, 'real_time_factor': 2.0,
+            'strategy': 'chase'}
+
+
+def _wirings(tmp_path):
+    cfg = load_trial_config()
+    return {n.fqn: node_wiring(n, SETTINGS, tmp_path / 'bag', tmp_path / 'calibration.yaml')
+            for n in cfg['nodes']}
+
+
+def test_node_commands_follow_the_node_table(tmp_path):
+    cmds = {fqn: node_command(w) for fqn, w in _wirings(tmp_path).items()}
+    assert len(cmds) == 11 and '/observer/driver_node' in cmds and '/target/driver_node' in cmds
+    for fqn, cmd in cmds.items():
+        name = fqn.rsplit('/', 1)[1]
+        assert cmd[:3] == [sys.executable, '-m', f'tracker_planner.nodes.{name}']
+        assert f'__node:={name}' in cmd and 'scenario:=/x/easy.yaml' in cmd
+        assert cmd[cmd.index('--params-file') + 1].endswith(f'config/{name}.yaml')
+        assert ('use_sim_time:=true' in cmd) == (name != 'sim_node')
+    assert '__ns:=/observer' in cmds['/observer/driver_node']
+    assert 'real_time_factor:=2.0' in cmds['/sim_node'] and 'seed:=4' in cmds['/sim_node']
+    assert 'strategy:=chase' in cmds['/planner_node']
+    assert f'bag_path:={tmp_path / "bag"}' in cmds['/recorder_node']
+    # calibration_node's spin override from trial.yaml reaches the command.
+    assert 'spin:=false' in cmds['/calibration_node']
+
+
+def test_sim_starts_paused_and_calibration_writes_into_the_trial(tmp_path):
+    wirings = _wirings(tmp_path)
+    assert wirings['/sim_node'].overrides['start_paused'] is True
+    assert 'start_paused:=true' in node_command(wirings['/sim_node'])
+    assert wirings['/calibration_node'].overrides['output_path'] == \
+        str(tmp_path / 'calibration.yaml')
+    assert all('start_paused' not in w.overrides for f, w in wirings.items() if f != '/sim_node')
+
+
+def test_trial_settings_win_over_the_table_params(tmp_path):
+    cfg = load_trial_config()
+    spec = next(n for n in cfg['nodes'] if n.name == 'planner_node')
+    spec = type(spec)(**{**spec.__dict__, 'params': {'strategy': 'nope', 'x_m': 1.5}})
+    wiring = node_wiring(spec, SETTINGS, tmp_path / 'bag', tmp_path / 'c.yaml')
+    assert wiring.overrides['strategy'] == 'chase' and wiring.overrides['x_m'] == 1.5
+    assert 'x_m:=1.5' in node_command(wiring)
+    restart = wiring.with_overrides(spec.restart_params)
+    assert 'preload_kernels:=false' in node_command(restart)
+    assert 'preload_kernels' not in wiring.overrides
+
+
+def test_launch_kwargs_carry_the_same_parameters_as_the_command(tmp_path):
+    for fqn, wiring in _wirings(tmp_path).items():
+        kwargs = launch_node_kwargs(wiring, prefix='nice -n 3')
+        assert kwargs['package'] == 'tracker_planner'
+        assert kwargs['executable'] == kwargs['name'] == wiring.spec.name
+        assert kwargs['namespace'] == wiring.spec.namespace and kwargs['prefix'] == 'nice -n 3'
+        params_file, overrides = kwargs['parameters']
+        cmd = node_command(wiring)
+        assert params_file == cmd[cmd.index('--params-file') + 1]
+        pairs = [cmd[i + 1] for i, a in enumerate(cmd) if a == '-p']
+        assert [p.split(':=', 1)[0] for p in pairs] == list(overrides)
+        assert overrides['use_sim_time'] == (wiring.spec.name != 'sim_node'), fqn
+
+
+@pytest.mark.parametrize('only, skip, expected', [
+    (['sim_node', 'driver_node'], None, ['/observer/driver_node', '/target/driver_node',
+                                         '/sim_node']),
+    (['/observer/driver_node'], None, ['/observer/driver_node']),
+    (None, ['recorder_node', 'gui_node', '/target/driver_node'], None),
+    (['driver_node'], ['/target/driver_node'], ['/observer/driver_node']),
+])
+def test_select_nodes(only, skip, expected):
+    nodes = load_trial_config()['nodes']
+    chosen = [n.fqn for n in select_nodes(nodes, only, skip)]
+    if expected is None:
+        expected = [n.fqn for n in nodes
+                    if n.fqn not in ('/recorder_node', '/gui_node', '/target/driver_node')]
+    assert chosen == expected
+
+
+@pytest.mark.parametrize('only, skip, message', [
+    (['sim_nod'], None, r'--nodes: unknown node sim_nod \(known: /recorder_node, '),
+    (None, ['/observer/planner_node'], r'--skip-nodes: unknown node /observer/planner_node'),
+    (['sim_node'], ['sim_node'], r'--nodes: no node left to start'),
+])
+def test_select_nodes_refuses_bad_lists(only, skip, message):
+    with pytest.raises(InputError, match=message):
+        select_nodes(load_trial_config()['nodes'], only, skip)
+
+
+def test_rt_priority_out_of_range_is_refused(tmp_path):
+    with open(os.path.join(REPO, 'config', 'trial.yaml'), encoding='utf-8') as stream:
+        cfg = yaml.safe_load(stream)
+    cfg['nodes'][0]['rt_priority'] = 120
+    path = tmp_path / 'trial.yaml'
+    path.write_text(yaml.safe_dump(cfg))
+    with pytest.raises(InputError, match=r'trial\.yaml: nodes: /recorder_node: rt_priority '
+                                         r'must be an integer in \[0, 99\]'):
+        load_trial_config(str(path))
+
+
+@pytest.mark.parametrize('text, message', [
+    ('nodes: []\n', 'nodes: empty list'),
+    ('nodes: [{name: sim_node, colour: red}]\n', 'cannot read the trial settings'),
+    ('nodes: [\n', 'cannot read the trial settings'),
+])
+def test_bad_trial_config_names_the_file(tmp_path, text, message):
+    path = tmp_path / 'trial.yaml'
+    path.write_text(text)
+    with pytest.raises(InputError, match=f'{path}: {message}'):
+        load_trial_config(str(path))

@@ -1,0 +1,203 @@
+"""
+The node wiring of a trial: which nodes, which params files, which overrides.
+
+One table for ``run_trial`` (a process per node, ``python -m
+tracker_planner.nodes.<name> --ros-args ...``) and ``launch/trial.launch.py``
+(launch_ros ``Node`` actions): both read config/trial.yaml through
+:func:`load_trial_config` and take every node's parameters from
+:func:`node_wiring`, so the two cannot drift. Plain data only: no launch,
+no rclpy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import importlib.util
+from pathlib import Path
+import sys
+from typing import Iterable, Optional
+
+from tracker_planner.errors import InputError
+from tracker_planner.resources import config_path
+import yaml
+
+PACKAGE = 'tracker_planner'
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node process of the trial (an entry of config/trial.yaml ``nodes``)."""
+
+    name: str
+    namespace: str = '/'
+    critical: bool = False
+    sim_time: bool = True
+    last: bool = False
+    #: Niceness added in the child (os.nice, no root needed): nodes outside the
+    #: image -> cmd_vel chain yield the CPU to it on a busy machine.
+    nice: int = 0
+    #: SCHED_RR priority (1-99) of the image -> cmd_vel chain, 0 for the normal
+    #: scheduler (tracker_planner.trial.realtime).
+    rt_priority: int = 0
+    #: A /diagnostics status name the node reports 'ready' under once its start-up is
+    #: done (planner_node: numba and scipy loaded); the clock starts after it.
+    ready_status: str = ''
+    #: Parameter overrides on top of config/<name>.yaml (the trial's own settings win).
+    params: dict = field(default_factory=dict, hash=False, compare=False)
+    #: More overrides for a restarted process (--respawn), e.g. a faster start-up.
+    restart_params: dict = field(default_factory=dict, hash=False, compare=False)
+
+    @property
+    def fqn(self) -> str:
+        """Return the fully qualified node name, e.g. ``/observer/driver_node``."""
+        return self.namespace.rstrip('/') + '/' + self.name
+
+    @property
+    def label(self) -> str:
+        """Return a file-name-safe label, e.g. ``observer.driver_node``."""
+        return self.fqn.strip('/').replace('/', '.')
+
+
+@dataclass(frozen=True)
+class NodeWiring:
+    """How one node is started: its params file and the overrides on top of it."""
+
+    spec: NodeSpec
+    #: config/<name>.yaml, or None when the node has none.
+    params_file: Optional[str]
+    #: Overrides, applied after the params file (use_sim_time first).
+    overrides: dict
+
+    def with_overrides(self, extra: dict) -> 'NodeWiring':
+        """Return this wiring with ``extra`` overrides on top (e.g. restart_params)."""
+        return NodeWiring(self.spec, self.params_file, {**self.overrides, **extra})
+
+
+def load_trial_config(path: Optional[str] = None) -> dict:
+    """
+    Read config/trial.yaml (or ``path``) into a dict, its ``nodes`` as NodeSpecs.
+
+    Raises InputError naming the file and the field on a bad entry.
+    """
+    src = path or str(config_path('trial.yaml'))
+    try:
+        with open(src, encoding='utf-8') as stream:
+            cfg = yaml.safe_load(stream) or {}
+        cfg['nodes'] = [NodeSpec(**n) for n in cfg.get('nodes', [])]
+    except (OSError, yaml.YAMLError, TypeError) as exc:
+        raise InputError(f'{src}: cannot read the trial settings ({exc})') from None
+    if not cfg['nodes']:
+        raise InputError(f'{src}: nodes: empty list')
+    for spec in cfg['nodes']:
+        if not isinstance(spec.rt_priority, int) or not 0 <= spec.rt_priority <= 99:
+            raise InputError(f'{src}: nodes: {spec.fqn}: rt_priority must be an integer in '
+                             f'[0, 99] (0: normal scheduler), got {spec.rt_priority!r}')
+    return cfg
+
+
+def select_nodes(nodes: list[NodeSpec], only: Optional[Iterable[str]] = None,
+                 skip: Optional[Iterable[str]] = None,
+                 option: str = '--nodes') -> list[NodeSpec]:
+    """
+    Return the nodes to start on this host, in table order.
+
+    ``only`` keeps, ``skip`` drops the named nodes; an entry is a node name
+    (every instance, e.g. ``driver_node``) or a fully qualified name
+    (``/observer/driver_node``). Raises InputError on an unknown entry or an
+    empty result.
+    """
+    def matches(spec: NodeSpec, entries: set[str]) -> bool:
+        return spec.name in entries or spec.fqn in entries
+
+    known = {n.name for n in nodes} | {n.fqn for n in nodes}
+    for entries, opt in ((only, option), (skip, '--skip-nodes')):
+        unknown = sorted(set(entries or ()) - known)
+        if unknown:
+            raise InputError(f'{opt}: unknown node {", ".join(unknown)} (known: '
+                             + ', '.join(n.fqn for n in nodes) + ')')
+    chosen = [n for n in nodes if only is None or matches(n, set(only))]
+    chosen = [n for n in chosen if not matches(n, set(skip or ()))]
+    if not chosen:
+        raise InputError(f'{option}: no node left to start')
+    return chosen
+
+
+def missing_executables(nodes: list[NodeSpec]) -> list[str]:
+    """Return the node modules (tracker_planner.nodes.<name>) that are not installed."""
+    missing = []
+    for name in sorted({n.name for n in nodes}):
+        try:
+            found = importlib.util.find_spec(f'{PACKAGE}.nodes.{name}') is not None
+        except (ImportError, ValueError):
+            found = False
+        if not found:
+            missing.append(name)
+    return missing
+
+
+def node_wiring(spec: NodeSpec, settings: dict, bag_dir: Path,
+                calibration_path: Path) -> NodeWiring:
+    """
+    Return the params file and overrides of one node in a trial.
+
+    ``settings``: ``scenario_path``, ``seed``, ``strategy`` and
+    ``real_time_factor``. sim_node starts paused: whoever runs the trial
+    (run_trial, or the launch file's ``start_clock``) unpauses it once the
+    recorder subscribes to every topic, so the bag holds the trial from its
+    first simulated instant. calibration_node writes ``calibration_path``.
+    """
+    try:
+        params_file: Optional[str] = str(config_path(f'{spec.name}.yaml'))
+    except FileNotFoundError:
+        params_file = None
+    params: dict = {'use_sim_time': bool(spec.sim_time), **spec.params,
+                    'scenario': str(settings['scenario_path'])}
+    if spec.name == 'sim_node':
+        params.update(seed=int(settings['seed']), start_paused=True,
+                      real_time_factor=float(settings['real_time_factor']))
+    elif spec.name == 'target_node':
+        params['seed'] = int(settings['seed'])
+    elif spec.name == 'calibration_node':
+        params['output_path'] = str(calibration_path)
+    elif spec.name == 'planner_node':
+        params['strategy'] = str(settings['strategy'])
+    elif spec.name == 'recorder_node':
+        params.update(bag_path=str(bag_dir), scenario_file=str(settings['scenario_path']),
+                      strategy=str(settings['strategy']))
+    return NodeWiring(spec, params_file, params)
+
+
+def _param_text(value) -> str:
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, float):
+        return repr(value)
+    return str(value)
+
+
+def node_command(wiring: NodeWiring) -> list[str]:
+    """Return the argv that starts one node as ``python -m tracker_planner.nodes.<name>``."""
+    spec = wiring.spec
+    cmd = [sys.executable, '-m', f'{PACKAGE}.nodes.{spec.name}', '--ros-args',
+           '-r', f'__node:={spec.name}', '-r', f'__ns:={spec.namespace}']
+    if wiring.params_file:
+        cmd += ['--params-file', wiring.params_file]
+    for key, value in wiring.overrides.items():
+        cmd += ['-p', f'{key}:={_param_text(value)}']
+    return cmd
+
+
+def launch_node_kwargs(wiring: NodeWiring, prefix: Optional[str] = None) -> dict:
+    """
+    Return the keyword arguments of a launch_ros ``Node`` action for one node.
+
+    The same params file and overrides as :func:`node_command`; ``prefix``
+    (e.g. ``chrt -r 12``, tracker_planner.trial.realtime.launch_prefix) goes
+    in front of the executable.
+    """
+    spec = wiring.spec
+    parameters: list = [wiring.params_file] if wiring.params_file else []
+    parameters.append(dict(wiring.overrides))
+    return {'package': PACKAGE, 'executable': spec.name, 'name': spec.name,
+            'namespace': spec.namespace, 'parameters': parameters, 'output': 'screen',
+            'prefix': prefix, 'respawn': False}

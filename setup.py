@@ -21,6 +21,7 @@ COMMANDS = {
     'run_trial': 'tracker_planner.commands.run_trial:main',
     'trial_report': 'tracker_planner.commands.trial_report:main',
     'render_scenario': 'tracker_planner.commands.render_scenario:main',
+    'start_clock': 'tracker_planner.commands.start_clock:main',
 }
 
 

@@ -96,14 +96,16 @@ class Trial:
 
     def __init__(self, settings: dict, nodes: list[NodeSpec], out: Path,
                  respawn: bool, remote: Sequence[NodeSpec] = (),
-                 unpause_sim: Optional[bool] = None, prog: str = 'run_trial') -> None:
+                 unpause_sim: Optional[bool] = None, prog: str = 'run_trial',
+                 env: Optional[dict] = None) -> None:
         """
         Prepare the trial; nothing starts before :meth:`run`.
 
         ``nodes``: the ones to start here; ``remote``: the rest of the node
         table, run elsewhere (waited for in the graph). ``unpause_sim``:
         whether this supervisor starts sim_node's clock (default: when it
-        runs sim_node itself).
+        runs sim_node itself). ``env``: the processes' environment (default
+        :func:`trial_env` of the settings' domain and discovery range).
         """
         self.settings = settings
         self.out = out
@@ -114,8 +116,8 @@ class Trial:
         #: SCHED_RR for the chain nodes (trial.yaml ``realtime``, run_trial --no-realtime);
         #: False after the first refusal.
         self.realtime = bool(settings.get('realtime', False))
-        self.env = trial_env(int(settings['domain_id']),
-                             settings.get('discovery_range', 'localhost'))
+        self.env = env if env is not None else trial_env(
+            int(settings['domain_id']), settings.get('discovery_range', 'localhost'))
         self.children = []
         for n in nodes:
             wiring = node_wiring(n, settings, self.bag_dir, output.calibration_path(out))
@@ -145,7 +147,8 @@ class Trial:
     def open_monitor(self) -> None:
         """Join the trial's domain with the graph and /clock monitor."""
         for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE'):
-            os.environ[key] = self.env[key]
+            if key in self.env:
+                os.environ[key] = self.env[key]
         from tracker_planner.nodes.trial_monitor import TrialMonitor
         self.monitor = TrialMonitor()
 

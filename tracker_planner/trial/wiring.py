@@ -201,3 +201,59 @@ def launch_node_kwargs(wiring: NodeWiring, prefix: Optional[str] = None) -> dict
     return {'package': PACKAGE, 'executable': spec.name, 'name': spec.name,
             'namespace': spec.namespace, 'parameters': parameters, 'output': 'screen',
             'prefix': prefix, 'respawn': False}
+
+
+#: The launch file's arguments: name -> (default, description). '' takes config/trial.yaml.
+LAUNCH_ARGUMENTS = {
+    'scenario': ('', 'scenario name or YAML file ("" = config/trial.yaml)'),
+    'strategy': ('', 'planner strategy ("" = config/trial.yaml)'),
+    'seed': ('', 'simulator and target seed ("" = config/trial.yaml)'),
+    'real_time_factor': ('', 'simulated seconds per wall second ("" = config/trial.yaml)'),
+    'bag': ('trial_bag', 'rosbag2 folder to record (must not exist); calibration.yaml '
+                         'is written next to it'),
+    'realtime': ('false', 'SCHED_RR (chrt -r) for the image -> cmd_vel chain'),
+}
+
+
+def _launch_number(values: dict, key: str, kind: type, default):
+    text = str(values.get(key) or '').strip()
+    if not text:
+        return kind(default)
+    try:
+        return kind(text)
+    except ValueError:
+        raise InputError(f'launch argument {key}: not a number: {text!r}') from None
+
+
+def launch_entries(values: dict) -> list[tuple[str, dict]]:
+    """
+    Return the launch file's actions as plain data, from its argument values (strings).
+
+    One ``('node', kwargs)`` per node of config/trial.yaml (launch_ros
+    ``Node`` keyword arguments from :func:`launch_node_kwargs`, the same
+    wiring as run_trial's), then ``('process', kwargs)`` (``ExecuteProcess``)
+    for ``start_clock``, which unpauses sim_node once the recorder has
+    subscribed to every topic, as run_trial does.
+    """
+    from tracker_planner.resources import resolve_scenario
+    from tracker_planner.trial.realtime import launch_prefix
+    cfg = load_trial_config()
+    name = str(values.get('scenario') or cfg['scenario'])
+    scenario = Path(resolve_scenario(name))
+    if not scenario.is_file():
+        raise InputError(f'launch argument scenario: no scenario file or name {name!r}')
+    settings = {'scenario_path': str(scenario.resolve()),
+                'strategy': str(values.get('strategy') or cfg['strategy']),
+                'seed': _launch_number(values, 'seed', int, cfg['seed']),
+                'real_time_factor': _launch_number(values, 'real_time_factor', float,
+                                                   cfg['real_time_factor'])}
+    realtime = str(values.get('realtime') or '').strip().lower() in ('true', '1', 'yes')
+    bag = Path(str(values.get('bag') or LAUNCH_ARGUMENTS['bag'][0])).absolute()
+    entries = []
+    for spec in cfg['nodes']:
+        wiring = node_wiring(spec, settings, bag, bag.parent / 'calibration.yaml')
+        prefix = launch_prefix(spec.nice, spec.rt_priority, realtime)
+        entries.append(('node', launch_node_kwargs(wiring, prefix)))
+    entries.append(('process', {'cmd': [sys.executable, '-m', f'{PACKAGE}.commands.start_clock'],
+                                'name': 'start_clock', 'output': 'screen'}))
+    return entries

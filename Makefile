@@ -30,4 +30,4 @@ bench: $(STAMP)
 	$(BIN)/python -m bench.run_all
 
 clean:
-	rm -rf build install log $(OUT) .pytest_cache
+	rm -rf build install log $(OUT) .pytest_cache bench_out

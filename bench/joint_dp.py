@@ -1,5 +1,5 @@
 """
-Benchmark of the joint-state DP (issue 9): time and memory against the grid size.
+Benchmark of the joint-state DP: time and memory against the grid size.
 
 Each size runs in its own process (so the peak RSS is that size's): an n x n room
 (n units, resolution 1, a few obstacles), stay + 8-neighbour moves for both players,
@@ -110,7 +110,10 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog='bench.joint_dp')
     p.add_argument('--sizes', type=int, nargs='+', default=[8, 12, 16, 24, 32])
     p.add_argument('--single', type=int, default=None, help=argparse.SUPPRESS)
+    p.add_argument('--quick', action='store_true', help='sizes 8 and 12 only')
     args = p.parse_args(argv)
+    if args.quick:
+        args.sizes = [8, 12]
     if args.single is not None:
         print(json.dumps(run_one(args.single)))
         return 0

@@ -1,5 +1,5 @@
 """
-Long run (issue 8): a long simulated trial; resident memory per node and topic rates over time.
+Long run: a long simulated trial; resident memory per node and topic rates over time.
 
 Starts ``run_trial`` (every node its own process) for ``--duration`` simulated
 seconds at ``--real-time-factor``, joins its ROS domain with a raw, counting
@@ -231,7 +231,11 @@ def main(argv=None) -> int:
                    help='short runs at x4, x3, x2, x1.5, x1: which real-time factors hold')
     p.add_argument('--json', default=None)
     p.add_argument('--out', default=None, help='folder for the trial outputs')
+    p.add_argument('--quick', action='store_true',
+                   help='a 40 s trial sampled every 2 s, 10 s windows (a smoke run)')
     args = p.parse_args(argv)
+    if args.quick:
+        args.duration, args.sample_s, args.window_s = 40.0, 2.0, 10.0
     if args.probe:
         results = []
         for rtf in (4.0, 3.0, 2.0, 1.5, 1.0):

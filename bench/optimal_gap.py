@@ -1,5 +1,5 @@
 """
-Gap to optimal (issue 9): on-line strategies' visible fraction next to the optimal ones.
+Gap to optimal: on-line strategies' visible fraction next to the optimal ones.
 
 Reads the per-trial JSON of two ``evaluate`` runs over the same suite and seeds (one
 with the on-line strategies, one with ``optimal_worst_case,optimal_expected``), pairs
@@ -63,16 +63,46 @@ def gap_table(online: list[dict], optimal: list[dict]) -> str:
     return '\n'.join(lines)
 
 
+#: --quick: both evaluate runs on one small map, one seed, short trials.
+QUICK_ARGS = ('default', '--behaviours', 'random', '--trials', '1', '--duration', '10',
+              '--jobs', '1', '--quiet')
+
+
+def _quick_runs(folder: str) -> tuple[str, str]:
+    """Run evaluate twice (chase, then the optimal strategies); return the two JSON paths."""
+    import os
+    import subprocess
+    paths = []
+    for label, strategies in (('online', 'chase'), ('optimal', ','.join(OPTIMAL))):
+        path = os.path.join(folder, f'{label}.json')
+        cmd = [os.path.join(os.path.dirname(sys.executable), 'evaluate'), *QUICK_ARGS,
+               '--strategies', strategies, '--json', path]
+        sys.stderr.write('bench.optimal_gap: ' + ' '.join(cmd[1:]) + '\n')
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+        paths.append(path)
+    return paths[0], paths[1]
+
+
 def main(argv=None) -> int:
-    """Print the gap table of two evaluate JSON files."""
+    """Print the gap table of two evaluate JSON files (or of a quick pair of runs)."""
     p = argparse.ArgumentParser(prog='bench.optimal_gap')
-    p.add_argument('online', help='evaluate --json of the on-line strategies')
-    p.add_argument('optimal', help='evaluate --json of optimal_worst_case,optimal_expected')
+    p.add_argument('online', nargs='?', help='evaluate --json of the on-line strategies')
+    p.add_argument('optimal', nargs='?',
+                   help='evaluate --json of optimal_worst_case,optimal_expected')
+    p.add_argument('--quick', action='store_true',
+                   help='instead: run both evaluates on the default map (random target, one '
+                        '10 s trial, chase) and print their table')
     args = p.parse_args(argv)
+    if args.quick == bool(args.online and args.optimal):
+        p.error('give the two evaluate JSON files, or --quick')
+    import tempfile
+    folder = tempfile.TemporaryDirectory(prefix='optimal_gap_')
+    online, optimal = _quick_runs(folder.name) if args.quick else (args.online, args.optimal)
     trials = []
-    for path in (args.online, args.optimal):
+    for path in (online, optimal):
         with open(path, encoding='utf-8') as f:
             trials.append(json.load(f)['trials'])
+    folder.cleanup()
     print(gap_table(*trials))
     return 0
 

@@ -1,5 +1,5 @@
 """
-Perception accuracy benchmark (issue 5): seeded 60 s in-process runs of sim_world.
+Perception accuracy benchmark: seeded 60 s in-process runs of sim_world.
 
 Run: ``.venv/bin/python -m bench.perception [--seeds 0 1 2] [--duration 60]``.
 
@@ -375,7 +375,10 @@ def main(argv=None) -> int:
                     'of sim time after the calibration spin (3 deg, x1.03 injected)')
     ap.add_argument('--plot', default='', metavar='PNG',
                     help='also write the nominal run of the first seed as a picture')
+    ap.add_argument('--quick', action='store_true', help='seed 0 only, 40 s runs')
     args = ap.parse_args(argv)
+    if args.quick:
+        args.seeds, args.duration = [0], 40.0
     if args.system > 0:
         with tempfile.TemporaryDirectory() as tmp:
             res = system_check(args.system, math.radians(3.0), 1.03, tmp)

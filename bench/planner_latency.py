@@ -1,5 +1,5 @@
 """
-Decision latency of the on-line strategies (issue 6): p50/p99 for 64 moves + stay.
+Decision latency of the on-line strategies: p50/p99 for 64 moves + stay.
 
 Run: ``.venv/bin/python -m bench.planner_latency [--decisions N] [--repeat R]
 [--strategies a,b]``
@@ -80,7 +80,10 @@ def main() -> None:
     p.add_argument('--scenario', default='default')
     p.add_argument('--repeat', type=int, default=3,
                    help='passes per pair; the least time per pair is reported (default 3)')
+    p.add_argument('--quick', action='store_true', help='30 decisions, 1 pass')
     args = p.parse_args()
+    if args.quick:
+        args.decisions, args.repeat = 30, 1
     sc = load_scenario(resolve_scenario(args.scenario))
     pairs = _pairs(sc, args.decisions, np.random.default_rng(6))
     print(f'scenario {sc.name}, {args.decisions} decisions x {args.repeat} passes (least '

@@ -1,5 +1,5 @@
 """
-Sensor faults, measured in-process with sim_world and the perception core (issue 8).
+Sensor faults, measured in-process with sim_world and the perception core.
 
 The observer drives a fixed loop through the default room (pure pursuit on
 ground truth, so only perception is judged); the target follows its scenario
@@ -203,7 +203,12 @@ def summarize(trace: Trace, baseline: Optional[Trace] = None) -> dict:
 def main(argv=None) -> int:
     """Run every case and print a table (and JSON with --json)."""
     argv = sys.argv[1:] if argv is None else argv
-    duration = 45.0
+    if '--help' in argv or '-h' in argv:
+        print('usage: python -m bench.sensor_faults [--quick] [--json]\n'
+              '  --quick  35 s per case instead of 45 s (5 s after the fault window)\n'
+              '  --json   also print the figures as JSON')
+        return 0
+    duration = 35.0 if '--quick' in argv else 45.0
     t0 = time.perf_counter()
     traces = {}
     for case in CASES:

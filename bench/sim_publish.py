@@ -1,5 +1,5 @@
 """
-sim_node's publishing path in CPU time (issue 4): current code against a baseline.
+sim_node's publishing path in CPU time: current code against a baseline.
 
 Run: ``.venv/bin/python -m bench.sim_publish [--baseline-node FILE] [--repeat N]``.
 
@@ -85,7 +85,10 @@ def main() -> None:
     parser.add_argument('--baseline-node', metavar='FILE', help='sim_node file to compare')
     parser.add_argument('--repeat', type=int, default=3, help='runs of each')
     parser.add_argument('--sim-s', type=float, default=30.0, help='sim seconds per run')
+    parser.add_argument('--quick', action='store_true', help='one 5 s run of each')
     args = parser.parse_args()
+    if args.quick:
+        args.repeat, args.sim_s = 1, 5.0
     os.environ.setdefault('ROS_DOMAIN_ID', str(100 + os.getpid() % 100))
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     import rclpy

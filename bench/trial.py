@@ -1,5 +1,5 @@
 """
-Trial pipeline figures (issue 7): make-trial wall time, pipeline latency, visibility per strategy.
+Trial pipeline figures: make-trial wall time, pipeline latency, visibility per strategy.
 
     .venv/bin/python -m bench.trial [--duration S] [--strategies a,b,...] [--skip-make]
                                     [--executors events,single] [--realtime on,off]
@@ -221,7 +221,12 @@ def main() -> int:
                              'SCHED_RR (on) and without (off, run_trial --no-realtime)')
     parser.add_argument('--bag', default=None, metavar='DIR',
                         help='only analyse this trial folder (summary.json + bag/)')
+    parser.add_argument('--quick', action='store_true',
+                        help='one make-trial run (events executor, realtime on), no '
+                             'strategy table')
     args = parser.parse_args()
+    if args.quick:
+        args.executors, args.realtime, args.strategies = 'events', 'on', 'none'
     if args.bag:
         analyse(args.bag)
         return 0

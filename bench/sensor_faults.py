@@ -182,8 +182,10 @@ def summarize(trace: Trace, baseline: Optional[Trace] = None) -> dict:
     ref = summarize(baseline)['loc_mean_m'] if baseline is not None else None
     recover_s = None
     if ref is not None:
+        # A fault too close to the end of the run (a short one) cannot show its recovery.
+        ends = [t for t in fault_ends(trace.case) if t + 1.0 <= trace.t_s[-1]]
         recover_s = max(recovery_s(trace, t_end, max(1.5 * ref, ref + 0.05))
-                        for t_end in fault_ends(trace.case))
+                        for t_end in ends)
     return {
         'case': trace.case,
         'loc_mean_m': float(alls.mean()),
@@ -205,10 +207,10 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if '--help' in argv or '-h' in argv:
         print('usage: python -m bench.sensor_faults [--quick] [--json]\n'
-              '  --quick  35 s per case instead of 45 s (5 s after the fault window)\n'
+              '  --quick  38 s per case instead of 45 s (8 s after the fault window)\n'
               '  --json   also print the figures as JSON')
         return 0
-    duration = 35.0 if '--quick' in argv else 45.0
+    duration = 38.0 if '--quick' in argv else 45.0
     t0 = time.perf_counter()
     traces = {}
     for case in CASES:

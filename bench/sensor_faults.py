@@ -1,5 +1,5 @@
 """
-Sensor faults, measured in-process with sim_world and the perception core (issue 8).
+Sensor faults, measured in-process with sim_world and the perception core.
 
 The observer drives a fixed loop through the default room (pure pursuit on
 ground truth, so only perception is judged); the target follows its scenario
@@ -182,8 +182,10 @@ def summarize(trace: Trace, baseline: Optional[Trace] = None) -> dict:
     ref = summarize(baseline)['loc_mean_m'] if baseline is not None else None
     recover_s = None
     if ref is not None:
+        # A fault too close to the end of the run (a short one) cannot show its recovery.
+        ends = [t for t in fault_ends(trace.case) if t + 1.0 <= trace.t_s[-1]]
         recover_s = max(recovery_s(trace, t_end, max(1.5 * ref, ref + 0.05))
-                        for t_end in fault_ends(trace.case))
+                        for t_end in ends)
     return {
         'case': trace.case,
         'loc_mean_m': float(alls.mean()),
@@ -203,7 +205,12 @@ def summarize(trace: Trace, baseline: Optional[Trace] = None) -> dict:
 def main(argv=None) -> int:
     """Run every case and print a table (and JSON with --json)."""
     argv = sys.argv[1:] if argv is None else argv
-    duration = 45.0
+    if '--help' in argv or '-h' in argv:
+        print('usage: python -m bench.sensor_faults [--quick] [--json]\n'
+              '  --quick  38 s per case instead of 45 s (8 s after the fault window)\n'
+              '  --json   also print the figures as JSON')
+        return 0
+    duration = 38.0 if '--quick' in argv else 45.0
     t0 = time.perf_counter()
     traces = {}
     for case in CASES:

@@ -12,7 +12,8 @@
     # priority whose latest Twist is at most timeout_s old (s, node clock; <= 0 means
     # cmd_timeout_s). Topics are relative: in /observer, teleop/cmd_vel is
     # /observer/teleop/cmd_vel. A person's teleop overrides calibration_node's start-up
-    # spin, which overrides the controller (controller_node; target_node in /target);
+    # spin, which overrides the controller (controller_node; target_node in /target, where
+    # nothing publishes calibration/cmd_vel and teleop/cmd_vel takes the target over);
     # when a source falls silent the next one alive takes over, ramped at max_accel.
     # The active source is on /diagnostics ('<node>: command source') and the latched
     # active_source (std_msgs/String, '' = none).

@@ -2,8 +2,9 @@
 The nodes' settings as a simulated trial runs them: one place for the loop's schedule.
 
 ``node_parameters(name)`` reads ``config/<name>.yaml`` (the node's ``ros__parameters``)
-with the trial's own overrides for that node from ``config/trial.yaml`` on top, which
-is what run_trial starts the node with. ``LoopSettings.from_config()`` collects them
+with the trial's own overrides for that node from ``config/trial.yaml`` on top (through
+``tracker_planner.trial.wiring``, the table run_trial and the launch file start the nodes
+from). ``LoopSettings.from_config()`` collects them
 for every node of the image -> cmd_vel chain, so the in-process loop runs on the same
 camera, odometry, pose, decision, control and driver periods as the nodes, with the
 same noise, timeouts and gains; nothing is copied by hand.
@@ -15,6 +16,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from tracker_planner.resources import config_path
+from tracker_planner.trial.wiring import load_trial_config
 import yaml
 
 #: The nodes whose settings the closed loop uses.
@@ -40,10 +42,9 @@ def node_parameters(name: str, namespace: str = '/') -> dict:
         if key in (name, f'/**/{name}', f'{namespace.rstrip("/")}/{name}') and \
                 isinstance(block, dict):
             params.update(block.get('ros__parameters') or {})
-    trial = _read_yaml(config_path('trial.yaml'))
-    for node in trial.get('nodes') or []:
-        if node.get('name') == name and node.get('namespace', '/') in (namespace, '/'):
-            params.update(node.get('params') or {})
+    for spec in load_trial_config()['nodes']:
+        if spec.name == name and spec.namespace in (namespace, '/'):
+            params.update(spec.params)
     for key in ('scenario', 'seed', 'strategy', 'use_sim_time'):
         params.pop(key, None)
     return params

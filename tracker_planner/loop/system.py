@@ -8,9 +8,9 @@ and the same settings (``LoopSettings``, read from config/):
   truth and the camera image + scan rendered when their periods fall due, with the
   simulator's odometry noise, camera noise and seed; a drive command older than its
   ``cmd_timeout_s`` replaced by a stop;
-- the drivers (driver_node, one per robot): ``DriveLimiter`` speed, acceleration and
-  steering-rate limits with their watchdog, on their control period; the turret
-  rate clipped and zeroed after the timeout;
+- the drivers (driver_node, one per robot): ``Driver`` with the controller's command
+  source, speed, acceleration and steering-rate limits and the watchdog brake, on
+  their control period; the turret rate clipped and zeroed after the timeout;
 - the target (target_node): the scenario's behaviour on the latest ground truth;
 - the chain: ``LocalizerStep``, ``TrackerStep``, ``PlanningStep`` and ``DrivingStep``
   (the localizer, tracker, planner and controller nodes' own steps).
@@ -37,7 +37,7 @@ from typing import Callable, Optional
 import numpy as np
 from sim_world.behaviours import make_behaviour
 from sim_world.camera import CameraConfig
-from sim_world.driver import DriveLimiter, DriveLimits
+from sim_world.driver import CommandSource, DriveLimits, Driver
 from sim_world.runner import Periodic
 from sim_world.world import RobotState, World, WorldConfig
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
@@ -92,24 +92,36 @@ def driver_limits(scenario: Scenario, robot: str, driver: dict) -> DriveLimits:
     return DriveLimits(speed if speed > 0 else spec.max_speed,
                        accel if accel > 0 else spec.max_accel,
                        rate if rate > 0 else spec.max_turn_rate,
-                       float(driver['cmd_timeout_s']), float(driver['watchdog_decel_mps2']))
+                       float(driver['watchdog_decel_mps2']))
+
+
+def controller_source(driver: dict) -> CommandSource:
+    """Return driver_node's ``controller`` command source (the only one a trial drives)."""
+    timeout = float(driver['source']['controller']['timeout_s'])
+    spec = driver['source']['controller']
+    return CommandSource('controller', spec['topic'], int(spec['priority']),
+                         timeout if timeout > 0 else float(driver['cmd_timeout_s']))
 
 
 class _Driver:
-    """driver_node of one robot: limits, watchdog, turret relay."""
+    """driver_node of one robot: arbitration, limits, watchdog, turret relay."""
 
-    def __init__(self, limits: DriveLimits, period_s: float, max_turret_rate: float) -> None:
-        self.limiter = DriveLimiter(limits)
-        self.timer = Timer(period_s)
-        self.max_turret_rate = float(max_turret_rate)
+    def __init__(self, limits: DriveLimits, driver: dict) -> None:
+        self.driver = Driver(limits, [controller_source(driver)])
+        self.timer = Timer(float(driver['control_period_s']))
+        self.timeout_s = float(driver['cmd_timeout_s'])
+        self.max_turret_rate = float(driver['max_turret_rate_radps'])
         self.turret: Optional[tuple[float, float]] = None
 
+    def request(self, now_s: float, speed_mps: float, steer_rate_radps: float) -> None:
+        self.driver.offer('controller', now_s, speed_mps, steer_rate_radps)
+
     def command(self, now_s: float) -> tuple[float, float, Optional[float]]:
-        speed, rate = self.limiter.update(now_s)
+        speed, rate, _ = self.driver.update(now_s)
         turret = None
         if self.turret is not None:
             turret, at = self.turret
-            if now_s - at > self.limiter.limits.timeout_s:
+            if now_s - at > self.timeout_s:
                 turret = 0.0
             turret = min(max(turret, -self.max_turret_rate), self.max_turret_rate)
         return speed, rate, turret
@@ -147,9 +159,7 @@ class LoopSystem:
         self.cmd_timeout_s = float(sim['cmd_timeout_s'])
         self.periodic = {k: Periodic(float(sim[f'{k}_period_s']) or self.step_s)
                          for k in ('odom', 'ground_truth', 'camera')}
-        self.drivers = {r: _Driver(driver_limits(scenario, r, s.driver),
-                                   float(s.driver['control_period_s']),
-                                   float(s.driver['max_turret_rate_radps']))
+        self.drivers = {r: _Driver(driver_limits(scenario, r, s.driver), s.driver)
                         for r in ('observer', 'target')}
         # sim_node: the commands the world holds, and when they came.
         self.sim_cmd = {r: (0.0, 0.0) for r in self.drivers}
@@ -246,7 +256,7 @@ class LoopSystem:
         if self.target_timer.due(now) and self.truth:
             speed, rate = self.behaviour.command(self.truth_t_s, self.truth['target'],
                                                  self.truth['observer'])
-            self.drivers['target'].limiter.request(now, speed, rate)
+            self.drivers['target'].request(now, speed, rate)
         if self.controller_timer.due(now):
             self._drive()
         if self.tracker_timer.due(now):
@@ -300,7 +310,7 @@ class LoopSystem:
     def _drive(self) -> None:
         cmd = self.driving.tick(self.now_s)
         obs = self.drivers['observer']
-        obs.limiter.request(self.now_s, cmd.speed_mps, cmd.steer_rate_radps)
+        obs.request(self.now_s, cmd.speed_mps, cmd.steer_rate_radps)
         if cmd.turret_rate_radps is not None:
             obs.turret = (cmd.turret_rate_radps, self.now_s)
 

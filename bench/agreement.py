@@ -16,6 +16,7 @@ Usage::
 
     python -m bench.agreement --write-scenes
     python -m bench.agreement --repeats 2 --json agreement.json
+    python -m bench.agreement --quick      # one scene, chase, one DDS run of 10 s
 
 A DDS trial runs in real time (about 1.5 wall seconds per simulated second on two
 cores with its start-up): 4 scenes x 2 motions x 2 strategies x 2 repeats x 30 s is
@@ -151,7 +152,12 @@ def main(argv=None) -> int:
     p.add_argument('--scenes', default='', help='comma-separated name filters')
     p.add_argument('--no-dds', action='store_true', help='in-process modes only')
     p.add_argument('--json', metavar='PATH', help='write every run as JSON')
+    p.add_argument('--quick', action='store_true',
+                   help='one scene (clutter_7001_evasive), chase, one DDS run of 10 s')
     args = p.parse_args(argv)
+    if args.quick:
+        args.scenes, args.strategies, args.repeats, args.duration = \
+            'clutter_7001_evasive', 'chase', 1, 10.0
     if args.write_scenes:
         for path in write_scenes():
             print(f'wrote {path.relative_to(REPO)}')

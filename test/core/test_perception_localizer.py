@@ -134,3 +134,22 @@ def test_odometry_jump_is_a_reset_not_a_motion():
     assert est.on_odometry(0.2, Pose2D(5e4 + 0.1, 0.0, 0.0))
     assert est.belief.mean[0] == pytest.approx(1.1)
     assert not est.on_odometry(0.15, Pose2D(0.0, 0.0, 0.0))     # backwards in time
+
+
+def test_measurement_jacobian_matches_central_differences():
+    from tracker_planner.perception.localizer import _measure, _measure_jacobian, compose
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        m = rng.uniform([-5, -5, -3], [5, 5, 3])
+        back = rng.uniform([-0.3, -0.3, -0.5], [0.3, 0.3, 0.5])
+        lm = rng.uniform(-6, 6, 2)
+        for with_range in (True, False):
+            z, jac = _measure_jacobian(m, back, lm, with_range)
+            assert z == pytest.approx(_measure(compose(m, back), lm, with_range), abs=1e-12)
+            for k in range(3):
+                e = np.zeros(3)
+                e[k] = 1e-6
+                diff = _measure(compose(m + e, back), lm, with_range) - \
+                    _measure(compose(m - e, back), lm, with_range)
+                diff[0] = (diff[0] + np.pi) % (2 * np.pi) - np.pi
+                assert jac[:, k] == pytest.approx(diff / 2e-6, abs=1e-6)

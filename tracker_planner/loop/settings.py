@@ -13,6 +13,7 @@ same noise, timeouts and gains; nothing is copied by hand.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 from typing import Any
 
 from tracker_planner.resources import config_path
@@ -64,8 +65,18 @@ class LoopSettings:
 
     @classmethod
     def from_config(cls) -> 'LoopSettings':
-        """Read them from the installed config files."""
+        """Return them from the installed config files (read once per process)."""
+        return _from_config()
+
+    @classmethod
+    def read(cls) -> 'LoopSettings':
+        """Read them from the installed config files now."""
         return cls(node_parameters('sim_node'), node_parameters('driver_node', '/observer'),
                    node_parameters('target_node'), node_parameters('localizer_node'),
                    node_parameters('tracker_node'), node_parameters('planner_node'),
                    node_parameters('controller_node'))
+
+
+@functools.lru_cache(maxsize=1)
+def _from_config() -> LoopSettings:
+    return LoopSettings.read()

@@ -123,6 +123,30 @@ def _measure(pose: np.ndarray, lm_xy: Sequence[float], with_range: bool) -> np.n
     return np.array([b, math.hypot(dx, dy)]) if with_range else np.array([b])
 
 
+def _measure_jacobian(m: np.ndarray, back: np.ndarray, lm_xy: Sequence[float],
+                      with_range: bool) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return h(m) and dh/dm for h(x) = _measure(compose(x, back), lm_xy): bearing (, range).
+
+    The Jacobian is analytic: the chain rule through the composition (the image pose
+    is the belief pose (+) ``back``) and the bearing / range of the landmark from it.
+    """
+    c, s = math.cos(m[2]), math.sin(m[2])
+    px = m[0] + c * back[0] - s * back[1]
+    py = m[1] + s * back[0] + c * back[1]
+    dx, dy = lm_xy[0] - px, lm_xy[1] - py
+    r2 = dx * dx + dy * dy
+    r = math.sqrt(r2)
+    # d(px, py) / d yaw of the belief; d(px, py) / d(x, y) is the identity.
+    dpx, dpy = -s * back[0] - c * back[1], c * back[0] - s * back[1]
+    bearing = wrap_angle(math.atan2(dy, dx) - (m[2] + back[2]))
+    jb = (dy / r2, -dx / r2, dy / r2 * dpx - dx / r2 * dpy - 1.0)
+    if not with_range:
+        return np.array([bearing]), np.array([jb])
+    jr = (-dx / r, -dy / r, -(dx * dpx + dy * dpy) / r)
+    return np.array([bearing, r]), np.array([jb, jr])
+
+
 @dataclass(frozen=True)
 class UpdateReport:
     """What an update did: landmarks used and rejected by the gate."""
@@ -166,17 +190,7 @@ def update(belief: PoseBelief, detections: Sequence[Detection],
             z = np.array([wrap_angle(det.bearing_rad + config.camera_yaw_offset_rad)]
                          + ([rng + float(landmark_radii_m[i])] if with_range else []))
 
-            def h(x, i=i, with_range=with_range):
-                return _measure(compose(x, back), landmarks_xy[i], with_range)
-
-            zhat = h(m)
-            jac = np.zeros((len(z), 3))
-            for k in range(3):
-                e = np.zeros(3)
-                e[k] = 1e-6
-                diff = h(m + e) - h(m - e)
-                diff[0] = wrap_angle(diff[0])
-                jac[:, k] = diff / 2e-6
+            zhat, jac = _measure_jacobian(m, back, landmarks_xy[i], with_range)
             sig_r = config.range_sigma_m + config.range_sigma_frac * zhat[-1]
             r_cov = np.diag([config.bearing_sigma_rad ** 2]
                             + ([sig_r ** 2] if with_range else []))

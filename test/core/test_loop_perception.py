@@ -101,3 +101,32 @@ def test_belief_and_observer_state_carry_the_estimates():
     assert np.allclose(b.velocity_cov, cov[2:, 2:])
     o = observer_state(_pose(1.0, 3.0, 4.0, 0.5))
     assert o.position == (3.0, 4.0) and o.yaw_rad == 0.5 and o.stamp_s == 1.0
+
+
+def test_calibration_step_fits_the_camera_after_its_collection(pmap, scenario):
+    from sim_world.camera import CameraConfig
+    from sim_world.world import WorldConfig
+    from tracker_planner.loop.perception import CalibrationStep
+    world = World(scenario, WorldConfig(odom_dist_noise_per_sqrt_m=0.0,
+                                        odom_yaw_noise_per_sqrt_m=0.0,
+                                        camera=CameraConfig(camera_yaw_offset_rad=0.05,
+                                                            range_scale=1.02)), seed=1)
+    step = CalibrationStep(pmap, collect_duration_s=2.0)
+    assert not step.collecting and step.finish() is None
+    world.command('observer', 0.0, 0.8)
+    fitted_at = None
+    for k in range(26):
+        pose, _ = world.odometry('observer')
+        assert step.on_odometry(world.time_s, pose) == ''
+        if k % 2 == 0:
+            frame = world.render_camera()
+            step.on_frame(world.time_s, frame.image, frame.scan_ranges())
+        if step.finish() is not None:
+            assert fitted_at is None  # fitted once
+            fitted_at = world.time_s
+        world.step(0.1)
+    assert fitted_at == pytest.approx(2.0) and not step.collecting
+    result = step.result
+    assert result.camera_yaw_offset_rad == pytest.approx(0.05, abs=0.005)
+    assert result.range_scale == pytest.approx(1.02, abs=0.005)
+    assert 'backwards' in step.on_odometry(1.0, Pose2D(0, 0, 0))

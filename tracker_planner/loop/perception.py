@@ -18,6 +18,11 @@ empty string; the nodes log those messages throttled, the evaluator counts them.
 Frames can be offered as image and scan messages (paired by stamp) or, in process,
 as one frame whose detections are computed once and given to both steps.
 
+``CalibrationStep`` is calibration_node's collection without the spin: it pairs each
+frame with the odometry pose at its stamp (from the scenario's start pose) for
+``collect_duration_s`` of odometry, then fits the camera yaw offset and range scale that
+the localizer and the tracker take (``set_calibration``).
+
 ``target_belief`` turns a track into the planner's ``TargetBelief`` (what the
 /target/estimate message carries).
 """
@@ -30,9 +35,11 @@ import math
 from typing import Optional, Sequence
 
 import numpy as np
+from tracker_planner.perception.calibration import (calibrate, CalibrationResult,
+                                                    CalibrationSample)
 from tracker_planner.perception.detection import detect, Detection
-from tracker_planner.perception.localizer import (LandmarkLocalizer, LocalizerConfig,
-                                                  PoseBelief)
+from tracker_planner.perception.localizer import (compose, LandmarkLocalizer,
+                                                  LocalizerConfig, PoseBelief, relative)
 from tracker_planner.perception.pipeline import FramePairer, PerceptionMap
 from tracker_planner.perception.target_tracker import TargetTracker, TrackerConfig, TrackState
 from tracker_planner.pose import Pose2D
@@ -274,3 +281,75 @@ class TrackerStep:
         if state is None or state.t_s <= last.t_s:
             return None
         return replace(state, detected=False)
+
+
+class CalibrationStep:
+    """Collect frames at odometry poses for a while, then fit the camera calibration."""
+
+    #: Odometry messages kept for the pose-at-stamp interpolation.
+    ODOM_HISTORY = 400
+
+    def __init__(self, perception_map: PerceptionMap, collect_duration_s: float = 5.0) -> None:
+        self.map = perception_map
+        self.collect_s = float(collect_duration_s)
+        self.odom: deque = deque(maxlen=self.ODOM_HISTORY)
+        self.odom0: Optional[np.ndarray] = None
+        self.t0: Optional[float] = None
+        self.samples: list[CalibrationSample] = []
+        self.result: Optional[CalibrationResult] = None
+
+    @property
+    def collecting(self) -> bool:
+        """Return True from the first odometry message until the fit."""
+        return self.odom0 is not None and self.result is None
+
+    def on_odometry(self, t_s: float, pose: Pose2D) -> str:
+        """Keep one odometry pose; return the problem ('' when none)."""
+        if not all(math.isfinite(v) for v in (pose.x_m, pose.y_m, pose.yaw_rad)):
+            return '/observer/odom: non-finite pose; dropped'
+        if self.odom and t_s < self.odom[-1][0]:
+            return '/observer/odom: stamp goes backwards; dropped'
+        p = np.array([pose.x_m, pose.y_m, pose.yaw_rad])
+        if self.odom0 is None:
+            self.odom0, self.t0 = p, t_s
+        self.odom.append((t_s, p))
+        return ''
+
+    def _odom_at(self, t_s: float) -> Optional[np.ndarray]:
+        items = list(self.odom)
+        for (t0, p0), (t1, p1) in zip(items, items[1:]):
+            if t0 <= t_s <= t1:
+                f = 0.0 if t1 <= t0 else (t_s - t0) / (t1 - t0)
+                return compose(p0, f * relative(p0, p1))
+        return None
+
+    def on_detections(self, t_s: float, detections: Sequence[Detection], ranges) -> None:
+        """Keep one frame (its detections and scan) at the odometry pose of its stamp."""
+        if not self.collecting:
+            return
+        odom = self._odom_at(t_s)
+        if odom is None:
+            return
+        pose = compose(np.asarray(self.map.start_xyyaw), relative(self.odom0, odom))
+        self.samples.append(CalibrationSample(
+            tuple(float(v) for v in pose), tuple(detections),
+            None if ranges is None else tuple(float(r) for r in ranges)))
+
+    def on_frame(self, t_s: float, image: np.ndarray, ranges) -> None:
+        """Keep one frame (image and scan or None), detected here."""
+        if self.collecting:
+            self.on_detections(t_s, detect(image, ranges, radii_m=self.map.radii_by_label()),
+                               ranges)
+
+    def elapsed_s(self) -> float:
+        """Return the odometry time collected so far."""
+        return self.odom[-1][0] - self.t0 if self.odom else 0.0
+
+    def finish(self, duration_s: Optional[float] = None) -> Optional[CalibrationResult]:
+        """Fit once ``duration_s`` (default: collect_duration_s) of odometry is in; else None."""
+        if not self.collecting or self.elapsed_s() < (duration_s or self.collect_s):
+            return None
+        m = self.map
+        self.result = calibrate(self.samples, m.landmarks_xy, m.landmark_radii_m,
+                                m.segments, m.max_range_m)
+        return self.result

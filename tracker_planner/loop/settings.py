@@ -21,8 +21,8 @@ from tracker_planner.trial.wiring import load_trial_config
 import yaml
 
 #: The nodes whose settings the closed loop uses.
-LOOP_NODES = ('sim_node', 'driver_node', 'target_node', 'localizer_node', 'tracker_node',
-              'planner_node', 'controller_node')
+LOOP_NODES = ('sim_node', 'driver_node', 'target_node', 'calibration_node', 'localizer_node',
+              'tracker_node', 'planner_node', 'controller_node')
 
 
 def _read_yaml(path) -> Any:
@@ -62,6 +62,7 @@ class LoopSettings:
     tracker: dict
     planner: dict
     controller: dict
+    calibration: dict
 
     @classmethod
     def from_config(cls) -> 'LoopSettings':
@@ -74,7 +75,7 @@ class LoopSettings:
         return cls(node_parameters('sim_node'), node_parameters('driver_node', '/observer'),
                    node_parameters('target_node'), node_parameters('localizer_node'),
                    node_parameters('tracker_node'), node_parameters('planner_node'),
-                   node_parameters('controller_node'))
+                   node_parameters('controller_node'), node_parameters('calibration_node'))
 
 
 @functools.lru_cache(maxsize=1)

@@ -13,7 +13,9 @@ and the same settings (``LoopSettings``, read from config/):
   their control period; the turret rate clipped and zeroed after the timeout;
 - the target (target_node): the scenario's behaviour on the latest ground truth;
 - the chain: ``LocalizerStep``, ``TrackerStep``, ``PlanningStep`` and ``DrivingStep``
-  (the localizer, tracker, planner and controller nodes' own steps).
+  (the localizer, tracker, planner and controller nodes' own steps), and the trial's
+  calibration (``CalibrationStep``: calibration_node without its spin, as trials run
+  it), whose fit the localizer and the tracker take once it is done.
 
 Time runs in ticks of the simulator's ``tick_period_s``: each tick steps the world
 (publishing what falls due, stamped with the exact time), then the node clock moves
@@ -41,8 +43,8 @@ from sim_world.driver import CommandSource, DriveLimits, Driver
 from sim_world.runner import Periodic
 from sim_world.world import RobotState, World, WorldConfig
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
-from tracker_planner.loop.perception import (LocalizerStep, observer_state, target_belief,
-                                             TrackerStep)
+from tracker_planner.loop.perception import (CalibrationStep, LocalizerStep, observer_state,
+                                             target_belief, TrackerStep)
 from tracker_planner.loop.planning import PlanningConfig, PlanningStep, strategy_kwargs, warm_up
 from tracker_planner.loop.settings import LoopSettings
 from tracker_planner.perception.detection import detect
@@ -178,6 +180,12 @@ class LoopSystem:
         self.localizer_timer = Timer(float(s.localizer['publish_period_s']))
         self.tracker = TrackerStep.from_params(pmap, s.tracker)
         self.tracker_timer = Timer(self.tracker.publish_period_s)
+        # calibration_node (trials: no spin): fits once, hands the result over.
+        self.calibration = None
+        if s.calibration.get('target_nodes') and not s.calibration.get('spin', True):
+            self.calibration = CalibrationStep(pmap, float(s.calibration['collect_duration_s']))
+        self.calibration_timer = Timer(0.1)
+        self._calibrated = None
         self.planning = PlanningStep(strategy, PlanningConfig.from_params(scenario, s.planner),
                                      strategy_name, clock)
         self.planner_timer = Timer(self.planning.config.fallback_period_s)
@@ -240,6 +248,8 @@ class LoopSystem:
                 self._problem(self.localizer.on_odometry(t, pose, twist.v_mps,
                                                          twist.omega_radps))
                 self.driving.on_odometry(twist.v_mps, twist.omega_radps)
+                if self.calibration is not None:
+                    self.calibration.on_odometry(t, pose)
             elif kind == 'truth':
                 self._sample(t, msg[2], msg[3])
                 self.truth = {'observer': _as_truth(msg[2]), 'target': _as_truth(msg[3])}
@@ -259,6 +269,16 @@ class LoopSystem:
             self.drivers['target'].request(now, speed, rate)
         if self.controller_timer.due(now):
             self._drive()
+        if self.calibration_timer.due(now) and self.calibration is not None:
+            # calibration_node sets the parameters a tick after its fit.
+            result = self._calibrated
+            if result is not None:
+                for step in (self.localizer, self.tracker):
+                    step.set_calibration(camera_yaw_offset_rad=result.camera_yaw_offset_rad,
+                                         range_scale=result.range_scale)
+                self.calibration = None
+            else:
+                self._calibrated = self.calibration.finish()
         if self.tracker_timer.due(now):
             state = self.tracker.prediction(now)
             if state is not None:
@@ -287,6 +307,8 @@ class LoopSystem:
         """One camera frame through the localizer and the tracker; the tracker's output."""
         # Both perception nodes detect the same frame: detect it once.
         detections = detect(image, ranges, radii_m=self.radii)
+        if self.calibration is not None:
+            self.calibration.on_detections(t_s, detections, ranges)
         self._problem(self.localizer.on_detections(t_s, detections))
         out, problem = self.tracker.on_detections(t_s, detections)
         self._problem(problem)

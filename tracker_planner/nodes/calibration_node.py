@@ -14,11 +14,14 @@ writes ``output_path`` as a params file for ``--ros-args --params-file`` and
 sets ``camera_yaw_offset_rad`` / ``range_scale`` on every node in
 ``target_nodes`` through their SetParameters services (retried until
 ``apply_timeout_s``).
+
+The collection and the fit are ``tracker_planner.loop.perception.CalibrationStep``'s,
+which ``evaluate`` runs too; the node converts messages, calls the step, commands the
+spin and hands the result over.
 """
 
 from __future__ import annotations
 
-from collections import deque
 import os
 
 from geometry_msgs.msg import Twist as RosTwist
@@ -31,13 +34,11 @@ from rcl_interfaces.srv import SetParameters as RosSetParameters
 from rclpy.node import Node
 from sensor_msgs.msg import Image as RosImage
 from sensor_msgs.msg import LaserScan as RosLaserScan
+from tracker_planner.loop.perception import CalibrationStep
 from tracker_planner.nodes.camera_input import CameraInput
-from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
-                                          spin_node, warn_throttled)
-from tracker_planner.perception.calibration import (calibrate, CalibrationResult,
-                                                    CalibrationSample, params_yaml)
-from tracker_planner.perception.detection import detect
-from tracker_planner.perception.localizer import compose, relative
+from tracker_planner.nodes.common import (COMMAND_QOS, declare, SENSOR_QOS, spin_node,
+                                          warn_throttled)
+from tracker_planner.perception.calibration import CalibrationResult, params_yaml
 from tracker_planner.perception.pipeline import FramePairer, PerceptionMap
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
@@ -71,12 +72,8 @@ class CalibrationNode(Node):
         self.apply_timeout_s = declare(self, 'apply_timeout_s', 30.0,
                                        'Give up setting parameters after this (s).')
         self.camera = CameraInput.declared(self, lambda m, k: warn_throttled(self, m, key=k))
-        self.radii = self.map.radii_by_label()
         self.pairer = FramePairer()
-        self.odom: deque = deque(maxlen=400)
-        self.odom0 = None
-        self.t0 = None
-        self.samples: list[CalibrationSample] = []
+        self.step = CalibrationStep(self.map, self.collect_s)
         self.phase = 'waiting'
         self.result: CalibrationResult | None = None
         self.pending: dict[str, object] = {}
@@ -97,21 +94,25 @@ class CalibrationNode(Node):
 
     # ------------------------------------------------------------------ inputs
 
+    @property
+    def samples(self) -> list:
+        """Return the frames collected so far."""
+        return self.step.samples
+
+    @property
+    def odom(self):
+        """Return the odometry history of the collection."""
+        return self.step.odom
+
     def _on_odom(self, msg: RosOdometry) -> None:
         t, pose, _ = odometry_from_ros(msg)
         if self.camera.in_future(t, '/observer/odom'):
             return
-        if not all_finite(pose.x_m, pose.y_m, pose.yaw_rad):
-            warn_throttled(self, '/observer/odom: non-finite pose; dropped')
-            return
-        if self.odom and t < self.odom[-1][0]:
-            warn_throttled(self, '/observer/odom: stamp goes backwards; dropped')
-            return
-        p = np.array([pose.x_m, pose.y_m, pose.yaw_rad])
-        if self.odom0 is None:
-            self.odom0, self.t0 = p, t
+        problem = self.step.on_odometry(t, pose)
+        if problem:
+            warn_throttled(self, problem, key=problem)
+        elif self.phase == 'waiting' and self.step.collecting:
             self.phase = 'collecting'
-        self.odom.append((t, p))
 
     def _on_image(self, msg: RosImage) -> None:
         if self.phase != 'collecting':
@@ -119,7 +120,7 @@ class CalibrationNode(Node):
         checked = self.camera.image(msg)
         if checked is not None:
             for frame in self.pairer.add_image(*checked):
-                self._add_sample(*frame)
+                self.step.on_frame(*frame)
 
     def _on_scan(self, msg: RosLaserScan) -> None:
         if self.phase != 'collecting':
@@ -127,24 +128,7 @@ class CalibrationNode(Node):
         checked = self.camera.scan(msg)
         if checked is not None:
             for frame in self.pairer.add_scan(*checked):
-                self._add_sample(*frame)
-
-    def _odom_at(self, t_s: float):
-        items = list(self.odom)
-        for (t0, p0), (t1, p1) in zip(items, items[1:]):
-            if t0 <= t_s <= t1:
-                f = 0.0 if t1 <= t0 else (t_s - t0) / (t1 - t0)
-                return compose(p0, f * relative(p0, p1))
-        return None
-
-    def _add_sample(self, t_s: float, image, ranges) -> None:
-        odom = self._odom_at(t_s)
-        if odom is None:
-            return
-        pose = compose(np.asarray(self.map.start_xyyaw), relative(self.odom0, odom))
-        self.samples.append(CalibrationSample(
-            tuple(float(v) for v in pose), tuple(detect(image, ranges, radii_m=self.radii)),
-            None if ranges is None else tuple(float(r) for r in ranges)))
+                self.step.on_frame(*frame)
 
     # ------------------------------------------------------------------ phases
 
@@ -153,8 +137,7 @@ class CalibrationNode(Node):
         if self.phase == 'collecting':
             duration = (self.spin_turns * 2 * np.pi / max(self.spin_rate, 1e-3)) if self.spin \
                 else self.collect_s
-            elapsed = self.odom[-1][0] - self.t0 if self.odom else 0.0
-            if elapsed < duration:
+            if self.step.elapsed_s() < duration:
                 if self.spin:
                     cmd = RosTwist()
                     cmd.angular.z = float(self.spin_rate)
@@ -162,15 +145,13 @@ class CalibrationNode(Node):
                 return
             if self.spin:
                 self.pub_cmd.publish(RosTwist())
-            self._finish()
+            self._finish(duration)
             self.t_done = now
         elif self.phase == 'applying':
             self._apply(now)
 
-    def _finish(self) -> None:
-        m = self.map
-        self.result = r = calibrate(self.samples, m.landmarks_xy, m.landmark_radii_m,
-                                    m.segments, m.max_range_m)
+    def _finish(self, duration_s: float) -> None:
+        self.result = r = self.step.finish(duration_s)
         self.get_logger().info(
             f'calibration from {len(self.samples)} frames: camera_yaw_offset_rad='
             f'{r.camera_yaw_offset_rad:.5f} (+-{r.yaw_offset_sigma_rad:.1e}, '

@@ -173,11 +173,15 @@ def main(argv=None) -> int:
                 t0 = time.process_time()
                 row[mode] = in_process(path, strategy, args.seed, args.duration, mode)
                 row[f'{mode}_cpu_s'] = round(time.process_time() - t0, 2)
-            row['dds'], row['load'] = [], []
+            row['dds'], row['load'], row['dds_latency_p95_ms'], row['dds_wall_s'] = \
+                [], [], [], []
             for _ in range(0 if args.no_dds else args.repeats):
                 summary = over_dds(path, strategy, args.seed, args.duration)
                 row['dds'].append(summary['visible_fraction'])
                 row['load'].append(round(os.getloadavg()[0], 1))
+                latency = summary.get('pipeline_latency_ms') or {}
+                row['dds_latency_p95_ms'].append(latency.get('p95'))
+                row['dds_wall_s'].append((summary.get('trial') or {}).get('wall_s'))
             rows.append(row)
             sys.stderr.write(f'{path.stem} {strategy}: dds {row["dds"]} camera '
                              f'{row["camera"]:.3f} ideal {row["ideal"]:.3f}\n')

@@ -371,6 +371,18 @@ class World:
         r.px, r.py = float(x_m), float(y_m)
         self.space.reindex_shapes_for_body(r.body)
 
+    def warm_up_camera(self) -> None:
+        """
+        Build the camera and cast its rays once, rendering no frame (no noise is drawn).
+
+        Loads the compiled ray caster now (about 0.6 s the first time in a process), so
+        that the first frame of a run is not late; the frames stay as without it.
+        """
+        if self._camera is None:
+            self._camera = Camera(self.scenario, self.config.camera, seed=self.seed, world=self)
+        o, t = self.state('observer'), self.state('target')
+        self._camera.cast(o.x_m, o.y_m, o.yaw_rad, (t.x_m, t.y_m))
+
     def render_camera(self) -> CameraFrame:
         """
         Render the observer's omnidirectional camera (see :mod:`sim_world.camera`).

@@ -151,3 +151,17 @@ def test_world_camera_masks_own_body_and_is_deterministic():
     # own body (radius 0.25 around the camera) is never seen: nearest return is far away
     assert np.nanmin(a.ranges_m) > 2.0
     assert np.any(a.hit == HIT_TARGET)
+
+
+def test_warming_the_camera_up_changes_no_frame():
+    from sim_world.world import World
+    from tracker_planner.resources import resolve_scenario
+    from tracker_planner.scenario import load_scenario
+    sc = load_scenario(resolve_scenario('default'))
+    warm, cold = World(sc, seed=3), World(sc, seed=3)
+    warm.warm_up_camera()
+    for w in (warm, cold):
+        w.command('observer', 0.4, 0.3)
+        w.step(0.5)
+    a, b = warm.render_camera(), cold.render_camera()
+    assert (a.image == b.image).all() and (a.ranges_m == b.ranges_m).all()

@@ -20,11 +20,11 @@ and the same settings (``LoopSettings``, read from config/):
 Time runs in ticks of the simulator's ``tick_period_s``: each tick steps the world
 (publishing what falls due, stamped with the exact time), then the node clock moves
 to the tick's time (the /clock the nodes follow is published once per tick, after the
-tick's sensor messages) and the nodes run in the order their callbacks run over DDS
-(see ``LoopSystem._tick_nodes``): timers fire on the tick (ROS timer semantics: due
-at multiples of the period, missed calls skipped), the image's decision reaches the
-driver after the driver's own timer of that tick. Transport and computing take no
-time here; that is the model's difference from a DDS trial at real-time factor 1.
+tick's sensor messages) and the nodes run in the order their callbacks run over DDS,
+as measured from trial bags (see ``LoopSystem._tick_nodes``); timers fire on the tick
+(ROS timer semantics: due at multiples of the period, missed calls skipped).
+Transport and computing take no time beyond that order: this is the model of a DDS
+trial at real-time factor 1 on a machine that keeps up.
 
 Everything is deterministic for a seed (decision times aside, which are measured by
 the ``clock`` passed in and change nothing).
@@ -192,6 +192,8 @@ class LoopSystem:
         self.driving = DrivingStep(DrivingConfig.from_params(scenario, s.controller), scenario)
         self.controller_timer = Timer(self.driving.config.control_period_s)
         self.now_s = 0.0
+        #: The clock of the previous tick: the planner's when the tick's image arrives.
+        self._clock_before = 0.0
         self.record = LoopRecord()
         self._pending: list = []
         self._publish(force=True)
@@ -230,13 +232,15 @@ class LoopSystem:
         """
         Run the nodes for one tick, in the order their callbacks run over DDS.
 
-        The simulator publishes the tick's sensor messages before /clock. So the
-        localizer predicts with the odometry and corrects with the image first, the
-        tracker processes the image with the poses published before this tick (the
-        localizer's pose of this tick follows its image work), and the timers fire on
-        /clock; the planner decides once the tracker's estimate arrives (with the pose
-        of this tick) and its goal reaches the controller and the driver's request after
-        the driver's own timer has fired.
+        Measured from trial bags (publish times, real-time factor 1): the simulator
+        publishes the tick's odometry, ground truth and image before /clock; the
+        localizer predicts and corrects with them and publishes its pose of the tick
+        after the image work; the tracker processes the image with the poses published
+        before; the planner gets the tracker's /target/detected before the tick's
+        /clock, so its decision is stamped (and made) at the previous tick's time, with
+        the tick's pose; the controller's timer fires on /clock, its goal event follows;
+        target_node commands before its driver, and the drivers (niced) fire last, so
+        a command made in the tick reaches the world at the next steps.
         """
         now = self.now_s
         pending, self._pending = self._pending, []
@@ -256,35 +260,8 @@ class LoopSystem:
                 self.truth_t_s = t
             else:
                 frames.append(self._perceive(t, msg[2], msg[3]))
-        for robot, driver in self.drivers.items():
-            if driver.timer.due(now):
-                speed, rate, turret = driver.command(now)
-                self.sim_cmd[robot] = (speed, rate)
-                self.sim_cmd_s[robot] = self.world.time_s
-                if turret is not None and robot == 'observer':
-                    self.sim_turret, self.sim_turret_s = turret, self.world.time_s
-        if self.target_timer.due(now) and self.truth:
-            speed, rate = self.behaviour.command(self.truth_t_s, self.truth['target'],
-                                                 self.truth['observer'])
-            self.drivers['target'].request(now, speed, rate)
         if self.controller_timer.due(now):
             self._drive()
-        if self.calibration_timer.due(now) and self.calibration is not None:
-            # calibration_node sets the parameters a tick after its fit.
-            result = self._calibrated
-            if result is not None:
-                for step in (self.localizer, self.tracker):
-                    step.set_calibration(camera_yaw_offset_rad=result.camera_yaw_offset_rad,
-                                         range_scale=result.range_scale)
-                self.calibration = None
-            else:
-                self._calibrated = self.calibration.finish()
-        if self.tracker_timer.due(now):
-            state = self.tracker.prediction(now)
-            if state is not None:
-                self._estimate(target_belief(state))
-        if self.planner_timer.due(now):
-            self._plan(self.planning.on_timer(now))
         if self.localizer_timer.due(now):
             pose = self.localizer.pose(now)
             if pose is None:
@@ -301,7 +278,35 @@ class LoopSystem:
             if out.state is not None:
                 self._estimate(target_belief(out.state))
             self.record.detected.append(out.detected)
-            self._plan(self.planning.on_detected(out.detected, now))
+            self._plan(self.planning.on_detected(out.detected, self._clock_before))
+        if self.tracker_timer.due(now):
+            state = self.tracker.prediction(now)
+            if state is not None:
+                self._estimate(target_belief(state))
+        if self.planner_timer.due(now):
+            self._plan(self.planning.on_timer(now))
+        if self.calibration_timer.due(now) and self.calibration is not None:
+            # calibration_node sets the parameters a tick after its fit.
+            result = self._calibrated
+            if result is not None:
+                for step in (self.localizer, self.tracker):
+                    step.set_calibration(camera_yaw_offset_rad=result.camera_yaw_offset_rad,
+                                         range_scale=result.range_scale)
+                self.calibration = None
+            else:
+                self._calibrated = self.calibration.finish()
+        if self.target_timer.due(now) and self.truth:
+            speed, rate = self.behaviour.command(self.truth_t_s, self.truth['target'],
+                                                 self.truth['observer'])
+            self.drivers['target'].request(now, speed, rate)
+        for robot, driver in self.drivers.items():
+            if driver.timer.due(now):
+                speed, rate, turret = driver.command(now)
+                self.sim_cmd[robot] = (speed, rate)
+                self.sim_cmd_s[robot] = self.world.time_s
+                if turret is not None and robot == 'observer':
+                    self.sim_turret, self.sim_turret_s = turret, self.world.time_s
+        self._clock_before = now
 
     def _perceive(self, t_s: float, image: np.ndarray, ranges: np.ndarray):
         """One camera frame through the localizer and the tracker; the tracker's output."""

@@ -156,6 +156,9 @@ class SimNode(Node):
             self.get_logger().error(str(exc))
             raise
         self.world = World(self.scenario, config=config, seed=int(seed))
+        # Now, not in the first tick: that tick stalled ~0.6 s and the clock then jumped
+        # 0.1 s, past the localizer's first poses (the first two images were dropped).
+        self.world.warm_up_camera()
         self.periodic = {k: Periodic(float(v) if v > 0 else self.step_s)
                          for k, v in periods.items()}
 

@@ -33,6 +33,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from typing import Optional
 
 from tracker_planner import mapgen
 from tracker_planner.evaluation import run_trial, TrialSpec
@@ -128,13 +129,20 @@ def in_process(path: Path, strategy: str, seed: int, duration_s: float,
 
 
 def over_dds(path: Path, strategy: str, seed: int, duration_s: float,
-             timeout_s: float = 600.0) -> dict:
-    """Run ``run_trial`` (every node a process) and return its summary.json."""
+             domain_id: Optional[int] = None, timeout_s: float = 600.0) -> dict:
+    """
+    Run ``run_trial`` (every node a process) and return its summary.json.
+
+    ``domain_id``: the ROS_DOMAIN_ID (default: run_trial's random one in 1..101; give
+    one of your own on a shared machine, or another trial's messages end up in the bag).
+    """
     with tempfile.TemporaryDirectory(prefix='agreement_') as tmp:
         out = Path(tmp) / 'trial'
         cmd = [sys.executable, '-m', 'tracker_planner.commands.run_trial', '--scenario',
                str(path), '--strategy', strategy, '--duration', str(duration_s), '--seed',
                str(seed), '--out', str(out), '--no-plot']
+        if domain_id is not None:
+            cmd += ['--domain-id', str(domain_id)]
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
         if done.returncode != 0:
             raise RuntimeError(f'run_trial failed ({done.returncode}): {done.stderr[-2000:]}')
@@ -151,6 +159,8 @@ def main(argv=None) -> int:
     p.add_argument('--strategies', default=','.join(STRATEGIES))
     p.add_argument('--scenes', default='', help='comma-separated name filters')
     p.add_argument('--no-dds', action='store_true', help='in-process modes only')
+    p.add_argument('--domain-id', type=int, default=None,
+                   help='ROS_DOMAIN_ID of the DDS trials (default: a random one)')
     p.add_argument('--json', metavar='PATH', help='write every run as JSON')
     p.add_argument('--quick', action='store_true',
                    help='one scene (clutter_7001_evasive), chase, one DDS run of 10 s')
@@ -176,7 +186,7 @@ def main(argv=None) -> int:
             row['dds'], row['load'], row['dds_latency_p95_ms'], row['dds_wall_s'] = \
                 [], [], [], []
             for _ in range(0 if args.no_dds else args.repeats):
-                summary = over_dds(path, strategy, args.seed, args.duration)
+                summary = over_dds(path, strategy, args.seed, args.duration, args.domain_id)
                 row['dds'].append(summary['visible_fraction'])
                 row['load'].append(round(os.getloadavg()[0], 1))
                 latency = summary.get('pipeline_latency_ms') or {}

@@ -146,7 +146,24 @@ def over_dds(path: Path, strategy: str, seed: int, duration_s: float,
         done = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)
         if done.returncode != 0:
             raise RuntimeError(f'run_trial failed ({done.returncode}): {done.stderr[-2000:]}')
-        return json.loads((out / 'summary.json').read_text())
+        summary = json.loads((out / 'summary.json').read_text())
+        summary['visible_fraction_in_duration'] = visible_in_duration(out / 'bag', path,
+                                                                      duration_s)
+        return summary
+
+
+def visible_in_duration(bag: Path, scenario_path: Path, duration_s: float) -> float:
+    """
+    Return the bag's visible fraction over simulated [0, duration_s], as evaluate's.
+
+    run_trial's report covers the whole bag, which runs a few tenths of a second past
+    the duration while the nodes stop (0.24 s in a 30 s trial: 0.8 % of its samples).
+    """
+    from tracker_planner.trial.metrics import load_trial, visibility_samples
+    data = load_trial(bag, load_scenario(scenario_path))
+    t, visible = visibility_samples(data.scenario, data.observer_truth, data.target_truth)
+    inside = t <= duration_s + 1e-6
+    return float(visible[inside].mean())
 
 
 def main(argv=None) -> int:
@@ -187,7 +204,8 @@ def main(argv=None) -> int:
                 [], [], [], []
             for _ in range(0 if args.no_dds else args.repeats):
                 summary = over_dds(path, strategy, args.seed, args.duration, args.domain_id)
-                row['dds'].append(summary['visible_fraction'])
+                row['dds'].append(summary['visible_fraction_in_duration'])
+                row.setdefault('dds_report', []).append(summary['visible_fraction'])
                 row['load'].append(round(os.getloadavg()[0], 1))
                 latency = summary.get('pipeline_latency_ms') or {}
                 row['dds_latency_p95_ms'].append(latency.get('p95'))

@@ -36,8 +36,9 @@ import time
 from typing import Optional
 
 from tracker_planner import mapgen
-from tracker_planner.evaluation import run_trial, TrialSpec
-from tracker_planner.scenario import (EvasiveMotion, load_scenario, Scenario, WaypointMotion)
+from tracker_planner.evaluation import run_trial, scenario_behaviour, TrialSpec
+from tracker_planner.scenario import load_scenario
+from tracker_planner.trial.metrics import load_trial, visible_fraction
 import yaml
 
 REPO = Path(__file__).resolve().parents[1]
@@ -109,21 +110,11 @@ def scene_paths() -> list[Path]:
     return sorted(SCENE_DIR.glob('*.yaml'))
 
 
-def behaviour_of(scenario: Scenario) -> str:
-    """Return the evaluate behaviour that keeps the scenario's own target motion."""
-    motion = scenario.target.motion
-    if isinstance(motion, WaypointMotion):
-        return 'waypoints'
-    if isinstance(motion, EvasiveMotion):
-        return 'evasive'
-    return 'random'
-
-
 def in_process(path: Path, strategy: str, seed: int, duration_s: float,
                perception: str) -> float:
     """Return the visible fraction of the in-process trial (``evaluate``'s engine)."""
     sc = load_scenario(path)
-    spec = TrialSpec(strategy, behaviour_of(sc), sc, seed, duration_s=duration_s,
+    spec = TrialSpec(strategy, scenario_behaviour(sc), sc, seed, duration_s=duration_s,
                      perception=perception)
     return run_trial(spec).visible_fraction
 
@@ -147,23 +138,11 @@ def over_dds(path: Path, strategy: str, seed: int, duration_s: float,
         if done.returncode != 0:
             raise RuntimeError(f'run_trial failed ({done.returncode}): {done.stderr[-2000:]}')
         summary = json.loads((out / 'summary.json').read_text())
-        summary['visible_fraction_in_duration'] = visible_in_duration(out / 'bag', path,
-                                                                      duration_s)
+        # The bag runs on a few tenths of a second while the nodes stop: the same span
+        # as the in-process trial is [0, duration].
+        data = load_trial(out / 'bag', load_scenario(path))
+        summary['visible_fraction_in_duration'] = visible_fraction(data, duration_s)
         return summary
-
-
-def visible_in_duration(bag: Path, scenario_path: Path, duration_s: float) -> float:
-    """
-    Return the bag's visible fraction over simulated [0, duration_s], as evaluate's.
-
-    run_trial's report covers the whole bag, which runs a few tenths of a second past
-    the duration while the nodes stop (0.24 s in a 30 s trial: 0.8 % of its samples).
-    """
-    from tracker_planner.trial.metrics import load_trial, visibility_samples
-    data = load_trial(bag, load_scenario(scenario_path))
-    t, visible = visibility_samples(data.scenario, data.observer_truth, data.target_truth)
-    inside = t <= duration_s + 1e-6
-    return float(visible[inside].mean())
 
 
 def main(argv=None) -> int:

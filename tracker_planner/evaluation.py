@@ -130,6 +130,18 @@ def trial_scenario(spec: TrialSpec) -> Scenario:
     return replace(sc, target=replace(target, motion=motion))
 
 
+def scenario_behaviour(scenario: Scenario) -> str:
+    """Return the behaviour that keeps the scenario file's own target motion."""
+    motion = scenario.target.motion
+    if isinstance(motion, WaypointMotion):
+        return 'waypoints'
+    if isinstance(motion, EvasiveMotion):
+        return 'evasive'
+    if isinstance(motion, RandomMotion):
+        return 'random'
+    raise ValueError(f'{scenario.name}: target motion {motion.type!r} has no behaviour')
+
+
 def run_trial(spec: TrialSpec, clock: Optional[Callable[[], float]] = None) -> TrialResult:
     """Run one trial in process and return its metrics (deterministic but decision times)."""
     if spec.perception == 'camera':

@@ -229,6 +229,20 @@ def visibility_samples(scenario: Scenario, observer: Series,
     return t, vis
 
 
+def visible_fraction(data: 'TrialData', until_s: float = math.inf) -> Optional[float]:
+    """
+    Return the visible fraction of the samples stamped at most ``until_s`` (None: no data).
+
+    A trial's bag runs a few tenths of a second past its duration while the nodes stop;
+    ``until_s`` = the duration covers what an in-process trial of that duration covers.
+    """
+    if data.scenario is None or not len(data.target_truth) or not len(data.observer_truth):
+        return None
+    t, vis = visibility_samples(data.scenario, data.observer_truth, data.target_truth)
+    inside = t <= until_s + 1e-6
+    return float(np.mean(vis[inside])) if inside.any() else None
+
+
 def loss_periods(t_s: np.ndarray, visible: np.ndarray) -> list[tuple[float, float]]:
     """Return (start, end) of every maximal run of lost visibility (end = next visible)."""
     periods = []

@@ -1,7 +1,9 @@
 """
-One trial, two ways: over DDS (run_trial, every node a process) and in process
-(evaluate --perception camera): the same scenario, strategy, seed and duration give
-the same visible fraction, within 5 points per trial and 2 points on average.
+One trial, two ways: over DDS and in process, with the same visible fraction.
+
+run_trial (every node a process) and evaluate --perception camera, with the same
+scenario, strategy, seed and duration, agree within 5 points per trial and 2 points
+on average.
 
 The scenes are agreement scenes of config/scenarios/agreement/ (seeded clutter, a 4 m
 sensor range, a deterministic target at the observer's speed). The DDS trials run

@@ -43,8 +43,10 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 SCENE_DIR = REPO / 'config' / 'scenarios' / 'agreement'
-#: Map seeds of the scenes (not the evaluation suite's 5000-5007).
-SCENE_SEEDS = (7001, 7002, 7003, 7004)
+#: Map seeds of the scenes (not the evaluation suite's 5000-5007): of the seeds 7001-7020,
+#: those whose route scene loses the target in an in-process trial of chase or reach_guard
+#: (the others kept it in view all the time).
+SCENE_SEEDS = (7010, 7012, 7016, 7018)
 MOTIONS = ('route', 'evasive')
 STRATEGIES = ('reach_guard', 'chase')
 DURATION_S = 30.0
@@ -159,11 +161,11 @@ def main(argv=None) -> int:
                    help='ROS_DOMAIN_ID of the DDS trials (default: a random one)')
     p.add_argument('--json', metavar='PATH', help='write every run as JSON')
     p.add_argument('--quick', action='store_true',
-                   help='one scene (clutter_7001_evasive), chase, one DDS run of 10 s')
+                   help='one scene (clutter_7010_evasive), chase, one DDS run of 10 s')
     args = p.parse_args(argv)
     if args.quick:
         args.scenes, args.strategies, args.repeats, args.duration = \
-            'clutter_7001_evasive', 'chase', 1, 10.0
+            'clutter_7010_evasive', 'chase', 1, 10.0
     if args.write_scenes:
         for path in write_scenes():
             print(f'wrote {path.relative_to(REPO)}')

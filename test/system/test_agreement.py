@@ -23,9 +23,10 @@ from tracker_planner.trial.metrics import load_trial, visible_fraction
 
 REPO = Path(__file__).resolve().parents[2]
 SCENES = REPO / 'config' / 'scenarios' / 'agreement'
-#: (scene, strategy): a route the target follows whatever the observer does, and an
-#: evasive target; both lose the target now and then.
-PAIRS = (('clutter_7002_route', 'chase'), ('clutter_7004_evasive', 'chase'))
+#: (scene, strategy): routes the target follows whatever the observer does, where both
+#: strategies lose it now and then. (Evasive targets are in bench/agreement.py's table:
+#: repeated DDS runs of one such trial differ by more than the tolerance.)
+PAIRS = (('clutter_7012_route', 'reach_guard'), ('clutter_7018_route', 'chase'))
 SEED = 3
 DURATION_S = 30.0
 PER_TRIAL = 0.05

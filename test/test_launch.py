@@ -145,3 +145,12 @@ def test_bad_launch_arguments_are_named(tmp_path, given, message):
     from tracker_planner.errors import InputError
     with pytest.raises(InputError, match=message):
         launch_entries(_values(tmp_path, **given))
+
+
+def test_launched_processes_get_the_fast_dds_profile_of_run_trial(tmp_path):
+    from tracker_planner.trial.wiring import dds_env
+    values = _values(tmp_path)
+    entries = launch_entries(values, environ={})
+    assert entries and all(kw['additional_env'] == dds_env({}) != {} for _, kw in entries)
+    mine = {'FASTDDS_DEFAULT_PROFILES_FILE': '/etc/mine.xml'}
+    assert all(kw['additional_env'] == {} for _, kw in launch_entries(values, environ=mine))

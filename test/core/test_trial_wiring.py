@@ -119,3 +119,50 @@ def test_bad_trial_config_names_the_file(tmp_path, text, message):
     path.write_text(text)
     with pytest.raises(InputError, match=f'{path}: {message}'):
         load_trial_config(str(path))
+
+
+def test_trial_nodes_get_the_shipped_fast_dds_profile_unless_one_is_set():
+    from tracker_planner.trial.wiring import dds_env, DDS_PROFILE_VARS
+    env = dds_env({'PATH': '/bin'})
+    assert set(env) == set(DDS_PROFILE_VARS)
+    assert len(set(env.values())) == 1 and env[DDS_PROFILE_VARS[0]].endswith('fastdds.xml')
+    assert os.path.isfile(env[DDS_PROFILE_VARS[0]])
+    for var in DDS_PROFILE_VARS:
+        assert dds_env({var: '/home/me/my_profile.xml'}) == {}
+    assert dds_env({DDS_PROFILE_VARS[0]: ''}) == env  # empty counts as unset
+
+
+def test_run_trial_environment_carries_the_profile_and_keeps_the_users(monkeypatch):
+    from tracker_planner.trial.supervisor import trial_env
+    from tracker_planner.trial.wiring import DDS_PROFILE_VARS
+    for var in DDS_PROFILE_VARS:
+        monkeypatch.delenv(var, raising=False)
+    env = trial_env(12)
+    assert env['ROS_DOMAIN_ID'] == '12'
+    assert all(env[var].endswith(os.path.join('config', 'fastdds.xml'))
+               for var in DDS_PROFILE_VARS)
+    monkeypatch.setenv('FASTRTPS_DEFAULT_PROFILES_FILE', '/etc/mine.xml')
+    env = trial_env(12)
+    assert env['FASTRTPS_DEFAULT_PROFILES_FILE'] == '/etc/mine.xml'
+    assert 'FASTDDS_DEFAULT_PROFILES_FILE' not in env
+
+
+def test_fast_dds_profile_sets_the_discovery_timing():
+    """The profile is a default participant profile with the documented discovery periods."""
+    import xml.etree.ElementTree as ET
+    from tracker_planner.resources import config_path
+    ns = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+    root = ET.parse(config_path('fastdds.xml')).getroot()
+    participants = root.findall('p:participant', ns)
+    assert len(participants) == 1 and participants[0].get('is_default_profile') == 'true'
+    disc = participants[0].find('p:rtps/p:builtin/p:discovery_config', ns)
+
+    def seconds(path):
+        node = disc.find(path, ns)
+        return sum(float(node.findtext(f'p:{k}', '0', ns)) * scale
+                   for k, scale in (('sec', 1.0), ('nanosec', 1e-9)))
+    assert int(disc.findtext('p:initialAnnouncements/p:count', namespaces=ns)) == 10
+    assert seconds('p:initialAnnouncements/p:period') == pytest.approx(0.02)
+    assert seconds('p:leaseAnnouncement') == pytest.approx(0.25)
+    # Peers forget a participant only after several missed announcements.
+    assert seconds('p:leaseDuration') >= 10 * seconds('p:leaseAnnouncement')

@@ -225,20 +225,8 @@ class TrialProcess:
 
     def child_pids(self, name: str) -> list[int]:
         """Return the pids of this run_trial's children running ``tracker_planner.nodes.name``."""
-        out = []
-        for entry in os.listdir('/proc'):
-            if not entry.isdigit():
-                continue
-            try:
-                with open(f'/proc/{entry}/stat', encoding='utf-8') as f:
-                    ppid = int(f.read().rsplit(')', 1)[1].split()[1])
-                with open(f'/proc/{entry}/cmdline', 'rb') as f:
-                    cmdline = f.read().replace(b'\0', b' ').decode(errors='replace')
-            except (OSError, ValueError, IndexError):
-                continue
-            if ppid == self.proc.pid and f'tracker_planner.nodes.{name} ' in cmdline:
-                out.append(int(entry))
-        return out
+        from tracker_planner.trial.processes import node_pids
+        return node_pids(self.proc.pid, name)
 
     def kill_node(self, name: str) -> tuple[int, int]:
         """SIGKILL the (single) process of node ``name``; return (pid, wall time ns)."""
@@ -279,14 +267,8 @@ def _alive(pid: int) -> bool:
 
 def _start_wall_s(pid: int) -> float:
     """Return when process ``pid`` started (wall clock s, /proc: 1/CLK_TCK resolution)."""
-    try:
-        with open(f'/proc/{pid}/stat', encoding='utf-8') as f:
-            ticks = int(f.read().rsplit(')', 1)[1].split()[19])
-    except (OSError, IndexError, ValueError):
-        return math.nan
-    # starttime counts from boot (CLOCK_BOOTTIME); /proc/stat's btime is whole seconds.
-    age_s = time.clock_gettime(time.CLOCK_BOOTTIME) - ticks / os.sysconf('SC_CLK_TCK')
-    return time.time() - age_s
+    from tracker_planner.trial.processes import start_wall_s
+    return start_wall_s(pid)
 
 
 def _cpu_s(pids) -> float:
@@ -567,6 +549,8 @@ def test_respawn_restarts_planner_and_tracking_resumes(trial_b):
           f'first goal; load average '
           f'{" ".join(f"{x:.1f}" for x in trial_b.get("load", ()))}')
     assert not gap
+    # Respawn within 2 s at p100 (bench/respawn.py measures the distribution).
+    assert resume_s <= 2.0, f'first goal {resume_s:.2f} s after the restart'
     # Tracking resumes: the restarted planner plans again and the controller follows
     # (whether the observer must move depends on the strategy's decision).
     assert cmds, 'no /observer/cmd_vel after the planner restarted'

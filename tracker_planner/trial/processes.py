@@ -196,3 +196,37 @@ def run_phase_usage(start: dict, end: dict) -> dict[str, dict[str, float]]:
             row['wait_per_slice_ms'] = round(1e3 * row['runq_wait_s'] / row['slices'], 3)
         out[fqn] = row
     return out
+
+
+def start_wall_s(pid: int) -> float:
+    """
+    Return when process ``pid`` started, on the wall clock (s; nan if it is gone).
+
+    From /proc/<pid>/stat starttime (CLOCK_BOOTTIME ticks, 1/CLK_TCK
+    resolution), comparable with DDS source timestamps (wall clock).
+    """
+    try:
+        with open(f'/proc/{pid}/stat', encoding='utf-8') as stream:
+            ticks = int(stream.read().rsplit(')', 1)[1].split()[19])
+    except (OSError, IndexError, ValueError):
+        return float('nan')
+    age_s = time.clock_gettime(time.CLOCK_BOOTTIME) - ticks / os.sysconf('SC_CLK_TCK')
+    return time.time() - age_s
+
+
+def node_pids(parent_pid: int, name: str) -> list[int]:
+    """Return the pids of ``parent_pid``'s children running ``tracker_planner.nodes.<name>``."""
+    out = []
+    for entry in os.listdir('/proc'):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f'/proc/{entry}/stat', encoding='utf-8') as stream:
+                ppid = int(stream.read().rsplit(')', 1)[1].split()[1])
+            with open(f'/proc/{entry}/cmdline', 'rb') as stream:
+                argv = stream.read().split(b'\0')
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == parent_pid and f'tracker_planner.nodes.{name}'.encode() in argv:
+            out.append(int(entry))
+    return out

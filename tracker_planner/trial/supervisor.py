@@ -26,7 +26,8 @@ from typing import Optional, Sequence
 from tracker_planner.trial import output
 from tracker_planner.trial.processes import Child, stop_group, usage
 from tracker_planner.trial.realtime import renice, set_chain_realtime
-from tracker_planner.trial.wiring import node_command, node_wiring, NodeSpec
+from tracker_planner.trial.wiring import (dds_env, DDS_PROFILE_VARS, node_command, node_wiring,
+                                          NodeSpec)
 
 EXIT_TRIAL_FAILED = 1
 EXIT_INTERRUPTED = 130
@@ -81,10 +82,11 @@ class Progress:
 
 
 def trial_env(domain_id: int, discovery_range: str = 'localhost') -> dict[str, str]:
-    """Return the environment of the trial's processes (and of its monitor)."""
+    """Return the environment of the trial's processes and monitor (Fast DDS profile included)."""
     if discovery_range not in DISCOVERY_RANGES:
         raise ValueError(f'discovery range {discovery_range!r} not in {DISCOVERY_RANGES}')
     env = dict(os.environ)
+    env.update(dds_env(os.environ))
     env['ROS_DOMAIN_ID'] = str(domain_id)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = discovery_range.upper()
     env['PYTHONUNBUFFERED'] = '1'
@@ -146,7 +148,7 @@ class Trial:
     # ----------------------------------------------------------------- phases
     def open_monitor(self) -> None:
         """Join the trial's domain with the graph and /clock monitor."""
-        for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE'):
+        for key in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', *DDS_PROFILE_VARS):
             if key in self.env:
                 os.environ[key] = self.env[key]
         from tracker_planner.nodes.trial_monitor import TrialMonitor

@@ -13,15 +13,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import importlib.util
+import os
 from pathlib import Path
 import sys
-from typing import Iterable, Optional
+from typing import Iterable, Mapping, Optional
 
 from tracker_planner.errors import InputError
 from tracker_planner.resources import config_path
 import yaml
 
 PACKAGE = 'tracker_planner'
+#: The Fast DDS XML profile (config/) every node of a trial runs with: faster
+#: discovery of a new participant, e.g. a respawned node.
+DDS_PROFILE = 'fastdds.xml'
+#: The variables Fast DDS reads its default profile file from (2.x, 3.x).
+DDS_PROFILE_VARS = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 
 
 @dataclass(frozen=True)
@@ -135,6 +141,19 @@ def missing_executables(nodes: list[NodeSpec]) -> list[str]:
     return missing
 
 
+def dds_env(environ: Mapping[str, str]) -> dict[str, str]:
+    """
+    Return the environment a trial adds for its nodes: config/fastdds.xml as Fast DDS profile.
+
+    Empty when ``environ`` names a profile file already (either variable of
+    DDS_PROFILE_VARS): the user's own profile wins.
+    """
+    if any(environ.get(var) for var in DDS_PROFILE_VARS):
+        return {}
+    path = str(config_path(DDS_PROFILE))
+    return {var: path for var in DDS_PROFILE_VARS}
+
+
 def node_wiring(spec: NodeSpec, settings: dict, bag_dir: Path,
                 calibration_path: Path) -> NodeWiring:
     """
@@ -225,7 +244,8 @@ def _launch_number(values: dict, key: str, kind: type, default):
         raise InputError(f'launch argument {key}: not a number: {text!r}') from None
 
 
-def launch_entries(values: dict) -> list[tuple[str, dict]]:
+def launch_entries(values: dict,
+                   environ: Optional[Mapping[str, str]] = None) -> list[tuple[str, dict]]:
     """
     Return the launch file's actions as plain data, from its argument values (strings).
 
@@ -233,7 +253,8 @@ def launch_entries(values: dict) -> list[tuple[str, dict]]:
     ``Node`` keyword arguments from :func:`launch_node_kwargs`, the same
     wiring as run_trial's), then ``('process', kwargs)`` (``ExecuteProcess``)
     for ``start_clock``, which unpauses sim_node once the recorder has
-    subscribed to every topic, as run_trial does.
+    subscribed to every topic, as run_trial does. Each gets the
+    :func:`dds_env` of ``environ`` (default: this process's environment).
     """
     from tracker_planner.resources import resolve_scenario
     from tracker_planner.trial.realtime import launch_prefix
@@ -249,11 +270,14 @@ def launch_entries(values: dict) -> list[tuple[str, dict]]:
                                                    cfg['real_time_factor'])}
     realtime = str(values.get('realtime') or '').strip().lower() in ('true', '1', 'yes')
     bag = Path(str(values.get('bag') or LAUNCH_ARGUMENTS['bag'][0])).absolute()
+    # The Fast DDS profile, as run_trial sets it (launch's additional_env).
+    env = dds_env(os.environ if environ is None else environ)
     entries = []
     for spec in cfg['nodes']:
         wiring = node_wiring(spec, settings, bag, bag.parent / 'calibration.yaml')
         prefix = launch_prefix(spec.nice, spec.rt_priority, realtime)
-        entries.append(('node', launch_node_kwargs(wiring, prefix)))
+        entries.append(('node', {**launch_node_kwargs(wiring, prefix), 'additional_env': env}))
     entries.append(('process', {'cmd': [sys.executable, '-m', f'{PACKAGE}.commands.start_clock'],
-                                'name': 'start_clock', 'output': 'screen'}))
+                                'name': 'start_clock', 'output': 'screen',
+                                'additional_env': env}))
     return entries

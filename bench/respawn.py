@@ -43,6 +43,23 @@ EMPTY_PROFILE = ('<?xml version="1.0" encoding="UTF-8" ?>\n<profiles xmlns='
                  '"http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"/>\n')
 
 
+def profile_env(profile: str, workdir: Path) -> dict[str, str]:
+    """
+    Return the Fast DDS profile variables of a trial with ``profile``.
+
+    ``shipped``: none (run_trial sets config/fastdds.xml); ``default``: a file
+    without a participant profile in ``workdir`` (Fast DDS's own timing).
+    """
+    from tracker_planner.trial.wiring import DDS_PROFILE_VARS
+    if profile == 'shipped':
+        return {}
+    if profile != 'default':
+        raise SystemExit(f'DDS profile: expected shipped or default, got {profile!r}')
+    empty = Path(workdir) / 'no_profile.xml'
+    empty.write_text(EMPTY_PROFILE)
+    return {var: str(empty) for var in DDS_PROFILE_VARS}
+
+
 class Listener:
     """/planner/goal (with publish times), /target/detected and /clock in the trial's domain."""
 
@@ -107,15 +124,8 @@ def run_profile(profile: str, kills: int, strategy: str, rtf: float, workdir: Pa
     """Run one respawn trial with ``kills`` planner kills; return its figures."""
     from tracker_planner.trial.processes import node_pids, start_wall_s
     from tracker_planner.trial.wiring import DDS_PROFILE_VARS
-    env = dict(os.environ)
-    for var in DDS_PROFILE_VARS:
-        env.pop(var, None)
-    if profile == 'default':
-        empty = workdir / 'no_profile.xml'
-        empty.write_text(EMPTY_PROFILE)
-        env.update({var: str(empty) for var in DDS_PROFILE_VARS})
-    elif profile != 'shipped':
-        raise SystemExit(f'--profiles: expected shipped or default, got {profile!r}')
+    env = {k: v for k, v in os.environ.items() if k not in DDS_PROFILE_VARS}
+    env.update(profile_env(profile, workdir))
     domain = random.randint(1, 101)
     env['ROS_DOMAIN_ID'] = str(domain)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'

@@ -3,7 +3,7 @@ Trial pipeline figures: make-trial wall time, pipeline latency, visibility per s
 
     .venv/bin/python -m bench.trial [--duration S] [--strategies a,b,...] [--skip-make]
                                     [--executors events,single] [--realtime on,off]
-                                    [--bag DIR]
+                                    [--dds-profiles shipped,default] [--bag DIR]
 
 1. Wall time of ``make trial``'s command (``run_trial --out DIR --overwrite``,
    the default scenario, strategy and duration) from a prepared .venv, once per
@@ -11,7 +11,9 @@ Trial pipeline figures: make-trial wall time, pipeline latency, visibility per s
    default, ``single`` rclpy's Python SingleThreadedExecutor), with the 1-minute
    load average before and after; and once per ``--realtime`` value (``on``: the
    chain nodes under SCHED_RR as config/trial.yaml says, ``off``: run_trial
-   --no-realtime), so both are measured in the same run, on the same machine state.
+   --no-realtime), so both are measured in the same run, on the same machine state;
+   and once per ``--dds-profiles`` value (``shipped``: config/fastdds.xml, which
+   run_trial sets; ``default``: Fast DDS's own discovery timing).
 2. Pipeline latency from that trial's bag (publish times, p50/p95) per hop:
    camera image -> the tracker's estimate stamped with it -> /target/detected
    -> the planner's /planner/goal -> the controller's /observer/cmd_vel; the
@@ -44,8 +46,12 @@ def _load() -> str:
     return '%.1f' % os.getloadavg()[0]
 
 
-def _run(out: str, *extra: str, executor: str = '') -> tuple[float, int, str, str]:
-    env = dict(os.environ)
+def _run(out: str, *extra: str, executor: str = '',
+         profile: str = 'shipped') -> tuple[float, int, str, str]:
+    from bench.respawn import profile_env
+    from tracker_planner.trial.wiring import DDS_PROFILE_VARS
+    env = {k: v for k, v in os.environ.items() if k not in DDS_PROFILE_VARS}
+    env.update(profile_env(profile, os.path.dirname(os.path.abspath(out))))
     if executor:
         env['TRACKER_PLANNER_EXECUTOR'] = executor
     load0 = _load()
@@ -219,6 +225,9 @@ def main() -> int:
     parser.add_argument('--realtime', default='on,off',
                         help='comma-separated on/off: make-trial runs with the chain under '
                              'SCHED_RR (on) and without (off, run_trial --no-realtime)')
+    parser.add_argument('--dds-profiles', default='shipped',
+                        help='comma-separated: make-trial runs with config/fastdds.xml '
+                             '(shipped) and with Fast DDS defaults (default)')
     parser.add_argument('--bag', default=None, metavar='DIR',
                         help='only analyse this trial folder (summary.json + bag/)')
     parser.add_argument('--quick', action='store_true',
@@ -234,24 +243,25 @@ def main() -> int:
     print(f'# bench.trial, {time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}, '
           f'{os.cpu_count()} CPUs, load {_load()}, output {root}')
     if not args.skip_make:
-        for ex in args.executors.split(','):
-            for rt in args.realtime.split(','):
-                if rt not in ('on', 'off'):
-                    print(f'--realtime: expected on or off, got {rt!r}', file=sys.stderr)
-                    return 2
-                label = f'executor {ex}, realtime {rt}'
-                out = os.path.join(root, f'make_{ex}_rt{rt}')
-                extra = () if rt == 'on' else ('--no-realtime',)
-                wall, code, err, load = _run(out, *extra, executor=ex)
-                if not os.path.isfile(os.path.join(out, 'summary.json')):
-                    print(f'make trial ({label}) failed (exit {code}): {err.strip()[-500:]}')
-                    continue
-                rt_note = [ln for ln in err.splitlines() if 'SCHED_RR' in ln or 'real-time' in ln]
-                shown = ' '.join(('run_trial --out DIR --overwrite',) + extra)
-                print(f'\nmake trial ({shown}, {label}): {wall:.1f} s wall, exit {code}, '
-                      f'load {load}'
-                      + (f'\n{rt_note[0].strip()}' if rt_note else ''))
-                analyse(out, f'make trial, {label}')
+        runs = [(ex, rt, dds) for ex in args.executors.split(',')
+                for rt in args.realtime.split(',') for dds in args.dds_profiles.split(',')]
+        for ex, rt, dds in runs:
+            if rt not in ('on', 'off'):
+                print(f'--realtime: expected on or off, got {rt!r}', file=sys.stderr)
+                return 2
+            label = f'executor {ex}, realtime {rt}, DDS profile {dds}'
+            out = os.path.join(root, f'make_{ex}_rt{rt}_{dds}')
+            extra = () if rt == 'on' else ('--no-realtime',)
+            wall, code, err, load = _run(out, *extra, executor=ex, profile=dds)
+            if not os.path.isfile(os.path.join(out, 'summary.json')):
+                print(f'make trial ({label}) failed (exit {code}): {err.strip()[-500:]}')
+                continue
+            rt_note = [ln for ln in err.splitlines() if 'SCHED_RR' in ln or 'real-time' in ln]
+            shown = ' '.join(('run_trial --out DIR --overwrite',) + extra)
+            print(f'\nmake trial ({shown}, {label}): {wall:.1f} s wall, exit {code}, '
+                  f'load {load}'
+                  + (f'\n{rt_note[0].strip()}' if rt_note else ''))
+            analyse(out, f'make trial, {label}')
     from tracker_planner.strategies import strategy_names
     if args.strategies == 'none':
         return 0

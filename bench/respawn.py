@@ -16,7 +16,7 @@ simulated time before the next kill.
 
 Profiles: ``shipped`` is config/fastdds.xml, which run_trial sets by default;
 ``default`` is Fast DDS's own discovery timing (FASTRTPS_DEFAULT_PROFILES_FILE
-set to an XML file without a participant profile).
+set to an XML file without a default participant profile).
 
 Prints the distribution (min, p50, p90, max) per profile, with the load
 average, and writes every figure as JSON with ``--json``.
@@ -39,8 +39,12 @@ import time
 
 import numpy as np
 
+#: A profile file that changes nothing: one participant profile, not the default one (a file
+#: without any profile makes Fast DDS log an error).
 EMPTY_PROFILE = ('<?xml version="1.0" encoding="UTF-8" ?>\n<profiles xmlns='
-                 '"http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"/>\n')
+                 '"http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">\n'
+                 '  <participant profile_name="fast_dds_defaults"><rtps/></participant>\n'
+                 '</profiles>\n')
 
 
 def profile_env(profile: str, workdir: Path) -> dict[str, str]:
@@ -48,7 +52,7 @@ def profile_env(profile: str, workdir: Path) -> dict[str, str]:
     Return the Fast DDS profile variables of a trial with ``profile``.
 
     ``shipped``: none (run_trial sets config/fastdds.xml); ``default``: a file
-    without a participant profile in ``workdir`` (Fast DDS's own timing).
+    without a default participant profile in ``workdir`` (Fast DDS's own timing).
     """
     from tracker_planner.trial.wiring import DDS_PROFILE_VARS
     if profile == 'shipped':

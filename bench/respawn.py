@@ -30,6 +30,7 @@ import math
 import os
 from pathlib import Path
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -124,6 +125,17 @@ def _pct(values) -> dict:
             'p90': round(float(np.percentile(a, 90)), 3), 'max': round(float(a.max()), 3)}
 
 
+def _first_goal_log_s(log: Path) -> list[float]:
+    """Return the wall times of planner_node's 'first goal' log lines, one per process."""
+    try:
+        text = log.read_text(encoding='utf-8', errors='replace')
+    except OSError:
+        return []
+    return [float(m.group(1)) for m in
+            re.finditer(r'^\[INFO\] \[(\d+\.\d+)\] \[planner_node\]: planner_node: first goal',
+                        text, flags=re.M)]
+
+
 def run_profile(profile: str, kills: int, strategy: str, rtf: float, workdir: Path) -> dict:
     """Run one respawn trial with ``kills`` planner kills; return its figures."""
     from tracker_planner.trial.processes import node_pids, start_wall_s
@@ -133,12 +145,13 @@ def run_profile(profile: str, kills: int, strategy: str, rtf: float, workdir: Pa
     domain = random.randint(1, 101)
     env['ROS_DOMAIN_ID'] = str(domain)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    # The listener joins the trial with the trial's profile (this process runs one profile:
-    # Fast DDS reads the profile file once per process).
+    # The listener, the measuring device, always discovers with the shipped profile, so it
+    # misses none of a restarted planner's first goals (Fast DDS reads the profile file once
+    # per process, at its first participant).
     os.environ.update({k: v for k, v in env.items()
                        if k in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE')})
     from tracker_planner.trial.wiring import dds_env
-    os.environ.update({var: env.get(var) or dds_env({})[var] for var in DDS_PROFILE_VARS})
+    os.environ.update(dds_env({}))
     out = workdir / f'trial_{profile}'
     if out.exists():
         raise SystemExit(f'{out}: exists already')
@@ -153,7 +166,8 @@ def run_profile(profile: str, kills: int, strategy: str, rtf: float, workdir: Pa
     reader.start()
     listener = Listener()
     alive = lambda: proc.poll() is None  # noqa: E731
-    rows = []
+    rows: list[dict] = []
+    starts: list[float] = []
     load = [os.getloadavg()[0]]
     try:
         if not listener.spin_until(lambda: any('nodes are up' in ln for ln in lines), 180,
@@ -173,6 +187,7 @@ def run_profile(profile: str, kills: int, strategy: str, rtf: float, workdir: Pa
             if not new:
                 raise SystemExit('planner_node was not restarted:\n' + ''.join(lines[-20:]))
             start_s = start_wall_s(new[0])
+            starts.append(start_s)
             ok = listener.spin_until(
                 lambda: any(p > start_s for p in listener.goal_pub_s), 30, alive)
             goals = [p for p in listener.goal_pub_s if p > start_s]
@@ -202,8 +217,14 @@ def run_profile(profile: str, kills: int, strategy: str, rtf: float, workdir: Pa
                 os.killpg(proc.pid, signal.SIGKILL)
                 proc.wait()
         reader.join(timeout=5)
+    # Cross-check: the restarted planner's own log line for its first goal (wall clock, just
+    # after the publish); a listener that matched late would see a later goal first.
+    logged = _first_goal_log_s(out / 'logs' / 'planner_node.log')[1:]
+    for row, start_s, log_s in zip(rows, starts, logged):
+        row['first_goal_logged_s'] = round(log_s - start_s, 3)
     return {'profile': profile, 'strategy': strategy, 'rtf': rtf, 'kills': rows,
             'first_goal_s': _pct(r['first_goal_s'] for r in rows),
+            'first_goal_logged_s': _pct(r.get('first_goal_logged_s', math.nan) for r in rows),
             'within_2s': sum(r['first_goal_s'] <= 2.0 for r in rows),
             'resumed': sum(r['resumed'] for r in rows),
             'load': [round(x, 2) for x in load]}
@@ -244,13 +265,14 @@ def main() -> int:
     print(f'\n{time.strftime("%Y-%m-%d %H:%M %Z")}, {os.cpu_count()} cores, '
           f'{args.strategy}, real-time factor {args.rtf:g}')
     print('| profile | kills | first goal after restart: min / p50 / p90 / max (s) '
-          '| <= 2 s | tracking resumed | load |')
-    print('|---|---|---|---|---|---|')
+          '| <= 2 s | its log line: max (s) | tracking resumed | load |')
+    print('|---|---|---|---|---|---|---|')
     for r in results:
         d = r['first_goal_s']
         print(f'| {r["profile"]} | {len(r["kills"])} | {d.get("min")} / {d.get("p50")} / '
               f'{d.get("p90")} / **{d.get("max")}** | {r["within_2s"]} of {len(r["kills"])} '
-              f'| {r["resumed"]} | {r["load"][0]:.1f}-{r["load"][-1]:.1f} |')
+              f'| {r["first_goal_logged_s"].get("max")} | {r["resumed"]} '
+              f'| {r["load"][0]:.1f}-{r["load"][-1]:.1f} |')
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))
     return 0

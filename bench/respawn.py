@@ -9,7 +9,9 @@ default scenario) and, once the observer drives, SIGKILLs planner_node
 ``--kills`` times. After each kill run_trial restarts it; the figure is the
 time from the restarted process's start (/proc starttime) to the DDS source
 timestamp of its first /planner/goal (both wall clock), as
-``test/system/test_faults.py`` measures it. After that goal it waits for
+``test/system/test_faults.py`` measures it (when the listener matched the new
+writer too late for its first goal, publication sequence number > 1, the
+figure is the planner's own "first goal" log line). After that goal it waits for
 tracking to resume (the target detected again, /target/detected true, or the
 planner deciding on: three goals of the new process) and for 3 s of
 simulated time before the next kill.
@@ -81,12 +83,14 @@ class Listener:
         rclpy.init(context=self.ctx)
         self.node = rclpy.create_node('respawn_bench', context=self.ctx)
         self.goal_pub_s: list[float] = []
+        self.goal_seq: list[int] = []  # publication sequence numbers (1: a writer's first)
         self.detected: list[tuple[float, bool]] = []  # (wall receive s, data)
         self.clock_s = 0.0
         self.speed_mps = 0.0
         self.node.create_subscription(
             PoseStamped, '/planner/goal',
-            lambda _m, info: self.goal_pub_s.append(info['source_timestamp'] * 1e-9),
+            lambda _m, info: (self.goal_pub_s.append(info['source_timestamp'] * 1e-9),
+                              self.goal_seq.append(info.get('publication_sequence_number'))),
             COMMAND_QOS)
         self.node.create_subscription(
             Bool, '/target/detected',
@@ -192,12 +196,14 @@ def run_profile(profile: str, kills: int, strategy: str, rtf: float, workdir: Pa
                 lambda: any(p > start_s for p in listener.goal_pub_s), 30, alive)
             goals = [p for p in listener.goal_pub_s if p > start_s]
             first_s = goals[0] - start_s if ok else math.inf
+            seq = listener.goal_seq[listener.goal_pub_s.index(goals[0])] if ok else None
             # Tracking resumes: the target seen again, or the planner deciding on (search).
             resumed = listener.spin_until(
                 lambda: any(d and t > goals[0] for t, d in listener.detected)
                 or len([p for p in listener.goal_pub_s if p > start_s]) >= 3, 30, alive)
             seen = any(d and t > goals[0] for t, d in listener.detected) if goals else False
             rows.append({'kill': k + 1, 'start_after_kill_s': round(start_s - kill_s, 3),
+                         'first_received_s': round(first_s, 3), 'first_seq': seq,
                          'first_goal_s': round(first_s, 3), 'resumed': resumed,
                          'target_seen': seen, 'load': round(os.getloadavg()[0], 2)})
             print(f'{profile}: kill {k + 1}/{kills}: restarted {start_s - kill_s:.2f} s after '
@@ -219,12 +225,17 @@ def run_profile(profile: str, kills: int, strategy: str, rtf: float, workdir: Pa
         reader.join(timeout=5)
     # Cross-check: the restarted planner's own log line for its first goal (wall clock, just
     # after the publish); a listener that matched late would see a later goal first.
+    # The figure is the first goal's publish time: its source timestamp when the listener got
+    # it (sequence number 1), else the log line (the listener matched the new writer late).
     logged = _first_goal_log_s(out / 'logs' / 'planner_node.log')[1:]
     for row, start_s, log_s in zip(rows, starts, logged):
         row['first_goal_logged_s'] = round(log_s - start_s, 3)
+        if row['first_seq'] != 1:
+            row['first_goal_s'] = row['first_goal_logged_s']
     return {'profile': profile, 'strategy': strategy, 'rtf': rtf, 'kills': rows,
             'first_goal_s': _pct(r['first_goal_s'] for r in rows),
-            'first_goal_logged_s': _pct(r.get('first_goal_logged_s', math.nan) for r in rows),
+            'first_received_s': _pct(r['first_received_s'] for r in rows),
+            'missed_first': sum(r['first_seq'] != 1 for r in rows),
             'within_2s': sum(r['first_goal_s'] <= 2.0 for r in rows),
             'resumed': sum(r['resumed'] for r in rows),
             'load': [round(x, 2) for x in load]}
@@ -265,13 +276,14 @@ def main() -> int:
     print(f'\n{time.strftime("%Y-%m-%d %H:%M %Z")}, {os.cpu_count()} cores, '
           f'{args.strategy}, real-time factor {args.rtf:g}')
     print('| profile | kills | first goal after restart: min / p50 / p90 / max (s) '
-          '| <= 2 s | its log line: max (s) | tracking resumed | load |')
+          '| <= 2 s | listener missed the first goal (its first: max s) | tracking resumed '
+          '| load |')
     print('|---|---|---|---|---|---|---|')
     for r in results:
         d = r['first_goal_s']
         print(f'| {r["profile"]} | {len(r["kills"])} | {d.get("min")} / {d.get("p50")} / '
               f'{d.get("p90")} / **{d.get("max")}** | {r["within_2s"]} of {len(r["kills"])} '
-              f'| {r["first_goal_logged_s"].get("max")} | {r["resumed"]} '
+              f'| {r["missed_first"]} ({r["first_received_s"].get("max")}) | {r["resumed"]} '
               f'| {r["load"][0]:.1f}-{r["load"][-1]:.1f} |')
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=1))

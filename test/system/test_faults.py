@@ -101,6 +101,7 @@ class Watcher:
         self.goal_wall_s: list = []
         self.goals: list = []        # (wall receive time, sim stamp s) of /planner/goal
         self.goal_pub_s: list = []   # their DDS source timestamps (publish, wall clock s)
+        self.goal_seq: list = []     # their publication sequence numbers (1: a writer's first)
         self.node.create_subscription(PoseStamped, '/planner/goal', self._on_goal, COMMAND_QOS)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
@@ -113,6 +114,7 @@ class Watcher:
         self.goal_wall_s.append(time.time())
         self.goals.append((self.goal_wall_s[-1], _stamp_s(msg.header.stamp)))
         self.goal_pub_s.append(info['source_timestamp'] * 1e-9)
+        self.goal_seq.append(info.get('publication_sequence_number'))
 
     def wait_line(self, run, pattern: str, timeout_s: float = 30.0):
         """Like ``run.wait_line`` but spinning meanwhile (no goal waits in the queue)."""
@@ -404,6 +406,9 @@ def trial_b(tmp_path_factory):
                 run, result['restart_start_s'], min_stamp_s=kill_sim_s,
                 sample=lambda: cpu.append((time.time(), _cpu_s(pids))))
             result['restart_cpu_s'] = _cpu_s(pids)
+            if result['goal_wall_s'] is not None:
+                result['goal_seq'] = watcher.goal_seq[
+                    watcher.goal_pub_s.index(result['goal_wall_s'])]
             result['load'] = os.getloadavg()
         watcher.wait_sim_for(run, 3.0)
         result['cmd_wall_s'] = list(watcher.cmd_wall_s)
@@ -468,6 +473,17 @@ def _ready(trial) -> tuple[float, float]:
     before = [c for t, c in trial.get('restart_cpu', []) if t <= wall_s]
     after = [c for t, c in trial.get('restart_cpu', []) if t >= wall_s]
     return wall_s, (after[0] if after else before[-1] if before else math.nan)
+
+
+def _first_goal_logged_s(trial) -> float:
+    """Return the wall time of the last planner process's 'first goal' log line (or nan)."""
+    log = trial['out'] / 'logs' / 'planner_node.log'
+    try:
+        lines = [ln for ln in log.read_text(errors='replace').splitlines()
+                 if 'planner_node: first goal' in ln]
+        return float(re.search(r'\[(\d+\.\d+)\]', lines[-1]).group(1))
+    except (OSError, IndexError, AttributeError):
+        return math.nan
 
 
 def _watchdog_limits():
@@ -536,6 +552,15 @@ def test_respawn_restarts_planner_and_tracking_resumes(trial_b):
     # watcher's own scheduling delays, and could count a late goal of the dead planner).
     restart_wall_s = trial_b['restart_start_s']
     resume_s = trial_b['goal_wall_s'] - restart_wall_s
+    seq = trial_b.get('goal_seq')
+    if seq != 1:
+        # The watcher matched the new writer after its first goal(s): that goal's publish
+        # time is the new process's own "first goal" log line (wall clock, just after it).
+        logged = _first_goal_logged_s(trial_b)
+        print(f'\nthe watcher missed the first {seq - 1 if seq else "?"} goal(s) of the new '
+              f'planner: {resume_s:.2f} s is the goal it saw first; the planner logged its '
+              f'first goal {logged - restart_wall_s:.2f} s after its start')
+        resume_s = logged - restart_wall_s
     kill_wall_s = kill_ns * 1e-9
     gap = [t for t in trial_b['goal_pub_s_all'] if kill_wall_s + 0.01 < t < restart_wall_s]
     cmds = [t for t in trial_b['cmd_wall_s'] if t > trial_b['goal_wall_s']]

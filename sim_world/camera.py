@@ -49,6 +49,7 @@ from sim_world import geometry
 from tracker_planner.colours import (BACKGROUND_RGB, landmark_code, OBSTACLE_RGB,
                                      TARGET_RGB)
 from tracker_planner.scenario import Scenario
+from tracker_planner.settings import setting
 
 #: ``CameraFrame.hit`` labels: nothing in range, obstacle/wall, target; 2 + i is landmark i.
 HIT_NONE = -1
@@ -69,16 +70,18 @@ class CameraConfig:
     max range shades over ``shading_range_m`` instead.
     """
 
-    width: int = 720
-    height: int = 32
+    width: int = setting(720, 'Panorama columns (360 deg).')
+    height: int = setting(32, 'Panorama rows.')
     min_range_m: Optional[float] = None
     max_range_m: Optional[float] = None
-    shading_range_m: float = 15.0
-    pixel_noise_std: float = 2.0
-    camera_yaw_offset_rad: float = 0.0
-    frame_drop_rate: float = 0.0
-    range_scale: float = 1.0
-    range_noise_std_m: float = 0.0
+    shading_range_m: float = setting(
+        15.0, 'Range over which walls shade to dark when the sensor range is infinite (m).')
+    pixel_noise_std: float = setting(2.0, 'Gaussian pixel noise std (0-255 units).')
+    camera_yaw_offset_rad: float = setting(
+        0.0, 'True camera yaw relative to base_link (a calibration error).')
+    frame_drop_rate: float = setting(0.0, 'Probability a camera frame is not published.')
+    range_scale: float = setting(1.0, 'Scan range bias: measured = true * range_scale.')
+    range_noise_std_m: float = setting(0.0, 'Gaussian scan range noise std (m).')
 
 
 @dataclass(frozen=True)

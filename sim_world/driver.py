@@ -24,23 +24,28 @@ from dataclasses import dataclass
 import math
 from typing import Optional
 
+from tracker_planner.settings import setting
+
 
 @dataclass(frozen=True)
 class DriveLimits:
     """
     Limits of one robot's drive (+inf means unlimited).
 
-    ``timeout_s`` defaults to 0.2 s, two periods of the 10 Hz controller (issue 4
-    gave 0.5 s as an example; issue 8 needs the stop within 0.5 s in all).
+    ``timeout_s`` defaults to 0.2 s, two periods of the 10 Hz controller, short
+    enough that a robot whose commands stop is at rest within 0.5 s in all.
     ``watchdog_decel_mps2`` is the braking deceleration after a timeout; the
     effective value is never below ``max_accel_mps2``.
     """
 
     max_speed_mps: float
-    max_accel_mps2: float = math.inf
-    max_steer_rate_radps: float = math.inf
-    timeout_s: float = 0.2
-    watchdog_decel_mps2: float = 4.0
+    max_accel_mps2: float = setting(math.inf, 'Acceleration limit (m/s^2).')
+    max_steer_rate_radps: float = setting(math.inf, 'Steering-rate limit (rad/s).')
+    timeout_s: float = setting(
+        0.2, 'Watchdog: brake to a stop when no command came within this (s).')
+    watchdog_decel_mps2: float = setting(
+        4.0, 'Watchdog braking deceleration (m/s^2), may exceed the normal ramp limit; never '
+        'below max_accel_mps2.')
 
 
 class DriveLimiter:

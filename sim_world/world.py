@@ -49,6 +49,7 @@ from sim_world import geometry
 from sim_world.camera import Camera, CameraConfig, CameraFrame
 from tracker_planner.pose import Pose2D, Twist2D, wrap_angle
 from tracker_planner.scenario import RobotSpec, Scenario
+from tracker_planner.settings import setting
 
 ROBOTS = ('observer', 'target')
 
@@ -85,16 +86,21 @@ class WorldConfig:
     driver's watchdog stop a robot from the 0.6 m/s top speed in 0.15 s (issue 8).
     """
 
-    substep_s: float = 0.02
-    odom_dist_noise_per_sqrt_m: float = 0.01
-    odom_yaw_noise_per_sqrt_m: float = 0.01
-    odom_dist_scale_error: float = 0.0
-    odom_yaw_drift_radps: float = 0.0
-    default_max_accel_mps2: float = 1.0
-    default_max_decel_mps2: float = 4.0
-    default_max_turn_rate_radps: float = 2.0
-    solver_iterations: int = 10
-    collision_slop_m: float = 0.001
+    substep_s: float = setting(0.02, 'Longest physics substep (s).')
+    odom_dist_noise_per_sqrt_m: float = setting(
+        0.01, 'Odometry distance noise: std (m) after 1 m travelled.')
+    odom_yaw_noise_per_sqrt_m: float = setting(
+        0.01, 'Odometry yaw noise: std (rad) after 1 m travelled.')
+    odom_dist_scale_error: float = setting(0.0, 'Systematic odometry distance scale error.')
+    odom_yaw_drift_radps: float = setting(0.0, 'Systematic odometry yaw drift (rad/s).')
+    default_max_accel_mps2: float = setting(
+        1.0, 'Acceleration limit of a robot whose scenario gives none (m/s^2).')
+    default_max_decel_mps2: float = setting(
+        4.0, 'Least braking deceleration of every robot (m/s^2).')
+    default_max_turn_rate_radps: float = setting(
+        2.0, 'Steering rate limit of a robot whose scenario gives none (rad/s).')
+    solver_iterations: int = setting(10, 'pymunk solver iterations per substep.')
+    collision_slop_m: float = setting(0.001, 'pymunk collision slop (m).')
     camera: CameraConfig = CameraConfig()
 
 

@@ -36,6 +36,7 @@ from typing import Optional
 import numpy as np
 from tracker_planner.pose import wrap_angle
 from tracker_planner.scenario import Scenario
+from tracker_planner.settings import setting
 from tracker_planner.strategies import geometry as geo
 
 
@@ -43,20 +44,23 @@ from tracker_planner.strategies import geometry as geo
 class ControlConfig:
     """Limits and gains of the goal follower (SI units)."""
 
-    max_speed_mps: float = 0.6
-    max_accel_mps2: float = 0.8
-    max_turn_rate_radps: float = 1.6
-    heading_gain: float = 3.0
-    goal_tolerance_m: float = 0.03
-    arrive_s: float = 0.5
-    stale_after_s: float = 1.5
-    radius_m: float = 0.25
-    clearance_m: float = 0.02
-    lookahead_s: float = 0.4
-    turret_gain: float = 3.0
-    max_turret_rate_radps: float = 3.0
-    allow_reverse: bool = True
-    reverse_hysteresis_rad: float = 0.2
+    max_speed_mps: float = setting(0.6, 'Speed limit (m/s).')
+    max_accel_mps2: float = setting(0.8, 'Acceleration limit (m/s^2).')
+    max_turn_rate_radps: float = setting(1.6, 'Steering rate limit (rad/s).')
+    heading_gain: float = setting(3.0, 'Steering rate per rad of heading error (1/s).')
+    goal_tolerance_m: float = setting(0.03, 'A goal this close (m) is reached: stop.')
+    arrive_s: float = setting(0.5, 'Slow down to reach the goal in about this time (s).')
+    stale_after_s: float = setting(1.5, 'Hold still when the last goal is older than this (s).')
+    radius_m: float = setting(0.25, 'Robot radius (m) for the keep-clear check.')
+    clearance_m: float = setting(0.02, 'Clearance to obstacles beyond the robot radius (m).')
+    lookahead_s: float = setting(
+        0.4, 'The keep-clear check tests the straight move of this long (s).')
+    turret_gain: float = setting(
+        3.0, 'Turret rate per rad of camera bearing error (1/s); cone sensors only.')
+    max_turret_rate_radps: float = setting(3.0, 'Turret rate limit (rad/s); cone sensors only.')
+    allow_reverse: bool = setting(True, 'Reach goals behind by driving backwards.')
+    reverse_hysteresis_rad: float = setting(
+        0.2, 'Heading error beyond a right angle (rad) before the drive direction flips.')
 
     @classmethod
     def for_scenario(cls, scenario: Scenario, **overrides) -> 'ControlConfig':

@@ -1,5 +1,5 @@
 """
-Fuzz harness for subscribing nodes (issue 8, bad input).
+Fuzz harness for subscribing nodes: bad input is dropped, the node keeps running.
 
 ``fuzz_node`` builds a node in a private context, finds every topic it
 subscribes to (``node.subscriptions``), and feeds each one bad messages:
@@ -7,7 +7,8 @@ NaN, Inf and huge values in every float field, wrong frame ids, stale, future
 and out-of-order stamps, wrong image encodings and sizes, wrong scan lengths.
 Most go straight into the subscription callback (fast: >= 10,000 per node),
 one copy of each distinct variant goes through DDS and the executor. Drops are
-counted by wrapping the node module's ``warn_throttled``. Afterwards each topic
+counted by wrapping ``warn_throttled`` in the node module and in
+``tracker_planner.nodes.common`` (whose shared checks drop messages too). Afterwards each topic
 gets a good message, which must be accepted (no drop warning), and the caller
 can check the node's outputs.
 """
@@ -26,6 +27,7 @@ from builtin_interfaces.msg import Time as RosTime
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from tracker_planner.nodes import common
 
 IMAGE_W = 720
 IMAGE_H = 32
@@ -313,7 +315,9 @@ def fuzz_node(module_name: str, context, *, total: int = 10_000,
     the caller's test).
     """
     module = importlib.import_module(f'tracker_planner.nodes.{module_name}')
-    original_warn = module.warn_throttled
+    # The node's own drops and those of the shared checks (frame_ok, CameraInput).
+    patched = [m for m in (module, common) if hasattr(m, 'warn_throttled')]
+    original_warn = common.warn_throttled
     counter = {'calls': 0, 'emitted': 0, 'last': ''}
 
     def counting_warn(node, message, key=None):
@@ -323,7 +327,8 @@ def fuzz_node(module_name: str, context, *, total: int = 10_000,
         counter['emitted'] += bool(emitted)
         return emitted
 
-    module.warn_throttled = counting_warn
+    for m in patched:
+        m.warn_throttled = counting_warn
     node = helper = executor = None
     t0 = time.monotonic()
     try:
@@ -398,7 +403,8 @@ def fuzz_node(module_name: str, context, *, total: int = 10_000,
         report.elapsed_s = time.monotonic() - t0
         return report
     finally:
-        module.warn_throttled = original_warn
+        for m in patched:
+            m.warn_throttled = original_warn
         if executor is not None:
             executor.shutdown()
         for n in (node, helper):

@@ -131,22 +131,27 @@ def test_throttle_is_per_call_site(ros_context):
     assert second[0], 'a second call site was silenced by the first one'
 
 
-def test_shared_validator_throttles_per_topic_and_problem(ros_context):
-    from tracker_planner.nodes.camera_input import CameraInput
+def test_shared_validator_throttles_per_topic_and_problem(ros_context, monkeypatch):
+    from tracker_planner.nodes import common
     node = Node('camera_input_probe', context=ros_context)
     emitted = []
-    camera = CameraInput(node, 'observer/camera', 720, 32, 0.5,
-                         lambda m, k: emitted.append(warn_throttled(node, m, key=k)))
+    real_warn = common.warn_throttled
+    monkeypatch.setattr(common, 'warn_throttled',
+                        lambda n, m, key=None: emitted.append(real_warn(n, m, key=key)))
+    camera = common.CameraInput(node, common.CameraSettings())
     try:
-        future_s = node.get_clock().now().nanoseconds * 1e-9 + 100.0
+        future_s = common.now_s(node) + 100.0
         for _ in range(3):
             assert camera.in_future(future_s, '/observer/odom')
         for _ in range(3):
             assert camera.in_future(future_s, '/observer/camera/scan')
+        for _ in range(3):
+            assert not common.frame_ok(node, '/observer/odom', 'odom', 'observer/odom')
     finally:
         node.destroy_node()
-    # One call site inside CameraInput, yet each topic gets its own throttle.
-    assert emitted == [True, False, False, True, False, False]
+    # One call site inside CameraInput (and one in frame_ok), yet each topic and each
+    # problem gets its own throttle.
+    assert emitted == [True, False, False, True, False, False, True, False, False]
 
 
 def test_spin_until_times_out(ros_context):

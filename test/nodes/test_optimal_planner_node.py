@@ -24,7 +24,7 @@ def test_planner_node_publishes_the_optimal_goal(ros_context, tmp_path, monkeypa
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.parameter import Parameter
-    from tracker_planner.nodes.common import COMMAND_QOS
+    from tracker_planner.nodes.common import COMMAND_QOS, now_s
     from tracker_planner.nodes.planner_node import PlannerNode
     from tracker_planner.strategies import ObserverState, TargetBelief
 
@@ -46,7 +46,7 @@ def test_planner_node_publishes_the_optimal_goal(ros_context, tmp_path, monkeypa
     try:
         deadline = time.monotonic() + 10.0
         while not goals and time.monotonic() < deadline:
-            now = node.now_s()
+            now = now_s(node)
             pub_pose.publish(observer_to_ros(ObserverState((0.5, 0.5), 0.0, 0.0, now)))
             pub_est.publish(belief_to_ros(TargetBelief((3.5, 0.5), stamp_s=now)))
             executor.spin_once(timeout_sec=0.05)

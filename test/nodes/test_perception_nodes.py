@@ -17,6 +17,7 @@ from sensor_msgs.msg import Image as RosImage
 from sensor_msgs.msg import LaserScan as RosLaserScan
 from std_msgs.msg import Bool as RosBool
 from tracker_planner.nodes import calibration_node, localizer_node, tracker_node
+from tracker_planner.nodes import common
 from tracker_planner.nodes.common import COMMAND_QOS, SENSOR_QOS
 from tracker_planner.pose import Pose2D, Twist2D
 import yaml
@@ -117,7 +118,7 @@ def test_localizer_and_tracker_follow_synthetic_frames(nodes):
 
 def test_bad_data_is_dropped_with_a_warning(nodes, monkeypatch):
     warnings = []
-    for mod in (localizer_node, tracker_node):
+    for mod in (localizer_node, tracker_node, common):
         monkeypatch.setattr(mod, 'warn_throttled',
                             lambda node, msg, key=None: warnings.append((node.get_name(), msg)))
     make, ex = nodes

@@ -10,6 +10,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Bool, Float64
+from tracker_planner.nodes import controller_node
 from tracker_planner.nodes.common import COMMAND_QOS
 from tracker_planner.nodes.controller_node import ControllerNode
 from tracker_planner.nodes.planner_node import PlannerNode
@@ -524,7 +525,7 @@ def test_controller_speed_ramp_survives_goal_events_after_ticks(ros_context, mon
     try:
         clock = [10.0]
         sent = []
-        monkeypatch.setattr(node, 'now_s', lambda: clock[0])
+        monkeypatch.setattr(controller_node, 'now_s', lambda _node: clock[0])
         monkeypatch.setattr(node.pub, 'publish', sent.append)
         odom = Odometry()
         odom.header.frame_id, odom.child_frame_id = 'observer/odom', 'observer/base_link'

@@ -1,5 +1,5 @@
 """
-calibration_node: camera yaw offset and scan range scale by least squares (issue 5).
+calibration_node: camera yaw offset and scan range scale by least squares.
 
 At start-up it spins the observer on the spot (``spin``: commands
 /observer/cmd_vel with angular.z = ``spin_rate_radps`` for ``spin_turns``
@@ -26,16 +26,14 @@ from rcl_interfaces.msg import Parameter as RosParameter
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters as RosSetParameters
 from rclpy.node import Node
-from sensor_msgs.msg import Image as RosImage
-from sensor_msgs.msg import LaserScan as RosLaserScan
-from tracker_planner.nodes.camera_input import CameraInput
-from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
-                                          spin_node, warn_throttled)
+from tracker_planner.nodes.common import (all_finite, CALIBRATION_PARAMS, COMMAND_QOS, declare,
+                                          now_s, SENSOR_QOS, spin_node, subscribe_camera,
+                                          warn_throttled)
 from tracker_planner.perception.calibration import (calibrate, CalibrationResult,
                                                     CalibrationSample, params_yaml)
 from tracker_planner.perception.detection import detect
 from tracker_planner.perception.localizer import compose, relative
-from tracker_planner.perception.pipeline import FramePairer, PerceptionMap
+from tracker_planner.perception.pipeline import PerceptionMap
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 
@@ -66,9 +64,7 @@ class CalibrationNode(Node):
             'Nodes whose camera_yaw_offset_rad / range_scale are set.') if n]
         self.apply_timeout_s = declare(self, 'apply_timeout_s', 30.0,
                                        'Give up setting parameters after this (s).')
-        self.camera = CameraInput.declared(self, lambda m, k: warn_throttled(self, m, key=k))
         self.radii = self.map.radii_by_label()
-        self.pairer = FramePairer()
         self.odom: deque = deque(maxlen=400)
         self.odom0 = None
         self.t0 = None
@@ -82,12 +78,11 @@ class CalibrationNode(Node):
         self.pub_cmd = self.create_publisher(RosTwist, '/observer/cmd_vel', COMMAND_QOS)
         # Sensor subscriptions only while collecting: dropped once the samples are in, so a
         # calibrated node no longer wakes (and deserialises every image) with the camera.
-        self._sensor_subs = [
-            self.create_subscription(RosOdometry, '/observer/odom', self._on_odom, SENSOR_QOS)]
-        self._sensor_subs.append(self.create_subscription(
-            RosImage, '/observer/camera/image_raw', self._on_image, SENSOR_QOS))
-        self._sensor_subs.append(self.create_subscription(
-            RosLaserScan, '/observer/camera/scan', self._on_scan, SENSOR_QOS))
+        # Odometry first: the executor then takes a stamp's odometry before its image, and
+        # an image is placed between the odometry stamps around it.
+        self._odom_sub = self.create_subscription(RosOdometry, '/observer/odom', self._on_odom,
+                                                  SENSOR_QOS)
+        self.camera = subscribe_camera(self, self._add_sample)
         self.create_timer(0.1, self._tick)
 
     # ------------------------------------------------------------------ inputs
@@ -108,22 +103,6 @@ class CalibrationNode(Node):
             self.phase = 'collecting'
         self.odom.append((t, p))
 
-    def _on_image(self, msg: RosImage) -> None:
-        if self.phase != 'collecting':
-            return
-        checked = self.camera.image(msg)
-        if checked is not None:
-            for frame in self.pairer.add_image(*checked):
-                self._add_sample(*frame)
-
-    def _on_scan(self, msg: RosLaserScan) -> None:
-        if self.phase != 'collecting':
-            return
-        checked = self.camera.scan(msg)
-        if checked is not None:
-            for frame in self.pairer.add_scan(*checked):
-                self._add_sample(*frame)
-
     def _odom_at(self, t_s: float):
         items = list(self.odom)
         for (t0, p0), (t1, p1) in zip(items, items[1:]):
@@ -133,6 +112,8 @@ class CalibrationNode(Node):
         return None
 
     def _add_sample(self, t_s: float, image, ranges) -> None:
+        if self.phase != 'collecting':
+            return
         odom = self._odom_at(t_s)
         if odom is None:
             return
@@ -144,7 +125,7 @@ class CalibrationNode(Node):
     # ------------------------------------------------------------------ phases
 
     def _tick(self) -> None:
-        now = self.get_clock().now().nanoseconds * 1e-9
+        now = now_s(self)
         if self.phase == 'collecting':
             duration = (self.spin_turns * 2 * np.pi / max(self.spin_rate, 1e-3)) if self.spin \
                 else self.collect_s
@@ -177,9 +158,10 @@ class CalibrationNode(Node):
             with open(self.output_path, 'w', encoding='utf-8') as f:
                 f.write(params_yaml(r, tuple(self.target_nodes) or ('tracker_node',)))
         self.phase = 'applying' if self.target_nodes else 'done'
-        for sub in self._sensor_subs:
-            self.destroy_subscription(sub)
-        self._sensor_subs = []
+        self.camera.close()
+        if self._odom_sub is not None:
+            self.destroy_subscription(self._odom_sub)
+            self._odom_sub = None
 
     def _apply(self, now: float) -> None:
         r = self.result
@@ -194,8 +176,7 @@ class CalibrationNode(Node):
             if not client.service_is_ready():
                 continue
             req = RosSetParameters.Request(parameters=[
-                _double('camera_yaw_offset_rad', r.camera_yaw_offset_rad),
-                _double('range_scale', r.range_scale)])
+                _double(p, getattr(r, p)) for p in CALIBRATION_PARAMS])
             future = client.call_async(req)
             self.pending[name] = future
             future.add_done_callback(lambda f, n=name: self._applied(n, f))

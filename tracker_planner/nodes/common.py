@@ -1,16 +1,27 @@
-"""Shared node plumbing: QoS profiles named once, parameters, a Jazzy-style main."""
+"""
+Shared node plumbing, written once for every node.
+
+QoS profiles named once; parameters (one at a time, or every field of a
+configuration dataclass); the node clock; the frame check and the throttled
+warning of a dropped message; the checked camera input of the perception nodes;
+a Jazzy-style main.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass, fields, MISSING
 import math
 import os
 import signal
 import sys
 import threading
 import time
-from typing import Any, Hashable, Optional, Sequence
+from typing import Any, Callable, Hashable, Iterable, Mapping, Optional, Sequence, Tuple
 
-from rcl_interfaces.msg import ParameterDescriptor
+from msg_adapters.geometry import time_from_ros
+from msg_adapters.perception import image_from_ros, scan_from_ros
+import numpy as np
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException
@@ -18,6 +29,10 @@ from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
                        ReliabilityPolicy)
 from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import Image as RosImage
+from sensor_msgs.msg import LaserScan as RosLaserScan
+from tracker_planner.perception.pipeline import FramePairer
+from tracker_planner.settings import description, setting
 
 #: Sensors (camera, scan, odometry, ground truth): best effort, keep last 5.
 SENSOR_QOS: QoSProfile = qos_profile_sensor_data
@@ -37,10 +52,57 @@ CLOCK_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
 WARN_THROTTLE_S = 2.0
 
 
-def declare(node: Node, name: str, default: Any, description: str) -> Any:
+def declare(node: Node, name: str, default: Any, text: str) -> Any:
     """Declare a parameter with a description and return its value."""
-    node.declare_parameter(name, default, ParameterDescriptor(description=description))
+    node.declare_parameter(name, default, ParameterDescriptor(description=text))
     return node.get_parameter(name).value
+
+
+#: Python types a parameter can take its type from (the field's default).
+_PARAMETER_TYPES = (bool, int, float, str, list, tuple)
+
+
+def declare_config(node: Node, cls: type, *, prefix: str = '', skip: Iterable[str] = (),
+                   names: Optional[Mapping[str, str]] = None,
+                   defaults: Optional[Mapping[str, Any]] = None,
+                   descriptions: Optional[Mapping[str, str]] = None) -> dict[str, Any]:
+    """
+    Declare one parameter per field of the dataclass ``cls``; return {field: value}.
+
+    The parameter of field ``f`` is ``prefix + names.get(f, f)``, typed by its
+    default (``defaults[f]`` if given, else the field's own) and described by
+    ``descriptions[f]`` if given, else by the field's ``setting`` description.
+    Fields in ``skip`` are not declared (and not returned). A field with no
+    description, or whose default a parameter cannot hold (None, a nested
+    dataclass), must be skipped: a TypeError names it otherwise. Values come back
+    as the field's type (a list for a tuple field).
+    """
+    skip, names = set(skip), dict(names or {})
+    defaults, descriptions = dict(defaults or {}), dict(descriptions or {})
+    unknown = (skip | set(names) | set(defaults) | set(descriptions)) - \
+        {f.name for f in fields(cls)}
+    if unknown:
+        raise TypeError(f'declare_config({cls.__name__}): no field(s) {sorted(unknown)}')
+    values = {}
+    for f in fields(cls):
+        if f.name in skip:
+            continue
+        default = defaults.get(f.name, f.default)
+        text = descriptions.get(f.name) or description(f)
+        if default is MISSING or not isinstance(default, _PARAMETER_TYPES) or not text:
+            raise TypeError(f'declare_config({cls.__name__}): field {f.name!r} needs a '
+                            'description and a bool/int/float/str/list default, or skip it')
+        if f.type in ('float', float) and type(default) is int:
+            default = float(default)  # a double parameter, so that YAML may write 1.0
+        ros_default = list(default) if isinstance(default, tuple) else default
+        value = declare(node, prefix + names.get(f.name, f.name), ros_default, text)
+        values[f.name] = tuple(value) if isinstance(default, tuple) else value
+    return values
+
+
+def now_s(node: Node) -> float:
+    """Return the node clock in seconds (sim time under use_sim_time)."""
+    return node.get_clock().now().nanoseconds * 1e-9
 
 
 _last_warning_s: dict = {}
@@ -53,8 +115,8 @@ def warn_throttled(node: Node, message: str, key: Optional[Hashable] = None) -> 
     rclpy's own ``throttle_duration_sec`` keys on the first frame outside rclpy,
     which would be this function: one shared throttle for every topic of a node,
     so a stream of bad odometry would hide a bad image. Keyed on our caller
-    instead, or on ``key`` when a shared validator (``camera_input``) names the topic and
-    the problem itself. Return True when the warning was emitted.
+    instead, or on ``key`` when a shared validator (``frame_ok``, ``CameraInput``)
+    names the topic and the problem itself. Return True when the warning was emitted.
     """
     if key is None:
         caller = sys._getframe(1)
@@ -68,12 +130,170 @@ def warn_throttled(node: Node, message: str, key: Optional[Hashable] = None) -> 
     return True
 
 
+def frame_ok(node: Node, topic: str, frame_id: str, expected: str) -> bool:
+    """Return True when ``frame_id`` is ``expected``; else warn (throttled) and return False."""
+    if frame_id == expected:
+        return True
+    warn_throttled(node, f'{topic}: dropped: frame_id {frame_id!r}, expected {expected!r}',
+                   key=(topic, 'frame'))
+    return False
+
+
 def all_finite(*values: float) -> bool:
     """Return True when every value is a finite float (guards message fields)."""
     try:
         return all(math.isfinite(v) for v in values)
     except TypeError:
         return False
+
+
+IMAGE_TOPIC = '/observer/camera/image_raw'
+SCAN_TOPIC = '/observer/camera/scan'
+
+#: (stamp s, array): a checked image (H x W x 3 uint8) or scan (W ranges).
+Stamped = Tuple[float, np.ndarray]
+
+
+@dataclass(frozen=True)
+class CameraSettings:
+    """The camera input parameters every node that reads the camera declares."""
+
+    image_width: int = setting(720, 'Expected image width / scan beams.')
+    image_height: int = setting(32, 'Expected image height.')
+    camera_frame: str = setting('observer/camera', 'frame_id of image and scan.')
+    max_future_s: float = setting(
+        0.5, 'Messages stamped further ahead of the clock are dropped (s).')
+
+
+class CameraInput:
+    """
+    Checked camera input: the omnidirectional camera's image and scan of one node.
+
+    It turns ``sensor_msgs/Image`` and ``sensor_msgs/LaserScan`` messages into
+    (stamp, array) pairs, or drops them with a throttled warning that names the
+    topic and the problem: wrong ``frame_id``, an encoding or size that is not the
+    camera's, non-finite ranges, and stamps ahead of the node's clock. Each kind
+    of problem of each topic is throttled on its own.
+    """
+
+    def __init__(self, node: Node, settings: CameraSettings) -> None:
+        self.node = node
+        self.settings = settings
+        self.pairer = FramePairer()
+        self.subscriptions: list = []
+
+    def in_future(self, t_s: float, topic: str) -> bool:
+        """Return True (after a warning) when ``t_s`` is ahead of the node's clock."""
+        now = now_s(self.node)
+        if t_s > now + self.settings.max_future_s:
+            warn_throttled(self.node, f'{topic}: dropped: stamp {t_s:.3f} s is ahead of the '
+                           f'clock ({now:.3f} s)', key=(topic, 'future'))
+            return True
+        return False
+
+    def image(self, msg: RosImage) -> Optional[Stamped]:
+        """Return (stamp s, H x W x 3 uint8 image), or None when the message is dropped."""
+        cfg = self.settings
+        if not frame_ok(self.node, IMAGE_TOPIC, msg.header.frame_id, cfg.camera_frame):
+            return None
+        try:
+            image = image_from_ros(msg)
+        except ValueError as exc:
+            warn_throttled(self.node, f'{IMAGE_TOPIC}: dropped: {exc}',
+                           key=(IMAGE_TOPIC, 'decode'))
+            return None
+        if image.shape[:2] != (cfg.image_height, cfg.image_width):
+            warn_throttled(self.node, f'{IMAGE_TOPIC}: dropped: size {image.shape[1]} x '
+                           f'{image.shape[0]}, expected {cfg.image_width} x {cfg.image_height}',
+                           key=(IMAGE_TOPIC, 'size'))
+            return None
+        t_s = time_from_ros(msg.header.stamp)
+        if self.in_future(t_s, IMAGE_TOPIC):
+            return None
+        return t_s, image
+
+    def scan(self, msg: RosLaserScan) -> Optional[Stamped]:
+        """Return (stamp s, W ranges in image-column order), or None when dropped."""
+        cfg = self.settings
+        if not frame_ok(self.node, SCAN_TOPIC, msg.header.frame_id, cfg.camera_frame):
+            return None
+        try:
+            ranges = scan_from_ros(msg, cfg.image_width)
+        except ValueError as exc:
+            warn_throttled(self.node, f'{SCAN_TOPIC}: dropped: {exc}', key=(SCAN_TOPIC, 'decode'))
+            return None
+        t_s = time_from_ros(msg.header.stamp)
+        if self.in_future(t_s, SCAN_TOPIC):
+            return None
+        return t_s, ranges
+
+    def close(self) -> None:
+        """Destroy the image and scan subscriptions (the node stops reading the camera)."""
+        for sub in self.subscriptions:
+            self.node.destroy_subscription(sub)
+        self.subscriptions = []
+
+
+#: on_frame(t_s, image, ranges or None): a checked image and the scan of its stamp.
+FrameCallback = Callable[[float, np.ndarray, Optional[np.ndarray]], None]
+
+
+def subscribe_camera(node: Node, on_frame: FrameCallback) -> CameraInput:
+    """
+    Read the camera on ``node``: declare its parameters, subscribe, check, pair.
+
+    Declares the ``CameraSettings`` parameters, subscribes to the image and the
+    scan with sensor-data QoS, drops bad messages (``CameraInput``), pairs each
+    image with the scan of its stamp (``FramePairer``; an image comes alone when
+    no scan does) and calls ``on_frame(t_s, image, ranges)`` for each frame.
+    Returns the ``CameraInput`` (its ``in_future`` check serves the node's other
+    inputs; ``close`` ends the subscriptions).
+    """
+    camera = CameraInput(node, CameraSettings(**declare_config(node, CameraSettings)))
+
+    def on_image(msg: RosImage) -> None:
+        checked = camera.image(msg)
+        if checked is not None:
+            for frame in camera.pairer.add_image(*checked):
+                on_frame(*frame)
+
+    def on_scan(msg: RosLaserScan) -> None:
+        checked = camera.scan(msg)
+        if checked is not None:
+            for frame in camera.pairer.add_scan(*checked):
+                on_frame(*frame)
+
+    camera.subscriptions = [
+        node.create_subscription(RosImage, IMAGE_TOPIC, on_image, SENSOR_QOS),
+        node.create_subscription(RosLaserScan, SCAN_TOPIC, on_scan, SENSOR_QOS)]
+    return camera
+
+
+#: The parameters calibration_node sets on the perception nodes at run time.
+CALIBRATION_PARAMS = ('camera_yaw_offset_rad', 'range_scale')
+
+
+def accept_calibration(node: Node, apply: Callable[[dict], None]) -> None:
+    """
+    Let ``CALIBRATION_PARAMS`` be set on ``node`` at run time (SetParameters).
+
+    A set with a non-finite value, or a ``range_scale`` <= 0, is refused as a whole;
+    otherwise ``apply({name: float value})`` receives the calibration parameters of
+    the set (other parameters pass unchecked).
+    """
+    def on_set_parameters(params) -> SetParametersResult:
+        changes = {}
+        for p in params:
+            if p.name in CALIBRATION_PARAMS:
+                if not all_finite(p.value) or (p.name == 'range_scale' and p.value <= 0):
+                    return SetParametersResult(successful=False,
+                                               reason=f'{p.name} must be finite (and > 0)')
+                changes[p.name] = float(p.value)
+        if changes:
+            apply(changes)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(on_set_parameters)
 
 
 #: Environment variable choosing the executor of spin_node: ``events`` (default) or

@@ -36,8 +36,9 @@ from rclpy.node import Node
 from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner import control
 from tracker_planner.control import ControlConfig, DriveState, follow_goal, turret_rate
-from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
-                                          spin_node, warn_throttled)
+from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, declare_config,
+                                          frame_ok, now_s, SENSOR_QOS, spin_node,
+                                          warn_throttled)
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 
@@ -54,28 +55,19 @@ class ControllerNode(Node):
                                'Scenario file path or name under config/scenarios/.'))
         self.period_s = float(declare(self, 'control_period_s', 0.1,
                                       'Period of /observer/cmd_vel (s).'))
-        overrides = {}
-        for name, desc in (('max_speed_mps', 'Speed limit (m/s); 0 = scenario observer.'),
-                           ('max_accel_mps2', 'Acceleration limit (m/s^2); 0 = scenario.'),
-                           ('max_turn_rate_radps', 'Steering rate limit (rad/s); 0 = scenario.')):
-            value = float(declare(self, name, 0.0, desc))
-            if value > 0:
-                overrides[name] = value
-        overrides['stale_after_s'] = float(declare(
-            self, 'stale_after_s', 1.5, 'Hold still when the last goal is older than this (s).'))
-        overrides['clearance_m'] = float(declare(
-            self, 'clearance_m', 0.02, 'Clearance to obstacles beyond the robot radius (m).'))
-        overrides['heading_gain'] = float(declare(
-            self, 'heading_gain', 3.0, 'Steering rate per rad of heading error (1/s).'))
-        overrides['allow_reverse'] = bool(declare(
-            self, 'allow_reverse', True, 'Reach goals behind by driving backwards.'))
+        # These default to 0, which takes the scenario's value; the radius is the robot's.
+        from_scenario = {
+            'max_speed_mps': 'Speed limit (m/s); 0 = the scenario observer.',
+            'max_accel_mps2': 'Acceleration limit (m/s^2); 0 = the scenario observer.',
+            'max_turn_rate_radps': 'Steering rate limit (rad/s); 0 = the scenario observer.',
+            'arrive_s': 'Slow down to reach the goal in about this time (s); 0 = the scenario '
+                        'stage period.'}
+        values = declare_config(self, ControlConfig, skip=('radius_m',),
+                                defaults=dict.fromkeys(from_scenario, 0.0),
+                                descriptions=from_scenario)
+        overrides = {k: v for k, v in values.items() if k not in from_scenario or v > 0}
         self.pose_timeout_s = float(declare(self, 'pose_timeout_s', 1.0,
                                             'Hold still when the pose is older than this (s).'))
-        overrides['turret_gain'] = float(declare(
-            self, 'turret_gain', 3.0, 'Turret rate per rad of camera bearing error (1/s); '
-            'cone sensors only.'))
-        overrides['max_turret_rate_radps'] = float(declare(
-            self, 'max_turret_rate_radps', 3.0, 'Turret rate limit (rad/s); cone sensors only.'))
         self.estimate_timeout_s = float(declare(
             self, 'estimate_timeout_s', 1.0,
             'Hold the turret when the target estimate is older than this (s).'))
@@ -111,7 +103,7 @@ class ControllerNode(Node):
     def _warm_up(self) -> None:
         # The keep-clear check decides with numpy (~1 ms) until numba's kernels (~1.4 s
         # of CPU to load) are in, loaded in the background: a restarted controller
-        # commands at once (issue 8). The obstacle arrays are built now, not on the
+        # commands at once. The obstacle arrays are built now, not on the
         # first goal.
         control.defer_kernels()
         control.load_kernels_in_background()
@@ -120,43 +112,33 @@ class ControllerNode(Node):
         state = DriveState(x, y, 0.0, self.cfg.max_speed_mps)
         follow_goal(self.cfg, state, (x + 1.0, y), 0.0, self.period_s, sc)
 
-    def now_s(self) -> float:
-        """Return the node clock (sim time under use_sim_time) in seconds."""
-        return self.get_clock().now().nanoseconds * 1e-9
-
     def on_goal(self, msg: RosPoseStamped) -> None:
         """Keep the latest valid goal and when it arrived."""
-        if msg.header.frame_id != self.frame_id:
-            warn_throttled(self, f'/planner/goal: dropped: frame_id {msg.header.frame_id!r} '
-                           f'!= {self.frame_id}')
+        if not frame_ok(self, '/planner/goal', msg.header.frame_id, self.frame_id):
             return
         try:
             _, self.goal, _ = goal_from_ros(msg)
         except ValueError as exc:
             warn_throttled(self, f'/planner/goal: dropped: {exc}')
             return
-        self.goal_rx_s = self.now_s()
+        self.goal_rx_s = now_s(self)
         # Event-driven: publish the command for the new goal now, not at the next tick.
         self.on_timer()
 
     def on_pose(self, msg: RosPoseWithCovarianceStamped) -> None:
         """Keep the latest valid observer pose."""
-        if msg.header.frame_id != self.frame_id:
-            warn_throttled(self, f'/observer/pose: dropped: frame_id {msg.header.frame_id!r} '
-                           f'!= {self.frame_id}')
+        if not frame_ok(self, '/observer/pose', msg.header.frame_id, self.frame_id):
             return
         try:
             self.pose = observer_from_ros(msg)
         except ValueError as exc:
             warn_throttled(self, f'/observer/pose: dropped: {exc}')
             return
-        self.pose_rx_s = self.now_s()
+        self.pose_rx_s = now_s(self)
 
     def on_estimate(self, msg: RosOdometry) -> None:
         """Keep the latest valid target estimate (cone sensors: the turret's aim)."""
-        if msg.header.frame_id != self.frame_id:
-            warn_throttled(self, f'/target/estimate: dropped: frame_id '
-                           f'{msg.header.frame_id!r} != {self.frame_id}')
+        if not frame_ok(self, '/target/estimate', msg.header.frame_id, self.frame_id):
             return
         try:
             self.belief = belief_from_ros(msg)
@@ -175,7 +157,7 @@ class ControllerNode(Node):
 
     def on_timer(self) -> None:
         """Compute and publish the drive command."""
-        now = self.now_s()
+        now = now_s(self)
         # Limits apply over the time since the last command (goal events come between ticks).
         recent = self.last_cmd_s is not None and 0.0 <= now - self.last_cmd_s <= 2 * self.period_s
         dt = min(max(now - self.last_cmd_s, 0.0), self.period_s) if recent else self.period_s

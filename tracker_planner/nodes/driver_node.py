@@ -6,7 +6,8 @@ so the namespace picks the robot) every ``control_period_s``: speed, acceleratio
 and steering-rate limits (``sim_world.driver.DriveLimiter``), and a watchdog that
 brakes to a stop at ``watchdog_decel_mps2`` when no command arrived within
 ``cmd_timeout_s`` (0.2 s = two periods of the 10 Hz controller, 4 m/s^2: a stop
-from 0.6 m/s about 0.35-0.42 s after the last command, issue 8: <= 0.5 s). Timers and the watchdog
+from 0.6 m/s about 0.35-0.42 s after the last command, within the 0.5 s a silent
+controller may take to bring the robot to rest). Timers and the watchdog
 use the node clock, so with ``use_sim_time`` it follows /clock.
 
 It relays the turret command the same way: ``turret/cmd_vel`` (std_msgs/Float64,
@@ -27,7 +28,8 @@ from rclpy.node import Node
 from sim_world.driver import DriveLimiter, DriveLimits
 from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner.errors import ScenarioError
-from tracker_planner.nodes.common import COMMAND_QOS, declare, spin_node, warn_throttled
+from tracker_planner.nodes.common import (COMMAND_QOS, declare, declare_config, now_s,
+                                          spin_node, warn_throttled)
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 
@@ -43,18 +45,19 @@ class DriverNode(Node):
         robot = robot or self.get_namespace().strip('/').split('/')[-1] or 'observer'
         scenario_name = declare(self, 'scenario', 'default',
                                 'Scenario file path or name; gives the default limits.')
-        max_speed = float(declare(self, 'max_speed_mps', 0.0,
-                                  'Speed limit (m/s); <= 0 = the scenario robot max_speed.'))
-        max_accel = float(declare(self, 'max_accel_mps2', 0.0,
-                                  'Acceleration limit (m/s^2); <= 0 = scenario max_accel.'))
-        max_rate = float(declare(self, 'max_steer_rate_radps', 0.0,
-                                 'Steering-rate limit (rad/s); <= 0 = scenario max_turn_rate.'))
-        timeout = float(declare(self, 'cmd_timeout_s', 0.2,
-                                'Watchdog: brake to a stop when no cmd_vel within this (s; '
-                                '0.2 = two periods of the 10 Hz controller).'))
-        decel = float(declare(self, 'watchdog_decel_mps2', 4.0,
-                              'Watchdog braking deceleration (m/s^2), may exceed the normal '
-                              'ramp limit; never below max_accel_mps2.'))
+        # The limits default to 0, which takes the scenario robot's.
+        from_scenario = {
+            'max_speed_mps': 'Speed limit (m/s); <= 0 = the scenario robot max_speed.',
+            'max_accel_mps2': 'Acceleration limit (m/s^2); <= 0 = scenario max_accel.',
+            'max_steer_rate_radps': 'Steering-rate limit (rad/s); <= 0 = scenario max_turn_rate.'}
+        limits = declare_config(
+            self, DriveLimits, names={'timeout_s': 'cmd_timeout_s'},
+            defaults=dict.fromkeys(from_scenario, 0.0), descriptions={
+                **from_scenario, 'timeout_s': 'Watchdog: brake to a stop when no cmd_vel within '
+                'this (s; 0.2 = two periods of the 10 Hz controller).'})
+        max_speed, max_accel, max_rate, timeout, decel = (
+            float(limits[k]) for k in ('max_speed_mps', 'max_accel_mps2', 'max_steer_rate_radps',
+                                       'timeout_s', 'watchdog_decel_mps2'))
         period = float(declare(self, 'control_period_s', 0.05,
                                'Period of drive/cmd_vel (s, node clock).'))
         self.max_turret_rate = float(declare(
@@ -88,9 +91,6 @@ class DriverNode(Node):
             f'max_steer_rate {max_rate:g} rad/s, timeout {timeout:g} s, '
             f'watchdog_decel {decel:g} m/s^2')
 
-    def _now_s(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
-
     def on_cmd(self, msg: RosTwist) -> None:
         """Store a validated cmd_vel request."""
         try:
@@ -98,7 +98,7 @@ class DriverNode(Node):
         except ValueError as exc:
             warn_throttled(self, f'{self.resolve_topic_name("cmd_vel")}: dropped: {exc}')
             return
-        self.limiter.request(self._now_s(), speed, rate)
+        self.limiter.request(now_s(self), speed, rate)
 
     def on_turret(self, msg: RosFloat64) -> None:
         """Store a validated turret rate request."""
@@ -107,11 +107,11 @@ class DriverNode(Node):
         except ValueError as exc:
             warn_throttled(self, f'{self.resolve_topic_name("turret/cmd_vel")}: dropped: {exc}')
             return
-        self.turret_cmd = (rate, self._now_s())
+        self.turret_cmd = (rate, now_s(self))
 
     def on_timer(self) -> None:
         """Publish the limited command."""
-        now = self._now_s()
+        now = now_s(self)
         timed_out = self.limiter.timed_out(now)
         if timed_out and not self._watchdog_on and self.limiter.speed_mps != 0.0:
             warn_throttled(self, f'{self.resolve_topic_name("cmd_vel")}: no command for '

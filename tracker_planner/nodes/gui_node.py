@@ -32,8 +32,8 @@ from rclpy.node import Node
 import shapely
 from shapely.geometry import Polygon
 from tracker_planner.colours import landmark_code
-from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, LATCHED_QOS,
-                                          spin_node, warn_throttled)
+from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, frame_ok,
+                                          LATCHED_QOS, now_s, spin_node, warn_throttled)
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 from tracker_planner.trial.view import covariance_ellipse_xy, triangles_xy, visible_region_xy
@@ -107,15 +107,9 @@ class GuiNode(Node):
         self.create_timer(period_s, self.publish)
 
     # ---------------------------------------------------------------- inputs
-    def _frame_ok(self, topic: str, frame_id: str) -> bool:
-        if frame_id.lstrip('/') != FRAME:
-            warn_throttled(self, f'{topic}: frame_id {frame_id!r} is not {FRAME!r}, dropped')
-            return False
-        return True
-
     def on_pose(self, msg: PoseWithCovarianceStamped) -> None:
         """Keep the observer's localised pose."""
-        if not self._frame_ok('/observer/pose', msg.header.frame_id):
+        if not frame_ok(self, '/observer/pose', msg.header.frame_id, FRAME):
             return
         pose = pose2d_from_ros(msg.pose.pose)
         if not all_finite(pose.x_m, pose.y_m, pose.yaw_rad) or \
@@ -126,7 +120,7 @@ class GuiNode(Node):
 
     def on_estimate(self, msg: Odometry) -> None:
         """Keep the target estimate and its x-y covariance."""
-        if not self._frame_ok('/target/estimate', msg.header.frame_id):
+        if not frame_ok(self, '/target/estimate', msg.header.frame_id, FRAME):
             return
         pose = pose2d_from_ros(msg.pose.pose)
         cov = np.array(covariance3_from_ros6(msg.pose.covariance))[:2, :2]
@@ -140,7 +134,7 @@ class GuiNode(Node):
 
     def on_plan(self, msg: Path) -> None:
         """Keep the planned path."""
-        if not self._frame_ok('/planner/plan', msg.header.frame_id):
+        if not frame_ok(self, '/planner/plan', msg.header.frame_id, FRAME):
             return
         xy = path_xy_from_ros(msg)
         if xy is None or (len(xy) and np.abs(xy).max() > MAX_COORD_M):
@@ -167,17 +161,17 @@ class GuiNode(Node):
                                    (0.0, 0.0, 0.0, 1.0), FRAME, stamp, z_m=1.3))
         return out
 
-    def _fresh(self, t_s: float, now_s: float) -> bool:
-        return now_s - t_s <= self.stale_s
+    def _fresh(self, t_s: float, now: float) -> bool:
+        return now - t_s <= self.stale_s
 
     def markers(self) -> list:
         """Return every marker of the current picture (static and dynamic)."""
-        now_s = self.get_clock().now().nanoseconds * 1e-9
-        stamp = time_to_ros(max(now_s, 0.0))
+        now = now_s(self)
+        stamp = time_to_ros(max(now, 0.0))
         sc = self.scenario
         out = list(self.static)
-        obs = self.observer if self.observer and self._fresh(self.observer[0], now_s) else None
-        tgt = self.target if self.target and self._fresh(self.target[0], now_s) else None
+        obs = self.observer if self.observer and self._fresh(self.observer[0], now) else None
+        tgt = self.target if self.target and self._fresh(self.target[0], now) else None
         if obs is not None:
             xy = np.array(obs[1:3])
             region = visible_region_xy(sc, xy)

@@ -1,5 +1,5 @@
 """
-localizer_node: landmark detector + EKF localizer of the observer (issue 5).
+localizer_node: landmark detector + EKF localizer of the observer.
 
 Subscribes /observer/odom (motion model), /observer/camera/image_raw and
 /observer/camera/scan (landmark posts by colour code, range from the scan) and
@@ -19,20 +19,16 @@ from msg_adapters.geometry import odometry_from_ros
 from msg_adapters.perception import pose_belief_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
 import numpy as np
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from sensor_msgs.msg import Image as RosImage
-from sensor_msgs.msg import LaserScan as RosLaserScan
-from tracker_planner.nodes.camera_input import CameraInput
-from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
-                                          spin_node, warn_throttled)
+from tracker_planner.nodes.common import (accept_calibration, all_finite, COMMAND_QOS,
+                                          declare, declare_config, frame_ok, now_s,
+                                          SENSOR_QOS, spin_node, subscribe_camera,
+                                          warn_throttled)
 from tracker_planner.perception.detection import detect
 from tracker_planner.perception.localizer import LandmarkLocalizer, LocalizerConfig, PoseBelief
-from tracker_planner.perception.pipeline import FramePairer, PerceptionMap
+from tracker_planner.perception.pipeline import PerceptionMap
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
-
-CALIBRATION_PARAMS = ('camera_yaw_offset_rad', 'range_scale')
 
 
 class LocalizerNode(Node):
@@ -50,40 +46,11 @@ class LocalizerNode(Node):
                  for k in ('x_m', 'y_m', 'yaw_rad')]
         sx = declare(self, 'initial_sigma_xy_m', 0.1, 'Initial position std (m).')
         syaw = declare(self, 'initial_sigma_yaw_rad', 0.05, 'Initial yaw std (rad).')
-        self.camera = CameraInput.declared(self, lambda m, k: warn_throttled(self, m, key=k))
         self.odom_frame = declare(self, 'odom_frame', 'observer/odom',
                                   'frame_id of /observer/odom.')
         self.max_image_age_s = declare(self, 'max_image_age_s', 0.8,
                                        'Images older than this (vs odometry) are dropped.')
-        d = LocalizerConfig()
-        cfg = LocalizerConfig(
-            bearing_sigma_rad=declare(self, 'bearing_sigma_rad', d.bearing_sigma_rad,
-                                      'Landmark bearing noise std (rad).'),
-            range_sigma_m=declare(self, 'range_sigma_m', d.range_sigma_m,
-                                  'Landmark range noise std, constant part (m).'),
-            range_sigma_frac=declare(self, 'range_sigma_frac', d.range_sigma_frac,
-                                     'Landmark range noise std, proportional part.'),
-            use_range=declare(self, 'use_range', d.use_range,
-                              'Use scan ranges to landmarks (else bearings only).'),
-            odom_trans_sigma_per_m=declare(self, 'odom_trans_sigma_per_m',
-                                           d.odom_trans_sigma_per_m,
-                                           'Odometry position noise per metre travelled.'),
-            odom_rot_sigma_per_rad=declare(self, 'odom_rot_sigma_per_rad',
-                                           d.odom_rot_sigma_per_rad,
-                                           'Odometry yaw noise per radian turned.'),
-            odom_rot_sigma_per_m=declare(self, 'odom_rot_sigma_per_m',
-                                         d.odom_rot_sigma_per_m,
-                                         'Odometry yaw noise per metre travelled (rad/m).'),
-            gate_chi2=declare(self, 'gate_chi2', d.gate_chi2,
-                              'Mahalanobis gate (chi-square) for landmark measurements.'),
-            recover_after_frames=declare(
-                self, 'recover_after_frames', d.recover_after_frames,
-                'Inflate the covariance after this many images whose landmarks mostly '
-                'fail the gate.'),
-            camera_yaw_offset_rad=declare(self, 'camera_yaw_offset_rad', 0.0,
-                                          'Camera yaw relative to base_link (calibration).'),
-            range_scale=declare(self, 'range_scale', 1.0,
-                                'Scan range scale bias (measured / true; calibration).'))
+        cfg = LocalizerConfig(**declare_config(self, LocalizerConfig))
         x0, y0, yaw0 = (s if math.isfinite(s) else d
                         for s, d in zip(start, self.map.start_xyyaw))
         initial = PoseBelief(0.0, (x0, y0, yaw0), ((sx ** 2, 0.0, 0.0), (0.0, sx ** 2, 0.0),
@@ -93,33 +60,19 @@ class LocalizerNode(Node):
         self.radii = self.map.radii_by_label()
         self.twist = (0.0, 0.0)
         self.have_odom = False
-        self.pairer = FramePairer()
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        accept_calibration(self, self._calibrate)
         self.pub = self.create_publisher(RosPoseWithCovarianceStamped, '/observer/pose',
                                          COMMAND_QOS)
         self.create_subscription(RosOdometry, '/observer/odom', self._on_odom, SENSOR_QOS)
-        self.create_subscription(RosImage, '/observer/camera/image_raw', self._on_image,
-                                 SENSOR_QOS)
-        self.create_subscription(RosLaserScan, '/observer/camera/scan', self._on_scan,
-                                 SENSOR_QOS)
+        # After the other inputs: the executor takes a stamp's odometry and pose first.
+        self.camera = subscribe_camera(self, self._process)
         self.create_timer(self.period_s, self._publish)
 
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        cfg = self.localizer.config
-        for p in params:
-            if p.name in CALIBRATION_PARAMS:
-                value = p.value
-                if not all_finite(value) or (p.name == 'range_scale' and value <= 0):
-                    return SetParametersResult(successful=False,
-                                               reason=f'{p.name} must be finite (and > 0)')
-                cfg = replace(cfg, **{p.name: float(value)})
-        self.localizer.config = cfg
-        return SetParametersResult(successful=True)
+    def _calibrate(self, changes: dict) -> None:
+        self.localizer.config = replace(self.localizer.config, **changes)
 
     def _on_odom(self, msg: RosOdometry) -> None:
-        if msg.header.frame_id != self.odom_frame:
-            warn_throttled(self, f'/observer/odom: frame_id {msg.header.frame_id!r}, '
-                           f'expected {self.odom_frame!r}; dropped')
+        if not frame_ok(self, '/observer/odom', msg.header.frame_id, self.odom_frame):
             return
         t, pose, twist = odometry_from_ros(msg)
         if self.camera.in_future(t, '/observer/odom'):
@@ -138,18 +91,6 @@ class LocalizerNode(Node):
         self.twist = (twist.v_mps, twist.omega_radps)
         self.have_odom = True
 
-    def _on_image(self, msg: RosImage) -> None:
-        checked = self.camera.image(msg)
-        if checked is not None:
-            for frame in self.pairer.add_image(*checked):
-                self._process(*frame)
-
-    def _on_scan(self, msg: RosLaserScan) -> None:
-        checked = self.camera.scan(msg)
-        if checked is not None:
-            for frame in self.pairer.add_scan(*checked):
-                self._process(*frame)
-
     def _process(self, t_s: float, image: np.ndarray, ranges) -> None:
         if self.have_odom and t_s < self.localizer.belief.t_s - self.max_image_age_s:
             warn_throttled(self, '/observer/camera/image_raw: stale stamp; dropped')
@@ -158,7 +99,7 @@ class LocalizerNode(Node):
         self.localizer.on_detections(t_s, detections)
 
     def _publish(self) -> None:
-        now = self.get_clock().now().nanoseconds * 1e-9
+        now = now_s(self)
         belief = self.localizer.extrapolated(now, *self.twist) if self.have_odom \
             else replace(self.localizer.belief, t_s=now)
         if not all_finite(*belief.mean) or not math.isfinite(float(np.trace(belief.cov_array()))):

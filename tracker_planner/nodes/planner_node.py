@@ -49,7 +49,8 @@ from rclpy.node import Node
 from std_msgs.msg import Bool as RosBool
 from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner.errors import InputError
-from tracker_planner.nodes.common import COMMAND_QOS, declare, spin_node, warn_throttled
+from tracker_planner.nodes.common import (COMMAND_QOS, declare, frame_ok, now_s, spin_node,
+                                          warn_throttled)
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 from tracker_planner.strategies import (geodesic, geometry, make_strategy, ObserverState,
@@ -207,7 +208,7 @@ class PlannerNode(Node):
     def _publish_startup(self) -> None:
         kernels = ('numba' if geometry.kernels() is not None else 'numpy') + ' + ' + \
             ('scipy' if geodesic.load_scipy_done() else 'python dijkstra')
-        self.pub_diag.publish(startup_status_to_ros(self.now_s(), self._ready, kernels))
+        self.pub_diag.publish(startup_status_to_ros(now_s(self), self._ready, kernels))
 
     def _load_kernels(self) -> None:
         # Their import holds the GIL for ~1 s, so a decision meanwhile waits: at start-up
@@ -230,19 +231,9 @@ class PlannerNode(Node):
         self.strategy.decide(ObserverState(obs), TargetBelief(sc.target.start or obs), 0.0)
         self.strategy.reset()
 
-    def now_s(self) -> float:
-        """Return the node clock (sim time under use_sim_time) in seconds."""
-        return self.get_clock().now().nanoseconds * 1e-9
-
-    def _frame_ok(self, topic: str, frame_id: str) -> bool:
-        if frame_id != self.frame_id:
-            warn_throttled(self, f'{topic}: dropped: frame_id {frame_id!r} != {self.frame_id}')
-            return False
-        return True
-
     def on_estimate(self, msg: RosOdometry) -> None:
         """Keep the latest valid target estimate."""
-        if not self._frame_ok('/target/estimate', msg.header.frame_id):
+        if not frame_ok(self, '/target/estimate', msg.header.frame_id, self.frame_id):
             return
         try:
             self.belief = belief_from_ros(msg)
@@ -251,7 +242,7 @@ class PlannerNode(Node):
 
     def on_pose(self, msg: RosPoseWithCovarianceStamped) -> None:
         """Keep the latest valid observer pose."""
-        if not self._frame_ok('/observer/pose', msg.header.frame_id):
+        if not frame_ok(self, '/observer/pose', msg.header.frame_id, self.frame_id):
             return
         try:
             self.observer = observer_from_ros(msg)
@@ -266,14 +257,14 @@ class PlannerNode(Node):
         # The tracker publishes /target/detected once per image, right after that image's
         # /target/estimate (its timer predictions in between carry no /target/detected):
         # event-driven, one decision per image, at most one per planning period.
-        now = self.now_s()
+        now = now_s(self)
         self.image_rx_s = now
         if now - self.decided_s >= self.period_s - 1e-6:
             self.decide(now)
 
     def on_timer(self) -> None:
         """Decide when no fresh estimate triggered a decision for a fallback period."""
-        now = self.now_s()
+        now = now_s(self)
         if min(now - self.decided_s, now - self.image_rx_s) >= self.fallback_s - 1e-6:
             self.decide(now)
 

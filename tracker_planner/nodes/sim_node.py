@@ -44,8 +44,8 @@ from sim_world.runner import Periodic
 from sim_world.world import ROBOTS, World, WorldConfig
 from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner.errors import ScenarioError
-from tracker_planner.nodes.common import (CLOCK_QOS, COMMAND_QOS, declare, SENSOR_QOS,
-                                          spin_node, warn_throttled)
+from tracker_planner.nodes.common import (CLOCK_QOS, COMMAND_QOS, declare, declare_config,
+                                          SENSOR_QOS, spin_node, warn_throttled)
 from tracker_planner.pose import Pose2D, Twist2D
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
@@ -60,7 +60,8 @@ def _bad_settings(rtf: float, tick_s: float, step_s: float, config: WorldConfig)
     cam = config.camera
     out = [f'{name} must be a finite number > 0, got {value}'
            for name, value in (('real_time_factor', rtf), ('tick_period_s', tick_s),
-                               ('step_period_s', step_s), ('range_scale', cam.range_scale))
+                               ('step_period_s', step_s), ('range_scale', cam.range_scale),
+                               ('substep_s', config.substep_s))
            if not (math.isfinite(value) and value > 0)]
     out += [f'{name} must be a finite number >= 0, got {value}'
             for name, value in (('pixel_noise_std', cam.pixel_noise_std),
@@ -119,32 +120,10 @@ class SimNode(Node):
             self, 'start_match_timeout_s', 5.0,
             'Wall seconds to wait, on unpausing, for every subscription in the graph on our '
             'topics to be matched by our publishers (then start anyway, with a warning).'))
-        camera = CameraConfig(
-            width=int(declare(self, 'image_width', 720, 'Panorama columns (360 deg).')),
-            height=int(declare(self, 'image_height', 32, 'Panorama rows.')),
-            pixel_noise_std=float(declare(self, 'pixel_noise_std', 2.0,
-                                          'Gaussian pixel noise std (0-255 units).')),
-            camera_yaw_offset_rad=float(declare(
-                self, 'camera_yaw_offset_rad', 0.0,
-                'True camera yaw relative to base_link (a calibration error).')),
-            frame_drop_rate=float(declare(self, 'frame_drop_rate', 0.0,
-                                          'Probability a camera frame is not published.')),
-            range_scale=float(declare(self, 'range_scale', 1.0,
-                                      'Scan range bias: measured = true * range_scale.')),
-            range_noise_std_m=float(declare(self, 'range_noise_std_m', 0.0,
-                                            'Gaussian scan range noise std (m).')))
-        config = WorldConfig(
-            odom_dist_noise_per_sqrt_m=float(declare(
-                self, 'odom_dist_noise_per_sqrt_m', 0.01,
-                'Odometry distance noise: std (m) after 1 m travelled.')),
-            odom_yaw_noise_per_sqrt_m=float(declare(
-                self, 'odom_yaw_noise_per_sqrt_m', 0.01,
-                'Odometry yaw noise: std (rad) after 1 m travelled.')),
-            odom_dist_scale_error=float(declare(self, 'odom_dist_scale_error', 0.0,
-                                                'Systematic odometry distance scale error.')),
-            odom_yaw_drift_radps=float(declare(self, 'odom_yaw_drift_radps', 0.0,
-                                               'Systematic odometry yaw drift (rad/s).')),
-            camera=camera)
+        camera = CameraConfig(**declare_config(
+            self, CameraConfig, skip=('min_range_m', 'max_range_m'),
+            names={'width': 'image_width', 'height': 'image_height'}))
+        config = WorldConfig(camera=camera, **declare_config(self, WorldConfig, skip=('camera',)))
         problems = _bad_settings(self.rtf, self.tick_s, self.step_s, config)
         if problems:
             message = 'sim_node: bad parameters: ' + '; '.join(problems)

@@ -18,8 +18,8 @@ from rclpy.node import Node
 from sim_world.behaviours import make_behaviour
 from sim_world.world import RobotState
 from tracker_planner.errors import ScenarioError
-from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
-                                          spin_node, warn_throttled)
+from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, frame_ok, now_s,
+                                          SENSOR_QOS, spin_node, warn_throttled)
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import EvasiveMotion, load_scenario, TeleopMotion
 
@@ -73,8 +73,7 @@ class TargetNode(Node):
     def on_truth(self, robot: str, msg: RosOdometry) -> None:
         """Keep the latest valid ground truth of a robot."""
         topic = f'/{robot}/ground_truth'
-        if msg.header.frame_id != 'map':
-            warn_throttled(self, f'{topic}: dropped: frame_id {msg.header.frame_id!r} != map')
+        if not frame_ok(self, topic, msg.header.frame_id, 'map'):
             return
         t, pose, twist = odometry_from_ros(msg)
         if not all_finite(t, pose.x_m, pose.y_m, pose.yaw_rad, twist.v_mps, twist.omega_radps) \
@@ -85,10 +84,7 @@ class TargetNode(Node):
                                            speed_mps=twist.v_mps,
                                            steer_rate_radps=twist.omega_radps,
                                            steer_rad=pose.yaw_rad))
-        self.received_s[robot] = self._now_s()
-
-    def _now_s(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        self.received_s[robot] = now_s(self)
 
     def on_timer(self) -> None:
         """Run the behaviour on the latest ground truth and publish its command."""
@@ -96,7 +92,7 @@ class TargetNode(Node):
         if 'target' not in self.truth or (needs_observer and 'observer' not in self.truth):
             return
         t, target = self.truth['target']
-        age = self._now_s() - self.received_s['target']
+        age = now_s(self) - self.received_s['target']
         if age > self.stale_s:
             warn_throttled(self, f'/target/ground_truth: none for {age:.2f} s; stopping')
             self.pub.publish(drive_command_to_ros(0.0, 0.0))

@@ -1,5 +1,5 @@
 """
-tracker_node: the visual target tracker (issue 5).
+tracker_node: the visual target tracker.
 
 Segments the target colour in /observer/camera/image_raw, takes its range from
 /observer/camera/scan (or from its apparent width), transforms it into map with
@@ -22,21 +22,16 @@ from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovariance
 from msg_adapters.perception import detected_to_ros, pose_belief_from_ros, track_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
 import numpy as np
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from sensor_msgs.msg import Image as RosImage
-from sensor_msgs.msg import LaserScan as RosLaserScan
 from std_msgs.msg import Bool as RosBool
-from tracker_planner.nodes.camera_input import CameraInput
-from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
-                                          spin_node, warn_throttled)
+from tracker_planner.nodes.common import (accept_calibration, COMMAND_QOS, declare,
+                                          declare_config, frame_ok, now_s, spin_node,
+                                          subscribe_camera, warn_throttled)
 from tracker_planner.perception.detection import detect
-from tracker_planner.perception.pipeline import FramePairer, PerceptionMap
+from tracker_planner.perception.pipeline import PerceptionMap
 from tracker_planner.perception.target_tracker import TargetTracker, TrackerConfig
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
-
-CALIBRATION_PARAMS = ('camera_yaw_offset_rad', 'range_scale')
 
 
 class TrackerNode(Node):
@@ -50,64 +45,30 @@ class TrackerNode(Node):
         self.period_s = declare(self, 'publish_period_s', 0.05,
                                 'Period of the predicted /target/estimate when no image was '
                                 'processed for as long (s).')
-        self.camera = CameraInput.declared(self, lambda m, k: warn_throttled(self, m, key=k))
         self.max_pose_age_s = declare(self, 'max_pose_age_s', 0.5,
                                       'Largest |image stamp - pose stamp| accepted (s).')
-        d = TrackerConfig()
-        radius = declare(self, 'target_radius_m', 0.0,
-                         'Target radius (m); 0 takes the scenario value.')
-        cfg = TrackerConfig(
-            accel_sigma_mps2=declare(self, 'accel_sigma_mps2', d.accel_sigma_mps2,
-                                     'White-acceleration std of the CV model (m/s^2).'),
-            bearing_sigma_rad=declare(self, 'bearing_sigma_rad', d.bearing_sigma_rad,
-                                      'Target bearing noise std (rad).'),
-            range_sigma_m=declare(self, 'range_sigma_m', d.range_sigma_m,
-                                  'Target scan range noise std, constant part (m).'),
-            range_sigma_frac=declare(self, 'range_sigma_frac', d.range_sigma_frac,
-                                     'Target scan range noise std, proportional part.'),
-            gate_chi2=declare(self, 'gate_chi2', d.gate_chi2,
-                              'Mahalanobis gate (chi-square, 2 dof).'),
-            reinit_after_rejects=declare(self, 'reinit_after_rejects', d.reinit_after_rejects,
-                                         'Restart the track after this many rejections.'),
-            reacquire_after_misses=declare(
-                self, 'reacquire_after_misses', d.reacquire_after_misses,
-                'After this many images without the target, a rejected detection restarts '
-                'the track at once.'),
-            target_radius_m=radius if radius > 0 else self.map.target_radius_m,
-            camera_yaw_offset_rad=declare(self, 'camera_yaw_offset_rad', 0.0,
-                                          'Camera yaw relative to base_link (calibration).'),
-            range_scale=declare(self, 'range_scale', 1.0,
-                                'Scan range scale bias (measured / true; calibration).'))
+        cfg = TrackerConfig(**declare_config(
+            self, TrackerConfig, defaults={'target_radius_m': 0.0},
+            descriptions={'target_radius_m': 'Target radius (m); 0 takes the scenario value.'}))
+        if cfg.target_radius_m <= 0:
+            cfg = replace(cfg, target_radius_m=self.map.target_radius_m)
         self.tracker = TargetTracker(cfg)
         self.radii = self.map.radii_by_label()
         self.poses: deque = deque(maxlen=200)
-        self.pairer = FramePairer()
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        accept_calibration(self, self._calibrate)
         self.pub_estimate = self.create_publisher(RosOdometry, '/target/estimate', COMMAND_QOS)
         self.pub_detected = self.create_publisher(RosBool, '/target/detected', COMMAND_QOS)
         self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose',
                                  self._on_pose, COMMAND_QOS)
-        self.create_subscription(RosImage, '/observer/camera/image_raw', self._on_image,
-                                 SENSOR_QOS)
-        self.create_subscription(RosLaserScan, '/observer/camera/scan', self._on_scan,
-                                 SENSOR_QOS)
+        # After the other inputs: the executor takes a stamp's odometry and pose first.
+        self.camera = subscribe_camera(self, self._process)
         self.create_timer(self.period_s, self._publish_prediction)
 
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        cfg = self.tracker.config
-        for p in params:
-            if p.name in CALIBRATION_PARAMS:
-                if not all_finite(p.value) or (p.name == 'range_scale' and p.value <= 0):
-                    return SetParametersResult(successful=False,
-                                               reason=f'{p.name} must be finite (and > 0)')
-                cfg = replace(cfg, **{p.name: float(p.value)})
-        self.tracker.config = cfg
-        return SetParametersResult(successful=True)
+    def _calibrate(self, changes: dict) -> None:
+        self.tracker.config = replace(self.tracker.config, **changes)
 
     def _on_pose(self, msg: RosPoseWithCovarianceStamped) -> None:
-        if msg.header.frame_id != 'map':
-            warn_throttled(self, f'/observer/pose: frame_id {msg.header.frame_id!r}, '
-                           'expected map; dropped')
+        if not frame_ok(self, '/observer/pose', msg.header.frame_id, 'map'):
             return
         try:
             belief = pose_belief_from_ros(msg)
@@ -116,18 +77,6 @@ class TrackerNode(Node):
             return
         if not self.camera.in_future(belief.t_s, '/observer/pose'):
             self.poses.append(belief)
-
-    def _on_image(self, msg: RosImage) -> None:
-        checked = self.camera.image(msg)
-        if checked is not None:
-            for frame in self.pairer.add_image(*checked):
-                self._process(*frame)
-
-    def _on_scan(self, msg: RosLaserScan) -> None:
-        checked = self.camera.scan(msg)
-        if checked is not None:
-            for frame in self.pairer.add_scan(*checked):
-                self._process(*frame)
 
     def _process(self, t_s: float, image: np.ndarray, ranges) -> None:
         if not self.poses:
@@ -150,7 +99,7 @@ class TrackerNode(Node):
         self.pub_detected.publish(detected_to_ros(state is not None and state.detected))
 
     def _publish_prediction(self) -> None:
-        now = self.get_clock().now().nanoseconds * 1e-9
+        now = now_s(self)
         last = self.tracker.state
         if last is None or now - last.t_s < self.period_s - 1e-9:
             return  # images keep the estimate fresh: no prediction in between

@@ -18,6 +18,7 @@ from typing import Optional, Sequence
 import numpy as np
 from tracker_planner.perception.detection import Detection
 from tracker_planner.pose import Pose2D, wrap_angle
+from tracker_planner.settings import setting
 
 
 @dataclass(frozen=True)
@@ -35,23 +36,29 @@ class LocalizerConfig:
     ``recover_sigma_*`` and the image is used again.
     """
 
-    bearing_sigma_rad: float = 0.006
-    range_sigma_m: float = 0.05
-    range_sigma_frac: float = 0.02
-    use_range: bool = True
-    odom_trans_sigma_per_m: float = 0.05
-    odom_trans_sigma_per_rad: float = 0.01
-    odom_rot_sigma_per_rad: float = 0.05
-    odom_rot_sigma_per_m: float = 0.03
-    floor_sigma_per_s: float = 0.002
-    gate_chi2: float = 13.8
-    camera_yaw_offset_rad: float = 0.0
-    range_scale: float = 1.0
-    history_s: float = 1.0
-    max_odom_step_m: float = 1.0
-    recover_after_frames: int = 3
-    recover_sigma_xy_m: float = 0.2
-    recover_sigma_yaw_rad: float = 0.05
+    bearing_sigma_rad: float = setting(0.006, 'Landmark bearing noise std (rad).')
+    range_sigma_m: float = setting(0.05, 'Landmark range noise std, constant part (m).')
+    range_sigma_frac: float = setting(0.02, 'Landmark range noise std, proportional part.')
+    use_range: bool = setting(True, 'Use scan ranges to landmarks (else bearings only).')
+    odom_trans_sigma_per_m: float = setting(0.05, 'Odometry position noise per metre travelled.')
+    odom_trans_sigma_per_rad: float = setting(
+        0.01, 'Odometry position noise per radian turned (m/rad).')
+    odom_rot_sigma_per_rad: float = setting(0.05, 'Odometry yaw noise per radian turned.')
+    odom_rot_sigma_per_m: float = setting(0.03, 'Odometry yaw noise per metre travelled (rad/m).')
+    floor_sigma_per_s: float = setting(
+        0.002, 'Process noise floor: std per square-root second (m and rad).')
+    gate_chi2: float = setting(13.8, 'Mahalanobis gate (chi-square) for landmark measurements.')
+    camera_yaw_offset_rad: float = setting(0.0, 'Camera yaw relative to base_link (calibration).')
+    range_scale: float = setting(1.0, 'Scan range scale bias (measured / true; calibration).')
+    history_s: float = setting(1.0, 'Odometry history kept to place an image at its stamp (s).')
+    max_odom_step_m: float = setting(
+        1.0, 'An odometry step longer than this (m) is a reset: the new reference.')
+    recover_after_frames: int = setting(
+        3, 'Inflate the covariance after this many images whose landmarks mostly fail the gate.')
+    recover_sigma_xy_m: float = setting(
+        0.2, 'Position std added when the covariance is inflated (m).')
+    recover_sigma_yaw_rad: float = setting(
+        0.05, 'Yaw std added when the covariance is inflated (rad).')
 
 
 @dataclass(frozen=True)

@@ -20,24 +20,28 @@ from typing import Optional
 
 import numpy as np
 from tracker_planner.perception.detection import Detection, range_from_width, TARGET
+from tracker_planner.settings import setting
 
 
 @dataclass(frozen=True)
 class TrackerConfig:
     """Noise model (white acceleration), sensor noise and gates of the tracker."""
 
-    accel_sigma_mps2: float = 1.0
-    bearing_sigma_rad: float = 0.006
-    range_sigma_m: float = 0.04
-    range_sigma_frac: float = 0.01
-    width_range_sigma_frac: float = 0.1
-    init_speed_sigma_mps: float = 0.5
-    gate_chi2: float = 13.8
-    reinit_after_rejects: int = 3
-    reacquire_after_misses: int = 2
-    target_radius_m: float = 0.25
-    camera_yaw_offset_rad: float = 0.0
-    range_scale: float = 1.0
+    accel_sigma_mps2: float = setting(1.0, 'White-acceleration std of the CV model (m/s^2).')
+    bearing_sigma_rad: float = setting(0.006, 'Target bearing noise std (rad).')
+    range_sigma_m: float = setting(0.04, 'Target scan range noise std, constant part (m).')
+    range_sigma_frac: float = setting(0.01, 'Target scan range noise std, proportional part.')
+    width_range_sigma_frac: float = setting(
+        0.1, 'Std of a range from the apparent width, per metre of range.')
+    init_speed_sigma_mps: float = setting(0.5, 'Speed std of a new track (m/s).')
+    gate_chi2: float = setting(13.8, 'Mahalanobis gate (chi-square, 2 dof).')
+    reinit_after_rejects: int = setting(3, 'Restart the track after this many rejections.')
+    reacquire_after_misses: int = setting(
+        2, 'After this many images without the target, a rejected detection restarts the track at '
+        'once.')
+    target_radius_m: float = setting(0.25, 'Target radius (m).')
+    camera_yaw_offset_rad: float = setting(0.0, 'Camera yaw relative to base_link (calibration).')
+    range_scale: float = setting(1.0, 'Scan range scale bias (measured / true; calibration).')
 
 
 @dataclass(frozen=True)

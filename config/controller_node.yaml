@@ -8,6 +8,10 @@ controller_node:
     stale_after_s: 1.5
     clearance_m: 0.02
     heading_gain: 3.0
+    goal_tolerance_m: 0.03        # a goal this close is reached
+    arrive_s: 0.0                 # slow down to reach the goal in this time; 0 = scenario stage_period
+    lookahead_s: 0.4              # keep-clear check of the straight move over this time
+    reverse_hysteresis_rad: 0.2
     allow_reverse: true
     pose_timeout_s: 1.0
     frame_id: map

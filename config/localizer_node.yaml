@@ -19,9 +19,15 @@ localizer_node:
     range_sigma_frac: 0.02
     use_range: true
     odom_trans_sigma_per_m: 0.05
+    odom_trans_sigma_per_rad: 0.01
     odom_rot_sigma_per_rad: 0.05
     odom_rot_sigma_per_m: 0.03
+    floor_sigma_per_s: 0.002
     gate_chi2: 13.8
     recover_after_frames: 3
+    recover_sigma_xy_m: 0.2
+    recover_sigma_yaw_rad: 0.05
+    history_s: 1.0
+    max_odom_step_m: 1.0        # a longer odometry step is a reset (new reference)
     camera_yaw_offset_rad: 0.0
     range_scale: 1.0

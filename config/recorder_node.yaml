@@ -7,3 +7,5 @@ recorder_node:
     split_period_s: 0.25       # a complete MCAP file every 0.25 s (own thread): a kill loses < 1 s
     discovery_period_s: 0.25
     stamp_source: publish      # bag time = publisher's send time; receive | sim also possible
+    scenario_file: ''           # scenario YAML stored in the bag metadata (run_trial sets it)
+    strategy: ''                # strategy name stored in the bag metadata (run_trial sets it)

@@ -1,4 +1,4 @@
-# sim_node: the simulated world (issue 4). It is the source of /clock and never uses sim time.
+# sim_node: the simulated world. It is the source of /clock and never uses sim time.
 sim_node:
   ros__parameters:
     scenario: default            # path or name under config/scenarios/
@@ -11,6 +11,8 @@ sim_node:
     ground_truth_period_s: 0.02  # /observer/ground_truth, /target/ground_truth at 50 Hz
     camera_period_s: 0.1         # image_raw + scan at 10 Hz
     cmd_timeout_s: 1.0           # stop a robot whose drive/cmd_vel went silent (sim s)
+    start_paused: false          # run_trial starts paused, unpauses once the recorder listens
+    start_match_timeout_s: 5.0
     image_width: 720
     image_height: 32
     pixel_noise_std: 2.0
@@ -18,7 +20,14 @@ sim_node:
     frame_drop_rate: 0.0
     range_scale: 1.0             # scan range bias for calibration to find
     range_noise_std_m: 0.0
+    shading_range_m: 15.0        # wall shading range when the sensor range is infinite
     odom_dist_noise_per_sqrt_m: 0.01
     odom_yaw_noise_per_sqrt_m: 0.01
     odom_dist_scale_error: 0.0
     odom_yaw_drift_radps: 0.0
+    substep_s: 0.02              # longest physics substep
+    default_max_accel_mps2: 1.0  # limits of a robot whose scenario gives none
+    default_max_decel_mps2: 4.0  # every robot brakes at least this hard
+    default_max_turn_rate_radps: 2.0
+    solver_iterations: 10        # pymunk
+    collision_slop_m: 0.001      # pymunk

@@ -1,7 +1,6 @@
-# target_node: drives the target by the scenario's target.motion (issue 4).
+# target_node: drives the target by the scenario's target.motion.
 target_node:
   ros__parameters:
-    use_sim_time: true
     scenario: default
     seed: 0
     control_period_s: 0.1

@@ -13,6 +13,8 @@ tracker_node:
     bearing_sigma_rad: 0.006
     range_sigma_m: 0.04
     range_sigma_frac: 0.01
+    width_range_sigma_frac: 0.1
+    init_speed_sigma_mps: 0.5
     gate_chi2: 13.8
     reinit_after_rejects: 3
     reacquire_after_misses: 2

@@ -132,8 +132,9 @@ class PlannerNode(Node):
                                 'Action duration (s); 0 = the scenario stage period.'))
         vt = float(declare(self, 'target_speed_mps', 0.0,
                            'Target speed bound ||v_t|| (m/s); 0 = the scenario target max.'))
-        period = float(declare(self, 'planning_period_s', 0.0,
-                               'Least time between decisions (s); 0 = the stage period.'))
+        period = float(declare(self, 'planning_period_s', 0.05,
+                               'Least time between decisions (s); each new camera image '
+                               'triggers one; 0 = the scenario stage period.'))
         fallback = float(declare(self, 'fallback_period_s', 0.0,
                                  'Decide on this timer when no fresh estimate came for as long '
                                  '(s); 0 = the scenario stage period.'))

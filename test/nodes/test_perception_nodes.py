@@ -161,7 +161,7 @@ def test_bad_data_is_dropped_with_a_warning(nodes, monkeypatch):
         _spin_for(ex, 0.05)
         text = ' | '.join(m for _, m in warnings)
         return all(s in text for s in ('empty image', 'bgr8', 'size 100 x 10', 'wrong_frame',
-                                       'non-finite', '/observer/pose: non-finite',
+                                       'non-finite', '/observer/pose: dropped: non-finite',
                                        "frame_id 'odom'", '100 beams',
                                        'ahead of the clock'))
     assert _spin_until(ex, all_warned), warnings

@@ -27,15 +27,13 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters as RosSetParameters
 from rclpy.node import Node
 from tracker_planner.nodes.common import (all_finite, CALIBRATION_PARAMS, COMMAND_QOS, declare,
-                                          now_s, SENSOR_QOS, spin_node, subscribe_camera,
-                                          warn_throttled)
+                                          declare_scenario, now_s, SENSOR_QOS, spin_node,
+                                          subscribe_camera, warn_throttled)
 from tracker_planner.perception.calibration import (calibrate, CalibrationResult,
                                                     CalibrationSample, params_yaml)
 from tracker_planner.perception.detection import detect
 from tracker_planner.perception.localizer import compose, relative
 from tracker_planner.perception.pipeline import PerceptionMap
-from tracker_planner.resources import resolve_scenario
-from tracker_planner.scenario import load_scenario
 
 
 def _double(name: str, value: float) -> RosParameter:
@@ -48,9 +46,8 @@ class CalibrationNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('calibration_node', **node_kwargs)
-        scenario = load_scenario(resolve_scenario(declare(
-            self, 'scenario', 'default', 'Scenario name or path (landmarks, start pose, map).')))
-        self.map = PerceptionMap.from_scenario(scenario)
+        self.map = PerceptionMap.from_scenario(
+            declare_scenario(self, 'landmarks, start pose, map'))
         self.spin = declare(self, 'spin', True,
                             'Spin on the spot at start-up (commands /observer/cmd_vel).')
         self.spin_rate = declare(self, 'spin_rate_radps', 0.8, 'Spin rate (rad/s).')

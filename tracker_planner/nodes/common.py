@@ -31,7 +31,10 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data,
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image as RosImage
 from sensor_msgs.msg import LaserScan as RosLaserScan
+from tracker_planner.errors import ScenarioError
 from tracker_planner.perception.pipeline import FramePairer
+from tracker_planner.resources import resolve_scenario
+from tracker_planner.scenario import load_scenario, Scenario
 from tracker_planner.settings import description, setting
 
 #: Sensors (camera, scan, odometry, ground truth): best effort, keep last 5.
@@ -100,6 +103,23 @@ def declare_config(node: Node, cls: type, *, prefix: str = '', skip: Iterable[st
     return values
 
 
+def declare_scenario(node: Node, use: str) -> Scenario:
+    """
+    Declare the ``scenario`` parameter and return the scenario it names.
+
+    ``use`` says what the node takes from it (shown in the description). A
+    scenario that does not load is logged as an error (naming the file and the
+    problem) and its ScenarioError raised.
+    """
+    name = declare(node, 'scenario', 'default',
+                   f'Scenario file path or name under config/scenarios/ ({use}).')
+    try:
+        return load_scenario(resolve_scenario(str(name)))
+    except ScenarioError as exc:
+        node.get_logger().error(str(exc))
+        raise
+
+
 def now_s(node: Node) -> float:
     """Return the node clock in seconds (sim time under use_sim_time)."""
     return node.get_clock().now().nanoseconds * 1e-9
@@ -145,6 +165,24 @@ def all_finite(*values: float) -> bool:
         return all(math.isfinite(v) for v in values)
     except TypeError:
         return False
+
+
+def decode(node: Node, topic: str, msg: Any, from_ros: Callable[..., Any],
+           frame: Optional[str] = None, *args: Any) -> Any:
+    """
+    Return ``from_ros(msg, *args)``, or None when the message is dropped.
+
+    Dropped, with a throttled warning naming the topic and the problem: a
+    ``header.frame_id`` other than ``frame`` (when given), and whatever the
+    adapter refuses (its ValueError).
+    """
+    if frame is not None and not frame_ok(node, topic, msg.header.frame_id, frame):
+        return None
+    try:
+        return from_ros(msg, *args)
+    except ValueError as exc:
+        warn_throttled(node, f'{topic}: dropped: {exc}', key=(topic, 'decode'))
+        return None
 
 
 IMAGE_TOPIC = '/observer/camera/image_raw'
@@ -194,13 +232,8 @@ class CameraInput:
     def image(self, msg: RosImage) -> Optional[Stamped]:
         """Return (stamp s, H x W x 3 uint8 image), or None when the message is dropped."""
         cfg = self.settings
-        if not frame_ok(self.node, IMAGE_TOPIC, msg.header.frame_id, cfg.camera_frame):
-            return None
-        try:
-            image = image_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self.node, f'{IMAGE_TOPIC}: dropped: {exc}',
-                           key=(IMAGE_TOPIC, 'decode'))
+        image = decode(self.node, IMAGE_TOPIC, msg, image_from_ros, cfg.camera_frame)
+        if image is None:
             return None
         if image.shape[:2] != (cfg.image_height, cfg.image_width):
             warn_throttled(self.node, f'{IMAGE_TOPIC}: dropped: size {image.shape[1]} x '
@@ -215,12 +248,9 @@ class CameraInput:
     def scan(self, msg: RosLaserScan) -> Optional[Stamped]:
         """Return (stamp s, W ranges in image-column order), or None when dropped."""
         cfg = self.settings
-        if not frame_ok(self.node, SCAN_TOPIC, msg.header.frame_id, cfg.camera_frame):
-            return None
-        try:
-            ranges = scan_from_ros(msg, cfg.image_width)
-        except ValueError as exc:
-            warn_throttled(self.node, f'{SCAN_TOPIC}: dropped: {exc}', key=(SCAN_TOPIC, 'decode'))
+        ranges = decode(self.node, SCAN_TOPIC, msg, scan_from_ros, cfg.camera_frame,
+                        cfg.image_width)
+        if ranges is None:
             return None
         t_s = time_from_ros(msg.header.stamp)
         if self.in_future(t_s, SCAN_TOPIC):

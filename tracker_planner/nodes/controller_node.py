@@ -37,10 +37,8 @@ from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner import control
 from tracker_planner.control import ControlConfig, DriveState, follow_goal, turret_rate
 from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, declare_config,
-                                          frame_ok, now_s, SENSOR_QOS, spin_node,
+                                          declare_scenario, decode, now_s, SENSOR_QOS, spin_node,
                                           warn_throttled)
-from tracker_planner.resources import resolve_scenario
-from tracker_planner.scenario import load_scenario
 
 #: Turret command topic (cone sensors only).
 TURRET_TOPIC = '/observer/turret/cmd_vel'
@@ -51,8 +49,6 @@ class ControllerNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('controller_node', **node_kwargs)
-        scenario = str(declare(self, 'scenario', 'default',
-                               'Scenario file path or name under config/scenarios/.'))
         self.period_s = float(declare(self, 'control_period_s', 0.1,
                                       'Period of /observer/cmd_vel (s).'))
         # These default to 0, which takes the scenario's value; the radius is the robot's.
@@ -72,7 +68,7 @@ class ControllerNode(Node):
             self, 'estimate_timeout_s', 1.0,
             'Hold the turret when the target estimate is older than this (s).'))
         self.frame_id = str(declare(self, 'frame_id', 'map', 'Frame of goals and poses.'))
-        self.scenario = load_scenario(resolve_scenario(scenario))
+        self.scenario = declare_scenario(self, 'observer limits, obstacles, sensor')
         self.cfg = ControlConfig.for_scenario(self.scenario, **overrides)
         self._warm_up()
         self.pub = self.create_publisher(RosTwist, '/observer/cmd_vel', COMMAND_QOS)
@@ -114,36 +110,27 @@ class ControllerNode(Node):
 
     def on_goal(self, msg: RosPoseStamped) -> None:
         """Keep the latest valid goal and when it arrived."""
-        if not frame_ok(self, '/planner/goal', msg.header.frame_id, self.frame_id):
+        goal = decode(self, '/planner/goal', msg, goal_from_ros, self.frame_id)
+        if goal is None:
             return
-        try:
-            _, self.goal, _ = goal_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/planner/goal: dropped: {exc}')
-            return
+        _, self.goal, _ = goal
         self.goal_rx_s = now_s(self)
         # Event-driven: publish the command for the new goal now, not at the next tick.
         self.on_timer()
 
     def on_pose(self, msg: RosPoseWithCovarianceStamped) -> None:
         """Keep the latest valid observer pose."""
-        if not frame_ok(self, '/observer/pose', msg.header.frame_id, self.frame_id):
+        pose = decode(self, '/observer/pose', msg, observer_from_ros, self.frame_id)
+        if pose is None:
             return
-        try:
-            self.pose = observer_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/observer/pose: dropped: {exc}')
-            return
+        self.pose = pose
         self.pose_rx_s = now_s(self)
 
     def on_estimate(self, msg: RosOdometry) -> None:
         """Keep the latest valid target estimate (cone sensors: the turret's aim)."""
-        if not frame_ok(self, '/target/estimate', msg.header.frame_id, self.frame_id):
-            return
-        try:
-            self.belief = belief_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/target/estimate: dropped: {exc}')
+        belief = decode(self, '/target/estimate', msg, belief_from_ros, self.frame_id)
+        if belief is not None:
+            self.belief = belief
 
     def on_odom(self, msg: RosOdometry) -> None:
         """Keep the measured drive speed and base_link (turret) yaw rate."""

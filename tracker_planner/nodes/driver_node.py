@@ -27,11 +27,8 @@ from msg_adapters.sim import (drive_command_from_ros, drive_command_to_ros,
 from rclpy.node import Node
 from sim_world.driver import DriveLimiter, DriveLimits
 from std_msgs.msg import Float64 as RosFloat64
-from tracker_planner.errors import ScenarioError
-from tracker_planner.nodes.common import (COMMAND_QOS, declare, declare_config, now_s,
-                                          spin_node, warn_throttled)
-from tracker_planner.resources import resolve_scenario
-from tracker_planner.scenario import load_scenario
+from tracker_planner.nodes.common import (COMMAND_QOS, declare, declare_config, declare_scenario,
+                                          decode, now_s, spin_node, warn_throttled)
 
 
 class DriverNode(Node):
@@ -43,8 +40,7 @@ class DriverNode(Node):
                         'Robot whose scenario limits apply (observer|target); '
                         'empty = the namespace.')
         robot = robot or self.get_namespace().strip('/').split('/')[-1] or 'observer'
-        scenario_name = declare(self, 'scenario', 'default',
-                                'Scenario file path or name; gives the default limits.')
+        scen = declare_scenario(self, 'the default limits')
         # The limits default to 0, which takes the scenario robot's.
         from_scenario = {
             'max_speed_mps': 'Speed limit (m/s); <= 0 = the scenario robot max_speed.',
@@ -63,16 +59,10 @@ class DriverNode(Node):
         self.max_turret_rate = float(declare(
             self, 'max_turret_rate_radps', 3.0, 'Turret rate limit of drive/turret/cmd_vel '
             '(rad/s).'))
-        if max_speed <= 0 or max_accel <= 0 or max_rate <= 0:
-            try:
-                scen = load_scenario(resolve_scenario(str(scenario_name)))
-            except ScenarioError as exc:
-                self.get_logger().error(str(exc))
-                raise
-            spec = scen.target if robot == 'target' else scen.observer
-            max_speed = max_speed if max_speed > 0 else spec.max_speed
-            max_accel = max_accel if max_accel > 0 else spec.max_accel
-            max_rate = max_rate if max_rate > 0 else spec.max_turn_rate
+        spec = scen.target if robot == 'target' else scen.observer
+        max_speed = max_speed if max_speed > 0 else spec.max_speed
+        max_accel = max_accel if max_accel > 0 else spec.max_accel
+        max_rate = max_rate if max_rate > 0 else spec.max_turn_rate
         if not (math.isfinite(timeout) and timeout > 0 and decel > 0):
             message = (f'driver_node: cmd_timeout_s ({timeout}) and watchdog_decel_mps2 '
                        f'({decel}) must be > 0')
@@ -93,21 +83,16 @@ class DriverNode(Node):
 
     def on_cmd(self, msg: RosTwist) -> None:
         """Store a validated cmd_vel request."""
-        try:
-            speed, rate = drive_command_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'{self.resolve_topic_name("cmd_vel")}: dropped: {exc}')
-            return
-        self.limiter.request(now_s(self), speed, rate)
+        command = decode(self, self.resolve_topic_name('cmd_vel'), msg, drive_command_from_ros)
+        if command is not None:
+            self.limiter.request(now_s(self), *command)
 
     def on_turret(self, msg: RosFloat64) -> None:
         """Store a validated turret rate request."""
-        try:
-            rate = turret_command_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'{self.resolve_topic_name("turret/cmd_vel")}: dropped: {exc}')
-            return
-        self.turret_cmd = (rate, now_s(self))
+        rate = decode(self, self.resolve_topic_name('turret/cmd_vel'), msg,
+                      turret_command_from_ros)
+        if rate is not None:
+            self.turret_cmd = (rate, now_s(self))
 
     def on_timer(self) -> None:
         """Publish the limited command."""

@@ -32,10 +32,8 @@ from rclpy.node import Node
 import shapely
 from shapely.geometry import Polygon
 from tracker_planner.colours import landmark_code
-from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, frame_ok,
-                                          LATCHED_QOS, now_s, spin_node, warn_throttled)
-from tracker_planner.resources import resolve_scenario
-from tracker_planner.scenario import load_scenario
+from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, declare_scenario,
+                                          frame_ok, LATCHED_QOS, now_s, spin_node, warn_throttled)
 from tracker_planner.trial.view import covariance_ellipse_xy, triangles_xy, visible_region_xy
 from tracker_planner.visibility import visible_mask
 from visualization_msgs.msg import MarkerArray
@@ -86,12 +84,11 @@ class GuiNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('gui_node', **node_kwargs)
-        scenario = declare(self, 'scenario', 'default', 'Scenario name or YAML file to draw.')
         period_s = float(declare(self, 'publish_period_s', 0.2,
                                  'How often the markers are republished (s).'))
         self.stale_s = float(declare(self, 'stale_after_s', 2.0,
                                      'Inputs older than this (s, node clock) are not drawn.'))
-        self.scenario = load_scenario(resolve_scenario(scenario))
+        self.scenario = declare_scenario(self, 'what is drawn')
         sensor, ws = self.scenario.sensor, self.scenario.workspace
         self.cone = sensor.fov < 2 * math.pi - 1e-9
         self.cone_range_m = min(sensor.max_range, math.hypot(ws.width, ws.height))

@@ -20,15 +20,12 @@ from msg_adapters.perception import pose_belief_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
 import numpy as np
 from rclpy.node import Node
-from tracker_planner.nodes.common import (accept_calibration, all_finite, COMMAND_QOS,
-                                          declare, declare_config, frame_ok, now_s,
-                                          SENSOR_QOS, spin_node, subscribe_camera,
-                                          warn_throttled)
+from tracker_planner.nodes.common import (accept_calibration, all_finite, COMMAND_QOS, declare,
+                                          declare_config, declare_scenario, frame_ok, now_s,
+                                          SENSOR_QOS, spin_node, subscribe_camera, warn_throttled)
 from tracker_planner.perception.detection import detect
 from tracker_planner.perception.localizer import LandmarkLocalizer, LocalizerConfig, PoseBelief
 from tracker_planner.perception.pipeline import PerceptionMap
-from tracker_planner.resources import resolve_scenario
-from tracker_planner.scenario import load_scenario
 
 
 class LocalizerNode(Node):
@@ -36,9 +33,7 @@ class LocalizerNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('localizer_node', **node_kwargs)
-        scenario = load_scenario(resolve_scenario(declare(
-            self, 'scenario', 'default', 'Scenario name or path (landmarks, start pose).')))
-        self.map = PerceptionMap.from_scenario(scenario)
+        self.map = PerceptionMap.from_scenario(declare_scenario(self, 'landmarks, start pose'))
         self.period_s = declare(self, 'publish_period_s', 0.025,
                                 'Period of /observer/pose (s); >= 20 Hz needs <= 0.05.')
         start = [declare(self, f'initial_{k}', math.nan,

@@ -49,10 +49,8 @@ from rclpy.node import Node
 from std_msgs.msg import Bool as RosBool
 from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner.errors import InputError
-from tracker_planner.nodes.common import (COMMAND_QOS, declare, frame_ok, now_s, spin_node,
-                                          warn_throttled)
-from tracker_planner.resources import resolve_scenario
-from tracker_planner.scenario import load_scenario
+from tracker_planner.nodes.common import (COMMAND_QOS, declare, declare_scenario, decode, now_s,
+                                          spin_node, warn_throttled)
 from tracker_planner.strategies import (geodesic, geometry, make_strategy, ObserverState,
                                         TargetBelief)
 from tracker_planner.strategies.base import strategy_defaults
@@ -122,8 +120,6 @@ class PlannerNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('planner_node', **node_kwargs)
-        scenario = str(declare(self, 'scenario', 'default',
-                               'Scenario file path or name under config/scenarios/.'))
         self.strategy_name = str(declare(self, 'strategy', 'reach_guard',
                                          'Strategy name (tracker_planner.strategies registry).'))
         n_headings = int(declare(self, 'n_headings', 16, 'Candidate headings M.'))
@@ -165,7 +161,7 @@ class PlannerNode(Node):
         self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose', self.on_pose,
                                  COMMAND_QOS)
         self.create_subscription(RosBool, '/target/detected', self.on_detected, COMMAND_QOS)
-        self.scenario = load_scenario(resolve_scenario(scenario))
+        self.scenario = declare_scenario(self, 'the map and robots planned for')
         params = {'n_headings': n_headings, 'n_speeds': n_speeds}
         if horizon > 0:
             params['horizon_s'] = horizon
@@ -234,21 +230,15 @@ class PlannerNode(Node):
 
     def on_estimate(self, msg: RosOdometry) -> None:
         """Keep the latest valid target estimate."""
-        if not frame_ok(self, '/target/estimate', msg.header.frame_id, self.frame_id):
-            return
-        try:
-            self.belief = belief_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/target/estimate: dropped: {exc}')
+        belief = decode(self, '/target/estimate', msg, belief_from_ros, self.frame_id)
+        if belief is not None:
+            self.belief = belief
 
     def on_pose(self, msg: RosPoseWithCovarianceStamped) -> None:
         """Keep the latest valid observer pose."""
-        if not frame_ok(self, '/observer/pose', msg.header.frame_id, self.frame_id):
-            return
-        try:
-            self.observer = observer_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/observer/pose: dropped: {exc}')
+        observer = decode(self, '/observer/pose', msg, observer_from_ros, self.frame_id)
+        if observer is not None:
+            self.observer = observer
 
     def on_detected(self, msg: RosBool) -> None:
         """Note whether the target is seen, and decide: a new image was just processed."""

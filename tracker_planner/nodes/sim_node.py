@@ -43,12 +43,9 @@ from sim_world.camera import CameraConfig
 from sim_world.runner import Periodic
 from sim_world.world import ROBOTS, World, WorldConfig
 from std_msgs.msg import Float64 as RosFloat64
-from tracker_planner.errors import ScenarioError
 from tracker_planner.nodes.common import (CLOCK_QOS, COMMAND_QOS, declare, declare_config,
-                                          SENSOR_QOS, spin_node, warn_throttled)
+                                          declare_scenario, decode, SENSOR_QOS, spin_node)
 from tracker_planner.pose import Pose2D, Twist2D
-from tracker_planner.resources import resolve_scenario
-from tracker_planner.scenario import load_scenario
 
 #: Most wall time (s) one tick catches up (at least 4 ticks). On a loaded machine the
 #: 10 ms timer often fires 20-80 ms late; a 40 ms limit lost 14-27 % of the wall time.
@@ -90,8 +87,6 @@ class SimNode(Node):
         overrides = [p for p in overrides if p.name != 'use_sim_time']
         overrides.append(Parameter('use_sim_time', Parameter.Type.BOOL, False))
         super().__init__('sim_node', parameter_overrides=overrides, **node_kwargs)
-        scenario_name = declare(self, 'scenario', 'default',
-                                'Scenario file path or name under config/scenarios/.')
         seed = declare(self, 'seed', 0, 'Seed of the odometry and camera noise.')
         self.rtf = float(declare(self, 'real_time_factor', 1.0,
                                  'Sim seconds per wall second (>0); nodes follow /clock.'))
@@ -129,11 +124,7 @@ class SimNode(Node):
             message = 'sim_node: bad parameters: ' + '; '.join(problems)
             self.get_logger().error(message)
             raise ValueError(message)
-        try:
-            self.scenario = load_scenario(resolve_scenario(str(scenario_name)))
-        except ScenarioError as exc:
-            self.get_logger().error(str(exc))
-            raise
+        self.scenario = declare_scenario(self, 'the world simulated')
         self.world = World(self.scenario, config=config, seed=int(seed))
         self.periodic = {k: Periodic(float(v) if v > 0 else self.step_s)
                          for k, v in periods.items()}
@@ -209,21 +200,17 @@ class SimNode(Node):
 
     def on_cmd(self, robot: str, msg: RosTwist) -> None:
         """Store a drive command (validated) for the robot."""
-        try:
-            speed, rate = drive_command_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/{robot}/drive/cmd_vel: dropped: {exc}')
+        command = decode(self, f'/{robot}/drive/cmd_vel', msg, drive_command_from_ros)
+        if command is None:
             return
-        self.drive_cmd[robot] = (speed, rate)
-        self.world.command(robot, speed, rate, self.turret_cmd[robot])
+        self.drive_cmd[robot] = command
+        self.world.command(robot, *command, self.turret_cmd[robot])
         self.last_cmd_s[robot] = self.world.time_s
 
     def on_turret(self, robot: str, msg: RosFloat64) -> None:
         """Store a turret rate command (validated) for the robot."""
-        try:
-            rate = turret_command_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/{robot}/drive/turret/cmd_vel: dropped: {exc}')
+        rate = decode(self, f'/{robot}/drive/turret/cmd_vel', msg, turret_command_from_ros)
+        if rate is None:
             return
         self.turret_cmd[robot] = rate
         self.world.command(robot, *self.drive_cmd[robot], rate)

@@ -17,11 +17,10 @@ from nav_msgs.msg import Odometry as RosOdometry
 from rclpy.node import Node
 from sim_world.behaviours import make_behaviour
 from sim_world.world import RobotState
-from tracker_planner.errors import ScenarioError
-from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, frame_ok, now_s,
-                                          SENSOR_QOS, spin_node, warn_throttled)
-from tracker_planner.resources import resolve_scenario
-from tracker_planner.scenario import EvasiveMotion, load_scenario, TeleopMotion
+from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, declare_scenario,
+                                          decode, frame_ok, now_s, SENSOR_QOS, spin_node,
+                                          warn_throttled)
+from tracker_planner.scenario import EvasiveMotion, TeleopMotion
 
 #: Largest |coordinate| (m) accepted from a ground-truth message.
 MAX_ABS_M = 1e5
@@ -32,19 +31,13 @@ class TargetNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('target_node', **node_kwargs)
-        scenario_name = declare(self, 'scenario', 'default',
-                                'Scenario file path or name under config/scenarios/.')
         seed = int(declare(self, 'seed', 0, 'Seed of the random behaviour (with motion.seed).'))
         period = float(declare(self, 'control_period_s', 0.1,
                                'Period of /target/cmd_vel for computed motions (s).'))
         self.stale_s = float(declare(self, 'stale_after_s', 1.0,
                                      'Stop when no ground truth arrived for this long '
                                      '(s, node clock).'))
-        try:
-            self.scenario = load_scenario(resolve_scenario(str(scenario_name)))
-        except ScenarioError as exc:
-            self.get_logger().error(str(exc))
-            raise
+        self.scenario = declare_scenario(self, 'the target motion')
         self.pub = self.create_publisher(RosTwist, '/target/cmd_vel', COMMAND_QOS)
         self.motion = self.scenario.target.motion
         self.truth: dict[str, tuple[float, RobotState]] = {}
@@ -63,12 +56,9 @@ class TargetNode(Node):
 
     def on_teleop(self, msg: RosTwist) -> None:
         """Pass a teleop command through (validated)."""
-        try:
-            speed, rate = drive_command_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/target/teleop/cmd_vel: dropped: {exc}')
-            return
-        self.pub.publish(drive_command_to_ros(speed, rate))
+        command = decode(self, '/target/teleop/cmd_vel', msg, drive_command_from_ros)
+        if command is not None:
+            self.pub.publish(drive_command_to_ros(*command))
 
     def on_truth(self, robot: str, msg: RosOdometry) -> None:
         """Keep the latest valid ground truth of a robot."""

@@ -25,13 +25,11 @@ import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Bool as RosBool
 from tracker_planner.nodes.common import (accept_calibration, COMMAND_QOS, declare,
-                                          declare_config, frame_ok, now_s, spin_node,
-                                          subscribe_camera, warn_throttled)
+                                          declare_config, declare_scenario, decode, now_s,
+                                          spin_node, subscribe_camera, warn_throttled)
 from tracker_planner.perception.detection import detect
 from tracker_planner.perception.pipeline import PerceptionMap
 from tracker_planner.perception.target_tracker import TargetTracker, TrackerConfig
-from tracker_planner.resources import resolve_scenario
-from tracker_planner.scenario import load_scenario
 
 
 class TrackerNode(Node):
@@ -39,9 +37,7 @@ class TrackerNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('tracker_node', **node_kwargs)
-        scenario = load_scenario(resolve_scenario(declare(
-            self, 'scenario', 'default', 'Scenario name or path (target radius).')))
-        self.map = PerceptionMap.from_scenario(scenario)
+        self.map = PerceptionMap.from_scenario(declare_scenario(self, 'target radius'))
         self.period_s = declare(self, 'publish_period_s', 0.05,
                                 'Period of the predicted /target/estimate when no image was '
                                 'processed for as long (s).')
@@ -68,14 +64,8 @@ class TrackerNode(Node):
         self.tracker.config = replace(self.tracker.config, **changes)
 
     def _on_pose(self, msg: RosPoseWithCovarianceStamped) -> None:
-        if not frame_ok(self, '/observer/pose', msg.header.frame_id, 'map'):
-            return
-        try:
-            belief = pose_belief_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/observer/pose: {exc}; dropped')
-            return
-        if not self.camera.in_future(belief.t_s, '/observer/pose'):
+        belief = decode(self, '/observer/pose', msg, pose_belief_from_ros, 'map')
+        if belief is not None and not self.camera.in_future(belief.t_s, '/observer/pose'):
             self.poses.append(belief)
 
     def _process(self, t_s: float, image: np.ndarray, ranges) -> None:

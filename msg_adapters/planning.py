@@ -16,7 +16,8 @@ from nav_msgs.msg import Odometry as RosOdometry
 from nav_msgs.msg import Path as RosPath
 import numpy as np
 from std_msgs.msg import Float64 as RosFloat64
-from tracker_planner.strategies.base import Decision, ObserverState, TargetBelief
+from tracker_planner.state import ObserverState, TargetBelief
+from tracker_planner.strategies.base import Decision
 
 #: Coordinates beyond this magnitude (m) are treated as corrupt.
 MAX_ABS_M = 1e5

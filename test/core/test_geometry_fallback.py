@@ -16,8 +16,9 @@ import numpy as np
 import pytest
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario, scenario_from_dict
-from tracker_planner.strategies import escape, make_strategy, ObserverState, TargetBelief
 from tracker_planner.strategies import geometry as geo
+from tracker_planner.strategies import make_strategy, ObserverState, TargetBelief
+from tracker_planner.strategies import max_escape_time as escape
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIOS = ('default', 'fig2', 'fig3a', 'fig3b')
@@ -86,7 +87,7 @@ def test_predicates_match_bit_for_bit(kern, index):
 @pytest.mark.parametrize('index', range(len(SCENARIOS) + 1))
 def test_reach_guard_kernels_match_bit_for_bit(kern, index):
     """reach_guard's visibility pairs and reply maxima: numba and numpy agree exactly."""
-    from tracker_planner.strategies import guard
+    from tracker_planner.strategies import reach_guard as guard
     sc = _scenarios()[index]
     obs = geo.obstacle_set(sc.workspace)
     rng = np.random.default_rng(20 + index)

@@ -7,8 +7,8 @@ import pytest
 from tracker_planner.scenario import scenario_from_dict
 from tracker_planner.strategies import geometry as geo
 from tracker_planner.strategies import make_strategy, ObserverState, TargetBelief
-from tracker_planner.strategies.escape import (escape_distances, geodesic_escape_distance,
-                                               occlusion_gaps)
+from tracker_planner.strategies.max_escape_time import (escape_distances,
+                                                        geodesic_escape_distance, occlusion_gaps)
 
 SEEING = ['max_probability', 'max_probability_heading', 'max_probability_cartesian',
           'max_escape_time', 'max_escape_time_geodesic', 'escape_lookahead', 'reach_guard']
@@ -185,7 +185,7 @@ def test_reach_guard_only_commands_moves_the_controller_drives():
 
 
 def test_ballistic_search_spreads_at_the_target_speed_and_drops_seen_particles():
-    from tracker_planner.strategies.search import BallisticSearch
+    from tracker_planner.strategies.helpers.lost_target_search import BallisticSearch
     sc = _scenario(max_range=1.0)
     s = BallisticSearch(sc, seed=1)
     far = np.array([1.0, 1.0])

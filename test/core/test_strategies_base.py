@@ -31,6 +31,42 @@ def test_registry_builds_chase_and_rejects_unknown():
         make_strategy('chase', sc, bogus=1)
 
 
+def test_strategy_modules_are_named_after_what_they_register():
+    import importlib
+    import pkgutil
+    from tracker_planner import strategies
+    from tracker_planner.strategies.base import REGISTRY
+    strategy_names()
+    by_module = {}
+    for name, factory in REGISTRY.items():
+        by_module.setdefault(factory.__module__, set()).add(name)
+    assert set(by_module) == set(strategies.STRATEGY_MODULES)
+    for module, names in by_module.items():
+        parts = module.split('.')
+        stem = parts[-2] if parts[-1] == 'strategies' else parts[-1]
+        assert all(n.startswith(stem) for n in names), (module, sorted(names))
+    # Every other module of the package is shared machinery, not a strategy.
+    others = {m.name for m in pkgutil.iter_modules(strategies.__path__)} - \
+        {m.split('.')[-1] for m in by_module}
+    for name in others:
+        importlib.import_module(f'tracker_planner.strategies.{name}')
+    assert not any(f.__module__.split('.')[-1] in others for f in REGISTRY.values())
+    assert others <= {'base', 'geometry', 'geodesic', '_kernels', 'helpers'}, sorted(others)
+
+
+def test_one_action_set_serves_strategies_and_offline_dp():
+    from tracker_planner.actions import ActionSet
+    from tracker_planner.offline.dp import build_actions, OfflineConfig
+    sc = _scenario()
+    online = candidate_actions(sc, ObserverState((5.0, 5.0)), n_headings=4, n_speeds=1)
+    offline = build_actions(sc, OfflineConfig(resolution=0.25, actions='headings',
+                                              headings=4))
+    assert isinstance(online, ActionSet) and isinstance(offline, ActionSet)
+    assert online.displacements == pytest.approx(offline.displacements, abs=1e-12)
+    assert offline.costs[0] == 0.0 and np.all(offline.costs[1:] > 0)
+    assert offline.action(1).end == pytest.approx((1.0, 0.0))
+
+
 def test_candidates_are_collision_free_and_stay_first():
     wall = [(4.0, 0.0), (4.5, 0.0), (4.5, 10.0), (4.0, 10.0)]
     sc = _scenario([wall])

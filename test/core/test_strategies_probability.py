@@ -8,10 +8,11 @@ import pytest
 from shapely.geometry import Point
 from tracker_planner import visibility
 from tracker_planner.scenario import scenario_from_dict
-from tracker_planner.strategies.cartesian import (CartesianModel, gaussian_moments,
-                                                  lattice_distribution, predict_points)
-from tracker_planner.strategies.probability import (disk_quadrature, integration_error_bound,
-                                                    visible_probability)
+from tracker_planner.strategies.helpers.cartesian_model import (CartesianModel, gaussian_moments,
+                                                                lattice_distribution,
+                                                                predict_points)
+from tracker_planner.strategies.max_probability import (disk_quadrature, integration_error_bound,
+                                                        visible_probability)
 
 OBSTACLES = [[(3.0, 3.0), (5.0, 3.0), (5.0, 4.5), (3.0, 4.5)],
              [(6.0, 5.5), (7.0, 5.0), (7.5, 6.5), (6.2, 7.0)]]

@@ -43,6 +43,7 @@ from typing import Callable, Optional
 
 import numpy as np
 import shapely
+from tracker_planner.actions import ActionSet
 from tracker_planner.errors import InputError
 from tracker_planner.offline import ACTION_SETS, kernel
 from tracker_planner.offline.raster import (oriented_rings, ring_edges, shadow_polygons,
@@ -96,20 +97,6 @@ class OfflineConfig:
                              f'got {self.kernel!r}')
         if self.precision not in ('float32', 'float64'):
             raise InputError(f'precision: must be float32 or float64, got {self.precision!r}')
-
-
-@dataclass(frozen=True)
-class ActionSet:
-    """Displacements (A, 2) per stage and their motion costs (A,); action 0 is stay."""
-
-    name: str
-    displacements: np.ndarray
-    costs: np.ndarray
-
-    @property
-    def count(self) -> int:
-        """Return the number of actions A."""
-        return len(self.costs)
 
 
 @dataclass(frozen=True)
@@ -180,7 +167,10 @@ def build_actions(scenario: Scenario, config: OfflineConfig) -> ActionSet:
         costs = length
     else:
         costs = (length > 0).astype(float)
-    return ActionSet(config.actions, disp, costs)
+    dt = scenario.stage_period
+    headings = np.arctan2(disp[:, 1], disp[:, 0])
+    speeds = length / dt if dt > 0 else np.zeros_like(length)
+    return ActionSet(np.zeros(2), disp, headings, speeds, dt, costs)
 
 
 # --------------------------------------------------------------------------- geometry

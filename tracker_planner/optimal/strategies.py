@@ -21,13 +21,14 @@ from typing import Any, Optional
 
 import numpy as np
 from tracker_planner import visibility
+from tracker_planner.actions import Action
 from tracker_planner.errors import InputError
 from tracker_planner.optimal.game import build_game, GameConfig
 from tracker_planner.optimal.policy import PolicyTable
 from tracker_planner.optimal.solver import EXPECTED, solve, WORST
 from tracker_planner.scenario import Scenario, TeleopMotion
-from tracker_planner.strategies.base import (Action, candidate_actions, Decision, ObserverState,
-                                             register, Strategy, TargetBelief)
+from tracker_planner.state import ObserverState, TargetBelief
+from tracker_planner.strategies.base import candidate_actions, Decision, register, Strategy
 
 #: Aim for about this many grid nodes when no resolution is given (32 x 24 on default).
 AUTO_NODES = 768

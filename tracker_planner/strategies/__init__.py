@@ -8,13 +8,13 @@ from tracker_planner.strategies.base import (Action, ActionSet, candidate_action
 #: Add one line per module that uses @register.
 STRATEGY_MODULES = [
     'tracker_planner.strategies.chase',
-    'tracker_planner.strategies.escape',
-    'tracker_planner.strategies.lookahead',
-    'tracker_planner.strategies.probability',
-    'tracker_planner.strategies.follow',
-    'tracker_planner.strategies.guard',
+    'tracker_planner.strategies.max_escape_time',
+    'tracker_planner.strategies.escape_lookahead',
+    'tracker_planner.strategies.max_probability',
+    'tracker_planner.strategies.visibility_chase',
+    'tracker_planner.strategies.reach_guard',
     'tracker_planner.strategies.offline',
-    'tracker_planner.optimal.strategies',  # optimal_worst_case, optimal_expected (issue 9)
+    'tracker_planner.optimal.strategies',  # optimal_worst_case, optimal_expected
 ]
 
 __all__ = ['Action', 'ActionSet', 'candidate_actions', 'Decision', 'make_strategy',

@@ -25,108 +25,19 @@ on first use, so a strategy module may import anything in the core.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 import importlib
 import math
 from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
+from tracker_planner.actions import Action, ActionSet
 from tracker_planner.errors import InputError
 from tracker_planner.scenario import Scenario
-
-Point = tuple[float, float]
+from tracker_planner.state import ObserverState, Point, TargetBelief
 
 #: Strategies extrapolate a (possibly lost) estimate at most this far (s).
 MAX_EXTRAPOLATION_S = 1.0
-
-
-def _as_cov(value: Any, name: str) -> np.ndarray:
-    cov = np.zeros((2, 2)) if value is None else np.array(value, dtype=float)
-    if cov.shape != (2, 2):
-        raise ValueError(f'{name} must be 2x2, got shape {cov.shape}')
-    cov.setflags(write=False)
-    return cov
-
-
-@dataclass(frozen=True, eq=False)
-class TargetBelief:
-    """
-    The target estimate a strategy plans from (map frame, SI units).
-
-    ``position`` / ``velocity`` are means; ``position_cov`` / ``velocity_cov`` are
-    2x2 covariances (read-only arrays, zero when unknown); ``stamp_s`` is the time
-    of the estimate; ``visible`` says whether the target is currently detected.
-    """
-
-    position: Point
-    velocity: Point = (0.0, 0.0)
-    position_cov: np.ndarray = field(default=None)
-    velocity_cov: np.ndarray = field(default=None)
-    stamp_s: float = 0.0
-    visible: bool = True
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, 'position', (float(self.position[0]), float(self.position[1])))
-        object.__setattr__(self, 'velocity', (float(self.velocity[0]), float(self.velocity[1])))
-        object.__setattr__(self, 'position_cov', _as_cov(self.position_cov, 'position_cov'))
-        object.__setattr__(self, 'velocity_cov', _as_cov(self.velocity_cov, 'velocity_cov'))
-
-    @property
-    def xy(self) -> np.ndarray:
-        """Return the mean position as a (2,) array."""
-        return np.array(self.position)
-
-    @property
-    def speed_mps(self) -> float:
-        """Return the norm of the mean velocity."""
-        return math.hypot(*self.velocity)
-
-    def predicted(self, time_s: float, max_dt_s: float = math.inf) -> 'TargetBelief':
-        """
-        Return the belief propagated at constant velocity to ``time_s`` (covariance grows).
-
-        The extrapolation stops ``max_dt_s`` after the stamp (a lost target's last
-        velocity says little about where it is much later).
-        """
-        dt = min(max(0.0, time_s - self.stamp_s), max_dt_s)
-        pos = (self.position[0] + dt * self.velocity[0], self.position[1] + dt * self.velocity[1])
-        return TargetBelief(pos, self.velocity, self.position_cov + dt * dt * self.velocity_cov,
-                            self.velocity_cov, time_s, self.visible)
-
-
-@dataclass(frozen=True)
-class ObserverState:
-    """The observer's pose and motion (map frame): position, steering yaw, speed."""
-
-    position: Point
-    yaw_rad: float = 0.0
-    speed_mps: float = 0.0
-    stamp_s: float = 0.0
-
-    @property
-    def xy(self) -> np.ndarray:
-        """Return the position as a (2,) array."""
-        return np.array(self.position, dtype=float)
-
-
-@dataclass(frozen=True)
-class Action:
-    """
-    One candidate action u_k: move along ``heading_rad`` at ``speed_mps`` for ``duration_s``.
-
-    ``speed_mps == 0`` is "stay".  ``end`` is the point reached (straight segment).
-    """
-
-    heading_rad: float
-    speed_mps: float
-    duration_s: float
-    start: Point
-    end: Point
-
-    @property
-    def is_stay(self) -> bool:
-        """Return True for the stay action."""
-        return self.speed_mps == 0.0
 
 
 @dataclass(frozen=True)
@@ -148,33 +59,6 @@ class Decision:
     action: Action
     n_candidates: int = 1
     strategy: str = ''
-
-
-@dataclass(frozen=True)
-class ActionSet:
-    """
-    Candidate actions as arrays: stay first, then M headings x S speeds (Sec. 2, u_k).
-
-    Only collision-free candidates are kept (the segment start-end clears the
-    observer's grown obstacles and stays in the workspace); stay is always kept.
-    ``ends`` is (N, 2), ``headings_rad`` / ``speeds_mps`` are (N,).
-    """
-
-    start: np.ndarray
-    ends: np.ndarray
-    headings_rad: np.ndarray
-    speeds_mps: np.ndarray
-    duration_s: float
-
-    def __len__(self) -> int:
-        """Return the number of candidates."""
-        return len(self.ends)
-
-    def action(self, i: int) -> Action:
-        """Return candidate ``i`` as an :class:`Action`."""
-        return Action(float(self.headings_rad[i]), float(self.speeds_mps[i]), self.duration_s,
-                      (float(self.start[0]), float(self.start[1])),
-                      (float(self.ends[i, 0]), float(self.ends[i, 1])))
 
 
 def candidate_actions(scenario: Scenario, observer: ObserverState, *, n_headings: int = 16,

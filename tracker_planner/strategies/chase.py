@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-from tracker_planner.strategies.base import (ActionSet, ObserverState, register, Strategy,
-                                             TargetBelief)
+from tracker_planner.actions import ActionSet
+from tracker_planner.state import ObserverState, TargetBelief
+from tracker_planner.strategies.base import register, Strategy
 
 
 @register('chase')

@@ -18,9 +18,10 @@ import math
 from typing import Any, Optional
 
 import numpy as np
+from tracker_planner.actions import Action
 from tracker_planner.errors import InputError
-from tracker_planner.strategies.base import (Action, Decision, ObserverState, register,
-                                             Strategy, TargetBelief)
+from tracker_planner.state import ObserverState, TargetBelief
+from tracker_planner.strategies.base import Decision, register, Strategy
 
 
 def load_plan_file(path: str) -> tuple[np.ndarray, Optional[np.ndarray]]:

@@ -27,10 +27,11 @@ import functools
 import math
 
 import numpy as np
+from tracker_planner.actions import ActionSet
+from tracker_planner.state import ObserverState, TargetBelief
 from tracker_planner.strategies import geometry as geo
-from tracker_planner.strategies.base import (ActionSet, ObserverState, register, Strategy,
-                                             TargetBelief)
-from tracker_planner.strategies.cartesian import CartesianModel, predict_points
+from tracker_planner.strategies.base import register, Strategy
+from tracker_planner.strategies.helpers.cartesian_model import CartesianModel, predict_points
 
 #: Polygon sides of the disk used to compute the cell weights (area error < 1e-5 relative).
 _DISK_SIDES = 1024

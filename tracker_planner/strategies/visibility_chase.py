@@ -16,7 +16,7 @@ one-stage density of Sec. 4.2 -- and t_rel the relative escape time of
 ``escape_lookahead`` (observer motion sweeps occlusion gaps; weight ``w_esc``,
 0 by default: on the suite it did not add to the look-ahead).  When the target is
 lost the observer first goes to its last estimate (extrapolated <= 1 s) along the
-shortest free path, then searches with negative information (``search.py``).
+shortest free path, then searches with negative information (``helpers/lost_target_search.py``).
 """
 
 from __future__ import annotations
@@ -24,11 +24,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from tracker_planner.actions import ActionSet
+from tracker_planner.state import ObserverState, TargetBelief
 from tracker_planner.strategies import geometry as geo
-from tracker_planner.strategies.base import (ActionSet, Decision, ObserverState, register,
-                                             Strategy, TargetBelief)
-from tracker_planner.strategies.escape import escape_distances
-from tracker_planner.strategies.search import ParticleSearch
+from tracker_planner.strategies.base import Decision, register, Strategy
+from tracker_planner.strategies.helpers.lost_target_search import ParticleSearch
+from tracker_planner.strategies.max_escape_time import escape_distances
 
 
 def reachable_samples(scenario, centre, velocity, dt_s: float, speed_mps: float,

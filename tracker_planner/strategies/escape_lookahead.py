@@ -17,8 +17,8 @@ and Latombe (2002):
    the observer prepares for the worst target move before it happens.
 
 3. **Search with negative information** while the target is lost
-   (``strategies/search.py``): particles for where it can be, pruned by what the
-   observer sees, and the move that sees most of them.
+   (``strategies/helpers/lost_target_search.py``): particles for where it can be,
+   pruned by what the observer sees, and the move that sees most of them.
 
 Score = min(T_worst, t_cap) + w_mean * min(T_mean, t_cap)
 - w_dist * |distance - distance_m| / v_t; the distance term keeps the observer
@@ -30,11 +30,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from tracker_planner.actions import ActionSet
+from tracker_planner.state import ObserverState, TargetBelief
 from tracker_planner.strategies import geometry as geo
-from tracker_planner.strategies.base import (ActionSet, Decision, ObserverState, register,
-                                             Strategy, TargetBelief)
-from tracker_planner.strategies.escape import escape_distances, occlusion_gaps
-from tracker_planner.strategies.search import ParticleSearch
+from tracker_planner.strategies.base import Decision, register, Strategy
+from tracker_planner.strategies.helpers.lost_target_search import ParticleSearch
+from tracker_planner.strategies.max_escape_time import escape_distances, occlusion_gaps
 
 
 def target_samples(scenario, belief: TargetBelief, time_s: float, dt_s: float,

@@ -28,10 +28,11 @@ import math
 from typing import Optional
 
 import numpy as np
+from tracker_planner.actions import ActionSet
 from tracker_planner.scenario import Scenario
+from tracker_planner.state import ObserverState, TargetBelief
 from tracker_planner.strategies import geometry as geo
-from tracker_planner.strategies.base import (ActionSet, ObserverState, register, Strategy,
-                                             TargetBelief)
+from tracker_planner.strategies.base import register, Strategy
 
 #: Samples of the max-range circle (escape through an arc is located to R*pi/K).
 N_CIRCLE = 48

@@ -46,11 +46,12 @@ from dataclasses import replace
 import math
 
 import numpy as np
+from tracker_planner.actions import ActionSet
+from tracker_planner.state import ObserverState, TargetBelief
 from tracker_planner.strategies import geometry as geo
-from tracker_planner.strategies.base import (ActionSet, Decision, ObserverState, register,
-                                             TargetBelief)
-from tracker_planner.strategies.follow import VisibilityChase
-from tracker_planner.strategies.search import BallisticSearch
+from tracker_planner.strategies.base import Decision, register
+from tracker_planner.strategies.helpers.lost_target_search import BallisticSearch
+from tracker_planner.strategies.visibility_chase import VisibilityChase
 
 
 def clipped_ring(scenario, centres: np.ndarray, radius_m: float, n_dirs: int,

@@ -1,0 +1,1 @@
+"""Building blocks the strategies share; none of these modules registers a strategy."""

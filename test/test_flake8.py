@@ -4,9 +4,9 @@ import os
 import subprocess
 import sys
 
+from conftest import REPO
 import pytest
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PATHS = ['tracker_planner', 'sim_world', 'msg_adapters', 'test', 'bench', 'launch',
          'setup.py']
 

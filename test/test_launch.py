@@ -3,10 +3,10 @@
 import ast
 import os
 
+from conftest import REPO
 import pytest
 import yaml
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LAUNCH = os.path.join(REPO, 'launch', 'trial.launch.py')
 
 

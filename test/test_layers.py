@@ -3,9 +3,9 @@
 import ast
 import os
 
+from conftest import REPO
 import pytest
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CORE_DIRS = ['tracker_planner', 'sim_world']
 EXEMPT = {os.path.join('tracker_planner', 'nodes')}
 FORBIDDEN_PREFIXES = ('rclpy', 'rosidl', 'rcl_interfaces', 'builtin_interfaces', 'rmw',

@@ -3,9 +3,9 @@
 import os
 
 from ament_pep257.main import main
+from conftest import REPO
 import pytest
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PATHS = ['tracker_planner', 'sim_world', 'msg_adapters', 'bench', 'launch']
 
 

@@ -8,10 +8,10 @@ agree exactly: predicates bit for bit, distances to 1e-12, decisions equal.
 
 import math
 import os
-from pathlib import Path
 import subprocess
 import sys
 
+from conftest import REPO
 import numpy as np
 import pytest
 from tracker_planner.resources import resolve_scenario
@@ -20,7 +20,6 @@ from tracker_planner.strategies import geometry as geo
 from tracker_planner.strategies import make_strategy, ObserverState, TargetBelief
 from tracker_planner.strategies import max_escape_time as escape
 
-REPO = Path(__file__).resolve().parents[2]
 SCENARIOS = ('default', 'fig2', 'fig3a', 'fig3b')
 
 

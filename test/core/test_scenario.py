@@ -3,13 +3,13 @@
 import math
 import os
 
+from conftest import REPO
 import pytest
 
 from tracker_planner.errors import ScenarioError
 from tracker_planner.scenario import (load_scenario, RandomMotion, scenario_from_text,
                                       WaypointMotion)
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SCENARIOS = os.path.join(REPO, 'config', 'scenarios')
 
 GOOD = """

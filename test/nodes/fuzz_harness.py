@@ -24,6 +24,7 @@ import time
 from typing import Callable, Optional
 
 from builtin_interfaces.msg import Time as RosTime
+from conftest import spin_until
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -290,16 +291,6 @@ def make_node(module_name: str, context, parameters: Optional[dict] = None,
     if namespace:
         kwargs['namespace'] = namespace
     return factory(**kwargs)
-
-
-def spin_until(executor, condition: Callable[[], bool], timeout_s: float = 10.0) -> bool:
-    """Spin ``executor`` until ``condition()`` holds or the timeout passes."""
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        executor.spin_once(timeout_sec=0.02)
-    return condition()
 
 
 def fuzz_node(module_name: str, context, *, total: int = 10_000,

@@ -15,11 +15,11 @@ import importlib
 import math
 import os
 
+from conftest import REPO
 import pytest
 from rcl_interfaces.srv import ListParameters
 import yaml
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 #: Node module -> namespace it is built in (driver_node runs in a robot's namespace).
 NAMESPACES = {'driver_node': '/observer'}
 #: Declared by rclpy on every node; in a YAML file only where a node needs it set.

@@ -13,9 +13,9 @@ import ast
 import os
 import sys
 
+from conftest import REPO
 import pytest
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SCANNED = [os.path.join('tracker_planner', 'nodes'), 'msg_adapters']
 FORBIDDEN_CALLS = {'eval', 'exec', 'compile', '__import__', 'execfile'}
 FORBIDDEN_ATTRS = {

@@ -11,7 +11,8 @@ must still accept a good message on every topic afterwards.
 import importlib
 import math
 
-from fuzz_harness import bad_variants, fuzz_node, good_message, spin_until
+from conftest import spin_until
+from fuzz_harness import bad_variants, fuzz_node, good_message
 from nav_msgs.msg import Odometry
 import pytest
 from rclpy.node import Node

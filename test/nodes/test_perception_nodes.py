@@ -1,14 +1,13 @@
 """localizer_node, tracker_node and calibration_node under a private executor."""
 
 import math
-import time
 
+from conftest import frame, spin_for, spin_until
 from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovarianceStamped
 from msg_adapters.geometry import odometry_to_ros, time_to_ros
 from msg_adapters.perception import image_to_ros, scan_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
 import numpy as np
-from perception_fixtures import frame
 import pytest
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -55,21 +54,6 @@ class Feeder(Node):
         self.scan.publish(scan_to_ros(ranges, t_s, 'observer/camera', 0.3, 6.0))
 
 
-def _spin_for(executor, duration_s):
-    end = time.monotonic() + duration_s
-    while time.monotonic() < end:
-        executor.spin_once(timeout_sec=0.01)
-
-
-def _spin_until(executor, cond, timeout_s=20.0):
-    end = time.monotonic() + timeout_s
-    while time.monotonic() < end:
-        if cond():
-            return True
-        executor.spin_once(timeout_sec=0.02)
-    return cond()
-
-
 @pytest.fixture
 def nodes(ros_context):
     made = []
@@ -96,16 +80,16 @@ def test_localizer_and_tracker_follow_synthetic_frames(nodes):
     feed = make(Feeder)
     for n in (loc, trk, feed):
         ex.add_node(n)
-    assert _spin_until(ex, lambda: feed.image.get_subscription_count() >= 2
-                       and feed.odom.get_subscription_count() >= 1)
-    assert _spin_until(ex, lambda: len(feed.poses) >= 3)
+    assert spin_until(ex, lambda: feed.image.get_subscription_count() >= 2
+                      and feed.odom.get_subscription_count() >= 1, timeout_s=20.0)
+    assert spin_until(ex, lambda: len(feed.poses) >= 3, timeout_s=20.0)
     assert feed.poses[-1].header.frame_id == 'map'
 
     def fed_enough():
         feed.send(feed.now_s(), (0.0, 0.0, 0.0), OBSERVER, seed=len(feed.estimates))
-        _spin_for(ex, 0.1)
+        spin_for(ex, 0.1)
         return len(feed.estimates) >= 15 and any(d.data for d in feed.detected)
-    assert _spin_until(ex, fed_enough, 40.0)
+    assert spin_until(ex, fed_enough, 40.0)
     p = feed.poses[-1].pose.pose.position
     assert math.hypot(p.x - OBSERVER[0], p.y - OBSERVER[1]) < 0.05
     est = feed.estimates[-1]
@@ -127,8 +111,8 @@ def test_bad_data_is_dropped_with_a_warning(nodes, monkeypatch):
     feed = make(Feeder)
     for n in (loc, trk, feed):
         ex.add_node(n)
-    assert _spin_until(ex, lambda: feed.image.get_subscription_count() >= 2
-                       and feed.pose_pub.get_subscription_count() >= 1)
+    assert spin_until(ex, lambda: feed.image.get_subscription_count() >= 2
+                      and feed.pose_pub.get_subscription_count() >= 1, timeout_s=20.0)
 
     def publish_bad():
         # Sent again on every poll: sensor topics are best effort.
@@ -158,21 +142,21 @@ def test_bad_data_is_dropped_with_a_warning(nodes, monkeypatch):
 
     def all_warned():
         publish_bad()
-        _spin_for(ex, 0.05)
+        spin_for(ex, 0.05)
         text = ' | '.join(m for _, m in warnings)
         return all(s in text for s in ('empty image', 'bgr8', 'size 100 x 10', 'wrong_frame',
                                        'non-finite', '/observer/pose: dropped: non-finite',
                                        "frame_id 'odom'", '100 beams',
                                        'ahead of the clock'))
-    assert _spin_until(ex, all_warned), warnings
+    assert spin_until(ex, all_warned, timeout_s=20.0), warnings
     # Still running: good data after the bad is processed.
     n_before = len(feed.estimates)
 
     def recovered():
         feed.send(feed.now_s(), (0.0, 0.0, 0.0), (1.5, 1.2, 0.0), target=(3.5, 1.2))
-        _spin_for(ex, 0.1)
+        spin_for(ex, 0.1)
         return len(feed.estimates) > n_before + 3
-    assert _spin_until(ex, recovered, 30.0)
+    assert spin_until(ex, recovered, 30.0)
     # The +1 h odometry was not taken: good odometry is still accepted.
     assert abs(loc.localizer.belief.t_s - feed.now_s()) < 5.0
     assert all(math.isfinite(v) for v in loc.localizer.belief.mean)
@@ -191,7 +175,7 @@ def test_calibration_spin_sets_parameters_and_writes_yaml(nodes, tmp_path):
     feed.create_subscription(RosTwist, '/observer/cmd_vel', cmds.append, COMMAND_QOS)
     for n in (loc, trk, cal, feed):
         ex.add_node(n)
-    assert _spin_until(ex, lambda: feed.image.get_subscription_count() >= 3)
+    assert spin_until(ex, lambda: feed.image.get_subscription_count() >= 3, timeout_s=20.0)
     offset = math.radians(3.0)
     t0, k = feed.now_s() - 12.0, 0      # a past spin, so no stamp is ahead of the clock
 
@@ -202,10 +186,10 @@ def test_calibration_spin_sets_parameters_and_writes_yaml(nodes, tmp_path):
         feed.send(t, (1.5, 1.2, yaw), (1.5, 1.2, yaw), target=(3.5, 1.2),
                   offset_rad=offset, seed=k)
         k += 1
-        _spin_for(ex, 0.03)
+        spin_for(ex, 0.03)
         return cal.phase in ('applying', 'done')
-    assert _spin_until(ex, spun, 60.0), (cal.phase, len(cal.samples), len(cal.odom), k)
-    assert _spin_until(ex, lambda: cal.phase == 'done', 30.0), (cal.phase, cal.applied)
+    assert spin_until(ex, spun, 60.0), (cal.phase, len(cal.samples), len(cal.odom), k)
+    assert spin_until(ex, lambda: cal.phase == 'done', 30.0), (cal.phase, cal.applied)
     assert cal.applied == {'tracker_node', 'localizer_node'}
     # Calibrated: no more sensor subscriptions (no wake-ups for every image).
     assert not {s.topic_name for s in cal.subscriptions} & {
@@ -220,7 +204,7 @@ def test_calibration_spin_sets_parameters_and_writes_yaml(nodes, tmp_path):
     assert data['tracker_node']['ros__parameters']['camera_yaw_offset_rad'] == \
         pytest.approx(offset, abs=0.004)
     assert any(c.angular.z > 0 for c in cmds)
-    assert _spin_until(ex, lambda: cmds[-1].angular.z == 0.0)
+    assert spin_until(ex, lambda: cmds[-1].angular.z == 0.0, timeout_s=20.0)
 
 
 def test_calibration_parameters_validated(nodes):
@@ -230,18 +214,3 @@ def test_calibration_parameters_validated(nodes):
     assert not res[0].successful
     res = loc.set_parameters([Parameter('camera_yaw_offset_rad', value=0.01)])
     assert res[0].successful and loc.localizer.config.camera_yaw_offset_rad == 0.01
-
-
-@pytest.mark.parametrize('module, cls', [(localizer_node, 'LocalizerNode'),
-                                         (tracker_node, 'TrackerNode'),
-                                         (calibration_node, 'CalibrationNode')])
-def test_config_file_matches_declared_parameters(nodes, repo_root, module, cls):
-    make, _ = nodes
-    name = module.__name__.rsplit('.', 1)[1]
-    with open(f'{repo_root}/config/{name}.yaml', encoding='utf-8') as f:
-        params = yaml.safe_load(f)[name]['ros__parameters']
-    node = make(getattr(module, cls), **params)
-    for key, value in params.items():
-        got = node.get_parameter(key).value
-        assert got == value or (isinstance(value, float) and math.isnan(value)
-                                and math.isnan(got)), key

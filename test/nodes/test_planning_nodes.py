@@ -2,6 +2,7 @@
 
 import math
 
+from conftest import spin_until
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist
 from msg_adapters.planning import belief_to_ros, diagnostics_from_ros, observer_to_ros
 from nav_msgs.msg import Odometry, Path
@@ -17,15 +18,6 @@ from tracker_planner.nodes.planner_node import PlannerNode
 from tracker_planner.strategies import ObserverState, TargetBelief
 
 TIMEOUT_S = 30.0
-
-
-def _spin_until(executor, node, cond, timeout_s=TIMEOUT_S):
-    start = node.get_clock().now()
-    while not cond():
-        executor.spin_once(timeout_sec=0.05)
-        if (node.get_clock().now() - start).nanoseconds * 1e-9 > timeout_s:
-            return False
-    return True
 
 
 @pytest.fixture
@@ -74,7 +66,7 @@ def test_planner_publishes_goal_plan_score_and_diagnostics(harness):
         return len(got) == 4
 
     probe.create_timer(0.05, feed)
-    assert _spin_until(ex, probe, lambda: len(got) == 4)
+    assert spin_until(ex, lambda: len(got) == 4, timeout_s=TIMEOUT_S)
     assert got['/planner/goal'].header.frame_id == 'map'
     assert len(got['/planner/plan'].poses) >= 2
     kv = diagnostics_from_ros(got['diag'])
@@ -106,10 +98,10 @@ def test_planner_drops_bad_messages_and_keeps_running(harness):
             pub_o.publish(observer_to_ros(ObserverState((1.5, 1.2), 0.0, 0.0, t)))
 
     probe.create_timer(0.05, feed)
-    assert not _spin_until(ex, probe, lambda: goals, timeout_s=1.5)
+    assert not spin_until(ex, lambda: goals, timeout_s=1.5)
     assert planner.belief is None and planner.observer is None
     phase['good'] = True
-    assert _spin_until(ex, probe, lambda: goals)
+    assert spin_until(ex, lambda: goals, timeout_s=TIMEOUT_S)
 
 
 def test_controller_follows_a_goal_and_holds_still_when_it_goes_stale(harness):
@@ -135,11 +127,11 @@ def test_controller_follows_a_goal_and_holds_still_when_it_goes_stale(harness):
             pub_g.publish(g)
 
     probe.create_timer(0.05, feed)
-    assert _spin_until(ex, probe, lambda: any(c.linear.x > 0.2 for c in cmds))
+    assert spin_until(ex, lambda: any(c.linear.x > 0.2 for c in cmds), timeout_s=TIMEOUT_S)
     state['goals'] = False
     n = len(cmds)
-    assert _spin_until(ex, probe, lambda: len(cmds) > n + 5 and cmds[-1].linear.x == 0.0
-                       and cmds[-1].angular.z == 0.0)
+    assert spin_until(ex, lambda: len(cmds) > n + 5 and cmds[-1].linear.x == 0.0
+                      and cmds[-1].angular.z == 0.0, timeout_s=TIMEOUT_S)
 
 
 def test_planner_decides_on_each_new_image_not_on_a_timer(harness):
@@ -165,9 +157,9 @@ def test_planner_decides_on_each_new_image_not_on_a_timer(harness):
 
     probe.create_timer(0.05, feed)
     # Estimates alone (the tracker's timer predictions) trigger no decision.
-    assert not _spin_until(ex, probe, lambda: goals, timeout_s=1.5)
+    assert not spin_until(ex, lambda: goals, timeout_s=1.5)
     mode['images'] = True
-    assert _spin_until(ex, probe, lambda: len(goals) >= 3)
+    assert spin_until(ex, lambda: len(goals) >= 3, timeout_s=TIMEOUT_S)
 
 
 def test_lost_target_is_planned_from_the_last_image_that_saw_it(harness):
@@ -198,11 +190,11 @@ def test_lost_target_is_planned_from_the_last_image_that_saw_it(harness):
         pub_d.publish(Bool(data=mode['seen']))
 
     probe.create_timer(0.05, feed)
-    assert _spin_until(ex, probe, lambda: any(b.visible for b in seen_by_strategy))
+    assert spin_until(ex, lambda: any(b.visible for b in seen_by_strategy), timeout_s=TIMEOUT_S)
     mode['seen'] = False
     n = len(seen_by_strategy)
-    assert _spin_until(ex, probe, lambda: sum(not b.visible
-                                              for b in seen_by_strategy[n:]) >= 3)
+    assert spin_until(ex, lambda: sum(not b.visible for b in seen_by_strategy[n:]) >= 3,
+                      timeout_s=TIMEOUT_S)
     lost = [b for b in seen_by_strategy[n:] if not b.visible]
     assert all(b.position == pytest.approx((3.5, 1.2)) for b in lost), lost
     assert all(b.stamp_s <= mode['stamp_seen'] + 1e-6 for b in lost)
@@ -230,7 +222,7 @@ def test_controller_publishes_at_once_when_a_goal_arrives(harness):
         pub_g.publish(g)
 
     probe.create_timer(0.05, feed)
-    assert _spin_until(ex, probe, lambda: len(cmds) >= 3)
+    assert spin_until(ex, lambda: len(cmds) >= 3, timeout_s=TIMEOUT_S)
     assert any(c.linear.x > 0 for c in cmds)
 
 
@@ -301,7 +293,7 @@ def _first_goal(ex, probe, observer=(1.5, 1.2), target=(3.5, 1.2)):
         pub_o.publish(observer_to_ros(ObserverState(observer, 0.0, 0.0, t)))
 
     probe.create_timer(0.05, feed)
-    assert _spin_until(ex, probe, lambda: len(got) == 2)
+    assert spin_until(ex, lambda: len(got) == 2, timeout_s=TIMEOUT_S)
     return got['goal'], got['score'].data
 
 
@@ -407,12 +399,12 @@ def test_controller_turns_a_cone_turret_toward_the_estimate(harness, tmp_path):
         pub_o.publish(observer_to_ros(ObserverState((1.5, 1.2), state['yaw'], 0.0, t)))
 
     probe.create_timer(0.05, feed)
-    assert _spin_until(ex, probe, lambda: any(r > 1.0 for r in turret)
-                       and any(r > 1.0 for r in relayed))
+    assert spin_until(ex, lambda: any(r > 1.0 for r in turret)
+                      and any(r > 1.0 for r in relayed), timeout_s=TIMEOUT_S)
     # Past the target's bearing the turret turns back: it aims at the estimate.
     state['yaw'] = math.pi / 2 + 0.4
     n = len(turret)
-    assert _spin_until(ex, probe, lambda: len(turret) > n + 3 and turret[-1] < -0.5)
+    assert spin_until(ex, lambda: len(turret) > n + 3 and turret[-1] < -0.5, timeout_s=TIMEOUT_S)
     assert max(abs(r) for r in relayed) <= 3.0 + 1e-9
 
 
@@ -428,9 +420,10 @@ def test_driver_turret_watchdog_clips_and_stops(harness, tmp_path):
     pub = probe.create_publisher(Float64, '/observer/turret/cmd_vel', COMMAND_QOS)
     state = {'on': True}
     probe.create_timer(0.05, lambda: state['on'] and pub.publish(Float64(data=5.0)))
-    assert _spin_until(ex, probe, lambda: relayed and relayed[-1] == pytest.approx(3.0))
+    assert spin_until(ex, lambda: relayed and relayed[-1] == pytest.approx(3.0),
+                      timeout_s=TIMEOUT_S)
     state['on'] = False
-    assert _spin_until(ex, probe, lambda: relayed[-1] == 0.0)
+    assert spin_until(ex, lambda: relayed[-1] == 0.0, timeout_s=TIMEOUT_S)
 
 
 def test_controller_sends_no_turret_command_for_an_omni_sensor(harness):
@@ -450,7 +443,7 @@ def test_controller_sends_no_turret_command_for_an_omni_sensor(harness):
         pub_o.publish(observer_to_ros(ObserverState((1.5, 1.2), 0.0, 0.0, t)))
 
     probe.create_timer(0.05, feed)
-    assert _spin_until(ex, probe, lambda: len(cmds) >= 10)
+    assert spin_until(ex, lambda: len(cmds) >= 10, timeout_s=TIMEOUT_S)
     assert turret == [] and ctrl.pub_turret is None
     assert ctrl.count_publishers('/observer/turret/cmd_vel') == 0
 
@@ -467,15 +460,16 @@ def test_sim_turns_the_turret_on_command_and_stops_it_after_the_timeout(harness)
     yaw0 = sim.world.state('observer').yaw_rad
     start = sim.scenario.observer.start
     # The turret (base_link yaw) turns CCW while the robot stays where it is.
-    assert _spin_until(ex, probe, lambda: sim.world.state('observer').yaw_rad > yaw0 + 0.5)
+    assert spin_until(ex, lambda: sim.world.state('observer').yaw_rad > yaw0 + 0.5,
+                      timeout_s=TIMEOUT_S)
     s = sim.world.state('observer')
     assert (s.x_m, s.y_m) == pytest.approx(start, abs=1e-3)
     state['on'] = False
     # No turret command for cmd_timeout_s (sim time): the turret stops.
-    assert _spin_until(ex, probe, lambda: sim.turret_cmd['observer'] == 0.0)
+    assert spin_until(ex, lambda: sim.turret_cmd['observer'] == 0.0, timeout_s=TIMEOUT_S)
     y1 = sim.world.state('observer').yaw_rad
     t1 = sim.world.time_s
-    assert _spin_until(ex, probe, lambda: sim.world.time_s > t1 + 0.5)
+    assert spin_until(ex, lambda: sim.world.time_s > t1 + 0.5, timeout_s=TIMEOUT_S)
     assert sim.world.state('observer').yaw_rad == pytest.approx(y1, abs=1e-6)
 
 
@@ -512,9 +506,9 @@ def test_cone_turret_closed_loop_through_driver_and_sim_faces_the_estimate(harne
     def error():
         return abs(wrap_angle(sim.world.state('observer').yaw_rad - bearing))
     assert error() > 1.0
-    assert _spin_until(ex, probe, lambda: error() < 0.05)
+    assert spin_until(ex, lambda: error() < 0.05, timeout_s=TIMEOUT_S)
     t1 = sim.world.time_s
-    assert _spin_until(ex, probe, lambda: sim.world.time_s > t1 + 1.0)
+    assert spin_until(ex, lambda: sim.world.time_s > t1 + 1.0, timeout_s=TIMEOUT_S)
     s = sim.world.state('observer')
     assert error() < 0.05 and (s.x_m, s.y_m) == pytest.approx((1.5, 1.2), abs=0.01)
 

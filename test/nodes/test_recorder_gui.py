@@ -6,6 +6,7 @@ import shutil
 import subprocess
 import time
 
+from conftest import REPO, spin_until
 import numpy as np
 import pytest
 from rclpy.executors import SingleThreadedExecutor
@@ -15,15 +16,6 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Bool
 from tracker_planner.nodes.common import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
 from tracker_planner.trial.bag import read_messages
-
-
-def _spin_until(executor, condition, timeout_s=10.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        executor.spin_once(timeout_sec=0.05)
-    return condition()
 
 
 def test_recorder_records_topics_with_matched_qos(ros_context, tmp_path):
@@ -38,18 +30,18 @@ def test_recorder_records_topics_with_matched_qos(ros_context, tmp_path):
     ex.add_node(pub_node)
     ex.add_node(rec)
     try:
-        assert _spin_until(ex, lambda: {'/test/flag', '/test/image', '/test/latched'}
-                           <= set(rec.subs))
-        assert _spin_until(ex, lambda: p_bool.get_subscription_count() > 0
-                           and p_img.get_subscription_count() > 0)
+        assert spin_until(ex, lambda: {'/test/flag', '/test/image', '/test/latched'}
+                          <= set(rec.subs))
+        assert spin_until(ex, lambda: p_bool.get_subscription_count() > 0
+                          and p_img.get_subscription_count() > 0)
         for i in range(20):
             p_bool.publish(Bool(data=bool(i % 2)))
             img = Image(height=2, width=3, encoding='rgb8', step=9, data=bytes(range(18)))
             p_img.publish(img)
             ex.spin_once(timeout_sec=0.01)
-        assert _spin_until(ex, lambda: rec.writer.counts().get('/test/flag', 0) == 20
-                           and rec.writer.counts().get('/test/latched', 0) == 1)
-        _spin_until(ex, lambda: rec.writer.counts().get('/test/image', 0) >= 15, 3.0)
+        assert spin_until(ex, lambda: rec.writer.counts().get('/test/flag', 0) == 20
+                          and rec.writer.counts().get('/test/latched', 0) == 1)
+        spin_until(ex, lambda: rec.writer.counts().get('/test/image', 0) >= 15, 3.0)
     finally:
         ex.remove_node(rec)
         rec.destroy_node()
@@ -112,9 +104,6 @@ def test_split_writer_rolls_from_its_thread_and_lists_only_closed_files(tmp_path
         assert reader.message_count == 4
 
 
-REPO = Path(__file__).resolve().parents[2]
-
-
 @pytest.fixture(scope='module')
 def yaml_cpp_check(tmp_path_factory):
     """Compile rosbag2_metadata_check.cpp (yaml-cpp, as rosbag2 parses metadata.yaml)."""
@@ -144,14 +133,14 @@ def test_metadata_reads_with_yaml_cpp_as_rosbag2_does(ros_context, tmp_path, yam
     ex.add_node(pub_node)
     ex.add_node(rec)
     try:
-        assert _spin_until(ex, lambda: {'/test/flag', '/test/image'} <= set(rec.subs))
-        assert _spin_until(ex, lambda: p_bool.get_subscription_count() > 0
-                           and p_img.get_subscription_count() > 0)
+        assert spin_until(ex, lambda: {'/test/flag', '/test/image'} <= set(rec.subs))
+        assert spin_until(ex, lambda: p_bool.get_subscription_count() > 0
+                          and p_img.get_subscription_count() > 0)
         for i in range(10):
             p_bool.publish(Bool(data=bool(i % 2)))
             p_img.publish(Image(height=1, width=1, encoding='rgb8', step=3, data=b'abc'))
             ex.spin_once(timeout_sec=0.01)
-        assert _spin_until(ex, lambda: rec.writer.file_count >= 1)
+        assert spin_until(ex, lambda: rec.writer.file_count >= 1)
         # What a SIGKILL leaves: metadata.yaml lists the closed files only.
         mid = yaml_cpp_check(bag / 'metadata.yaml')
         assert mid.returncode == 0 and mid.stdout.startswith('ok version 9 mcap'), mid.stdout
@@ -226,12 +215,12 @@ def test_gui_draws_scene_estimate_plan_and_line_of_sight(ros_context, target_xy,
         return {'visibility', 'target_covariance', 'plan', 'line_of_sight'} <= ns
 
     try:
-        assert _spin_until(ex, lambda: all(p.get_subscription_count() for p in pubs))
+        assert spin_until(ex, lambda: all(p.get_subscription_count() for p in pubs))
         for p, m in zip(pubs, bad):
             p.publish(m)
         for p, m in zip(pubs, msgs):
             p.publish(m)
-        assert _spin_until(ex, ready)
+        assert spin_until(ex, ready)
     finally:
         gui.destroy_node()
         io.destroy_node()
@@ -291,10 +280,10 @@ def test_gui_draws_a_cone_sensors_view_cone_at_the_turret_yaw(ros_context, tmp_p
         return by_ns if {'view_cone', 'visibility'} <= set(by_ns) else None
 
     try:
-        assert _spin_until(ex, lambda: pub.get_subscription_count() > 0)
-        assert not _spin_until(ex, cone_markers, 0.3)  # no pose yet: no cone
+        assert spin_until(ex, lambda: pub.get_subscription_count() > 0)
+        assert not spin_until(ex, cone_markers, 0.3)  # no pose yet: no cone
         pub.publish(pose)
-        assert _spin_until(ex, cone_markers)
+        assert spin_until(ex, cone_markers)
         by_ns = cone_markers()
     finally:
         gui.destroy_node()

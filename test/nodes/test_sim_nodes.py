@@ -3,6 +3,7 @@
 import math
 import time
 
+from conftest import spin_until
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import pytest
@@ -35,15 +36,6 @@ class Probe:
         for topic, (kind, qos) in topics.items():
             self.node.create_subscription(kind, topic,
                                           lambda m, t=topic: self.msgs[t].append(m), qos)
-
-
-def spin_until(executor, condition, timeout_s=TIMEOUT_S):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.02)
-        if condition():
-            return True
-    return False
 
 
 @pytest.fixture

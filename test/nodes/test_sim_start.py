@@ -1,7 +1,6 @@
 """sim_node's paused start (run_trial's gate against a recorder that matches late)."""
 
-import time
-
+from conftest import spin_until
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -14,15 +13,6 @@ from tracker_planner.nodes.sim_node import SimNode
 TIMEOUT_S = 10.0
 #: Deep like a recorder's queue, so no /clock message is replaced before it is read.
 DEEP_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-
-
-def _spin_until(executor, condition, timeout_s=TIMEOUT_S):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.02)
-        if condition():
-            return True
-    return False
 
 
 def test_paused_sim_publishes_nothing_until_unpaused_then_starts_at_zero(ros_context):
@@ -38,14 +28,14 @@ def test_paused_sim_publishes_nothing_until_unpaused_then_starts_at_zero(ros_con
         executor.add_node(sim)
         executor.add_node(probe)
         # The probe's subscriptions are matched, yet nothing comes while paused.
-        assert _spin_until(executor, lambda: not sim.unmatched_topics()
-                           and sim.count_subscribers('/clock') >= 1)
-        assert not _spin_until(executor, lambda: clocks or images, timeout_s=0.5)
+        assert spin_until(executor, lambda: not sim.unmatched_topics()
+                          and sim.count_subscribers('/clock') >= 1, timeout_s=TIMEOUT_S)
+        assert not spin_until(executor, lambda: clocks or images, timeout_s=0.5)
         assert not sim.started and sim.world.time_s == 0.0
 
         result = sim.set_parameters([Parameter('start_paused', Parameter.Type.BOOL, False)])
         assert result[0].successful
-        assert _spin_until(executor, lambda: len(clocks) >= 3 and images)
+        assert spin_until(executor, lambda: len(clocks) >= 3 and images, timeout_s=TIMEOUT_S)
         assert sim.started
         first = clocks[0].clock
         assert (first.sec, first.nanosec) == (0, 0)  # the trial's first instant is recorded
@@ -72,7 +62,7 @@ def test_unpaused_sim_starts_after_the_match_timeout_when_a_reader_never_matches
         sim.unmatched_topics = lambda: ['/clock']  # a subscription DDS never matches
         sim.set_parameters([Parameter('start_paused', Parameter.Type.BOOL, False)])
         assert not sim.started
-        assert _spin_until(executor, lambda: sim.started)
+        assert spin_until(executor, lambda: sim.started, timeout_s=TIMEOUT_S)
         assert sim.world.time_s >= 0.0
     finally:
         executor.remove_node(sim)

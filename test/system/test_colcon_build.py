@@ -5,9 +5,9 @@ import shutil
 import subprocess
 import sys
 
+from conftest import REPO
 import pytest
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 BIN = os.path.dirname(sys.executable)
 SKIP = shutil.ignore_patterns('.venv', '.git', 'build', 'install', 'log', '__pycache__',
                               '*.egg-info', 'trial_out', 'out', '.pytest_cache',

@@ -1,11 +1,10 @@
 """evaluate's worker pool (forkserver) gives the trials of the in-process loop."""
 
 import json
-from pathlib import Path
 import subprocess
 import sys
 
-REPO = Path(__file__).resolve().parents[2]
+from conftest import REPO
 
 
 def _trials(tmp_path, jobs):

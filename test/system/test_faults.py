@@ -30,9 +30,9 @@ import sys
 import threading
 import time
 
+from conftest import REPO
 import pytest
 
-REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 NEEDED = ('sim_node', 'driver_node', 'planner_node', 'controller_node', 'recorder_node')
 DURATION_S = 90.0  # an upper bound: both trials end when a node is killed

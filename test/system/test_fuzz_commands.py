@@ -22,6 +22,7 @@ import subprocess
 import sys
 import types
 
+from conftest import REPO
 from hypothesis import given, HealthCheck, settings, strategies as st
 import pytest
 from tracker_planner import cli
@@ -30,7 +31,6 @@ COMMANDS = ['plan_offline', 'evaluate', 'solve_optimal', 'run_trial', 'trial_rep
             'render_scenario']
 CALL_TIMEOUT_S = 30
 EXAMPLES = 25
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 BIN = os.path.join(os.path.dirname(sys.executable))
 
 

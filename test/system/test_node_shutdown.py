@@ -16,6 +16,7 @@ import subprocess
 import sys
 import time
 
+from conftest import REPO, spin_for
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from msg_adapters.planning import belief_to_ros, observer_to_ros
 from nav_msgs.msg import Odometry
@@ -31,7 +32,6 @@ from tracker_planner.strategies import ObserverState, TargetBelief
 #: Start-up (imports, DDS discovery, numba in the background) on 2 loaded cores.
 START_TIMEOUT_S = 60.0
 EXIT_TIMEOUT_S = 20.0
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 CASES = {
     'sim_node': ['-p', 'real_time_factor:=20.0', '-p', 'camera_period_s:=0.01'],
@@ -59,13 +59,6 @@ def _feeder(probe: Node, name: str, seen: list):
     probe.create_timer(0.05, feed)
 
 
-def _spin_for(executor, duration_s: float) -> None:
-    """Keep the probe spinning (and feeding) for ``duration_s`` wall seconds."""
-    end = time.monotonic() + duration_s
-    while time.monotonic() < end:
-        executor.spin_once(timeout_sec=min(0.01, max(end - time.monotonic(), 0.0)))
-
-
 @pytest.mark.parametrize('name,executor_name,seed', [
     ('sim_node', 'events', 1), ('sim_node', 'single', 2), ('planner_node', 'events', 3)])
 def test_signals_end_a_busy_node_quietly(ros_context, tmp_path, name, executor_name, seed):
@@ -89,13 +82,13 @@ def test_signals_end_a_busy_node_quietly(ros_context, tmp_path, name, executor_n
         # Several signals at random moments while it works: the first inside or between
         # callbacks, the others during the shutdown it started.
         signals = [signal.SIGINT, signal.SIGINT, signal.SIGTERM, signal.SIGINT]
-        _spin_for(executor, rng.uniform(0.0, 0.5))
+        spin_for(executor, rng.uniform(0.0, 0.5))
         assert proc.poll() is None, f'{name} died:\n{log_path.read_text()}'
         for sig in signals:
             if proc.poll() is not None:
                 break
             proc.send_signal(sig)
-            _spin_for(executor, rng.uniform(0.0, 0.08))
+            spin_for(executor, rng.uniform(0.0, 0.08))
         # And through the whole teardown (the middleware's takes ~1 s after Python's
         # finalisation has reset the handlers), every 50 ms until the process is gone.
         deadline = time.monotonic() + EXIT_TIMEOUT_S
@@ -104,7 +97,7 @@ def test_signals_end_a_busy_node_quietly(ros_context, tmp_path, name, executor_n
                 proc.send_signal(signal.SIGINT)
             except ProcessLookupError:  # pragma: no cover - gone in between
                 break
-            _spin_for(executor, 0.05)
+            spin_for(executor, 0.05)
         code = proc.wait(timeout=EXIT_TIMEOUT_S)
     finally:
         if proc.poll() is None:

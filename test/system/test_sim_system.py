@@ -7,6 +7,7 @@ import subprocess
 import sys
 import time
 
+from conftest import REPO
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -15,7 +16,6 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 from tracker_planner.nodes.common import COMMAND_QOS, SENSOR_QOS
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 TIMEOUT_S = 30.0
 
 

@@ -13,13 +13,13 @@ import os
 import subprocess
 import sys
 
+from conftest import REPO
 import pytest
 from tracker_planner.commands.run_trial import load_trial_config, missing_executables
 from tracker_planner.trial.bag import iter_raw, jazzy_typestore
 from tracker_planner.trial.metrics import EXPECTED_TOPICS
 import yaml
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 DURATION_S = 15.0
 VISIBLE_AT_LEAST = 0.8
 #: Nominal rate of each topic (Hz of simulated time, from the params files and the sim_node

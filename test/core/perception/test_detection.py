@@ -2,8 +2,8 @@
 
 import math
 
+from conftest import default_room, frame, true_bearing
 import numpy as np
-from perception_fixtures import default_room, frame, true_bearing
 import pytest
 from tracker_planner import colours
 from tracker_planner.perception import detection as det

@@ -5,10 +5,10 @@ import re
 import subprocess
 import sys
 
+from conftest import REPO
 import pytest
 from tracker_planner.commands.render_scenario import main
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 DEFAULT = os.path.join(REPO, 'config', 'scenarios', 'default.yaml')
 SUMMARY = re.compile(r'^default: from \(1\.5, 1\.2\), ranges \[0\.3, 6\]: visible area '
                      r'([0-9.]+) \(([0-9.]+)% of free space [0-9.]+\), (\d+) vertices, '

@@ -2,8 +2,8 @@
 
 import math
 
+from conftest import frame
 import numpy as np
-from perception_fixtures import frame
 import pytest
 from tracker_planner.perception import target_tracker as tt
 from tracker_planner.perception.detection import detect, Detection, TARGET

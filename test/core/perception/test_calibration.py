@@ -2,8 +2,8 @@
 
 import math
 
+from conftest import default_room, frame
 import numpy as np
-from perception_fixtures import default_room, frame
 import pytest
 from tracker_planner.perception import calibration as cal
 from tracker_planner.perception.detection import detect

@@ -85,10 +85,7 @@ def test_scanner_catches_eval(tmp_path):
 
 
 def _recorder_message_class():
-    try:
-        from tracker_planner.nodes.recorder_node import message_class
-    except ImportError:
-        pytest.skip('recorder_node has not landed')
+    from tracker_planner.nodes.recorder_node import message_class
     return message_class
 
 

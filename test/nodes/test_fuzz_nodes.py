@@ -1,14 +1,13 @@
 """
-Every subscribing node survives >= 10,000 bad messages (issue 8, bad input).
+Every subscribing node survives >= 10,000 bad messages (bad input is dropped).
 
-For each node (skipped until it lands): NaN/Inf/huge values, wrong frame ids,
+For each node: NaN/Inf/huge values, wrong frame ids,
 stale/future/out-of-order stamps, wrong image encodings and sizes on every
 topic it subscribes to. The node must not raise, must drop bad input through
 ``warn_throttled`` (and the warnings actually logged must be throttled), and
 must still accept a good message on every topic afterwards.
 """
 
-import importlib
 import math
 
 from conftest import spin_until
@@ -40,19 +39,9 @@ KNOWN: dict = {}
 NOTHING_TO_CHECK = {'std_msgs/Bool'}
 
 
-def _require(name):
-    try:
-        importlib.import_module(f'tracker_planner.nodes.{name}')
-    except ModuleNotFoundError as exc:
-        if exc.name == f'tracker_planner.nodes.{name}':
-            pytest.skip(f'{name} has not landed yet')
-        raise
-
-
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize('name', sorted(NODES))
 def test_node_survives_bad_messages(name, ros_context):
-    _require(name)
     params, namespace = NODES[name]
     report = fuzz_node(name, ros_context, total=TOTAL, parameters=params, namespace=namespace)
     assert report.topics, f'{name} subscribes to nothing'

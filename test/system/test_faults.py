@@ -41,33 +41,15 @@ RTF = 2.0
 STOPPED_MPS = 0.02
 
 
-def _have(name):
-    return (REPO / 'tracker_planner' / 'nodes' / f'{name}.py').is_file()
-
-
-def _have_nodes():
-    return all(_have(n) for n in ('sim_node', 'driver_node', 'recorder_node'))
-
-
-needs_trial = pytest.mark.skipif(not _have_nodes(), reason='trial nodes have not all landed')
-needs_controller = pytest.mark.skipif(not _have('controller_node'),
-                                      reason='controller_node has not landed')
-needs_planner = pytest.mark.skipif(not (_have('planner_node') and _have('controller_node')),
-                                   reason='planner_node has not landed')
-
-
 def _trial_args(folder: Path) -> tuple[list[str], set]:
-    """Return ``--config`` for the nodes that exist (if some are missing), and their names."""
+    """Return the extra run_trial arguments (none) and the trial's node names; all must exist."""
     import yaml
     cfg = yaml.safe_load((REPO / 'config' / 'trial.yaml').read_text())
-    present = [n for n in cfg['nodes'] if _have(n['name'])]
-    names = {n['name'] for n in present}
-    if len(present) == len(cfg['nodes']):
-        return [], names
-    cfg['nodes'] = present
-    path = folder / 'trial_subset.yaml'
-    path.write_text(yaml.safe_dump(cfg))
-    return ['--config', str(path)], names
+    names = {n['name'] for n in cfg['nodes']}
+    missing = sorted(n for n in names
+                     if not (REPO / 'tracker_planner' / 'nodes' / f'{n}.py').is_file())
+    assert not missing, f'config/trial.yaml names nodes that do not exist: {missing}'
+    return [], names
 
 
 class Watcher:
@@ -362,8 +344,6 @@ def _read_bag_all(bag: Path):
 @pytest.fixture(scope='module')
 def trial_a(tmp_path_factory):
     """Kill -9 the controller while the observer drives, then the simulator; no respawn."""
-    if not _have_nodes():
-        pytest.skip('trial nodes have not all landed')
     out = tmp_path_factory.mktemp('faults') / 'trial_a'
     args, names = _trial_args(out.parent)
     watcher = Watcher()
@@ -392,8 +372,6 @@ def trial_a(tmp_path_factory):
 @pytest.fixture(scope='module')
 def trial_b(tmp_path_factory):
     """Kill -9 the planner while the observer drives, with --respawn; then the recorder."""
-    if not _have_nodes():
-        pytest.skip('trial nodes have not all landed')
     out = tmp_path_factory.mktemp('faults') / 'trial_b'
     args, names = _trial_args(out.parent)
     watcher = Watcher()
@@ -439,11 +417,8 @@ def trial_b(tmp_path_factory):
 
 # ------------------------------------------------------------------------ trial A
 
-@needs_trial
-@needs_controller
 def test_controller_killed_watchdog_stops_observer(trial_a):
-    if 'controller' not in trial_a:
-        pytest.skip('the trial ran without controller_node')
+    assert 'controller' in trial_a, 'controller_node was not killed'
     assert trial_a['moving'], 'the observer never drove before the kill'
     bag = trial_a['out'] / 'bag'
     data = _read_bag(bag, ['/clock', '/observer/ground_truth', '/observer/drive/cmd_vel'])
@@ -506,7 +481,6 @@ def _watchdog_limits():
     return float(params.get('cmd_timeout_s', 0.5)), decel
 
 
-@needs_trial
 def test_sim_killed_ends_trial_with_clear_message(trial_a):
     run = trial_a['run']
     assert trial_a['code'] == 1, run.text()
@@ -521,7 +495,6 @@ def test_sim_killed_ends_trial_with_clear_message(trial_a):
     assert 'sim_node died' in summary['trial']['failure']
 
 
-@needs_trial
 def test_no_process_left_after_trial_a(trial_a):
     summary = json.loads((trial_a['out'] / 'summary.json').read_text())
     left = [pid for pid in summary['trial']['pids'] if _alive(pid)]
@@ -530,7 +503,6 @@ def test_no_process_left_after_trial_a(trial_a):
 
 # ------------------------------------------------------------------------ trial B
 
-@needs_trial
 def test_respawn_restarts_a_killed_node(trial_b):
     run = trial_b['run']
     assert trial_b['respawned_pids'], f'{trial_b["victim"]} was not restarted:\n' + run.text()
@@ -539,11 +511,8 @@ def test_respawn_restarts_a_killed_node(trial_b):
     assert summary['trial']['restarts'].get('/' + trial_b['victim'], 0) >= 1
 
 
-@needs_trial
-@needs_planner
 def test_respawn_restarts_planner_and_tracking_resumes(trial_b):
-    if trial_b['victim'] != 'planner_node':
-        pytest.skip('the trial ran without planner_node')
+    assert trial_b['victim'] == 'planner_node'
     run = trial_b['run']
     assert trial_b['respawned_pids'], 'planner_node was not restarted:\n' + run.text()
     old_pid, kill_ns = trial_b['planner']
@@ -572,7 +541,6 @@ def test_respawn_restarts_planner_and_tracking_resumes(trial_b):
     assert cmds, 'no /observer/cmd_vel after the planner restarted'
 
 
-@needs_trial
 def test_recorder_killed_bag_reads_back_missing_at_most_1s(trial_b):
     run = trial_b['run']
     assert trial_b['code'] == 1, run.text()
@@ -592,7 +560,6 @@ def test_recorder_killed_bag_reads_back_missing_at_most_1s(trial_b):
     assert lost_s <= 1.0
 
 
-@needs_trial
 def test_no_process_left_after_trial_b(trial_b):
     summary = json.loads((trial_b['out'] / 'summary.json').read_text())
     left = [pid for pid in summary['trial']['pids'] if _alive(pid)]

@@ -45,13 +45,7 @@ class _Hang(Exception):
 
 
 def _load_main(name):
-    try:
-        module = importlib.import_module(f'tracker_planner.commands.{name}')
-    except ModuleNotFoundError as exc:
-        if exc.name in (f'tracker_planner.commands.{name}', 'tracker_planner.commands'):
-            pytest.skip(f'{name} has not landed yet')
-        raise
-    return module.main
+    return importlib.import_module(f'tracker_planner.commands.{name}').main
 
 
 def capture_parser(main):
@@ -272,8 +266,7 @@ def test_console_script_one_line_no_traceback(name, files):
     """Through the real entry point: an unknown option and a NaN, each one line, exit 2."""
     main = _load_main(name)
     exe = os.path.join(BIN, name)
-    if not os.path.exists(exe):
-        pytest.skip(f'{exe} is not installed')
+    assert os.path.exists(exe), f'{exe} is not installed (a console_scripts entry of setup.py)'
     cases = [['--no-such-option']]
     numeric = _first_numeric_option(describe(capture_parser(main)))
     if numeric:
@@ -320,8 +313,6 @@ def test_fuzzer_detects_a_buggy_command(files, tmp_path):
 def test_commands_package_is_a_namespace_we_can_scan():
     """Every command module that exists is in COMMANDS (so new ones get fuzzed)."""
     folder = os.path.join(REPO, 'tracker_planner', 'commands')
-    if not os.path.isdir(folder):
-        pytest.skip('no commands yet')
     names = {f[:-3] for f in os.listdir(folder) if f.endswith('.py') and f != '__init__.py'}
     helpers = {n for n in names if n.startswith('_')}
     unknown = names - helpers - set(COMMANDS)

@@ -110,8 +110,8 @@ def test_unwritable_output_folder_is_refused(tmp_path):
 
 
 @pytest.mark.timeout(200)
-@pytest.mark.skipif(bool(_missing()), reason=f'node executables missing: {_missing()}')
 def test_full_trial_records_every_topic_and_cleans_up(tmp_path):
+    assert not _missing(), f'node executables missing: {_missing()}'
     scenario = tmp_path / 'easy.yaml'
     scenario.write_text(EASY)
     out = tmp_path / 'trial'

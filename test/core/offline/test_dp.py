@@ -3,6 +3,8 @@
 import itertools
 import json
 import math
+import shutil
+import sysconfig
 
 import numpy as np
 import pytest
@@ -15,6 +17,12 @@ from tracker_planner.offline.raster import oriented_rings, swept_mask, winding_n
 from tracker_planner.scenario import scenario_from_dict
 from tracker_planner.visibility import free_mask, Grid, segments_free, visible_mask
 import yaml
+
+#: The compiled kernel is built at install time (setup.py). Without a C compiler it cannot
+#: be, so its tests skip; with one, a missing kernel is a failure (CompiledKernel raises).
+C_COMPILER = shutil.which((sysconfig.get_config_var('CC') or 'cc').split()[0])
+needs_compiled = pytest.mark.skipif(C_COMPILER is None and not kernel.have_compiled(),
+                                    reason='no C compiler here to build the compiled kernel')
 
 
 def _random_scene(rng, width=6.0, height=5.0, n_obs=2, stages=4, speed=1.3, penalty=10.0,
@@ -126,7 +134,7 @@ def test_winding_fill_matches_shapely(seed):
     assert np.array_equal(got, expect)
 
 
-@pytest.mark.skipif(not kernel.have_compiled(), reason='compiled kernel not built')
+@needs_compiled
 def test_compiled_winding_equals_numpy(monkeypatch):
     from tracker_planner.offline import raster
     rng = np.random.default_rng(11)
@@ -205,7 +213,7 @@ def test_numba_kernel_equals_numpy_baseline(dtype):
     assert np.allclose(q[np.isfinite(q)], a[np.isfinite(a)], rtol=1e-5)
 
 
-@pytest.mark.skipif(not kernel.have_compiled(), reason='compiled kernel not built')
+@needs_compiled
 @pytest.mark.parametrize('dtype,vector_bytes,policy_type', [
     (np.float32, 64, np.uint8), (np.float32, 32, np.uint16), (np.float32, 16, np.uint8),
     (np.float64, 64, np.uint8), (np.float64, 32, np.uint8), (np.float64, 16, np.uint16)])

@@ -34,7 +34,7 @@ def _data_tree(src):
     return sorted(entries.items())
 
 
-# The offline DP's compiled kernel (issue 3).  Optional: without a C compiler the build
+# The offline DP's compiled kernel.  Optional: without a C compiler the build
 # goes on and the planner falls back to its numba/numpy kernels with a one-line notice.
 # -ffp-contract=off keeps the DP's backup and its policy replay equal bit for bit.
 EXTENSIONS = [

@@ -1,5 +1,5 @@
 """
-Benchmark of the joint-state DP (issue 9): time and memory against the grid size.
+Benchmark of the joint-state DP: time and memory against the grid size.
 
 Each size runs in its own process (so the peak RSS is that size's): an n x n room
 (n units, resolution 1, a few obstacles), stay + 8-neighbour moves for both players,

@@ -1,5 +1,5 @@
 """
-Long run (issue 8): a long simulated trial; resident memory per node and topic rates over time.
+Long run: a long simulated trial; resident memory per node and topic rates over time.
 
 Starts ``run_trial`` (every node its own process) for ``--duration`` simulated
 seconds at ``--real-time-factor``, joins its ROS domain with a raw, counting

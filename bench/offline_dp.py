@@ -1,5 +1,5 @@
 """
-Benchmark of the offline DP (issue 3): time and peak memory, C kernel vs numba and numpy.
+Benchmark of the offline DP: time and peak memory, C kernel vs numba and numpy.
 
 Run as ``.venv/bin/python -m bench.offline_dp`` (``--quick`` skips the growth
 series).  Prints a markdown table: wall and CPU seconds of each phase (CPU

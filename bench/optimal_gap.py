@@ -1,5 +1,5 @@
 """
-Gap to optimal (issue 9): on-line strategies' visible fraction next to the optimal ones.
+Gap to optimal: on-line strategies' visible fraction next to the optimal ones.
 
 Reads the per-trial JSON of two ``evaluate`` runs over the same suite and seeds (one
 with the on-line strategies, one with ``optimal_worst_case,optimal_expected``), pairs

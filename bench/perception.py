@@ -1,5 +1,5 @@
 """
-Perception accuracy benchmark (issue 5): seeded 60 s in-process runs of sim_world.
+Perception accuracy benchmark: seeded 60 s in-process runs of sim_world.
 
 Run: ``.venv/bin/python -m bench.perception [--seeds 0 1 2] [--duration 60]``.
 

@@ -1,5 +1,5 @@
 """
-Decision latency of the on-line strategies (issue 6): p50/p99 for 64 moves + stay.
+Decision latency of the on-line strategies: p50/p99 for 64 moves + stay.
 
 Run: ``.venv/bin/python -m bench.planner_latency [--decisions N] [--repeat R]
 [--strategies a,b]``

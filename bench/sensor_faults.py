@@ -1,5 +1,5 @@
 """
-Sensor faults, measured in-process with sim_world and the perception core (issue 8).
+Sensor faults, measured in-process with sim_world and the perception core.
 
 The observer drives a fixed loop through the default room (pure pursuit on
 ground truth, so only perception is judged); the target follows its scenario

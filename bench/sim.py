@@ -1,5 +1,5 @@
 """
-Simulator benchmarks (issue 4): camera render time, in-process and DDS real-time factors.
+Simulator benchmarks: camera render time, in-process and DDS real-time factors.
 
 Run: ``.venv/bin/python -m bench.sim [--quick]``.
 

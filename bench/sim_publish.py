@@ -1,5 +1,5 @@
 """
-sim_node's publishing path in CPU time (issue 4): current code against a baseline.
+sim_node's publishing path in CPU time: current code against a baseline.
 
 Run: ``.venv/bin/python -m bench.sim_publish [--baseline-node FILE] [--repeat N]``.
 

@@ -1,5 +1,5 @@
 """
-Trial pipeline figures (issue 7): make-trial wall time, pipeline latency, visibility per strategy.
+Trial pipeline figures: make-trial wall time, pipeline latency, visibility per strategy.
 
     .venv/bin/python -m bench.trial [--duration S] [--strategies a,b,...] [--skip-make]
                                     [--executors events,single] [--realtime on,off]

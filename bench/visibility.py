@@ -1,5 +1,5 @@
 """
-Benchmark of the visibility geometry (issue 2): sweep time and visible_mask throughput.
+Benchmark of the visibility geometry: sweep time and visible_mask throughput.
 
 1. ``visibility_polygon`` (angular sweep, O(n log n)) against the number n of
    obstacle vertices, 10..2000, in a 100 x 100 room of random convex polygons.

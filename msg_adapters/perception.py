@@ -1,4 +1,4 @@
-"""Camera image, scan, pose belief and target track <-> ROS messages (issue 5)."""
+"""Camera image, scan, pose belief and target track <-> ROS messages."""
 
 from __future__ import annotations
 

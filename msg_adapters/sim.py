@@ -1,9 +1,9 @@
 """
 Simulator <-> ROS messages: /clock, camera frames, ground truth, odometry, drive commands.
 
-The image and scan layouts are the camera contract of HELPERS.md; the rgb8 image
+The image and scan layouts are the camera contract of ``sim_world.camera``; the rgb8 image
 and panoramic LaserScan conversions themselves live in ``msg_adapters.perception``
-(issue 5) and are reused here, so both sides share one implementation.
+and are reused here, so both sides share one implementation.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """
 The observer's synthetic omnidirectional camera and the range scan from the same rays.
 
-Contract (HELPERS.md, shared with perception):
+Contract (shared with perception):
 
 - Image rgb8, width W (default 720) over 360 deg, height H (default 32). Column c
   shows bearing ``theta_c = pi - (c + 0.5) * 2*pi/W`` in the ``observer/camera``

@@ -14,7 +14,7 @@ live controller that wants to stop sooner can say so; only a silent one needs th
 emergency brake. The defaults (timeout 0.2 s, 4 m/s^2) stop a robot from the
 0.6 m/s top speed 0.2 + 0.6 / 4 = 0.35 s after its last command, plus up to one
 driver period (0.05 s) until the timeout is noticed and a few ms of transport:
-inside issue 8's 0.5 s. (With 3 m/s^2 the worst case, 0.45 s + transport, measured
+inside the 0.5 s a stop may take. (With 3 m/s^2 the worst case, 0.45 s + transport, measured
 0.46 s through sim_node, left no margin.)
 """
 

@@ -1,7 +1,7 @@
 """
 The simulated world: a pymunk space with static obstacles and a Nomad 200 pair.
 
-Model (issue 4; the paper's Sec. 5 experiments used two Nomad 200 robots):
+Model (the paper's Sec. 5 experiments used two Nomad 200 robots):
 
 - Walls (the workspace border) and obstacle polygons are static pymunk segments.
   Landmark posts are visual only: they do not block motion.
@@ -83,7 +83,7 @@ class WorldConfig:
     (the scenario has no braking key): a robot always brakes at least as hard as
     it accelerates. The 4 m/s^2 default (0.4 g, below the ~6 m/s^2 at which a
     0.25 m radius base with its centre of mass ~0.4 m high would tip) lets the
-    driver's watchdog stop a robot from the 0.6 m/s top speed in 0.15 s (issue 8).
+    driver's watchdog stop a robot from the 0.6 m/s top speed in 0.15 s.
     """
 
     substep_s: float = setting(0.02, 'Longest physics substep (s).')

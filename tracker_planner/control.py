@@ -21,7 +21,7 @@ omnidirectional sensor, where it returns 0).
 
 The keep-clear check uses ``strategies.geometry.segments_free``, whose numba kernel
 loads on first use (~1.4 s of CPU). A controller that must command soon after
-(re)starting (issue 8) calls ``defer_kernels()`` and ``load_kernels_in_background()``:
+(re)starting calls ``defer_kernels()`` and ``load_kernels_in_background()``:
 the numpy path (the same decisions, so the same commands) runs until the kernels
 are in.
 """

@@ -1,5 +1,5 @@
 """
-Seeded random cluttered maps for the strategy evaluation (issue 6).
+Seeded random cluttered maps for the strategy evaluation.
 
 ``random_map(seed, ...)`` places ``n_obstacles`` random convex polygons (rotated
 rectangles and irregular 3-6-gons) in a ``width x height`` room, rejecting ones

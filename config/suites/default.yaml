@@ -1,4 +1,4 @@
-# Default strategy evaluation suite (issue 6, since 2026-12-14 evening).
+# Default strategy evaluation suite (since 2026-12-14 evening).
 #
 # Why these maps.  The first suite (now config/suites/open.yaml) was saturated on
 # random targets: sparse convex obstacles, the Sec. 4.1 optimum at 100% and chase at

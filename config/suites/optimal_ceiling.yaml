@@ -1,4 +1,4 @@
-# Gap-to-optimal suite (issue 9): the default suite of issue 6 as of 17:50 UTC (40 s
+# Gap-to-optimal suite: the default suite as of 17:50 UTC (40 s
 # trials, six on-line strategies) cut to its first 8 scenarios (default, pillars, rooms,
 # the first 5 random maps; same seeds), so the joint-state DP of every map stays
 # affordable.  Run it once as is and once with

@@ -97,7 +97,7 @@ def test_turret_rate_cancels_the_steering_rate():
 
 @pytest.mark.parametrize('name', ['default', 'fig2', 'fig3a'])
 def test_commands_equal_with_the_numpy_and_the_numba_keep_clear(name, monkeypatch):
-    """A controller commands with numpy until numba loads (issue 8): the same commands."""
+    """A controller commands with numpy until numba loads: the same commands."""
     kern = geo.load_kernels()
     if kern is None:
         pytest.skip('numba unavailable or TRACKER_PLANNER_NO_NUMBA set')

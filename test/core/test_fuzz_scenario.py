@@ -1,5 +1,5 @@
 """
-Property-based fuzzing of the scenario loader (issue 8, bad input).
+Property-based fuzzing of the scenario loader (bad input).
 
 Whatever the text, ``scenario_from_text`` either returns a Scenario or raises
 ScenarioError whose message is one line starting with the file name. Nothing

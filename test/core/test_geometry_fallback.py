@@ -1,5 +1,5 @@
 """
-The numpy paths of the strategy geometry make the numba kernels' decisions (issue 8).
+The numpy paths of the strategy geometry make the numba kernels' decisions.
 
 A restarting planner decides with numpy until numba has loaded in the background
 (``geometry.defer_kernels`` / ``load_kernels_in_background``), so both paths must

@@ -1,5 +1,5 @@
 """
-Sensor faults with sim_world + the perception core (issue 8): no crash, bounded error, recovery.
+Sensor faults with sim_world + the perception core: no crash, bounded error, recovery.
 
 Shorter runs of ``bench/sensor_faults.py`` (which prints the full figures).
 """

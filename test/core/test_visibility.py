@@ -1,5 +1,5 @@
 """
-Visibility geometry against independent brute-force checks (issue 2, item 4).
+Visibility geometry against independent brute-force checks .
 
 The brute force uses shapely's DE-9IM ``relate`` (does the segment meet the
 interior of the obstacle union?) and exact point-distance tests, never the

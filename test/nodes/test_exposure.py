@@ -1,5 +1,5 @@
 """
-Exposure (issue 8): no node loads or executes anything named by message data.
+Exposure: no node loads or executes anything named by message data.
 
 An AST scan of every node module and every message adapter for code loading
 or execution (eval, exec, compile, __import__, importlib, pickle, marshal,

@@ -1,4 +1,4 @@
-"""planner_node runs the optimal strategies from the registry (issue 9)."""
+"""planner_node runs the optimal strategies from the registry."""
 
 import time
 

@@ -1,5 +1,5 @@
 """
-Node and data faults in a real multi-process trial (issue 8).
+Node and data faults in a real multi-process trial.
 
 Two short trials are shared by several assertions:
 
@@ -443,7 +443,7 @@ def test_controller_killed_watchdog_stops_observer(trial_a):
     print(f'FIGURE watchdog: cmd_timeout_s {timeout_s:g} + braking {braking_s:.2f} s at '
           f'{accel_mps2:g} m/s^2 = {timeout_s + braking_s:.2f} s expected')
     # Stopped within the watchdog timeout plus braking at the acceleration limit, with
-    # one controller period and the sim step as slack. (Issue 8 asks for 0.5 s in all:
+    # one controller period and the sim step as slack. (A stop must come within 0.5 s in all:
     # that needs cmd_timeout_s + v / max_accel <= 0.5; see docs/reliability.md.)
     assert delay <= timeout_s + braking_s + 0.35, \
         f'observer stopped {delay:.2f} s after the controller died'
@@ -555,7 +555,7 @@ def test_recorder_killed_bag_reads_back_missing_at_most_1s(trial_b):
     _, kill_ns = trial_b['recorder']
     lost_s = (kill_ns - last_ns) * 1e-9
     print(f'\nFIGURE recorder SIGKILL: last bag message {lost_s:.3f} s before the kill')
-    # Issue 7/8: a killed recorder loses at most 1 s (bag files roll every 0.25 s from
+    # A killed recorder loses at most 1 s (bag files roll every 0.25 s from
     # the writer's own thread; measured 0.10-0.38 s at load 4-20, docs/reliability.md).
     assert lost_s <= 1.0
 

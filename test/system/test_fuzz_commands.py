@@ -1,5 +1,5 @@
 """
-Property-based fuzzing of every command's arguments (issue 8, bad input).
+Property-based fuzzing of every command's arguments (bad input).
 
 Each command's parser is captured (by intercepting ``parse_known_args``), its
 options classified (flag, number, choice, string/path), and hypothesis draws

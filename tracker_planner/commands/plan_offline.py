@@ -54,7 +54,7 @@ def _parser() -> ArgumentParser:
 
 def result_dict(result, seconds_total: float, source: str) -> dict:
     """
-    Return the JSON-ready summary of a result (keys of issue 3, plus extras).
+    Return the JSON-ready summary of a result (the documented keys, plus extras).
 
     ``seconds_total`` is the command's wall time from entering main (loading,
     JIT cache load, planning, plot); ``seconds_plan`` the planning alone;

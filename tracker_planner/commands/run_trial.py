@@ -97,7 +97,7 @@ class Child:
         nice = int(self.spec.nice)
         rt = int(self.spec.rt_priority) if realtime else 0
         # A restarted node starts RESPAWN_BOOST niceness steps ahead of its peers for
-        # RESPAWN_BOOST_S (issue 8: resume within 2 s on a busy machine); check_children
+        # RESPAWN_BOOST_S (tracking must resume within 2 s on a busy machine); check_children
         # then renices it back. A negative niceness needs CAP_SYS_NICE: else no boost.
         boost = RESPAWN_BOOST if self.restarts else 0
         self.boost_until = time.monotonic() + RESPAWN_BOOST_S if boost else 0.0

@@ -152,7 +152,7 @@ class PlannerNode(Node):
         # Publishers and subscriptions first: DDS discovery (matching the tracker's,
         # localizer's and controller's endpoints) then overlaps the strategy's imports and
         # warm-up below, and the inputs that arrive meanwhile wait in the queues, so a
-        # restarted planner decides on its first spin (issue 8: resume within 2 s).
+        # restarted planner decides on its first spin (it must resume within 2 s).
         self.pub_goal = self.create_publisher(RosPoseStamped, '/planner/goal', COMMAND_QOS)
         self.pub_plan = self.create_publisher(RosPath, '/planner/plan', COMMAND_QOS)
         self.pub_score = self.create_publisher(RosFloat64, '/planner/score', COMMAND_QOS)
@@ -169,7 +169,7 @@ class PlannerNode(Node):
             params['target_speed_mps'] = vt
         # Decide with the numpy geometry and the pure-Python Dijkstra until numba's kernels
         # and scipy are loaded in the background (~1.6 s CPU a restarted planner must not
-        # wait for; issue 8): see _load_kernels.
+        # wait for): see _load_kernels.
         geometry.defer_kernels()
         geodesic.defer_scipy()
         self._first_goal = threading.Event()
@@ -210,7 +210,7 @@ class PlannerNode(Node):
     def _load_kernels(self) -> None:
         # Their import holds the GIL for ~1 s, so a decision meanwhile waits: at start-up
         # (preload_kernels; run_trial starts the clock once this planner says 'ready'), or
-        # after the first goal (a restarted planner, whose inputs are flowing; issue 8).
+        # after the first goal (a restarted planner, whose inputs are flowing).
         when = 'at start-up'
         if not self.preload:
             self._first_goal.wait()

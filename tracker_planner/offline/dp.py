@@ -7,7 +7,7 @@ The four steps of Sec. 3.1:
    times the stages k = 1..K+1;
 2. per stage, the nodes from which the target (at its known position) is
    visible: the target's visibility polygon (the complement of the shadows
-   the obstacle edges cast, the same region as issue 2's
+   the obstacle edges cast, the same region as
    ``visibility_polygon``) is scan-converted onto the grid,
    then the sensor ranges and the distance band are applied exactly per node;
 3. the backward recursion of eq. (3) from stage K+1 down to 1, with L*_{k+1}

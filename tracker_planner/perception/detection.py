@@ -1,5 +1,5 @@
 """
-Colour segmentation of the panoramic camera image (contract in HELPERS.md / colours.py).
+Colour segmentation of the panoramic camera image (contract in sim_world/camera.py and colours.py).
 
 Column c of a W-column image looks along the camera-frame bearing
 ``theta_c = pi - (c + 0.5) * 2*pi/W``; scan beam i is image column ``W-1-i``.

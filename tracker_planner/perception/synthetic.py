@@ -1,5 +1,5 @@
 """
-A small panoramic camera model written from the HELPERS.md contract.
+A small panoramic camera model written from the camera contract (sim_world/camera.py).
 
 It renders images with known answers for the perception tests and for a
 cross-check of ``sim_world.camera``; it is not the simulator.

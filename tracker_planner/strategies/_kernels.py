@@ -4,7 +4,7 @@ Numba kernels of ``strategies.geometry`` and ``strategies.escape`` (compiled, ca
 Imported only through ``geometry.kernels()``: importing numba and loading the
 cached machine code costs ~1.2 s of CPU, so a (re)starting planner node decides
 with the numpy paths of the same predicates first and loads this module in the
-background (issue 8: tracking resumes within 2 s of a restart).  Each kernel
+background (tracking must resume within 2 s of a restart).  Each kernel
 makes exactly the decisions of its numpy twin in geometry.py / max_escape_time.py.
 """
 

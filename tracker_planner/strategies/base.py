@@ -12,7 +12,7 @@ current time.  The returned :class:`Decision` names the chosen action (stay, or 
 heading x speed held for one stage), the goal point it reaches, a short path, the
 action's score and the score's name (``t_esc_s``, ``p_visible``, ...).
 
-Registering a strategy (issue 9 does it the same way)::
+Registering a strategy (tracker_planner.optimal does it the same way)::
 
     @register('my_strategy')
     class MyStrategy(Strategy):

@@ -1,5 +1,5 @@
 """
-``escape_lookahead``: a strategy beyond the paper (issue 6).
+``escape_lookahead``: a strategy beyond the paper.
 
 Two changes to Sec. 4.3's max t_esc, after the escape-risk idea of Bandyopadhyay,
 Li, Ang and Hsu (2006) and the shortest-escape-path view of González-Baños, Lee

@@ -1,5 +1,5 @@
 """
-``reach_guard``: a strategy beyond the paper (issue 6) -- a two-stage pursuit game look-ahead.
+``reach_guard``: a strategy beyond the paper -- a two-stage pursuit game look-ahead.
 
 Sec. 4.2 and 4.3 score the next observer position against the target's next
 position only.  At equal speeds the target is lost around a corner one stage

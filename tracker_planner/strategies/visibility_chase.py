@@ -1,5 +1,5 @@
 """
-``visibility_chase``: a strategy beyond the paper (issue 6) that beats both paper ones.
+``visibility_chase``: a strategy beyond the paper that beats both paper ones.
 
 Close following (``chase``) reacts fastest but walks blindly into occlusions; the
 paper's one-step criteria see only the next stage.  This strategy keeps the

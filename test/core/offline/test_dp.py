@@ -1,4 +1,4 @@
-"""Offline DP planner (issue 3): raster, kernels, exhaustive-search equality, path checks, CLI."""
+"""Offline DP planner: raster, kernels, exhaustive-search equality, path checks, CLI."""
 
 import itertools
 import json

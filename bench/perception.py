@@ -375,7 +375,10 @@ def main(argv=None) -> int:
                     'of sim time after the calibration spin (3 deg, x1.03 injected)')
     ap.add_argument('--plot', default='', metavar='PNG',
                     help='also write the nominal run of the first seed as a picture')
+    ap.add_argument('--quick', action='store_true', help='seed 0 only, 40 s runs')
     args = ap.parse_args(argv)
+    if args.quick:
+        args.seeds, args.duration = [0], 40.0
     if args.system > 0:
         with tempfile.TemporaryDirectory() as tmp:
             res = system_check(args.system, math.radians(3.0), 1.03, tmp)

@@ -221,7 +221,12 @@ def main() -> int:
                              'SCHED_RR (on) and without (off, run_trial --no-realtime)')
     parser.add_argument('--bag', default=None, metavar='DIR',
                         help='only analyse this trial folder (summary.json + bag/)')
+    parser.add_argument('--quick', action='store_true',
+                        help='one make-trial run (events executor, realtime on), no '
+                             'strategy table')
     args = parser.parse_args()
+    if args.quick:
+        args.executors, args.realtime, args.strategies = 'events', 'on', 'none'
     if args.bag:
         analyse(args.bag)
         return 0

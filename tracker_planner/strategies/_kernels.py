@@ -1,5 +1,5 @@
 """
-Numba kernels of ``strategies.geometry`` and ``strategies.escape`` (compiled, cached).
+Numba kernels of ``strategies.geometry`` and ``strategies.max_escape_time`` (compiled, cached).
 
 Imported only through ``geometry.kernels()``: importing numba and loading the
 cached machine code costs ~1.2 s of CPU, so a (re)starting planner node decides

@@ -2,6 +2,7 @@
 # The key /**/driver_node matches both namespaced instances.
 /**/driver_node:
   ros__parameters:
+    use_sim_time: true           # follows the simulator's /clock
     robot: ''                    # '' = the namespace (observer | target)
     scenario: default            # gives the default limits of that robot
     max_speed_mps: 0.0           # <= 0: the scenario robot's max_speed

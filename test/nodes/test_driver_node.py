@@ -12,7 +12,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
-from tracker_planner.nodes import driver_node
+from tracker_planner.nodes import common, driver_node
 from tracker_planner.nodes.common import COMMAND_QOS, LATCHED_QOS
 from tracker_planner.nodes.driver_node import DriverNode
 
@@ -109,7 +109,9 @@ def test_three_interleaved_sources_hand_over_by_priority_and_back(
     def recording(node, msg, **kw):
         warnings.append(msg)
         return original(node, msg, **kw)
+    # The node's own warnings and those of the shared input checks (nodes.common).
     monkeypatch.setattr(driver_node, 'warn_throttled', recording)
+    monkeypatch.setattr(common, 'warn_throttled', recording)
     b = Bench(ros_context, executor)
     assert b.active == ['']
     # The controller alone; NaN teleop commands are dropped, naming the topic, and do not

@@ -60,6 +60,13 @@ SOURCE_DEFAULTS = {
 }
 
 
+#: Parameters whose value in config/driver_node.yaml differs from the declared default, and why.
+CONFIG_DIFFERENCES = {
+    'use_sim_time': 'rclpy declares it false (wall time); the file runs the driver on the '
+                    "simulator's /clock, as run_trial and the launch file do.",
+}
+
+
 class DriverNode(Node):
     """Arbitrate command sources, limit into drive/cmd_vel, brake when all are silent."""
 

@@ -27,6 +27,13 @@ from tracker_planner.scenario import EvasiveMotion, TeleopMotion
 MAX_ABS_M = 1e5
 
 
+#: Parameters whose value in config/target_node.yaml differs from the declared default, and why.
+CONFIG_DIFFERENCES = {
+    'use_sim_time': 'rclpy declares it false (wall time); the file runs the target '
+                    "behaviour on the simulator's /clock, as run_trial and the launch file do.",
+}
+
+
 class TargetNode(Node):
     """Publish /target/cmd_vel from the scenario's target motion."""
 

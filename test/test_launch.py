@@ -12,11 +12,11 @@ import os
 import sys
 import types
 
+from conftest import REPO
 import pytest
 from tracker_planner.trial.wiring import (LAUNCH_ARGUMENTS, launch_entries, load_trial_config,
                                           node_command, node_wiring)
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LAUNCH = os.path.join(REPO, 'launch', 'trial.launch.py')
 
 

@@ -1,5 +1,5 @@
 """
-Exposure (issue 8): no node loads or executes anything named by message data.
+Exposure: no node loads or executes anything named by message data.
 
 An AST scan of every node module and every message adapter for code loading
 or execution (eval, exec, compile, __import__, importlib, pickle, marshal,
@@ -13,9 +13,9 @@ import ast
 import os
 import sys
 
+from conftest import REPO
 import pytest
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SCANNED = [os.path.join('tracker_planner', 'nodes'), 'msg_adapters']
 FORBIDDEN_CALLS = {'eval', 'exec', 'compile', '__import__', 'execfile'}
 FORBIDDEN_ATTRS = {
@@ -85,10 +85,7 @@ def test_scanner_catches_eval(tmp_path):
 
 
 def _recorder_message_class():
-    try:
-        from tracker_planner.nodes.recorder_node import message_class
-    except ImportError:
-        pytest.skip('recorder_node has not landed')
+    from tracker_planner.nodes.recorder_node import message_class
     return message_class
 
 

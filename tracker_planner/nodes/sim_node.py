@@ -43,12 +43,9 @@ from sim_world.camera import CameraConfig
 from sim_world.runner import Periodic
 from sim_world.world import ROBOTS, World, WorldConfig
 from std_msgs.msg import Float64 as RosFloat64
-from tracker_planner.errors import ScenarioError
-from tracker_planner.nodes.common import (CLOCK_QOS, COMMAND_QOS, declare, SENSOR_QOS,
-                                          spin_node, warn_throttled)
+from tracker_planner.nodes.common import (CLOCK_QOS, COMMAND_QOS, declare, declare_config,
+                                          declare_scenario, decode, SENSOR_QOS, spin_node)
 from tracker_planner.pose import Pose2D, Twist2D
-from tracker_planner.resources import resolve_scenario
-from tracker_planner.scenario import load_scenario
 
 #: Most wall time (s) one tick catches up (at least 4 ticks). On a loaded machine the
 #: 10 ms timer often fires 20-80 ms late; a 40 ms limit lost 14-27 % of the wall time.
@@ -60,7 +57,8 @@ def _bad_settings(rtf: float, tick_s: float, step_s: float, config: WorldConfig)
     cam = config.camera
     out = [f'{name} must be a finite number > 0, got {value}'
            for name, value in (('real_time_factor', rtf), ('tick_period_s', tick_s),
-                               ('step_period_s', step_s), ('range_scale', cam.range_scale))
+                               ('step_period_s', step_s), ('range_scale', cam.range_scale),
+                               ('substep_s', config.substep_s))
            if not (math.isfinite(value) and value > 0)]
     out += [f'{name} must be a finite number >= 0, got {value}'
             for name, value in (('pixel_noise_std', cam.pixel_noise_std),
@@ -89,8 +87,6 @@ class SimNode(Node):
         overrides = [p for p in overrides if p.name != 'use_sim_time']
         overrides.append(Parameter('use_sim_time', Parameter.Type.BOOL, False))
         super().__init__('sim_node', parameter_overrides=overrides, **node_kwargs)
-        scenario_name = declare(self, 'scenario', 'default',
-                                'Scenario file path or name under config/scenarios/.')
         seed = declare(self, 'seed', 0, 'Seed of the odometry and camera noise.')
         self.rtf = float(declare(self, 'real_time_factor', 1.0,
                                  'Sim seconds per wall second (>0); nodes follow /clock.'))
@@ -119,42 +115,16 @@ class SimNode(Node):
             self, 'start_match_timeout_s', 5.0,
             'Wall seconds to wait, on unpausing, for every subscription in the graph on our '
             'topics to be matched by our publishers (then start anyway, with a warning).'))
-        camera = CameraConfig(
-            width=int(declare(self, 'image_width', 720, 'Panorama columns (360 deg).')),
-            height=int(declare(self, 'image_height', 32, 'Panorama rows.')),
-            pixel_noise_std=float(declare(self, 'pixel_noise_std', 2.0,
-                                          'Gaussian pixel noise std (0-255 units).')),
-            camera_yaw_offset_rad=float(declare(
-                self, 'camera_yaw_offset_rad', 0.0,
-                'True camera yaw relative to base_link (a calibration error).')),
-            frame_drop_rate=float(declare(self, 'frame_drop_rate', 0.0,
-                                          'Probability a camera frame is not published.')),
-            range_scale=float(declare(self, 'range_scale', 1.0,
-                                      'Scan range bias: measured = true * range_scale.')),
-            range_noise_std_m=float(declare(self, 'range_noise_std_m', 0.0,
-                                            'Gaussian scan range noise std (m).')))
-        config = WorldConfig(
-            odom_dist_noise_per_sqrt_m=float(declare(
-                self, 'odom_dist_noise_per_sqrt_m', 0.01,
-                'Odometry distance noise: std (m) after 1 m travelled.')),
-            odom_yaw_noise_per_sqrt_m=float(declare(
-                self, 'odom_yaw_noise_per_sqrt_m', 0.01,
-                'Odometry yaw noise: std (rad) after 1 m travelled.')),
-            odom_dist_scale_error=float(declare(self, 'odom_dist_scale_error', 0.0,
-                                                'Systematic odometry distance scale error.')),
-            odom_yaw_drift_radps=float(declare(self, 'odom_yaw_drift_radps', 0.0,
-                                               'Systematic odometry yaw drift (rad/s).')),
-            camera=camera)
+        camera = CameraConfig(**declare_config(
+            self, CameraConfig, skip=('min_range_m', 'max_range_m'),
+            names={'width': 'image_width', 'height': 'image_height'}))
+        config = WorldConfig(camera=camera, **declare_config(self, WorldConfig, skip=('camera',)))
         problems = _bad_settings(self.rtf, self.tick_s, self.step_s, config)
         if problems:
             message = 'sim_node: bad parameters: ' + '; '.join(problems)
             self.get_logger().error(message)
             raise ValueError(message)
-        try:
-            self.scenario = load_scenario(resolve_scenario(str(scenario_name)))
-        except ScenarioError as exc:
-            self.get_logger().error(str(exc))
-            raise
+        self.scenario = declare_scenario(self, 'the world simulated')
         self.world = World(self.scenario, config=config, seed=int(seed))
         self.periodic = {k: Periodic(float(v) if v > 0 else self.step_s)
                          for k, v in periods.items()}
@@ -230,21 +200,17 @@ class SimNode(Node):
 
     def on_cmd(self, robot: str, msg: RosTwist) -> None:
         """Store a drive command (validated) for the robot."""
-        try:
-            speed, rate = drive_command_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/{robot}/drive/cmd_vel: dropped: {exc}')
+        command = decode(self, f'/{robot}/drive/cmd_vel', msg, drive_command_from_ros)
+        if command is None:
             return
-        self.drive_cmd[robot] = (speed, rate)
-        self.world.command(robot, speed, rate, self.turret_cmd[robot])
+        self.drive_cmd[robot] = command
+        self.world.command(robot, *command, self.turret_cmd[robot])
         self.last_cmd_s[robot] = self.world.time_s
 
     def on_turret(self, robot: str, msg: RosFloat64) -> None:
         """Store a turret rate command (validated) for the robot."""
-        try:
-            rate = turret_command_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/{robot}/drive/turret/cmd_vel: dropped: {exc}')
+        rate = decode(self, f'/{robot}/drive/turret/cmd_vel', msg, turret_command_from_ros)
+        if rate is None:
             return
         self.turret_cmd[robot] = rate
         self.world.command(robot, *self.drive_cmd[robot], rate)

@@ -3,13 +3,13 @@
 import os
 import sys
 
+from conftest import REPO
 import pytest
 from tracker_planner.errors import InputError
 from tracker_planner.trial.wiring import (launch_node_kwargs, load_trial_config, node_command,
                                           node_wiring, select_nodes)
 import yaml
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SETTINGS = {'scenario_path': '/x/easy.yaml', 'seed': 4, 'real_time_factor': 2.0,
             'strategy': 'chase'}
 

@@ -12,11 +12,11 @@ import os
 import sys
 import types
 
+from conftest import REPO
 import pytest
 from tracker_planner.trial.wiring import (LAUNCH_ARGUMENTS, launch_entries, load_trial_config,
                                           node_command, node_wiring)
 
-REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LAUNCH = os.path.join(REPO, 'launch', 'trial.launch.py')
 
 
@@ -145,3 +145,12 @@ def test_bad_launch_arguments_are_named(tmp_path, given, message):
     from tracker_planner.errors import InputError
     with pytest.raises(InputError, match=message):
         launch_entries(_values(tmp_path, **given))
+
+
+def test_launched_processes_get_the_fast_dds_profile_of_run_trial(tmp_path):
+    from tracker_planner.trial.wiring import dds_env
+    values = _values(tmp_path)
+    entries = launch_entries(values, environ={})
+    assert entries and all(kw['additional_env'] == dds_env({}) != {} for _, kw in entries)
+    mine = {'FASTDDS_DEFAULT_PROFILES_FILE': '/etc/mine.xml'}
+    assert all(kw['additional_env'] == {} for _, kw in launch_entries(values, environ=mine))

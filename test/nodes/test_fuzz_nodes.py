@@ -1,17 +1,17 @@
 """
-Every subscribing node survives >= 10,000 bad messages (issue 8, bad input).
+Every subscribing node survives >= 10,000 bad messages (bad input is dropped).
 
-For each node (skipped until it lands): NaN/Inf/huge values, wrong frame ids,
+For each node: NaN/Inf/huge values, wrong frame ids,
 stale/future/out-of-order stamps, wrong image encodings and sizes on every
 topic it subscribes to. The node must not raise, must drop bad input through
 ``warn_throttled`` (and the warnings actually logged must be throttled), and
 must still accept a good message on every topic afterwards.
 """
 
-import importlib
 import math
 
-from fuzz_harness import bad_variants, fuzz_node, good_message, spin_until
+from conftest import spin_until
+from fuzz_harness import bad_variants, fuzz_node, good_message
 from nav_msgs.msg import Odometry
 import pytest
 from rclpy.node import Node
@@ -39,19 +39,9 @@ KNOWN: dict = {}
 NOTHING_TO_CHECK = {'std_msgs/Bool'}
 
 
-def _require(name):
-    try:
-        importlib.import_module(f'tracker_planner.nodes.{name}')
-    except ModuleNotFoundError as exc:
-        if exc.name == f'tracker_planner.nodes.{name}':
-            pytest.skip(f'{name} has not landed yet')
-        raise
-
-
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize('name', sorted(NODES))
 def test_node_survives_bad_messages(name, ros_context):
-    _require(name)
     params, namespace = NODES[name]
     report = fuzz_node(name, ros_context, total=TOTAL, parameters=params, namespace=namespace)
     assert report.topics, f'{name} subscribes to nothing'
@@ -131,22 +121,27 @@ def test_throttle_is_per_call_site(ros_context):
     assert second[0], 'a second call site was silenced by the first one'
 
 
-def test_shared_validator_throttles_per_topic_and_problem(ros_context):
-    from tracker_planner.nodes.camera_input import CameraInput
+def test_shared_validator_throttles_per_topic_and_problem(ros_context, monkeypatch):
+    from tracker_planner.nodes import common
     node = Node('camera_input_probe', context=ros_context)
     emitted = []
-    camera = CameraInput(node, 'observer/camera', 720, 32, 0.5,
-                         lambda m, k: emitted.append(warn_throttled(node, m, key=k)))
+    real_warn = common.warn_throttled
+    monkeypatch.setattr(common, 'warn_throttled',
+                        lambda n, m, key=None: emitted.append(real_warn(n, m, key=key)))
+    camera = common.CameraInput(node, common.CameraSettings())
     try:
-        future_s = node.get_clock().now().nanoseconds * 1e-9 + 100.0
+        future_s = common.now_s(node) + 100.0
         for _ in range(3):
             assert camera.in_future(future_s, '/observer/odom')
         for _ in range(3):
             assert camera.in_future(future_s, '/observer/camera/scan')
+        for _ in range(3):
+            assert not common.frame_ok(node, '/observer/odom', 'odom', 'observer/odom')
     finally:
         node.destroy_node()
-    # One call site inside CameraInput, yet each topic gets its own throttle.
-    assert emitted == [True, False, False, True, False, False]
+    # One call site inside CameraInput (and one in frame_ok), yet each topic and each
+    # problem gets its own throttle.
+    assert emitted == [True, False, False, True, False, False, True, False, False]
 
 
 def test_spin_until_times_out(ros_context):

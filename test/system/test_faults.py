@@ -1,5 +1,5 @@
 """
-Node and data faults in a real multi-process trial (issue 8).
+Node and data faults in a real multi-process trial.
 
 Two short trials are shared by several assertions:
 
@@ -30,9 +30,9 @@ import sys
 import threading
 import time
 
+from conftest import REPO
 import pytest
 
-REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 NEEDED = ('sim_node', 'driver_node', 'planner_node', 'controller_node', 'recorder_node')
 DURATION_S = 90.0  # an upper bound: both trials end when a node is killed
@@ -41,33 +41,15 @@ RTF = 2.0
 STOPPED_MPS = 0.02
 
 
-def _have(name):
-    return (REPO / 'tracker_planner' / 'nodes' / f'{name}.py').is_file()
-
-
-def _have_nodes():
-    return all(_have(n) for n in ('sim_node', 'driver_node', 'recorder_node'))
-
-
-needs_trial = pytest.mark.skipif(not _have_nodes(), reason='trial nodes have not all landed')
-needs_controller = pytest.mark.skipif(not _have('controller_node'),
-                                      reason='controller_node has not landed')
-needs_planner = pytest.mark.skipif(not (_have('planner_node') and _have('controller_node')),
-                                   reason='planner_node has not landed')
-
-
 def _trial_args(folder: Path) -> tuple[list[str], set]:
-    """Return ``--config`` for the nodes that exist (if some are missing), and their names."""
+    """Return the extra run_trial arguments (none) and the trial's node names; all must exist."""
     import yaml
     cfg = yaml.safe_load((REPO / 'config' / 'trial.yaml').read_text())
-    present = [n for n in cfg['nodes'] if _have(n['name'])]
-    names = {n['name'] for n in present}
-    if len(present) == len(cfg['nodes']):
-        return [], names
-    cfg['nodes'] = present
-    path = folder / 'trial_subset.yaml'
-    path.write_text(yaml.safe_dump(cfg))
-    return ['--config', str(path)], names
+    names = {n['name'] for n in cfg['nodes']}
+    missing = sorted(n for n in names
+                     if not (REPO / 'tracker_planner' / 'nodes' / f'{n}.py').is_file())
+    assert not missing, f'config/trial.yaml names nodes that do not exist: {missing}'
+    return [], names
 
 
 class Watcher:
@@ -101,6 +83,7 @@ class Watcher:
         self.goal_wall_s: list = []
         self.goals: list = []        # (wall receive time, sim stamp s) of /planner/goal
         self.goal_pub_s: list = []   # their DDS source timestamps (publish, wall clock s)
+        self.goal_seq: list = []     # their publication sequence numbers (1: a writer's first)
         self.node.create_subscription(PoseStamped, '/planner/goal', self._on_goal, COMMAND_QOS)
         self.executor = SingleThreadedExecutor(context=self.ctx)
         self.executor.add_node(self.node)
@@ -113,6 +96,7 @@ class Watcher:
         self.goal_wall_s.append(time.time())
         self.goals.append((self.goal_wall_s[-1], _stamp_s(msg.header.stamp)))
         self.goal_pub_s.append(info['source_timestamp'] * 1e-9)
+        self.goal_seq.append(info.get('publication_sequence_number'))
 
     def wait_line(self, run, pattern: str, timeout_s: float = 30.0):
         """Like ``run.wait_line`` but spinning meanwhile (no goal waits in the queue)."""
@@ -225,20 +209,8 @@ class TrialProcess:
 
     def child_pids(self, name: str) -> list[int]:
         """Return the pids of this run_trial's children running ``tracker_planner.nodes.name``."""
-        out = []
-        for entry in os.listdir('/proc'):
-            if not entry.isdigit():
-                continue
-            try:
-                with open(f'/proc/{entry}/stat', encoding='utf-8') as f:
-                    ppid = int(f.read().rsplit(')', 1)[1].split()[1])
-                with open(f'/proc/{entry}/cmdline', 'rb') as f:
-                    cmdline = f.read().replace(b'\0', b' ').decode(errors='replace')
-            except (OSError, ValueError, IndexError):
-                continue
-            if ppid == self.proc.pid and f'tracker_planner.nodes.{name} ' in cmdline:
-                out.append(int(entry))
-        return out
+        from tracker_planner.trial.processes import node_pids
+        return node_pids(self.proc.pid, name)
 
     def kill_node(self, name: str) -> tuple[int, int]:
         """SIGKILL the (single) process of node ``name``; return (pid, wall time ns)."""
@@ -279,14 +251,8 @@ def _alive(pid: int) -> bool:
 
 def _start_wall_s(pid: int) -> float:
     """Return when process ``pid`` started (wall clock s, /proc: 1/CLK_TCK resolution)."""
-    try:
-        with open(f'/proc/{pid}/stat', encoding='utf-8') as f:
-            ticks = int(f.read().rsplit(')', 1)[1].split()[19])
-    except (OSError, IndexError, ValueError):
-        return math.nan
-    # starttime counts from boot (CLOCK_BOOTTIME); /proc/stat's btime is whole seconds.
-    age_s = time.clock_gettime(time.CLOCK_BOOTTIME) - ticks / os.sysconf('SC_CLK_TCK')
-    return time.time() - age_s
+    from tracker_planner.trial.processes import start_wall_s
+    return start_wall_s(pid)
 
 
 def _cpu_s(pids) -> float:
@@ -362,8 +328,6 @@ def _read_bag_all(bag: Path):
 @pytest.fixture(scope='module')
 def trial_a(tmp_path_factory):
     """Kill -9 the controller while the observer drives, then the simulator; no respawn."""
-    if not _have_nodes():
-        pytest.skip('trial nodes have not all landed')
     out = tmp_path_factory.mktemp('faults') / 'trial_a'
     args, names = _trial_args(out.parent)
     watcher = Watcher()
@@ -392,8 +356,6 @@ def trial_a(tmp_path_factory):
 @pytest.fixture(scope='module')
 def trial_b(tmp_path_factory):
     """Kill -9 the planner while the observer drives, with --respawn; then the recorder."""
-    if not _have_nodes():
-        pytest.skip('trial nodes have not all landed')
     out = tmp_path_factory.mktemp('faults') / 'trial_b'
     args, names = _trial_args(out.parent)
     watcher = Watcher()
@@ -422,6 +384,9 @@ def trial_b(tmp_path_factory):
                 run, result['restart_start_s'], min_stamp_s=kill_sim_s,
                 sample=lambda: cpu.append((time.time(), _cpu_s(pids))))
             result['restart_cpu_s'] = _cpu_s(pids)
+            if result['goal_wall_s'] is not None:
+                result['goal_seq'] = watcher.goal_seq[
+                    watcher.goal_pub_s.index(result['goal_wall_s'])]
             result['load'] = os.getloadavg()
         watcher.wait_sim_for(run, 3.0)
         result['cmd_wall_s'] = list(watcher.cmd_wall_s)
@@ -439,11 +404,8 @@ def trial_b(tmp_path_factory):
 
 # ------------------------------------------------------------------------ trial A
 
-@needs_trial
-@needs_controller
 def test_controller_killed_watchdog_stops_observer(trial_a):
-    if 'controller' not in trial_a:
-        pytest.skip('the trial ran without controller_node')
+    assert 'controller' in trial_a, 'controller_node was not killed'
     assert trial_a['moving'], 'the observer never drove before the kill'
     bag = trial_a['out'] / 'bag'
     data = _read_bag(bag, ['/clock', '/observer/ground_truth', '/observer/drive/cmd_vel'])
@@ -468,7 +430,7 @@ def test_controller_killed_watchdog_stops_observer(trial_a):
     print(f'FIGURE watchdog: cmd_timeout_s {timeout_s:g} + braking {braking_s:.2f} s at '
           f'{accel_mps2:g} m/s^2 = {timeout_s + braking_s:.2f} s expected')
     # Stopped within the watchdog timeout plus braking at the acceleration limit, with
-    # one controller period and the sim step as slack. (Issue 8 asks for 0.5 s in all:
+    # one controller period and the sim step as slack. (A stop must come within 0.5 s in all:
     # that needs cmd_timeout_s + v / max_accel <= 0.5; see docs/reliability.md.)
     assert delay <= timeout_s + braking_s + 0.35, \
         f'observer stopped {delay:.2f} s after the controller died'
@@ -486,6 +448,17 @@ def _ready(trial) -> tuple[float, float]:
     before = [c for t, c in trial.get('restart_cpu', []) if t <= wall_s]
     after = [c for t, c in trial.get('restart_cpu', []) if t >= wall_s]
     return wall_s, (after[0] if after else before[-1] if before else math.nan)
+
+
+def _first_goal_logged_s(trial) -> float:
+    """Return the wall time of the last planner process's 'first goal' log line (or nan)."""
+    log = trial['out'] / 'logs' / 'planner_node.log'
+    try:
+        lines = [ln for ln in log.read_text(errors='replace').splitlines()
+                 if 'planner_node: first goal' in ln]
+        return float(re.search(r'\[(\d+\.\d+)\]', lines[-1]).group(1))
+    except (OSError, IndexError, AttributeError):
+        return math.nan
 
 
 def _watchdog_limits():
@@ -506,7 +479,6 @@ def _watchdog_limits():
     return float(params.get('cmd_timeout_s', 0.5)), decel
 
 
-@needs_trial
 def test_sim_killed_ends_trial_with_clear_message(trial_a):
     run = trial_a['run']
     assert trial_a['code'] == 1, run.text()
@@ -521,7 +493,6 @@ def test_sim_killed_ends_trial_with_clear_message(trial_a):
     assert 'sim_node died' in summary['trial']['failure']
 
 
-@needs_trial
 def test_no_process_left_after_trial_a(trial_a):
     summary = json.loads((trial_a['out'] / 'summary.json').read_text())
     left = [pid for pid in summary['trial']['pids'] if _alive(pid)]
@@ -530,7 +501,6 @@ def test_no_process_left_after_trial_a(trial_a):
 
 # ------------------------------------------------------------------------ trial B
 
-@needs_trial
 def test_respawn_restarts_a_killed_node(trial_b):
     run = trial_b['run']
     assert trial_b['respawned_pids'], f'{trial_b["victim"]} was not restarted:\n' + run.text()
@@ -539,11 +509,8 @@ def test_respawn_restarts_a_killed_node(trial_b):
     assert summary['trial']['restarts'].get('/' + trial_b['victim'], 0) >= 1
 
 
-@needs_trial
-@needs_planner
 def test_respawn_restarts_planner_and_tracking_resumes(trial_b):
-    if trial_b['victim'] != 'planner_node':
-        pytest.skip('the trial ran without planner_node')
+    assert trial_b['victim'] == 'planner_node'
     run = trial_b['run']
     assert trial_b['respawned_pids'], 'planner_node was not restarted:\n' + run.text()
     old_pid, kill_ns = trial_b['planner']
@@ -554,6 +521,15 @@ def test_respawn_restarts_planner_and_tracking_resumes(trial_b):
     # watcher's own scheduling delays, and could count a late goal of the dead planner).
     restart_wall_s = trial_b['restart_start_s']
     resume_s = trial_b['goal_wall_s'] - restart_wall_s
+    seq = trial_b.get('goal_seq')
+    if seq != 1:
+        # The watcher matched the new writer after its first goal(s): that goal's publish
+        # time is the new process's own "first goal" log line (wall clock, just after it).
+        logged = _first_goal_logged_s(trial_b)
+        print(f'\nthe watcher missed the first {seq - 1 if seq else "?"} goal(s) of the new '
+              f'planner: {resume_s:.2f} s is the goal it saw first; the planner logged its '
+              f'first goal {logged - restart_wall_s:.2f} s after its start')
+        resume_s = logged - restart_wall_s
     kill_wall_s = kill_ns * 1e-9
     gap = [t for t in trial_b['goal_pub_s_all'] if kill_wall_s + 0.01 < t < restart_wall_s]
     cmds = [t for t in trial_b['cmd_wall_s'] if t > trial_b['goal_wall_s']]
@@ -567,12 +543,13 @@ def test_respawn_restarts_planner_and_tracking_resumes(trial_b):
           f'first goal; load average '
           f'{" ".join(f"{x:.1f}" for x in trial_b.get("load", ()))}')
     assert not gap
+    # Respawn within 2 s at p100 (bench/respawn.py measures the distribution).
+    assert resume_s <= 2.0, f'first goal {resume_s:.2f} s after the restart'
     # Tracking resumes: the restarted planner plans again and the controller follows
     # (whether the observer must move depends on the strategy's decision).
     assert cmds, 'no /observer/cmd_vel after the planner restarted'
 
 
-@needs_trial
 def test_recorder_killed_bag_reads_back_missing_at_most_1s(trial_b):
     run = trial_b['run']
     assert trial_b['code'] == 1, run.text()
@@ -587,12 +564,11 @@ def test_recorder_killed_bag_reads_back_missing_at_most_1s(trial_b):
     _, kill_ns = trial_b['recorder']
     lost_s = (kill_ns - last_ns) * 1e-9
     print(f'\nFIGURE recorder SIGKILL: last bag message {lost_s:.3f} s before the kill')
-    # Issue 7/8: a killed recorder loses at most 1 s (bag files roll every 0.25 s from
+    # A killed recorder loses at most 1 s (bag files roll every 0.25 s from
     # the writer's own thread; measured 0.10-0.38 s at load 4-20, docs/reliability.md).
     assert lost_s <= 1.0
 
 
-@needs_trial
 def test_no_process_left_after_trial_b(trial_b):
     summary = json.loads((trial_b['out'] / 'summary.json').read_text())
     left = [pid for pid in summary['trial']['pids'] if _alive(pid)]

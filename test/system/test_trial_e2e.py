@@ -19,7 +19,6 @@ from tracker_planner.trial.metrics import EXPECTED_TOPICS
 from tracker_planner.trial.wiring import load_trial_config, missing_executables
 import yaml
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 DURATION_S = 15.0
 VISIBLE_AT_LEAST = 0.8
 #: Nominal rate of each topic (Hz of simulated time, from the params files and the sim_node
@@ -110,8 +109,8 @@ def test_unwritable_output_folder_is_refused(tmp_path):
 
 
 @pytest.mark.timeout(200)
-@pytest.mark.skipif(bool(_missing()), reason=f'node executables missing: {_missing()}')
 def test_full_trial_records_every_topic_and_cleans_up(tmp_path):
+    assert not _missing(), f'node executables missing: {_missing()}'
     scenario = tmp_path / 'easy.yaml'
     scenario.write_text(EASY)
     out = tmp_path / 'trial'

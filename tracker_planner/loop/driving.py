@@ -23,13 +23,13 @@ Times are explicit inputs (seconds of the loop's clock).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 import math
 from typing import Optional
 
 from tracker_planner.control import ControlConfig, DriveState, follow_goal, turret_rate
 from tracker_planner.scenario import Scenario
-from tracker_planner.strategies.base import ObserverState, TargetBelief
+from tracker_planner.state import ObserverState, TargetBelief
 
 
 @dataclass(frozen=True)
@@ -41,18 +41,21 @@ class DrivingConfig:
     pose_timeout_s: float = 1.0
     estimate_timeout_s: float = 1.0
 
-    #: controller_node parameters that override the scenario's limits when > 0.
-    LIMIT_PARAMS = ('max_speed_mps', 'max_accel_mps2', 'max_turn_rate_radps')
-    #: controller_node parameters passed to ControlConfig as they are.
-    GAIN_PARAMS = ('stale_after_s', 'clearance_m', 'heading_gain', 'turret_gain',
-                   'max_turret_rate_radps')
+    #: ControlConfig fields whose parameter 0 means the scenario's value.
+    FROM_SCENARIO = ('max_speed_mps', 'max_accel_mps2', 'max_turn_rate_radps', 'arrive_s')
 
     @classmethod
     def from_params(cls, scenario: Scenario, params: dict) -> 'DrivingConfig':
-        """Return the config from controller_node's parameters (limits 0 = the scenario's)."""
-        overrides = {k: float(params[k]) for k in cls.LIMIT_PARAMS if float(params[k]) > 0}
-        overrides.update({k: float(params[k]) for k in cls.GAIN_PARAMS})
-        overrides['allow_reverse'] = bool(params['allow_reverse'])
+        """
+        Return the config from controller_node's parameters.
+
+        ``params`` holds ``control_period_s``, ``pose_timeout_s``, ``estimate_timeout_s``
+        and any ``ControlConfig`` fields (the robot radius is the scenario's); a
+        ``FROM_SCENARIO`` field <= 0 takes the scenario's value.
+        """
+        names = {f.name for f in fields(ControlConfig)} - {'radius_m'}
+        overrides = {k: v for k, v in params.items() if k in names
+                     and (k not in cls.FROM_SCENARIO or float(v) > 0)}
         return cls(ControlConfig.for_scenario(scenario, **overrides),
                    float(params['control_period_s']), float(params['pose_timeout_s']),
                    float(params['estimate_timeout_s']))

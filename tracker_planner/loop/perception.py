@@ -14,9 +14,10 @@ Two steps, one per perception node, with the same classes those nodes use
   published when no image came for ``publish_period_s``.
 
 Each input method returns what went wrong (a short message naming the topic), or an
-empty string; the nodes log those messages throttled, the evaluator counts them.
-Frames can be offered as image and scan messages (paired by stamp) or, in process,
-as one frame whose detections are computed once and given to both steps.
+empty string; the nodes log those messages throttled, the evaluator counts them. A
+frame is an image with the scan of its stamp (the nodes pair them as they arrive,
+``nodes.common.subscribe_camera``), or, in process, its detections, computed once and
+given to both steps.
 
 ``CalibrationStep`` is calibration_node's collection without the spin: it pairs each
 frame with the odometry pose at its stamp (from the scenario's start pose) for
@@ -30,7 +31,7 @@ the localizer and the tracker take (``set_calibration``).
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 import math
 from typing import Optional, Sequence
 
@@ -40,16 +41,23 @@ from tracker_planner.perception.calibration import (calibrate, CalibrationResult
 from tracker_planner.perception.detection import detect, Detection
 from tracker_planner.perception.localizer import (compose, LandmarkLocalizer,
                                                   LocalizerConfig, PoseBelief, relative)
-from tracker_planner.perception.pipeline import FramePairer, PerceptionMap
+from tracker_planner.perception.pipeline import PerceptionMap
 from tracker_planner.perception.target_tracker import TargetTracker, TrackerConfig, TrackState
 from tracker_planner.pose import Pose2D
-from tracker_planner.strategies.base import ObserverState, TargetBelief
+from tracker_planner.state import ObserverState, TargetBelief
 
 IMAGE_TOPIC = '/observer/camera/image_raw'
 
 #: Largest |coordinate| (m) and |speed| (m/s, rad/s) accepted from odometry.
 MAX_ABS_M = 1e5
 MAX_ABS_RATE = 100.0
+
+
+def _config(cls: type, params: dict):
+    """Return ``cls`` (a config dataclass) with the fields ``params`` has, of their types."""
+    d = cls()
+    return cls(**{f.name: type(getattr(d, f.name))(params[f.name]) for f in fields(cls)
+                  if f.name in params})
 
 
 def target_belief(state: TrackState) -> TargetBelief:
@@ -75,23 +83,6 @@ def initial_pose(perception_map: PerceptionMap, x_m: float = math.nan, y_m: floa
                                             (0.0, 0.0, sigma_yaw_rad ** 2)))
 
 
-class _Frames:
-    """Pair image and scan messages, and run a callback on each ready frame."""
-
-    def __init__(self, radii: dict[int, float]) -> None:
-        self.pairer = FramePairer()
-        self.radii = radii
-
-    def detect(self, image: np.ndarray, ranges) -> list[Detection]:
-        return detect(image, ranges, radii_m=self.radii)
-
-    def image(self, step, t_s: float, image: np.ndarray) -> list[str]:
-        return [step.on_frame(*frame) for frame in self.pairer.add_image(t_s, image)]
-
-    def scan(self, step, t_s: float, ranges: np.ndarray) -> list[str]:
-        return [step.on_frame(*frame) for frame in self.pairer.add_scan(t_s, ranges)]
-
-
 class LocalizerStep:
     """EKF localization from wheel odometry and colour-coded landmark posts."""
 
@@ -104,19 +95,18 @@ class LocalizerStep:
         self.max_image_age_s = float(max_image_age_s)
         self.twist = (0.0, 0.0)
         self.have_odom = False
-        self._frames = _Frames(perception_map.radii_by_label())
-
-    #: localizer_node parameters that are LocalizerConfig fields of the same name.
-    CONFIG_PARAMS = ('bearing_sigma_rad', 'range_sigma_m', 'range_sigma_frac', 'use_range',
-                     'odom_trans_sigma_per_m', 'odom_rot_sigma_per_rad',
-                     'odom_rot_sigma_per_m', 'gate_chi2', 'recover_after_frames',
-                     'camera_yaw_offset_rad', 'range_scale')
+        self.radii = perception_map.radii_by_label()
 
     @classmethod
     def from_params(cls, perception_map: PerceptionMap, params: dict) -> 'LocalizerStep':
-        """Build the step from localizer_node's parameters (``initial_x_m``, ...)."""
-        d = LocalizerConfig()
-        cfg = LocalizerConfig(**{k: type(getattr(d, k))(params[k]) for k in cls.CONFIG_PARAMS})
+        """
+        Build the step from localizer_node's parameters.
+
+        ``params``: ``initial_x_m`` / ``_y_m`` / ``_yaw_rad`` (NaN: the scenario start),
+        ``initial_sigma_xy_m``, ``initial_sigma_yaw_rad``, ``max_image_age_s`` and any
+        ``LocalizerConfig`` fields.
+        """
+        cfg = _config(LocalizerConfig, params)
         initial = initial_pose(perception_map, *(float(params[f'initial_{k}'])
                                                  for k in ('x_m', 'y_m', 'yaw_rad')),
                                float(params['initial_sigma_xy_m']),
@@ -144,19 +134,11 @@ class LocalizerStep:
         self.have_odom = True
         return problem
 
-    def on_image(self, t_s: float, image: np.ndarray) -> list[str]:
-        """Offer an image message (paired with its scan); return the frames' problems."""
-        return self._frames.image(self, t_s, image)
-
-    def on_scan(self, t_s: float, ranges: np.ndarray) -> list[str]:
-        """Offer a scan message (paired with its image); return the frames' problems."""
-        return self._frames.scan(self, t_s, ranges)
-
     def on_frame(self, t_s: float, image: np.ndarray, ranges) -> str:
         """Process one frame (image, scan or None); return the problem ('' when none)."""
         if self._stale(t_s):
             return f'{IMAGE_TOPIC}: stale stamp; dropped'
-        return self.on_detections(t_s, self._frames.detect(image, ranges))
+        return self.on_detections(t_s, detect(image, ranges, radii_m=self.radii))
 
     def on_detections(self, t_s: float, detections: Sequence[Detection]) -> str:
         """Correct with one frame's detections; return the problem ('' when none)."""
@@ -199,23 +181,19 @@ class TrackerStep:
         self.max_pose_age_s = float(max_pose_age_s)
         self.publish_period_s = float(publish_period_s)
         self.poses: deque = deque(maxlen=self.POSE_HISTORY)
-        self._frames = _Frames(perception_map.radii_by_label())
-        #: Outputs of the frames processed by the last on_image / on_scan call.
-        self.outputs: list[TrackOutput] = []
-
-    #: tracker_node parameters that are TrackerConfig fields of the same name.
-    CONFIG_PARAMS = ('accel_sigma_mps2', 'bearing_sigma_rad', 'range_sigma_m',
-                     'range_sigma_frac', 'gate_chi2', 'reinit_after_rejects',
-                     'reacquire_after_misses', 'camera_yaw_offset_rad', 'range_scale')
+        self.radii = perception_map.radii_by_label()
 
     @classmethod
     def from_params(cls, perception_map: PerceptionMap, params: dict) -> 'TrackerStep':
-        """Build the step from tracker_node's parameters (target radius 0: the map's)."""
-        d = TrackerConfig()
-        kw = {k: type(getattr(d, k))(params[k]) for k in cls.CONFIG_PARAMS}
-        radius = float(params['target_radius_m'])
-        cfg = TrackerConfig(target_radius_m=radius if radius > 0
-                            else perception_map.target_radius_m, **kw)
+        """
+        Build the step from tracker_node's parameters.
+
+        ``params``: ``max_pose_age_s``, ``publish_period_s`` and any ``TrackerConfig``
+        fields (``target_radius_m`` <= 0: the scenario's target radius).
+        """
+        cfg = _config(TrackerConfig, params)
+        if cfg.target_radius_m <= 0:
+            cfg = replace(cfg, target_radius_m=perception_map.target_radius_m)
         return cls(perception_map, cfg, float(params['max_pose_age_s']),
                    float(params['publish_period_s']))
 
@@ -227,24 +205,13 @@ class TrackerStep:
         """Keep a published observer pose for the pose-by-stamp lookup."""
         self.poses.append(belief)
 
-    def on_image(self, t_s: float, image: np.ndarray) -> list[str]:
-        """Offer an image message; the processed frames' outputs go to ``outputs``."""
-        self.outputs = []
-        return self._frames.image(self, t_s, image)
-
-    def on_scan(self, t_s: float, ranges: np.ndarray) -> list[str]:
-        """Offer a scan message; the processed frames' outputs go to ``outputs``."""
-        self.outputs = []
-        return self._frames.scan(self, t_s, ranges)
-
-    def on_frame(self, t_s: float, image: np.ndarray, ranges) -> str:
-        """Process one frame (image, scan or None); its output is appended to ``outputs``."""
+    def on_frame(self, t_s: float, image: np.ndarray,
+                 ranges) -> tuple[Optional[TrackOutput], str]:
+        """Process one frame (image, scan or None); return (output or None, problem)."""
         pose, problem = self._pose_for(t_s)
         if pose is None:
-            return problem
-        out = self._track(t_s, self._frames.detect(image, ranges), pose)
-        self.outputs.append(out)
-        return ''
+            return None, problem
+        return self._track(t_s, detect(image, ranges, radii_m=self.radii), pose), ''
 
     def on_detections(self, t_s: float,
                       detections: Sequence[Detection]) -> tuple[Optional[TrackOutput], str]:

@@ -28,7 +28,8 @@ from dataclasses import dataclass, replace
 from typing import Callable, Optional
 
 from tracker_planner.scenario import Scenario
-from tracker_planner.strategies.base import Decision, ObserverState, Strategy, TargetBelief
+from tracker_planner.state import ObserverState, TargetBelief
+from tracker_planner.strategies.base import Decision, Strategy
 
 #: Exceptions of a strategy on an unusual input that cost one period, not the loop.
 STRATEGY_ERRORS = (ValueError, FloatingPointError, IndexError)

@@ -37,12 +37,11 @@ from nav_msgs.msg import Odometry as RosOdometry
 from rclpy.node import Node
 from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner import control
-from tracker_planner.control import DriveState, follow_goal
+from tracker_planner.control import ControlConfig, DriveState, follow_goal
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
-from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
-                                          spin_node, warn_throttled)
-from tracker_planner.resources import resolve_scenario
-from tracker_planner.scenario import load_scenario
+from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, declare_config,
+                                          declare_scenario, decode, now_s, SENSOR_QOS, spin_node,
+                                          warn_throttled)
 
 #: Turret command topic (cone sensors only).
 TURRET_TOPIC = '/observer/turret/cmd_vel'
@@ -53,28 +52,25 @@ class ControllerNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('controller_node', **node_kwargs)
-        scenario = str(declare(self, 'scenario', 'default',
-                               'Scenario file path or name under config/scenarios/.'))
         params = {'control_period_s': declare(self, 'control_period_s', 0.1,
                                               'Period of /observer/cmd_vel (s).')}
-        for name, desc in (('max_speed_mps', 'Speed limit (m/s); 0 = scenario observer.'),
-                           ('max_accel_mps2', 'Acceleration limit (m/s^2); 0 = scenario.'),
-                           ('max_turn_rate_radps', 'Steering rate limit (rad/s); 0 = scenario.')):
-            params[name] = declare(self, name, 0.0, desc)
-        for name, default, desc in (
-                ('stale_after_s', 1.5, 'Hold still when the last goal is older than this (s).'),
-                ('clearance_m', 0.02, 'Clearance to obstacles beyond the robot radius (m).'),
-                ('heading_gain', 3.0, 'Steering rate per rad of heading error (1/s).'),
-                ('allow_reverse', True, 'Reach goals behind by driving backwards.'),
-                ('pose_timeout_s', 1.0, 'Hold still when the pose is older than this (s).'),
-                ('turret_gain', 3.0, 'Turret rate per rad of camera bearing error (1/s); '
-                 'cone sensors only.'),
-                ('max_turret_rate_radps', 3.0, 'Turret rate limit (rad/s); cone sensors only.'),
-                ('estimate_timeout_s', 1.0,
-                 'Hold the turret when the target estimate is older than this (s).')):
-            params[name] = declare(self, name, default, desc)
+        # These default to 0, which takes the scenario's value; the radius is the robot's.
+        from_scenario = {
+            'max_speed_mps': 'Speed limit (m/s); 0 = the scenario observer.',
+            'max_accel_mps2': 'Acceleration limit (m/s^2); 0 = the scenario observer.',
+            'max_turn_rate_radps': 'Steering rate limit (rad/s); 0 = the scenario observer.',
+            'arrive_s': 'Slow down to reach the goal in about this time (s); 0 = the scenario '
+                        'stage period.'}
+        params.update(declare_config(self, ControlConfig, skip=('radius_m',),
+                                     defaults=dict.fromkeys(from_scenario, 0.0),
+                                     descriptions=from_scenario))
+        params['pose_timeout_s'] = declare(self, 'pose_timeout_s', 1.0,
+                                           'Hold still when the pose is older than this (s).')
+        params['estimate_timeout_s'] = declare(
+            self, 'estimate_timeout_s', 1.0,
+            'Hold the turret when the target estimate is older than this (s).')
         self.frame_id = str(declare(self, 'frame_id', 'map', 'Frame of goals and poses.'))
-        self.scenario = load_scenario(resolve_scenario(scenario))
+        self.scenario = declare_scenario(self, 'observer limits, obstacles, sensor')
         self.step = DrivingStep(DrivingConfig.from_params(self.scenario, params), self.scenario)
         self.period_s = self.step.config.control_period_s
         self._warm_up()
@@ -95,7 +91,7 @@ class ControllerNode(Node):
     def _warm_up(self) -> None:
         # The keep-clear check decides with numpy (~1 ms) until numba's kernels (~1.4 s
         # of CPU to load) are in, loaded in the background: a restarted controller
-        # commands at once (issue 8). The obstacle arrays are built now, not on the
+        # commands at once. The obstacle arrays are built now, not on the
         # first goal.
         control.defer_kernels()
         control.load_kernels_in_background()
@@ -105,48 +101,26 @@ class ControllerNode(Node):
         follow_goal(cfg, DriveState(x, y, 0.0, cfg.max_speed_mps), (x + 1.0, y), 0.0,
                     self.period_s, sc)
 
-    def now_s(self) -> float:
-        """Return the node clock (sim time under use_sim_time) in seconds."""
-        return self.get_clock().now().nanoseconds * 1e-9
-
     def on_goal(self, msg: RosPoseStamped) -> None:
-        """Keep the latest valid goal and when it arrived."""
-        if msg.header.frame_id != self.frame_id:
-            warn_throttled(self, f'/planner/goal: dropped: frame_id {msg.header.frame_id!r} '
-                           f'!= {self.frame_id}')
+        """Keep the latest valid goal and when it arrived; command for it at once."""
+        goal = decode(self, '/planner/goal', msg, goal_from_ros, self.frame_id)
+        if goal is None:
             return
-        try:
-            _, goal, _ = goal_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/planner/goal: dropped: {exc}')
-            return
-        self.step.on_goal(goal, self.now_s())
+        self.step.on_goal(goal[1], now_s(self))
         # Event-driven: publish the command for the new goal now, not at the next tick.
         self.on_timer()
 
     def on_pose(self, msg: RosPoseWithCovarianceStamped) -> None:
-        """Keep the latest valid observer pose."""
-        if msg.header.frame_id != self.frame_id:
-            warn_throttled(self, f'/observer/pose: dropped: frame_id {msg.header.frame_id!r} '
-                           f'!= {self.frame_id}')
-            return
-        try:
-            pose = observer_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/observer/pose: dropped: {exc}')
-            return
-        self.step.on_pose(pose, self.now_s())
+        """Keep the latest valid observer pose and when it arrived."""
+        pose = decode(self, '/observer/pose', msg, observer_from_ros, self.frame_id)
+        if pose is not None:
+            self.step.on_pose(pose, now_s(self))
 
     def on_estimate(self, msg: RosOdometry) -> None:
         """Keep the latest valid target estimate (cone sensors: the turret's aim)."""
-        if msg.header.frame_id != self.frame_id:
-            warn_throttled(self, f'/target/estimate: dropped: frame_id '
-                           f'{msg.header.frame_id!r} != {self.frame_id}')
-            return
-        try:
-            self.step.on_estimate(belief_from_ros(msg))
-        except ValueError as exc:
-            warn_throttled(self, f'/target/estimate: dropped: {exc}')
+        belief = decode(self, '/target/estimate', msg, belief_from_ros, self.frame_id)
+        if belief is not None:
+            self.step.on_estimate(belief)
 
     def on_odom(self, msg: RosOdometry) -> None:
         """Keep the measured drive speed and base_link (turret) yaw rate."""
@@ -159,7 +133,7 @@ class ControllerNode(Node):
 
     def on_timer(self) -> None:
         """Compute and publish the drive command (and the turret's, for a cone sensor)."""
-        cmd = self.step.tick(self.now_s())
+        cmd = self.step.tick(now_s(self))
         self.pub.publish(drive_command_to_ros(cmd.speed_mps, cmd.steer_rate_radps))
         if cmd.turret_rate_radps is not None:
             self.pub_turret.publish(turret_command_to_ros(cmd.turret_rate_radps))

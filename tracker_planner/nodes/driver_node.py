@@ -47,11 +47,8 @@ from rclpy.node import Node
 from sim_world.driver import CommandSource, DriveLimits, Driver
 from std_msgs.msg import Float64 as RosFloat64
 from std_msgs.msg import String as RosString
-from tracker_planner.errors import ScenarioError
-from tracker_planner.nodes.common import (COMMAND_QOS, declare, LATCHED_QOS, spin_node,
-                                          warn_throttled)
-from tracker_planner.resources import resolve_scenario
-from tracker_planner.scenario import load_scenario
+from tracker_planner.nodes.common import (COMMAND_QOS, declare, declare_config, declare_scenario,
+                                          decode, LATCHED_QOS, now_s, spin_node, warn_throttled)
 
 #: Declared defaults of the command sources (as config/driver_node.yaml): name ->
 #: (topic, priority, timeout_s; <= 0 = cmd_timeout_s). A source not listed here
@@ -60,6 +57,13 @@ SOURCE_DEFAULTS = {
     'teleop': ('teleop/cmd_vel', 30, 0.5),
     'calibration': ('calibration/cmd_vel', 20, 0.5),
     'controller': ('cmd_vel', 10, 0.0),
+}
+
+
+#: Parameters whose value in config/driver_node.yaml differs from the declared default, and why.
+CONFIG_DIFFERENCES = {
+    'use_sim_time': 'rclpy declares it false (wall time); the file runs the driver on the '
+                    "simulator's /clock, as run_trial and the launch file do.",
 }
 
 
@@ -72,22 +76,21 @@ class DriverNode(Node):
                         'Robot whose scenario limits apply (observer|target); '
                         'empty = the namespace.')
         robot = robot or self.get_namespace().strip('/').split('/')[-1] or 'observer'
-        scenario_name = declare(self, 'scenario', 'default',
-                                'Scenario file path or name; gives the default limits.')
-        max_speed = float(declare(self, 'max_speed_mps', 0.0,
-                                  'Speed limit (m/s); <= 0 = the scenario robot max_speed.'))
-        max_accel = float(declare(self, 'max_accel_mps2', 0.0,
-                                  'Acceleration limit (m/s^2); <= 0 = scenario max_accel.'))
-        max_rate = float(declare(self, 'max_steer_rate_radps', 0.0,
-                                 'Steering-rate limit (rad/s); <= 0 = scenario max_turn_rate.'))
+        scen = declare_scenario(self, 'the default limits')
+        # The limits default to 0, which takes the scenario robot's.
+        from_scenario = {
+            'max_speed_mps': 'Speed limit (m/s); <= 0 = the scenario robot max_speed.',
+            'max_accel_mps2': 'Acceleration limit (m/s^2); <= 0 = scenario max_accel.',
+            'max_steer_rate_radps': 'Steering-rate limit (rad/s); <= 0 = scenario max_turn_rate.'}
+        limits = declare_config(self, DriveLimits, defaults=dict.fromkeys(from_scenario, 0.0),
+                                descriptions=from_scenario)
+        max_speed, max_accel, max_rate, decel = (
+            float(limits[k]) for k in ('max_speed_mps', 'max_accel_mps2', 'max_steer_rate_radps',
+                                       'watchdog_decel_mps2'))
         timeout = float(declare(self, 'cmd_timeout_s', 0.2,
                                 'Watchdog timeout (s) of the turret command and of every '
                                 'command source whose timeout_s is <= 0 (0.2 = two periods '
                                 'of the 10 Hz controller).'))
-        decel = float(declare(self, 'watchdog_decel_mps2', 4.0,
-                              'Braking deceleration (m/s^2) once every command source is '
-                              'silent; may exceed the normal ramp limit, never below '
-                              'max_accel_mps2.'))
         period = float(declare(self, 'control_period_s', 0.05,
                                'Period of drive/cmd_vel (s, node clock).'))
         self.max_turret_rate = float(declare(
@@ -97,16 +100,10 @@ class DriverNode(Node):
             self, 'diagnostics_period_s', 1.0,
             'Period of the command-source status on /diagnostics (s, node clock); it also '
             'goes out at once when the active source changes.'))
-        if max_speed <= 0 or max_accel <= 0 or max_rate <= 0:
-            try:
-                scen = load_scenario(resolve_scenario(str(scenario_name)))
-            except ScenarioError as exc:
-                self.get_logger().error(str(exc))
-                raise
-            spec = scen.target if robot == 'target' else scen.observer
-            max_speed = max_speed if max_speed > 0 else spec.max_speed
-            max_accel = max_accel if max_accel > 0 else spec.max_accel
-            max_rate = max_rate if max_rate > 0 else spec.max_turn_rate
+        spec = scen.target if robot == 'target' else scen.observer
+        max_speed = max_speed if max_speed > 0 else spec.max_speed
+        max_accel = max_accel if max_accel > 0 else spec.max_accel
+        max_rate = max_rate if max_rate > 0 else spec.max_turn_rate
         if not (math.isfinite(timeout) and timeout > 0 and decel > 0):
             self._refuse(f'driver_node: cmd_timeout_s ({timeout}) and watchdog_decel_mps2 '
                          f'({decel}) must be > 0')
@@ -173,30 +170,22 @@ class DriverNode(Node):
                 self._refuse(f'driver_node: parameter {prefix}: {exc}')
         return sources
 
-    def _now_s(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
-
     def on_cmd(self, source: CommandSource, msg: RosTwist) -> None:
         """Offer a validated command of ``source`` to the arbitration."""
-        try:
-            speed, rate = drive_command_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'{source.topic}: dropped: {exc}', key=('cmd', source.name))
-            return
-        self.driver.offer(source.name, self._now_s(), speed, rate)
+        command = decode(self, source.topic, msg, drive_command_from_ros)
+        if command is not None:
+            self.driver.offer(source.name, now_s(self), *command)
 
     def on_turret(self, msg: RosFloat64) -> None:
         """Store a validated turret rate request."""
-        try:
-            rate = turret_command_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'{self.resolve_topic_name("turret/cmd_vel")}: dropped: {exc}')
-            return
-        self.turret_cmd = (rate, self._now_s())
+        rate = decode(self, self.resolve_topic_name('turret/cmd_vel'), msg,
+                      turret_command_from_ros)
+        if rate is not None:
+            self.turret_cmd = (rate, now_s(self))
 
     def on_timer(self) -> None:
         """Publish the limited command of the active source, and its status."""
-        now = self._now_s()
+        now = now_s(self)
         was_moving = self.driver.limiter.speed_mps != 0.0
         speed, rate, active = self.driver.update(now)
         braking = active is None and (was_moving or speed != 0.0)

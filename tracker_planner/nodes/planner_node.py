@@ -49,9 +49,8 @@ from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner.errors import InputError
 from tracker_planner.loop.planning import (PlanningConfig, PlanningStep, strategy_kwargs,
                                            warm_up)
-from tracker_planner.nodes.common import COMMAND_QOS, declare, spin_node, warn_throttled
-from tracker_planner.resources import resolve_scenario
-from tracker_planner.scenario import load_scenario
+from tracker_planner.nodes.common import (COMMAND_QOS, declare, declare_scenario, decode, now_s,
+                                          spin_node, warn_throttled)
 from tracker_planner.strategies import geodesic, geometry, make_strategy
 from tracker_planner.strategies.base import strategy_defaults
 
@@ -120,8 +119,6 @@ class PlannerNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('planner_node', **node_kwargs)
-        scenario = str(declare(self, 'scenario', 'default',
-                               'Scenario file path or name under config/scenarios/.'))
         self.strategy_name = str(declare(self, 'strategy', 'reach_guard',
                                          'Strategy name (tracker_planner.strategies registry).'))
         params = {
@@ -131,8 +128,9 @@ class PlannerNode(Node):
                                  'Action duration (s); 0 = the scenario stage period.'),
             'target_speed_mps': declare(self, 'target_speed_mps', 0.0, 'Target speed bound '
                                         '||v_t|| (m/s); 0 = the scenario target max.'),
-            'planning_period_s': declare(self, 'planning_period_s', 0.0, 'Least time between '
-                                         'decisions (s); 0 = the stage period.'),
+            'planning_period_s': declare(self, 'planning_period_s', 0.05,
+                                         'Least time between decisions (s); each new camera '
+                                         'image triggers one; 0 = the scenario stage period.'),
             'fallback_period_s': declare(self, 'fallback_period_s', 0.0,
                                          'Decide on this timer when no fresh estimate came '
                                          'for as long (s); 0 = the scenario stage period.'),
@@ -150,7 +148,7 @@ class PlannerNode(Node):
         # Publishers and subscriptions first: DDS discovery (matching the tracker's,
         # localizer's and controller's endpoints) then overlaps the strategy's imports and
         # warm-up below, and the inputs that arrive meanwhile wait in the queues, so a
-        # restarted planner decides on its first spin (issue 8: resume within 2 s).
+        # restarted planner decides on its first spin (it must resume within 2 s).
         self.pub_goal = self.create_publisher(RosPoseStamped, '/planner/goal', COMMAND_QOS)
         self.pub_plan = self.create_publisher(RosPath, '/planner/plan', COMMAND_QOS)
         self.pub_score = self.create_publisher(RosFloat64, '/planner/score', COMMAND_QOS)
@@ -159,11 +157,11 @@ class PlannerNode(Node):
         self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose', self.on_pose,
                                  COMMAND_QOS)
         self.create_subscription(RosBool, '/target/detected', self.on_detected, COMMAND_QOS)
-        self.scenario = load_scenario(resolve_scenario(scenario))
+        self.scenario = declare_scenario(self, 'the map and robots planned for')
         kwargs = strategy_kwargs(params)
         # Decide with the numpy geometry and the pure-Python Dijkstra until numba's kernels
         # and scipy are loaded in the background (~1.6 s CPU a restarted planner must not
-        # wait for; issue 8): see _load_kernels.
+        # wait for): see _load_kernels.
         geometry.defer_kernels()
         geodesic.defer_scipy()
         self._first_goal = threading.Event()
@@ -198,12 +196,12 @@ class PlannerNode(Node):
     def _publish_startup(self) -> None:
         kernels = ('numba' if geometry.kernels() is not None else 'numpy') + ' + ' + \
             ('scipy' if geodesic.load_scipy_done() else 'python dijkstra')
-        self.pub_diag.publish(startup_status_to_ros(self.now_s(), self._ready, kernels))
+        self.pub_diag.publish(startup_status_to_ros(now_s(self), self._ready, kernels))
 
     def _load_kernels(self) -> None:
         # Their import holds the GIL for ~1 s, so a decision meanwhile waits: at start-up
         # (preload_kernels; run_trial starts the clock once this planner says 'ready'), or
-        # after the first goal (a restarted planner, whose inputs are flowing; issue 8).
+        # after the first goal (a restarted planner, whose inputs are flowing).
         when = 'at start-up'
         if not self.preload:
             self._first_goal.wait()
@@ -214,16 +212,6 @@ class PlannerNode(Node):
         self.get_logger().info(f'planner_node: kernels loaded ({when}) in '
                                f'{time.monotonic() - t0:.2f} s')
 
-    def now_s(self) -> float:
-        """Return the node clock (sim time under use_sim_time) in seconds."""
-        return self.get_clock().now().nanoseconds * 1e-9
-
-    def _frame_ok(self, topic: str, frame_id: str) -> bool:
-        if frame_id != self.frame_id:
-            warn_throttled(self, f'{topic}: dropped: frame_id {frame_id!r} != {self.frame_id}')
-            return False
-        return True
-
     @property
     def last_decision(self):
         """Return the step's last decision (None before the first)."""
@@ -231,29 +219,23 @@ class PlannerNode(Node):
 
     def on_estimate(self, msg: RosOdometry) -> None:
         """Keep the latest valid target estimate."""
-        if not self._frame_ok('/target/estimate', msg.header.frame_id):
-            return
-        try:
-            self.step.on_estimate(belief_from_ros(msg))
-        except ValueError as exc:
-            warn_throttled(self, f'/target/estimate: dropped: {exc}')
+        belief = decode(self, '/target/estimate', msg, belief_from_ros, self.frame_id)
+        if belief is not None:
+            self.step.on_estimate(belief)
 
     def on_pose(self, msg: RosPoseWithCovarianceStamped) -> None:
         """Keep the latest valid observer pose."""
-        if not self._frame_ok('/observer/pose', msg.header.frame_id):
-            return
-        try:
-            self.step.on_pose(observer_from_ros(msg))
-        except ValueError as exc:
-            warn_throttled(self, f'/observer/pose: dropped: {exc}')
+        observer = decode(self, '/observer/pose', msg, observer_from_ros, self.frame_id)
+        if observer is not None:
+            self.step.on_pose(observer)
 
     def on_detected(self, msg: RosBool) -> None:
         """A new image was just processed (its estimate came first): decide if due."""
-        self.publish(self.step.on_detected(bool(msg.data), self.now_s()))
+        self.publish(self.step.on_detected(bool(msg.data), now_s(self)))
 
     def on_timer(self) -> None:
         """Decide when no fresh estimate triggered a decision for a fallback period."""
-        self.publish(self.step.on_timer(self.now_s()))
+        self.publish(self.step.on_timer(now_s(self)))
 
     def publish(self, outcome) -> None:
         """Publish a decision (goal, plan, score, diagnostics) or warn about a refusal."""

@@ -19,14 +19,19 @@ from nav_msgs.msg import Odometry as RosOdometry
 from rclpy.node import Node
 from sim_world.behaviours import make_behaviour
 from sim_world.world import RobotState
-from tracker_planner.errors import ScenarioError
-from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
-                                          spin_node, warn_throttled)
-from tracker_planner.resources import resolve_scenario
-from tracker_planner.scenario import EvasiveMotion, load_scenario, TeleopMotion
+from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, declare_scenario,
+                                          frame_ok, now_s, SENSOR_QOS, spin_node, warn_throttled)
+from tracker_planner.scenario import EvasiveMotion, TeleopMotion
 
 #: Largest |coordinate| (m) accepted from a ground-truth message.
 MAX_ABS_M = 1e5
+
+
+#: Parameters whose value in config/target_node.yaml differs from the declared default, and why.
+CONFIG_DIFFERENCES = {
+    'use_sim_time': 'rclpy declares it false (wall time); the file runs the target '
+                    "behaviour on the simulator's /clock, as run_trial and the launch file do.",
+}
 
 
 class TargetNode(Node):
@@ -34,19 +39,13 @@ class TargetNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('target_node', **node_kwargs)
-        scenario_name = declare(self, 'scenario', 'default',
-                                'Scenario file path or name under config/scenarios/.')
         seed = int(declare(self, 'seed', 0, 'Seed of the random behaviour (with motion.seed).'))
         period = float(declare(self, 'control_period_s', 0.1,
                                'Period of /target/cmd_vel for computed motions (s).'))
         self.stale_s = float(declare(self, 'stale_after_s', 1.0,
                                      'Stop when no ground truth arrived for this long '
                                      '(s, node clock).'))
-        try:
-            self.scenario = load_scenario(resolve_scenario(str(scenario_name)))
-        except ScenarioError as exc:
-            self.get_logger().error(str(exc))
-            raise
+        self.scenario = declare_scenario(self, 'the target motion')
         self.pub = self.create_publisher(RosTwist, '/target/cmd_vel', COMMAND_QOS)
         self.motion = self.scenario.target.motion
         self.truth: dict[str, tuple[float, RobotState]] = {}
@@ -64,8 +63,7 @@ class TargetNode(Node):
     def on_truth(self, robot: str, msg: RosOdometry) -> None:
         """Keep the latest valid ground truth of a robot."""
         topic = f'/{robot}/ground_truth'
-        if msg.header.frame_id != 'map':
-            warn_throttled(self, f'{topic}: dropped: frame_id {msg.header.frame_id!r} != map')
+        if not frame_ok(self, topic, msg.header.frame_id, 'map'):
             return
         t, pose, twist = odometry_from_ros(msg)
         if not all_finite(t, pose.x_m, pose.y_m, pose.yaw_rad, twist.v_mps, twist.omega_radps) \
@@ -76,10 +74,7 @@ class TargetNode(Node):
                                            speed_mps=twist.v_mps,
                                            steer_rate_radps=twist.omega_radps,
                                            steer_rad=pose.yaw_rad))
-        self.received_s[robot] = self._now_s()
-
-    def _now_s(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+        self.received_s[robot] = now_s(self)
 
     def on_timer(self) -> None:
         """Run the behaviour on the latest ground truth and publish its command."""
@@ -87,7 +82,7 @@ class TargetNode(Node):
         if 'target' not in self.truth or (needs_observer and 'observer' not in self.truth):
             return
         t, target = self.truth['target']
-        age = self._now_s() - self.received_s['target']
+        age = now_s(self) - self.received_s['target']
         if age > self.stale_s:
             warn_throttled(self, f'/target/ground_truth: none for {age:.2f} s; stopping')
             self.pub.publish(drive_command_to_ros(0.0, 0.0))

@@ -3,11 +3,13 @@
 import math
 
 import pytest
+from tracker_planner.actions import Action
 from tracker_planner.loop.planning import PlanningConfig, PlanningStep, strategy_kwargs
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
+from tracker_planner.state import ObserverState, TargetBelief
 from tracker_planner.strategies import make_strategy
-from tracker_planner.strategies.base import Action, Decision, ObserverState, TargetBelief
+from tracker_planner.strategies.base import Decision
 
 CFG = PlanningConfig(period_s=0.05, fallback_period_s=0.5, estimate_timeout_s=1.0,
                      pose_timeout_s=2.0)

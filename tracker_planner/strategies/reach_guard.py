@@ -1,5 +1,5 @@
 """
-``reach_guard``: a strategy beyond the paper (issue 6) -- a two-stage pursuit game look-ahead.
+``reach_guard``: a strategy beyond the paper -- a two-stage pursuit game look-ahead.
 
 Sec. 4.2 and 4.3 score the next observer position against the target's next
 position only.  At equal speeds the target is lost around a corner one stage
@@ -46,11 +46,12 @@ from dataclasses import replace
 import math
 
 import numpy as np
+from tracker_planner.actions import ActionSet
+from tracker_planner.state import ObserverState, TargetBelief
 from tracker_planner.strategies import geometry as geo
-from tracker_planner.strategies.base import (ActionSet, Decision, ObserverState, register,
-                                             TargetBelief)
-from tracker_planner.strategies.follow import VisibilityChase
-from tracker_planner.strategies.search import BallisticSearch
+from tracker_planner.strategies.base import Decision, register
+from tracker_planner.strategies.helpers.lost_target_search import BallisticSearch
+from tracker_planner.strategies.visibility_chase import VisibilityChase
 
 
 def clipped_ring(scenario, centres: np.ndarray, radius_m: float, n_dirs: int,

@@ -56,8 +56,8 @@ def test_localizer_drops_frames_older_than_the_odometry(pmap, scenario):
     step.on_odometry(2.0, Pose2D(1.5, 1.2, 0.0), 0.0, 0.0)
     frame = World(scenario, seed=1).render_camera()
     assert 'stale' in step.on_detections(1.0, [])
-    assert step.on_image(1.5, frame.image) == []        # waits for its scan
-    assert step.on_scan(1.5, frame.scan_ranges()) == ['']
+    assert 'stale' in step.on_frame(1.0, frame.image, frame.scan_ranges())
+    assert step.on_frame(1.5, frame.image, frame.scan_ranges()) == ''
 
 
 def test_tracker_needs_a_pose_near_the_image_stamp(pmap, scenario):
@@ -66,16 +66,12 @@ def test_tracker_needs_a_pose_near_the_image_stamp(pmap, scenario):
     step = TrackerStep(pmap, max_pose_age_s=0.5)
     assert 'no /observer/pose yet' in step.on_detections(0.0, [])[1]
     step.on_pose(_pose(-1.0))
-    assert step.on_image(0.0, frame.image) == []  # waits for its scan
-    assert 'within 0.5 s' in step.on_scan(0.0, frame.scan_ranges())[0]
-    assert step.outputs == []
+    out, problem = step.on_frame(0.0, frame.image, frame.scan_ranges())
+    assert out is None and 'within 0.5 s' in problem
     step.on_pose(_pose(0.02))
     step.on_pose(_pose(-0.01, x=9.0))   # nearest to the stamp: taken, though out of order
-    step.on_image(0.0, frame.image)
-    problems = step.on_scan(0.0, frame.scan_ranges())
-    assert problems == [''] and len(step.outputs) == 1
-    out = step.outputs[0]
-    assert out.detected
+    out, problem = step.on_frame(0.0, frame.image, frame.scan_ranges())
+    assert problem == '' and out.detected
     # Seen from x = 9.0, the target (truly at 3.5, 1.2, seen 2 m ahead) is placed at ~11.
     assert out.state.mean[0] == pytest.approx(9.0 + 2.0, abs=0.1)
     assert 'older than the track' in step.on_detections(-0.005, [])[1]
@@ -85,7 +81,7 @@ def test_tracker_prediction_only_when_images_stopped(pmap, scenario):
     frame = World(scenario, seed=3).render_camera()
     step = TrackerStep(pmap, publish_period_s=0.05)
     step.on_pose(_pose(0.0))
-    out, _ = step.on_detections(0.0, step._frames.detect(frame.image, frame.scan_ranges()))
+    out, _ = step.on_frame(0.0, frame.image, frame.scan_ranges())
     assert out.detected
     assert step.prediction(0.04) is None
     pred = step.prediction(0.06)

@@ -8,7 +8,7 @@ from tracker_planner.control import ControlConfig
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
-from tracker_planner.strategies.base import ObserverState, TargetBelief
+from tracker_planner.state import ObserverState, TargetBelief
 
 
 @pytest.fixture(scope='module')

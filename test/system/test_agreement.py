@@ -23,10 +23,11 @@ from tracker_planner.trial.metrics import load_trial, visible_fraction
 
 REPO = Path(__file__).resolve().parents[2]
 SCENES = REPO / 'config' / 'scenarios' / 'agreement'
-#: (scene, strategy): routes the target follows whatever the observer does, where both
-#: strategies lose it now and then. (Evasive targets are in bench/agreement.py's table:
-#: repeated DDS runs of one such trial differ by more than the tolerance.)
-PAIRS = (('clutter_7012_route', 'reach_guard'), ('clutter_7018_route', 'chase'))
+#: (scene, strategy): a route the target follows whatever the observer does, and an
+#: evasive target; chase loses the target in both. Of bench/agreement.py's table, trials
+#: whose repeated DDS runs agree with each other (others differ by up to 45 points from
+#: run to run: docs/benchmarks.md).
+PAIRS = (('clutter_7012_route', 'chase'), ('clutter_7012_evasive', 'chase'))
 SEED = 3
 DURATION_S = 30.0
 PER_TRIAL = 0.05

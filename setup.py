@@ -13,6 +13,7 @@ NODES = [
     'tracker_node', 'localizer_node', 'calibration_node',
     'planner_node', 'controller_node',
     'gui_node', 'recorder_node',
+    'node_container',  # several of the nodes above in one process (trial.yaml containers)
 ]
 COMMANDS = {
     'plan_offline': 'tracker_planner.commands.plan_offline:main',

@@ -6,6 +6,7 @@ duration_s: 50.0               # simulated seconds (make trial: <= 90 s wall in 
 real_time_factor: 1.0          # simulated seconds per wall second
 seed: 0
 realtime: true                 # SCHED_RR for the nodes with rt_priority (when permitted; --no-realtime)
+containers: false              # the nodes that name a container run in one process (--containers)
 startup_timeout_s: 40.0        # wall seconds for every node to join the graph
 first_clock_timeout_s: 20.0    # wall seconds for /clock to start after sim_node joined
 stall_timeout_s: 40.0          # wall seconds without /clock progress ends the trial (first JIT compiles)
@@ -40,11 +41,11 @@ nodes:
   - {name: driver_node, namespace: /target, nice: 10}
   - {name: target_node, namespace: /, nice: 10}
   - {name: calibration_node, namespace: /, nice: 10, params: {spin: false}}
-  - {name: localizer_node, namespace: /, rt_priority: 11}
-  - {name: tracker_node, namespace: /, rt_priority: 12}
+  - {name: localizer_node, namespace: /, rt_priority: 11, container: chain}
+  - {name: tracker_node, namespace: /, rt_priority: 12, container: chain}
   - {name: planner_node, namespace: /, rt_priority: 13, ready_status: 'planner_node: start-up',
-     restart_params: {preload_kernels: false}}
-  - {name: controller_node, namespace: /, rt_priority: 14}
+     restart_params: {preload_kernels: false}, container: chain}
+  - {name: controller_node, namespace: /, rt_priority: 14, container: chain}
   # sim_node: /clock and the stepping timer at 50 Hz, odometry and ground truth at 25 Hz
   # (sim_node.yaml: 100/50 Hz): every use_sim_time node wakes for each /clock, and
   # the localizer, controller, calibration, target_node and recorder for each

@@ -79,6 +79,11 @@ def build_parser() -> ArgumentParser:
     p.add_argument('--no-realtime', action='store_true',
                    help='keep the image -> cmd_vel chain on the normal scheduler (default: '
                         'SCHED_RR when permitted, config/trial.yaml realtime)')
+    p.add_argument('--containers', action=argparse.BooleanOptionalAction, default=None,
+                   help='run the nodes that name a container in config/trial.yaml (the '
+                        'image -> cmd_vel chain) in one process each, on one executor '
+                        '(default: config/trial.yaml containers); --respawn then restarts '
+                        'a dead container with all its nodes')
     p.add_argument('--no-plot', action='store_true', help='skip trial.png')
     p.add_argument('--gif', action='store_true', help='also write an animated trial.gif')
     p.add_argument('--config', default=None, help='trial settings YAML (default '
@@ -96,6 +101,8 @@ def trial_settings(args: argparse.Namespace, cfg: dict) -> tuple[dict, object]:
             settings[key] = value
     if args.no_realtime:
         settings['realtime'] = False
+    if args.containers is not None:
+        settings['containers'] = args.containers
     if not 0 <= int(settings['seed']) < 2**31:
         raise InputError(f'--seed: must be in [0, 2^31), got {settings["seed"]}')
     if not 0 < float(settings['duration_s']) <= 1e6:
@@ -163,11 +170,12 @@ def main(argv=None) -> int:
               'seed': settings['seed'], 'real_time_factor': settings['real_time_factor'],
               'requested_duration_s': settings['duration_s'],
               'completed': code == 0, 'failure': trial.failure,
-              'restarts': {c.spec.fqn: c.restarts for c in trial.children if c.restarts},
+              'restarts': {n.fqn: c.restarts for c in trial.children if c.restarts
+                           for n in c.spec.nodes},
               'pids': sorted(trial.pids), 'usage': trial.final_usage,
               'run_usage': run_phase_usage(trial.run_usage, trial.final_usage)}
     if any(n.name == 'recorder_node' for n in remote):
-        record['nodes'] = [c.spec.fqn for c in trial.children]
+        record['nodes'] = [n.fqn for c in trial.children for n in c.spec.nodes]
         path = output.write_summary(out, {'trial': record})
         print(f'wrote {path} (the share of this host; recorder_node runs elsewhere and writes '
               f'the bag and the report; trial {wall_s:.1f} s wall)')

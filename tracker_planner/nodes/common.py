@@ -197,17 +197,31 @@ def spin_node(node_factory, args: Optional[Sequence[str]] = None) -> int:
     the context shut down, and 0 returned, without a traceback or a FATAL log
     (see ShutdownRequest). Off the main thread rclpy's own handlers apply.
     """
+    return spin_nodes([node_factory], args)
+
+
+def spin_nodes(node_factories: Sequence, args: Optional[Sequence[str]] = None) -> int:
+    """
+    Like :func:`spin_node` for several nodes in this process, on one executor.
+
+    The factories run in order (a node's name, namespace and parameters come
+    from what each factory passes, e.g. its own ``cli_args``); if one raises,
+    the nodes built before it are destroyed and the error propagates. On
+    shutdown the nodes are destroyed in reverse order.
+    """
     stop = ShutdownRequest()
     installed = stop.install()
     if installed:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     else:
         rclpy.init(args=args)
-    node = None
+    nodes = []
     try:
-        node = node_factory()
+        for factory in node_factories:
+            nodes.append(factory())
         executor = make_executor()
-        executor.add_node(node)
+        for node in nodes:
+            executor.add_node(node)
         stop.set_wake(executor.wake)
         while rclpy.ok() and not stop.requested.is_set():
             executor.spin_once(timeout_sec=SPIN_TIMEOUT_S)
@@ -220,7 +234,7 @@ def spin_node(node_factory, args: Optional[Sequence[str]] = None) -> int:
             raise
     finally:
         stop.set_wake(None)
-        if node is not None:
+        for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
         if installed:

@@ -18,7 +18,7 @@ import time
 from typing import Callable, Optional
 
 from tracker_planner.trial.realtime import apply_in_child, RESPAWN_BOOST_S, spawn_priority
-from tracker_planner.trial.wiring import NodeSpec
+from tracker_planner.trial.wiring import ProcessSpec
 
 
 def _load_libc():
@@ -45,9 +45,9 @@ def die_with_parent() -> None:
 
 @dataclass
 class Child:
-    """A node process: its command, its log file and its restarts."""
+    """A node (or container) process: its command, its log file and its restarts."""
 
-    spec: NodeSpec
+    spec: ProcessSpec
     cmd: list[str]
     log_path: Path
     #: The command of a restart (spec.restart_params on top); None: cmd.

@@ -26,7 +26,7 @@ from typing import Optional, Sequence
 from tracker_planner.trial import output
 from tracker_planner.trial.processes import Child, stop_group, usage
 from tracker_planner.trial.realtime import renice, set_chain_realtime
-from tracker_planner.trial.wiring import node_command, node_wiring, NodeSpec
+from tracker_planner.trial.wiring import node_wiring, NodeSpec, process_command, process_table
 
 EXIT_TRIAL_FAILED = 1
 EXIT_INTERRUPTED = 130
@@ -118,13 +118,18 @@ class Trial:
         self.realtime = bool(settings.get('realtime', False))
         self.env = env if env is not None else trial_env(
             int(settings['domain_id']), settings.get('discovery_range', 'localhost'))
+        #: One process per node, or per container (trial.yaml ``containers``, run_trial
+        #: --containers): a container restarted by --respawn restarts all its nodes.
         self.children = []
-        for n in nodes:
-            wiring = node_wiring(n, settings, self.bag_dir, output.calibration_path(out))
-            restart = (node_command(wiring.with_overrides(n.restart_params))
-                       if n.restart_params else None)
-            self.children.append(Child(n, node_command(wiring),
-                                       output.log_path(out, n.label), restart))
+        for proc in process_table(list(nodes), bool(settings.get('containers', False))):
+            wirings = [node_wiring(n, settings, self.bag_dir, output.calibration_path(out))
+                       for n in proc.nodes]
+            container = bool(proc.container)
+            restart = (process_command([w.with_overrides(w.spec.restart_params)
+                                        for w in wirings], container)
+                       if any(n.restart_params for n in proc.nodes) else None)
+            self.children.append(Child(proc, process_command(wirings, container),
+                                       output.log_path(out, proc.label), restart))
         sims = [n for n in list(nodes) + self.remote if n.name == 'sim_node']
         self.sim_fqn = sims[0].fqn if sims else None
         self.unpause_sim = (any(n.name == 'sim_node' for n in nodes)
@@ -133,6 +138,11 @@ class Trial:
         self.monitor = None
         self.final_usage: dict = {}
         self.run_usage: dict = {}
+
+    @property
+    def node_count(self) -> int:
+        """Return how many nodes this trial starts (containers count their nodes)."""
+        return sum(len(c.spec.nodes) for c in self.children)
 
     @property
     def pids(self) -> list[int]:
@@ -159,12 +169,13 @@ class Trial:
             # All at once ('last' ones at the end): the trial's clock starts only once
             # the recorder subscribes to every topic, so nothing is missed.
             order = sorted(self.children, key=lambda c: c.spec.last)
-            self.say(f'starting {len(order)} nodes: {", ".join(c.spec.fqn for c in order)}')
+            self.say(f'starting {len(order)} processes: '
+                     f'{", ".join(c.spec.title for c in order)}')
             for child in order:
                 child.start(self.env)
             if not self.start_up(order):
                 return EXIT_TRIAL_FAILED
-            self.say(f'all {len(self.children) + len(self.remote)} nodes are up; running '
+            self.say(f'all {self.node_count + len(self.remote)} nodes are up; running '
                      f'{self.settings["duration_s"]:g} s of simulated time')
             self.run_usage = usage(self.children)
             if not self.follow_clock():
@@ -201,10 +212,11 @@ class Trial:
                     code = child.proc.returncode
                     if code == 0 and not child.spec.critical:
                         continue  # finished its job (e.g. a one-shot calibration)
-                    self.failure = (f'{child.spec.fqn} exited during start-up (exit code '
+                    self.failure = (f'{child.spec.title} exited during start-up (exit code '
                                     f'{code}); its log {child.log_path}: {child.log_tail()}')
                     return False
-            waiting = [c.spec.fqn for c in group if c.alive()] + [n.fqn for n in self.remote]
+            waiting = ([n.fqn for c in group if c.alive() for n in c.spec.nodes]
+                       + [n.fqn for n in self.remote])
             missing = self.monitor.missing(waiting)
             if not missing:
                 return True
@@ -225,7 +237,7 @@ class Trial:
         its first images slowly (the loading holds the GIL). After the timeout
         the trial starts anyway, with a warning.
         """
-        waiting = {c.spec.ready_status: c.spec for c in group if c.spec.ready_status}
+        waiting = {n.ready_status: n for c in group for n in c.spec.nodes if n.ready_status}
         waiting.update({n.ready_status: n for n in self.remote if n.ready_status})
         if not waiting:
             return True
@@ -271,7 +283,7 @@ class Trial:
 
     def wait_for_recorder(self) -> None:
         """Wait (bounded) until the recorder subscribes to every published topic."""
-        if not any(c.spec.name == 'recorder_node' for c in self.children) and \
+        if not any(c.spec.hosts('recorder_node') for c in self.children) and \
                 not any(n.name == 'recorder_node' for n in self.remote):
             return
         deadline = time.monotonic() + float(self.settings['startup_timeout_s'])
@@ -351,19 +363,21 @@ class Trial:
                 continue
             code = child.proc.returncode
             if child.spec.critical:
-                self.failure = (f'{child.spec.fqn} died (exit code {code}); ending the trial, '
+                self.failure = (f'{child.spec.title} died (exit code {code}); ending the trial, '
                                 f'the bag recorded so far is kept. Its log: {child.log_tail()}')
                 return False
             if code == 0:
                 continue
             if self.respawn:
                 child.restarts += 1
-                self.say(f'{child.spec.fqn} died (exit code {code}); respawning '
+                every = (f' all its {len(child.spec.nodes)} nodes'
+                         if child.spec.container else '')
+                self.say(f'{child.spec.title} died (exit code {code}); respawning{every} '
                          f'(restart {child.restarts})')
                 child.start(self.env, realtime=self.realtime and child.spec.rt_priority > 0)
             elif not child.reported:
                 child.reported = True
-                self.say(f'warning: {child.spec.fqn} died (exit code {code}); the trial goes '
+                self.say(f'warning: {child.spec.title} died (exit code {code}); the trial goes '
                          'on without it (use --respawn to restart nodes). Its log: '
                          f'{child.log_tail()}')
         return True
@@ -377,7 +391,7 @@ class Trial:
         queued samples of a publisher that has gone).
         """
         self.final_usage = usage(self.children)
-        recorder = [c for c in self.children if c.spec.name == 'recorder_node']
+        recorder = [c for c in self.children if c.spec.hosts('recorder_node')]
         others = [c for c in self.children if c not in recorder]
         timeout_s = float(self.settings['shutdown_timeout_s'])
         try:

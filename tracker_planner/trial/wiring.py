@@ -5,8 +5,13 @@ One table for ``run_trial`` (a process per node, ``python -m
 tracker_planner.nodes.<name> --ros-args ...``) and ``launch/trial.launch.py``
 (launch_ros ``Node`` actions): both read config/trial.yaml through
 :func:`load_trial_config` and take every node's parameters from
-:func:`node_wiring`, so the two cannot drift. Plain data only: no launch,
-no rclpy.
+:func:`node_wiring`, so the two cannot drift. With containers on
+(trial.yaml ``containers``), the nodes naming the same ``container`` run in
+one process (:func:`process_table`): ``python -m
+tracker_planner.nodes.node_container`` with one ``<name> --ros-args ... --``
+segment per node (:func:`container_command`, parsed back by
+:func:`split_container_args`), each node keeping its own name, namespace,
+params file and overrides. Plain data only: no launch, no rclpy.
 """
 
 from __future__ import annotations
@@ -42,6 +47,9 @@ class NodeSpec:
     #: A /diagnostics status name the node reports 'ready' under once its start-up is
     #: done (planner_node: numba and scipy loaded); the clock starts after it.
     ready_status: str = ''
+    #: A container name: with containers on, the nodes naming the same one run in one
+    #: process on one executor (tracker_planner.nodes.node_container); '' runs alone.
+    container: str = ''
     #: Parameter overrides on top of config/<name>.yaml (the trial's own settings win).
     params: dict = field(default_factory=dict, hash=False, compare=False)
     #: More overrides for a restarted process (--respawn), e.g. a faster start-up.
@@ -73,6 +81,94 @@ class NodeWiring:
         return NodeWiring(self.spec, self.params_file, {**self.overrides, **extra})
 
 
+@dataclass(frozen=True)
+class ProcessSpec:
+    """
+    One process of the trial: a node alone, or a container of several nodes.
+
+    The scheduling of a container is that of its most demanding node: the
+    lowest niceness, the highest SCHED_RR priority; it is critical (or
+    started last) when one of its nodes is.
+    """
+
+    nodes: tuple
+    #: The container's name; '' for a node alone.
+    container: str = ''
+
+    @property
+    def name(self) -> str:
+        """Return the node's name, or ``<container>_container``."""
+        return f'{self.container}_container' if self.container else self.nodes[0].name
+
+    @property
+    def fqn(self) -> str:
+        """Return the node's fully qualified name, or the container's name."""
+        return self.name if self.container else self.nodes[0].fqn
+
+    @property
+    def label(self) -> str:
+        """Return a file-name-safe label (its log file's name)."""
+        return self.name if self.container else self.nodes[0].label
+
+    @property
+    def title(self) -> str:
+        """Return how messages name it: the node, or the container and its nodes."""
+        if not self.container:
+            return self.fqn
+        return f'{self.name} ({", ".join(n.fqn for n in self.nodes)})'
+
+    @property
+    def critical(self) -> bool:
+        """Return True when the trial ends if this process dies."""
+        return any(n.critical for n in self.nodes)
+
+    @property
+    def last(self) -> bool:
+        """Return True when it starts after the others."""
+        return any(n.last for n in self.nodes)
+
+    @property
+    def nice(self) -> int:
+        """Return the niceness of the process."""
+        return min(n.nice for n in self.nodes)
+
+    @property
+    def rt_priority(self) -> int:
+        """Return the SCHED_RR priority of the process (0: the normal scheduler)."""
+        return max(n.rt_priority for n in self.nodes)
+
+    @property
+    def ready_statuses(self) -> list[str]:
+        """Return the nodes' ready statuses (/diagnostics names), if any."""
+        return [n.ready_status for n in self.nodes if n.ready_status]
+
+    def hosts(self, name: str) -> bool:
+        """Return True when it runs the node ``name`` (a node name or fqn)."""
+        return any(name in (n.name, n.fqn) for n in self.nodes)
+
+
+def process_table(nodes: list[NodeSpec], containers: bool) -> list[ProcessSpec]:
+    """
+    Return the processes that run ``nodes``, in table order.
+
+    With ``containers``, the nodes that name the same container form one
+    process, at the place of the first of them; without, and for the nodes
+    that name none, each node is its own process.
+    """
+    out: list[ProcessSpec] = []
+    groups: dict[str, list[NodeSpec]] = {}
+    for spec in nodes:
+        if containers and spec.container:
+            if spec.container not in groups:
+                groups[spec.container] = []
+                out.append(ProcessSpec((), spec.container))
+            groups[spec.container].append(spec)
+        else:
+            out.append(ProcessSpec((spec,)))
+    return [ProcessSpec(tuple(groups[p.container]), p.container) if p.container else p
+            for p in out]
+
+
 def load_trial_config(path: Optional[str] = None) -> dict:
     """
     Read config/trial.yaml (or ``path``) into a dict, its ``nodes`` as NodeSpecs.
@@ -92,6 +188,10 @@ def load_trial_config(path: Optional[str] = None) -> dict:
         if not isinstance(spec.rt_priority, int) or not 0 <= spec.rt_priority <= 99:
             raise InputError(f'{src}: nodes: {spec.fqn}: rt_priority must be an integer in '
                              f'[0, 99] (0: normal scheduler), got {spec.rt_priority!r}')
+        if not isinstance(spec.container, str) or not (
+                spec.container == '' or spec.container.isidentifier()):
+            raise InputError(f'{src}: nodes: {spec.fqn}: container must be a name (letters, '
+                             f'digits, _), got {spec.container!r}')
     return cfg
 
 
@@ -175,16 +275,76 @@ def _param_text(value) -> str:
     return str(value)
 
 
+def node_ros_args(wiring: NodeWiring) -> list[str]:
+    """Return the ``--ros-args`` part of a node's command: name, namespace, parameters."""
+    spec = wiring.spec
+    args = ['--ros-args', '-r', f'__node:={spec.name}', '-r', f'__ns:={spec.namespace}']
+    if wiring.params_file:
+        args += ['--params-file', wiring.params_file]
+    for key, value in wiring.overrides.items():
+        args += ['-p', f'{key}:={_param_text(value)}']
+    return args
+
+
 def node_command(wiring: NodeWiring) -> list[str]:
     """Return the argv that starts one node as ``python -m tracker_planner.nodes.<name>``."""
-    spec = wiring.spec
-    cmd = [sys.executable, '-m', f'{PACKAGE}.nodes.{spec.name}', '--ros-args',
-           '-r', f'__node:={spec.name}', '-r', f'__ns:={spec.namespace}']
-    if wiring.params_file:
-        cmd += ['--params-file', wiring.params_file]
-    for key, value in wiring.overrides.items():
-        cmd += ['-p', f'{key}:={_param_text(value)}']
-    return cmd
+    return [sys.executable, '-m', f'{PACKAGE}.nodes.{wiring.spec.name}', *node_ros_args(wiring)]
+
+
+#: The node runner of a container (one process, one executor, several nodes).
+CONTAINER_EXECUTABLE = 'node_container'
+
+
+def container_arguments(wirings: list[NodeWiring]) -> list[str]:
+    """Return node_container's arguments: ``<name> --ros-args ... --`` per node."""
+    args: list[str] = []
+    for wiring in wirings:
+        args += [wiring.spec.name, *node_ros_args(wiring), '--']
+    return args
+
+
+def container_command(wirings: list[NodeWiring]) -> list[str]:
+    """Return the argv that starts the nodes of ``wirings`` in one node_container process."""
+    return [sys.executable, '-m', f'{PACKAGE}.nodes.{CONTAINER_EXECUTABLE}',
+            *container_arguments(wirings)]
+
+
+def process_command(wirings: list[NodeWiring], container: bool) -> list[str]:
+    """Return the argv of one process: a container, or the single node of ``wirings``."""
+    if container:
+        return container_command(wirings)
+    (wiring,) = wirings
+    return node_command(wiring)
+
+
+def split_container_args(argv: list[str]) -> tuple[list[tuple[str, list[str]]], list[str]]:
+    """
+    Parse node_container's arguments into ``(node name, its ROS arguments)`` pairs.
+
+    Each node is ``<name> [--ros-args ... --]`` (the last ``--`` may be left
+    out); a ``--ros-args ...`` section after a terminated node, without a
+    name, is returned as the process-wide arguments (second item). Raises
+    InputError naming the argument at fault.
+    """
+    nodes: list[tuple[str, list[str]]] = []
+    i = 0
+    while i < len(argv):
+        name = argv[i]
+        if name == '--ros-args':
+            return nodes, list(argv[i:])
+        if not name.isidentifier():
+            raise InputError(f'node_container: argument {i + 1}: expected a node name '
+                             f'(e.g. planner_node), got {name!r}')
+        i += 1
+        args: list[str] = []
+        if i < len(argv) and argv[i] == '--ros-args':
+            end = argv.index('--', i) if '--' in argv[i:] else len(argv)
+            args, i = list(argv[i:end]), end + 1
+        nodes.append((name, args))
+    if not nodes:
+        raise InputError('node_container: no node to run (arguments: <name> '
+                         '[--ros-args ... --] per node)')
+    return nodes, []
 
 
 def launch_node_kwargs(wiring: NodeWiring, prefix: Optional[str] = None) -> dict:
@@ -203,6 +363,20 @@ def launch_node_kwargs(wiring: NodeWiring, prefix: Optional[str] = None) -> dict
             'prefix': prefix, 'respawn': False}
 
 
+def launch_container_kwargs(wirings: list[NodeWiring], label: str,
+                            prefix: Optional[str] = None) -> dict:
+    """
+    Return the launch_ros ``Node`` keyword arguments of a container process.
+
+    The executable is node_container with :func:`container_arguments`; no
+    ``name``, ``namespace`` or ``parameters``: launch_ros would pass them to
+    the whole process, and every node there has its own.
+    """
+    return {'package': PACKAGE, 'executable': CONTAINER_EXECUTABLE, 'exec_name': label,
+            'arguments': container_arguments(wirings), 'output': 'screen', 'prefix': prefix,
+            'respawn': False}
+
+
 #: The launch file's arguments: name -> (default, description). '' takes config/trial.yaml.
 LAUNCH_ARGUMENTS = {
     'scenario': ('', 'scenario name or YAML file ("" = config/trial.yaml)'),
@@ -212,6 +386,8 @@ LAUNCH_ARGUMENTS = {
     'bag': ('trial_bag', 'rosbag2 folder to record (must not exist); calibration.yaml '
                          'is written next to it'),
     'realtime': ('false', 'SCHED_RR (chrt -r) for the image -> cmd_vel chain'),
+    'containers': ('', 'true: the nodes that name a container run in one process '
+                       '(node_container); "" = config/trial.yaml'),
 }
 
 
@@ -225,13 +401,23 @@ def _launch_number(values: dict, key: str, kind: type, default):
         raise InputError(f'launch argument {key}: not a number: {text!r}') from None
 
 
+def _launch_flag(values: dict, key: str, default: bool) -> bool:
+    text = str(values.get(key) or '').strip().lower()
+    if not text:
+        return default
+    if text not in ('true', '1', 'yes', 'false', '0', 'no'):
+        raise InputError(f'launch argument {key}: expected true or false, got {text!r}')
+    return text in ('true', '1', 'yes')
+
+
 def launch_entries(values: dict) -> list[tuple[str, dict]]:
     """
     Return the launch file's actions as plain data, from its argument values (strings).
 
-    One ``('node', kwargs)`` per node of config/trial.yaml (launch_ros
-    ``Node`` keyword arguments from :func:`launch_node_kwargs`, the same
-    wiring as run_trial's), then ``('process', kwargs)`` (``ExecuteProcess``)
+    One ``('node', kwargs)`` per process of config/trial.yaml (launch_ros
+    ``Node`` keyword arguments from :func:`launch_node_kwargs`, or
+    :func:`launch_container_kwargs` for a container: the same wiring as
+    run_trial's), then ``('process', kwargs)`` (``ExecuteProcess``)
     for ``start_clock``, which unpauses sim_node once the recorder has
     subscribed to every topic, as run_trial does.
     """
@@ -247,13 +433,16 @@ def launch_entries(values: dict) -> list[tuple[str, dict]]:
                 'seed': _launch_number(values, 'seed', int, cfg['seed']),
                 'real_time_factor': _launch_number(values, 'real_time_factor', float,
                                                    cfg['real_time_factor'])}
-    realtime = str(values.get('realtime') or '').strip().lower() in ('true', '1', 'yes')
+    realtime = _launch_flag(values, 'realtime', False)
+    containers = _launch_flag(values, 'containers', bool(cfg.get('containers', False)))
     bag = Path(str(values.get('bag') or LAUNCH_ARGUMENTS['bag'][0])).absolute()
     entries = []
-    for spec in cfg['nodes']:
-        wiring = node_wiring(spec, settings, bag, bag.parent / 'calibration.yaml')
-        prefix = launch_prefix(spec.nice, spec.rt_priority, realtime)
-        entries.append(('node', launch_node_kwargs(wiring, prefix)))
+    for proc in process_table(cfg['nodes'], containers):
+        wirings = [node_wiring(spec, settings, bag, bag.parent / 'calibration.yaml')
+                   for spec in proc.nodes]
+        prefix = launch_prefix(proc.nice, proc.rt_priority, realtime)
+        entries.append(('node', launch_container_kwargs(wirings, proc.label, prefix)
+                        if proc.container else launch_node_kwargs(wirings[0], prefix)))
     entries.append(('process', {'cmd': [sys.executable, '-m', f'{PACKAGE}.commands.start_clock'],
                                 'name': 'start_clock', 'output': 'screen'}))
     return entries

@@ -3,7 +3,7 @@ Trial pipeline figures: make-trial wall time, pipeline latency, visibility per s
 
     .venv/bin/python -m bench.trial [--duration S] [--strategies a,b,...] [--skip-make]
                                     [--executors events,single] [--realtime on,off]
-                                    [--bag DIR]
+                                    [--containers on,off] [--repeat N] [--bag DIR]
 
 1. Wall time of ``make trial``'s command (``run_trial --out DIR --overwrite``,
    the default scenario, strategy and duration) from a prepared .venv, once per
@@ -11,7 +11,11 @@ Trial pipeline figures: make-trial wall time, pipeline latency, visibility per s
    default, ``single`` rclpy's Python SingleThreadedExecutor), with the 1-minute
    load average before and after; and once per ``--realtime`` value (``on``: the
    chain nodes under SCHED_RR as config/trial.yaml says, ``off``: run_trial
-   --no-realtime), so both are measured in the same run, on the same machine state.
+   --no-realtime), so both are measured in the same run, on the same machine state;
+   and once per ``--containers`` value (``on``: run_trial --containers, the chain
+   nodes in one node_container process; ``off``: --no-containers, a process per
+   node). ``--repeat N`` runs the whole set N times, interleaved (a shared,
+   noisy machine drifts: each variant then sees every state of it).
 2. Pipeline latency from that trial's bag (publish times, p50/p95) per hop:
    camera image -> the tracker's estimate stamped with it -> /target/detected
    -> the planner's /planner/goal -> the controller's /observer/cmd_vel; the
@@ -189,6 +193,12 @@ def _usage_table(summary: dict) -> list[str]:
     return out
 
 
+def _cpu_total(folder: str):
+    usage = json.load(open(os.path.join(folder, 'summary.json'))).get('trial', {}).get(
+        'run_usage', {})
+    return round(sum(r.get('cpu_s', 0.0) for r in usage.values()), 1) if usage else None
+
+
 def analyse(folder: str, label: str = '') -> None:
     """Print latency per hop, slow decisions, run-phase CPU and work per hop of a trial."""
     summary = json.load(open(os.path.join(folder, 'summary.json')))
@@ -219,12 +229,21 @@ def main() -> int:
     parser.add_argument('--realtime', default='on,off',
                         help='comma-separated on/off: make-trial runs with the chain under '
                              'SCHED_RR (on) and without (off, run_trial --no-realtime)')
+    parser.add_argument('--containers', default=None,
+                        help='comma-separated on/off: make-trial runs with the chain nodes in '
+                             'one process (on, run_trial --containers) and a process per node '
+                             '(off, --no-containers); default: config/trial.yaml containers')
+    parser.add_argument('--repeat', type=int, default=1, metavar='N',
+                        help='run the make-trial variants N times, interleaved')
     parser.add_argument('--bag', default=None, metavar='DIR',
                         help='only analyse this trial folder (summary.json + bag/)')
     parser.add_argument('--quick', action='store_true',
                         help='one make-trial run (events executor, realtime on), no '
                              'strategy table')
     args = parser.parse_args()
+    if args.containers is None:
+        from tracker_planner.trial.wiring import load_trial_config
+        args.containers = 'on' if load_trial_config().get('containers') else 'off'
     if args.quick:
         args.executors, args.realtime, args.strategies = 'events', 'on', 'none'
     if args.bag:
@@ -234,24 +253,39 @@ def main() -> int:
     print(f'# bench.trial, {time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}, '
           f'{os.cpu_count()} CPUs, load {_load()}, output {root}')
     if not args.skip_make:
-        for ex in args.executors.split(','):
-            for rt in args.realtime.split(','):
-                if rt not in ('on', 'off'):
-                    print(f'--realtime: expected on or off, got {rt!r}', file=sys.stderr)
-                    return 2
-                label = f'executor {ex}, realtime {rt}'
-                out = os.path.join(root, f'make_{ex}_rt{rt}')
-                extra = () if rt == 'on' else ('--no-realtime',)
+        for flag, text in (('realtime', args.realtime), ('containers', args.containers)):
+            bad = [v for v in text.split(',') if v not in ('on', 'off')]
+            if bad:
+                print(f'--{flag}: expected on or off, got {bad[0]!r}', file=sys.stderr)
+                return 2
+        variants = [(ex, rt, co) for ex in args.executors.split(',')
+                    for rt in args.realtime.split(',') for co in args.containers.split(',')]
+        rows = []
+        for rep in range(args.repeat):
+            for ex, rt, co in variants:
+                label = f'executor {ex}, realtime {rt}, containers {co}'
+                out = os.path.join(root, f'make_{ex}_rt{rt}_co{co}_{rep}')
+                extra = ((() if rt == 'on' else ('--no-realtime',))
+                         + (('--containers',) if co == 'on' else ('--no-containers',)))
                 wall, code, err, load = _run(out, *extra, executor=ex)
                 if not os.path.isfile(os.path.join(out, 'summary.json')):
                     print(f'make trial ({label}) failed (exit {code}): {err.strip()[-500:]}')
                     continue
                 rt_note = [ln for ln in err.splitlines() if 'SCHED_RR' in ln or 'real-time' in ln]
                 shown = ' '.join(('run_trial --out DIR --overwrite',) + extra)
-                print(f'\nmake trial ({shown}, {label}): {wall:.1f} s wall, exit {code}, '
-                      f'load {load}'
+                print(f'\nmake trial ({shown}, {label}, run {rep + 1}): {wall:.1f} s wall, '
+                      f'exit {code}, load {load}'
                       + (f'\n{rt_note[0].strip()}' if rt_note else ''))
-                analyse(out, f'make trial, {label}')
+                analyse(out, f'make trial, {label}, run {rep + 1}')
+                total = _latency_parts(os.path.join(out, 'bag')).get('total_ms') or {}
+                rows.append((label, rep + 1, load, wall, total.get('p50'), total.get('p95'),
+                             _cpu_total(out)))
+        if rows:
+            print('\n| variant | run | load | make trial wall s | total p50 / p95 ms | '
+                  'CPU s, all nodes, run |')
+            print('|---|---|---|---|---|---|')
+            for label, rep, load, wall, p50, p95, cpu in rows:
+                print(f'| {label} | {rep} | {load} | {wall:.1f} | {p50} / {p95} | {cpu} |')
     from tracker_planner.strategies import strategy_names
     if args.strategies == 'none':
         return 0

@@ -102,3 +102,68 @@ def test_discovery_range():
     assert supervisor.trial_env(3, 'subnet')['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
     with pytest.raises(ValueError):
         supervisor.trial_env(3, 'everywhere')
+
+
+CHAIN = ['/localizer_node', '/tracker_node', '/planner_node', '/controller_node']
+
+
+class _Dead(_Proc):
+    returncode = -9
+
+    def poll(self):
+        return self.returncode
+
+
+def _container_trial(tmp_path, respawn=False):
+    nodes = load_trial_config()['nodes']
+    trial = supervisor.Trial({**SETTINGS, 'containers': True}, nodes, tmp_path,
+                             respawn=respawn)
+    for i, child in enumerate(trial.children):
+        child.proc = _Proc(1000 + i)
+    (chain,) = [c for c in trial.children if c.spec.container]
+    return trial, nodes, chain
+
+
+def test_containers_start_the_chain_as_one_process(tmp_path):
+    trial, nodes, chain = _container_trial(tmp_path)
+    assert len(trial.children) == len(nodes) - len(CHAIN) + 1
+    assert trial.node_count == len(nodes)
+    assert [n.fqn for n in chain.spec.nodes] == CHAIN
+    assert chain.cmd[2] == 'tracker_planner.nodes.node_container'
+    assert chain.log_path == tmp_path / 'logs' / 'chain_container.log'
+    for name in ('localizer_node', 'tracker_node', 'planner_node', 'controller_node'):
+        assert chain.cmd.count(name) == 1 and f'__node:={name}' in chain.cmd
+    # A restart passes the planner's restart_params to the planner only.
+    restart = chain.restart_cmd
+    assert restart.count('preload_kernels:=false') == 1
+    planner_at = restart.index('planner_node')
+    assert planner_at < restart.index('preload_kernels:=false') < \
+        restart.index('controller_node')
+    assert 'preload_kernels:=false' not in chain.cmd
+    without = supervisor.Trial({**SETTINGS, 'containers': False}, nodes, tmp_path, False)
+    assert [c.spec.fqn for c in without.children] == [n.fqn for n in nodes]
+
+
+def test_the_graph_wait_looks_for_every_node_of_a_container(tmp_path):
+    trial, nodes, _ = _container_trial(tmp_path)
+    present = {n.fqn for n in nodes} - {'/tracker_node'}
+    trial.monitor = FakeMonitor(present=present)
+    assert not trial.wait_for_graph(trial.children)
+    assert 'nodes not in the graph after 0.3 s: /tracker_node' in trial.failure
+    trial.monitor.present.add('/tracker_node')
+    assert trial.wait_for_graph(trial.children)
+    trial.monitor = FakeMonitor(ready=[])
+    assert trial.wait_for_ready(trial.children)  # warns with the planner's own name
+
+
+def test_a_dead_container_respawns_with_all_its_nodes(tmp_path, capsys, monkeypatch):
+    trial, _, chain = _container_trial(tmp_path, respawn=True)
+    chain.proc = _Dead(chain.proc.pid)
+    started = []
+    monkeypatch.setattr(type(chain), 'start',
+                        lambda self, env, realtime=False: started.append(self))
+    assert trial.check_children()
+    assert started == [chain] and chain.restarts == 1
+    err = capsys.readouterr().err
+    assert ('chain_container (' + ', '.join(CHAIN) + ') died (exit code -9); respawning '
+            'all its 4 nodes (restart 1)') in err

@@ -5,8 +5,10 @@ import sys
 
 import pytest
 from tracker_planner.errors import InputError
-from tracker_planner.trial.wiring import (launch_node_kwargs, load_trial_config, node_command,
-                                          node_wiring, select_nodes)
+from tracker_planner.trial.wiring import (container_command, launch_entries,
+                                          launch_node_kwargs, load_trial_config, node_command,
+                                          node_wiring, NodeSpec, process_command,
+                                          process_table, select_nodes, split_container_args)
 import yaml
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -119,3 +121,116 @@ def test_bad_trial_config_names_the_file(tmp_path, text, message):
     path.write_text(text)
     with pytest.raises(InputError, match=f'{path}: {message}'):
         load_trial_config(str(path))
+
+
+CHAIN = ['/localizer_node', '/tracker_node', '/planner_node', '/controller_node']
+
+
+def test_process_table_groups_the_chain_into_one_container():
+    nodes = load_trial_config()['nodes']
+    alone = process_table(nodes, containers=False)
+    assert [p.fqn for p in alone] == [n.fqn for n in nodes]
+    assert all(not p.container and len(p.nodes) == 1 for p in alone)
+    grouped = process_table(nodes, containers=True)
+    chain = [p for p in grouped if p.container]
+    assert len(chain) == 1 and [n.fqn for n in chain[0].nodes] == CHAIN
+    assert len(grouped) == len(nodes) - len(CHAIN) + 1
+    # In table order, at the place of its first node; the rest keep their order.
+    first = [n.fqn for n in nodes].index(CHAIN[0])
+    assert grouped[first] is chain[0]
+    assert [p.fqn for p in grouped if not p.container] == \
+        [n.fqn for n in nodes if n.fqn not in CHAIN]
+    proc = chain[0]
+    assert proc.name == proc.fqn == proc.label == 'chain_container'
+    assert proc.title == 'chain_container (' + ', '.join(CHAIN) + ')'
+    by_fqn = {n.fqn: n for n in nodes}
+    assert proc.rt_priority == max(by_fqn[f].rt_priority for f in CHAIN)
+    assert proc.nice == min(by_fqn[f].nice for f in CHAIN)
+    assert proc.ready_statuses == ['planner_node: start-up']
+    assert not proc.critical and not proc.last
+    assert proc.hosts('planner_node') and proc.hosts('/controller_node')
+    assert not proc.hosts('sim_node')
+
+
+def test_container_takes_the_most_demanding_scheduling_of_its_nodes():
+    nodes = [NodeSpec('a_node', nice=3, rt_priority=0, container='c'),
+             NodeSpec('b_node', nice=1, rt_priority=20, critical=True, container='c'),
+             NodeSpec('x_node'),
+             NodeSpec('c_node', nice=2, last=True, ready_status='c: ready', container='c')]
+    procs = process_table(nodes, containers=True)
+    assert [p.name for p in procs] == ['c_container', 'x_node']
+    c = procs[0]
+    assert (c.nice, c.rt_priority, c.critical, c.last) == (1, 20, True, True)
+    assert c.ready_statuses == ['c: ready']
+
+
+def test_container_command_holds_each_node_command_and_parses_back(tmp_path):
+    wirings = _wirings(tmp_path)
+    chain = [wirings[f] for f in CHAIN]
+    cmd = container_command(chain)
+    assert cmd[:3] == [sys.executable, '-m', 'tracker_planner.nodes.node_container']
+    segments, global_args = split_container_args(cmd[3:])
+    assert global_args == []
+    assert [name for name, _ in segments] == [w.spec.name for w in chain]
+    for (name, args), wiring in zip(segments, chain):
+        # Exactly the arguments the node's own process would get.
+        assert args == node_command(wiring)[3:]
+    assert process_command(chain, container=True) == cmd
+    assert process_command(chain[:1], container=False) == node_command(chain[0])
+    with pytest.raises(ValueError):
+        process_command(chain, container=False)
+
+
+@pytest.mark.parametrize('argv, nodes, global_args', [
+    (['a_node'], [('a_node', [])], []),
+    (['a_node', 'b_node', '--ros-args', '-p', 'x:=1'],
+     [('a_node', []), ('b_node', ['--ros-args', '-p', 'x:=1'])], []),
+    (['a_node', '--ros-args', '-p', 'x:=1', '--', '--ros-args', '--log-level', 'warn'],
+     [('a_node', ['--ros-args', '-p', 'x:=1'])], ['--ros-args', '--log-level', 'warn']),
+])
+def test_split_container_args(argv, nodes, global_args):
+    assert split_container_args(argv) == (nodes, global_args)
+
+
+@pytest.mark.parametrize('argv, message', [
+    ([], 'no node to run'),
+    (['--ros-args', '-p', 'x:=1'], r"argument 1: expected a node name .*got '--ros-args'"),
+    (['a_node', '--', 'b_node'], r"argument 2: expected a node name .*got '--'"),
+    (['tracker_planner.nodes.a_node'], 'argument 1: expected a node name'),
+])
+def test_split_container_args_refuses_bad_arguments(argv, message):
+    with pytest.raises(InputError, match=message):
+        split_container_args(argv)
+
+
+def test_container_name_must_be_a_name(tmp_path):
+    path = tmp_path / 'trial.yaml'
+    path.write_text('nodes: [{name: sim_node, container: "a b"}]\n')
+    with pytest.raises(InputError, match=r'nodes: /sim_node: container must be a name'):
+        load_trial_config(str(path))
+
+
+def test_launch_runs_a_container_as_one_node_container_action(tmp_path):
+    from tracker_planner.resources import resolve_scenario
+    values = {'scenario': 'default', 'bag': str(tmp_path / 'bag'), 'realtime': 'true'}
+    plain = [kw for _, kw in launch_entries({**values, 'containers': 'false'})]
+    grouped = [kw for _, kw in launch_entries({**values, 'containers': 'true'})]
+    assert len(plain) - len(grouped) == len(CHAIN) - 1
+    (container,) = [kw for kw in grouped if kw.get('executable') == 'node_container']
+    assert 'name' not in container and 'namespace' not in container
+    assert 'parameters' not in container
+    assert container['exec_name'] == 'chain_container'
+    assert container['prefix'] == 'chrt -r 14'
+    segments, _ = split_container_args(container['arguments'])
+    settings = {'scenario_path': str(resolve_scenario('default').resolve()),
+                'seed': 0, 'strategy': load_trial_config()['strategy'],
+                'real_time_factor': 1.0}
+    by_fqn = {n.fqn: n for n in load_trial_config()['nodes']}
+    for (name, args), fqn in zip(segments, CHAIN):
+        wiring = node_wiring(by_fqn[fqn], {**settings, 'seed': load_trial_config()['seed'],
+                                           'real_time_factor': load_trial_config()[
+                                               'real_time_factor']},
+                             tmp_path / 'bag', tmp_path / 'calibration.yaml')
+        assert name == by_fqn[fqn].name and args == node_command(wiring)[3:]
+    with pytest.raises(InputError, match='launch argument containers: expected true or false'):
+        launch_entries({**values, 'containers': 'maybe'})

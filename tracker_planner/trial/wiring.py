@@ -330,7 +330,7 @@ def split_container_args(argv: list[str]) -> tuple[list[tuple[str, list[str]]], 
     i = 0
     while i < len(argv):
         name = argv[i]
-        if name == '--ros-args':
+        if name == '--ros-args' and nodes:
             return nodes, list(argv[i:])
         if not name.isidentifier():
             raise InputError(f'node_container: argument {i + 1}: expected a node name '

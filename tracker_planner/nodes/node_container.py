@@ -49,13 +49,13 @@ def node_class(name: str) -> type:
     except ModuleNotFoundError as exc:
         if exc.name not in (f'{PACKAGE}.{name}', PACKAGE):
             raise
-        raise InputError(f'node_container: no node {name!r} (no module {PACKAGE}.{name})'
+        raise InputError(f'no node {name!r} (no module {PACKAGE}.{name})'
                          ) from None
     classes = [obj for obj in vars(module).values()
                if isinstance(obj, type) and issubclass(obj, Node)
                and obj.__module__ == module.__name__]
     if len(classes) != 1:
-        raise InputError(f'node_container: {PACKAGE}.{name} defines '
+        raise InputError(f'{PACKAGE}.{name} defines '
                          f'{len(classes)} node classes, expected one')
     return classes[0]
 
@@ -85,4 +85,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    # Through the module's own name (python -m): errors then say ``node_container: error``.
+    from tracker_planner.nodes.node_container import main as _main
+    sys.exit(_main())

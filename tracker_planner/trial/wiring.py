@@ -333,7 +333,7 @@ def split_container_args(argv: list[str]) -> tuple[list[tuple[str, list[str]]], 
         if name == '--ros-args' and nodes:
             return nodes, list(argv[i:])
         if not name.isidentifier():
-            raise InputError(f'node_container: argument {i + 1}: expected a node name '
+            raise InputError(f'argument {i + 1}: expected a node name '
                              f'(e.g. planner_node), got {name!r}')
         i += 1
         args: list[str] = []
@@ -342,7 +342,7 @@ def split_container_args(argv: list[str]) -> tuple[list[tuple[str, list[str]]], 
             args, i = list(argv[i:end]), end + 1
         nodes.append((name, args))
     if not nodes:
-        raise InputError('node_container: no node to run (arguments: <name> '
+        raise InputError('no node to run (arguments: <name> '
                          '[--ros-args ... --] per node)')
     return nodes, []
 

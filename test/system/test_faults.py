@@ -224,7 +224,12 @@ class TrialProcess:
             time.sleep(0.05)
 
     def child_pids(self, name: str) -> list[int]:
-        """Return the pids of this run_trial's children running ``tracker_planner.nodes.name``."""
+        """
+        Return the pids of this run_trial's children that run node ``name``.
+
+        A node's own process (``python -m tracker_planner.nodes.<name>``), or the
+        node_container that runs it among others (config/trial.yaml ``containers``).
+        """
         out = []
         for entry in os.listdir('/proc'):
             if not entry.isdigit():
@@ -236,12 +241,16 @@ class TrialProcess:
                     cmdline = f.read().replace(b'\0', b' ').decode(errors='replace')
             except (OSError, ValueError, IndexError):
                 continue
-            if ppid == self.proc.pid and f'tracker_planner.nodes.{name} ' in cmdline:
+            if ppid == self.proc.pid and _runs_node(cmdline, name):
                 out.append(int(entry))
         return out
 
     def kill_node(self, name: str) -> tuple[int, int]:
-        """SIGKILL the (single) process of node ``name``; return (pid, wall time ns)."""
+        """
+        SIGKILL the (single) process of node ``name``; return (pid, wall time ns).
+
+        In a container, that kills the other nodes there too, as a crash would.
+        """
         pids = self.child_pids(name)
         assert len(pids) == 1, f'{name}: processes {pids}'
         t_ns = time.time_ns()
@@ -267,6 +276,14 @@ class TrialProcess:
     def text(self) -> str:
         """Return everything run_trial wrote on stderr so far."""
         return '\n'.join(line for _, line in self.lines)
+
+
+def _runs_node(cmdline: str, name: str) -> bool:
+    """Return True when a process command line runs node ``name`` (alone or contained)."""
+    if f'tracker_planner.nodes.{name} ' in cmdline:
+        return True
+    return ('tracker_planner.nodes.node_container ' in cmdline
+            and f' {name} --ros-args ' in cmdline)
 
 
 def _alive(pid: int) -> bool:
@@ -407,7 +424,8 @@ def trial_b(tmp_path_factory):
         watcher.executor.spin_once(timeout_sec=0.0)
         kill_sim_s = watcher.clock_s
         result['planner'] = run.kill_node(victim)
-        result['respawn_line'] = watcher.wait_line(run, rf'{victim} died .*respawning')
+        # A container names its nodes: "chain_container (..., /planner_node, ...) died".
+        result['respawn_line'] = watcher.wait_line(run, rf'{victim}\b.*died .*respawning')
         deadline = time.monotonic() + 30.0
         while not run.child_pids(victim) and time.monotonic() < deadline:
             time.sleep(0.02)
@@ -476,9 +494,9 @@ def test_controller_killed_watchdog_stops_observer(trial_a):
 
 def _ready(trial) -> tuple[float, float]:
     """Return (wall time, CPU s) when the restarted planner logged its start line."""
-    log = trial['out'] / 'logs' / 'planner_node.log'
-    try:
-        lines = [ln for ln in log.read_text(errors='replace').splitlines()
+    try:  # its own log, or its container's
+        lines = [ln for log in sorted((trial['out'] / 'logs').glob('*.log'))
+                 for ln in log.read_text(errors='replace').splitlines()
                  if 'planner_node: strategy' in ln]
         wall_s = float(re.search(r'\[(\d+\.\d+)\]', lines[-1]).group(1))
     except (OSError, IndexError, AttributeError):

@@ -3,7 +3,8 @@ Trial pipeline figures: make-trial wall time, pipeline latency, visibility per s
 
     .venv/bin/python -m bench.trial [--duration S] [--strategies a,b,...] [--skip-make]
                                     [--executors events,single] [--realtime on,off]
-                                    [--containers on,off] [--repeat N] [--bag DIR]
+                                    [--containers on,off] [--group-nice on,off]
+                                    [--repeat N] [--bag DIR]
 
 1. Wall time of ``make trial``'s command (``run_trial --out DIR --overwrite``,
    the default scenario, strategy and duration) from a prepared .venv, once per
@@ -14,7 +15,9 @@ Trial pipeline figures: make-trial wall time, pipeline latency, visibility per s
    --no-realtime), so both are measured in the same run, on the same machine state;
    and once per ``--containers`` value (``on``: run_trial --containers, the chain
    nodes in one node_container process; ``off``: --no-containers, a process per
-   node). ``--repeat N`` runs the whole set N times, interleaved (a shared,
+   node); and once per ``--group-nice`` value (``off``: config/trial.yaml with
+   ``group_nice: false``, the niceness on the node processes only, which
+   autogroup scheduling ignores). ``--repeat N`` runs the whole set N times, interleaved (a shared,
    noisy machine drifts: each variant then sees every state of it).
 2. Pipeline latency from that trial's bag (publish times, p50/p95) per hop:
    camera image -> the tracker's estimate stamped with it -> /target/detected
@@ -193,6 +196,19 @@ def _usage_table(summary: dict) -> list[str]:
     return out
 
 
+def _config_without_group_nice(root: str) -> str:
+    """Write config/trial.yaml with ``group_nice: false`` into ``root``; return its path."""
+    import yaml
+    from tracker_planner.resources import config_path
+    with open(config_path('trial.yaml'), encoding='utf-8') as stream:
+        cfg = yaml.safe_load(stream)
+    cfg['group_nice'] = False
+    path = os.path.join(root, 'trial_no_group_nice.yaml')
+    with open(path, 'w', encoding='utf-8') as stream:
+        yaml.safe_dump(cfg, stream)
+    return path
+
+
 def _cpu_total(folder: str):
     usage = json.load(open(os.path.join(folder, 'summary.json'))).get('trial', {}).get(
         'run_usage', {})
@@ -233,6 +249,10 @@ def main() -> int:
                         help='comma-separated on/off: make-trial runs with the chain nodes in '
                              'one process (on, run_trial --containers) and a process per node '
                              '(off, --no-containers); default: config/trial.yaml containers')
+    parser.add_argument('--group-nice', default='on',
+                        help='comma-separated on/off: niceness on each node\'s session '
+                             'autogroup too (on, config/trial.yaml) or on the processes only '
+                             '(off)')
     parser.add_argument('--repeat', type=int, default=1, metavar='N',
                         help='run the make-trial variants N times, interleaved')
     parser.add_argument('--bag', default=None, metavar='DIR',
@@ -253,20 +273,24 @@ def main() -> int:
     print(f'# bench.trial, {time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}, '
           f'{os.cpu_count()} CPUs, load {_load()}, output {root}')
     if not args.skip_make:
-        for flag, text in (('realtime', args.realtime), ('containers', args.containers)):
+        for flag, text in (('realtime', args.realtime), ('containers', args.containers),
+                           ('group-nice', args.group_nice)):
             bad = [v for v in text.split(',') if v not in ('on', 'off')]
             if bad:
                 print(f'--{flag}: expected on or off, got {bad[0]!r}', file=sys.stderr)
                 return 2
-        variants = [(ex, rt, co) for ex in args.executors.split(',')
-                    for rt in args.realtime.split(',') for co in args.containers.split(',')]
+        variants = [(ex, rt, co, gn) for ex in args.executors.split(',')
+                    for rt in args.realtime.split(',') for co in args.containers.split(',')
+                    for gn in args.group_nice.split(',')]
+        no_group = _config_without_group_nice(root)
         rows = []
         for rep in range(args.repeat):
-            for ex, rt, co in variants:
-                label = f'executor {ex}, realtime {rt}, containers {co}'
-                out = os.path.join(root, f'make_{ex}_rt{rt}_co{co}_{rep}')
+            for ex, rt, co, gn in variants:
+                label = f'executor {ex}, realtime {rt}, containers {co}, group nice {gn}'
+                out = os.path.join(root, f'make_{ex}_rt{rt}_co{co}_gn{gn}_{rep}')
                 extra = ((() if rt == 'on' else ('--no-realtime',))
-                         + (('--containers',) if co == 'on' else ('--no-containers',)))
+                         + (('--containers',) if co == 'on' else ('--no-containers',))
+                         + (() if gn == 'on' else ('--config', no_group)))
                 wall, code, err, load = _run(out, *extra, executor=ex)
                 if not os.path.isfile(os.path.join(out, 'summary.json')):
                     print(f'make trial ({label}) failed (exit {code}): {err.strip()[-500:]}')

@@ -161,7 +161,7 @@ def test_a_dead_container_respawns_with_all_its_nodes(tmp_path, capsys, monkeypa
     chain.proc = _Dead(chain.proc.pid)
     started = []
     monkeypatch.setattr(type(chain), 'start',
-                        lambda self, env, realtime=False: started.append(self))
+                        lambda self, env, **kw: started.append(self))
     assert trial.check_children()
     assert started == [chain] and chain.restarts == 1
     err = capsys.readouterr().err

@@ -8,6 +8,13 @@ or at spawn for a restarted node. The other nodes get a niceness. Without
 CAP_SYS_NICE or an rtprio rlimit the system refuses SCHED_RR: then nothing is
 left half-done and the caller warns once. A restarted node gets a niceness
 boost for a while, so it catches up on a busy machine.
+
+Every node runs in its own session, and with autogroup scheduling (Linux
+``kernel.sched_autogroup_enabled``, on by default in most desktop and many
+server kernels) each session is a scheduling group of its own: a thread's
+niceness then weighs only against the threads of its group, i.e. not at all.
+So the niceness is also written to the group (``/proc/<pid>/autogroup``);
+raising it needs no privilege.
 """
 
 from __future__ import annotations
@@ -31,10 +38,12 @@ class SpawnPriority:
     rt_priority: int = 0
     #: Niceness steps subtracted from ``nice`` (needs CAP_SYS_NICE; else none).
     boost: int = 0
+    #: Also set the niceness of the session's autogroup (see the module docstring).
+    group: bool = True
 
 
 def spawn_priority(nice: int, rt_priority: int, restarts: int,
-                   realtime: bool) -> SpawnPriority:
+                   realtime: bool, group: bool = True) -> SpawnPriority:
     """
     Decide a child's scheduling at spawn.
 
@@ -42,10 +51,30 @@ def spawn_priority(nice: int, rt_priority: int, restarts: int,
     chain node while SCHED_RR is permitted). A restarted node (``restarts`` >
     0) starts RESPAWN_BOOST niceness steps ahead of its peers, so it resumes
     quickly on a busy machine; the supervisor renices it back after
-    RESPAWN_BOOST_S.
+    RESPAWN_BOOST_S. ``group``: set the autogroup's niceness too.
     """
     return SpawnPriority(nice=int(nice), rt_priority=int(rt_priority) if realtime else 0,
-                         boost=RESPAWN_BOOST if restarts else 0)
+                         boost=RESPAWN_BOOST if restarts else 0, group=bool(group))
+
+
+def set_autogroup_nice(nice: int, pid: object = 'self') -> bool:
+    """
+    Set the niceness of the autogroup of process ``pid`` (its session's group).
+
+    Returns False where there is none (no autogroup scheduling) or it is
+    refused (a lower niceness without CAP_SYS_NICE). Only plain system calls.
+    """
+    try:
+        fd = os.open(f'/proc/{pid}/autogroup', os.O_WRONLY)
+    except OSError:
+        return False
+    try:
+        os.write(fd, str(int(nice)).encode())
+        return True
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
 
 
 def apply_in_child(priority: SpawnPriority) -> None:
@@ -53,19 +82,27 @@ def apply_in_child(priority: SpawnPriority) -> None:
     Apply ``priority`` to the calling process (a child between fork and exec).
 
     SCHED_RR when asked and permitted; else the boosted niceness, or the plain
-    niceness when a negative one is refused. Only plain system calls here.
+    niceness when a negative one is refused, on the process and on its
+    session's autogroup (the child is a session leader). Only plain system
+    calls here.
     """
     if priority.rt_priority:
         try:
             os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(priority.rt_priority))
             os.nice(priority.nice)
+            if priority.group:
+                set_autogroup_nice(priority.nice)
             return
         except OSError:
             pass
     try:
         os.nice(priority.nice - priority.boost)
+        boosted = priority.nice - priority.boost
     except OSError:
         os.nice(priority.nice)
+        boosted = priority.nice
+    if priority.group and not set_autogroup_nice(boosted):
+        set_autogroup_nice(priority.nice)
 
 
 def thread_ids(pid: int) -> list[int]:
@@ -86,8 +123,8 @@ def set_normal(pid: int) -> None:
             pass
 
 
-def renice(pid: int, nice: int) -> None:
-    """Set the niceness of every thread of process ``pid`` (Linux: nice is per thread)."""
+def renice(pid: int, nice: int, group: bool = True) -> None:
+    """Set the niceness of every thread of process ``pid`` (and of its autogroup)."""
     try:
         tids = thread_ids(pid)
     except OSError:
@@ -97,6 +134,8 @@ def renice(pid: int, nice: int) -> None:
             os.setpriority(os.PRIO_PROCESS, tid, nice)
         except OSError:
             pass
+    if group:
+        set_autogroup_nice(nice, pid)
 
 
 def set_realtime(pid: int, priority: int) -> Optional[str]:

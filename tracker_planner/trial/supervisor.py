@@ -116,6 +116,8 @@ class Trial:
         #: SCHED_RR for the chain nodes (trial.yaml ``realtime``, run_trial --no-realtime);
         #: False after the first refusal.
         self.realtime = bool(settings.get('realtime', False))
+        #: Niceness on each node's session autogroup as well (trial.yaml ``group_nice``).
+        self.group_nice = bool(settings.get('group_nice', True))
         self.env = env if env is not None else trial_env(
             int(settings['domain_id']), settings.get('discovery_range', 'localhost'))
         #: One process per node, or per container (trial.yaml ``containers``, run_trial
@@ -172,7 +174,7 @@ class Trial:
             self.say(f'starting {len(order)} processes: '
                      f'{", ".join(c.spec.title for c in order)}')
             for child in order:
-                child.start(self.env)
+                child.start(self.env, group_nice=self.group_nice)
             if not self.start_up(order):
                 return EXIT_TRIAL_FAILED
             self.say(f'all {self.node_count + len(self.remote)} nodes are up; running '
@@ -358,7 +360,7 @@ class Trial:
         for child in self.children:
             if child.boost_until and time.monotonic() > child.boost_until and child.alive():
                 child.boost_until = 0.0
-                renice(child.proc.pid, int(child.spec.nice))
+                renice(child.proc.pid, int(child.spec.nice), self.group_nice)
             if child.alive() or child.proc is None:
                 continue
             code = child.proc.returncode
@@ -374,7 +376,8 @@ class Trial:
                          if child.spec.container else '')
                 self.say(f'{child.spec.title} died (exit code {code}); respawning{every} '
                          f'(restart {child.restarts})')
-                child.start(self.env, realtime=self.realtime and child.spec.rt_priority > 0)
+                child.start(self.env, realtime=self.realtime and child.spec.rt_priority > 0,
+                            group_nice=self.group_nice)
             elif not child.reported:
                 child.reported = True
                 self.say(f'warning: {child.spec.title} died (exit code {code}); the trial goes '

@@ -97,3 +97,39 @@ def test_no_realtime_setting_touches_nothing(tmp_path, monkeypatch):
         child.proc = _Proc(1000 + i)
     monkeypatch.setattr(realtime, 'set_realtime', lambda *a: pytest.fail('called'))
     trial.apply_realtime(trial.children)
+
+
+def test_spawn_priority_sets_the_autogroup_unless_told_not_to():
+    assert spawn_priority(10, 0, 0, False).group
+    assert not spawn_priority(10, 0, 0, False, group=False).group
+
+
+def _autogroup(pid):
+    try:
+        with open(f'/proc/{pid}/autogroup', encoding='utf-8') as stream:
+            return stream.read().strip()
+    except OSError:
+        return None
+
+
+@pytest.mark.parametrize('group', [True, False])
+def test_a_niced_child_niceness_reaches_its_session_autogroup(group):
+    """Under autogroup scheduling a session's nice is what weighs against other sessions."""
+    import subprocess
+    priority = SpawnPriority(nice=7, group=group)
+    child = subprocess.Popen(['sleep', '30'], start_new_session=True,
+                             preexec_fn=lambda: realtime.apply_in_child(priority))
+    try:
+        with open(f'/proc/{child.pid}/stat', encoding='utf-8') as stream:
+            nice = int(stream.read().rsplit(')', 1)[1].split()[16])
+        assert nice == 7
+        text = _autogroup(child.pid)
+        if text is None:  # a kernel without autogroup: nothing to set
+            assert not realtime.set_autogroup_nice(7, child.pid)
+        else:
+            assert text.endswith(' nice 7' if group else ' nice 0'), text
+            realtime.renice(child.pid, 9, group=group)
+            assert _autogroup(child.pid).endswith(' nice 9' if group else ' nice 0')
+    finally:
+        child.kill()
+        child.wait()

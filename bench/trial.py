@@ -250,7 +250,7 @@ def main() -> int:
                              'one process (on, run_trial --containers) and a process per node '
                              '(off, --no-containers); default: config/trial.yaml containers')
     parser.add_argument('--group-nice', default='on',
-                        help='comma-separated on/off: niceness on each node\'s session '
+                        help='comma-separated on/off: niceness on the session '
                              'autogroup too (on, config/trial.yaml) or on the processes only '
                              '(off)')
     parser.add_argument('--repeat', type=int, default=1, metavar='N',

@@ -1,9 +1,11 @@
 """
 node_container: several nodes in one process, on one executor.
 
-    node_container localizer_node --ros-args -r __node:=localizer_node \\
-        --params-file config/localizer_node.yaml -p use_sim_time:=true -- \\
+    node_container localizer_node --ros-args -r __node:=localizer_node
+        --params-file config/localizer_node.yaml -p use_sim_time:=true --
         tracker_node --ros-args ... -- planner_node --ros-args ... --
+
+(one command line, shown on three).
 
 The rclpy counterpart of a C++ component container, given its nodes on the
 command line: each ``<name> [--ros-args ... --]`` segment builds the node

@@ -107,7 +107,7 @@ class ProcessSpec:
 
     @property
     def label(self) -> str:
-        """Return a file-name-safe label (its log file's name)."""
+        """Return its file-name-safe label, which names its log file."""
         return self.name if self.container else self.nodes[0].label
 
     @property

@@ -4,6 +4,7 @@ Trial pipeline figures: make-trial wall time, pipeline latency, visibility per s
     .venv/bin/python -m bench.trial [--duration S] [--strategies a,b,...] [--skip-make]
                                     [--executors events,single] [--realtime on,off]
                                     [--containers on,off] [--group-nice on,off]
+                                    [--chain-slice-ms 0,0.3]
                                     [--repeat N] [--bag DIR]
 
 1. Wall time of ``make trial``'s command (``run_trial --out DIR --overwrite``,
@@ -17,7 +18,9 @@ Trial pipeline figures: make-trial wall time, pipeline latency, visibility per s
    nodes in one node_container process; ``off``: --no-containers, a process per
    node); and once per ``--group-nice`` value (``off``: config/trial.yaml with
    ``group_nice: false``, the niceness on the node processes only, which
-   autogroup scheduling ignores). ``--repeat N`` runs the whole set N times, interleaved (a shared,
+   autogroup scheduling ignores); and once per ``--chain-slice-ms`` value (the
+   EEVDF slice request of the chain nodes, trial.yaml ``chain_slice_ms``; 0:
+   the default slice). ``--repeat N`` runs the whole set N times, interleaved (a shared,
    noisy machine drifts: each variant then sees every state of it).
 2. Pipeline latency from that trial's bag (publish times, p50/p95) per hop:
    camera image -> the tracker's estimate stamped with it -> /target/detected
@@ -196,14 +199,16 @@ def _usage_table(summary: dict) -> list[str]:
     return out
 
 
-def _config_without_group_nice(root: str) -> str:
-    """Write config/trial.yaml with ``group_nice: false`` into ``root``; return its path."""
+def _trial_config(root: str, group_nice: bool, slice_ms) -> str:
+    """Write config/trial.yaml with these settings (None: as it is) into ``root``."""
     import yaml
     from tracker_planner.resources import config_path
     with open(config_path('trial.yaml'), encoding='utf-8') as stream:
         cfg = yaml.safe_load(stream)
-    cfg['group_nice'] = False
-    path = os.path.join(root, 'trial_no_group_nice.yaml')
+    cfg['group_nice'] = bool(group_nice)
+    if slice_ms is not None:
+        cfg['chain_slice_ms'] = float(slice_ms)
+    path = os.path.join(root, f'trial_gn{int(group_nice)}_sl{slice_ms}.yaml')
     with open(path, 'w', encoding='utf-8') as stream:
         yaml.safe_dump(cfg, stream)
     return path
@@ -253,6 +258,10 @@ def main() -> int:
                         help='comma-separated on/off: niceness on the session '
                              'autogroup too (on, config/trial.yaml) or on the processes only '
                              '(off)')
+    parser.add_argument('--chain-slice-ms', default=None, metavar='LIST',
+                        help='comma-separated EEVDF slice requests (ms) of the chain nodes '
+                             '(trial.yaml chain_slice_ms; 0: the default slice); default: '
+                             'trial.yaml')
     parser.add_argument('--repeat', type=int, default=1, metavar='N',
                         help='run the make-trial variants N times, interleaved')
     parser.add_argument('--bag', default=None, metavar='DIR',
@@ -279,18 +288,19 @@ def main() -> int:
             if bad:
                 print(f'--{flag}: expected on or off, got {bad[0]!r}', file=sys.stderr)
                 return 2
-        variants = [(ex, rt, co, gn) for ex in args.executors.split(',')
+        slices = [float(v) for v in (args.chain_slice_ms or '').split(',') if v] or [None]
+        variants = [(ex, rt, co, gn, sl) for ex in args.executors.split(',')
                     for rt in args.realtime.split(',') for co in args.containers.split(',')
-                    for gn in args.group_nice.split(',')]
-        no_group = _config_without_group_nice(root)
+                    for gn in args.group_nice.split(',') for sl in slices]
         rows = []
         for rep in range(args.repeat):
-            for ex, rt, co, gn in variants:
-                label = f'executor {ex}, realtime {rt}, containers {co}, group nice {gn}'
-                out = os.path.join(root, f'make_{ex}_rt{rt}_co{co}_gn{gn}_{rep}')
+            for ex, rt, co, gn, sl in variants:
+                label = (f'executor {ex}, realtime {rt}, containers {co}, group nice {gn}'
+                         + ('' if sl is None else f', chain slice {sl:g} ms'))
+                out = os.path.join(root, f'make_{ex}_rt{rt}_co{co}_gn{gn}_sl{sl}_{rep}')
                 extra = ((() if rt == 'on' else ('--no-realtime',))
                          + (('--containers',) if co == 'on' else ('--no-containers',))
-                         + (() if gn == 'on' else ('--config', no_group)))
+                         + ('--config', _trial_config(root, gn == 'on', sl)))
                 wall, code, err, load = _run(out, *extra, executor=ex)
                 if not os.path.isfile(os.path.join(out, 'summary.json')):
                     print(f'make trial ({label}) failed (exit {code}): {err.strip()[-500:]}')

@@ -1,5 +1,9 @@
 """Real-time decisions of a trial: spawn priorities, all-or-nothing SCHED_RR, launch prefixes."""
 
+import os
+import sys
+import time
+
 import pytest
 from tracker_planner.trial import realtime, supervisor
 from tracker_planner.trial.realtime import (launch_prefix, RESPAWN_BOOST, set_chain_realtime,
@@ -130,6 +134,41 @@ def test_a_niced_child_niceness_reaches_its_session_autogroup(group):
             assert text.endswith(' nice 7' if group else ' nice 0'), text
             realtime.renice(child.pid, 9, group=group)
             assert _autogroup(child.pid).endswith(' nice 9' if group else ' nice 0')
+    finally:
+        child.kill()
+        child.wait()
+
+
+def test_only_chain_nodes_get_the_short_slice():
+    assert spawn_priority(0, 12, 0, False, slice_ns=300_000).slice_ns == 300_000
+    assert spawn_priority(10, 0, 0, False, slice_ns=300_000).slice_ns == 0
+
+
+def test_a_chain_child_runs_with_its_short_slice_on_every_thread():
+    """sched_setattr's slice request needs no privilege (Linux >= 6.12) and is inherited."""
+    import subprocess
+    # Whether this kernel takes a slice request (on this test's own thread: the default).
+    probe = realtime.set_slice(0, 0, os.getpriority(os.PRIO_PROCESS, 0))
+    priority = SpawnPriority(nice=3, slice_ns=400_000)
+    code = ('import threading, time; threading.Thread(target=time.sleep, args=(30,)).start(); '
+            'time.sleep(30)')
+    child = subprocess.Popen([sys.executable, '-c', code], start_new_session=True,
+                             preexec_fn=lambda: realtime.apply_in_child(priority))
+    try:
+        deadline = time.monotonic() + 10.0
+        while len(realtime.thread_ids(child.pid)) < 2 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        tids = realtime.thread_ids(child.pid)
+        assert len(tids) >= 2
+        if probe is not None:  # no sched_setattr here: nothing changes, and it says why
+            assert realtime.set_process_slice(child.pid, 400_000) == probe
+            return
+        assert [realtime.get_slice(t) for t in tids] == [400_000] * len(tids)
+        assert realtime.set_process_slice(child.pid, 250_000) is None
+        assert [realtime.get_slice(t) for t in tids] == [250_000] * len(tids)
+        # The niceness is kept.
+        with open(f'/proc/{child.pid}/stat', encoding='utf-8') as stream:
+            assert int(stream.read().rsplit(')', 1)[1].split()[16]) == 3
     finally:
         child.kill()
         child.wait()

@@ -58,16 +58,18 @@ class Child:
     pids: list[int] = field(default_factory=list)
     boost_until: float = 0.0
 
-    def start(self, env: dict, realtime: bool = False, group_nice: bool = True) -> None:
+    def start(self, env: dict, realtime: bool = False, group_nice: bool = True,
+              slice_ns: int = 0) -> None:
         """
         Start (or restart) the process in its own session, logging to its file.
 
         ``realtime``: start it under SCHED_RR at ``spec.rt_priority`` (a
         restarted chain node; failing that, its niceness, boosted while young).
         ``group_nice``: set the niceness on its session's autogroup too.
+        ``slice_ns``: the short EEVDF slice of a chain node (0: the default).
         """
         priority = spawn_priority(self.spec.nice, self.spec.rt_priority, self.restarts,
-                                  realtime, group_nice)
+                                  realtime, group_nice, slice_ns)
         self.boost_until = time.monotonic() + RESPAWN_BOOST_S if priority.boost else 0.0
 
         def preexec() -> None:

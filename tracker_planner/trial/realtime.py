@@ -15,12 +15,21 @@ server kernels) each session is a scheduling group of its own: a thread's
 niceness then weighs only against the threads of its group, i.e. not at all.
 So the niceness is also written to the group (``/proc/<pid>/autogroup``);
 raising it needs no privilege.
+
+Without SCHED_RR, the chain can still ask for a short time slice (Linux >=
+6.12, EEVDF: ``sched_setattr`` with ``sched_runtime`` on SCHED_OTHER, no
+privilege needed): a task with a shorter slice gets an earlier virtual
+deadline, so on waking it is picked, or preempts, ahead of tasks with the
+default slice, without getting a larger share of the CPU. Set at spawn
+(inherited by every thread the node starts) for the ``rt_priority`` nodes.
 """
 
 from __future__ import annotations
 
+import ctypes
 from dataclasses import dataclass
 import os
+import platform
 from typing import Callable, Optional, Sequence
 
 #: Niceness steps a restarted node gets ahead of its configured value, and for how long (s).
@@ -40,10 +49,12 @@ class SpawnPriority:
     boost: int = 0
     #: Also set the niceness of the session's autogroup (see the module docstring).
     group: bool = True
+    #: EEVDF slice request (ns) on the normal scheduler, 0 for the default slice.
+    slice_ns: int = 0
 
 
 def spawn_priority(nice: int, rt_priority: int, restarts: int,
-                   realtime: bool, group: bool = True) -> SpawnPriority:
+                   realtime: bool, group: bool = True, slice_ns: int = 0) -> SpawnPriority:
     """
     Decide a child's scheduling at spawn.
 
@@ -52,9 +63,81 @@ def spawn_priority(nice: int, rt_priority: int, restarts: int,
     0) starts RESPAWN_BOOST niceness steps ahead of its peers, so it resumes
     quickly on a busy machine; the supervisor renices it back after
     RESPAWN_BOOST_S. ``group``: set the autogroup's niceness too.
+    ``slice_ns``: the short slice of a chain node (``rt_priority`` > 0).
     """
     return SpawnPriority(nice=int(nice), rt_priority=int(rt_priority) if realtime else 0,
-                         boost=RESPAWN_BOOST if restarts else 0, group=bool(group))
+                         boost=RESPAWN_BOOST if restarts else 0, group=bool(group),
+                         slice_ns=int(slice_ns) if rt_priority else 0)
+
+
+class _SchedAttr(ctypes.Structure):
+    """``struct sched_attr`` of sched_setattr(2)."""
+
+    _fields_ = [('size', ctypes.c_uint32), ('policy', ctypes.c_uint32),
+                ('flags', ctypes.c_uint64), ('nice', ctypes.c_int32),
+                ('priority', ctypes.c_uint32), ('runtime', ctypes.c_uint64),
+                ('deadline', ctypes.c_uint64), ('period', ctypes.c_uint64),
+                ('util_min', ctypes.c_uint32), ('util_max', ctypes.c_uint32)]
+
+
+#: (sched_setattr, sched_getattr) system call numbers by machine.
+_SCHED_ATTR_CALLS = {'x86_64': (314, 315), 'aarch64': (274, 275)}
+
+
+def _load_libc():
+    """Return libc (loaded in the parent, never after fork) or None."""
+    try:
+        return ctypes.CDLL('libc.so.6', use_errno=True)
+    except OSError:
+        return None
+
+
+_LIBC = _load_libc() if platform.system() == 'Linux' else None
+_CALLS = _SCHED_ATTR_CALLS.get(platform.machine())
+
+
+def set_slice(tid: int, slice_ns: int, nice: int) -> Optional[str]:
+    """
+    Put thread ``tid`` (0: the caller) on SCHED_OTHER at ``nice`` with slice ``slice_ns``.
+
+    ``slice_ns`` 0 restores the default slice; the kernel clamps it to
+    [0.1, 100] ms. Returns None, or why not (no such system call: an older
+    kernel or another machine). Only plain system calls (safe after fork).
+    """
+    if _LIBC is None or _CALLS is None:
+        return 'sched_setattr is not available here'
+    attr = _SchedAttr(size=ctypes.sizeof(_SchedAttr), policy=os.SCHED_OTHER, nice=int(nice),
+                      runtime=int(slice_ns))
+    if _LIBC.syscall(_CALLS[0], int(tid), ctypes.byref(attr), 0) != 0:
+        return os.strerror(ctypes.get_errno())
+    return None
+
+
+def get_slice(tid: int) -> Optional[int]:
+    """Return the slice request (ns) of thread ``tid`` on the normal scheduler, or None."""
+    if _LIBC is None or _CALLS is None:
+        return None
+    attr = _SchedAttr()
+    if _LIBC.syscall(_CALLS[1], int(tid), ctypes.byref(attr), ctypes.sizeof(attr), 0) != 0:
+        return None
+    return int(attr.runtime) if attr.policy == os.SCHED_OTHER else None
+
+
+def set_process_slice(pid: int, slice_ns: int) -> Optional[str]:
+    """Give every thread of process ``pid`` the slice ``slice_ns``, keeping its niceness."""
+    try:
+        tids = thread_ids(pid)
+    except OSError as exc:
+        return f'cannot list its threads ({exc.strerror})'
+    for tid in tids:
+        try:
+            nice = os.getpriority(os.PRIO_PROCESS, tid)
+        except OSError:
+            continue  # the thread ended meanwhile
+        problem = set_slice(tid, slice_ns, nice)
+        if problem:
+            return problem
+    return None
 
 
 def set_autogroup_nice(nice: int, pid: object = 'self') -> bool:
@@ -103,6 +186,8 @@ def apply_in_child(priority: SpawnPriority) -> None:
         boosted = priority.nice
     if priority.group and not set_autogroup_nice(boosted):
         set_autogroup_nice(priority.nice)
+    if priority.slice_ns:
+        set_slice(0, priority.slice_ns, os.getpriority(os.PRIO_PROCESS, 0))
 
 
 def thread_ids(pid: int) -> list[int]:

@@ -25,7 +25,7 @@ from typing import Optional, Sequence
 
 from tracker_planner.trial import output
 from tracker_planner.trial.processes import Child, stop_group, usage
-from tracker_planner.trial.realtime import renice, set_chain_realtime
+from tracker_planner.trial.realtime import renice, set_chain_realtime, set_process_slice
 from tracker_planner.trial.wiring import node_wiring, NodeSpec, process_command, process_table
 
 EXIT_TRIAL_FAILED = 1
@@ -118,6 +118,8 @@ class Trial:
         self.realtime = bool(settings.get('realtime', False))
         #: Niceness on each node's session autogroup as well (trial.yaml ``group_nice``).
         self.group_nice = bool(settings.get('group_nice', True))
+        #: The chain's EEVDF slice request without SCHED_RR (trial.yaml ``chain_slice_ms``).
+        self.slice_ns = int(round(float(settings.get('chain_slice_ms', 0.0)) * 1e6))
         self.env = env if env is not None else trial_env(
             int(settings['domain_id']), settings.get('discovery_range', 'localhost'))
         #: One process per node, or per container (trial.yaml ``containers``, run_trial
@@ -174,7 +176,7 @@ class Trial:
             self.say(f'starting {len(order)} processes: '
                      f'{", ".join(c.spec.title for c in order)}')
             for child in order:
-                child.start(self.env, group_nice=self.group_nice)
+                child.start(self.env, group_nice=self.group_nice, slice_ns=self.slice_ns)
             if not self.start_up(order):
                 return EXIT_TRIAL_FAILED
             self.say(f'all {self.node_count + len(self.remote)} nodes are up; running '
@@ -275,6 +277,9 @@ class Trial:
                                       for c in chain])
         if refused:
             self.realtime = False
+            if self.slice_ns:  # set_chain_realtime's reset dropped the slice of the ones before
+                for c in chain:
+                    set_process_slice(c.proc.pid, self.slice_ns)
             self.say(f'warning: no real-time scheduling for the image -> cmd_vel chain '
                      f'({refused[0]}: {refused[1]}; needs CAP_SYS_NICE or `ulimit -r`): '
                      'the chain runs at niceness 0, with higher latency on a busy machine '
@@ -377,7 +382,7 @@ class Trial:
                 self.say(f'{child.spec.title} died (exit code {code}); respawning{every} '
                          f'(restart {child.restarts})')
                 child.start(self.env, realtime=self.realtime and child.spec.rt_priority > 0,
-                            group_nice=self.group_nice)
+                            group_nice=self.group_nice, slice_ns=self.slice_ns)
             elif not child.reported:
                 child.reported = True
                 self.say(f'warning: {child.spec.title} died (exit code {code}); the trial goes '

@@ -4,7 +4,7 @@ Trial pipeline figures: make-trial wall time, pipeline latency, visibility per s
     .venv/bin/python -m bench.trial [--duration S] [--strategies a,b,...] [--skip-make]
                                     [--executors events,single] [--realtime on,off]
                                     [--containers on,off] [--group-nice on,off]
-                                    [--chain-slice-ms 0,0.3]
+                                    [--chain-slice-ms 0,0.3] [--dds-profiles shipped,default]
                                     [--repeat N] [--bag DIR]
 
 1. Wall time of ``make trial``'s command (``run_trial --out DIR --overwrite``,
@@ -20,7 +20,9 @@ Trial pipeline figures: make-trial wall time, pipeline latency, visibility per s
    ``group_nice: false``, the niceness on the node processes only, which
    autogroup scheduling ignores); and once per ``--chain-slice-ms`` value (the
    EEVDF slice request of the chain nodes, trial.yaml ``chain_slice_ms``; 0:
-   the default slice). ``--repeat N`` runs the whole set N times, interleaved (a shared,
+   the default slice); and once per ``--dds-profiles`` value (``shipped``:
+   config/fastdds.xml, which run_trial sets; ``default``: Fast DDS's own
+   discovery timing). ``--repeat N`` runs the whole set N times, interleaved (a shared,
    noisy machine drifts: each variant then sees every state of it).
 2. Pipeline latency from that trial's bag (publish times, p50/p95) per hop:
    camera image -> the tracker's estimate stamped with it -> /target/detected
@@ -54,8 +56,12 @@ def _load() -> str:
     return '%.1f' % os.getloadavg()[0]
 
 
-def _run(out: str, *extra: str, executor: str = '') -> tuple[float, int, str, str]:
-    env = dict(os.environ)
+def _run(out: str, *extra: str, executor: str = '',
+         profile: str = 'shipped') -> tuple[float, int, str, str]:
+    from bench.respawn import profile_env
+    from tracker_planner.trial.wiring import DDS_PROFILE_VARS
+    env = {k: v for k, v in os.environ.items() if k not in DDS_PROFILE_VARS}
+    env.update(profile_env(profile, os.path.dirname(os.path.abspath(out))))
     if executor:
         env['TRACKER_PLANNER_EXECUTOR'] = executor
     load0 = _load()
@@ -264,6 +270,9 @@ def main() -> int:
                              'trial.yaml')
     parser.add_argument('--repeat', type=int, default=1, metavar='N',
                         help='run the make-trial variants N times, interleaved')
+    parser.add_argument('--dds-profiles', default='shipped',
+                        help='comma-separated: make-trial runs with config/fastdds.xml '
+                             '(shipped) and with Fast DDS defaults (default)')
     parser.add_argument('--bag', default=None, metavar='DIR',
                         help='only analyse this trial folder (summary.json + bag/)')
     parser.add_argument('--quick', action='store_true',
@@ -289,19 +298,21 @@ def main() -> int:
                 print(f'--{flag}: expected on or off, got {bad[0]!r}', file=sys.stderr)
                 return 2
         slices = [float(v) for v in (args.chain_slice_ms or '').split(',') if v] or [None]
-        variants = [(ex, rt, co, gn, sl) for ex in args.executors.split(',')
+        variants = [(ex, rt, co, gn, sl, dds) for ex in args.executors.split(',')
                     for rt in args.realtime.split(',') for co in args.containers.split(',')
-                    for gn in args.group_nice.split(',') for sl in slices]
+                    for gn in args.group_nice.split(',') for sl in slices
+                    for dds in args.dds_profiles.split(',')]
         rows = []
         for rep in range(args.repeat):
-            for ex, rt, co, gn, sl in variants:
+            for ex, rt, co, gn, sl, dds in variants:
                 label = (f'executor {ex}, realtime {rt}, containers {co}, group nice {gn}'
-                         + ('' if sl is None else f', chain slice {sl:g} ms'))
-                out = os.path.join(root, f'make_{ex}_rt{rt}_co{co}_gn{gn}_sl{sl}_{rep}')
+                         + ('' if sl is None else f', chain slice {sl:g} ms')
+                         + f', DDS profile {dds}')
+                out = os.path.join(root, f'make_{ex}_rt{rt}_co{co}_gn{gn}_sl{sl}_{dds}_{rep}')
                 extra = ((() if rt == 'on' else ('--no-realtime',))
                          + (('--containers',) if co == 'on' else ('--no-containers',))
                          + ('--config', _trial_config(root, gn == 'on', sl)))
-                wall, code, err, load = _run(out, *extra, executor=ex)
+                wall, code, err, load = _run(out, *extra, executor=ex, profile=dds)
                 if not os.path.isfile(os.path.join(out, 'summary.json')):
                     print(f'make trial ({label}) failed (exit {code}): {err.strip()[-500:]}')
                     continue

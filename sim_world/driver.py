@@ -28,6 +28,8 @@ from dataclasses import dataclass
 import math
 from typing import NamedTuple, Optional, Sequence
 
+from tracker_planner.settings import setting
+
 
 @dataclass(frozen=True)
 class DriveLimits:
@@ -39,9 +41,11 @@ class DriveLimits:
     """
 
     max_speed_mps: float
-    max_accel_mps2: float = math.inf
-    max_steer_rate_radps: float = math.inf
-    watchdog_decel_mps2: float = 4.0
+    max_accel_mps2: float = setting(math.inf, 'Acceleration limit (m/s^2).')
+    max_steer_rate_radps: float = setting(math.inf, 'Steering-rate limit (rad/s).')
+    watchdog_decel_mps2: float = setting(
+        4.0, 'Braking deceleration (m/s^2) once every command source is silent; may exceed '
+        'the normal ramp limit, never below max_accel_mps2.')
 
 
 @dataclass(frozen=True)

@@ -17,8 +17,9 @@ import sys
 import time
 from typing import Callable, Optional
 
+from tracker_planner.errors import InputError
 from tracker_planner.trial.realtime import apply_in_child, RESPAWN_BOOST_S, spawn_priority
-from tracker_planner.trial.wiring import ProcessSpec
+from tracker_planner.trial.wiring import CONTAINER_EXECUTABLE, ProcessSpec, split_container_args
 
 
 def _load_libc():
@@ -198,4 +199,58 @@ def run_phase_usage(start: dict, end: dict) -> dict[str, dict[str, float]]:
         if row.get('slices'):
             row['wait_per_slice_ms'] = round(1e3 * row['runq_wait_s'] / row['slices'], 3)
         out[fqn] = row
+    return out
+
+
+def start_wall_s(pid: int) -> float:
+    """
+    Return when process ``pid`` started, on the wall clock (s; nan if it is gone).
+
+    From /proc/<pid>/stat starttime (CLOCK_BOOTTIME ticks, 1/CLK_TCK
+    resolution), comparable with DDS source timestamps (wall clock).
+    """
+    try:
+        with open(f'/proc/{pid}/stat', encoding='utf-8') as stream:
+            ticks = int(stream.read().rsplit(')', 1)[1].split()[19])
+    except (OSError, IndexError, ValueError):
+        return float('nan')
+    age_s = time.clock_gettime(time.CLOCK_BOOTTIME) - ticks / os.sysconf('SC_CLK_TCK')
+    return time.time() - age_s
+
+
+def _runs_node(argv: list[bytes], name: str) -> bool:
+    """Return True when a command line runs node ``name``, alone or in a node_container."""
+    if f'tracker_planner.nodes.{name}'.encode() in argv:
+        return True
+    module = f'tracker_planner.nodes.{CONTAINER_EXECUTABLE}'.encode()
+    if module not in argv:
+        return False
+    args = [a.decode(errors='replace') for a in argv[argv.index(module) + 1:] if a]
+    try:
+        segments, _ = split_container_args(args)
+    except InputError:
+        return False
+    return any(node == name for node, _ in segments)
+
+
+def node_pids(parent_pid: int, name: str) -> list[int]:
+    """
+    Return the pids of ``parent_pid``'s children that run node ``name``.
+
+    Its own process (``tracker_planner.nodes.<name>``), or the node_container
+    that runs it among others (config/trial.yaml ``containers``).
+    """
+    out = []
+    for entry in os.listdir('/proc'):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f'/proc/{entry}/stat', encoding='utf-8') as stream:
+                ppid = int(stream.read().rsplit(')', 1)[1].split()[1])
+            with open(f'/proc/{entry}/cmdline', 'rb') as stream:
+                argv = stream.read().split(b'\0')
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == parent_pid and _runs_node(argv, name):
+            out.append(int(entry))
     return out

@@ -260,10 +260,10 @@ def main() -> int:
                         help='comma-separated on/off: make-trial runs with the chain nodes in '
                              'one process (on, run_trial --containers) and a process per node '
                              '(off, --no-containers); default: config/trial.yaml containers')
-    parser.add_argument('--group-nice', default='on',
+    parser.add_argument('--group-nice', default='off',
                         help='comma-separated on/off: niceness on the session '
-                             'autogroup too (on, config/trial.yaml) or on the processes only '
-                             '(off)')
+                             'autogroup too (on) or on the processes only (off, as '
+                             'config/trial.yaml)')
     parser.add_argument('--chain-slice-ms', default=None, metavar='LIST',
                         help='comma-separated EEVDF slice requests (ms) of the chain nodes '
                              '(trial.yaml chain_slice_ms; 0: the default slice); default: '

@@ -7,7 +7,7 @@ real_time_factor: 1.0          # simulated seconds per wall second
 seed: 0
 realtime: true                 # SCHED_RR for the nodes with rt_priority (when permitted; --no-realtime)
 containers: false              # the nodes that name a container run in one process (--containers)
-group_nice: true               # niceness on each node's session autogroup too (nice works under autogroup)
+group_nice: false              # niceness on each session autogroup too (off: docs/trial.md)
 chain_slice_ms: 0.0            # EEVDF slice request of the rt_priority nodes (Linux >= 6.12, no privilege); 0: default
 startup_timeout_s: 40.0        # wall seconds for every node to join the graph
 first_clock_timeout_s: 20.0    # wall seconds for /clock to start after sim_node joined

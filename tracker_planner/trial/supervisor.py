@@ -119,7 +119,7 @@ class Trial:
         #: False after the first refusal.
         self.realtime = bool(settings.get('realtime', False))
         #: Niceness on each node's session autogroup as well (trial.yaml ``group_nice``).
-        self.group_nice = bool(settings.get('group_nice', True))
+        self.group_nice = bool(settings.get('group_nice', False))
         #: The chain's EEVDF slice request without SCHED_RR (trial.yaml ``chain_slice_ms``).
         self.slice_ns = int(round(float(settings.get('chain_slice_ms', 0.0)) * 1e6))
         self.env = env if env is not None else trial_env(

@@ -58,10 +58,11 @@ def _command(args: list[str]) -> dict:
 
 def _vector_widths(fig2: str) -> list[tuple[int, float]]:
     """Return [(vector bytes, dp CPU s)] of fig2 H=0.25 M=32 in this process, per width cap."""
-    from tracker_planner.offline import kernel
-    if not kernel.have_compiled():
+    from tracker_planner.geometry import kernels
+    ckernel = kernels.require('c')
+    if ckernel is None:
         return []
-    from tracker_planner.offline._ckernel import vector_bytes
+    vector_bytes = ckernel.vector_bytes
     from tracker_planner.offline.dp import OfflineConfig, plan_offline
     from tracker_planner.scenario import load_scenario
     scenario = load_scenario(fig2)

@@ -28,11 +28,11 @@ import os
 import time
 
 import numpy as np
+from tracker_planner import geometry as geo
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 from tracker_planner.strategies import (candidate_actions, make_strategy, ObserverState,
                                         TargetBelief)
-from tracker_planner.strategies import geometry as geo
 from tracker_planner.strategies.geodesic import clear_field_caches
 
 DEFAULT = ('chase', 'max_probability', 'max_probability_heading', 'max_probability_cartesian',
@@ -40,7 +40,6 @@ DEFAULT = ('chase', 'max_probability', 'max_probability_heading', 'max_probabili
 
 
 def _pairs(sc, n, rng):
-    obs = geo.obstacle_set(sc.workspace)
     out = []
     while len(out) < n:
         o = rng.uniform([0.5, 0.5], [sc.workspace.width - 0.5, sc.workspace.height - 0.5])
@@ -53,7 +52,6 @@ def _pairs(sc, n, rng):
             continue
         v = rng.normal(0, 0.3, 2)
         out.append((ObserverState(tuple(o), ang), TargetBelief(tuple(t), tuple(v))))
-    del obs
     return out
 
 

@@ -47,17 +47,14 @@ def bench_camera(scenario, n: int) -> dict:
         t0 = time.perf_counter()
         cam.cast(obs.x_m, obs.y_m, obs.yaw_rad, (tgt.x_m, tgt.y_m))
         cast.append(time.perf_counter() - t0)
-    # Baseline: the same rays with the pure numpy casters (the numba-free fallback).
-    from sim_world import geometry
-    ang = obs.yaw_rad + cam.bearings
-    dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    origin = np.array([obs.x_m, obs.y_m])
+    # Baseline: the same rays with the ray caster's numpy twin (the numba-free fallback).
+    from tracker_planner.geometry import kernels
     base = []
-    for _ in range(n):
-        t0 = time.perf_counter()
-        geometry.ray_segments(origin, dirs, cam.edges_a, cam.edges_b)
-        geometry.ray_circles(origin, dirs, cam.centres, cam.radii)
-        base.append(time.perf_counter() - t0)
+    with kernels.twins_only('geometry'):
+        for _ in range(n):
+            t0 = time.perf_counter()
+            cam.cast(obs.x_m, obs.y_m, obs.yaw_rad, (tgt.x_m, tgt.y_m))
+            base.append(time.perf_counter() - t0)
     return {'render_ms_median': 1e3 * float(np.median(times)),
             'render_ms_p95': 1e3 * float(np.percentile(times, 95)),
             'cast_only_ms_median': 1e3 * float(np.median(cast)), 'render_cpu_ms': cpu_ms,

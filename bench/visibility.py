@@ -27,7 +27,8 @@ import time
 import numpy as np
 import shapely
 from shapely.geometry import box, Polygon
-from tracker_planner import visibility as vis
+from tracker_planner import geometry as vis
+from tracker_planner.geometry import kernels
 from tracker_planner.scenario import Workspace
 
 SIZE = 100.0
@@ -124,23 +125,18 @@ def bench_mask(n_vertices: int, resolution: float, pairs: int) -> None:
     p = free_viewpoints(ws, rng, 1)[0]
     nodes = vis.Grid(SIZE, SIZE, resolution).node_xy().reshape(-1, 2)
     n_edges = sum(len(o) for o in ws.obstacles)
+    kernels.require('geometry')                   # compile (or load) outside the timing
     vis.visible_mask(ws, p, nodes[:10])
-    saved = vis.NUMBA_MIN_WORK
-    vis.NUMBA_MIN_WORK = 0                        # compile (or load) outside the timing
-    vis.visible_mask(ws, p, nodes[:10])
-    vis.NUMBA_MIN_WORK = saved
     rows = []
 
-    def with_kernel(threshold, fn):
-        saved = vis.NUMBA_MIN_WORK
-        vis.NUMBA_MIN_WORK = threshold
-        try:
+    def with_kernel(compiled, fn):
+        if compiled:
             return _time(fn, repeat=2)
-        finally:
-            vis.NUMBA_MIN_WORK = saved
+        with kernels.twins_only('geometry'):
+            return _time(fn, repeat=2)
 
-    t_np, m_np = with_kernel(1 << 62, lambda: vis.visible_mask(ws, p, nodes))
-    t_nb, m_nb = with_kernel(0, lambda: vis.visible_mask(ws, p, nodes))
+    t_np, m_np = with_kernel(False, lambda: vis.visible_mask(ws, p, nodes))
+    t_nb, m_nb = with_kernel(True, lambda: vis.visible_mask(ws, p, nodes))
     sub = nodes[rng.choice(len(nodes), size=min(len(nodes), 20000), replace=False)]
     t_sh, m_sh = _time(lambda: ~shapely.relate_pattern(
         shapely.linestrings(np.stack([np.broadcast_to(p, sub.shape), sub], axis=1)),
@@ -151,9 +147,9 @@ def bench_mask(n_vertices: int, resolution: float, pairs: int) -> None:
     rows.append(('shapely relate_pattern baseline', len(sub), t_sh))
     a = rng.uniform(0, SIZE, (pairs, 2))
     b = rng.uniform(0, SIZE, (pairs, 2))
-    t_pairs, _ = with_kernel(0, lambda: vis.segments_visible(ws, a, b))
+    t_pairs, _ = with_kernel(True, lambda: vis.segments_visible(ws, a, b))
     rows.append(('segments_visible, random pairs, compiled', pairs, t_pairs))
-    t_free, _ = with_kernel(0, lambda: vis.segments_free(ws, 1.0, a, a + rng.normal(
+    t_free, _ = with_kernel(True, lambda: vis.segments_free(ws, 1.0, a, a + rng.normal(
         0, 2.0, a.shape)))
     rows.append(('segments_free r=1, short moves, compiled', pairs, t_free))
     print(f'\n{n_edges} obstacle edges; results agree with the baseline: {agree}\n')

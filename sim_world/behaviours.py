@@ -29,7 +29,7 @@ import math
 from typing import Optional
 
 import numpy as np
-from sim_world import geometry
+from tracker_planner import geometry
 from tracker_planner.pose import wrap_angle
 from tracker_planner.scenario import (EvasiveMotion, Motion, RandomMotion, Scenario,
                                       TeleopMotion, WaypointMotion)
@@ -45,10 +45,8 @@ class _Avoider:
 
     def __init__(self, scenario: Scenario, lookahead_m: float = 0.8,
                  margin_m: float = 0.08) -> None:
-        ob_a, ob_b = geometry.polygon_edges(scenario.obstacles)
-        wa, wb = geometry.rect_edges(scenario.workspace.width, scenario.workspace.height)
-        self.edges_a = np.concatenate([ob_a, wa])
-        self.edges_b = np.concatenate([ob_b, wb])
+        obs = geometry.obstacles(scenario)
+        self.edges_a, self.edges_b = obs.seg_a, obs.seg_b
         self.radius = scenario.target.radius
         self.lookahead = lookahead_m
         self.margin = margin_m
@@ -62,7 +60,8 @@ class _Avoider:
         origin = np.array([x, y])
         # Centre ray plus two flank rays just inside the robot's (grown) width.
         starts = np.concatenate([origin + k * 0.9 * w * normal for k in (-1.0, 0.0, 1.0)])
-        t = _rays_from(starts, np.tile(dirs, (3, 1)), self.edges_a, self.edges_b)
+        t, _ = geometry.cast(starts, np.tile(dirs, (3, 1)), math.inf, self.edges_a,
+                             self.edges_b)
         return t.reshape(3, -1).min(axis=0) - w
 
     def choose(self, x: float, y: float, desired: float) -> tuple[float, float]:
@@ -85,19 +84,6 @@ class _Avoider:
         else:
             i = int(np.argmax(free))
         return float(headings[i]), float(free[i])
-
-
-def _rays_from(starts: np.ndarray, dirs: np.ndarray, seg_a: np.ndarray,
-               seg_b: np.ndarray) -> np.ndarray:
-    """Distances of rays with per-ray origins against segments (+inf when clear)."""
-    e = seg_b - seg_a
-    w = seg_a[None, :, :] - starts[:, None, :]
-    denom = dirs[:, None, 0] * e[None, :, 1] - dirs[:, None, 1] * e[None, :, 0]
-    with np.errstate(divide='ignore', invalid='ignore'):
-        t = (w[..., 0] * e[None, :, 1] - w[..., 1] * e[None, :, 0]) / denom
-        u = (w[..., 0] * dirs[:, None, 1] - w[..., 1] * dirs[:, None, 0]) / denom
-    ok = (t >= 0.0) & (u >= 0.0) & (u <= 1.0)
-    return np.where(ok, t, np.inf).min(axis=1)
 
 
 def _steer_toward(heading_rad: float, desired_rad: float, max_turn_rate: float,
@@ -205,7 +191,6 @@ class EvasiveBehaviour:
                          scenario.target.max_speed)
         self.max_turn_rate = _turn_limit(scenario)
         self.avoid = _Avoider(scenario)
-        self.ob_a, self.ob_b = geometry.polygon_edges(scenario.obstacles)
         self.max_range = scenario.sensor.max_range
         r = scenario.target.radius + clearance_m
         self.clear = r
@@ -226,10 +211,9 @@ class EvasiveBehaviour:
         self._spots = np.zeros((0, 2))
 
     def visible(self, observer_xy: np.ndarray, points: np.ndarray) -> np.ndarray:
-        """Return bool (N,): points the observer sees (no obstacle edge crossed, in range)."""
-        blocked = geometry.segments_cross(observer_xy, points, self.ob_a, self.ob_b)
-        dist = np.hypot(*(points - observer_xy).T)
-        return ~blocked & (dist <= self.max_range)
+        """Return bool (N,): points the observer sees (``geometry.visible_mask``, in range)."""
+        return geometry.visible_mask(self.scenario, observer_xy, points,
+                                     max_range=self.max_range)
 
     def hiding_spots(self, observer_xy: np.ndarray) -> np.ndarray:
         """Return (M, 2) candidate spots hidden from the observer and free with clearance."""
@@ -246,9 +230,7 @@ class EvasiveBehaviour:
         cand = cand[inside]
         if cand.shape[0] == 0:
             return cand
-        free = (~geometry.points_in_polygons(cand, self.scenario.obstacles)
-                & (geometry.point_segment_distance(cand, self.ob_a, self.ob_b) > r))
-        cand = cand[free]
+        cand = cand[geometry.points_free(self.scenario, r, cand)]
         return cand[~self.visible(observer_xy, cand)]
 
     def command(self, time_s: float, target_state, observer_state) -> Command:

@@ -39,13 +39,11 @@ Example (saves the camera image as a PNG)::
 from __future__ import annotations
 
 from dataclasses import dataclass
-import functools
 import math
-import os
 from typing import Optional
 
 import numpy as np
-from sim_world import geometry
+from tracker_planner import geometry
 from tracker_planner.colours import (BACKGROUND_RGB, landmark_code, OBSTACLE_RGB,
                                      TARGET_RGB)
 from tracker_planner.scenario import Scenario
@@ -114,36 +112,20 @@ def bearing_to_column(bearing_rad: float, width: int) -> float:
     return b * width / (2.0 * math.pi) - 0.5
 
 
-@functools.lru_cache(maxsize=1)
-def _numba_cast():
-    """Return the compiled ray caster, or None (numba missing or TRACKER_PLANNER_NO_NUMBA)."""
-    if os.environ.get('TRACKER_PLANNER_NO_NUMBA'):
-        return None
-    try:
-        from sim_world import _raycast_numba
-    except ImportError:  # pragma: no cover - numba is a declared dependency
-        return None
-    return _raycast_numba.cast
-
-
 class Camera:
     """
-    Ray-casting renderer for one scenario (static geometry prepared once).
+    Ray-casting renderer for one scenario (the geometry package's ray caster and edges).
 
     ``render`` costs about 1-2 ms for 720 columns (see bench/sim.py).
     """
 
     def __init__(self, scenario: Scenario, config: Optional[CameraConfig] = None,
-                 seed: int = 0, world=None) -> None:
+                 seed: int = 0) -> None:
         self.config = cfg = config if config is not None else CameraConfig()
         self.scenario = scenario
         self.rng = np.random.default_rng([int(seed), 5])
-        if world is not None:
-            self.edges_a, self.edges_b = world.edges_a, world.edges_b
-        else:
-            oa, ob = geometry.polygon_edges(scenario.obstacles)
-            wa, wb = geometry.rect_edges(scenario.workspace.width, scenario.workspace.height)
-            self.edges_a, self.edges_b = np.concatenate([oa, wa]), np.concatenate([ob, wb])
+        obs = geometry.obstacles(scenario)
+        self.edges_a, self.edges_b = obs.seg_a, obs.seg_b
         self.min_range = float(cfg.min_range_m if cfg.min_range_m is not None
                                else scenario.sensor.min_range)
         self.max_range = float(cfg.max_range_m if cfg.max_range_m is not None
@@ -171,10 +153,12 @@ class Camera:
             top[3 + i], bottom[3 + i] = code[0], code[1]
         self.top, self.bottom = top, bottom
         self._bank: Optional[np.ndarray] = None
-        # kernel kind (-1 none, 0 segment, 1 + j circle j) + 1 -> HIT_* label
-        self._kind_label = np.concatenate([[HIT_NONE, HIT_OBSTACLE],
-                                           np.arange(n) + HIT_LANDMARK0, [HIT_TARGET]])
-        self._circle_label = np.concatenate([np.arange(n) + HIT_LANDMARK0, [HIT_TARGET]])
+        # ray caster hit (-1 none, j < E segment j, E + c circle c) + 1 -> HIT_* label
+        n_seg = len(self.edges_a)
+        self._hit_label = np.concatenate([[HIT_NONE], np.full(n_seg, HIT_OBSTACLE),
+                                          np.arange(n) + HIT_LANDMARK0, [HIT_TARGET]])
+        self._origins = np.empty((cfg.width, 2))
+        self._cap = np.full(cfg.width, math.inf)
 
     def _noise(self, shape: tuple[int, ...]) -> np.ndarray:
         # Drawing 69k normals costs ~1.7 ms, over half the render budget, so frames
@@ -203,22 +187,10 @@ class Camera:
             centres, radii = centres[:-1], radii[:-1]
         else:
             centres[-1] = target_xy
-        kernel = _numba_cast()
-        if kernel is not None:
-            dist = np.empty(len(ang))
-            kind = np.empty(len(ang), dtype=np.int64)
-            kernel(float(x_m), float(y_m), dirs, self.edges_a, self.edges_b, centres, radii,
-                   dist, kind)
-            label = self._kind_label[kind + 1]
-            return dist, label
-        origin = np.array([x_m, y_m])
-        t_seg, i_seg = geometry.ray_segments(origin, dirs, self.edges_a, self.edges_b)
-        t_c, i_c = geometry.ray_circles(origin, dirs, centres, radii)
-        circle = t_c < t_seg
-        dist = np.where(circle, t_c, t_seg)
-        label = np.where(circle, self._circle_label[np.maximum(i_c, 0)],
-                         np.where(i_seg >= 0, HIT_OBSTACLE, HIT_NONE))
-        return dist, label
+        self._origins[:] = (x_m, y_m)
+        dist, hit = geometry.cast(self._origins, dirs, self._cap, self.edges_a, self.edges_b,
+                                  centres, radii)
+        return dist, self._hit_label[hit + 1]
 
     def render(self, observer_state, target_state=None, time_s: float = 0.0) -> CameraFrame:
         """

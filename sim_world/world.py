@@ -45,8 +45,8 @@ from typing import Optional
 
 import numpy as np
 import pymunk
-from sim_world import geometry
 from sim_world.camera import Camera, CameraConfig, CameraFrame
+from tracker_planner import geometry
 from tracker_planner.pose import Pose2D, Twist2D, wrap_angle
 from tracker_planner.scenario import RobotSpec, Scenario
 
@@ -204,12 +204,8 @@ class World:
         self.space = space
 
         # Static edges: obstacles then walls (kept for the ray casters too).
-        ob_a, ob_b = geometry.polygon_edges(scenario.obstacles)
-        wa, wb = geometry.rect_edges(ws.width, ws.height)
-        self.obstacle_edges = (ob_a, ob_b)
-        self.wall_edges = (wa, wb)
-        self.edges_a = np.concatenate([ob_a, wa])
-        self.edges_b = np.concatenate([ob_b, wb])
+        obs = geometry.obstacles(scenario)
+        self.edges_a, self.edges_b = obs.seg_a, obs.seg_b
         static = space.static_body
         for a, b in zip(self.edges_a, self.edges_b):
             seg = pymunk.Segment(static, tuple(a), tuple(b), 0.0)
@@ -381,5 +377,5 @@ class World:
         rendering never changes the physics or odometry.
         """
         if self._camera is None:
-            self._camera = Camera(self.scenario, self.config.camera, seed=self.seed, world=self)
+            self._camera = Camera(self.scenario, self.config.camera, seed=self.seed)
         return self._camera.render(self.state('observer'), self.state('target'), self.time_s)

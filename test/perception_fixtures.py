@@ -4,7 +4,7 @@ import functools
 import math
 
 import numpy as np
-from tracker_planner.perception.raycast import map_segments
+from tracker_planner.perception.pipeline import map_segments
 from tracker_planner.perception.synthetic import render, SyntheticCamera
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
@@ -16,7 +16,7 @@ def default_room():
     sc = load_scenario(resolve_scenario('default'))
     lm = np.array([lk.position for lk in sc.landmarks])
     radii = np.array([lk.radius for lk in sc.landmarks])
-    segs = map_segments(sc.workspace.width, sc.workspace.height, sc.obstacles)
+    segs = map_segments(sc)
     return sc, lm, radii, segs
 
 

@@ -19,24 +19,23 @@ steering direction, steering rate) with speed, acceleration and turn-rate limits
 ``turret_rate`` points a cone camera at the target estimate (not needed for an
 omnidirectional sensor, where it returns 0).
 
-The keep-clear check uses ``strategies.geometry.segments_free``, whose numba kernel
-loads on first use (~1.4 s of CPU). A controller that must command soon after
-(re)starting (issue 8) calls ``defer_kernels()`` and ``load_kernels_in_background()``:
-the numpy path (the same decisions, so the same commands) runs until the kernels
-are in.
+The keep-clear check uses ``geometry.segments_free``, whose numba kernel loads on
+first use (~1.4 s of CPU). A controller that must command soon after (re)starting
+calls ``geometry.kernels.defer()`` and ``geometry.kernels.load_in_background(
+('geometry',))``: the numpy twin (the same decisions, so the same commands) runs
+until the kernel is in.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 import math
-import threading
 from typing import Optional
 
 import numpy as np
+from tracker_planner import geometry as geo
 from tracker_planner.pose import wrap_angle
 from tracker_planner.scenario import Scenario
-from tracker_planner.strategies import geometry as geo
 
 
 @dataclass(frozen=True)
@@ -80,26 +79,6 @@ class DriveState:
     y_m: float
     steer_rad: float
     speed_mps: float = 0.0
-
-
-def defer_kernels() -> None:
-    """
-    Use the numpy keep-clear path until ``load_kernels_in_background`` has finished.
-
-    Process-wide (it defers ``strategies.geometry``'s kernels for every caller).
-    """
-    geo.defer_kernels()
-
-
-def load_kernels_in_background() -> threading.Thread:
-    """
-    Start and return a daemon thread loading the numba kernels (not scipy: no geodesics).
-
-    Callers never wait: ``follow_goal`` keeps the numpy path until the kernels are in.
-    """
-    thread = threading.Thread(target=geo.load_kernels, name='control-kernels', daemon=True)
-    thread.start()
-    return thread
 
 
 def _ramp(current: float, desired: float, max_step: float) -> float:
@@ -158,9 +137,8 @@ def _free_speed(cfg: ControlConfig, state: DriveState, speed: float,
     if not geo.segments_free(scenario, cfg.radius_m + cfg.clearance_m, start[None],
                              start[None])[0]:
         # Already inside the clearance band: allow moves that increase clearance only.
-        obs = geo.obstacle_set(scenario.workspace)
-        d0 = geo.clearance(obs, start[None])[0]
-        d1 = geo.clearance(obs, ends)
+        d0 = geo.clearance(scenario, start[None])[0]
+        d1 = geo.clearance(scenario, ends)
         ok = d1 >= d0
     return float(abs(speed) * fractions[np.argmax(ok)]) if ok.any() else 0.0
 

@@ -10,10 +10,9 @@ position noise and missed detections), and only while the target is seen;
 otherwise it keeps the last belief (last seen position and velocity, marked unseen).
 
 Ground-truth visibility (the sight line meets no obstacle interior, sensor ranges
-hold; the same predicate as ``visibility.is_visible``, through the strategies'
-compiled kernel for speed) is sampled every control period.  The physics substep
-is 25 ms (World default 10 ms) to keep a full suite within minutes.  Decision
-times are measured by the caller's ``clock`` (``time.perf_counter`` in the
+hold: ``geometry.is_visible``, the planner's and the bag metric's predicate) is
+sampled every control period.  The physics substep is 25 ms (World default 10 ms)
+to keep a full suite within minutes.  Decision times are measured by the caller's ``clock`` (``time.perf_counter`` in the
 evaluate command), so the core stays clock-free.
 """
 
@@ -24,10 +23,10 @@ import math
 from typing import Callable, Optional
 
 import numpy as np
+from tracker_planner import geometry as geo
 from tracker_planner import mapgen
 from tracker_planner.control import ControlConfig, DriveState, follow_goal
 from tracker_planner.scenario import (EvasiveMotion, RandomMotion, Scenario, WaypointMotion)
-from tracker_planner.strategies import geometry as geo
 from tracker_planner.strategies import make_strategy, ObserverState, TargetBelief
 
 BEHAVIOURS = ('random', 'evasive', 'waypoints')
@@ -101,7 +100,6 @@ def run_trial(spec: TrialSpec, clock: Optional[Callable[[], float]] = None) -> T
     from sim_world.world import World, WorldConfig
     sc = trial_scenario(spec)
     world = World(sc, WorldConfig(substep_s=spec.substep_s), seed=spec.seed)
-    obstacles = geo.obstacle_set(sc.workspace)
     behaviour = make_behaviour(sc, seed=spec.seed)
     strategy = make_strategy(spec.strategy, sc, **dict(spec.strategy_params))
     cfg = ControlConfig.for_scenario(sc)
@@ -124,8 +122,7 @@ def run_trial(spec: TrialSpec, clock: Optional[Callable[[], float]] = None) -> T
         t = world.time_s
         o, g = world.state('observer'), world.state('target')
         dist = math.dist(o.position, g.position)
-        vis = bool(sensor.min_range <= dist <= sensor.max_range and not geo.sight_blocked(
-            obstacles, np.array(o.position), np.array(g.position)))
+        vis = geo.is_visible(sc, o.position, g.position, sensor.min_range, sensor.max_range)
         seen.append(vis)
         dists.append(dist)
         if not vis and first_loss == spec.duration_s:

@@ -31,7 +31,7 @@ from typing import Optional
 
 import numpy as np
 from shapely.geometry import LineString, Point, Polygon
-from tracker_planner import visibility
+from tracker_planner import geometry
 from tracker_planner.scenario import Scenario, scenario_from_dict, Workspace
 
 
@@ -61,12 +61,12 @@ def random_route(scenario: Scenario, rng: np.random.Generator, start, n_points: 
         if len(pts) > n_points:
             break
         cand = rng.uniform([r, r], [ws.width - r, ws.height - r])
-        ok = visibility.segments_free(scenario, r, np.array([pts[-1]]), cand[None])[0]
+        ok = geometry.segments_free(scenario, r, np.array([pts[-1]]), cand[None])[0]
         if ok and math.dist(pts[-1], cand) > 1.0:
             pts.append((round(float(cand[0]), 3), round(float(cand[1]), 3)))
     if len(pts) < 3:
         return None
-    back = visibility.segments_free(scenario, r, np.array([pts[-1]]), np.array([pts[0]]))[0]
+    back = geometry.segments_free(scenario, r, np.array([pts[-1]]), np.array([pts[0]]))[0]
     return pts + [pts[0]] if back else pts + pts[-2::-1]
 
 
@@ -116,7 +116,7 @@ def _finish(rng: np.random.Generator, name: str, seed: int, width_m: float, heig
             'sensor': {'min_range': min_range_m, 'max_range': max_range_m},
             'stage_period': 0.5, 'stages': 120}
     ws = Workspace(width_m, height_m, tuple(tuple(map(tuple, c)) for c in coords))
-    union = visibility.grown_obstacles(ws, radius_m + 0.05)
+    union = geometry.grown_obstacles(ws, radius_m + 0.05)
     for _ in range(2000):
         o = rng.uniform([0.5, 0.5], [width_m - 0.5, height_m - 0.5])
         ang = rng.uniform(0, 2 * math.pi)

@@ -19,9 +19,9 @@ import shapely
 from tracker_planner import plotting
 from tracker_planner.cli import ArgumentParser, command
 from tracker_planner.errors import InputError
+from tracker_planner.geometry import free_space, visibility_polygon
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
-from tracker_planner.visibility import free_space, visibility_polygon
 
 
 def _range(text: str) -> float:

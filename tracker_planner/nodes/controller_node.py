@@ -34,8 +34,8 @@ from msg_adapters.sim import drive_command_to_ros, turret_command_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
 from rclpy.node import Node
 from std_msgs.msg import Float64 as RosFloat64
-from tracker_planner import control
 from tracker_planner.control import ControlConfig, DriveState, follow_goal, turret_rate
+from tracker_planner.geometry import kernels
 from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
                                           spin_node, warn_throttled)
 from tracker_planner.resources import resolve_scenario
@@ -113,8 +113,8 @@ class ControllerNode(Node):
         # of CPU to load) are in, loaded in the background: a restarted controller
         # commands at once (issue 8). The obstacle arrays are built now, not on the
         # first goal.
-        control.defer_kernels()
-        control.load_kernels_in_background()
+        kernels.defer()
+        kernels.load_in_background(('geometry',))
         sc = self.scenario
         x, y = sc.observer.start or (sc.workspace.width / 2, sc.workspace.height / 2)
         state = DriveState(x, y, 0.0, self.cfg.max_speed_mps)

@@ -32,12 +32,12 @@ from rclpy.node import Node
 import shapely
 from shapely.geometry import Polygon
 from tracker_planner.colours import landmark_code
+from tracker_planner.geometry import visible_mask
 from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, LATCHED_QOS,
                                           spin_node, warn_throttled)
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 from tracker_planner.trial.view import covariance_ellipse_xy, triangles_xy, visible_region_xy
-from tracker_planner.visibility import visible_mask
 from visualization_msgs.msg import MarkerArray
 
 FRAME = 'map'

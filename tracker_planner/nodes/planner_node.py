@@ -49,11 +49,11 @@ from rclpy.node import Node
 from std_msgs.msg import Bool as RosBool
 from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner.errors import InputError
+from tracker_planner.geometry import kernels
 from tracker_planner.nodes.common import COMMAND_QOS, declare, spin_node, warn_throttled
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
-from tracker_planner.strategies import (geodesic, geometry, make_strategy, ObserverState,
-                                        TargetBelief)
+from tracker_planner.strategies import make_strategy, ObserverState, TargetBelief
 from tracker_planner.strategies.base import strategy_defaults
 
 #: Descriptions of common strategy-specific keys (others get a generic one).
@@ -172,8 +172,7 @@ class PlannerNode(Node):
         # Decide with the numpy geometry and the pure-Python Dijkstra until numba's kernels
         # and scipy are loaded in the background (~1.6 s CPU a restarted planner must not
         # wait for; issue 8): see _load_kernels.
-        geometry.defer_kernels()
-        geodesic.defer_scipy()
+        kernels.defer()
         self._first_goal = threading.Event()
         try:
             extra = declare_strategy_params(self, self.strategy_name)
@@ -205,9 +204,9 @@ class PlannerNode(Node):
     STATUS_PERIOD_S = 0.25
 
     def _publish_startup(self) -> None:
-        kernels = ('numba' if geometry.kernels() is not None else 'numpy') + ' + ' + \
-            ('scipy' if geodesic.load_scipy_done() else 'python dijkstra')
-        self.pub_diag.publish(startup_status_to_ros(self.now_s(), self._ready, kernels))
+        loaded = ('numba' if kernels.loaded('geometry') else 'numpy') + ' + ' + \
+            ('scipy' if kernels.loaded('csgraph') else 'python dijkstra')
+        self.pub_diag.publish(startup_status_to_ros(self.now_s(), self._ready, loaded))
 
     def _load_kernels(self) -> None:
         # Their import holds the GIL for ~1 s, so a decision meanwhile waits: at start-up
@@ -218,7 +217,7 @@ class PlannerNode(Node):
             self._first_goal.wait()
             when = 'after the first goal'
         t0 = time.monotonic()
-        geometry.load_deferred()
+        kernels.load(('geometry', 'csgraph'))
         self._ready = True
         self.get_logger().info(f'planner_node: kernels loaded ({when}) in '
                                f'{time.monotonic() - t0:.2f} s')

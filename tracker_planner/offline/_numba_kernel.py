@@ -1,7 +1,7 @@
 """
 The numba versions of the DP kernels (fallback when the compiled ``_ckernel`` is missing).
 
-Loaded only on demand by :mod:`tracker_planner.offline.kernel`: importing numba
+Loaded only on demand (kernel ``dp`` of :mod:`tracker_planner.geometry.kernels`): importing numba
 and loading its cache costs about 0.8 s, most of the command's time.
 """
 

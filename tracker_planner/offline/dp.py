@@ -44,12 +44,12 @@ from typing import Callable, Optional
 import numpy as np
 import shapely
 from tracker_planner.errors import InputError
+from tracker_planner.geometry import (free_mask, Grid, grown_obstacles, kernels,
+                                      obstacle_union, segments_free, segments_visible)
+from tracker_planner.geometry.raster import (oriented_rings, ring_edges, shadow_polygons,
+                                             swept_mask, winding_of_polygons)
 from tracker_planner.offline import ACTION_SETS, kernel
-from tracker_planner.offline.raster import (oriented_rings, ring_edges, shadow_polygons,
-                                            swept_mask, winding_of_polygons)
 from tracker_planner.scenario import Scenario
-from tracker_planner.visibility import (free_mask, Grid, grown_obstacles, obstacle_union,
-                                        segments_free, segments_visible)
 
 _TIE_REL = 1e-9         # extraction: costs this close count as equal (stay wins)
 KERNELS = ('c', 'numba', 'numpy')
@@ -193,8 +193,8 @@ def stage_visibility(scenario: Scenario, grid: Grid, free: np.ndarray,
     A node is marked when it is free, its segment to the target meets no
     obstacle interior (the target's visibility polygon, scan-converted as the
     complement of the union of the shadows the obstacle edges cast from the
-    target, :func:`tracker_planner.offline.raster.shadow_polygons`; the same
-    set as :func:`tracker_planner.visibility.visibility_polygon`) and it is
+    target, :func:`tracker_planner.geometry.raster.shadow_polygons`; the same
+    set as :func:`tracker_planner.geometry.visibility_polygon`) and it is
     within the sensor ranges and the distance band, applied exactly per node
     (Sec. 3.1, step 2).  No node sees a target outside the workspace or inside
     an obstacle.
@@ -266,7 +266,7 @@ def trajectory_loss(scenario: Scenario, path: np.ndarray,
     """
     Return (loss, motion_loss, visibility_loss, visible (K+1,)) of a path, exactly.
 
-    Visibility uses :func:`tracker_planner.visibility.segments_visible` with the
+    Visibility uses :func:`tracker_planner.geometry.segments_visible` with the
     sensor ranges and the distance band; motion costs as in the loss spec.
     """
     path = np.asarray(path, dtype=float)
@@ -442,7 +442,11 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
     if kernel_name == 'c' and not kernel.have_compiled():
         kernel_name = 'numba'
         (progress or _stderr)('compiled DP kernel not built '
-                              f'({kernel.C_MISSING_REASON}); using numba')
+                              f'({kernel.c_missing_reason()}); using numba')
+    if kernel_name == 'numba' and not kernel.have_numba():
+        (progress or _stderr)(f'numba DP kernel unavailable ({kernels.missing_reason("dp")}); '
+                              'using numpy')
+        kernel_name = 'numpy'
     if kernel_name == 'numba':
         # only the specialisation this problem uses (policy uint8 below 255 actions)
         n_act = build_actions(scenario, config).count

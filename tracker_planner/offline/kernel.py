@@ -17,6 +17,9 @@ a cross-check in the tests.
 an infinite node (obstacle, or unreachable) is itself +inf.  Zero-weight
 stencil nodes are skipped, so an exact node hit is never poisoned by an
 obstacle next to it.
+
+Both compiled forms load through :mod:`tracker_planner.geometry.kernels` (kernels
+``c`` and ``dp``).
 """
 
 from __future__ import annotations
@@ -25,14 +28,7 @@ from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
-
-try:    # the compiled kernels (setup.py builds them); numba/numpy are the fallback
-    from tracker_planner.offline import _ckernel
-except ImportError as exc:      # pragma: no cover - depends on the build
-    _ckernel = None
-    C_MISSING_REASON = str(exc)
-else:
-    C_MISSING_REASON = ''
+from tracker_planner.geometry import kernels
 
 _SNAP = 1e-9   # shifts within this many cells of an integer are integers
 
@@ -151,8 +147,7 @@ def backup_numba(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
         blocked = blocked_lists(allowed, stencil)
     out = np.empty_like(next_cost)
     padded = pad_edge(next_cost, stencil.pad)
-    from tracker_planner.offline._numba_kernel import _backup_rows
-    _backup_rows(padded, stencil.pad, stencil.fy, stencil.fx, stencil.w.astype(dtype),
+    _numba()._backup_rows(padded, stencil.pad, stencil.fy, stencil.fx, stencil.w.astype(dtype),
                  stencil.kind, np.asarray(cost, dtype=dtype), blocked.row_ptr, blocked.cols,
                  stage_cost.astype(dtype, copy=False), out, policy,
                  np.iinfo(policy.dtype).max)
@@ -170,8 +165,7 @@ def evaluate_policy(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
     dtype = next_cost.dtype
     out = np.empty_like(next_cost)
     padded = pad_edge(next_cost, stencil.pad)
-    from tracker_planner.offline._numba_kernel import _evaluate_rows
-    _evaluate_rows(padded, stencil.pad, stencil.fy, stencil.fx, stencil.w.astype(dtype),
+    _numba()._evaluate_rows(padded, stencil.pad, stencil.fy, stencil.fx, stencil.w.astype(dtype),
                    stencil.kind, np.asarray(cost, dtype=dtype), policy,
                    stage_cost.astype(dtype, copy=False), out,
                    np.iinfo(policy.dtype).max)
@@ -220,9 +214,32 @@ def blocked_bits(blocked, shape: tuple[int, int]) -> np.ndarray:
     return np.packbits(dense, axis=2, bitorder='little')
 
 
+def _c():
+    """Return the C kernel module (``_ckernel``), or None when it is not built."""
+    return kernels.require('c')
+
+
+def _numba():
+    """Return the numba DP kernels; RuntimeError when numba is missing or switched off."""
+    module = kernels.require('dp')
+    if module is None:
+        raise RuntimeError(f'numba DP kernel unavailable ({kernels.missing_reason("dp")})')
+    return module
+
+
 def have_compiled() -> bool:
     """Return whether the compiled kernels (``_ckernel``) are built and importable."""
-    return _ckernel is not None
+    return _c() is not None
+
+
+def have_numba() -> bool:
+    """Return whether the numba DP kernels can be used."""
+    return kernels.require('dp') is not None
+
+
+def c_missing_reason() -> str:
+    """Return why the C kernel is not available ('' when it is)."""
+    return kernels.missing_reason('c')
 
 
 class CompiledKernel:
@@ -240,8 +257,9 @@ class CompiledKernel:
 
     def __init__(self, stencil: Stencil, cost: np.ndarray, shape: tuple[int, int],
                  dtype, blocked=None) -> None:
-        if _ckernel is None:
-            raise RuntimeError(f'compiled DP kernel not built ({C_MISSING_REASON})')
+        self._c = _c()
+        if self._c is None:
+            raise RuntimeError(f'compiled DP kernel not built ({c_missing_reason()})')
         self.dtype = np.dtype(dtype)
         if self.dtype not in (np.float32, np.float64):
             raise ValueError(f'dtype must be float32 or float64, got {self.dtype}')
@@ -296,7 +314,7 @@ class CompiledKernel:
                                   or not count.flags.c_contiguous):
             raise ValueError('count: int32 of the grid shape, with packed, needed')
         out = np.empty_like(next_cost)
-        _ckernel.backup(next_cost, self.ny, self.nx, self.pad, self.fy, self.fx, self.w,
+        self._c.backup(next_cost, self.ny, self.nx, self.pad, self.fy, self.fx, self.w,
                         self.kind, self.cost, self.bits, self.any_bits, stage_cost, out, policy,
                         self.scratch, self.dtype.itemsize, policy.dtype.itemsize, packed, count)
         return out
@@ -324,7 +342,7 @@ class CompiledKernel:
                 raise ValueError('packed: (ny, ceil(nx / 8)) bytes needed')
         r0, r1, c0, c1 = window if window is not None else (0, self.ny, 0, self.nx)
         out = np.empty_like(next_cost)
-        _ckernel.evaluate(next_cost, self.ny, self.nx, self.pad, self.fy, self.fx, self.w,
+        self._c.evaluate(next_cost, self.ny, self.nx, self.pad, self.fy, self.fx, self.w,
                           self.kind, self.cost, np.ascontiguousarray(policy), stage_cost,
                           packed, out, self.scratch, self.dtype.itemsize,
                           policy.dtype.itemsize, r0, r1, c0, c1)
@@ -339,11 +357,12 @@ def stage_cost_packed(packed: np.ndarray, nx: int, unseen: np.ndarray,
     ``count`` (int32, grid shape), if given, gets +1 where a bit is set.  Uses
     the compiled kernel when built, numpy otherwise (same values).
     """
-    if _ckernel is not None and unseen.dtype in (np.float32, np.float64) \
+    ckernel = _c()
+    if ckernel is not None and unseen.dtype in (np.float32, np.float64) \
             and unseen.flags.c_contiguous and (count is None or (
                 count.dtype == np.int32 and count.flags.c_contiguous)):
         out = np.empty_like(unseen)
-        _ckernel.stage_cost(np.ascontiguousarray(packed), unseen.shape[0], nx, unseen, out,
+        ckernel.stage_cost(np.ascontiguousarray(packed), unseen.shape[0], nx, unseen, out,
                             count, unseen.dtype.itemsize)
         return out
     vis = np.unpackbits(packed, axis=1, count=nx).view(bool)

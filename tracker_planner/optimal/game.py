@@ -20,7 +20,7 @@ import math
 from typing import Optional
 
 import numpy as np
-from tracker_planner import visibility
+from tracker_planner import geometry
 from tracker_planner.errors import InputError
 from tracker_planner.scenario import Scenario
 
@@ -147,13 +147,13 @@ def move_offsets(reach_cells: float, metric: str) -> np.ndarray:
     return d[np.lexsort((angle, length))]
 
 
-def _free_nodes(scenario: Scenario, radius: float, grid: visibility.Grid) -> np.ndarray:
+def _free_nodes(scenario: Scenario, radius: float, grid: geometry.Grid) -> np.ndarray:
     """Return bool (ny * nx,): node free for a robot of this radius (touching is free)."""
-    return visibility.free_mask(scenario, radius, grid).reshape(-1)
+    return geometry.free_mask(scenario, radius, grid).reshape(-1)
 
 
 def _segments_free(scenario: Scenario, radius: float, a: np.ndarray, b: np.ndarray):
-    return visibility.segments_free(scenario, radius, a, b)
+    return geometry.segments_free(scenario, radius, a, b)
 
 
 def _pair_visibility(scenario: Scenario, xy: np.ndarray) -> np.ndarray:
@@ -164,8 +164,8 @@ def _pair_visibility(scenario: Scenario, xy: np.ndarray) -> np.ndarray:
     chunk = 200_000
     for k in range(0, len(iu), chunk):
         i, j = iu[k:k + chunk], ju[k:k + chunk]
-        out[i, j] = visibility.segments_visible(scenario, xy[i], xy[j])
-    np.fill_diagonal(out, visibility.segments_visible(scenario, xy, xy))
+        out[i, j] = geometry.segments_visible(scenario, xy[i], xy[j])
+    np.fill_diagonal(out, geometry.segments_visible(scenario, xy, xy))
     return np.where(np.tri(n, dtype=bool), out.T, out)
 
 
@@ -198,7 +198,7 @@ def build_game(scenario: Scenario, config: GameConfig) -> JointGame:
     """
     h = float(config.resolution_m)
     try:
-        grid = visibility.Grid.for_scene(scenario, h)
+        grid = geometry.Grid.for_scene(scenario, h)
     except ValueError as exc:
         raise InputError(f'{scenario.source or scenario.name}: {exc}') from None
     nx, ny = grid.nx, grid.ny

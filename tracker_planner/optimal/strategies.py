@@ -20,7 +20,7 @@ import math
 from typing import Any, Optional
 
 import numpy as np
-from tracker_planner import visibility
+from tracker_planner import geometry
 from tracker_planner.errors import InputError
 from tracker_planner.optimal.game import build_game, GameConfig
 from tracker_planner.optimal.policy import PolicyTable
@@ -140,7 +140,7 @@ class _Optimal(Strategy):
             # that straight line is free.
             lead = vmax * dt / dist
             ahead = (start[0] + lead * dx, start[1] + lead * dy)
-            if visibility.segments_free(self.scenario, self.scenario.observer.radius,
+            if geometry.segments_free(self.scenario, self.scenario.observer.radius,
                                         np.array([start]), np.array([ahead]))[0]:
                 goal, path = ahead, (start, node, ahead)
         speed = min(math.dist(start, goal) / dt, vmax) if dist > 1e-9 else 0.0

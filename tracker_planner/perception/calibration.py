@@ -19,8 +19,8 @@ import math
 from typing import Optional, Sequence
 
 import numpy as np
+from tracker_planner import geometry
 from tracker_planner.perception.detection import column_bearings, Detection, TARGET
-from tracker_planner.perception.raycast import cast_circles, cast_segments
 from tracker_planner.pose import wrap_angle
 
 
@@ -94,9 +94,9 @@ def range_pairs(samples: Sequence[CalibrationSample], yaw_offset_rad: float,
         w = len(meas)
         x, y, yaw = s.pose_xyyaw
         angles = yaw + yaw_offset_rad + column_bearings(w)
-        pred, _ = cast_circles((x, y), angles, landmarks_xy, landmark_radii_m)
-        if segments is not None:
-            pred = np.minimum(pred, cast_segments((x, y), angles, segments))
+        segs = np.zeros((0, 4)) if segments is None else np.asarray(segments, dtype=float)
+        pred, _ = geometry.cast((x, y), geometry.unit(angles), np.inf, segs[:, :2], segs[:, 2:],
+                                landmarks_xy, landmark_radii_m)
         ok = np.isfinite(pred) & np.isfinite(meas) & (pred < 0.95 * max_range_m) & (meas > 0)
         for d in s.detections:
             if d.label == TARGET:

@@ -14,9 +14,15 @@ import math
 from typing import Any, Optional
 
 import numpy as np
+from tracker_planner import geometry
 from tracker_planner.perception.detection import TARGET
-from tracker_planner.perception.raycast import map_segments
 from tracker_planner.scenario import Scenario
+
+
+def map_segments(scenario: Scenario) -> np.ndarray:
+    """Return the obstacle and wall edges (the ray caster's) as an (N, 4) x0, y0, x1, y1 array."""
+    obs = geometry.obstacles(scenario)
+    return np.hstack([obs.seg_a, obs.seg_b])
 
 
 @dataclass(frozen=True)
@@ -25,7 +31,7 @@ class PerceptionMap:
 
     landmarks_xy: np.ndarray
     landmark_radii_m: np.ndarray
-    segments: np.ndarray
+    segments: np.ndarray            # (N, 4) x0, y0, x1, y1: obstacle edges, then the walls
     start_xyyaw: tuple[float, float, float]
     target_radius_m: float
     max_range_m: float
@@ -38,7 +44,7 @@ class PerceptionMap:
         start = scenario.observer.start or (ws.width / 2, ws.height / 2)
         return cls(np.array([lk.position for lk in lms], dtype=float).reshape(-1, 2),
                    np.array([lk.radius for lk in lms], dtype=float),
-                   map_segments(ws.width, ws.height, scenario.obstacles),
+                   map_segments(scenario),
                    (float(start[0]), float(start[1]), float(scenario.observer.heading)),
                    float(max(scenario.target.radius, 1e-3)), float(scenario.sensor.max_range))
 

@@ -12,9 +12,8 @@ import math
 from typing import Optional, Sequence
 
 import numpy as np
-from tracker_planner import colours
+from tracker_planner import colours, geometry
 from tracker_planner.perception.detection import column_bearings
-from tracker_planner.perception.raycast import cast_circles, cast_segments
 
 
 @dataclass(frozen=True)
@@ -40,8 +39,9 @@ def render(camera: SyntheticCamera, pose_xyyaw: Sequence[float],
     """
     Render (image H x W x 3 uint8, scan ranges (W,)) from a base_link pose in the map.
 
-    Landmark i is painted with ``landmark_code(i)``; walls/obstacles (``segments``,
-    see ``map_segments``) in OBSTACLE_RGB; depth shading 1 near -> 0.35 at max range.
+    Landmark i is painted with ``landmark_code(i)``; walls/obstacles (``segments``
+    (N, 4) x0, y0, x1, y1, see ``PerceptionMap``) in OBSTACLE_RGB; depth shading 1
+    near -> 0.35 at max range.  Rays are cast with ``geometry.cast``.
     """
     rng = rng if rng is not None else np.random.default_rng(0)
     w, h = camera.width, camera.height
@@ -49,16 +49,17 @@ def render(camera: SyntheticCamera, pose_xyyaw: Sequence[float],
     angles = yaw + camera.camera_yaw_offset_rad + column_bearings(w)
     lm_xy = np.asarray(landmarks_xy, dtype=float).reshape(-1, 2)
     lm_r = np.asarray(landmark_radii_m, dtype=float).reshape(-1)
-    d_lm, i_lm = cast_circles((x, y), angles, lm_xy, lm_r)
-    if target_xy is not None:
-        d_t, _ = cast_circles((x, y), angles, np.asarray([target_xy], float),
-                              np.asarray([target_radius_m]))
-    else:
-        d_t = np.full(w, math.inf)
-    d_w = cast_segments((x, y), angles, segments) if segments is not None else np.full(w, np.inf)
-    dists = np.stack([d_w, d_t, d_lm])              # 0 wall, 1 target, 2 landmark
-    kind = np.argmin(dists, axis=0)
-    dist = dists[kind, np.arange(w)]
+    segs = np.zeros((0, 4)) if segments is None else np.asarray(segments, dtype=float)
+    tgt = np.zeros((0, 2)) if target_xy is None else np.asarray([target_xy], dtype=float)
+    tgt_r = np.full(len(tgt), float(target_radius_m))
+    dirs = geometry.unit(angles)
+
+    def cast(centres, radii):
+        return geometry.cast((x, y), dirs, math.inf, segs[:, :2], segs[:, 2:], centres, radii)
+    dist, hit = cast(np.vstack([lm_xy, tgt]), np.concatenate([lm_r, tgt_r]))
+    n_seg, n_lm = len(segs), len(lm_xy)
+    i_lm = hit - n_seg
+    kind = np.where((i_lm >= 0) & (i_lm < n_lm), 2, np.where(i_lm == n_lm, 1, 0))
     valid = (dist >= camera.min_range_m) & (dist <= camera.max_range_m)
     shade = 1.0 - 0.65 * np.minimum(dist / camera.max_range_m, 1.0)
     top = np.zeros((w, 3))
@@ -75,7 +76,7 @@ def render(camera: SyntheticCamera, pose_xyyaw: Sequence[float],
     image[h // 2:] = bottom[None]
     scan_dist = dist.copy()
     if not camera.landmarks_in_scan:
-        scan_dist = np.where(kind == 2, np.minimum(d_w, d_t), dist)
+        scan_dist = np.where(kind == 2, cast(tgt, tgt_r)[0], dist)
     scan_ok = valid & (scan_dist >= camera.min_range_m) & (scan_dist <= camera.max_range_m)
     noisy = scan_dist * camera.range_scale + rng.normal(0.0, camera.range_noise_sigma_m, w)
     ranges = np.where(scan_ok, noisy, np.inf)[::-1].copy()   # beam i = column W-1-i

@@ -187,7 +187,7 @@ def candidate_actions(scenario: Scenario, observer: ObserverState, *, n_headings
     Speeds are ``max_speed * (s+1)/n_speeds``; headings ``offset + 2*pi*m/n_headings``;
     each move lasts ``duration_s`` (default: the scenario's stage period).
     """
-    from tracker_planner.strategies import geometry
+    from tracker_planner import geometry
     dt = scenario.stage_period if duration_s is None else float(duration_s)
     vmax = scenario.observer.max_speed if max_speed_mps is None else float(max_speed_mps)
     start = observer.xy

@@ -16,9 +16,10 @@ d(x_k) is the distance from the target to the nearest escape boundary, Euclidean
 or geodesic (shortest path in the target's free space), and t_esc = d / ||v_t||
 (the paper writes ``t_esc <= ||v|| d``; a time is a distance over a speed).
 
-The kernels are numba (``strategies/_kernels.py``) with numpy twins making the same
-decisions, chosen by ``geometry.kernels()``; the geodesic variant imports scipy
-only when it is used.
+The kernels are the geometry package's numba kernels (``gaps``, ``escape``) with the
+numpy twins below making the same decisions (``kernels.get('geometry')`` chooses);
+sight lines use the geometry predicates, gap rays the one ray caster.  The
+geodesic variant imports scipy only when it is used.
 """
 
 from __future__ import annotations
@@ -28,8 +29,11 @@ import math
 from typing import Optional
 
 import numpy as np
+from tracker_planner import geometry as geo
+from tracker_planner.geometry import kernels as _kernels
+from tracker_planner.geometry.predicates import _blocked, _segments_visible
+from tracker_planner.geometry.raycast import _cast_np
 from tracker_planner.scenario import Scenario
-from tracker_planner.strategies import geometry as geo
 from tracker_planner.strategies.base import (ActionSet, ObserverState, register, Strategy,
                                              TargetBelief)
 
@@ -75,15 +79,15 @@ class Gaps:
     valid: np.ndarray
 
 
-#: ``kernels`` argument default: take ``geometry.kernels()`` (numba once loaded).
+#: ``kernels`` argument default: take ``kernels.get('geometry')`` (numba once loaded).
 _AUTO = object()
 #: Elements per (viewpoints x targets x vertices/circle samples) numpy block.
 _NP_BLOCK = 1 << 18
 
 
-def _gaps_np(q, vert, prev, nxt, a, b, width, height, rmin, rmax,
+def _gaps_np(q, vert, prev, nxt, seg_a, seg_b, rmin, rmax, edges,
              u_out, length, delta, valid) -> None:
-    """Numpy twin of ``_kernels.gaps_kernel`` (fills the same arrays)."""
+    """Numpy twin of ``geometry._numba.gaps`` (fills the same arrays; ``edges``: the blocker)."""
     rx = vert[None, :, 0] - q[:, 0:1]
     ry = vert[None, :, 1] - q[:, 1:2]
     dl = np.sqrt(rx * rx + ry * ry)
@@ -105,21 +109,30 @@ def _gaps_np(q, vert, prev, nxt, a, b, width, height, rmin, rmax,
                        np.where(z1 & ~z2, pvx * ux + pvy * uy < 0,
                                 np.where(z2 & ~z1, nvx * ux + nvy * uy < 0, False)))
     ii, kk = np.nonzero(inr & tangent)
-    if len(ii) and len(a):
-        free = ~geo._blocked_np(q[ii], vert[kk], a, b)
+    if len(ii):
+        free = ~_blocked(None, edges, q[ii], vert[kk])
         ii, kk = ii[free], kk[free]
     if not len(ii):
         return
     dirs = np.stack([ux[ii, kk], uy[ii, kk]], axis=1)
-    L = geo.ray_np(vert[kk], dirs, rmax - dl[ii, kk], a, b, width, height)
+    L, _ = _cast_np(vert[kk], dirs, rmax - dl[ii, kk], seg_a, seg_b, np.zeros((0, 2)),
+                    np.zeros(0))
+    L = np.maximum(L, 0.0)
     good = L > 1e-9
     length[ii[good], kk[good]] = L[good]
     valid[ii[good], kk[good]] = True
 
 
-def _escape_np(q, t, vert, u, length, delta, valid, a, b, width, height, rmin, rmax,
-               rt, n_circle, vis, gap_m, lever, outer, circ_ok) -> None:
-    """Numpy twin of ``_kernels.escape_kernel`` (fills the same arrays)."""
+def _free_of_np(edges, a, b, rt, width, height) -> np.ndarray:
+    """Twin of ``_numba._free_of``: b in the room shrunk by rt and a-b not blocked."""
+    ok = (b[:, 0] >= rt) & (b[:, 1] >= rt) & (b[:, 0] <= width - rt) & (b[:, 1] <= height - rt)
+    return ok & ~_blocked(None, edges, a, b, 0.0, ok)
+
+
+def _escape_np(q, t, vert, u, length, delta, valid, width, height, rmin, rmax,
+               rt, n_circle, scene, vis, gap_m, lever, outer, circ_ok) -> None:
+    """Numpy twin of ``geometry._numba.escape`` (fills the same arrays)."""
+    edges = geo.obstacles(scene).edges
     n, p = len(q), len(t)
     finite = rmax < 1e300
     qx, qy = q[:, 0:1], q[:, 1:2]
@@ -127,19 +140,12 @@ def _escape_np(q, t, vert, u, length, delta, valid, a, b, width, height, rmin, r
         ang = 2.0 * np.pi * (np.arange(n_circle) + 0.5) / n_circle
         cos_a, sin_a = np.cos(ang)[None], np.sin(ang)[None]
         cx, cy = qx + rmax * cos_a, qy + rmax * sin_a
-        ok = (cx >= rt) & (cy >= rt) & (cx <= width - rt) & (cy <= height - rt)
-        ii, cc = np.nonzero(ok)
-        if len(ii) and len(a):
-            ok[ii, cc] = ~geo._blocked_np(q[ii], np.stack([cx[ii, cc], cy[ii, cc]], axis=1),
-                                          a, b)
-        circ_ok[...] = ok
+        ends = np.stack([cx, cy], axis=-1).reshape(-1, 2)
+        circ_ok[...] = _free_of_np(edges, np.repeat(q, n_circle, axis=0), ends, rt, width,
+                                   height).reshape(n, n_circle)
     rx, ry = t[None, :, 0] - qx, t[None, :, 1] - qy
     dist = np.sqrt(rx * rx + ry * ry)
-    seen = (dist >= rmin) & (dist <= rmax)
-    ii, jj = np.nonzero(seen)
-    if len(ii) and len(a):
-        seen[ii, jj] = ~geo._blocked_np(q[ii], t[jj], a, b)
-    vis[...] = seen
+    vis[...] = _segments_visible(None, scene, q[:, None, :], t[None, :, :], rmin, rmax)
     nv = vert.shape[0]
     step = max(1, _NP_BLOCK // max(1, n * max(nv, n_circle if finite else 1)))
     for s in range(0, p, step):
@@ -173,39 +179,35 @@ def _escape_np(q, t, vert, u, length, delta, valid, a, b, width, height, rmin, r
             far = d > 1e-12
             ds = np.where(far, d, 1.0)
             px, py = qx + rmax * bx_ / ds, qy + rmax * by_ / ds
-            inb = far & (px >= rt) & (py >= rt) & (px <= width - rt) & (py <= height - rt)
-            ii, jj = np.nonzero(inb)
-            if len(ii) and len(a):
-                free = ~geo._blocked_np(t[js][jj], np.stack([px[ii, jj], py[ii, jj]], axis=1),
-                                        a, b)
-                ii, jj = ii[free], jj[free]
+            ii, jj = np.nonzero(far)
+            free = _free_of_np(edges, t[js][jj], np.stack([px[ii, jj], py[ii, jj]], axis=1), rt,
+                               width, height)
+            ii, jj = ii[free], jj[free]
             ob[ii, jj] = np.minimum(ob[ii, jj], rmax - d[ii, jj])
         outer[:, js] = np.maximum(ob, 0.0)
 
 
-def _walls(obs):
-    if len(obs.a):
-        return obs.a, obs.b
-    z = np.zeros((0, 2))
-    return z, z
+def _kernel(kernels):
+    return _kernels.get('geometry') if kernels is _AUTO else kernels
 
 
 def occlusion_gaps(scenario: Scenario, viewpoints: np.ndarray, kernels=_AUTO) -> Gaps:
     """Return the occlusion gaps of V(q) for each viewpoint q (see module docstring)."""
-    obs = geo.obstacle_set(scenario.workspace)
+    obs = geo.obstacles(scenario)
     q = np.ascontiguousarray(viewpoints, dtype=float).reshape(-1, 2)
     n, nv = len(q), len(obs.vert)
     u = np.zeros((n, nv, 2))
     length, delta = np.zeros((n, nv)), np.zeros((n, nv))
     valid = np.zeros((n, nv), dtype=np.bool_)
-    a, b = _walls(obs)
     if nv:
         rmax = scenario.sensor.max_range
-        k = geo.kernels() if kernels is _AUTO else kernels
-        fill = _gaps_np if k is None else k.gaps_kernel
-        fill(q, obs.vert, obs.prev, obs.next, a, b, float(obs.width), float(obs.height),
-             float(scenario.sensor.min_range), float(rmax) if math.isfinite(rmax) else 1e308,
-             u, length, delta, valid)
+        args = (q, obs.vert, obs.prev, obs.next, obs.seg_a, obs.seg_b,
+                float(scenario.sensor.min_range), float(rmax) if math.isfinite(rmax) else 1e308)
+        k = _kernel(kernels)
+        if k is None:
+            _gaps_np(*args, obs.edges, u, length, delta, valid)
+        else:
+            k.gaps(*args, *obs.blocker, u, length, delta, valid)
     v = np.broadcast_to(obs.vert[None], (n, nv, 2)) if nv else np.zeros((n, 0, 2))
     return Gaps(v, u, length, delta, valid)
 
@@ -221,24 +223,24 @@ def escape_distances(scenario: Scenario, viewpoints: np.ndarray, targets: np.nda
     (error <= max_range * pi / N_CIRCLE).
     """
     sc = scenario
-    obs = geo.obstacle_set(sc.workspace)
+    obs = geo.obstacles(sc)
     rt = sc.target.radius if target_radius_m is None else target_radius_m
     q = np.ascontiguousarray(viewpoints, dtype=float).reshape(-1, 2)
     t = np.ascontiguousarray(targets, dtype=float).reshape(-1, 2)
     n, p = len(q), len(t)
-    k = geo.kernels() if kernels is _AUTO else kernels
+    k = _kernel(kernels)
     gaps = occlusion_gaps(sc, q, k) if gaps is None else gaps
     vis = np.zeros((n, p), dtype=np.bool_)
     gap_m, lever, outer = np.zeros((n, p)), np.zeros((n, p)), np.zeros((n, p))
     circ_ok = np.zeros((n, N_CIRCLE), dtype=np.bool_)
-    a, b = _walls(obs)
     rmax, rmin = sc.sensor.max_range, sc.sensor.min_range
-    vert = obs.vert if len(obs.vert) else np.zeros((0, 2))
-    fill = _escape_np if k is None else k.escape_kernel
-    fill(q, t, vert, np.ascontiguousarray(gaps.u), gaps.length, gaps.delta, gaps.valid, a, b,
-         float(obs.width), float(obs.height), float(rmin),
-         float(rmax) if math.isfinite(rmax) else 1e308, float(rt), N_CIRCLE, vis, gap_m,
-         lever, outer, circ_ok)
+    args = (q, t, obs.vert, np.ascontiguousarray(gaps.u), gaps.length, gaps.delta, gaps.valid,
+            obs.width, obs.height, float(rmin), float(rmax) if math.isfinite(rmax) else 1e308,
+            float(rt), N_CIRCLE)
+    if k is None:
+        _escape_np(*args, sc, vis, gap_m, lever, outer, circ_ok)
+    else:
+        k.escape(*args, *obs.blocker, vis, gap_m, lever, outer, circ_ok)
     dist = np.hypot(t[None, :, 0] - q[:, None, 0], t[None, :, 1] - q[:, None, 1])
     inner = np.maximum(dist - rmin, 0.0) if rmin > 0 else np.full((n, p), np.inf)
     return EscapeDistances(vis, gap_m, lever, outer, inner)
@@ -272,12 +274,12 @@ def geodesic_escape_distance(scenario: Scenario, viewpoints: np.ndarray, target,
             * gaps.u[gi, gk][:, None]
         rows.append(np.repeat(iv[gi], N_GAP_SAMPLES))
         pts.append(p.reshape(-1, 2))
-    obs = geo.obstacle_set(sc.workspace)
+    obs = geo.obstacles(sc)
     if math.isfinite(sc.sensor.max_range) and len(iv):
         ang = 2 * math.pi * (np.arange(N_CIRCLE) + 0.5) / N_CIRCLE
         circ = q[iv][:, None] + sc.sensor.max_range * geo.unit(ang)[None]
-        ok = geo.in_workspace(obs, circ, sc.target.radius) & ~geo.sight_blocked(
-            obs, q[iv][:, None], circ)
+        ok = geo.in_workspace(sc, circ, sc.target.radius) & geo.segments_free(
+            sc, 0.0, q[iv][:, None], circ)
         ci, cj = np.nonzero(ok)
         rows.append(iv[ci])
         pts.append(np.clip(circ[ci, cj], 0, [obs.width, obs.height]))

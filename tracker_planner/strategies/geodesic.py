@@ -3,12 +3,12 @@ Geodesic (shortest free path) distance fields on a grid, for strategies.
 
 ``GeodesicGrid(scenario, radius, resolution)`` builds, once per workspace, the
 8-connected graph of free grid nodes (a disc of ``radius`` centred on the node is
-free, ``visibility.free_mask``); ``field(source)`` runs Dijkstra from the node
+free, ``geometry.free_mask``); ``field(source)`` runs Dijkstra from the node
 nearest the source and returns distances in metres, +inf where unreachable.
-Dijkstra is scipy's (csgraph, C); after ``defer_scipy()`` (a restarted planner:
-the scipy import costs ~0.4 s of CPU before its first goal) a pure-Python heap
-Dijkstra on the same CSR graph stands in until ``load_scipy()`` has run, e.g.
-in the background. Both give the same distances, bit for bit: a node's
+Dijkstra is scipy's (the ``csgraph`` kernel of ``geometry.kernels``); while the
+kernels are deferred (a restarted planner: the scipy import costs ~0.4 s of CPU
+before its first goal) a pure-Python heap Dijkstra on the same CSR graph stands
+in until the loader has brought csgraph in, e.g. in the background. Both give the same distances, bit for bit: a node's
 distance is the minimum of ``d[u] + w`` over its settled neighbours either way.
 Distances overestimate the true geodesic by at most ~8% (8-connectivity) plus one
 cell; ``lookup`` reads the field at arbitrary points (nearest free node).
@@ -20,13 +20,12 @@ from collections import OrderedDict
 import functools
 import heapq
 import math
-import threading
 from typing import Optional
 import weakref
 
 import numpy as np
+from tracker_planner.geometry import free_mask, Grid, kernels
 from tracker_planner.scenario import Workspace
-from tracker_planner.visibility import free_mask, Grid
 
 #: Dijkstra fields kept per GeodesicGrid (one per source node, 38 kB each on
 #: the default scenario at 0.15 m: at most ~10 MB per grid).
@@ -35,45 +34,15 @@ FIELD_CACHE = 256
 LIMITS_M = (3.0, math.inf)
 #: Every GeodesicGrid alive (for clear_field_caches).
 _GRIDS: 'weakref.WeakSet[GeodesicGrid]' = weakref.WeakSet()
-#: scipy.sparse.csgraph once imported (load_scipy), and whether to wait for it.
-_CSGRAPH = None
-_DEFERRED = False
-_LOCK = threading.Lock()
-
-
-def defer_scipy() -> None:
-    """Use the pure-Python Dijkstra until ``load_scipy`` (e.g. in the background) has run."""
-    global _DEFERRED
-    _DEFERRED = True
-
-
-def load_scipy():
-    """Import scipy's csgraph (blocking, ~0.4 s CPU); return it, or None without scipy."""
-    global _CSGRAPH
-    with _LOCK:
-        if _CSGRAPH is None:
-            try:
-                from scipy.sparse import csgraph
-            except ImportError:  # pragma: no cover - scipy is a declared dependency
-                return None
-            _CSGRAPH = csgraph
-    return _CSGRAPH
-
-
-def load_scipy_done() -> bool:
-    """Return True once ``load_scipy`` has imported scipy's csgraph."""
-    return _CSGRAPH is not None
-
-
 #: Directed edges above which the pure-Python Dijkstra (~0.3 µs per edge) would
 #: cost more than importing scipy: such graphs load scipy even when deferred.
 PY_MAX_EDGES = 100_000
 
 
 def _csgraph(n_edges: int = 0):
-    if _DEFERRED and n_edges <= PY_MAX_EDGES:
-        return _CSGRAPH
-    return load_scipy()
+    if n_edges > PY_MAX_EDGES:
+        return kernels.require('csgraph')
+    return kernels.get('csgraph')
 
 
 def dijkstra_py(indptr, indices, weights, source: int, limit_m: float = math.inf) -> np.ndarray:

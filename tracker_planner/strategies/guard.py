@@ -35,9 +35,8 @@ action and its score are unchanged.  When the target is lost it approaches the
 last estimate and then searches with negative information like
 ``visibility_chase`` (``search.py``).
 
-Cost: sight checks are run against the obstacle edges near the samples only
-(an edge whose bounding box misses the samples' box cannot cut a sight line
-between them).
+Cost: sight checks run in the geometry package's kernels, whose edge index
+visits only the obstacle edges near each sight line.
 """
 
 from __future__ import annotations
@@ -46,7 +45,7 @@ from dataclasses import replace
 import math
 
 import numpy as np
-from tracker_planner.strategies import geometry as geo
+from tracker_planner import geometry as geo
 from tracker_planner.strategies.base import (ActionSet, Decision, ObserverState, register,
                                              TargetBelief)
 from tracker_planner.strategies.follow import VisibilityChase
@@ -61,64 +60,14 @@ def clipped_ring(scenario, centres: np.ndarray, radius_m: float, n_dirs: int,
     A direction blocked earlier stops where the target's disc would touch an obstacle
     or wall (never behind the centre), so every point is reachable in free space.
     """
-    obs = geo.obstacle_set(scenario.workspace)
     c = np.asarray(centres, dtype=float).reshape(-1, 2)
     u = geo.unit(offset_rad + 2 * math.pi * np.arange(n_dirs) / n_dirs)
     o = np.broadcast_to(c[:, None, :], (len(c), n_dirs, 2))
     d = np.broadcast_to(u[None], o.shape)
     r = scenario.target.radius
-    free = geo.ray_exit(obs, o, d, radius_m + r + 1.0) - r - 0.02
+    free = geo.ray_exit(scenario, o, d, radius_m + r + 1.0) - r - 0.02
     step = np.clip(np.minimum(free, radius_m), 0.0, None)
     return o + step[..., None] * d
-
-
-def _near_edges(obs: geo.ObstacleSet, pts: np.ndarray) -> geo.ObstacleSet:
-    """Return the obstacle set cut to the edges whose bounding box meets that of ``pts``."""
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    elo, ehi = np.minimum(obs.a, obs.b), np.maximum(obs.a, obs.b)
-    keep = np.all((ehi >= lo - 1e-9) & (elo <= hi + 1e-9), axis=1)
-    return replace(obs, a=np.ascontiguousarray(obs.a[keep]), b=np.ascontiguousarray(obs.b[keep]))
-
-
-def _visible(scenario, obs: geo.ObstacleSet, views: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Return bool (N, P) as ``geometry.visible_from`` with a (culled) obstacle set."""
-    k = geo.kernels()
-    if k is not None:
-        out = np.empty((len(views), len(pts)), dtype=np.bool_)
-        k.visible_pairs_kernel(np.ascontiguousarray(views, dtype=float),
-                               np.ascontiguousarray(pts, dtype=float), obs.a, obs.b,
-                               float(scenario.sensor.min_range),
-                               float(scenario.sensor.max_range), out)
-        return out
-    return _visible_np(scenario, obs, views, pts)
-
-
-def _visible_np(scenario, obs: geo.ObstacleSet, views: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """Numpy twin of ``_kernels.visible_pairs_kernel``."""
-    v, p = views[:, None, :], pts[None, :, :]
-    dist = np.hypot(*(p - v).transpose(2, 0, 1))
-    ok = (dist >= scenario.sensor.min_range) & (dist <= scenario.sensor.max_range)
-    return ok & ~geo.sight_blocked(obs, v, p)
-
-
-def _reach_max(ends: np.ndarray, grid: np.ndarray, value: np.ndarray,
-               reach: float) -> np.ndarray:
-    """Return (N, P): the largest ``value[g]`` (or 0) over the grid within ``reach`` of an end."""
-    k = geo.kernels()
-    if k is not None:
-        out = np.empty((len(ends), value.shape[1]))
-        k.reach_max_kernel(np.ascontiguousarray(ends, dtype=float),
-                           np.ascontiguousarray(grid, dtype=float),
-                           np.ascontiguousarray(value, dtype=float), float(reach), out)
-        return out
-    return _reach_max_np(ends, grid, value, reach)
-
-
-def _reach_max_np(ends: np.ndarray, grid: np.ndarray, value: np.ndarray,
-                  reach: float) -> np.ndarray:
-    """Numpy twin of ``_kernels.reach_max_kernel``."""
-    near = np.hypot(*(ends[:, None, :] - grid[None]).transpose(2, 0, 1)) <= reach
-    return np.where(near[:, :, None], value[None], 0.0).max(axis=1)
 
 
 @register('reach_guard')
@@ -162,9 +111,8 @@ class ReachGuard(VisibilityChase):
         r = sc.observer.radius + float(self.param('clearance_m'))
         ok = geo.segments_free(sc, r, np.broadcast_to(acts.start, acts.ends.shape), acts.ends)
         if not ok[1:].any():
-            obs = geo.obstacle_set(sc.workspace)
-            c0 = geo.clearance(obs, acts.start[None])[0]
-            ok = geo.clearance(obs, acts.ends) >= c0 - 1e-9
+            c0 = geo.clearance(sc, acts.start[None])[0]
+            ok = geo.clearance(sc, acts.ends) >= c0 - 1e-9
         ok[0] = True
         return ActionSet(acts.start, acts.ends[ok], acts.headings_rad[ok], acts.speeds_mps[ok],
                          acts.duration_s)
@@ -186,13 +134,11 @@ class ReachGuard(VisibilityChase):
         grid = observer.xy + self._lattice
         grid = grid[geo.segments_free(sc, sc.observer.radius, grid, grid)]
         grid = np.vstack([grid, actions.ends])
-        allpts = np.vstack([grid, actions.ends, t1, t2.reshape(-1, 2)])
-        obs = _near_edges(geo.obstacle_set(sc.workspace), allpts)
-        vis1 = _visible(sc, obs, actions.ends, t1)                      # (N, P1)
-        v2 = _visible(sc, obs, grid, t2.reshape(-1, 2)).reshape(len(grid), len(t1), n2)
+        vis1 = geo.visible_from(sc, actions.ends, t1)                   # (N, P1)
+        v2 = geo.visible_from(sc, grid, t2.reshape(-1, 2)).reshape(len(grid), len(t1), n2)
         v2 = v2.mean(axis=2)                                            # (G, P1)
         reach = float(self.param('reply_reach')) * vo * dt + 1e-6
-        best = _reach_max(actions.ends, grid, v2, reach)                # (N, P1)
+        best = geo.reach_max(actions.ends, grid, v2, reach)             # (N, P1)
         val = vis1 * best
         guarded = val.mean(axis=1) + float(self.param('w_min')) * val.min(axis=1)
         dist = self.geodesic_to(actions, tuple(c))
@@ -233,11 +179,10 @@ class ReachGuard(VisibilityChase):
         grid = observer.xy + self._lattice
         grid = grid[geo.segments_free(sc, sc.observer.radius, grid, grid)]
         grid = np.vstack([grid, actions.ends])
-        obs = geo.obstacle_set(sc.workspace)
-        seen_e = _visible(sc, obs, actions.ends, particles).mean(axis=1)
-        seen_g = _visible(sc, obs, grid, particles).mean(axis=1)
+        seen_e = geo.visible_from(sc, actions.ends, particles).mean(axis=1)
+        seen_g = geo.visible_from(sc, grid, particles).mean(axis=1)
         reach = float(self.param('reply_reach')) * sc.observer.max_speed * actions.duration_s
-        return seen_e + _reach_max(actions.ends, grid, seen_g[:, None], reach)[:, 0]
+        return seen_e + geo.reach_max(actions.ends, grid, seen_g[:, None], reach)[:, 0]
 
     def decide(self, observer: ObserverState, belief: TargetBelief, time_s: float) -> Decision:
         """Track with the two-stage look-ahead; when lost search with ballistic particles."""

@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from tracker_planner.strategies import geometry as geo
+from tracker_planner import geometry as geo
 from tracker_planner.strategies.base import (ActionSet, Decision, ObserverState, register,
                                              Strategy, TargetBelief)
 from tracker_planner.strategies.escape import escape_distances, occlusion_gaps

@@ -27,7 +27,7 @@ import functools
 import math
 
 import numpy as np
-from tracker_planner.strategies import geometry as geo
+from tracker_planner import geometry as geo
 from tracker_planner.strategies.base import (ActionSet, ObserverState, register, Strategy,
                                              TargetBelief)
 from tracker_planner.strategies.cartesian import CartesianModel, predict_points
@@ -72,13 +72,7 @@ def integration_error_bound(h_m: float, boundary_length_m: float, n_pieces: int)
 
 def free_for_target(scenario, pts: np.ndarray) -> np.ndarray:
     """Return bool (M,): a target disc centred at each point is free (its C-space)."""
-    obs = geo.obstacle_set(scenario.workspace)
-    rt = scenario.target.radius
-    ok = geo.in_workspace(obs, pts, rt) & ~geo.inside_obstacle(obs, pts)
-    if rt > 0 and len(obs.a):
-        d = geo.point_segment_distance(pts[:, None], obs.a[None], obs.b[None]).min(axis=1)
-        ok &= d >= rt
-    return ok
+    return geo.points_free(scenario, scenario.target.radius, pts)
 
 
 def visible_probability(scenario, viewpoints: np.ndarray, pts: np.ndarray,

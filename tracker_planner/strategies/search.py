@@ -17,7 +17,7 @@ from typing import Optional
 
 import numpy as np
 from tracker_planner.scenario import Scenario
-from tracker_planner.strategies import geometry as geo
+from tracker_planner import geometry as geo
 
 
 class ParticleSearch:

@@ -16,9 +16,9 @@ import os
 from typing import Optional
 
 import numpy as np
+from tracker_planner.geometry import visible_mask
 from tracker_planner.scenario import Scenario, scenario_from_text
 from tracker_planner.trial.bag import iter_raw, jazzy_typestore
-from tracker_planner.visibility import visible_mask
 
 #: custom_data keys the recorder writes into metadata.yaml (run_trial fills them).
 SCENARIO_KEY = 'tracker_planner.scenario_yaml'

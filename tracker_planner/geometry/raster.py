@@ -1,6 +1,10 @@
 """
 Fast scan conversion of polygon rings onto a node grid (Sec. 3, step 2).
 
+Used by the offline DP for its stage visibility and swept-motion masks; the
+winding numbers run in the C kernel (``kernels.require('c')``) when it is
+built, in numpy otherwise (the same arithmetic).
+
 A node (cell centre) is classified by the winding number of the rings
 around it, accumulated column by column: each edge adds its direction sign
 (+1 left-to-right, -1 right-to-left) to every node above it, so one
@@ -17,8 +21,8 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 from shapely.geometry.base import BaseGeometry
-from tracker_planner.offline.kernel import _ckernel
-from tracker_planner.visibility import Grid
+from tracker_planner.geometry import kernels
+from tracker_planner.geometry.grid import Grid
 
 
 def winding_numbers(rings: Iterable[np.ndarray], grid: Grid,
@@ -49,11 +53,12 @@ def _winding_edges(u: np.ndarray, v: np.ndarray, grid: Grid,
                    ambiguous: Optional[np.ndarray]) -> np.ndarray:
     """Return the winding numbers of the edges u -> v (see :func:`winding_numbers`)."""
     ny, nx, h = grid.ny, grid.nx, grid.resolution
-    if _ckernel is not None:
+    ckernel = kernels.require('c')
+    if ckernel is not None:
         # the same arithmetic in C (one pass over the edges' columns, one cumulative sum)
         out = np.empty((ny, nx), dtype=np.int32)
         amb = None if ambiguous is None else np.zeros((ny, nx), dtype=np.uint8)
-        _ckernel.winding(np.ascontiguousarray(u[:, 0]), np.ascontiguousarray(u[:, 1]),
+        ckernel.winding(np.ascontiguousarray(u[:, 0]), np.ascontiguousarray(u[:, 1]),
                          np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1]),
                          float(h), ny, nx, out, amb)
         if amb is not None:

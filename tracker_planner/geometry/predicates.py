@@ -1,0 +1,357 @@
+"""
+The segment and point predicates (the rule is in the package docstring), batched.
+
+Each predicate runs the compiled kernel (``kernels.get('geometry')``) when it is
+loaded and its numpy twin here otherwise; the private ``_name(k, ...)`` forms take
+the kernel module (or None for the twin) explicitly, for the parity tests.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+from tracker_planner.geometry import kernels
+from tracker_planner.geometry.obstacles import (check_radius, Edges, obstacles, SceneLike,
+                                                workspace_of)
+
+#: Rows x edges per numpy block (bounds the temporaries).
+_CHUNK_ELEMS = 1 << 20
+
+
+def _k():
+    return kernels.get('geometry')
+
+
+def as_points(points) -> np.ndarray:
+    """Return ``points`` as a float array of shape (..., 2); ValueError otherwise."""
+    arr = np.asarray(points, dtype=float)
+    if arr.shape[-1:] != (2,):
+        raise ValueError(f'points must have shape (..., 2), got {arr.shape}')
+    return arr
+
+
+# ------------------------------------------------------------------ numpy twins
+
+def _pseg(px, py, ax, ay, bx, by):
+    """Return the distance from points p to segments a-b, broadcast (twin of ``_numba.pseg``)."""
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    pos = L2 > 0
+    t = np.where(pos, ((px - ax) * dx + (py - ay) * dy) / np.where(pos, L2, 1.0), 0.0)
+    t = np.minimum(np.maximum(t, 0.0), 1.0)
+    cx, cy = ax + t * dx - px, ay + t * dy - py
+    return np.sqrt(cx * cx + cy * cy)
+
+
+def _inside_np(edges: Edges, m: np.ndarray) -> np.ndarray:
+    """Twin of ``_numba.inside_points``: strictly inside, farther than tol from every edge."""
+    out = np.zeros(len(m), dtype=bool)
+    if edges.count == 0 or len(m) == 0:
+        return out
+    ux, uy, vx, vy = edges.u[:, 0], edges.u[:, 1], edges.v[:, 0], edges.v[:, 1]
+    ex, ey = vx - ux, vy - uy
+    e2 = ex * ex + ey * ey
+    tol = edges.tol
+    step = max(1, _CHUNK_ELEMS // edges.count)
+    for s in range(0, len(m), step):
+        mx, my = m[s:s + step, 0:1], m[s:s + step, 1:2]
+        # even-odd crossing number over all rings (the union's components have
+        # disjoint interiors, so global parity is per-component parity)
+        straddle = (uy > my) != (vy > my)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            x_cross = ux + (my - uy) * ex / ey
+        odd = np.count_nonzero(straddle & (mx < x_cross), axis=1) % 2 == 1
+        t = np.clip(((mx - ux) * ex + (my - uy) * ey) / e2, 0.0, 1.0)
+        d2 = (ux + t * ex - mx) ** 2 + (uy + t * ey - my) ** 2
+        near = (d2 <= tol * tol).any(axis=1)
+        out[s:s + step] = odd & ~near
+    return out
+
+
+def _blocked_np(edges: Edges, a: np.ndarray, b: np.ndarray, r: float = 0.0) -> np.ndarray:
+    """Twin of ``_numba.blocked_segments``: a_i-b_i meets the interior, or is nearer than r."""
+    n = len(a)
+    out = np.zeros(n, dtype=bool)
+    if edges.count == 0 or n == 0:
+        return out
+    step = max(1, _CHUNK_ELEMS // edges.count)
+    for s in range(0, n, step):
+        out[s:s + step] = _blocked_block(edges, a[s:s + step], b[s:s + step], r)
+    return out
+
+
+def _blocked_block(edges: Edges, a: np.ndarray, b: np.ndarray, r: float) -> np.ndarray:
+    tol = edges.tol
+    ux, uy = edges.u[None, :, 0], edges.u[None, :, 1]
+    vx, vy = edges.v[None, :, 0], edges.v[None, :, 1]
+    ax, ay = a[:, 0:1], a[:, 1:2]
+    bx, by = b[:, 0:1], b[:, 1:2]
+    dx, dy = bx - ax, by - ay
+    len_d = np.sqrt(dx * dx + dy * dy)
+    degenerate = len_d[:, 0] <= tol
+    len_d = np.where(len_d > tol, len_d, 1.0)
+    ex, ey = vx - ux, vy - uy
+    len_e = np.hypot(ex, ey)
+    # orientations, as signed distances x length (cross products)
+    o1 = dx * (uy - ay) - dy * (ux - ax)      # u_j relative to line ab
+    o2 = dx * (vy - ay) - dy * (vx - ax)      # v_j relative to line ab
+    o3 = ex * (ay - uy) - ey * (ax - ux)      # a relative to edge j
+    o4 = ex * (by - uy) - ey * (bx - ux)      # b relative to edge j
+    t_ab = tol * len_d
+    t_e = tol * len_e
+    s1 = np.sign(o1) * (np.abs(o1) > t_ab)
+    s2 = np.sign(o2) * (np.abs(o2) > t_ab)
+    s3 = np.sign(o3) * (np.abs(o3) > t_e)
+    s4 = np.sign(o4) * (np.abs(o4) > t_e)
+    proper = ((s1 * s2) < 0) & ((s3 * s4) < 0)
+    blocked = proper.any(axis=1)
+    if r > 0:
+        d = np.minimum(np.minimum(_pseg(ax, ay, ux, uy, vx, vy), _pseg(bx, by, ux, uy, vx, vy)),
+                       np.minimum(_pseg(ux, uy, ax, ay, bx, by), _pseg(vx, vy, ax, ay, bx, by)))
+        blocked |= (d < r - tol).any(axis=1)
+    # vertices u_j (every vertex starts one edge) touching the open segment
+    t_u = ((ux - ax) * dx + (uy - ay) * dy) / (len_d * len_d)
+    t_tol = tol / len_d
+    contact = (s1 == 0) & (t_u > t_tol) & (t_u < 1.0 - t_tol) & ~degenerate[:, None]
+    has_contact = contact.any(axis=1)
+
+    todo = ~blocked & ~has_contact
+    if todo.any():
+        mid = 0.5 * (a[todo] + b[todo])
+        blocked[todo] = _inside_np(edges, mid)
+    todo = np.flatnonzero(~blocked & has_contact)
+    if len(todo):
+        ts = np.where(contact[todo], t_u[todo], np.nan)
+        ts = np.concatenate([np.zeros((len(todo), 1)), ts,
+                             np.ones((len(todo), 1))], axis=1)
+        ts.sort(axis=1)                              # NaNs go last
+        lo, hi = ts[:, :-1], ts[:, 1:]
+        ok = ~np.isnan(hi) & (hi - lo > 0.0)
+        rows, cols = np.nonzero(ok)
+        tm = 0.5 * (lo[rows, cols] + hi[rows, cols])
+        aa, bb = a[todo[rows]], b[todo[rows]]
+        pts = aa + tm[:, None] * (bb - aa)
+        inside = _inside_np(edges, pts)
+        hit = np.zeros(len(todo), dtype=bool)
+        np.logical_or.at(hit, rows, inside)
+        blocked[todo] = hit
+    return blocked
+
+
+def _blocked(k, edges: Edges, a: np.ndarray, b: np.ndarray, r: float = 0.0,
+             todo: Optional[np.ndarray] = None) -> np.ndarray:
+    """Return the blocked flags of a_i-b_i (N, 2) for the rows ``todo`` (bool, default all)."""
+    n = len(a)
+    todo = np.ones(n, dtype=bool) if todo is None else todo
+    out = np.zeros(n, dtype=bool)
+    if edges.count == 0 or not todo.any():
+        return out
+    if k is None:
+        idx = np.flatnonzero(todo)
+        out[idx] = _blocked_np(edges, a[idx], b[idx], r)
+        return out
+    out[:] = todo
+    k.blocked_segments(np.ascontiguousarray(a, dtype=float), np.ascontiguousarray(b, dtype=float),
+                       float(r), *edges.blocker, out)
+    return out
+
+
+# ------------------------------------------------------------------ public predicates
+
+def in_workspace(scene: SceneLike, points, margin: float = 0.0) -> np.ndarray:
+    """
+    Return True where points (..., 2) lie in the closed workspace shrunk by ``margin``.
+
+    With ``margin`` > 0 the test allows the tolerance (a point ``margin - tol``
+    from a wall is inside).
+    """
+    ws = workspace_of(scene)
+    p = as_points(points)
+    tol = obstacles(ws).tol if margin > 0 else 0.0
+    lo, hi_x, hi_y = margin - tol, ws.width - margin + tol, ws.height - margin + tol
+    x, y = p[..., 0], p[..., 1]
+    return (x >= lo) & (x <= hi_x) & (y >= lo) & (y <= hi_y)
+
+
+def inside_obstacle(scene: SceneLike, points) -> np.ndarray:
+    """Return True where a point (..., 2) lies strictly inside the obstacles (beyond tol)."""
+    return _inside_obstacle(_k(), scene, points)
+
+
+def _inside_obstacle(k, scene: SceneLike, points) -> np.ndarray:
+    edges = obstacles(scene).edges
+    p = as_points(points)
+    shape = p.shape[:-1]
+    flat = np.ascontiguousarray(p.reshape(-1, 2))
+    if k is None or edges.count == 0:
+        return _inside_np(edges, flat).reshape(shape)
+    out = np.zeros(len(flat), dtype=np.bool_)
+    k.inside_points(flat, *edges.blocker, out)
+    return out.reshape(shape)
+
+
+def _range_ok(dist: np.ndarray, min_range: float, max_range: float,
+              distance_band: Optional[tuple[float, float]]) -> np.ndarray:
+    ok = (dist >= min_range) & (dist <= max_range)
+    if distance_band is not None:
+        ok &= (dist >= distance_band[0]) & (dist <= distance_band[1])
+    return ok
+
+
+def segments_visible(scene: SceneLike, a, b, min_range: float = 0.0,
+                     max_range: float = math.inf,
+                     distance_band: Optional[tuple[float, float]] = None) -> np.ndarray:
+    """
+    Return, for each pair (a_i, b_i), whether a_i sees b_i.
+
+    ``a`` and ``b`` have shape (..., 2) (broadcast together); the result has
+    the broadcast shape without the last axis.  True iff both points lie in
+    the closed workspace, the segment meets no obstacle interior (grazing is
+    visible) and ``min_range <= |ab| <= max_range`` (and within
+    ``distance_band`` when given).
+
+    Examples
+    --------
+    >>> from tracker_planner.scenario import Workspace
+    >>> ws = Workspace(10, 10, (((4, 4), (6, 4), (6, 6), (4, 6)),))
+    >>> segments_visible(ws, [[1, 5], [1, 4]], [[9, 5], [9, 4]]).tolist()
+    [False, True]
+
+    """
+    return _segments_visible(_k(), scene, a, b, min_range, max_range, distance_band)
+
+
+def _segments_visible(k, scene, a, b, min_range=0.0, max_range=math.inf,
+                      distance_band=None) -> np.ndarray:
+    ws = workspace_of(scene)
+    a, b = np.broadcast_arrays(as_points(a), as_points(b))
+    shape = a.shape[:-1]
+    a, b = a.reshape(-1, 2), b.reshape(-1, 2)
+    dist = np.hypot(b[:, 0] - a[:, 0], b[:, 1] - a[:, 1])
+    ok = in_workspace(ws, a) & in_workspace(ws, b)
+    ok &= _range_ok(dist, min_range, max_range, distance_band)
+    ok &= ~_blocked(k, obstacles(ws).edges, a, b, 0.0, ok)
+    return ok.reshape(shape)
+
+
+def visible_mask(scene: SceneLike, p, points, min_range: float = 0.0,
+                 max_range: float = math.inf,
+                 distance_band: Optional[tuple[float, float]] = None) -> np.ndarray:
+    """
+    Return which of ``points`` (shape (..., 2)) the observer at p sees.
+
+    The result is a bool array of shape ``points.shape[:-1]``.  See
+    :func:`segments_visible` for the rule.
+    """
+    p = as_points(p).reshape(2)
+    return segments_visible(scene, p, as_points(points), min_range, max_range, distance_band)
+
+
+def is_visible(scene: SceneLike, p, q, min_range: float = 0.0, max_range: float = math.inf,
+               distance_band: Optional[tuple[float, float]] = None) -> bool:
+    """Return whether the observer at p sees q (the scalar form of :func:`visible_mask`)."""
+    return bool(segments_visible(scene, as_points(p).reshape(2), as_points(q).reshape(2),
+                                 min_range, max_range, distance_band))
+
+
+def visible_from(scenario, viewpoints, pts) -> np.ndarray:
+    """
+    Return bool (N, P): point j is seen from viewpoint i, within the scenario's sensor ranges.
+
+    The sensor is taken as omnidirectional (the turret keeps the camera on the
+    target, Sec. 4.2); the rule is :func:`segments_visible`'s.
+    """
+    return _visible_from(_k(), scenario, viewpoints, pts)
+
+
+def _visible_from(k, scenario, viewpoints, pts) -> np.ndarray:
+    views = np.ascontiguousarray(as_points(viewpoints).reshape(-1, 2))
+    p = np.ascontiguousarray(as_points(pts).reshape(-1, 2))
+    sensor = scenario.sensor
+    if k is None:
+        return _segments_visible(None, scenario, views[:, None, :], p[None, :, :],
+                                 sensor.min_range, sensor.max_range)
+    obs = obstacles(scenario)
+    out = np.empty((len(views), len(p)), dtype=np.bool_)
+    k.visible_pairs(views, p, float(sensor.min_range), float(sensor.max_range), obs.width,
+                    obs.height, *obs.blocker, out)
+    return out
+
+
+def segments_free(scene: SceneLike, radius: float, a, b) -> np.ndarray:
+    """
+    Return, for each pair (a_i, b_i), whether a disc of ``radius`` can move straight a_i -> b_i.
+
+    Shapes as in :func:`segments_visible`.  True iff both ends lie in the
+    workspace shrunk by ``radius`` and the disc swept along the segment meets no
+    obstacle interior: the segment is not blocked and no obstacle edge is nearer
+    than ``radius`` (touching is free; both within the tolerance).  Radius 0 is
+    the sight rule without ranges.
+    """
+    return _segments_free(_k(), scene, radius, a, b)
+
+
+def _segments_free(k, scene: SceneLike, radius: float, a, b) -> np.ndarray:
+    ws = workspace_of(scene)
+    r = check_radius(radius)
+    a, b = np.broadcast_arrays(as_points(a), as_points(b))
+    shape = a.shape[:-1]
+    a, b = a.reshape(-1, 2), b.reshape(-1, 2)
+    ok = in_workspace(ws, a, r) & in_workspace(ws, b, r)
+    ok &= ~_blocked(k, obstacles(ws).edges, a, b, r, ok)
+    return ok.reshape(shape)
+
+
+def point_segment_distance(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return the distance from points to segments a-b (all broadcast over leading axes)."""
+    return _pseg(pts[..., 0], pts[..., 1], a[..., 0], a[..., 1], b[..., 0], b[..., 1])
+
+
+def clearance(scene: SceneLike, points) -> np.ndarray:
+    """Return the distance from each (N, 2) point to the nearest obstacle edge or wall."""
+    obs = obstacles(scene)
+    pts = as_points(points).reshape(-1, 2)
+    walls = np.minimum(np.minimum(pts[:, 0], obs.width - pts[:, 0]),
+                       np.minimum(pts[:, 1], obs.height - pts[:, 1]))
+    e = obs.edges
+    if e.count == 0:
+        return walls
+    d = point_segment_distance(pts[:, None], e.u[None], e.v[None]).min(axis=1)
+    return np.minimum(walls, d)
+
+
+def points_free(scene: SceneLike, radius: float, points) -> np.ndarray:
+    """Return True where a disc of ``radius`` centred on the point is free (a zero-length move)."""
+    p = as_points(points)
+    return segments_free(scene, radius, p, p)
+
+
+def reach_max(ends: np.ndarray, grid: np.ndarray, value: np.ndarray, reach: float) -> np.ndarray:
+    """Return (N, P): the largest ``value[g]`` (or 0) over the points grid_g within ``reach``."""
+    return _reach_max(_k(), ends, grid, value, reach)
+
+
+def _reach_max(k, ends, grid, value, reach) -> np.ndarray:
+    ends = np.ascontiguousarray(ends, dtype=float)
+    grid = np.ascontiguousarray(grid, dtype=float)
+    value = np.ascontiguousarray(value, dtype=float)
+    if k is None:
+        near = np.hypot(*(ends[:, None, :] - grid[None]).transpose(2, 0, 1)) <= reach
+        return np.maximum(np.where(near[:, :, None], value[None], 0.0).max(axis=1, initial=0.0),
+                          0.0)
+    out = np.empty((len(ends), value.shape[1]))
+    k.reach_max(ends, grid, value, float(reach), out)
+    return out
+
+
+def unit(angle_rad) -> np.ndarray:
+    """Return unit vectors (..., 2) for the angles."""
+    angle_rad = np.asarray(angle_rad, dtype=float)
+    return np.stack([np.cos(angle_rad), np.sin(angle_rad)], axis=-1)
+
+
+def wrap(angle_rad):
+    """Wrap angles to [-pi, pi)."""
+    return (np.asarray(angle_rad) + math.pi) % (2 * math.pi) - math.pi

@@ -12,8 +12,8 @@ otherwise it keeps the last belief (last seen position and velocity, marked unse
 Ground-truth visibility (the sight line meets no obstacle interior, sensor ranges
 hold: ``geometry.is_visible``, the planner's and the bag metric's predicate) is
 sampled every control period.  The physics substep is 25 ms (World default 10 ms)
-to keep a full suite within minutes.  Decision times are measured by the caller's ``clock`` (``time.perf_counter`` in the
-evaluate command), so the core stays clock-free.
+to keep a full suite within minutes.  Decision times are measured by the caller's
+``clock`` (``time.perf_counter`` in the evaluate command), so the core stays clock-free.
 """
 
 from __future__ import annotations

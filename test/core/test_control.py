@@ -1,17 +1,14 @@
 """The control law: limits, stale goals, reverse, keep-clear (numpy = numba), turret pointing."""
 
 import math
-import os
-from pathlib import Path
-import subprocess
-import sys
 
 import numpy as np
 import pytest
+from tracker_planner import geometry as geo
 from tracker_planner.control import ControlConfig, DriveState, follow_goal, turret_rate
+from tracker_planner.geometry import kernels
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario, scenario_from_dict
-from tracker_planner.strategies import geometry as geo
 
 CFG = ControlConfig(max_speed_mps=0.6, max_accel_mps2=0.8, max_turn_rate_radps=1.6,
                     radius_m=0.25)
@@ -66,7 +63,7 @@ def test_keeps_clear_of_an_obstacle_between_it_and_the_goal():
         'observer': {'start': [2.0, 5.0], 'radius': 0.25, 'max_speed': 0.6},
         'target': {'start': [8.0, 5.0], 'max_speed': 0.6, 'motion': {'type': 'random'}}})
     x, y, th, v = 2.0, 5.0, 0.0, 0.0
-    obs = geo.obstacle_set(sc.workspace)
+    obs = geo.obstacles(sc)
     for _ in range(300):
         v, w = follow_goal(CFG, DriveState(x, y, th, v), (8.0, 5.0), 0.0, 0.05, sc)
         th += w * 0.05
@@ -98,15 +95,14 @@ def test_turret_rate_cancels_the_steering_rate():
 @pytest.mark.parametrize('name', ['default', 'fig2', 'fig3a'])
 def test_commands_equal_with_the_numpy_and_the_numba_keep_clear(name, monkeypatch):
     """A controller commands with numpy until numba loads (issue 8): the same commands."""
-    kern = geo.load_kernels()
-    if kern is None:
-        pytest.skip('numba unavailable or TRACKER_PLANNER_NO_NUMBA set')
+    if kernels.require('geometry') is None:
+        pytest.skip(f'numba kernels off: {kernels.missing_reason("geometry")}')
     sc = load_scenario(resolve_scenario(name))
     cfg = ControlConfig.for_scenario(sc)
     rng = np.random.default_rng(7)
     w, h = sc.workspace.width, sc.workspace.height
     cases = []
-    obs = geo.obstacle_set(sc.workspace)
+    obs = geo.obstacles(sc)
     for i in range(400):
         if i % 2 and len(obs.a):  # next to an obstacle edge (blocked and in-band cases)
             j = rng.integers(len(obs.a))
@@ -120,35 +116,9 @@ def test_commands_equal_with_the_numpy_and_the_numba_keep_clear(name, monkeypatc
     def run():
         return [follow_goal(cfg, s, g, 0.1, 0.1, sc) for s, g in cases]
     with_numba = run()
-    monkeypatch.setattr(geo, '_KERNELS', None)
-    monkeypatch.setattr(geo, '_DEFERRED', True)
-    assert geo.kernels() is None
-    with_numpy = run()
+    with kernels.twins_only('geometry'):
+        assert kernels.get('geometry') is None
+        with_numpy = run()
     assert with_numpy == with_numba  # bit for bit
     open_room = [follow_goal(cfg, s, g, 0.1, 0.1) for s, g in cases]
     assert sum(a != b for a, b in zip(open_room, with_numpy)) >= 10  # keep-clear acted
-
-
-def test_deferred_controller_commands_before_numba_is_loaded():
-    """A fresh process: defer, command (numpy), then the kernels arrive in the background."""
-    code = '\n'.join([
-        'import sys',
-        'from tracker_planner import control',
-        'from tracker_planner.resources import resolve_scenario',
-        'from tracker_planner.scenario import load_scenario',
-        'from tracker_planner.strategies import geometry',
-        'control.defer_kernels()',
-        "sc = load_scenario(resolve_scenario('default'))",
-        'cfg = control.ControlConfig.for_scenario(sc)',
-        'x, y = sc.observer.start',
-        'cmd = control.follow_goal(cfg, control.DriveState(x, y, 0.0, 0.3), (x + 1, y), '
-        '0.0, 0.1, sc)',
-        "print('numba' in sys.modules, geometry.kernels(), cmd[0] > 0)",
-        'control.load_kernels_in_background().join()',
-        'print(geometry.kernels() is not None)',
-    ])
-    env = {k: v for k, v in os.environ.items() if k != geo.NO_NUMBA_ENV}
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         timeout=120, cwd=str(Path(__file__).resolve().parents[2]), env=env)
-    assert out.returncode == 0, out.stderr
-    assert out.stdout.split('\n')[:2] == ['False None True', 'True']

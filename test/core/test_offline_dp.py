@@ -4,16 +4,17 @@ import itertools
 import json
 import math
 
+from compiled import require_c_kernel
 import numpy as np
 import pytest
 import shapely
 from shapely.geometry import LineString, Point, Polygon
 from tracker_planner.commands import plan_offline as cli
+from tracker_planner.geometry import free_mask, Grid, kernels, segments_free, visible_mask
+from tracker_planner.geometry.raster import oriented_rings, swept_mask, winding_numbers
 from tracker_planner.offline import kernel, OfflineConfig, plan_offline, trajectory_loss
 from tracker_planner.offline.dp import build_actions, stage_visibility
-from tracker_planner.offline.raster import oriented_rings, swept_mask, winding_numbers
 from tracker_planner.scenario import scenario_from_dict
-from tracker_planner.visibility import free_mask, Grid, segments_free, visible_mask
 import yaml
 
 
@@ -126,22 +127,6 @@ def test_winding_fill_matches_shapely(seed):
     assert np.array_equal(got, expect)
 
 
-@pytest.mark.skipif(not kernel.have_compiled(), reason='compiled kernel not built')
-def test_compiled_winding_equals_numpy(monkeypatch):
-    from tracker_planner.offline import raster
-    rng = np.random.default_rng(11)
-    grid = Grid(10.0, 8.0, 0.25)
-    # random rings, some far beyond the grid, some through node centres exactly
-    rings = [rng.uniform(-3, 13, size=(rng.integers(3, 9), 2)) for _ in range(20)]
-    rings.append(np.array([[0.125, 0.125], [5.125, 0.125], [5.125, 4.125]]))
-    rings.append(np.array([[-100.0, -50.0], [200.0, 3.0], [4.0, 300.0]]))
-    got = winding_numbers(rings, grid)
-    monkeypatch.setattr(raster, '_ckernel', None)
-    want = winding_numbers(rings, grid)
-    assert got.dtype == want.dtype and np.array_equal(got, want)
-    assert np.abs(want).max() > 1
-
-
 @pytest.mark.parametrize('seed', range(3))
 def test_swept_masks_equal_exact_segment_checks(seed):
     rng = np.random.default_rng(10 + seed)
@@ -205,12 +190,11 @@ def test_numba_kernel_equals_numpy_baseline(dtype):
     assert np.allclose(q[np.isfinite(q)], a[np.isfinite(a)], rtol=1e-5)
 
 
-@pytest.mark.skipif(not kernel.have_compiled(), reason='compiled kernel not built')
 @pytest.mark.parametrize('dtype,vector_bytes,policy_type', [
     (np.float32, 64, np.uint8), (np.float32, 32, np.uint16), (np.float32, 16, np.uint8),
     (np.float64, 64, np.uint8), (np.float64, 32, np.uint8), (np.float64, 16, np.uint16)])
 def test_compiled_kernel_equals_numba_and_numpy(dtype, vector_bytes, policy_type):
-    from tracker_planner.offline import _ckernel
+    _ckernel = require_c_kernel()
     rng = np.random.default_rng(4)
     ny, nx = 31, 43           # not a whole number of vector chunks, an odd row count
     values = rng.uniform(0, 50, size=(ny, nx))
@@ -254,18 +238,17 @@ def test_missing_compiled_kernel_falls_back_with_one_notice(monkeypatch):
     cfg = OfflineConfig(resolution=0.5)
     ref = plan_offline(sc, cfg)
     assert ref.kernel_used == ('c' if kernel.have_compiled() else 'numba')
-    monkeypatch.setattr(kernel, '_ckernel', None)
-    monkeypatch.setattr(kernel, 'C_MISSING_REASON', 'test')
     notes = []
-    got = plan_offline(sc, cfg, progress=notes.append)
+    with kernels.twins_only('c'):
+        got = plan_offline(sc, cfg, progress=notes.append)
+        with pytest.raises(RuntimeError):
+            kernel.CompiledKernel(kernel.make_stencil(np.zeros((1, 2)), 1.0), np.zeros(1),
+                                  (2, 2), np.float32)
     assert got.kernel_used == 'numba'
     assert [n for n in notes if 'compiled DP kernel not built' in n] == [
-        'compiled DP kernel not built (test); using numba']
+        'compiled DP kernel not built (hidden (twins_only)); using numba']
     assert got.loss == ref.loss and got.lost_stages == ref.lost_stages
     assert np.allclose(got.observer_path, ref.observer_path)
-    with pytest.raises(RuntimeError):
-        kernel.CompiledKernel(kernel.make_stencil(np.zeros((1, 2)), 1.0), np.zeros(1),
-                              (2, 2), np.float32)
 
 
 def test_interpolation_touching_inf_is_inf():

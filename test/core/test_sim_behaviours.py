@@ -4,13 +4,13 @@ import math
 
 import numpy as np
 import pytest
-from sim_world import geometry
 from sim_world.behaviours import make_behaviour
 from sim_world.world import World
+from tracker_planner import geometry
+from tracker_planner.geometry import visible_mask
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import (EvasiveMotion, load_scenario, RandomMotion, TeleopMotion,
                                       WaypointMotion)
-from tracker_planner.visibility import visible_mask
 
 
 @pytest.fixture(scope='module')
@@ -33,10 +33,7 @@ def _run(scen, motion, duration_s, seed=0, observer_cmd=(0.0, 0.0)):
 
 
 def _clearance(scen, xy):
-    wa, wb = geometry.rect_edges(scen.workspace.width, scen.workspace.height)
-    oa, ob = geometry.polygon_edges(scen.obstacles)
-    return geometry.point_segment_distance(xy, np.concatenate([oa, wa]),
-                                           np.concatenate([ob, wb]))
+    return geometry.clearance(scen, xy)
 
 
 def test_waypoints_follow_the_offline_schedule(scen):

@@ -4,9 +4,9 @@ import math
 
 import numpy as np
 import pytest
-from sim_world import geometry
 from sim_world.driver import DriveLimiter, DriveLimits
 from sim_world.world import World, WorldConfig
+from tracker_planner import geometry
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario, scenario_from_dict
 
@@ -32,8 +32,8 @@ def open_room(max_accel=0.5, max_turn_rate=1.0, max_speed=0.6):
 def _clearance(world, robot):
     s = world.state(robot)
     p = np.array([[s.x_m, s.y_m]])
-    d = geometry.point_segment_distance(p, world.edges_a, world.edges_b)[0]
-    inside = geometry.points_in_polygons(p, world.scenario.obstacles)[0]
+    d = geometry.clearance(world.scenario, p)[0]
+    inside = geometry.inside_obstacle(world.scenario, p)[0]
     return -d if inside else d
 
 

@@ -4,8 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from tracker_planner import geometry as geo
 from tracker_planner.scenario import scenario_from_dict
-from tracker_planner.strategies import geometry as geo
 from tracker_planner.strategies import make_strategy, ObserverState, TargetBelief
 from tracker_planner.strategies.escape import (escape_distances, geodesic_escape_distance,
                                                occlusion_gaps)
@@ -41,8 +41,7 @@ def test_observer_steps_around_the_corner(name):
     belief = TargetBelief((5.5, 3.0), (0.0, -0.2), stamp_s=0.0, visible=False)
     strategy = make_strategy(name, sc)
     d = strategy.decide(obs, belief, 0.0)
-    assert geo.sight_blocked(geo.obstacle_set(sc.workspace), np.array([4.0, 4.6]),
-                             np.array([5.5, 3.0]))
+    assert not geo.is_visible(sc, (4.0, 4.6), (5.5, 3.0))
     seen = geo.visible_from(sc, np.array([d.goal]), np.array([[5.5, 3.0]]))[0, 0]
     assert seen, (name, d.goal)
     assert d.goal[0] > 4.5
@@ -101,7 +100,7 @@ def test_geodesic_distance_is_never_shorter_than_euclidean():
     rng = np.random.default_rng(3)
     sc = _scenario([SLAB, [(6.5, 5.0), (8.0, 5.0), (8.0, 8.5), (6.5, 8.5)]], max_range=6.0)
     q = rng.uniform(0.5, 9.5, (40, 2))
-    q = q[~geo.inside_obstacle(geo.obstacle_set(sc.workspace), q)]
+    q = q[~geo.inside_obstacle(sc, q)]
     t = np.array([5.5, 2.5])
     eu = escape_distances(sc, q, t[None]).nearest_m()[:, 0]
     gd = geodesic_escape_distance(sc, q, t, resolution_m=0.1)
@@ -167,10 +166,9 @@ def test_reach_guard_only_commands_moves_the_controller_drives():
     box = [(2.0, 5.26), (8.0, 5.26), (8.0, 7.0), (2.0, 7.0)]
     sc = _scenario([box], max_range=6.0, vmax=0.2)
     from tracker_planner.strategies.base import candidate_actions
-    from tracker_planner.strategies import geometry as geo
 
     def _clearance(scenario, pts):
-        return geo.clearance(geo.obstacle_set(scenario.workspace), pts)
+        return geo.clearance(scenario, pts)
     o = ObserverState((5.0, 4.9))
     base = candidate_actions(sc, o)
     assert np.any(_clearance(sc, base.ends) < 0.27)
@@ -211,7 +209,7 @@ def test_suite_maps_are_seeded_connected_and_start_in_view(style, opts):
     # every corridor is open); the two robots start in view of each other.
     from scipy import ndimage
     from tracker_planner import mapgen
-    from tracker_planner.visibility import free_mask, Grid
+    from tracker_planner.geometry import free_mask, Grid
     sc = mapgen.generate(style, 5001, **opts)
     assert sc.obstacles == mapgen.generate(style, 5001, **opts).obstacles
     assert sc.obstacles != mapgen.generate(style, 5002, **opts).obstacles

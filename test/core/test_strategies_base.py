@@ -1,6 +1,4 @@
-"""Tests of the strategy interface, registry, candidate actions and batched geometry."""
-
-import math
+"""Tests of the strategy interface, registry and candidate actions."""
 
 import numpy as np
 import pytest
@@ -8,7 +6,6 @@ from tracker_planner.errors import InputError
 from tracker_planner.scenario import scenario_from_dict
 from tracker_planner.strategies import (candidate_actions, make_strategy, ObserverState,
                                         strategy_names, TargetBelief)
-from tracker_planner.strategies import geometry
 
 
 def _scenario(obstacles=(), **extra):
@@ -48,21 +45,3 @@ def test_belief_prediction_and_covariance_growth():
     p = b.predicted(3.0)
     assert p.position == pytest.approx((2.0, 2.0))
     assert p.position_cov[0, 0] == pytest.approx(0.1 + 4 * 0.2)
-
-
-def test_sight_blocked_grazing_is_visible():
-    sq = [(4.0, 4.0), (6.0, 4.0), (6.0, 6.0), (4.0, 6.0)]
-    obs = geometry.obstacle_set(_scenario([sq]).workspace)
-    assert geometry.sight_blocked(obs, np.array([3.0, 5.0]), np.array([7.0, 5.0]))
-    assert not geometry.sight_blocked(obs, np.array([3.0, 4.0]), np.array([7.0, 4.0]))
-    assert not geometry.sight_blocked(obs, np.array([3.0, 3.0]), np.array([7.0, 3.0]))
-    assert geometry.inside_obstacle(obs, np.array([[5.0, 5.0], [1.0, 1.0]])).tolist() == [
-        True, False]
-
-
-def test_ray_exit_hits_wall_and_obstacle():
-    sq = [(4.0, 4.0), (6.0, 4.0), (6.0, 6.0), (4.0, 6.0)]
-    obs = geometry.obstacle_set(_scenario([sq]).workspace)
-    d = geometry.ray_exit(obs, np.array([[1.0, 5.0], [1.0, 1.0]]),
-                          geometry.unit(np.array([0.0, math.pi / 2])), np.inf)
-    assert d == pytest.approx([3.0, 9.0])

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 from shapely.geometry import Point
-from tracker_planner import visibility
+from tracker_planner import geometry
 from tracker_planner.scenario import scenario_from_dict
 from tracker_planner.strategies.cartesian import (CartesianModel, gaussian_moments,
                                                   lattice_distribution, predict_points)
@@ -44,7 +44,7 @@ def _pieces(geom):
 def test_probability_error_within_the_stated_bound(seed):
     sc = _scenario()
     rng = np.random.default_rng(seed)
-    free = visibility.grown_obstacles(sc, 0.0)
+    free = geometry.grown_obstacles(sc, 0.0)
     while True:
         c = rng.uniform(2.0, 8.0, 2)
         q = rng.uniform(0.5, 9.5, 2)
@@ -56,7 +56,7 @@ def test_probability_error_within_the_stated_bound(seed):
     p_hat = visible_probability(sc, q[None], c + off, w)[0]
     disk = Point(c).buffer(r, quad_segs=256)
     f_set = disk.difference(free)
-    s_set = f_set.intersection(visibility.visibility_polygon(sc, tuple(q)))
+    s_set = f_set.intersection(geometry.visibility_polygon(sc, tuple(q)))
     p_true = s_set.area / f_set.area
     rim = disk.exterior.buffer(1e-7)
     h = r / n

@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 from tracker_planner.errors import InputError
+from tracker_planner.geometry import visible_mask
 from tracker_planner.offline import OfflineConfig, plan_offline
 from tracker_planner.scenario import load_scenario
 from tracker_planner.strategies import make_strategy, ObserverState, TargetBelief
 from tracker_planner.strategies.offline import load_plan_file
-from tracker_planner.visibility import visible_mask
 
 # A block in the middle of an 8 m x 4 m room; the target drives around three of its sides
 # (top, right, bottom).  No standing position sees all three, so an observer that keeps

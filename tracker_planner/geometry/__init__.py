@@ -53,8 +53,8 @@ the core needs only numpy and shapely.
 
 from tracker_planner.geometry.grid import free_mask, Grid, rasterize
 from tracker_planner.geometry.obstacles import (BUFFER_QUAD_SEGS, EPS_REL, free_space,
-                                                grown_obstacles, obstacle_union, obstacles,
-                                                Obstacles, polygon_edges, rect_edges, SceneLike)
+                                                grown_obstacles, obstacle_union, Obstacles,
+                                                obstacles, polygon_edges, rect_edges, SceneLike)
 from tracker_planner.geometry.polygon import visibility_polygon
 from tracker_planner.geometry.predicates import (clearance, in_workspace, inside_obstacle,
                                                  is_visible, point_segment_distance,

@@ -239,8 +239,8 @@ def _blocked_into(a, b, r, u, v, tol, x0, y0, cw, ch, gx, gy, start, items, stat
                     fx, fy = (mx - x0) * sfx, (my - y0) * sfy
                     if fx >= 0.0 and fy >= 0.0 and fx < sx and fy < sy:
                         st = status[int(fy), int(fx)]
-                        if st == 1 or (st < 0 and _inside_slow(mx, my, u, v, tol, x0, y0, cw,
-                                                                ch, gx, gy, start, items)):
+                        if st == 1 or (st < 0 and _inside_slow(mx, my, u, v, tol, x0, y0,
+                                                               cw, ch, gx, gy, start, items)):
                             hit = True
                             break
                 prev = nxt

@@ -312,7 +312,7 @@ def visibility_polygon(scenario_or_workspace: SceneLike, point, min_range: float
         raise ValueError(f'point must be finite, got {p.tolist()}')
     rings = free_space_edges(ws)
     if not in_workspace(ws, p) or not shapely.dwithin(free_space(ws), shapely.Point(p),
-                                                       rings.tol):
+                                                      rings.tol):
         return Polygon()     # outside, inside an obstacle, or on a wall-side obstacle edge
     region = _sweep(rings, p)
     if region.is_empty:

@@ -59,8 +59,8 @@ def _winding_edges(u: np.ndarray, v: np.ndarray, grid: Grid,
         out = np.empty((ny, nx), dtype=np.int32)
         amb = None if ambiguous is None else np.zeros((ny, nx), dtype=np.uint8)
         ckernel.winding(np.ascontiguousarray(u[:, 0]), np.ascontiguousarray(u[:, 1]),
-                         np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1]),
-                         float(h), ny, nx, out, amb)
+                        np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1]),
+                        float(h), ny, nx, out, amb)
         if amb is not None:
             ambiguous |= amb.view(bool)
         return out

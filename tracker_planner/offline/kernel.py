@@ -147,10 +147,10 @@ def backup_numba(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
         blocked = blocked_lists(allowed, stencil)
     out = np.empty_like(next_cost)
     padded = pad_edge(next_cost, stencil.pad)
-    _numba()._backup_rows(padded, stencil.pad, stencil.fy, stencil.fx, stencil.w.astype(dtype),
-                 stencil.kind, np.asarray(cost, dtype=dtype), blocked.row_ptr, blocked.cols,
-                 stage_cost.astype(dtype, copy=False), out, policy,
-                 np.iinfo(policy.dtype).max)
+    _numba()._backup_rows(padded, stencil.pad, stencil.fy, stencil.fx,
+                          stencil.w.astype(dtype), stencil.kind, np.asarray(cost, dtype=dtype),
+                          blocked.row_ptr, blocked.cols, stage_cost.astype(dtype, copy=False),
+                          out, policy, np.iinfo(policy.dtype).max)
     return out
 
 
@@ -165,10 +165,11 @@ def evaluate_policy(next_cost: np.ndarray, stencil: Stencil, cost: np.ndarray,
     dtype = next_cost.dtype
     out = np.empty_like(next_cost)
     padded = pad_edge(next_cost, stencil.pad)
-    _numba()._evaluate_rows(padded, stencil.pad, stencil.fy, stencil.fx, stencil.w.astype(dtype),
-                   stencil.kind, np.asarray(cost, dtype=dtype), policy,
-                   stage_cost.astype(dtype, copy=False), out,
-                   np.iinfo(policy.dtype).max)
+    _numba()._evaluate_rows(padded, stencil.pad, stencil.fy, stencil.fx,
+                            stencil.w.astype(dtype), stencil.kind,
+                            np.asarray(cost, dtype=dtype), policy,
+                            stage_cost.astype(dtype, copy=False), out,
+                            np.iinfo(policy.dtype).max)
     return out
 
 
@@ -315,8 +316,8 @@ class CompiledKernel:
             raise ValueError('count: int32 of the grid shape, with packed, needed')
         out = np.empty_like(next_cost)
         self._c.backup(next_cost, self.ny, self.nx, self.pad, self.fy, self.fx, self.w,
-                        self.kind, self.cost, self.bits, self.any_bits, stage_cost, out, policy,
-                        self.scratch, self.dtype.itemsize, policy.dtype.itemsize, packed, count)
+                       self.kind, self.cost, self.bits, self.any_bits, stage_cost, out, policy,
+                       self.scratch, self.dtype.itemsize, policy.dtype.itemsize, packed, count)
         return out
 
     def evaluate(self, next_cost: np.ndarray, policy: np.ndarray, stage_cost: np.ndarray,
@@ -343,9 +344,9 @@ class CompiledKernel:
         r0, r1, c0, c1 = window if window is not None else (0, self.ny, 0, self.nx)
         out = np.empty_like(next_cost)
         self._c.evaluate(next_cost, self.ny, self.nx, self.pad, self.fy, self.fx, self.w,
-                          self.kind, self.cost, np.ascontiguousarray(policy), stage_cost,
-                          packed, out, self.scratch, self.dtype.itemsize,
-                          policy.dtype.itemsize, r0, r1, c0, c1)
+                         self.kind, self.cost, np.ascontiguousarray(policy), stage_cost,
+                         packed, out, self.scratch, self.dtype.itemsize,
+                         policy.dtype.itemsize, r0, r1, c0, c1)
         return out
 
 
@@ -363,7 +364,7 @@ def stage_cost_packed(packed: np.ndarray, nx: int, unseen: np.ndarray,
                 count.dtype == np.int32 and count.flags.c_contiguous)):
         out = np.empty_like(unseen)
         ckernel.stage_cost(np.ascontiguousarray(packed), unseen.shape[0], nx, unseen, out,
-                            count, unseen.dtype.itemsize)
+                           count, unseen.dtype.itemsize)
         return out
     vis = np.unpackbits(packed, axis=1, count=nx).view(bool)
     if count is not None:

@@ -141,7 +141,7 @@ class _Optimal(Strategy):
             lead = vmax * dt / dist
             ahead = (start[0] + lead * dx, start[1] + lead * dy)
             if geometry.segments_free(self.scenario, self.scenario.observer.radius,
-                                        np.array([start]), np.array([ahead]))[0]:
+                                      np.array([start]), np.array([ahead]))[0]:
                 goal, path = ahead, (start, node, ahead)
         speed = min(math.dist(start, goal) / dt, vmax) if dist > 1e-9 else 0.0
         action = Action(heading_rad=math.atan2(dy, dx) if dist > 1e-9 else observer.yaw_rad,

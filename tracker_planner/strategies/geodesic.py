@@ -8,8 +8,9 @@ nearest the source and returns distances in metres, +inf where unreachable.
 Dijkstra is scipy's (the ``csgraph`` kernel of ``geometry.kernels``); while the
 kernels are deferred (a restarted planner: the scipy import costs ~0.4 s of CPU
 before its first goal) a pure-Python heap Dijkstra on the same CSR graph stands
-in until the loader has brought csgraph in, e.g. in the background. Both give the same distances, bit for bit: a node's
-distance is the minimum of ``d[u] + w`` over its settled neighbours either way.
+in until the loader has brought csgraph in, e.g. in the background.  Both give the
+same distances, bit for bit: a node's distance is the minimum of ``d[u] + w`` over
+its settled neighbours either way.
 Distances overestimate the true geodesic by at most ~8% (8-connectivity) plus one
 cell; ``lookup`` reads the field at arbitrary points (nearest free node).
 """

@@ -16,8 +16,8 @@ import math
 from typing import Optional
 
 import numpy as np
-from tracker_planner.scenario import Scenario
 from tracker_planner import geometry as geo
+from tracker_planner.scenario import Scenario
 
 
 class ParticleSearch:

@@ -21,6 +21,7 @@ COMMANDS = {
     'run_trial': 'tracker_planner.commands.run_trial:main',
     'trial_report': 'tracker_planner.commands.trial_report:main',
     'render_scenario': 'tracker_planner.commands.render_scenario:main',
+    'start_clock': 'tracker_planner.commands.start_clock:main',
 }
 
 
@@ -34,7 +35,7 @@ def _data_tree(src):
     return sorted(entries.items())
 
 
-# The offline DP's compiled kernel (issue 3).  Optional: without a C compiler the build
+# The offline DP's compiled kernel.  Optional: without a C compiler the build
 # goes on and the planner falls back to its numba/numpy kernels with a one-line notice.
 # -ffp-contract=off keeps the DP's backup and its policy replay equal bit for bit.
 EXTENSIONS = [

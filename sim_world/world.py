@@ -1,7 +1,7 @@
 """
 The simulated world: a pymunk space with static obstacles and a Nomad 200 pair.
 
-Model (issue 4; the paper's Sec. 5 experiments used two Nomad 200 robots):
+Model (the paper's Sec. 5 experiments used two Nomad 200 robots):
 
 - Walls (the workspace border) and obstacle polygons are static pymunk segments.
   Landmark posts are visual only: they do not block motion.
@@ -49,6 +49,7 @@ from sim_world.camera import Camera, CameraConfig, CameraFrame
 from tracker_planner import geometry
 from tracker_planner.pose import Pose2D, Twist2D, wrap_angle
 from tracker_planner.scenario import RobotSpec, Scenario
+from tracker_planner.settings import setting
 
 ROBOTS = ('observer', 'target')
 
@@ -82,19 +83,24 @@ class WorldConfig:
     (the scenario has no braking key): a robot always brakes at least as hard as
     it accelerates. The 4 m/s^2 default (0.4 g, below the ~6 m/s^2 at which a
     0.25 m radius base with its centre of mass ~0.4 m high would tip) lets the
-    driver's watchdog stop a robot from the 0.6 m/s top speed in 0.15 s (issue 8).
+    driver's watchdog stop a robot from the 0.6 m/s top speed in 0.15 s.
     """
 
-    substep_s: float = 0.02
-    odom_dist_noise_per_sqrt_m: float = 0.01
-    odom_yaw_noise_per_sqrt_m: float = 0.01
-    odom_dist_scale_error: float = 0.0
-    odom_yaw_drift_radps: float = 0.0
-    default_max_accel_mps2: float = 1.0
-    default_max_decel_mps2: float = 4.0
-    default_max_turn_rate_radps: float = 2.0
-    solver_iterations: int = 10
-    collision_slop_m: float = 0.001
+    substep_s: float = setting(0.02, 'Longest physics substep (s).')
+    odom_dist_noise_per_sqrt_m: float = setting(
+        0.01, 'Odometry distance noise: std (m) after 1 m travelled.')
+    odom_yaw_noise_per_sqrt_m: float = setting(
+        0.01, 'Odometry yaw noise: std (rad) after 1 m travelled.')
+    odom_dist_scale_error: float = setting(0.0, 'Systematic odometry distance scale error.')
+    odom_yaw_drift_radps: float = setting(0.0, 'Systematic odometry yaw drift (rad/s).')
+    default_max_accel_mps2: float = setting(
+        1.0, 'Acceleration limit of a robot whose scenario gives none (m/s^2).')
+    default_max_decel_mps2: float = setting(
+        4.0, 'Least braking deceleration of every robot (m/s^2).')
+    default_max_turn_rate_radps: float = setting(
+        2.0, 'Steering rate limit of a robot whose scenario gives none (rad/s).')
+    solver_iterations: int = setting(10, 'pymunk solver iterations per substep.')
+    collision_slop_m: float = setting(0.001, 'pymunk collision slop (m).')
     camera: CameraConfig = CameraConfig()
 
 

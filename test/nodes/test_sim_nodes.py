@@ -3,6 +3,7 @@
 import math
 import time
 
+from conftest import spin_until
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import pytest
@@ -35,15 +36,6 @@ class Probe:
         for topic, (kind, qos) in topics.items():
             self.node.create_subscription(kind, topic,
                                           lambda m, t=topic: self.msgs[t].append(m), qos)
-
-
-def spin_until(executor, condition, timeout_s=TIMEOUT_S):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.02)
-        if condition():
-            return True
-    return False
 
 
 @pytest.fixture
@@ -167,7 +159,7 @@ def test_driver_watchdog_stops_the_sim_robot_at_top_speed_within_half_a_second(
     pub = talker.create_publisher(Twist, '/observer/cmd_vel', COMMAND_QOS)
     for n in (sim, driver, talker):
         executor.add_node(n)
-    assert driver.limiter.limits.timeout_s == pytest.approx(0.2)
+    assert driver.driver.mux.source('controller').timeout_s == pytest.approx(0.2)
     top = sim.world.limits('observer')[0]
     cmd = Twist()
     cmd.linear.x = top
@@ -186,7 +178,8 @@ def test_driver_watchdog_stops_the_sim_robot_at_top_speed_within_half_a_second(
     print(f'\nwatchdog stop (sim_node + driver_node): {delay_s:.3f} sim s after the last '
           f'command at {top:g} m/s')
     assert delay_s <= 0.5
-    assert driver.limiter.speed_mps == 0.0 and driver.limiter.steer_rate_radps == 0.0
+    limiter = driver.driver.limiter
+    assert limiter.speed_mps == 0.0 and limiter.steer_rate_radps == 0.0
 
 
 @pytest.fixture
@@ -199,21 +192,31 @@ def teleop_scenario(tmp_path, repo_root):
     return str(path)
 
 
-def test_target_node_teleop_passes_through(ros_context, executor, teleop_scenario):
+def test_target_teleop_drives_the_target_driver_directly(
+        ros_context, executor, teleop_scenario):
+    # With motion teleop, target_node publishes nothing: the target's driver takes the
+    # person's /target/teleop/cmd_vel as its teleop source.
     node = TargetNode(context=ros_context,
                       parameter_overrides=[_param('scenario', teleop_scenario)])
-    probe = Probe(ros_context, {'/target/cmd_vel': (Twist, COMMAND_QOS)})
+    driver = DriverNode(context=ros_context, namespace='/target', parameter_overrides=[
+        _param('scenario', teleop_scenario), _param('control_period_s', 0.02)])
+    probe = Probe(ros_context, {'/target/cmd_vel': (Twist, COMMAND_QOS),
+                                '/target/drive/cmd_vel': (Twist, COMMAND_QOS)})
     talker = Node('person', context=ros_context)
     pub = talker.create_publisher(Twist, '/target/teleop/cmd_vel', COMMAND_QOS)
-    for n in (node, probe.node, talker):
+    for n in (node, driver, probe.node, talker):
         executor.add_node(n)
     assert spin_until(executor, lambda: pub.get_subscription_count() > 0)
     cmd = Twist()
-    cmd.linear.x, cmd.angular.z = 0.3, 0.2
-    pub.publish(cmd)
-    assert spin_until(executor, lambda: probe.msgs['/target/cmd_vel'])
-    out = probe.msgs['/target/cmd_vel'][-1]
-    assert (out.linear.x, out.angular.z) == pytest.approx((0.3, 0.2))
+    cmd.linear.x, cmd.angular.z = 0.1, 0.2
+    out = probe.msgs['/target/drive/cmd_vel']
+
+    def following():
+        pub.publish(cmd)
+        return out and out[-1].linear.x == pytest.approx(0.1)
+    assert spin_until(executor, following)
+    assert out[-1].angular.z == pytest.approx(0.2) and driver.active == 'teleop'
+    assert probe.msgs['/target/cmd_vel'] == []
 
 
 def test_target_node_drives_the_target_through_the_driver(ros_context, executor):

@@ -4,7 +4,7 @@ Compiled (numba) twins of the geometry predicates, the ray caster and the escape
 Loaded only through :mod:`tracker_planner.geometry.kernels` (importing numba and
 loading the cached machine code costs ~1.2 s of CPU).  Every function here makes
 exactly the decisions of its numpy twin (``predicates``, ``raycast``,
-``strategies.escape``), with the same formulas in the same order, so the two
+``strategies.max_escape_time``), with the same formulas in the same order, so the two
 agree bit for bit (checked by the parity test).  Compiled on first use and
 cached on disk (``__pycache__``).
 
@@ -395,7 +395,7 @@ def cast(origins, dirs, cap, seg_a, seg_b, centres, radii, out_s, out_hit):
 @numba.njit(cache=True, nogil=True)
 def gaps(q, vert, prev, nxt, seg_a, seg_b, rmin, rmax, u, v, tol, x0, y0, cw, ch, gx, gy,
          start, items, status, u_out, length, delta, valid):
-    """Fill the occlusion gaps of each viewpoint (see ``strategies.escape.occlusion_gaps``)."""
+    """Fill the occlusion gaps of each viewpoint (see ``max_escape_time.occlusion_gaps``)."""
     ts = np.empty(items.shape[0] + 1)
     cand = np.arange(u.shape[0])
     centres = np.zeros((0, 2))

@@ -50,9 +50,8 @@ from std_msgs.msg import Bool as RosBool
 from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner.errors import InputError
 from tracker_planner.geometry import kernels
-from tracker_planner.nodes.common import COMMAND_QOS, declare, spin_node, warn_throttled
-from tracker_planner.resources import resolve_scenario
-from tracker_planner.scenario import load_scenario
+from tracker_planner.nodes.common import (COMMAND_QOS, declare, declare_scenario, decode, now_s,
+                                          spin_node, warn_throttled)
 from tracker_planner.strategies import make_strategy, ObserverState, TargetBelief
 from tracker_planner.strategies.base import strategy_defaults
 
@@ -121,8 +120,6 @@ class PlannerNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('planner_node', **node_kwargs)
-        scenario = str(declare(self, 'scenario', 'default',
-                               'Scenario file path or name under config/scenarios/.'))
         self.strategy_name = str(declare(self, 'strategy', 'reach_guard',
                                          'Strategy name (tracker_planner.strategies registry).'))
         n_headings = int(declare(self, 'n_headings', 16, 'Candidate headings M.'))
@@ -131,8 +128,9 @@ class PlannerNode(Node):
                                 'Action duration (s); 0 = the scenario stage period.'))
         vt = float(declare(self, 'target_speed_mps', 0.0,
                            'Target speed bound ||v_t|| (m/s); 0 = the scenario target max.'))
-        period = float(declare(self, 'planning_period_s', 0.0,
-                               'Least time between decisions (s); 0 = the stage period.'))
+        period = float(declare(self, 'planning_period_s', 0.05,
+                               'Least time between decisions (s); each new camera image '
+                               'triggers one; 0 = the scenario stage period.'))
         fallback = float(declare(self, 'fallback_period_s', 0.0,
                                  'Decide on this timer when no fresh estimate came for as long '
                                  '(s); 0 = the scenario stage period.'))
@@ -154,7 +152,7 @@ class PlannerNode(Node):
         # Publishers and subscriptions first: DDS discovery (matching the tracker's,
         # localizer's and controller's endpoints) then overlaps the strategy's imports and
         # warm-up below, and the inputs that arrive meanwhile wait in the queues, so a
-        # restarted planner decides on its first spin (issue 8: resume within 2 s).
+        # restarted planner decides on its first spin (it must resume within 2 s).
         self.pub_goal = self.create_publisher(RosPoseStamped, '/planner/goal', COMMAND_QOS)
         self.pub_plan = self.create_publisher(RosPath, '/planner/plan', COMMAND_QOS)
         self.pub_score = self.create_publisher(RosFloat64, '/planner/score', COMMAND_QOS)
@@ -163,7 +161,7 @@ class PlannerNode(Node):
         self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose', self.on_pose,
                                  COMMAND_QOS)
         self.create_subscription(RosBool, '/target/detected', self.on_detected, COMMAND_QOS)
-        self.scenario = load_scenario(resolve_scenario(scenario))
+        self.scenario = declare_scenario(self, 'the map and robots planned for')
         params = {'n_headings': n_headings, 'n_speeds': n_speeds}
         if horizon > 0:
             params['horizon_s'] = horizon
@@ -171,7 +169,7 @@ class PlannerNode(Node):
             params['target_speed_mps'] = vt
         # Decide with the numpy geometry and the pure-Python Dijkstra until numba's kernels
         # and scipy are loaded in the background (~1.6 s CPU a restarted planner must not
-        # wait for; issue 8): see _load_kernels.
+        # wait for): see _load_kernels.
         kernels.defer()
         self._first_goal = threading.Event()
         try:
@@ -206,12 +204,12 @@ class PlannerNode(Node):
     def _publish_startup(self) -> None:
         loaded = ('numba' if kernels.loaded('geometry') else 'numpy') + ' + ' + \
             ('scipy' if kernels.loaded('csgraph') else 'python dijkstra')
-        self.pub_diag.publish(startup_status_to_ros(self.now_s(), self._ready, loaded))
+        self.pub_diag.publish(startup_status_to_ros(now_s(self), self._ready, loaded))
 
     def _load_kernels(self) -> None:
         # Their import holds the GIL for ~1 s, so a decision meanwhile waits: at start-up
         # (preload_kernels; run_trial starts the clock once this planner says 'ready'), or
-        # after the first goal (a restarted planner, whose inputs are flowing; issue 8).
+        # after the first goal (a restarted planner, whose inputs are flowing).
         when = 'at start-up'
         if not self.preload:
             self._first_goal.wait()
@@ -229,33 +227,17 @@ class PlannerNode(Node):
         self.strategy.decide(ObserverState(obs), TargetBelief(sc.target.start or obs), 0.0)
         self.strategy.reset()
 
-    def now_s(self) -> float:
-        """Return the node clock (sim time under use_sim_time) in seconds."""
-        return self.get_clock().now().nanoseconds * 1e-9
-
-    def _frame_ok(self, topic: str, frame_id: str) -> bool:
-        if frame_id != self.frame_id:
-            warn_throttled(self, f'{topic}: dropped: frame_id {frame_id!r} != {self.frame_id}')
-            return False
-        return True
-
     def on_estimate(self, msg: RosOdometry) -> None:
         """Keep the latest valid target estimate."""
-        if not self._frame_ok('/target/estimate', msg.header.frame_id):
-            return
-        try:
-            self.belief = belief_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/target/estimate: dropped: {exc}')
+        belief = decode(self, '/target/estimate', msg, belief_from_ros, self.frame_id)
+        if belief is not None:
+            self.belief = belief
 
     def on_pose(self, msg: RosPoseWithCovarianceStamped) -> None:
         """Keep the latest valid observer pose."""
-        if not self._frame_ok('/observer/pose', msg.header.frame_id):
-            return
-        try:
-            self.observer = observer_from_ros(msg)
-        except ValueError as exc:
-            warn_throttled(self, f'/observer/pose: dropped: {exc}')
+        observer = decode(self, '/observer/pose', msg, observer_from_ros, self.frame_id)
+        if observer is not None:
+            self.observer = observer
 
     def on_detected(self, msg: RosBool) -> None:
         """Note whether the target is seen, and decide: a new image was just processed."""
@@ -265,14 +247,14 @@ class PlannerNode(Node):
         # The tracker publishes /target/detected once per image, right after that image's
         # /target/estimate (its timer predictions in between carry no /target/detected):
         # event-driven, one decision per image, at most one per planning period.
-        now = self.now_s()
+        now = now_s(self)
         self.image_rx_s = now
         if now - self.decided_s >= self.period_s - 1e-6:
             self.decide(now)
 
     def on_timer(self) -> None:
         """Decide when no fresh estimate triggered a decision for a fallback period."""
-        now = self.now_s()
+        now = now_s(self)
         if min(now - self.decided_s, now - self.image_rx_s) >= self.fallback_s - 1e-6:
             self.decide(now)
 

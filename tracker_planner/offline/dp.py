@@ -7,7 +7,7 @@ The four steps of Sec. 3.1:
    times the stages k = 1..K+1;
 2. per stage, the nodes from which the target (at its known position) is
    visible: the target's visibility polygon (the complement of the shadows
-   the obstacle edges cast, the same region as issue 2's
+   the obstacle edges cast, the same region as
    ``visibility_polygon``) is scan-converted onto the grid,
    then the sensor ranges and the distance band are applied exactly per node;
 3. the backward recursion of eq. (3) from stage K+1 down to 1, with L*_{k+1}
@@ -43,6 +43,7 @@ from typing import Callable, Optional
 
 import numpy as np
 import shapely
+from tracker_planner.actions import ActionSet
 from tracker_planner.errors import InputError
 from tracker_planner.geometry import (free_mask, Grid, grown_obstacles, kernels,
                                       obstacle_union, segments_free, segments_visible)
@@ -96,20 +97,6 @@ class OfflineConfig:
                              f'got {self.kernel!r}')
         if self.precision not in ('float32', 'float64'):
             raise InputError(f'precision: must be float32 or float64, got {self.precision!r}')
-
-
-@dataclass(frozen=True)
-class ActionSet:
-    """Displacements (A, 2) per stage and their motion costs (A,); action 0 is stay."""
-
-    name: str
-    displacements: np.ndarray
-    costs: np.ndarray
-
-    @property
-    def count(self) -> int:
-        """Return the number of actions A."""
-        return len(self.costs)
 
 
 @dataclass(frozen=True)
@@ -180,7 +167,10 @@ def build_actions(scenario: Scenario, config: OfflineConfig) -> ActionSet:
         costs = length
     else:
         costs = (length > 0).astype(float)
-    return ActionSet(config.actions, disp, costs)
+    dt = scenario.stage_period
+    headings = np.arctan2(disp[:, 1], disp[:, 0])
+    speeds = length / dt if dt > 0 else np.zeros_like(length)
+    return ActionSet(np.zeros(2), disp, headings, speeds, dt, costs)
 
 
 # --------------------------------------------------------------------------- geometry

@@ -21,7 +21,7 @@ from tracker_planner.geometry import kernels, predicates, raycast
 from tracker_planner.geometry.raster import winding_numbers
 
 from tracker_planner.offline import kernel as dp_kernel
-from tracker_planner.strategies import escape
+from tracker_planner.strategies import max_escape_time as escape
 
 SCENES = scenarios()
 

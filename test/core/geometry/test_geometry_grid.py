@@ -2,7 +2,7 @@
 
 import math
 
-from geometry_scenes import H, observer_points, random_scene, W
+from conftest import H, observer_points, random_scene, W
 import numpy as np
 import pytest
 import shapely

@@ -6,15 +6,12 @@ imported before its first answer, and the kernels arrive in the background.
 """
 
 import os
-from pathlib import Path
 import subprocess
 import sys
 
-from compiled import compiled_kernel_expected
+from conftest import compiled_kernel_expected, REPO
 import pytest
 from tracker_planner.geometry import kernels
-
-REPO = Path(__file__).resolve().parents[3]
 
 
 def _fresh_process(code: str, **env_overrides) -> list[str]:

@@ -9,11 +9,10 @@ an empty room and a lattice scene, on random inputs and on degenerate ones
 (vertices, edge points, points a hair off an edge).  The numba rows need numba
 (they fail without it unless ``TRACKER_PLANNER_NO_NUMBA`` is set); the C rows
 need the C kernel wherever a compiler and the Python headers exist (see
-``compiled.require_c_kernel``), and are skipped only where they do not.
+``conftest.require_c_kernel``), and are skipped only where they do not.
 """
 
-from compiled import require_c_kernel
-from geometry_scenes import degenerate_segments, scenarios
+from conftest import degenerate_segments, require_c_kernel, scenarios
 import numpy as np
 import pytest
 from tracker_planner import geometry as geo

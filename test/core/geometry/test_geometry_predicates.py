@@ -5,8 +5,8 @@ See ``geometry_scenes`` for the brute force and the lattice scenes.  Each test
 runs with the compiled kernel and with its numpy twin.
 """
 
-from geometry_scenes import (brute_visible, degenerate_segments, H, lattice_queries,
-                             observer_points, random_scene, W)
+from conftest import (brute_visible, degenerate_segments, H, lattice_queries,
+                      observer_points, random_scene, W)
 import numpy as np
 import pytest
 import shapely

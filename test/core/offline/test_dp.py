@@ -4,7 +4,7 @@ import itertools
 import json
 import math
 
-from compiled import require_c_kernel
+from conftest import require_c_kernel
 import numpy as np
 import pytest
 import shapely

@@ -275,13 +275,14 @@ def visible_pairs(views, pts, rmin, rmax, w, h, u, v, tol, x0, y0, cw, ch, gx, g
     for j in range(pts.shape[0]):
         room_j[j] = _in_room(pts[j, 0], pts[j, 1], w, h)
     row = np.empty(pts.shape[0], dtype=np.bool_)
+    ok = np.empty(pts.shape[0], dtype=np.bool_)
     for i in range(views.shape[0]):
         vx, vy = views[i, 0], views[i, 1]
         room_i = _in_room(vx, vy, w, h)
         for j in range(pts.shape[0]):
             d = math.hypot(pts[j, 0] - vx, pts[j, 1] - vy)
             row[j] = room_i and room_j[j] and d >= rmin and d <= rmax
-        ok = row.copy()
+        ok[:] = row
         _blocked_into(views[i:i + 1], pts, 0.0, u, v, tol, x0, y0, cw, ch, gx, gy, start, items,
                       status, cand, ts, row)
         for j in range(pts.shape[0]):
@@ -402,6 +403,7 @@ def gaps(q, vert, prev, nxt, seg_a, seg_b, rmin, rmax, u, v, tol, x0, y0, cw, ch
     radii = np.zeros(0)
     nv = vert.shape[0]
     todo = np.empty(nv, dtype=np.bool_)
+    seen = np.empty(nv, dtype=np.bool_)
     for i in range(q.shape[0]):
         qx, qy = q[i, 0], q[i, 1]
         for k in range(nv):
@@ -432,7 +434,7 @@ def gaps(q, vert, prev, nxt, seg_a, seg_b, rmin, rmax, u, v, tol, x0, y0, cw, ch
             elif z2 and not z1:
                 tangent = nvx * ux + nvy * uy < 0
             todo[k] = tangent
-        seen = todo.copy()
+        seen[:] = todo
         _blocked_into(q[i:i + 1], vert, 0.0, u, v, tol, x0, y0, cw, ch, gx, gy, start, items,
                       status, cand, ts, seen)
         for k in range(nv):
@@ -461,6 +463,7 @@ def escape(q, t, vert, uu, length, delta, valid, width, height, rmin, rmax, rt, 
     radial = np.empty((n_t, 2))
     r_ok = np.empty(n_t, dtype=np.bool_)
     v_ok = np.empty(n_t, dtype=np.bool_)
+    blocked_r = np.empty(n_t, dtype=np.bool_)
     room_t = np.empty(n_t, dtype=np.bool_)
     for j in range(n_t):
         room_t[j] = _in_room(t[j, 0], t[j, 1], width, height)
@@ -497,7 +500,7 @@ def escape(q, t, vert, uu, length, delta, valid, width, height, rmin, rmax, rt, 
                 radial[j, 1] = ty
         _blocked_into(q[i:i + 1], t, 0.0, u, v, tol, x0, y0, cw, ch, gx, gy, start, items,
                       status, cand, ts, v_ok)
-        blocked_r = r_ok.copy()
+        blocked_r[:] = r_ok
         _blocked_into(t, radial, 0.0, u, v, tol, x0, y0, cw, ch, gx, gy, start, items, status,
                       cand, ts, blocked_r)
         for j in range(n_t):

@@ -50,6 +50,9 @@ KERNELS = {
     'csgraph': Kernel('scipy.sparse.csgraph', False),
 }
 
+#: Work (elements, e.g. segments x edges) from which :func:`get` loads a kernel.
+MIN_WORK = 20_000
+
 _LOCK = threading.RLock()
 _LOADED: dict = {}
 _MISSING: dict = {}
@@ -86,16 +89,20 @@ def loaded(name: str) -> bool:
     return name in _LOADED
 
 
-def get(name: str):
+def get(name: str, work: Optional[int] = None):
     """
     Return kernel ``name`` (a module), or None: the caller then uses the twin.
 
     None when the kernel is missing, disabled by ``TRACKER_PLANNER_NO_NUMBA``, or
     deferred and not loaded yet; otherwise loads it on first use (blocking).
+    ``work`` (e.g. segments x edges) below :data:`MIN_WORK` does not load it: a
+    small question is answered by the twin sooner than numba could be imported.
     """
     module = _LOADED.get(name)
     if module is not None:
         return module
+    if work is not None and work < MIN_WORK:
+        return None
     spec = _check(name)
     if _DEFERRED or _HIDDEN.get(name) or (spec.numba and numba_disabled()) or name in _MISSING:
         return None

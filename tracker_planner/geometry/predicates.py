@@ -2,7 +2,8 @@
 The segment and point predicates (the rule is in the package docstring), batched.
 
 Each predicate runs the compiled kernel (``kernels.get('geometry')``) when it is
-loaded and its numpy twin here otherwise; the private ``_name(k, ...)`` forms take
+loaded (or the question is big enough to load it for) and its numpy twin here
+otherwise; the private ``_name(k, ...)`` forms take
 the kernel module (or None for the twin) explicitly, for the parity tests.
 """
 
@@ -20,8 +21,12 @@ from tracker_planner.geometry.obstacles import (check_radius, Edges, obstacles, 
 _CHUNK_ELEMS = 1 << 20
 
 
-def _k():
-    return kernels.get('geometry')
+def _k(work: Optional[int] = None):
+    return kernels.get('geometry', work)
+
+
+def _edges_count(scene) -> int:
+    return obstacles(scene).edges.count
 
 
 def as_points(points) -> np.ndarray:
@@ -76,16 +81,25 @@ def _blocked_np(edges: Edges, a: np.ndarray, b: np.ndarray, r: float = 0.0) -> n
     out = np.zeros(n, dtype=bool)
     if edges.count == 0 or n == 0:
         return out
-    step = max(1, _CHUNK_ELEMS // edges.count)
+    # only edges whose box meets the segments' box (grown) can cross, touch or come near
+    # one (the inside test still counts every edge)
+    grow = max(r, 0.0) + edges.tol
+    lo = np.minimum(a.min(axis=0), b.min(axis=0)) - grow
+    hi = np.maximum(a.max(axis=0), b.max(axis=0)) + grow
+    near = np.all((np.maximum(edges.u, edges.v) >= lo) & (np.minimum(edges.u, edges.v) <= hi),
+                  axis=1)
+    u, v = edges.u[near], edges.v[near]
+    step = max(1, _CHUNK_ELEMS // max(1, len(u)))
     for s in range(0, n, step):
-        out[s:s + step] = _blocked_block(edges, a[s:s + step], b[s:s + step], r)
+        out[s:s + step] = _blocked_block(edges, u, v, a[s:s + step], b[s:s + step], r)
     return out
 
 
-def _blocked_block(edges: Edges, a: np.ndarray, b: np.ndarray, r: float) -> np.ndarray:
+def _blocked_block(edges: Edges, u: np.ndarray, v: np.ndarray, a: np.ndarray, b: np.ndarray,
+                   r: float) -> np.ndarray:
     tol = edges.tol
-    ux, uy = edges.u[None, :, 0], edges.u[None, :, 1]
-    vx, vy = edges.v[None, :, 0], edges.v[None, :, 1]
+    ux, uy = u[None, :, 0], u[None, :, 1]
+    vx, vy = v[None, :, 0], v[None, :, 1]
     ax, ay = a[:, 0:1], a[:, 1:2]
     bx, by = b[:, 0:1], b[:, 1:2]
     dx, dy = bx - ax, by - ay
@@ -177,7 +191,8 @@ def in_workspace(scene: SceneLike, points, margin: float = 0.0) -> np.ndarray:
 
 def inside_obstacle(scene: SceneLike, points) -> np.ndarray:
     """Return True where a point (..., 2) lies strictly inside the obstacles (beyond tol)."""
-    return _inside_obstacle(_k(), scene, points)
+    n = int(np.prod(np.shape(points)[:-1]))
+    return _inside_obstacle(_k(n * _edges_count(scene)), scene, points)
 
 
 def _inside_obstacle(k, scene: SceneLike, points) -> np.ndarray:
@@ -220,7 +235,9 @@ def segments_visible(scene: SceneLike, a, b, min_range: float = 0.0,
     [False, True]
 
     """
-    return _segments_visible(_k(), scene, a, b, min_range, max_range, distance_band)
+    n = max(int(np.prod(np.shape(a)[:-1])), int(np.prod(np.shape(b)[:-1])))
+    return _segments_visible(_k(n * _edges_count(scene)), scene, a, b, min_range, max_range,
+                             distance_band)
 
 
 def _segments_visible(k, scene, a, b, min_range=0.0, max_range=math.inf,
@@ -263,7 +280,8 @@ def visible_from(scenario, viewpoints, pts) -> np.ndarray:
     The sensor is taken as omnidirectional (the turret keeps the camera on the
     target, Sec. 4.2); the rule is :func:`segments_visible`'s.
     """
-    return _visible_from(_k(), scenario, viewpoints, pts)
+    n = int(np.prod(np.shape(viewpoints)[:-1])) * int(np.prod(np.shape(pts)[:-1]))
+    return _visible_from(_k(n * _edges_count(scenario)), scenario, viewpoints, pts)
 
 
 def _visible_from(k, scenario, viewpoints, pts) -> np.ndarray:
@@ -290,7 +308,8 @@ def segments_free(scene: SceneLike, radius: float, a, b) -> np.ndarray:
     than ``radius`` (touching is free; both within the tolerance).  Radius 0 is
     the sight rule without ranges.
     """
-    return _segments_free(_k(), scene, radius, a, b)
+    n = max(int(np.prod(np.shape(a)[:-1])), int(np.prod(np.shape(b)[:-1])))
+    return _segments_free(_k(n * _edges_count(scene)), scene, radius, a, b)
 
 
 def _segments_free(k, scene: SceneLike, radius: float, a, b) -> np.ndarray:
@@ -330,7 +349,7 @@ def points_free(scene: SceneLike, radius: float, points) -> np.ndarray:
 
 def reach_max(ends: np.ndarray, grid: np.ndarray, value: np.ndarray, reach: float) -> np.ndarray:
     """Return (N, P): the largest ``value[g]`` (or 0) over the points grid_g within ``reach``."""
-    return _reach_max(_k(), ends, grid, value, reach)
+    return _reach_max(_k(len(ends) * len(grid)), ends, grid, value, reach)
 
 
 def _reach_max(k, ends, grid, value, reach) -> np.ndarray:

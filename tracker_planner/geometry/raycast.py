@@ -36,7 +36,9 @@ def cast(origins, dirs, cap, seg_a: np.ndarray, seg_b: np.ndarray,
     scalar (may be +inf).  ``hit`` is j for segment j, ``len(seg_a) + c`` for
     circle c, -1 for none (then s = cap).
     """
-    return _cast(kernels.get('geometry'), origins, dirs, cap, seg_a, seg_b, centres, radii)
+    work = len(dirs) * (len(seg_a) + (0 if centres is None else len(centres)))
+    return _cast(kernels.get('geometry', work), origins, dirs, cap, seg_a, seg_b, centres,
+                 radii)
 
 
 def _cast(k, origins, dirs, cap, seg_a, seg_b, centres=None, radii=None):

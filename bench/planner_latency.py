@@ -29,6 +29,7 @@ import time
 
 import numpy as np
 from tracker_planner import geometry as geo
+from tracker_planner.geometry import kernels
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 from tracker_planner.strategies import (candidate_actions, make_strategy, ObserverState,
@@ -82,6 +83,9 @@ def main() -> None:
     args = p.parse_args()
     if args.quick:
         args.decisions, args.repeat = 30, 1
+    # the kernels the planner node preloads (preload_kernels), so small questions too
+    # take the compiled path, as in the node
+    kernels.load(('geometry', 'csgraph'))
     sc = load_scenario(resolve_scenario(args.scenario))
     pairs = _pairs(sc, args.decisions, np.random.default_rng(6))
     print(f'scenario {sc.name}, {args.decisions} decisions x {args.repeat} passes (least '

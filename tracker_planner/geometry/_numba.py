@@ -276,6 +276,10 @@ def visible_pairs(views, pts, rmin, rmax, w, h, u, v, tol, x0, y0, cw, ch, gx, g
         room_j[j] = _in_room(pts[j, 0], pts[j, 1], w, h)
     row = np.empty(pts.shape[0], dtype=np.bool_)
     ok = np.empty(pts.shape[0], dtype=np.bool_)
+    # per view, only the edges whose box meets the box of the view and all the points
+    p_lo_x, p_hi_x = pts[:, 0].min() - tol, pts[:, 0].max() + tol
+    p_lo_y, p_hi_y = pts[:, 1].min() - tol, pts[:, 1].max() + tol
+    vcand = np.empty(cand.shape[0], dtype=np.int64)
     for i in range(views.shape[0]):
         vx, vy = views[i, 0], views[i, 1]
         room_i = _in_room(vx, vy, w, h)
@@ -283,8 +287,17 @@ def visible_pairs(views, pts, rmin, rmax, w, h, u, v, tol, x0, y0, cw, ch, gx, g
             d = math.hypot(pts[j, 0] - vx, pts[j, 1] - vy)
             row[j] = room_i and room_j[j] and d >= rmin and d <= rmax
         ok[:] = row
+        lo_x, hi_x = min(p_lo_x, vx - tol), max(p_hi_x, vx + tol)
+        lo_y, hi_y = min(p_lo_y, vy - tol), max(p_hi_y, vy + tol)
+        n = 0
+        for k in range(cand.shape[0]):
+            j = cand[k]
+            if not (max(u[j, 0], v[j, 0]) < lo_x or min(u[j, 0], v[j, 0]) > hi_x
+                    or max(u[j, 1], v[j, 1]) < lo_y or min(u[j, 1], v[j, 1]) > hi_y):
+                vcand[n] = j
+                n += 1
         _blocked_into(views[i:i + 1], pts, 0.0, u, v, tol, x0, y0, cw, ch, gx, gy, start, items,
-                      status, cand, ts, row)
+                      status, vcand[:n], ts, row)
         for j in range(pts.shape[0]):
             out[i, j] = ok[j] and not row[j]
 

@@ -100,8 +100,8 @@ def free_mask(scene: SceneLike, radius: float, grid: Grid) -> np.ndarray:
     Return bool[ny, nx]: True where a disc of ``radius`` centred on the node is free.
 
     The rule of :func:`~tracker_planner.geometry.predicates.points_free` (touching
-    is free).  Shapely's distances decide the nodes clearly off the radius; the
-    predicate decides those within 1e-6 m of it.
+    is free).  Shapely's prepared tests decide the nodes clearly off the radius;
+    the predicate decides those within 1e-6 m of it.
     """
     r = check_radius(radius)
     ws = workspace_of(scene)
@@ -110,16 +110,23 @@ def free_mask(scene: SceneLike, radius: float, grid: Grid) -> np.ndarray:
     union = obstacle_union(ws)
     if union.is_empty:
         return ok.reshape(grid.shape)
-    pts = shapely.points(xy)
-    d = shapely.distance(union, pts)              # 0 inside or on the union
+    x, y = xy[:, 0], xy[:, 1]
     if r > 0:
-        clear = d > r + _BAND_M
-        unsure = ~clear & (d >= r - _BAND_M)
-    else:
-        clear = d > _BAND_M
+        pts = shapely.points(xy)
+        clear = ~shapely.dwithin(union, pts, r + _BAND_M)         # prepared: fast
         unsure = ~clear
         idx = np.flatnonzero(unsure)
-        deep = shapely.distance(union.boundary, pts[idx]) > _BAND_M
+        sure = shapely.dwithin(union, pts[idx], r - _BAND_M) if r > 2 * _BAND_M else \
+            np.zeros(len(idx), dtype=bool)
+        unsure[idx[sure]] = False                 # nearer than r: blocked
+    else:
+        inside = shapely.contains_xy(union, x, y)                 # the open interior
+        clear = ~inside
+        unsure = inside.copy()
+        idx = np.flatnonzero(inside)
+        boundary = union.boundary
+        shapely.prepare(boundary)
+        deep = ~shapely.dwithin(boundary, shapely.points(xy[idx]), _BAND_M)
         unsure[idx[deep]] = False                 # strictly inside, far from the boundary
     free = ok & clear
     idx = np.flatnonzero(ok & unsure)

@@ -55,6 +55,24 @@ def _inside_np(edges: Edges, m: np.ndarray) -> np.ndarray:
     out = np.zeros(len(m), dtype=bool)
     if edges.count == 0 or len(m) == 0:
         return out
+    # the status raster first (as the kernel): cells no edge comes near are uniform
+    x0, y0, cw, ch, gx, gy = edges.index[:6]
+    status = edges.status
+    sy, sx = status.shape
+    fx, fy = (m[:, 0] - x0) * (sx / (gx * cw)), (m[:, 1] - y0) * (sy / (gy * ch))
+    inb = (fx >= 0.0) & (fy >= 0.0) & (fx < sx) & (fy < sy)
+    code = np.full(len(m), -2, dtype=np.int8)
+    code[inb] = status[fy[inb].astype(np.int64), fx[inb].astype(np.int64)]
+    out[:] = code == 1
+    slow = np.flatnonzero(code == -1)
+    if len(slow):
+        out[slow] = _inside_full(edges, m[slow])
+    return out
+
+
+def _inside_full(edges: Edges, m: np.ndarray) -> np.ndarray:
+    """Return the even-odd test of points m against all edges (no raster), beyond tol."""
+    out = np.zeros(len(m), dtype=bool)
     ux, uy, vx, vy = edges.u[:, 0], edges.u[:, 1], edges.v[:, 0], edges.v[:, 1]
     ex, ey = vx - ux, vy - uy
     e2 = ex * ex + ey * ey
@@ -106,30 +124,36 @@ def _blocked_block(edges: Edges, u: np.ndarray, v: np.ndarray, a: np.ndarray, b:
     len_d = np.sqrt(dx * dx + dy * dy)
     degenerate = len_d[:, 0] <= tol
     len_d = np.where(len_d > tol, len_d, 1.0)
-    ex, ey = vx - ux, vy - uy
-    len_e = np.hypot(ex, ey)
-    # orientations, as signed distances x length (cross products)
-    o1 = dx * (uy - ay) - dy * (ux - ax)      # u_j relative to line ab
-    o2 = dx * (vy - ay) - dy * (vx - ax)      # v_j relative to line ab
-    o3 = ex * (ay - uy) - ey * (ax - ux)      # a relative to edge j
-    o4 = ex * (by - uy) - ey * (bx - ux)      # b relative to edge j
+    # orientations, as signed distances x length (cross products): u_j, v_j against line ab
+    o1 = dx * (uy - ay) - dy * (ux - ax)
+    o2 = dx * (vy - ay) - dy * (vx - ax)
     t_ab = tol * len_d
-    t_e = tol * len_e
     s1 = np.sign(o1) * (np.abs(o1) > t_ab)
     s2 = np.sign(o2) * (np.abs(o2) > t_ab)
-    s3 = np.sign(o3) * (np.abs(o3) > t_e)
-    s4 = np.sign(o4) * (np.abs(o4) > t_e)
-    proper = ((s1 * s2) < 0) & ((s3 * s4) < 0)
-    blocked = proper.any(axis=1)
+    blocked = np.zeros(len(a), dtype=bool)
+    # a and b against edge j, only where u_j and v_j lie on opposite sides of line ab
+    ri, ci = np.nonzero((s1 * s2) < 0)
+    if len(ri):
+        ex, ey = v[ci, 0] - u[ci, 0], v[ci, 1] - u[ci, 1]
+        t_e = tol * np.hypot(ex, ey)
+        o3 = ex * (a[ri, 1] - u[ci, 1]) - ey * (a[ri, 0] - u[ci, 0])
+        o4 = ex * (b[ri, 1] - u[ci, 1]) - ey * (b[ri, 0] - u[ci, 0])
+        s3 = np.sign(o3) * (np.abs(o3) > t_e)
+        s4 = np.sign(o4) * (np.abs(o4) > t_e)
+        blocked[ri[(s3 * s4) < 0]] = True
     if r > 0:
         d = np.minimum(np.minimum(_pseg(ax, ay, ux, uy, vx, vy), _pseg(bx, by, ux, uy, vx, vy)),
                        np.minimum(_pseg(ux, uy, ax, ay, bx, by), _pseg(vx, vy, ax, ay, bx, by)))
         blocked |= (d < r - tol).any(axis=1)
     # vertices u_j (every vertex starts one edge) touching the open segment
-    t_u = ((ux - ax) * dx + (uy - ay) * dy) / (len_d * len_d)
-    t_tol = tol / len_d
-    contact = (s1 == 0) & (t_u > t_tol) & (t_u < 1.0 - t_tol) & ~degenerate[:, None]
-    has_contact = contact.any(axis=1)
+    ri, ci = np.nonzero((s1 == 0) & ~degenerate[:, None])
+    t_u = ((u[ci, 0] - a[ri, 0]) * (b[ri, 0] - a[ri, 0])
+           + (u[ci, 1] - a[ri, 1]) * (b[ri, 1] - a[ri, 1])) / (len_d[ri, 0] * len_d[ri, 0])
+    t_tol = tol / len_d[ri, 0]
+    hit_c = (t_u > t_tol) & (t_u < 1.0 - t_tol)
+    ri, ci, t_u = ri[hit_c], ci[hit_c], t_u[hit_c]
+    has_contact = np.zeros(len(a), dtype=bool)
+    has_contact[ri] = True
 
     todo = ~blocked & ~has_contact
     if todo.any():
@@ -137,7 +161,11 @@ def _blocked_block(edges: Edges, u: np.ndarray, v: np.ndarray, a: np.ndarray, b:
         blocked[todo] = _inside_np(edges, mid)
     todo = np.flatnonzero(~blocked & has_contact)
     if len(todo):
-        ts = np.where(contact[todo], t_u[todo], np.nan)
+        slot = np.full(len(a), -1)
+        slot[todo] = np.arange(len(todo))
+        keep = slot[ri] >= 0
+        ts = np.full((len(todo), u.shape[0]), np.nan)
+        ts[slot[ri[keep]], ci[keep]] = t_u[keep]
         ts = np.concatenate([np.zeros((len(todo), 1)), ts,
                              np.ones((len(todo), 1))], axis=1)
         ts.sort(axis=1)                              # NaNs go last

@@ -19,6 +19,8 @@ from tracker_planner.geometry.obstacles import (check_radius, Edges, obstacles, 
 
 #: Rows x edges per numpy block (bounds the temporaries).
 _CHUNK_ELEMS = 1 << 20
+#: Points from which the numpy inside test builds the status raster (when not built yet).
+_RASTER_MIN = 4096
 
 
 def _k(work: Optional[int] = None):
@@ -55,6 +57,8 @@ def _inside_np(edges: Edges, m: np.ndarray) -> np.ndarray:
     out = np.zeros(len(m), dtype=bool)
     if edges.count == 0 or len(m) == 0:
         return out
+    if len(m) < _RASTER_MIN and 'status' not in edges.__dict__:
+        return _inside_full(edges, m)         # too few points to build the raster for
     # the status raster first (as the kernel): cells no edge comes near are uniform
     x0, y0, cw, ch, gx, gy = edges.index[:6]
     status = edges.status

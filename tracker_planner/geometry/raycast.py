@@ -44,8 +44,14 @@ def cast(origins, dirs, cap, seg_a: np.ndarray, seg_b: np.ndarray,
 def _cast(k, origins, dirs, cap, seg_a, seg_b, centres=None, radii=None):
     dirs = np.ascontiguousarray(dirs, dtype=float).reshape(-1, 2)
     n = len(dirs)
-    o = np.ascontiguousarray(np.broadcast_to(np.asarray(origins, dtype=float), (n, 2)))
-    cap = np.ascontiguousarray(np.broadcast_to(np.asarray(cap, dtype=float), (n,)))
+    o = np.asarray(origins, dtype=float)
+    if o.shape != (n, 2):
+        o = np.broadcast_to(o, (n, 2))
+    o = np.ascontiguousarray(o)
+    cap = np.asarray(cap, dtype=float)
+    if cap.shape != (n,):
+        cap = np.broadcast_to(cap, (n,))
+    cap = np.ascontiguousarray(cap)
     seg_a = np.ascontiguousarray(seg_a, dtype=float).reshape(-1, 2)
     seg_b = np.ascontiguousarray(seg_b, dtype=float).reshape(-1, 2)
     centres = _EMPTY if centres is None else np.ascontiguousarray(centres, dtype=float)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+import functools
 import math
 
 import numpy as np
@@ -14,6 +15,14 @@ from tracker_planner.geometry.predicates import as_points, in_workspace, points_
 
 #: Nodes whose shapely distance is this close to the radius are decided by the predicate.
 _BAND_M = 1e-6
+
+
+@functools.lru_cache(maxsize=64)
+def _shrunk(ws) -> BaseGeometry:
+    """Return the obstacles' union eroded by the band (prepared; its arcs err by ~5e-9 m)."""
+    geom = obstacle_union(ws).buffer(-_BAND_M, quad_segs=16)
+    shapely.prepare(geom)
+    return geom
 
 
 @dataclass(frozen=True)
@@ -122,12 +131,8 @@ def free_mask(scene: SceneLike, radius: float, grid: Grid) -> np.ndarray:
     else:
         inside = shapely.contains_xy(union, x, y)                 # the open interior
         clear = ~inside
-        unsure = inside.copy()
-        idx = np.flatnonzero(inside)
-        boundary = union.boundary
-        shapely.prepare(boundary)
-        deep = ~shapely.dwithin(boundary, shapely.points(xy[idx]), _BAND_M)
-        unsure[idx[deep]] = False                 # strictly inside, far from the boundary
+        # strictly inside and farther than the band from the boundary: blocked for sure
+        unsure = inside & ~shapely.contains_xy(_shrunk(ws), x, y)
     free = ok & clear
     idx = np.flatnonzero(ok & unsure)
     if len(idx):

@@ -3,7 +3,9 @@ Trial pipeline figures: make-trial wall time, pipeline latency, visibility per s
 
     .venv/bin/python -m bench.trial [--duration S] [--strategies a,b,...] [--skip-make]
                                     [--executors events,single] [--realtime on,off]
-                                    [--dds-profiles shipped,default] [--bag DIR]
+                                    [--containers on,off] [--group-nice on,off]
+                                    [--chain-slice-ms 0,0.3] [--dds-profiles shipped,default]
+                                    [--repeat N] [--bag DIR]
 
 1. Wall time of ``make trial``'s command (``run_trial --out DIR --overwrite``,
    the default scenario, strategy and duration) from a prepared .venv, once per
@@ -12,8 +14,16 @@ Trial pipeline figures: make-trial wall time, pipeline latency, visibility per s
    load average before and after; and once per ``--realtime`` value (``on``: the
    chain nodes under SCHED_RR as config/trial.yaml says, ``off``: run_trial
    --no-realtime), so both are measured in the same run, on the same machine state;
-   and once per ``--dds-profiles`` value (``shipped``: config/fastdds.xml, which
-   run_trial sets; ``default``: Fast DDS's own discovery timing).
+   and once per ``--containers`` value (``on``: run_trial --containers, the chain
+   nodes in one node_container process; ``off``: --no-containers, a process per
+   node); and once per ``--group-nice`` value (``off``: config/trial.yaml with
+   ``group_nice: false``, the niceness on the node processes only, which
+   autogroup scheduling ignores); and once per ``--chain-slice-ms`` value (the
+   EEVDF slice request of the chain nodes, trial.yaml ``chain_slice_ms``; 0:
+   the default slice); and once per ``--dds-profiles`` value (``shipped``:
+   config/fastdds.xml, which run_trial sets; ``default``: Fast DDS's own
+   discovery timing). ``--repeat N`` runs the whole set N times, interleaved (a shared,
+   noisy machine drifts: each variant then sees every state of it).
 2. Pipeline latency from that trial's bag (publish times, p50/p95) per hop:
    camera image -> the tracker's estimate stamped with it -> /target/detected
    -> the planner's /planner/goal -> the controller's /observer/cmd_vel; the
@@ -195,6 +205,27 @@ def _usage_table(summary: dict) -> list[str]:
     return out
 
 
+def _trial_config(root: str, group_nice: bool, slice_ms) -> str:
+    """Write config/trial.yaml with these settings (None: as it is) into ``root``."""
+    import yaml
+    from tracker_planner.resources import config_path
+    with open(config_path('trial.yaml'), encoding='utf-8') as stream:
+        cfg = yaml.safe_load(stream)
+    cfg['group_nice'] = bool(group_nice)
+    if slice_ms is not None:
+        cfg['chain_slice_ms'] = float(slice_ms)
+    path = os.path.join(root, f'trial_gn{int(group_nice)}_sl{slice_ms}.yaml')
+    with open(path, 'w', encoding='utf-8') as stream:
+        yaml.safe_dump(cfg, stream)
+    return path
+
+
+def _cpu_total(folder: str):
+    usage = json.load(open(os.path.join(folder, 'summary.json'))).get('trial', {}).get(
+        'run_usage', {})
+    return round(sum(r.get('cpu_s', 0.0) for r in usage.values()), 1) if usage else None
+
+
 def analyse(folder: str, label: str = '') -> None:
     """Print latency per hop, slow decisions, run-phase CPU and work per hop of a trial."""
     summary = json.load(open(os.path.join(folder, 'summary.json')))
@@ -225,6 +256,20 @@ def main() -> int:
     parser.add_argument('--realtime', default='on,off',
                         help='comma-separated on/off: make-trial runs with the chain under '
                              'SCHED_RR (on) and without (off, run_trial --no-realtime)')
+    parser.add_argument('--containers', default=None,
+                        help='comma-separated on/off: make-trial runs with the chain nodes in '
+                             'one process (on, run_trial --containers) and a process per node '
+                             '(off, --no-containers); default: config/trial.yaml containers')
+    parser.add_argument('--group-nice', default='off',
+                        help='comma-separated on/off: niceness on the session '
+                             'autogroup too (on) or on the processes only (off, as '
+                             'config/trial.yaml)')
+    parser.add_argument('--chain-slice-ms', default=None, metavar='LIST',
+                        help='comma-separated EEVDF slice requests (ms) of the chain nodes '
+                             '(trial.yaml chain_slice_ms; 0: the default slice); default: '
+                             'trial.yaml')
+    parser.add_argument('--repeat', type=int, default=1, metavar='N',
+                        help='run the make-trial variants N times, interleaved')
     parser.add_argument('--dds-profiles', default='shipped',
                         help='comma-separated: make-trial runs with config/fastdds.xml '
                              '(shipped) and with Fast DDS defaults (default)')
@@ -234,6 +279,9 @@ def main() -> int:
                         help='one make-trial run (events executor, realtime on), no '
                              'strategy table')
     args = parser.parse_args()
+    if args.containers is None:
+        from tracker_planner.trial.wiring import load_trial_config
+        args.containers = 'on' if load_trial_config().get('containers') else 'off'
     if args.quick:
         args.executors, args.realtime, args.strategies = 'events', 'on', 'none'
     if args.bag:
@@ -243,25 +291,46 @@ def main() -> int:
     print(f'# bench.trial, {time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}, '
           f'{os.cpu_count()} CPUs, load {_load()}, output {root}')
     if not args.skip_make:
-        runs = [(ex, rt, dds) for ex in args.executors.split(',')
-                for rt in args.realtime.split(',') for dds in args.dds_profiles.split(',')]
-        for ex, rt, dds in runs:
-            if rt not in ('on', 'off'):
-                print(f'--realtime: expected on or off, got {rt!r}', file=sys.stderr)
+        for flag, text in (('realtime', args.realtime), ('containers', args.containers),
+                           ('group-nice', args.group_nice)):
+            bad = [v for v in text.split(',') if v not in ('on', 'off')]
+            if bad:
+                print(f'--{flag}: expected on or off, got {bad[0]!r}', file=sys.stderr)
                 return 2
-            label = f'executor {ex}, realtime {rt}, DDS profile {dds}'
-            out = os.path.join(root, f'make_{ex}_rt{rt}_{dds}')
-            extra = () if rt == 'on' else ('--no-realtime',)
-            wall, code, err, load = _run(out, *extra, executor=ex, profile=dds)
-            if not os.path.isfile(os.path.join(out, 'summary.json')):
-                print(f'make trial ({label}) failed (exit {code}): {err.strip()[-500:]}')
-                continue
-            rt_note = [ln for ln in err.splitlines() if 'SCHED_RR' in ln or 'real-time' in ln]
-            shown = ' '.join(('run_trial --out DIR --overwrite',) + extra)
-            print(f'\nmake trial ({shown}, {label}): {wall:.1f} s wall, exit {code}, '
-                  f'load {load}'
-                  + (f'\n{rt_note[0].strip()}' if rt_note else ''))
-            analyse(out, f'make trial, {label}')
+        slices = [float(v) for v in (args.chain_slice_ms or '').split(',') if v] or [None]
+        variants = [(ex, rt, co, gn, sl, dds) for ex in args.executors.split(',')
+                    for rt in args.realtime.split(',') for co in args.containers.split(',')
+                    for gn in args.group_nice.split(',') for sl in slices
+                    for dds in args.dds_profiles.split(',')]
+        rows = []
+        for rep in range(args.repeat):
+            for ex, rt, co, gn, sl, dds in variants:
+                label = (f'executor {ex}, realtime {rt}, containers {co}, group nice {gn}'
+                         + ('' if sl is None else f', chain slice {sl:g} ms')
+                         + f', DDS profile {dds}')
+                out = os.path.join(root, f'make_{ex}_rt{rt}_co{co}_gn{gn}_sl{sl}_{dds}_{rep}')
+                extra = ((() if rt == 'on' else ('--no-realtime',))
+                         + (('--containers',) if co == 'on' else ('--no-containers',))
+                         + ('--config', _trial_config(root, gn == 'on', sl)))
+                wall, code, err, load = _run(out, *extra, executor=ex, profile=dds)
+                if not os.path.isfile(os.path.join(out, 'summary.json')):
+                    print(f'make trial ({label}) failed (exit {code}): {err.strip()[-500:]}')
+                    continue
+                rt_note = [ln for ln in err.splitlines() if 'SCHED_RR' in ln or 'real-time' in ln]
+                shown = ' '.join(('run_trial --out DIR --overwrite',) + extra)
+                print(f'\nmake trial ({shown}, {label}, run {rep + 1}): {wall:.1f} s wall, '
+                      f'exit {code}, load {load}'
+                      + (f'\n{rt_note[0].strip()}' if rt_note else ''))
+                analyse(out, f'make trial, {label}, run {rep + 1}')
+                total = _latency_parts(os.path.join(out, 'bag')).get('total_ms') or {}
+                rows.append((label, rep + 1, load, wall, total.get('p50'), total.get('p95'),
+                             _cpu_total(out)))
+        if rows:
+            print('\n| variant | run | load | make trial wall s | total p50 / p95 ms | '
+                  'CPU s, all nodes, run |')
+            print('|---|---|---|---|---|---|')
+            for label, rep, load, wall, p50, p95, cpu in rows:
+                print(f'| {label} | {rep} | {load} | {wall:.1f} | {p50} / {p95} | {cpu} |')
     from tracker_planner.strategies import strategy_names
     if args.strategies == 'none':
         return 0

@@ -208,12 +208,21 @@ class TrialProcess:
             time.sleep(0.05)
 
     def child_pids(self, name: str) -> list[int]:
-        """Return the pids of this run_trial's children running ``tracker_planner.nodes.name``."""
+        """
+        Return the pids of this run_trial's children that run node ``name``.
+
+        A node's own process, or the node_container that runs it among others
+        (config/trial.yaml ``containers``).
+        """
         from tracker_planner.trial.processes import node_pids
         return node_pids(self.proc.pid, name)
 
     def kill_node(self, name: str) -> tuple[int, int]:
-        """SIGKILL the (single) process of node ``name``; return (pid, wall time ns)."""
+        """
+        SIGKILL the (single) process of node ``name``; return (pid, wall time ns).
+
+        In a container, that kills the other nodes there too, as a crash would.
+        """
         pids = self.child_pids(name)
         assert len(pids) == 1, f'{name}: processes {pids}'
         t_ns = time.time_ns()
@@ -369,7 +378,8 @@ def trial_b(tmp_path_factory):
         watcher.executor.spin_once(timeout_sec=0.0)
         kill_sim_s = watcher.clock_s
         result['planner'] = run.kill_node(victim)
-        result['respawn_line'] = watcher.wait_line(run, rf'{victim} died .*respawning')
+        # A container names its nodes: "chain_container (..., /planner_node, ...) died".
+        result['respawn_line'] = watcher.wait_line(run, rf'{victim}\b.*died .*respawning')
         deadline = time.monotonic() + 30.0
         while not run.child_pids(victim) and time.monotonic() < deadline:
             time.sleep(0.02)
@@ -438,9 +448,9 @@ def test_controller_killed_watchdog_stops_observer(trial_a):
 
 def _ready(trial) -> tuple[float, float]:
     """Return (wall time, CPU s) when the restarted planner logged its start line."""
-    log = trial['out'] / 'logs' / 'planner_node.log'
-    try:
-        lines = [ln for ln in log.read_text(errors='replace').splitlines()
+    try:  # its own log, or its container's
+        lines = [ln for log in sorted((trial['out'] / 'logs').glob('*.log'))
+                 for ln in log.read_text(errors='replace').splitlines()
                  if 'planner_node: strategy' in ln]
         wall_s = float(re.search(r'\[(\d+\.\d+)\]', lines[-1]).group(1))
     except (OSError, IndexError, AttributeError):

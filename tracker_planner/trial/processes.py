@@ -17,8 +17,9 @@ import sys
 import time
 from typing import Callable, Optional
 
+from tracker_planner.errors import InputError
 from tracker_planner.trial.realtime import apply_in_child, RESPAWN_BOOST_S, spawn_priority
-from tracker_planner.trial.wiring import NodeSpec
+from tracker_planner.trial.wiring import CONTAINER_EXECUTABLE, ProcessSpec, split_container_args
 
 
 def _load_libc():
@@ -45,9 +46,9 @@ def die_with_parent() -> None:
 
 @dataclass
 class Child:
-    """A node process: its command, its log file and its restarts."""
+    """A node (or container) process: its command, its log file and its restarts."""
 
-    spec: NodeSpec
+    spec: ProcessSpec
     cmd: list[str]
     log_path: Path
     #: The command of a restart (spec.restart_params on top); None: cmd.
@@ -58,15 +59,18 @@ class Child:
     pids: list[int] = field(default_factory=list)
     boost_until: float = 0.0
 
-    def start(self, env: dict, realtime: bool = False) -> None:
+    def start(self, env: dict, realtime: bool = False, group_nice: bool = True,
+              slice_ns: int = 0) -> None:
         """
         Start (or restart) the process in its own session, logging to its file.
 
         ``realtime``: start it under SCHED_RR at ``spec.rt_priority`` (a
         restarted chain node; failing that, its niceness, boosted while young).
+        ``group_nice``: set the niceness on its session's autogroup too.
+        ``slice_ns``: the short EEVDF slice of a chain node (0: the default).
         """
         priority = spawn_priority(self.spec.nice, self.spec.rt_priority, self.restarts,
-                                  realtime)
+                                  realtime, group_nice, slice_ns)
         self.boost_until = time.monotonic() + RESPAWN_BOOST_S if priority.boost else 0.0
 
         def preexec() -> None:
@@ -214,8 +218,28 @@ def start_wall_s(pid: int) -> float:
     return time.time() - age_s
 
 
+def _runs_node(argv: list[bytes], name: str) -> bool:
+    """Return True when a command line runs node ``name``, alone or in a node_container."""
+    if f'tracker_planner.nodes.{name}'.encode() in argv:
+        return True
+    module = f'tracker_planner.nodes.{CONTAINER_EXECUTABLE}'.encode()
+    if module not in argv:
+        return False
+    args = [a.decode(errors='replace') for a in argv[argv.index(module) + 1:] if a]
+    try:
+        segments, _ = split_container_args(args)
+    except InputError:
+        return False
+    return any(node == name for node, _ in segments)
+
+
 def node_pids(parent_pid: int, name: str) -> list[int]:
-    """Return the pids of ``parent_pid``'s children running ``tracker_planner.nodes.<name>``."""
+    """
+    Return the pids of ``parent_pid``'s children that run node ``name``.
+
+    Its own process (``tracker_planner.nodes.<name>``), or the node_container
+    that runs it among others (config/trial.yaml ``containers``).
+    """
     out = []
     for entry in os.listdir('/proc'):
         if not entry.isdigit():
@@ -227,6 +251,6 @@ def node_pids(parent_pid: int, name: str) -> list[int]:
                 argv = stream.read().split(b'\0')
         except (OSError, ValueError, IndexError):
             continue
-        if ppid == parent_pid and f'tracker_planner.nodes.{name}'.encode() in argv:
+        if ppid == parent_pid and _runs_node(argv, name):
             out.append(int(entry))
     return out

@@ -36,8 +36,8 @@ from msg_adapters.sim import drive_command_to_ros, turret_command_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
 from rclpy.node import Node
 from std_msgs.msg import Float64 as RosFloat64
-from tracker_planner import control
 from tracker_planner.control import ControlConfig, DriveState, follow_goal
+from tracker_planner.geometry import kernels
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
 from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, declare_config,
                                           declare_scenario, decode, now_s, SENSOR_QOS, spin_node,
@@ -93,8 +93,8 @@ class ControllerNode(Node):
         # of CPU to load) are in, loaded in the background: a restarted controller
         # commands at once. The obstacle arrays are built now, not on the
         # first goal.
-        control.defer_kernels()
-        control.load_kernels_in_background()
+        kernels.defer()
+        kernels.load_in_background(('geometry',))
         sc = self.scenario
         x, y = sc.observer.start or (sc.workspace.width / 2, sc.workspace.height / 2)
         cfg = self.step.config.control

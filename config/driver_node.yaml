@@ -22,7 +22,16 @@
       teleop: {topic: teleop/cmd_vel, priority: 30, timeout_s: 0.5}
       calibration: {topic: calibration/cmd_vel, priority: 20, timeout_s: 0.5}
       controller: {topic: cmd_vel, priority: 10, timeout_s: 0.0}
-    # Watchdog: with every source silent, brake to a stop at watchdog_decel_mps2 (may
+    # Locks (twist_mux style): a std_msgs/Bool topic (latched) that, while True, blocks
+    # every source of lower priority; with nothing alive above it the watchdog brake
+    # applies at once. timeout_s > 0 is a heartbeat (silent longer or never heard =
+    # engaged); 0 = none. controller_stop is controller_node's: it engages it when its
+    # planner or localizer has died (liveliness lost), so the robot stops at
+    # watchdog_decel_mps2 instead of its 0.8 m/s^2 ramp. ([''] = no lock.)
+    locks: [controller_stop]
+    lock:
+      controller_stop: {topic: controller/stop, priority: 15, timeout_s: 0.0}
+    # Watchdog: with every source silent (or blocked by a lock), brake to a stop at watchdog_decel_mps2 (may
     # exceed max_accel; the World brakes at up to 4 m/s^2). cmd_timeout_s is the
     # controller's timeout (and the turret command's): 0.2 s = two periods of the 10 Hz
     # controller; with 4 m/s^2 a robot at 0.6 m/s stops 0.2 + 0.6 / 4 = 0.35 s

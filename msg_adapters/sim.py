@@ -27,7 +27,7 @@ from rosgraph_msgs.msg import Clock as RosClock
 from sensor_msgs.msg import Image as RosImage
 from sensor_msgs.msg import LaserScan as RosLaserScan
 from sim_world.camera import CameraFrame
-from sim_world.driver import CommandSource, SourceStatus
+from sim_world.driver import CommandLock, CommandSource, LockStatus, SourceStatus
 from sim_world.world import RobotState
 from std_msgs.msg import Float64 as RosFloat64
 from std_msgs.msg import String as RosString
@@ -36,7 +36,7 @@ from tracker_planner.pose import Pose2D, Twist2D
 __all__ = ['CameraFrameBytes', 'ClockBytes', 'OdometryBytes', 'SerializedTemplate',
            'active_source_from_ros', 'active_source_to_ros', 'camera_frame_to_ros',
            'clock_from_ros', 'clock_to_ros', 'command_status_from_ros',
-           'command_status_to_ros', 'drive_command_from_ros',
+           'command_status_to_ros', 'command_locks_from_ros', 'drive_command_from_ros',
            'drive_command_to_ros', 'fill_odometry_ros', 'odometry_message',
            'ground_truth_to_ros', 'image_from_ros', 'image_to_ros', 'sim_odometry_to_ros',
            'scan_from_ros', 'scan_to_ros', 'scan_ranges_from_ros', 'turret_command_from_ros',
@@ -181,20 +181,28 @@ def active_source_from_ros(msg: RosString) -> Optional[str]:
 
 def command_status_to_ros(t_s: float, name: str, active: Optional[str],
                           sources: Sequence[SourceStatus],
-                          braking: bool = False) -> RosDiagnosticArray:
+                          braking: bool = False,
+                          locks: Sequence[LockStatus] = ()) -> RosDiagnosticArray:
     """
     Return a DiagnosticArray with one status: the active source and every source's state.
 
     Level OK while a source is followed or the robot is at rest with none, WARN while
-    the watchdog brakes (every source silent, robot moving). Keys: ``active`` (''
+    the watchdog brakes (no source alive and unblocked, robot moving; the message
+    names the engaged lock if one blocks). Keys: ``active`` (''
     for none), ``sources`` (names, highest priority first) and per source
     ``<name>.topic``, ``.priority``, ``.timeout_s``, ``.age_s`` ('inf': none yet)
-    and ``.alive``.
+    and ``.alive``; ``locks`` (names, highest priority first) and per lock
+    ``<name>.topic``, ``.priority``, ``.timeout_s``, ``.age_s`` and ``.engaged``.
     """
+    engaged = next((k.lock.name for k in locks if k.engaged), None)
     if active:
         level, message = RosDiagnosticStatus.OK, f'active: {active}'
+    elif braking and engaged:
+        level, message = RosDiagnosticStatus.WARN, f'lock {engaged} engaged: watchdog stop'
     elif braking:
         level, message = RosDiagnosticStatus.WARN, 'no command source alive: watchdog stop'
+    elif engaged:
+        level, message = RosDiagnosticStatus.OK, f'idle: lock {engaged} engaged'
     else:
         level, message = RosDiagnosticStatus.OK, 'idle: no command source alive'
     status = RosDiagnosticStatus(level=level, name=name, message=message,
@@ -208,11 +216,37 @@ def command_status_to_ros(t_s: float, name: str, active: Optional[str],
                    RosKeyValue(key=f'{src.name}.timeout_s', value=repr(float(src.timeout_s))),
                    RosKeyValue(key=f'{src.name}.age_s', value=repr(float(s.age_s))),
                    RosKeyValue(key=f'{src.name}.alive', value=str(bool(s.alive)).lower())]
+    if locks:
+        values.append(RosKeyValue(key='locks', value=','.join(k.lock.name for k in locks)))
+    for k in locks:
+        lock = k.lock
+        values += [RosKeyValue(key=f'{lock.name}.topic', value=lock.topic),
+                   RosKeyValue(key=f'{lock.name}.priority', value=str(int(lock.priority))),
+                   RosKeyValue(key=f'{lock.name}.timeout_s', value=repr(float(lock.timeout_s))),
+                   RosKeyValue(key=f'{lock.name}.age_s', value=repr(float(k.age_s))),
+                   RosKeyValue(key=f'{lock.name}.engaged', value=str(bool(k.engaged)).lower())]
     status.values = values
     msg = RosDiagnosticArray()
     msg.header.stamp = time_to_ros(max(t_s, 0.0))
     msg.status = [status]
     return msg
+
+
+def command_locks_from_ros(status: RosDiagnosticStatus) -> tuple[LockStatus, ...]:
+    """
+    Return the lock statuses of a command_status_to_ros status (() without locks).
+
+    Raises ValueError when a key is missing or a value does not parse.
+    """
+    kv = {v.key: v.value for v in status.values}
+    try:
+        names = [n for n in kv.get('locks', '').split(',') if n]
+        return tuple(LockStatus(
+            CommandLock(n, kv[f'{n}.topic'], int(kv[f'{n}.priority']),
+                        float(kv[f'{n}.timeout_s'])),
+            float(kv[f'{n}.age_s']), kv[f'{n}.engaged'] == 'true') for n in names)
+    except KeyError as exc:
+        raise ValueError(f'{status.name}: no key {exc}') from None
 
 
 def command_status_from_ros(

@@ -4,17 +4,23 @@ The core of ``driver_node`` (the paper's control driver): command arbitration an
 ``CommandMux`` arbitrates named velocity-command sources in the style of twist_mux:
 each source has a priority and a timeout, and the driver follows the
 highest-priority source whose latest command is younger than its timeout (for
-example teleop > calibration > controller). ``DriveLimiter`` turns the chosen
-(speed, steer rate) into a limited one: speed within +-max_speed, changing by at
-most max_accel per second, steer rate within +-max_steer_rate. ``Driver`` joins
-the two, with the watchdog: when every source is silent the target is a stop,
+example teleop > calibration > controller). A ``CommandLock`` (twist_mux's locks)
+has a priority too: while engaged it blocks every source of lower priority.
+``DriveLimiter`` turns the chosen (speed, steer rate) into a limited one: speed
+within +-max_speed, changing by at most max_accel per second, steer rate within
++-max_steer_rate. ``Driver`` joins the two, with the watchdog: when no source is
+alive and unblocked the target is a stop,
 braked at ``watchdog_decel_mps2`` (an emergency stop, allowed to exceed the normal
 ramp limit; the World brakes at up to ``WorldConfig.default_max_decel_mps2``).
 
 Commanded slow-downs keep the normal ``max_accel`` ramp on purpose: the
 controller (``tracker_planner.control``) plans its stops with max_accel, and a
 live controller that wants to stop sooner can say so; only a silent one needs the
-emergency brake. A hand-over between sources ramps the same way. The defaults
+emergency brake. A hand-over between sources ramps the same way. A controller
+that lost one of its inputs (its planner or its localizer died) cannot be trusted
+to plan that stop: it engages its lock instead, and with nothing above the lock
+alive the watchdog brake applies at once (4 m/s^2: 0.15 s from 0.6 m/s, where
+the 0.8 m/s^2 ramp takes 0.75 s). The defaults
 (controller timeout 0.2 s, 4 m/s^2) stop a robot from the 0.6 m/s top speed
 0.2 + 0.6 / 4 = 0.35 s after its last command, plus up to one driver period
 (0.05 s) until the timeout is noticed and a few ms of transport: inside the 0.5 s
@@ -68,6 +74,40 @@ class CommandSource:
                              'must be finite and > 0')
 
 
+@dataclass(frozen=True)
+class CommandLock:
+    """
+    One named lock of the driver (twist_mux style): engaged, it blocks lower priorities.
+
+    ``topic`` carries its state (std_msgs/Bool, True = engaged). While engaged, every
+    command source whose priority is below ``priority`` is ignored. ``timeout_s`` is
+    an optional heartbeat: 0 means none (the latest state holds until the next one);
+    with ``timeout_s`` > 0 the lock is also engaged while its latest state is older
+    than that, or from the future, or none came yet (a silent lock fails safe).
+    """
+
+    name: str
+    topic: str
+    priority: int
+    timeout_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        """Refuse an empty name or topic and a heartbeat that is not finite and >= 0."""
+        if not self.name or not self.topic:
+            raise ValueError(f'command lock {self.name!r}: name and topic must be set')
+        if not (math.isfinite(self.timeout_s) and self.timeout_s >= 0):
+            raise ValueError(f'command lock {self.name!r}: timeout_s ({self.timeout_s}) '
+                             'must be finite and >= 0 (0: no heartbeat)')
+
+
+class LockStatus(NamedTuple):
+    """One lock's state at a time: the age of its latest state (inf: none yet)."""
+
+    lock: CommandLock
+    age_s: float
+    engaged: bool
+
+
 class Selection(NamedTuple):
     """The command a CommandMux chose: its source and the (speed, steer rate) asked."""
 
@@ -89,7 +129,8 @@ class CommandMux:
     Highest-priority-alive arbitration of named command sources (twist_mux style).
 
     Guarantees: ``select(t)`` returns the latest command of the alive source with
-    the highest priority, or None when none is alive. A source is alive at t when
+    the highest priority that no engaged lock blocks (a lock blocks every source of
+    lower priority than its own), or None when there is none. A source is alive at t when
     it offered a command at t0 with 0 <= t - t0 <= its timeout_s: a command from
     the future (the clock jumped back, e.g. a restarted simulation) is stale, so a
     reset clock brakes instead of following an old command for a long time.
@@ -97,8 +138,9 @@ class CommandMux:
     message never makes a source alive.
     """
 
-    def __init__(self, sources: Sequence[CommandSource]) -> None:
-        sources = tuple(sources)
+    def __init__(self, sources: Sequence[CommandSource],
+                 locks: Sequence[CommandLock] = ()) -> None:
+        sources, locks = tuple(sources), tuple(locks)
         if not sources:
             raise ValueError('command sources: at least one is needed')
         for field in ('name', 'topic', 'priority'):
@@ -106,10 +148,23 @@ class CommandMux:
             dup = sorted({str(v) for v in values if values.count(v) > 1})
             if dup:
                 raise ValueError(f'command sources: {field} {", ".join(dup)} given twice')
+        # Names and topics are one namespace (status keys, subscriptions); a lock at a
+        # source's priority would leave open whether it blocks that source.
+        for field in ('name', 'topic', 'priority'):
+            values = [getattr(s, field) for s in sources + locks]
+            dup = sorted({str(getattr(k, field)) for k in locks
+                          if values.count(getattr(k, field)) > 1})
+            if dup:
+                raise ValueError(f'command locks: {field} {", ".join(dup)} given twice '
+                                 '(locks and sources share names, topics and priorities)')
         #: Highest priority first.
         self.sources = tuple(sorted(sources, key=lambda s: -s.priority))
+        #: Highest priority first.
+        self.locks = tuple(sorted(locks, key=lambda k: -k.priority))
         self._by_name = {s.name: s for s in sources}
+        self._locks = {k.name: k for k in locks}
         self._latest: dict[str, tuple[float, float, float]] = {}
+        self._lock_state: dict[str, tuple[float, bool]] = {}
 
     def source(self, name: str) -> CommandSource:
         """Return the source called ``name`` (KeyError naming it otherwise)."""
@@ -136,9 +191,44 @@ class CommandMux:
         age = self.age_s(name, t_s)
         return 0.0 <= age <= self.source(name).timeout_s
 
+    def lock(self, name: str) -> CommandLock:
+        """Return the lock called ``name`` (KeyError naming it otherwise)."""
+        try:
+            return self._locks[name]
+        except KeyError:
+            raise KeyError(f'no command lock {name!r}') from None
+
+    def set_lock(self, name: str, t_s: float, engaged: bool) -> None:
+        """Store lock ``name``'s state received at t_s (ValueError if t_s is not finite)."""
+        self.lock(name)
+        if not math.isfinite(t_s):
+            raise ValueError(f'command lock {name!r}: non-finite time {t_s}')
+        self._lock_state[name] = (float(t_s), bool(engaged))
+
+    def lock_age_s(self, name: str, t_s: float) -> float:
+        """Return the age of lock ``name``'s latest state at t_s (inf: none yet)."""
+        latest = self._lock_state.get(self.lock(name).name)
+        return math.inf if latest is None else t_s - latest[0]
+
+    def engaged(self, name: str, t_s: float) -> bool:
+        """Return True when lock ``name`` is engaged at t_s (see CommandLock)."""
+        lock = self.lock(name)
+        state = self._lock_state.get(name)
+        if lock.timeout_s > 0 and not 0.0 <= self.lock_age_s(name, t_s) <= lock.timeout_s:
+            return True
+        return state is not None and state[1]
+
+    def engaged_lock(self, t_s: float) -> Optional[CommandLock]:
+        """Return the engaged lock of highest priority at t_s, or None."""
+        return next((k for k in self.locks if self.engaged(k.name, t_s)), None)
+
     def select(self, t_s: float) -> Optional[Selection]:
-        """Return the highest-priority alive source's command, or None (all silent)."""
+        """Return the highest-priority alive unblocked source's command, or None."""
+        lock = self.engaged_lock(t_s)
+        floor = -math.inf if lock is None else lock.priority
         for source in self.sources:
+            if source.priority < floor:
+                break
             if self.alive(source.name, t_s):
                 _, speed, rate = self._latest[source.name]
                 return Selection(source, speed, rate)
@@ -148,6 +238,11 @@ class CommandMux:
         """Return every source's status at t_s, highest priority first."""
         return tuple(SourceStatus(s, self.age_s(s.name, t_s), self.alive(s.name, t_s))
                      for s in self.sources)
+
+    def lock_status(self, t_s: float) -> tuple[LockStatus, ...]:
+        """Return every lock's status at t_s, highest priority first."""
+        return tuple(LockStatus(k, self.lock_age_s(k.name, t_s), self.engaged(k.name, t_s))
+                     for k in self.locks)
 
 
 class DriveLimiter:
@@ -201,18 +296,24 @@ class Driver:
     """
     A robot's driver: a CommandMux feeding a DriveLimiter, braking when all are silent.
 
-    ``offer`` stores a source's command; ``update(t)`` follows the highest-priority
-    alive source through the limits, or brakes at the watchdog deceleration when
-    no source is alive.
+    ``offer`` stores a source's command and ``set_lock`` a lock's state;
+    ``update(t)`` follows the highest-priority alive source that no lock blocks
+    through the limits, or brakes at the watchdog deceleration when there is none
+    (an engaged lock with nothing alive above it: the emergency brake at once).
     """
 
-    def __init__(self, limits: DriveLimits, sources: Sequence[CommandSource]) -> None:
-        self.mux = CommandMux(sources)
+    def __init__(self, limits: DriveLimits, sources: Sequence[CommandSource],
+                 locks: Sequence[CommandLock] = ()) -> None:
+        self.mux = CommandMux(sources, locks)
         self.limiter = DriveLimiter(limits)
 
     def offer(self, name: str, t_s: float, speed_mps: float, steer_rate_radps: float) -> None:
         """Store source ``name``'s command received at t_s (ValueError if not finite)."""
         self.mux.offer(name, t_s, speed_mps, steer_rate_radps)
+
+    def set_lock(self, name: str, t_s: float, engaged: bool) -> None:
+        """Store lock ``name``'s state received at t_s."""
+        self.mux.set_lock(name, t_s, engaged)
 
     def update(self, t_s: float) -> DriveOutput:
         """Advance to t_s and return the limited command and the source followed."""

@@ -7,8 +7,8 @@ from geometry_msgs.msg import Twist
 from msg_adapters.geometry import odometry_from_ros
 from msg_adapters.sim import (active_source_from_ros, active_source_to_ros,
                               camera_frame_to_ros, clock_from_ros, clock_to_ros,
-                              command_status_from_ros, command_status_to_ros,
-                              drive_command_from_ros, drive_command_to_ros,
+                              command_locks_from_ros, command_status_from_ros,
+                              command_status_to_ros, drive_command_from_ros, drive_command_to_ros,
                               ground_truth_to_ros, image_from_ros, scan_ranges_from_ros,
                               sim_odometry_to_ros, turret_command_from_ros,
                               turret_command_to_ros)
@@ -16,7 +16,7 @@ from nav_msgs.msg import Odometry as RosOdometry
 import numpy as np
 import pytest
 from sim_world.camera import CameraFrame
-from sim_world.driver import CommandMux, CommandSource
+from sim_world.driver import CommandLock, CommandMux, CommandSource
 from sim_world.world import RobotState
 from tracker_planner.pose import Pose2D, Twist2D
 
@@ -176,3 +176,29 @@ def test_command_status_round_trip_and_levels():
     del braking.values[2]
     with pytest.raises(ValueError, match='teleop.topic'):
         command_status_from_ros(braking)
+
+
+def test_command_status_with_locks_round_trip_and_messages():
+    mux = CommandMux([CommandSource('controller', '/observer/cmd_vel', 10, 0.2)],
+                     [CommandLock('controller_stop', '/observer/controller/stop', 15),
+                      CommandLock('estop', '/observer/estop', 40, 0.5)])
+    mux.set_lock('estop', 1.0, False)
+    mux.set_lock('controller_stop', 1.1, True)
+    locks = mux.lock_status(1.25)
+    (st,) = command_status_to_ros(1.25, 'x', None, mux.status(1.25), True, locks).status
+    assert st.level == DiagnosticStatus.WARN
+    assert st.message == 'lock controller_stop engaged: watchdog stop'
+    back = command_locks_from_ros(st)
+    assert back == locks and [k.lock.name for k in back] == ['estop', 'controller_stop']
+    assert back[1].engaged and not back[0].engaged
+    assert back[0].age_s == pytest.approx(0.25)
+    assert command_status_from_ros(st)[1] == mux.status(1.25)
+    idle = command_status_to_ros(1.25, 'x', None, mux.status(1.25), False, locks).status[0]
+    assert (idle.level, idle.message) == (DiagnosticStatus.OK,
+                                          'idle: lock controller_stop engaged')
+    # no locks: no lock keys, and none read back
+    plain = command_status_to_ros(1.25, 'x', None, mux.status(1.25)).status[0]
+    assert command_locks_from_ros(plain) == ()
+    del st.values[-1]
+    with pytest.raises(ValueError, match='controller_stop.engaged'):
+        command_locks_from_ros(st)

@@ -5,13 +5,13 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
-from msg_adapters.sim import command_status_from_ros
+from msg_adapters.sim import command_locks_from_ros, command_status_from_ros
 import pytest
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from std_msgs.msg import String
+from std_msgs.msg import Bool, String
 from tracker_planner.nodes import driver_node
 from tracker_planner.nodes.common import COMMAND_QOS, LATCHED_QOS
 from tracker_planner.nodes.driver_node import DriverNode
@@ -71,15 +71,16 @@ class Bench:
             if st.name == STATUS:
                 self.status.append(st)
 
-    def spin(self, condition, timeout_s=TIMEOUT_S, sending=(), bad=()):
+    def spin(self, condition, timeout_s=TIMEOUT_S, sending=(), bad=(), commands=None):
         """Publish ``sending``'s commands (and NaN ones on ``bad``) at 20 Hz until done."""
+        commands = {**COMMANDS, **(commands or {})}
         deadline = time.monotonic() + timeout_s
         next_s = 0.0
         while time.monotonic() < deadline:
             if time.monotonic() >= next_s:
                 next_s = time.monotonic() + 0.05
                 for name in sending:
-                    self.pubs[name].publish(_twist(*COMMANDS[name]))
+                    self.pubs[name].publish(_twist(*commands[name]))
                 for name in bad:
                     self.pubs[name].publish(_twist(math.nan, 0.0))
                 if sending:
@@ -188,6 +189,12 @@ def test_the_shipped_yaml_gives_the_declared_sources(repo_root):
         assert node.get_parameter('use_sim_time').value is True
         assert [s.topic for s in plain.driver.mux.sources] == [
             '/target/teleop/cmd_vel', '/target/calibration/cmd_vel', '/target/cmd_vel']
+        # controller_node's stop lock: over the controller, under calibration and teleop,
+        # no heartbeat (so the target's, which nothing publishes, stays open)
+        assert [(k.name, k.topic, k.priority, k.timeout_s)
+                for k in node.driver.mux.locks] == [
+            ('controller_stop', '/observer/controller/stop', 15, 0.0)]
+        assert not plain.driver.mux.engaged('controller_stop', 1e9)
         node.destroy_node()
         plain.destroy_node()
     finally:
@@ -200,9 +207,11 @@ def test_declared_defaults_match_the_shipped_yaml(ros_context, repo_root):
         params = yaml.safe_load(f)['/**/driver_node']['ros__parameters']
     node = DriverNode(context=ros_context, namespace='/observer')
     try:
-        flat = {k: v for k, v in params.items() if k not in ('source', 'use_sim_time')}
-        for name, fields in params['source'].items():
-            flat.update({f'source.{name}.{k}': v for k, v in fields.items()})
+        flat = {k: v for k, v in params.items()
+                if k not in ('source', 'lock', 'use_sim_time')}
+        for group in ('source', 'lock'):
+            for name, fields in params[group].items():
+                flat.update({f'{group}.{name}.{k}': v for k, v in fields.items()})
         for key, value in flat.items():
             assert node.get_parameter(key).value == value, key
     finally:
@@ -217,6 +226,10 @@ def test_declared_defaults_match_the_shipped_yaml(ros_context, repo_root):
     ({'source.teleop.timeout_s': math.inf}, 'source.teleop'),
     ({'source.teleop.timeout_s': math.nan}, 'source.teleop'),
     ({'diagnostics_period_s': 0.0}, 'diagnostics_period_s'),
+    ({'locks': ['controller_stop', 'estop']}, 'lock.estop.topic'),
+    ({'lock.controller_stop.priority': 10}, 'priority 10'),
+    ({'lock.controller_stop.topic': 'cmd_vel'}, 'topic /observer/cmd_vel'),
+    ({'lock.controller_stop.timeout_s': -1.0}, 'lock.controller_stop'),
 ])
 def test_bad_source_parameters_are_refused_naming_the_parameter(ros_context, params, match):
     with pytest.raises(ValueError, match=match):
@@ -294,3 +307,62 @@ def test_a_stand_alone_calibration_spin_overrides_the_controller_then_hands_back
         unwrapped.append(unwrapped[-1] + math.remainder(y1 - y0, 2 * math.pi))
     assert unwrapped[-1] == pytest.approx(0.3 * 2 * math.pi, abs=0.35)
     assert calib.result is not None and calib.result.n_bearings > 0
+
+
+LOCK = '/observer/controller/stop'
+
+
+def test_the_controller_lock_brakes_at_the_watchdog_deceleration_and_releases(
+        ros_context, executor):
+    b = Bench(ros_context, executor, max_accel_mps2=0.8, watchdog_decel_mps2=4.0)
+    lock = b.node.create_publisher(Bool, LOCK, LATCHED_QOS)
+    fast = {'controller': (0.6, 0.0)}
+    assert b.spin(lambda: b.out and b.out[-1].linear.x == pytest.approx(0.6),
+                  sending=['controller'], commands=fast)
+    lock.publish(Bool(data=True))
+    n = len(b.out)
+    # the controller keeps talking, and is blocked: the emergency brake, at once
+    assert b.spin(lambda: b.now_active() == '' and b.out[-1].linear.x == 0.0,
+                  sending=['controller'], commands=fast)
+    speeds = [m.linear.x for m in b.out[n:]]
+    drops = [a - c for a, c in zip(speeds, speeds[1:]) if a > c]
+    assert max(drops) > 0.8 * 0.02 * 2   # harder than the 0.8 m/s^2 ramp ...
+    assert max(drops) <= 4.0 * 0.1      # ... and no jump (at most ~one late period)
+    assert all(c <= a for a, c in zip(speeds, speeds[1:]))
+    assert b.spin(lambda: b.status and 'lock controller_stop engaged' in
+                  b.status[-1].message, sending=['controller'], commands=fast)
+    # teleop (above the lock) still drives
+    assert b.spin(lambda: b.now_active() == 'teleop', sending=['controller', 'teleop'])
+    # released: the controller is followed again
+    lock.publish(Bool(data=False))
+    assert b.spin(lambda: b.now_active() == 'controller', sending=['controller'])
+    st = b.status[-1]
+    assert b.spin(lambda: b.status[-1] is not st, sending=['controller'])
+    (state,) = command_locks_from_ros(b.status[-1])
+    assert state.lock.topic == LOCK and not state.engaged
+
+
+def test_a_lock_applies_on_arrival_not_at_the_next_period(ros_context, executor):
+    # A 30 s period: only the lock's own update can stop following the controller here.
+    b = Bench(ros_context, executor, control_period_s=30.0)
+    lock = b.node.create_publisher(Bool, LOCK, LATCHED_QOS)
+    assert b.spin(lambda: b.driver.driver.mux.alive(
+        'controller', b.driver.get_clock().now().nanoseconds * 1e-9),
+                  sending=['controller'])
+    b.driver.on_timer()
+    assert b.spin(lambda: b.now_active() == 'controller')
+    lock.publish(Bool(data=True))
+    assert b.spin(lambda: b.now_active() == '', timeout_s=5.0, sending=['controller'])
+
+
+def test_a_latched_lock_reaches_a_driver_started_later(ros_context, executor):
+    node = Node('locker', context=ros_context)
+    executor.add_node(node)
+    lock = node.create_publisher(Bool, LOCK, LATCHED_QOS)
+    lock.publish(Bool(data=True))
+    b = Bench(ros_context, executor)
+    assert b.spin(lambda: b.driver.driver.mux.engaged('controller_stop', 0.0))
+    b.spin(lambda: False, timeout_s=0.3, sending=['controller'])
+    assert b.now_active() == ''
+    assert b.spin(lambda: b.now_active() == 'calibration', sending=['controller',
+                                                                    'calibration'])

@@ -13,7 +13,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Image
 from std_msgs.msg import Bool
-from tracker_planner.nodes.common import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
+from tracker_planner.nodes.common import (COMMAND_QOS, LATCHED_QOS, LIVELINESS_LEASE_S,
+                                          LIVELY_COMMAND_QOS, SENSOR_QOS)
 from tracker_planner.trial.bag import read_messages
 
 
@@ -33,21 +34,26 @@ def test_recorder_records_topics_with_matched_qos(ros_context, tmp_path):
     p_img = pub_node.create_publisher(Image, '/test/image', SENSOR_QOS)
     p_latched = pub_node.create_publisher(Bool, '/test/latched', LATCHED_QOS)
     p_latched.publish(Bool(data=True))  # before the recorder exists: transient local
+    # a lively publisher (a liveliness lease, as the planner's goal): matched and recorded
+    p_lively = pub_node.create_publisher(Bool, '/test/lively', LIVELY_COMMAND_QOS)
     rec = _make_recorder(ros_context, bag)
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(pub_node)
     ex.add_node(rec)
     try:
-        assert _spin_until(ex, lambda: {'/test/flag', '/test/image', '/test/latched'}
-                           <= set(rec.subs))
+        assert _spin_until(ex, lambda: {'/test/flag', '/test/image', '/test/latched',
+                                        '/test/lively'} <= set(rec.subs))
         assert _spin_until(ex, lambda: p_bool.get_subscription_count() > 0
-                           and p_img.get_subscription_count() > 0)
+                           and p_img.get_subscription_count() > 0
+                           and p_lively.get_subscription_count() > 0)
         for i in range(20):
             p_bool.publish(Bool(data=bool(i % 2)))
+            p_lively.publish(Bool(data=bool(i % 3)))
             img = Image(height=2, width=3, encoding='rgb8', step=9, data=bytes(range(18)))
             p_img.publish(img)
             ex.spin_once(timeout_sec=0.01)
         assert _spin_until(ex, lambda: rec.writer.counts().get('/test/flag', 0) == 20
+                           and rec.writer.counts().get('/test/lively', 0) == 20
                            and rec.writer.counts().get('/test/latched', 0) == 1)
         _spin_until(ex, lambda: rec.writer.counts().get('/test/image', 0) >= 15, 3.0)
     finally:
@@ -61,7 +67,16 @@ def test_recorder_records_topics_with_matched_qos(ros_context, tmp_path):
     images = [m for t, _, m in msgs if t == '/test/image']
     assert images and bytes(images[0].data) == bytes(range(18))
     assert [m.data for t, _, m in msgs if t == '/test/latched'] == [True]
+    assert [m.data for t, _, m in msgs if t == '/test/lively'] == [bool(i % 3) for i in range(20)]
     assert '/rosout' not in {t for t, _, _ in msgs}
+    # the publisher's offered lease is what metadata.yaml says
+    import yaml
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    (lively,) = [t['topic_metadata'] for t in info['topics_with_message_count']
+                 if t['topic_metadata']['name'] == '/test/lively']
+    profiles = lively['offered_qos_profiles']  # a list in version 9 (a string before)
+    lease = profiles[0]['liveliness_lease_duration']
+    assert lease['sec'] + lease['nsec'] * 1e-9 == pytest.approx(LIVELINESS_LEASE_S)
 
 
 def _make_recorder(ctx, bag, **params):

@@ -13,10 +13,11 @@ from typing import Any, Hashable, Optional, Sequence
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, qos_profile_sensor_data, QoSProfile,
-                       ReliabilityPolicy)
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy,
+                       qos_profile_sensor_data, QoSProfile, ReliabilityPolicy)
 from rclpy.signals import SignalHandlerOptions
 
 #: Sensors (camera, scan, odometry, ground truth): best effort, keep last 5.
@@ -29,6 +30,27 @@ LATCHED_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
 COMMAND_QOS = QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
+#: Liveliness lease (s, wall clock) of the lively chain topics: a publisher whose
+#: process died is reported not alive by its subscriptions' liveliness-changed event
+#: 0.15-0.20 s later (measured, SIGKILL, Fast DDS). A subscription asking for a lease
+#: must ask >= this one; subscriptions with the default (infinite) lease match too.
+LIVELINESS_LEASE_S = 0.2
+
+
+def lively_command_qos(lease_s: float = LIVELINESS_LEASE_S) -> QoSProfile:
+    """Return COMMAND_QOS with AUTOMATIC liveliness and a lease of ``lease_s`` seconds."""
+    return QoSProfile(depth=10, history=HistoryPolicy.KEEP_LAST,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE,
+                      liveliness=LivelinessPolicy.AUTOMATIC,
+                      liveliness_lease_duration=Duration(
+                          nanoseconds=int(round(lease_s * 1e9))))
+
+
+#: Commands, goals and poses whose publisher's death must be noticed at once (the
+#: planner's goal, the localizer's pose, the tracker's estimate): COMMAND_QOS plus
+#: AUTOMATIC liveliness with a LIVELINESS_LEASE_S lease, for both ends.
+LIVELY_COMMAND_QOS = lively_command_qos()
 #: /clock: reliable keep-last 1, as rosgraph expects.
 CLOCK_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                        reliability=ReliabilityPolicy.RELIABLE,

@@ -12,6 +12,16 @@ over ``controller`` (``cmd_vel``, controller_node or target_node). A bad command
 (NaN, Inf, huge) is dropped with a throttled warning naming the topic and does not
 make its source alive.
 
+Locks (twist_mux's, ``sim_world.driver.CommandLock``; ``locks``, and per lock
+``lock.<name>.topic``, ``.priority``, ``.timeout_s``): a std_msgs/Bool topic (latched
+QoS) that, while True, blocks every source of lower priority; with nothing alive
+above it the watchdog brake applies at once, and a lock's change is applied on
+arrival, not at the next period. ``timeout_s`` > 0 is a heartbeat: a lock silent for
+longer (or never heard) is engaged. The shipped lock ``controller_stop``
+(``controller/stop``, priority 15: over the controller, under calibration and
+teleop; no heartbeat) is controller_node's: it engages it when its planner or its
+localizer has died.
+
 It publishes the limited ``drive/cmd_vel`` every ``control_period_s``: speed,
 acceleration and steering-rate limits (``sim_world.driver.DriveLimiter``), and a
 watchdog that brakes to a stop at ``watchdog_decel_mps2`` when every source is
@@ -44,7 +54,8 @@ from msg_adapters.sim import (active_source_to_ros, command_status_to_ros,
                               drive_command_from_ros, drive_command_to_ros,
                               turret_command_from_ros, turret_command_to_ros)
 from rclpy.node import Node
-from sim_world.driver import CommandSource, DriveLimits, Driver
+from sim_world.driver import CommandLock, CommandSource, DriveLimits, Driver
+from std_msgs.msg import Bool as RosBool
 from std_msgs.msg import Float64 as RosFloat64
 from std_msgs.msg import String as RosString
 from tracker_planner.errors import ScenarioError
@@ -60,6 +71,12 @@ SOURCE_DEFAULTS = {
     'teleop': ('teleop/cmd_vel', 30, 0.5),
     'calibration': ('calibration/cmd_vel', 20, 0.5),
     'controller': ('cmd_vel', 10, 0.0),
+}
+#: Declared defaults of the locks (as config/driver_node.yaml): name -> (topic,
+#: priority, timeout_s; 0 = no heartbeat). A lock not listed here needs its topic and
+#: priority set.
+LOCK_DEFAULTS = {
+    'controller_stop': ('controller/stop', 15, 0.0),
 }
 
 
@@ -114,16 +131,21 @@ class DriverNode(Node):
             self._refuse(f'driver_node: diagnostics_period_s ({self.diag_period_s}) must be > 0')
         self.cmd_timeout_s = timeout
         sources = self._declare_sources(timeout)
+        locks = self._declare_locks()
         try:
-            self.driver = Driver(DriveLimits(max_speed, max_accel, max_rate, decel), sources)
+            self.driver = Driver(DriveLimits(max_speed, max_accel, max_rate, decel), sources,
+                                 locks)
         except ValueError as exc:
-            self._refuse(f'driver_node: parameter sources: {exc}')
+            self._refuse(f'driver_node: parameters sources, locks: {exc}')
         self.pub = self.create_publisher(RosTwist, 'drive/cmd_vel', COMMAND_QOS)
         self.pub_diag = self.create_publisher(RosDiagnosticArray, '/diagnostics', COMMAND_QOS)
         self.pub_active = self.create_publisher(RosString, 'active_source', LATCHED_QOS)
         for source in self.driver.mux.sources:
             self.create_subscription(RosTwist, source.topic,
                                      lambda m, s=source: self.on_cmd(s, m), COMMAND_QOS)
+        for lock in self.driver.mux.locks:
+            self.create_subscription(RosBool, lock.topic,
+                                     lambda m, k=lock: self.on_lock(k, m), LATCHED_QOS)
         self.pub_turret = self.create_publisher(RosFloat64, 'drive/turret/cmd_vel', COMMAND_QOS)
         self.create_subscription(RosFloat64, 'turret/cmd_vel', self.on_turret, COMMAND_QOS)
         self.turret_cmd = None  # (rate, received at) of the last turret command
@@ -135,6 +157,8 @@ class DriverNode(Node):
         self.timer = self.create_timer(period, self.on_timer)
         ranking = ' > '.join(f'{s.name} ({s.topic}, {s.timeout_s:g} s)'
                              for s in self.driver.mux.sources)
+        ranking += ''.join(f'; lock {k.name} ({k.topic}, priority {k.priority})'
+                           for k in self.driver.mux.locks)
         self.get_logger().info(
             f'driver_node for {robot}: max_speed {max_speed:g} m/s, max_accel {max_accel:g}, '
             f'max_steer_rate {max_rate:g} rad/s, watchdog_decel {decel:g} m/s^2; '
@@ -173,6 +197,37 @@ class DriverNode(Node):
                 self._refuse(f'driver_node: parameter {prefix}: {exc}')
         return sources
 
+    def _declare_locks(self) -> list[CommandLock]:
+        """Declare ``locks`` and every lock's parameters; return the locks."""
+        names = declare(self, 'locks', list(LOCK_DEFAULTS),
+                        'Names of the command locks; each has lock.<name>.topic (std_msgs/Bool), '
+                        '.priority and .timeout_s. An engaged lock blocks every source of '
+                        'lower priority.')
+        locks = []
+        for name in names:
+            if not name:
+                continue  # [''] stands for no lock (a ROS parameter list has a type)
+            topic, priority, timeout_s = LOCK_DEFAULTS.get(name, ('', 0, 0.0))
+            prefix = f'lock.{name}'
+            topic = declare(self, f'{prefix}.topic', topic,
+                            f'Bool topic of command lock {name}, True = engaged (relative: in '
+                            'the namespace; latched QoS).')
+            priority = declare(self, f'{prefix}.priority', priority,
+                               f'Priority of command lock {name}: while engaged, every source '
+                               'of lower priority is blocked (unique among sources and locks).')
+            timeout_s = float(declare(
+                self, f'{prefix}.timeout_s', timeout_s,
+                f'Heartbeat of command lock {name} (s, node clock): silent for longer, or '
+                'never heard, it is engaged; 0 = no heartbeat (the latest state holds).'))
+            if not topic:
+                self._refuse(f'driver_node: parameter {prefix}.topic: must be set')
+            try:
+                locks.append(CommandLock(name, self.resolve_topic_name(topic), int(priority),
+                                         timeout_s))
+            except ValueError as exc:
+                self._refuse(f'driver_node: parameter {prefix}: {exc}')
+        return locks
+
     def _now_s(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
@@ -184,6 +239,16 @@ class DriverNode(Node):
             warn_throttled(self, f'{source.topic}: dropped: {exc}', key=('cmd', source.name))
             return
         self.driver.offer(source.name, self._now_s(), speed, rate)
+
+    def on_lock(self, lock: CommandLock, msg: RosBool) -> None:
+        """Store a lock's state and apply it at once (a lock brakes without a period)."""
+        engaged = bool(msg.data)
+        was = self.driver.mux.engaged(lock.name, self._now_s())
+        self.driver.set_lock(lock.name, self._now_s(), engaged)
+        if engaged != was:
+            self.get_logger().info(f'lock {lock.name} ({lock.topic}): '
+                                   f'{"engaged" if engaged else "released"}')
+            self.on_timer()
 
     def on_turret(self, msg: RosFloat64) -> None:
         """Store a validated turret rate request."""
@@ -201,9 +266,13 @@ class DriverNode(Node):
         speed, rate, active = self.driver.update(now)
         braking = active is None and (was_moving or speed != 0.0)
         if braking and not self._braking:
-            topics = ', '.join(s.topic for s in self.driver.mux.sources)
-            warn_throttled(self, f'no command on {topics} within their timeouts: '
-                           'watchdog stop')
+            lock = self.driver.mux.engaged_lock(now)
+            if lock is not None:
+                warn_throttled(self, f'lock {lock.name} engaged ({lock.topic}): watchdog stop')
+            else:
+                topics = ', '.join(s.topic for s in self.driver.mux.sources)
+                warn_throttled(self, f'no command on {topics} within their timeouts: '
+                               'watchdog stop')
         if math.isfinite(speed) and math.isfinite(rate):
             self.pub.publish(drive_command_to_ros(speed, rate))
         changed = active != self.active or braking != self._braking
@@ -216,7 +285,8 @@ class DriverNode(Node):
                 self.diag_period_s:
             self._diag_s = now
             self.pub_diag.publish(command_status_to_ros(
-                now, self.status_name, active, self.driver.mux.status(now), braking))
+                now, self.status_name, active, self.driver.mux.status(now), braking,
+                self.driver.mux.lock_status(now)))
         if self.turret_cmd is not None:
             turret, at = self.turret_cmd
             if now - at > self.cmd_timeout_s:

@@ -8,12 +8,13 @@ import signal
 import sys
 import threading
 import time
-from typing import Any, Hashable, Optional, Sequence
+from typing import Any, Callable, Hashable, Optional, Sequence
 
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy,
@@ -51,6 +52,21 @@ def lively_command_qos(lease_s: float = LIVELINESS_LEASE_S) -> QoSProfile:
 #: planner's goal, the localizer's pose, the tracker's estimate): COMMAND_QOS plus
 #: AUTOMATIC liveliness with a LIVELINESS_LEASE_S lease, for both ends.
 LIVELY_COMMAND_QOS = lively_command_qos()
+
+
+def liveliness_callbacks(on_change: Callable[[bool], None]) -> SubscriptionEventCallbacks:
+    """
+    Return a subscription's event callbacks that report its publishers' liveliness.
+
+    ``on_change(alive)`` is called on each liveliness-changed event, alive being
+    True while at least one matched publisher is alive (a lively publisher whose
+    process died turns not alive after its lease; a new one, e.g. a restart, alive
+    again). Only a subscription with a finite lease (LIVELY_COMMAND_QOS) gets the
+    not-alive events of a dead process.
+    """
+    return SubscriptionEventCallbacks(liveliness=lambda info: on_change(info.alive_count > 0))
+
+
 #: /clock: reliable keep-last 1, as rosgraph expects.
 CLOCK_QOS = QoSProfile(depth=1, history=HistoryPolicy.KEEP_LAST,
                        reliability=ReliabilityPolicy.RELIABLE,

@@ -15,3 +15,9 @@ controller_node:
     turret_gain: 3.0              # rad/s per rad of bearing error
     max_turret_rate_radps: 3.0
     estimate_timeout_s: 1.0       # hold the turret when the estimate is older (s)
+    # Input liveliness: /planner/goal and /observer/pose have a 0.2 s DDS liveliness lease
+    # (LIVELY_COMMAND_QOS). When the planner or the localizer dies, this lock of the
+    # observer's driver (driver_node lock controller_stop) is engaged: the driver brakes at
+    # its watchdog deceleration at once. Released when the input is alive again.
+    stop_lock_topic: /observer/controller/stop
+    stop_lock_period_s: 1.0       # the lock's state between changes (s)

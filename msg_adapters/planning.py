@@ -156,8 +156,13 @@ def score_to_ros(score: float) -> RosFloat64:
 
 def diagnostics_to_ros(t_s: float, strategy: str, score_name: str, score: float,
                        decision_time_s: float, n_candidates: int,
-                       name: str = 'planner_node: decision') -> RosDiagnosticArray:
-    """Return a DiagnosticArray with one status: strategy, score, decision time."""
+                       name: str = 'planner_node: decision',
+                       target_seen: Optional[bool] = None) -> RosDiagnosticArray:
+    """
+    Return a DiagnosticArray with one status: strategy, score, decision time.
+
+    With ``target_seen`` also the key ``target``: 'seen', or 'lost' (a search).
+    """
     status = RosDiagnosticStatus(level=RosDiagnosticStatus.OK, name=name,
                                  message=f'{strategy}: {score_name}={score:.4g}',
                                  hardware_id='tracker_planner')
@@ -166,6 +171,9 @@ def diagnostics_to_ros(t_s: float, strategy: str, score_name: str, score: float,
                      RosKeyValue(key='score', value=repr(float(score))),
                      RosKeyValue(key='decision_time_ms', value=f'{decision_time_s * 1e3:.4f}'),
                      RosKeyValue(key='n_candidates', value=str(int(n_candidates)))]
+    if target_seen is not None:
+        status.values.append(RosKeyValue(key='target', value='seen' if target_seen
+                                         else 'lost'))
     msg = RosDiagnosticArray()
     msg.header.stamp = time_to_ros(max(t_s, 0.0))
     msg.status = [status]

@@ -85,3 +85,65 @@ def test_config_from_controller_parameters(scenario):
     assert c.max_speed_mps == scenario.observer.max_speed and c.max_accel_mps2 == 0.5
     assert (c.stale_after_s, c.clearance_m, c.heading_gain, c.allow_reverse) == \
         (1.0, 0.05, 2.0, False)
+
+
+def _driving(step, t):
+    step.on_odometry(0.6, 0.0)
+    step.last_cmd, step.last_cmd_s = (0.6, 0.0), t - 0.1
+    step.on_goal((8.0, 1.2), t)
+    step.on_pose(ObserverState((1.5, 1.2), 0.0, 0.6, t), t)
+    assert step.tick(t).speed_mps == pytest.approx(0.6)
+
+
+@pytest.mark.parametrize('name', ['planner', 'localizer'])
+def test_a_lost_planner_or_localizer_drops_its_data_and_engages_the_stop_lock(scenario, name):
+    step = _step(scenario)
+    _driving(step, 10.0)
+    assert not step.stop_lock and step.lost_inputs() == ()
+    assert step.on_input_alive(name, False, 10.05)
+    assert not step.on_input_alive(name, False, 10.06)   # no change
+    assert step.stop_lock and step.lost_inputs() == (name,)
+    # the goal (or pose) is gone: never followed past the lease, the robot comes to rest
+    # (the driver's lock brakes harder; this ramp is what a lock-less driver gets)
+    cmds = [step.tick(10.1 + 0.1 * k) for k in range(10)]
+    assert cmds[0].speed_mps < 0.6 and cmds[-1].speed_mps == 0.0
+    assert all(c.steer_rate_radps == 0.0 for c in cmds)
+    # data of the dead publisher delivered late (stamped before the loss) is not taken
+    step.on_goal((8.0, 1.2), 11.2, stamp_s=10.0)
+    step.on_pose(ObserverState((1.5, 1.2), 0.0, 0.0, 10.0), 11.2)
+    assert step.tick(11.2).speed_mps == 0.0 and step.stop_lock
+    # alive again (a restart): the lock is released, new data is followed
+    assert step.on_input_alive(name, True, 12.0)
+    assert not step.stop_lock
+    step.on_goal((8.0, 1.2), 12.0)
+    step.on_pose(ObserverState((1.5, 1.2), 0.0, 0.0, 12.0), 12.0)
+    assert step.tick(12.0).speed_mps > 0.0
+
+
+def test_a_lost_tracker_holds_the_turret_without_the_stop_lock(scenario):
+    cone = replace(scenario, sensor=replace(scenario.sensor, fov=math.pi / 2))
+    step = DrivingStep(DrivingConfig(ControlConfig.for_scenario(cone)), cone)
+    step.on_pose(ObserverState((1.5, 1.2), 0.0, 0.0, 0.0), 0.0)
+    step.on_estimate(TargetBelief((1.5, 3.2), stamp_s=0.0))
+    assert step.tick(0.05).turret_rate_radps != 0.0
+    step.on_input_alive('tracker', False, 0.06)
+    assert not step.stop_lock and step.lost_inputs() == ('tracker',)
+    assert step.tick(0.1).turret_rate_radps == 0.0   # its estimate is dropped at once
+    with pytest.raises(ValueError, match='camera'):
+        step.on_input_alive('camera', False, 0.1)
+
+
+@pytest.mark.parametrize('name', ['planner', 'localizer'])
+def test_a_message_stamped_after_the_loss_makes_the_input_alive_again(scenario, name):
+    """A lease missed under load (the publisher lives): its next message heals it."""
+    step = _step(scenario)
+    _driving(step, 10.0)
+    step.on_input_alive(name, False, 10.05)
+    if name == 'planner':
+        step.on_goal((8.0, 1.2), 10.1, stamp_s=10.08)
+        step.on_pose(ObserverState((1.5, 1.2), 0.0, 0.0, 10.1), 10.1)
+    else:
+        step.on_pose(ObserverState((1.5, 1.2), 0.0, 0.0, 10.08), 10.1)
+        step.on_goal((8.0, 1.2), 10.1)
+    assert not step.stop_lock and step.lost_inputs() == ()
+    assert step.tick(10.1).speed_mps > 0.0

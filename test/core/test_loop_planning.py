@@ -141,3 +141,42 @@ def test_a_real_strategy_plans_a_search_when_the_target_is_lost():
     # Planned from the last sighting, not the drifted prediction: the goal moves toward
     # (3.5, 1.2), as when the target was seen.
     assert math.dist(lost.goal, seen.goal) < 0.2
+
+
+def test_a_lost_tracker_is_a_lost_target_at_once_until_it_is_alive_and_sees_again():
+    step, spy = _step()
+    step.on_pose(_pose(0.0))
+    seen = TargetBelief((3.0, 1.0), (0.4, 0.0), stamp_s=1.0)
+    step.on_estimate(seen)
+    out = step.on_detected(True, 1.0)
+    assert out.target_seen and spy.calls[-1][1].visible
+    # the tracker dies 0.1 s later: the estimate is fresh, but decided as lost at once
+    out = step.on_tracker_alive(False, 1.1)
+    assert out is not None and out.t_s == 1.1 and not out.target_seen
+    assert spy.calls[-1][1].visible is False and spy.calls[-1][1].position == seen.position
+    assert step.on_tracker_alive(False, 1.15) is None      # no change, no decision
+    # a late message of the dead tracker (stamped before the loss) changes nothing; the
+    # fallback timer searches on
+    step.on_estimate(TargetBelief((3.5, 1.0), stamp_s=1.05))
+    step.on_detected(True, 1.2)
+    assert step.on_timer(2.0).target_seen is False
+    assert all(not b.visible and b.position == seen.position for _, b, _ in spy.calls[2:])
+    # a restarted tracker: alive again; its first image that sees the target is seen
+    assert step.on_tracker_alive(True, 3.0) is None
+    step.on_pose(_pose(3.0))
+    step.on_estimate(TargetBelief((4.0, 1.0), stamp_s=3.1))
+    out = step.on_detected(True, 3.1)
+    assert out.target_seen and spy.calls[-1][1].position == (4.0, 1.0)
+
+
+def test_an_estimate_stamped_after_a_tracker_loss_makes_it_alive_again():
+    """A lease missed under load: the tracker's next estimate heals it."""
+    step, spy = _step()
+    step.on_pose(_pose(0.0))
+    step.on_estimate(TargetBelief((3.0, 1.0), stamp_s=1.0))
+    step.on_detected(True, 1.0)
+    assert not step.on_tracker_alive(False, 1.1).target_seen
+    step.on_estimate(TargetBelief((3.2, 1.0), stamp_s=1.15))
+    assert step.tracker_alive
+    out = step.on_detected(True, 1.2)
+    assert out.target_seen and spy.calls[-1][1].position == (3.2, 1.0)

@@ -95,3 +95,29 @@ def test_evaluate_trials_in_both_modes_are_deterministic(scenario, perception):
     a, b = run_trial(spec), run_trial(spec)
     assert a.visible_fraction == b.visible_fraction and a.perception == perception
     assert 0.0 <= a.visible_fraction <= 1.0 and a.mean_distance_m > 0
+
+
+def test_the_controller_s_stop_lock_brakes_the_in_process_driver(scenario):
+    """No node dies in process, but a lost input engages the same lock, braking at 4 m/s^2."""
+    system = make_system(scenario, 'chase', 4)
+    system.run(3.0)
+    driver = system.drivers['observer'].driver
+    assert [k.name for k in driver.mux.locks] == ['controller_stop']
+    # drive it at speed (a far goal refreshed), then lose the planner
+    for _ in range(500):
+        if system.world.state('observer').speed_mps >= 0.3:
+            break
+        system.driving.on_goal((9.0, 5.0), system.now_s)
+        system.run(0.02)   # run() advances by its argument
+    v0 = system.world.state('observer').speed_mps
+    assert v0 >= 0.3
+    system.input_alive('planner', False)
+    t_lost = system.world.time_s
+    assert driver.mux.engaged('controller_stop', system.now_s)
+    while system.world.state('observer').speed_mps > 0.0:
+        assert system.world.time_s < t_lost + 1.0
+        system.run(0.02)
+    # the watchdog deceleration (not the 0.8 m/s^2 ramp), plus a driver and a tick period
+    assert system.world.time_s - t_lost <= v0 / 4.0 + 0.05 + 0.04
+    system.input_alive('planner', True)
+    assert not driver.mux.engaged('controller_stop', system.now_s)

@@ -24,7 +24,7 @@ def test_planner_node_publishes_the_optimal_goal(ros_context, tmp_path, monkeypa
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from rclpy.parameter import Parameter
-    from tracker_planner.nodes.common import COMMAND_QOS
+    from tracker_planner.nodes.common import COMMAND_QOS, LIVELY_COMMAND_QOS
     from tracker_planner.nodes.planner_node import PlannerNode
     from tracker_planner.strategies import ObserverState, TargetBelief
 
@@ -38,8 +38,8 @@ def test_planner_node_publishes_the_optimal_goal(ros_context, tmp_path, monkeypa
     peer = Node('optimal_peer', context=ros_context)
     goals = []
     peer.create_subscription(RosPoseStamped, '/planner/goal', goals.append, COMMAND_QOS)
-    pub_pose = peer.create_publisher(RosPoseCov, '/observer/pose', COMMAND_QOS)
-    pub_est = peer.create_publisher(RosOdometry, '/target/estimate', COMMAND_QOS)
+    pub_pose = peer.create_publisher(RosPoseCov, '/observer/pose', LIVELY_COMMAND_QOS)
+    pub_est = peer.create_publisher(RosOdometry, '/target/estimate', LIVELY_COMMAND_QOS)
     executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(node)
     executor.add_node(peer)

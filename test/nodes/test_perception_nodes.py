@@ -17,7 +17,7 @@ from sensor_msgs.msg import Image as RosImage
 from sensor_msgs.msg import LaserScan as RosLaserScan
 from std_msgs.msg import Bool as RosBool
 from tracker_planner.nodes import calibration_node, localizer_node, tracker_node
-from tracker_planner.nodes.common import COMMAND_QOS, SENSOR_QOS
+from tracker_planner.nodes.common import COMMAND_QOS, LIVELY_COMMAND_QOS, SENSOR_QOS
 from tracker_planner.pose import Pose2D, Twist2D
 import yaml
 
@@ -34,7 +34,7 @@ class Feeder(Node):
         self.image = self.create_publisher(RosImage, '/observer/camera/image_raw', SENSOR_QOS)
         self.scan = self.create_publisher(RosLaserScan, '/observer/camera/scan', SENSOR_QOS)
         self.pose_pub = self.create_publisher(RosPoseWithCovarianceStamped, '/observer/pose',
-                                              COMMAND_QOS)
+                                              LIVELY_COMMAND_QOS)
         self.poses, self.estimates, self.detected = [], [], []
         self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose',
                                  self.poses.append, COMMAND_QOS)

@@ -10,7 +10,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Bool, Float64
-from tracker_planner.nodes.common import COMMAND_QOS
+from tracker_planner.nodes.common import COMMAND_QOS, LIVELY_COMMAND_QOS
 from tracker_planner.nodes.controller_node import ControllerNode
 from tracker_planner.nodes.planner_node import PlannerNode
 from tracker_planner.strategies import ObserverState, TargetBelief
@@ -63,8 +63,8 @@ def test_planner_publishes_goal_plan_score_and_diagnostics(harness):
                               lambda m: got.__setitem__('diag', m)
                               if m.status and m.status[0].name == 'planner_node: decision'
                               else None, COMMAND_QOS)
-    pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
-    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', LIVELY_COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', LIVELY_COMMAND_QOS)
 
     def feed():
         t = _stamp_now(probe)
@@ -89,8 +89,8 @@ def test_planner_drops_bad_messages_and_keeps_running(harness):
     probe = add(Node('probe2', context=ctx))
     goals = []
     probe.create_subscription(PoseStamped, '/planner/goal', goals.append, COMMAND_QOS)
-    pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
-    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', LIVELY_COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', LIVELY_COMMAND_QOS)
     phase = {'good': False}
 
     def feed():
@@ -119,8 +119,8 @@ def test_controller_follows_a_goal_and_holds_still_when_it_goes_stale(harness):
     cmds = []
     probe.create_subscription(Twist, '/cmd_vel_probe', cmds.append, COMMAND_QOS)
     probe.create_subscription(Twist, '/observer/cmd_vel', cmds.append, COMMAND_QOS)
-    pub_g = probe.create_publisher(PoseStamped, '/planner/goal', COMMAND_QOS)
-    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    pub_g = probe.create_publisher(PoseStamped, '/planner/goal', LIVELY_COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', LIVELY_COMMAND_QOS)
     state = {'goals': True}
 
     def feed():
@@ -150,9 +150,9 @@ def test_planner_decides_on_each_new_image_not_on_a_timer(harness):
     probe = add(Node('probe4', context=ctx))
     goals = []
     probe.create_subscription(PoseStamped, '/planner/goal', goals.append, COMMAND_QOS)
-    pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', LIVELY_COMMAND_QOS)
     pub_d = probe.create_publisher(Bool, '/target/detected', COMMAND_QOS)
-    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', LIVELY_COMMAND_QOS)
     mode = {'images': False}
 
     def feed():
@@ -181,9 +181,9 @@ def test_lost_target_is_planned_from_the_last_image_that_saw_it(harness):
         return decide(observer, belief, time_s)
     planner.strategy.decide = spy
     probe = add(Node('probe_lost', context=ctx))
-    pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', LIVELY_COMMAND_QOS)
     pub_d = probe.create_publisher(Bool, '/target/detected', COMMAND_QOS)
-    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', LIVELY_COMMAND_QOS)
     mode = {'seen': True, 'stamp_seen': None}
 
     def feed():
@@ -215,8 +215,8 @@ def test_controller_publishes_at_once_when_a_goal_arrives(harness):
     probe = add(Node('probe5', context=ctx))
     cmds = []
     probe.create_subscription(Twist, '/observer/cmd_vel', cmds.append, COMMAND_QOS)
-    pub_g = probe.create_publisher(PoseStamped, '/planner/goal', COMMAND_QOS)
-    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    pub_g = probe.create_publisher(PoseStamped, '/planner/goal', LIVELY_COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', LIVELY_COMMAND_QOS)
 
     def feed():
         t = _stamp_now(probe)
@@ -291,8 +291,8 @@ def _first_goal(ex, probe, observer=(1.5, 1.2), target=(3.5, 1.2)):
                               lambda m: got.setdefault('goal', m), COMMAND_QOS)
     probe.create_subscription(Float64, '/planner/score',
                               lambda m: got.setdefault('score', m), COMMAND_QOS)
-    pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
-    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', LIVELY_COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', LIVELY_COMMAND_QOS)
 
     def feed():
         t = _stamp_now(probe)
@@ -395,8 +395,8 @@ def test_controller_turns_a_cone_turret_toward_the_estimate(harness, tmp_path):
                               lambda m: turret.append(m.data), COMMAND_QOS)
     probe.create_subscription(Float64, '/observer/drive/turret/cmd_vel',
                               lambda m: relayed.append(m.data), COMMAND_QOS)
-    pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
-    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', LIVELY_COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', LIVELY_COMMAND_QOS)
     # The camera looks along +x; the estimate is straight to the left (+90 deg).
     state = {'yaw': 0.0}
 
@@ -440,8 +440,8 @@ def test_controller_sends_no_turret_command_for_an_omni_sensor(harness):
     turret, cmds = [], []
     probe.create_subscription(Float64, '/observer/turret/cmd_vel', turret.append, COMMAND_QOS)
     probe.create_subscription(Twist, '/observer/cmd_vel', cmds.append, COMMAND_QOS)
-    pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
-    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', LIVELY_COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', LIVELY_COMMAND_QOS)
 
     def feed():
         t = _stamp_now(probe)
@@ -495,8 +495,8 @@ def test_cone_turret_closed_loop_through_driver_and_sim_faces_the_estimate(harne
     add(ControllerNode(context=ctx, parameter_overrides=[
         Parameter('scenario', value=cone), Parameter('control_period_s', value=0.05)]))
     probe = add(Node('probe_turret_loop', context=ctx))
-    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
-    pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', LIVELY_COMMAND_QOS)
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', LIVELY_COMMAND_QOS)
     target = (1.5, 3.2)  # straight to the left of the observer's start (1.5, 1.2), heading 0
 
     def relay(msg):

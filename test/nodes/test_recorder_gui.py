@@ -222,8 +222,8 @@ def test_gui_draws_scene_estimate_plan_and_line_of_sight(ros_context, target_xy,
     io = Node('io', context=ros_context)
     got = []
     io.create_subscription(MarkerArray, '/gui/markers', got.append, LATCHED_QOS)
-    pubs = [io.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS),
-            io.create_publisher(Odometry, '/target/estimate', COMMAND_QOS),
+    pubs = [io.create_publisher(PoseWithCovarianceStamped, '/observer/pose', LIVELY_COMMAND_QOS),
+            io.create_publisher(Odometry, '/target/estimate', LIVELY_COMMAND_QOS),
             io.create_publisher(Path, '/planner/plan', COMMAND_QOS)]
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(gui)
@@ -292,7 +292,7 @@ def test_gui_draws_a_cone_sensors_view_cone_at_the_turret_yaw(ros_context, tmp_p
     io = Node('io', context=ros_context)
     got = []
     io.create_subscription(MarkerArray, '/gui/markers', got.append, LATCHED_QOS)
-    pub = io.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    pub = io.create_publisher(PoseWithCovarianceStamped, '/observer/pose', LIVELY_COMMAND_QOS)
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(gui)
     ex.add_node(io)

@@ -15,7 +15,6 @@ import subprocess
 import sys
 import time
 
-import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from std_msgs.msg import Float64
@@ -23,7 +22,7 @@ from tracker_planner.nodes.common import (COMMAND_QOS, liveliness_callbacks,
                                           LIVELINESS_LEASE_S, LIVELY_COMMAND_QOS)
 
 TOPIC = '/test/lively'
-CHILD = f'''
+CHILD = f"""
 import rclpy, time
 from std_msgs.msg import Float64
 from tracker_planner.nodes.common import LIVELY_COMMAND_QOS
@@ -33,7 +32,7 @@ pub = node.create_publisher(Float64, {TOPIC!r}, LIVELY_COMMAND_QOS)
 while True:
     pub.publish(Float64(data=time.time()))
     rclpy.spin_once(node, timeout_sec=0.1)
-'''
+"""
 
 
 def _start_child():

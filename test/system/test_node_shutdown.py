@@ -25,7 +25,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Bool
-from tracker_planner.nodes.common import CLOCK_QOS, COMMAND_QOS, EXECUTOR_ENV
+from tracker_planner.nodes.common import CLOCK_QOS, COMMAND_QOS, EXECUTOR_ENV, LIVELY_COMMAND_QOS
 from tracker_planner.strategies import ObserverState, TargetBelief
 
 #: Start-up (imports, DDS discovery, numba in the background) on 2 loaded cores.
@@ -45,8 +45,8 @@ def _feeder(probe: Node, name: str, seen: list):
         probe.create_subscription(Clock, '/clock', seen.append, CLOCK_QOS)
         return
     probe.create_subscription(PoseStamped, '/planner/goal', seen.append, COMMAND_QOS)
-    pub_t = probe.create_publisher(Odometry, '/target/estimate', COMMAND_QOS)
-    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', LIVELY_COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', LIVELY_COMMAND_QOS)
     pub_d = probe.create_publisher(Bool, '/target/detected', COMMAND_QOS)
     rng = np.random.default_rng(3)
 

@@ -13,6 +13,14 @@ the in-process evaluator run the same rules:
   speed is the start only after a pause in commands (start-up, a restart);
 - a goal older than ``stale_after_s`` (``ControlConfig``) or a pose older than
   ``pose_timeout_s`` (by receipt time) brings the robot to rest and holds it still;
+- input liveliness (``on_input_alive``: the planner's goal and the localizer's pose
+  publishers, and the tracker's estimate for the turret, by their DDS liveliness
+  lease): a lost input's data is dropped at once, so a goal is never followed past
+  its publisher's lease, and while the planner or the localizer is lost
+  ``stop_lock`` is True: the controller engages its lock in the driver, which then
+  brakes at its watchdog deceleration instead of this step's max_accel ramp. A lost
+  input is alive again on its liveliness event, or on a message stamped after the
+  loss (only a live publisher sends one: a lease missed under load, not a death);
 - a cone sensor (fov < 2 pi) also gets a turret rate toward the target estimate,
   predicted to now, from the pose's yaw brought forward with the odometry's yaw rate
   (the pose is late by its transport and the localizer's delay: without it the aim
@@ -67,6 +75,12 @@ class DriveCommand:
     turret_rate_radps: Optional[float] = None
 
 
+#: The inputs whose publishers' liveliness the step follows (``on_input_alive``), and
+#: those whose loss engages the stop lock.
+INPUTS = ('planner', 'localizer', 'tracker')
+LOCK_INPUTS = ('planner', 'localizer')
+
+
 class DrivingStep:
     """Follow the planner's goals with the synchro-drive control law."""
 
@@ -85,19 +99,74 @@ class DrivingStep:
         self.yaw_rate_radps = 0.0
         self.last_cmd = (0.0, 0.0)
         self.last_cmd_s: Optional[float] = None
+        #: Per input: False once its publisher lost liveliness, until one is alive again
+        #: (an input never heard of counts as alive: nothing of it is followed anyway).
+        self.alive = dict.fromkeys(INPUTS, True)
+        #: When each input was last lost (its loss's time on the loop's clock).
+        self.lost_s = dict.fromkeys(INPUTS, -math.inf)
 
-    def on_goal(self, goal: tuple[float, float], now_s: float) -> None:
+    def on_input_alive(self, name: str, alive: bool, now_s: float) -> bool:
+        """
+        Note whether input ``name``'s publisher is alive; return True when that changed.
+
+        A lost input's data is dropped at once (planner: the goal, localizer: the pose,
+        tracker: the estimate), so the next ``tick`` brings the robot to rest and
+        ``stop_lock`` is engaged while a planner or localizer is lost. New data is
+        followed again only once the input is alive again (``on_*`` take a message
+        stamped after the loss as that).
+        """
+        if name not in INPUTS:
+            raise ValueError(f'driving step: unknown input {name!r} (one of {INPUTS})')
+        alive = bool(alive)
+        changed = alive != self.alive[name]
+        self.alive[name] = alive
+        if not alive:
+            self.lost_s[name] = now_s
+            if name == 'planner':
+                self.goal, self.goal_rx_s = None, -math.inf
+            elif name == 'localizer':
+                self.pose, self.pose_rx_s = None, -math.inf
+            else:
+                self.belief = None
+        return changed
+
+    @property
+    def stop_lock(self) -> bool:
+        """Return True while the planner or the localizer has lost liveliness."""
+        return not all(self.alive[name] for name in LOCK_INPUTS)
+
+    def lost_inputs(self) -> tuple[str, ...]:
+        """Return the names of the inputs lost now."""
+        return tuple(name for name in INPUTS if not self.alive[name])
+
+    def _taken(self, name: str, stamp_s: float) -> bool:
+        """Return True when a message of input ``name`` stamped stamp_s is to be used."""
+        if self.alive[name]:
+            return True
+        if stamp_s > self.lost_s[name]:
+            self.alive[name] = True  # sent after the loss: its publisher lives
+            return True
+        return False  # a message of the dead publisher, delivered late
+
+    def on_goal(self, goal: tuple[float, float], now_s: float,
+                stamp_s: float = -math.inf) -> None:
         """Keep the latest goal and when it arrived (call ``tick`` next: event-driven)."""
+        if not self._taken('planner', stamp_s):
+            return
         self.goal = (float(goal[0]), float(goal[1]))
         self.goal_rx_s = now_s
 
     def on_pose(self, pose: ObserverState, now_s: float) -> None:
         """Keep the latest observer pose and when it arrived."""
+        if not self._taken('localizer', pose.stamp_s):
+            return
         self.pose = pose
         self.pose_rx_s = now_s
 
     def on_estimate(self, belief: TargetBelief) -> None:
         """Keep the latest target estimate (the turret's aim)."""
+        if not self._taken('tracker', belief.stamp_s):
+            return
         self.belief = belief
 
     def on_odometry(self, speed_mps: float, yaw_rate_radps: float) -> None:

@@ -14,6 +14,12 @@ in-process evaluator run the same rules:
   the last image that saw the target (its position, velocity and stamp). The tracker's
   constant-velocity predictions during an occlusion drift through walls and would
   restart the search, with a fresh stamp, somewhere the target cannot be;
+- the tracker's liveliness (``on_tracker_alive``: its estimate publisher's DDS lease):
+  once it is lost the target is lost at once (no waiting for the estimate's timeout),
+  a decision follows at once, and the planner searches from the last estimate that
+  saw the target until the tracker is alive again (its liveliness event, or an
+  estimate stamped after the loss) and sees it. An estimate is never
+  planned from as seen once it is older than ``estimate_timeout_s``;
 - no decision from an observer pose older than ``pose_timeout_s``;
 - a strategy that fails on an input (ValueError, FloatingPointError, IndexError) gives
   no goal for that period, and the loop goes on.
@@ -96,6 +102,8 @@ class PlanOutcome:
     decision: Optional[Decision] = None
     elapsed_s: float = 0.0
     problem: str = ''
+    #: Whether the decision planned from the target as seen (False: lost, searching).
+    target_seen: bool = False
 
 
 class PlanningStep:
@@ -115,10 +123,33 @@ class PlanningStep:
         self.last_decision: Optional[Decision] = None
         self.decided_s = -float('inf')
         self.image_rx_s = -float('inf')
+        #: False once the tracker lost liveliness, until it is alive again.
+        self.tracker_alive = True
+        self.tracker_lost_s = -float('inf')
+
+    def on_tracker_alive(self, alive: bool, now_s: float) -> Optional[PlanOutcome]:
+        """
+        Note the tracker's liveliness; its loss is a lost target at once.
+
+        Returns the outcome of the decision taken at once on a loss (None when there
+        was no change, or an input is still missing).
+        """
+        alive = bool(alive)
+        if alive == self.tracker_alive:
+            return None
+        self.tracker_alive = alive
+        if alive:
+            return None
+        self.tracker_lost_s = now_s
+        self.detected = False
+        return self.decide(now_s)
 
     def on_estimate(self, belief: TargetBelief) -> None:
-        """Keep the latest target estimate."""
-        self.belief = belief
+        """Keep the latest target estimate (not one of a lost tracker, delivered late)."""
+        if not self.tracker_alive and belief.stamp_s > self.tracker_lost_s:
+            self.tracker_alive = True  # sent after the loss: the tracker lives
+        if self.tracker_alive:
+            self.belief = belief
 
     def on_pose(self, observer: ObserverState) -> None:
         """Keep the latest observer pose."""
@@ -131,7 +162,7 @@ class PlanningStep:
         Returns the outcome of the decision, or None when none was due (or an input is
         still missing).
         """
-        self.detected = bool(detected)
+        self.detected = bool(detected) and self.tracker_alive
         if self.detected and self.belief is not None:
             self.seen_belief = self.belief
         self.image_rx_s = now_s
@@ -148,7 +179,8 @@ class PlanningStep:
 
     def planning_belief(self, now_s: float) -> TargetBelief:
         """Return the belief the strategy plans from at now_s (lost: the last one seen)."""
-        seen = self.detected and now_s - self.belief.stamp_s <= self.config.estimate_timeout_s
+        seen = self.tracker_alive and self.detected and \
+            now_s - self.belief.stamp_s <= self.config.estimate_timeout_s
         last = self.belief if seen or self.seen_belief is None else self.seen_belief
         return replace(last, visible=seen)
 
@@ -170,4 +202,4 @@ class PlanningStep:
         elapsed = (self.clock() - t0) if self.clock else 0.0
         self.last_decision = decision
         self.decided_s = now_s
-        return PlanOutcome(now_s, decision, elapsed)
+        return PlanOutcome(now_s, decision, elapsed, target_seen=belief.visible)

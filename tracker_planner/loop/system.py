@@ -9,8 +9,10 @@ and the same settings (``LoopSettings``, read from config/):
   simulator's odometry noise, camera noise and seed; a drive command older than its
   ``cmd_timeout_s`` replaced by a stop;
 - the drivers (driver_node, one per robot): ``Driver`` with the controller's command
-  source, speed, acceleration and steering-rate limits and the watchdog brake, on
-  their control period; the turret rate clipped and zeroed after the timeout;
+  source and the controller's stop lock (engaged while ``DrivingStep.stop_lock``;
+  never here, where no node dies, but decided by the same step), speed, acceleration
+  and steering-rate limits and the watchdog brake, on their control period; the
+  turret rate clipped and zeroed after the timeout;
 - the target (target_node): the scenario's behaviour on the latest ground truth;
 - the chain: ``LocalizerStep``, ``TrackerStep``, ``PlanningStep`` and ``DrivingStep``
   (the localizer, tracker, planner and controller nodes' own steps), and the trial's
@@ -39,7 +41,7 @@ from typing import Callable, Optional
 import numpy as np
 from sim_world.behaviours import make_behaviour
 from sim_world.camera import CameraConfig
-from sim_world.driver import CommandSource, DriveLimits, Driver
+from sim_world.driver import CommandLock, CommandSource, DriveLimits, Driver
 from sim_world.runner import Periodic
 from sim_world.world import RobotState, World, WorldConfig
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
@@ -105,11 +107,23 @@ def controller_source(driver: dict) -> CommandSource:
                          timeout if timeout > 0 else float(driver['cmd_timeout_s']))
 
 
+#: driver_node's lock that controller_node engages (DrivingStep.stop_lock).
+STOP_LOCK = 'controller_stop'
+
+
+def driver_locks(driver: dict) -> list[CommandLock]:
+    """Return driver_node's locks (``locks``, ``lock.<name>``; [''] = none)."""
+    return [CommandLock(name, spec['topic'], int(spec['priority']),
+                        float(spec.get('timeout_s', 0.0)))
+            for name in driver.get('locks', []) if name
+            for spec in (driver['lock'][name],)]
+
+
 class _Driver:
     """driver_node of one robot: arbitration, limits, watchdog, turret relay."""
 
     def __init__(self, limits: DriveLimits, driver: dict) -> None:
-        self.driver = Driver(limits, [controller_source(driver)])
+        self.driver = Driver(limits, [controller_source(driver)], driver_locks(driver))
         self.timer = Timer(float(driver['control_period_s']))
         self.timeout_s = float(driver['cmd_timeout_s'])
         self.max_turret_rate = float(driver['max_turret_rate_radps'])
@@ -329,9 +343,21 @@ class LoopSystem:
         self.driving.on_goal(outcome.decision.goal, self.now_s)
         self._drive()
 
+    def input_alive(self, name: str, alive: bool) -> None:
+        """
+        Tell the controller an input turned alive or not (controller_node's ``on_alive``).
+
+        Nothing dies in process; this is the same path for a test to take: the
+        driving step drops the input's data and the lock follows at once.
+        """
+        if self.driving.on_input_alive(name, alive, self.now_s):
+            self._drive()
+
     def _drive(self) -> None:
         cmd = self.driving.tick(self.now_s)
         obs = self.drivers['observer']
+        if any(k.name == STOP_LOCK for k in obs.driver.mux.locks):
+            obs.driver.set_lock(STOP_LOCK, self.now_s, self.driving.stop_lock)
         obs.request(self.now_s, cmd.speed_mps, cmd.steer_rate_radps)
         if cmd.turret_rate_radps is not None:
             obs.turret = (cmd.turret_rate_radps, self.now_s)

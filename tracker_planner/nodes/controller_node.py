@@ -20,7 +20,17 @@ predicted to now) and the /observer/pose yaw (base_link = turret yaw); 0 when th
 estimate is older than ``estimate_timeout_s`` or the pose is stale.  With an
 omnidirectional sensor the topic is not even advertised.
 
-These rules (schedule, ramp continuation, stale inputs, turret) are
+/planner/goal and /observer/pose (and /target/estimate) are subscribed with
+LIVELY_COMMAND_QOS: a liveliness lease of ``LIVELINESS_LEASE_S`` (0.2 s). When the
+planner's or the localizer's process dies, the liveliness-changed event comes within
+the lease; the step drops that input's data (a goal is never followed past its
+lease) and the node engages its lock in the observer's driver at once
+(``stop_lock_topic``, std_msgs/Bool, latched; published on each change and every
+``stop_lock_period_s``): the driver then brakes at its watchdog deceleration
+(4 m/s^2; the 0.8 m/s^2 ramp would take 0.75 s from 0.6 m/s). The lock is released
+when the input is alive again (a restarted node).
+
+These rules (schedule, ramp continuation, stale inputs, liveliness, turret) are
 ``tracker_planner.loop.driving.DrivingStep``'s, which ``evaluate`` runs too; the node
 converts messages, calls the step and publishes.
 """
@@ -35,12 +45,14 @@ from msg_adapters.planning import belief_from_ros, goal_from_ros, observer_from_
 from msg_adapters.sim import drive_command_to_ros, turret_command_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
 from rclpy.node import Node
+from std_msgs.msg import Bool as RosBool
 from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner import control
 from tracker_planner.control import DriveState, follow_goal
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
-from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
-                                          spin_node, warn_throttled)
+from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, LATCHED_QOS,
+                                          liveliness_callbacks, LIVELY_COMMAND_QOS,
+                                          SENSOR_QOS, spin_node, warn_throttled)
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 
@@ -74,22 +86,36 @@ class ControllerNode(Node):
                  'Hold the turret when the target estimate is older than this (s).')):
             params[name] = declare(self, name, default, desc)
         self.frame_id = str(declare(self, 'frame_id', 'map', 'Frame of goals and poses.'))
+        lock_topic = str(declare(
+            self, 'stop_lock_topic', '/observer/controller/stop',
+            'Lock of the observer driver (std_msgs/Bool) engaged while the planner or the '
+            'localizer has lost liveliness: the driver brakes at its watchdog deceleration.'))
+        self.lock_period_s = float(declare(
+            self, 'stop_lock_period_s', 1.0,
+            'Period (s, node clock) of the stop lock state between its changes.'))
         self.scenario = load_scenario(resolve_scenario(scenario))
         self.step = DrivingStep(DrivingConfig.from_params(self.scenario, params), self.scenario)
         self.period_s = self.step.config.control_period_s
         self._warm_up()
         self.pub = self.create_publisher(RosTwist, '/observer/cmd_vel', COMMAND_QOS)
-        self.create_subscription(RosPoseStamped, '/planner/goal', self.on_goal, COMMAND_QOS)
-        self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose', self.on_pose,
-                                 COMMAND_QOS)
+        self.pub_lock = self.create_publisher(RosBool, lock_topic, LATCHED_QOS)
+        self.lock_sent: tuple = (None, -float('inf'))  # (state, when) last published
+        self.publish_lock()
+        self.create_subscription(
+            RosPoseStamped, '/planner/goal', self.on_goal, LIVELY_COMMAND_QOS,
+            event_callbacks=liveliness_callbacks(lambda a: self.on_alive('planner', a)))
+        self.create_subscription(
+            RosPoseWithCovarianceStamped, '/observer/pose', self.on_pose, LIVELY_COMMAND_QOS,
+            event_callbacks=liveliness_callbacks(lambda a: self.on_alive('localizer', a)))
         self.create_subscription(RosOdometry, '/observer/odom', self.on_odom, SENSOR_QOS)
         # A cone camera (fov < 2 pi) is turned toward the target; an omnidirectional one
         # needs no turret command, so the topic is not advertised at all.
         self.pub_turret = None
         if self.step.turret:
             self.pub_turret = self.create_publisher(RosFloat64, TURRET_TOPIC, COMMAND_QOS)
-            self.create_subscription(RosOdometry, '/target/estimate', self.on_estimate,
-                                     COMMAND_QOS)
+            self.create_subscription(
+                RosOdometry, '/target/estimate', self.on_estimate, LIVELY_COMMAND_QOS,
+                event_callbacks=liveliness_callbacks(lambda a: self.on_alive('tracker', a)))
         self.timer = self.create_timer(self.period_s, self.on_timer)
 
     def _warm_up(self) -> None:
@@ -109,6 +135,28 @@ class ControllerNode(Node):
         """Return the node clock (sim time under use_sim_time) in seconds."""
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def on_alive(self, name: str, alive: bool) -> None:
+        """Take an input's liveliness change: drop its data, engage or release the lock."""
+        if not self.step.on_input_alive(name, alive, self.now_s()):
+            return
+        if alive:
+            self.get_logger().info(f'{name} alive again')
+        else:
+            lease_s = LIVELY_COMMAND_QOS.liveliness_lease_duration.nanoseconds * 1e-9
+            lock = ': stop lock engaged' if self.step.stop_lock else ''
+            self.get_logger().warning(f'{name} lost (liveliness lease {lease_s:g} s){lock}')
+        self.publish_lock()
+        self.on_timer()
+
+    def publish_lock(self, now_s=None) -> None:
+        """Publish the stop lock's state when it changed or a lock period passed."""
+        now = self.now_s() if now_s is None else now_s
+        state, at = self.lock_sent
+        engaged = self.step.stop_lock
+        if engaged != state or not 0.0 <= now - at < self.lock_period_s:
+            self.pub_lock.publish(RosBool(data=engaged))
+            self.lock_sent = (engaged, now)
+
     def on_goal(self, msg: RosPoseStamped) -> None:
         """Keep the latest valid goal and when it arrived."""
         if msg.header.frame_id != self.frame_id:
@@ -116,11 +164,11 @@ class ControllerNode(Node):
                            f'!= {self.frame_id}')
             return
         try:
-            _, goal, _ = goal_from_ros(msg)
+            stamp_s, goal, _ = goal_from_ros(msg)
         except ValueError as exc:
             warn_throttled(self, f'/planner/goal: dropped: {exc}')
             return
-        self.step.on_goal(goal, self.now_s())
+        self.step.on_goal(goal, self.now_s(), stamp_s)
         # Event-driven: publish the command for the new goal now, not at the next tick.
         self.on_timer()
 
@@ -136,6 +184,7 @@ class ControllerNode(Node):
             warn_throttled(self, f'/observer/pose: dropped: {exc}')
             return
         self.step.on_pose(pose, self.now_s())
+        self.publish_lock()  # a pose sent after a loss releases the lock at once
 
     def on_estimate(self, msg: RosOdometry) -> None:
         """Keep the latest valid target estimate (cone sensors: the turret's aim)."""
@@ -159,8 +208,10 @@ class ControllerNode(Node):
 
     def on_timer(self) -> None:
         """Compute and publish the drive command (and the turret's, for a cone sensor)."""
-        cmd = self.step.tick(self.now_s())
+        now = self.now_s()
+        cmd = self.step.tick(now)
         self.pub.publish(drive_command_to_ros(cmd.speed_mps, cmd.steer_rate_radps))
+        self.publish_lock(now)
         if cmd.turret_rate_radps is not None:
             self.pub_turret.publish(turret_command_to_ros(cmd.turret_rate_radps))
 

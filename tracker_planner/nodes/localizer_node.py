@@ -27,7 +27,7 @@ from sensor_msgs.msg import Image as RosImage
 from sensor_msgs.msg import LaserScan as RosLaserScan
 from tracker_planner.loop.perception import LocalizerStep
 from tracker_planner.nodes.camera_input import CameraInput
-from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
+from tracker_planner.nodes.common import (all_finite, declare, LIVELY_COMMAND_QOS, SENSOR_QOS,
                                           spin_node, warn_throttled)
 from tracker_planner.perception.localizer import LocalizerConfig
 from tracker_planner.perception.pipeline import PerceptionMap
@@ -76,8 +76,9 @@ class LocalizerNode(Node):
             params[name] = declare(self, name, getattr(d, name), desc)
         self.step = LocalizerStep.from_params(self.map, params)
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        # Lively: the controller notices this localizer's death within the lease.
         self.pub = self.create_publisher(RosPoseWithCovarianceStamped, '/observer/pose',
-                                         COMMAND_QOS)
+                                         LIVELY_COMMAND_QOS)
         self.create_subscription(RosOdometry, '/observer/odom', self._on_odom, SENSOR_QOS)
         self.create_subscription(RosImage, '/observer/camera/image_raw', self._on_image,
                                  SENSOR_QOS)

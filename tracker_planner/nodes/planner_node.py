@@ -12,7 +12,12 @@ and /target/estimate and publishes /planner/goal (PoseStamped, map),
 /diagnostics (strategy, score name, score, decision time in ms).  An estimate
 older than ``estimate_timeout_s`` (or /target/detected false) is planned from as
 "lost" (the strategies' search mode), from the estimate of the last image that saw the
-target.  A timer of ``fallback_period_s`` keeps deciding (e.g. searching) when images
+target. /target/estimate carries the tracker's liveliness (LIVELY_COMMAND_QOS, a 0.2 s
+lease): when the tracker dies the target is lost at once and the planner decides (a
+search) at once, without waiting for the estimate's timeout. /planner/goal is lively
+too, so the controller notices this planner's death within the lease. The
+/diagnostics decision says whether it planned from the target as seen
+(``target_seen``).  A timer of ``fallback_period_s`` keeps deciding (e.g. searching) when images
 stop arriving.  These rules are ``tracker_planner.loop.planning.PlanningStep``'s, which
 ``evaluate`` runs too; the node converts messages, calls the step and publishes.
 
@@ -49,7 +54,8 @@ from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner.errors import InputError
 from tracker_planner.loop.planning import (PlanningConfig, PlanningStep, strategy_kwargs,
                                            warm_up)
-from tracker_planner.nodes.common import COMMAND_QOS, declare, spin_node, warn_throttled
+from tracker_planner.nodes.common import (COMMAND_QOS, declare, liveliness_callbacks,
+                                          LIVELY_COMMAND_QOS, spin_node, warn_throttled)
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 from tracker_planner.strategies import geodesic, geometry, make_strategy
@@ -151,11 +157,14 @@ class PlannerNode(Node):
         # localizer's and controller's endpoints) then overlaps the strategy's imports and
         # warm-up below, and the inputs that arrive meanwhile wait in the queues, so a
         # restarted planner decides on its first spin (issue 8: resume within 2 s).
-        self.pub_goal = self.create_publisher(RosPoseStamped, '/planner/goal', COMMAND_QOS)
+        self.pub_goal = self.create_publisher(RosPoseStamped, '/planner/goal',
+                                              LIVELY_COMMAND_QOS)
         self.pub_plan = self.create_publisher(RosPath, '/planner/plan', COMMAND_QOS)
         self.pub_score = self.create_publisher(RosFloat64, '/planner/score', COMMAND_QOS)
         self.pub_diag = self.create_publisher(RosDiagnosticArray, '/diagnostics', COMMAND_QOS)
-        self.create_subscription(RosOdometry, '/target/estimate', self.on_estimate, COMMAND_QOS)
+        self.create_subscription(RosOdometry, '/target/estimate', self.on_estimate,
+                                 LIVELY_COMMAND_QOS,
+                                 event_callbacks=liveliness_callbacks(self.on_tracker_alive))
         self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose', self.on_pose,
                                  COMMAND_QOS)
         self.create_subscription(RosBool, '/target/detected', self.on_detected, COMMAND_QOS)
@@ -251,6 +260,15 @@ class PlannerNode(Node):
         """A new image was just processed (its estimate came first): decide if due."""
         self.publish(self.step.on_detected(bool(msg.data), self.now_s()))
 
+    def on_tracker_alive(self, alive: bool) -> None:
+        """Take the tracker's liveliness: lost, the target is lost and searched at once."""
+        if alive and not self.step.tracker_alive:
+            self.get_logger().info('tracker alive again')
+        elif not alive and self.step.tracker_alive:
+            self.get_logger().warning('tracker lost (liveliness): the target counts as lost; '
+                                      'searching')
+        self.publish(self.step.on_tracker_alive(alive, self.now_s()))
+
     def on_timer(self) -> None:
         """Decide when no fresh estimate triggered a decision for a fallback period."""
         self.publish(self.step.on_timer(self.now_s()))
@@ -267,7 +285,8 @@ class PlannerNode(Node):
         self.pub_plan.publish(path_to_ros(decision.path, now, self.frame_id))
         self.pub_score.publish(score_to_ros(decision.score))
         self.pub_diag.publish(diagnostics_to_ros(now, self.strategy_name, decision.score_name,
-                                                 decision.score, dt, decision.n_candidates))
+                                                 decision.score, dt, decision.n_candidates,
+                                                 target_seen=outcome.target_seen))
         if not self._first_goal.is_set():
             self._first_goal.set()
             self._status_timer.cancel()

@@ -29,7 +29,8 @@ from sensor_msgs.msg import LaserScan as RosLaserScan
 from std_msgs.msg import Bool as RosBool
 from tracker_planner.loop.perception import TrackerStep
 from tracker_planner.nodes.camera_input import CameraInput
-from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, SENSOR_QOS,
+from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare,
+                                          LIVELY_COMMAND_QOS, SENSOR_QOS,
                                           spin_node, warn_throttled)
 from tracker_planner.perception.pipeline import PerceptionMap
 from tracker_planner.perception.target_tracker import TrackerConfig
@@ -72,7 +73,9 @@ class TrackerNode(Node):
         self.step = TrackerStep.from_params(self.map, params)
         self.period_s = self.step.publish_period_s
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self.pub_estimate = self.create_publisher(RosOdometry, '/target/estimate', COMMAND_QOS)
+        # Lively: the planner counts the target as lost within the lease of this death.
+        self.pub_estimate = self.create_publisher(RosOdometry, '/target/estimate',
+                                                  LIVELY_COMMAND_QOS)
         self.pub_detected = self.create_publisher(RosBool, '/target/detected', COMMAND_QOS)
         self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose',
                                  self._on_pose, COMMAND_QOS)

@@ -40,7 +40,10 @@ shutdown_timeout_s: 5.0        # wall seconds per escalation step (SIGINT, SIGTE
 nodes:
   - {name: recorder_node, namespace: /, critical: true, nice: 2}
   - {name: gui_node, namespace: /, nice: 10}
-  - {name: driver_node, namespace: /observer, nice: 5}
+  # The observer's driver brakes when a chain node dies (its watchdog, the controller's
+  # stop lock): real-time above the chain, so a busy machine does not delay the stop
+  # (measured at load 15-20: the lock reached a nice-5 driver up to 0.11 s late).
+  - {name: driver_node, namespace: /observer, nice: 5, rt_priority: 15}
   - {name: driver_node, namespace: /target, nice: 10}
   - {name: target_node, namespace: /, nice: 10}
   - {name: calibration_node, namespace: /, nice: 10, params: {spin: false}}

@@ -5,22 +5,27 @@ Not a stand-alone executable: run_trial builds it in its own private context.
 It reads the graph (``get_node_names_and_namespaces``), /clock and the
 /diagnostics statuses (a node's start-up state), and sets
 a node's parameter (the SetParameters service) to start sim_node's clock.
+``FaultWatcher`` follows a trial whose nodes a benchmark or a test kills
+(bench/kill_stop.py): the clock, the observer's ground-truth speed, the planner's
+decisions.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from typing import Callable, Iterable, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
 from msg_adapters.planning import READY
+from nav_msgs.msg import Odometry
 from rcl_interfaces.srv import SetParameters
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
-from tracker_planner.nodes.common import CLOCK_QOS, COMMAND_QOS
+from tracker_planner.nodes.common import CLOCK_QOS, COMMAND_QOS, SENSOR_QOS
 
 
 class TrialMonitor:
@@ -112,6 +117,99 @@ class TrialMonitor:
             return None if result.successful else f'{name} refused: {result.reason}'
         finally:
             self.node.destroy_client(client)
+
+    def close(self) -> None:
+        """Destroy the node and shut the private context down."""
+        try:
+            self.executor.shutdown(timeout_sec=1.0)
+            self.node.destroy_node()
+        finally:
+            rclpy.try_shutdown(context=self.context)
+
+
+def _stamp_s(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+class FaultWatcher:
+    """
+    Follow a trial from outside while its nodes are killed (a private rclpy context).
+
+    It records /clock, the observer's ground-truth speed (sim stamp, |speed|) and
+    planner_node's decisions on /diagnostics (sim stamp, whether it planned from the
+    target as seen). ``tracker_planner.trial.faults`` has the process side.
+    """
+
+    def __init__(self, name: str = 'fault_watcher') -> None:
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = Node(name, context=self.context, enable_rosout=False,
+                         start_parameter_services=False)
+        self.clock_s = 0.0
+        #: (publish wall time s: the DDS source timestamp, sim time s) of each /clock.
+        self.clock_pairs: list[tuple[float, float]] = []
+        self.speed_mps = 0.0
+        self.gt: list[tuple[float, float]] = []
+        #: (sim stamp s, target seen) of planner_node's decisions.
+        self.decisions: list[tuple[float, bool]] = []
+        self.node.create_subscription(Clock, '/clock', self._on_clock, CLOCK_QOS)
+        self.node.create_subscription(Odometry, '/observer/ground_truth', self._on_gt,
+                                      SENSOR_QOS)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
+                                      COMMAND_QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def _on_clock(self, msg: Clock, info) -> None:
+        self.clock_s = _stamp_s(msg.clock)
+        self.clock_pairs.append((info['source_timestamp'] * 1e-9, self.clock_s))
+
+    def sim_at_wall(self, wall_s: float) -> float:
+        """
+        Return the simulated time at wall time ``wall_s``: the last /clock published then.
+
+        By the publisher's (sim_node's) send times, so this watcher's own scheduling
+        delays do not count; nan before the first /clock.
+        """
+        before = [sim for wall, sim in self.clock_pairs if wall <= wall_s]
+        return before[-1] if before else math.nan
+
+    def _on_gt(self, msg) -> None:
+        self.speed_mps = abs(msg.twist.twist.linear.x)
+        self.gt.append((_stamp_s(msg.header.stamp), self.speed_mps))
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            if status.name != 'planner_node: decision':
+                continue
+            target = next((v.value for v in status.values if v.key == 'target'), None)
+            if target is not None:
+                self.decisions.append((_stamp_s(msg.header.stamp), target == 'seen'))
+
+    def spin_until(self, condition: Callable[[], bool], timeout_s: float,
+                   alive: Callable[[], bool] = lambda: True) -> bool:
+        """Spin until ``condition()`` (True), the wall timeout or ``alive()`` False."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline and alive():
+            self.executor.spin_once(timeout_sec=0.02)
+            if condition():
+                return True
+        return condition()
+
+    def now_sim_s(self) -> float:
+        """Return the latest /clock after taking what is waiting (the kill's sim time)."""
+        for _ in range(50):
+            before = self.clock_s
+            self.executor.spin_once(timeout_sec=0.0)
+            if self.clock_s == before:
+                break
+        return self.clock_s
+
+    def spin_sim(self, dt_s: float, timeout_s: float = 60.0,
+                 alive: Callable[[], bool] = lambda: True) -> bool:
+        """Spin until /clock has advanced ``dt_s`` (True) or the timeout."""
+        start = self.now_sim_s()
+        return self.spin_until(lambda: self.clock_s - start >= dt_s, timeout_s, alive)
 
     def close(self) -> None:
         """Destroy the node and shut the private context down."""

@@ -1,0 +1,213 @@
+"""
+Fault injection into a running trial (no ROS here): a run_trial child, kills, figures.
+
+``TrialProcess`` starts ``run_trial`` as a subprocess, collects its stderr lines with
+their wall times and SIGKILLs one node's process by name. ``stop_delay_s`` turns
+ground-truth speeds after a kill into the kill-to-stop delay, and ``distribution``
+the delays of many kills into the figures docs/reliability.md gives. The ROS side
+(following /clock, the ground truth, the goals and the decisions) is
+``tracker_planner.nodes.trial_monitor.FaultWatcher``. Used by bench/kill_stop.py
+and the system tests.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from typing import Optional, Sequence
+
+#: The observer counts as stopped below this ground-truth speed (m/s).
+STOPPED_MPS = 0.02
+
+
+class TrialProcess:
+    """A run_trial subprocess whose stderr lines are collected with their wall times."""
+
+    def __init__(self, out: Path, *extra: str, duration_s: float = 90.0, rtf: float = 1.0,
+                 domain_id: Optional[str] = None, bin_dir: Optional[Path] = None) -> None:
+        bin_dir = bin_dir or Path(sys.executable).parent
+        domain = domain_id if domain_id is not None else os.environ.get('ROS_DOMAIN_ID', '0')
+        cmd = [str(bin_dir / 'run_trial'), '--out', str(out), '--duration', str(duration_s),
+               '--real-time-factor', str(rtf), '--no-plot', '--domain-id', str(domain),
+               *extra]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                     text=True, cwd=str(Path(out).parent))
+        self.lines: list[tuple[float, str]] = []
+        self.stdout = ''
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        for line in self.proc.stderr:
+            self.lines.append((time.time(), line.rstrip('\n')))
+
+    def wait_line(self, pattern: str, timeout_s: float = 90.0, after: float = 0.0):
+        """Wait for a stderr line matching ``pattern`` (regex); return (wall time, line)."""
+        deadline = time.monotonic() + timeout_s
+        rx = re.compile(pattern)
+        while time.monotonic() < deadline:
+            for t, line in list(self.lines):
+                if t >= after and rx.search(line):
+                    return t, line
+            if self.proc.poll() is not None and not self._reader.is_alive():
+                break
+            time.sleep(0.05)
+        raise AssertionError(f'no stderr line like {pattern!r}; got:\n' + self.text())
+
+    def child_pids(self, name: str) -> list[int]:
+        """Return the pids of this run_trial's children running ``tracker_planner.nodes.name``."""
+        out = []
+        for entry in os.listdir('/proc'):
+            if not entry.isdigit():
+                continue
+            try:
+                with open(f'/proc/{entry}/stat', encoding='utf-8') as f:
+                    ppid = int(f.read().rsplit(')', 1)[1].split()[1])
+                with open(f'/proc/{entry}/cmdline', 'rb') as f:
+                    cmdline = f.read().replace(b'\0', b' ').decode(errors='replace')
+            except (OSError, ValueError, IndexError):
+                continue
+            if ppid == self.proc.pid and f'tracker_planner.nodes.{name} ' in cmdline:
+                out.append(int(entry))
+        return out
+
+    def kill_node(self, name: str) -> tuple[int, int]:
+        """SIGKILL the (single) process of node ``name``; return (pid, wall time ns)."""
+        pids = self.child_pids(name)
+        if len(pids) != 1:
+            raise AssertionError(f'{name}: processes {pids}')
+        t_ns = time.time_ns()
+        os.kill(pids[0], signal.SIGKILL)
+        return pids[0], t_ns
+
+    def finish(self, timeout_s: float = 90.0) -> int:
+        """Wait for run_trial to end; return its exit code."""
+        out = threading.Thread(target=lambda: setattr(self, 'stdout', self.proc.stdout.read()),
+                               daemon=True)
+        out.start()
+        try:
+            self.proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+            raise
+        out.join(timeout=5.0)
+        self._reader.join(timeout=5.0)
+        return self.proc.returncode
+
+    def stop(self) -> Optional[int]:
+        """End run_trial (SIGINT: it stops its nodes in order); return its exit code."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+        try:
+            return self.finish()
+        except subprocess.TimeoutExpired:
+            return None
+
+    def text(self) -> str:
+        """Return everything run_trial wrote on stderr so far."""
+        return '\n'.join(line for _, line in self.lines)
+
+
+def stop_delay_s(speeds: Sequence[tuple[float, float]], t_kill_s: float,
+                 until_s: float) -> tuple[float, float]:
+    """
+    Return (speed at the kill, delay until the observer is stopped and held until until_s).
+
+    ``speeds`` are (sim time s, |speed| m/s) samples. The delay is from the kill to the
+    last sample at or above STOPPED_MPS in [t_kill, until_s] (0 when none), or inf when
+    the last sample of the window still moves. Raises ValueError without samples there.
+    """
+    window = sorted((t, v) for t, v in speeds if t_kill_s <= t <= until_s)
+    if not window:
+        raise ValueError(f'no ground truth between {t_kill_s:.3f} and {until_s:.3f} s')
+    v_kill = window[0][1]
+    moving = [t for t, v in window if v >= STOPPED_MPS]
+    if not moving:
+        return v_kill, 0.0
+    if moving[-1] >= window[-1][0]:
+        return v_kill, math.inf
+    return v_kill, moving[-1] - t_kill_s
+
+
+def distribution(values: Sequence[float]) -> dict:
+    """Return n, min, median, p95 (nearest rank) and max of ``values`` (nan when empty)."""
+    xs = sorted(values)
+    if not xs:
+        return {'n': 0, 'min': math.nan, 'median': math.nan, 'p95': math.nan, 'max': math.nan}
+    n = len(xs)
+    median = xs[n // 2] if n % 2 else 0.5 * (xs[n // 2 - 1] + xs[n // 2])
+    return {'n': n, 'min': xs[0], 'median': median,
+            'p95': xs[min(n - 1, math.ceil(0.95 * n) - 1)], 'max': xs[-1]}
+
+
+#: A kill waits until the observer drives at least this fast (m/s).
+MOVING_MPS = 0.15
+
+
+def kill_once(run: TrialProcess, watcher, victim: str, drive_timeout_s: float = 45.0) -> dict:
+    """
+    SIGKILL ``victim`` while the observer drives; return what followed (run_trial respawns).
+
+    ``watcher`` is a ``FaultWatcher`` (tracker_planner.nodes.trial_monitor). The record:
+    ``t_kill_s`` (sim time: the last /clock sim_node sent before the kill),
+    ``v_kill_mps``, ``stop_s`` (``stop_delay_s`` up to 0.8 s after the restarted process
+    appeared, at least 1 s after the kill), ``respawn_seen_s``; for tracker_node also
+    ``lost_decision_s`` (to the planner's first decision planned from the target as
+    lost) and ``seen_before_restart`` (decisions planned from it as seen before the
+    restarted tracker existed). ``error`` instead when the observer did not drive.
+    """
+    alive = (lambda: run.proc.poll() is None)
+    if not watcher.spin_until(lambda: watcher.speed_mps >= MOVING_MPS, drive_timeout_s,
+                              alive=alive):
+        return {'node': victim, 'error': f'the observer did not drive ({drive_timeout_s:g} s)'}
+    n_decisions = len(watcher.decisions)
+    old_pid, kill_ns = run.kill_node(victim)
+    watcher.spin_until(lambda: any(p != old_pid for p in run.child_pids(victim)), 30.0,
+                       alive=alive)
+    new_wall_s = time.time()
+    watcher.spin_sim(0.1, alive=alive)
+    t_kill = watcher.sim_at_wall(kill_ns * 1e-9)
+    t_new = watcher.sim_at_wall(new_wall_s)
+    until = max(t_kill + 1.0, t_new + 0.8)
+    watcher.spin_until(lambda: watcher.clock_s >= until + 0.1, 30.0, alive=alive)
+    v_kill, delay = stop_delay_s(watcher.gt, t_kill, until)
+    out = {'node': victim, 't_kill_s': t_kill, 'kill_wall_s': kill_ns * 1e-9,
+           'v_kill_mps': v_kill, 'stop_s': delay, 'respawn_seen_s': t_new - t_kill}
+    if victim == 'tracker_node':
+        after = [(t, seen) for t, seen in watcher.decisions[n_decisions:] if t >= t_kill]
+        lost = [t for t, seen in after if not seen]
+        out['lost_decision_s'] = (lost[0] - t_kill) if lost else math.inf
+        out['seen_before_restart'] = sum(1 for t, seen in after if seen and t <= t_new)
+    return out
+
+
+def kill_round(out: Path, watcher, schedule: Sequence[str], duration_s: float = 300.0,
+               domain_id: Optional[str] = None, report=None) -> list[dict]:
+    """
+    Run one ``run_trial --respawn`` at real-time factor 1 and kill ``schedule``'s nodes in turn.
+
+    Factor 1: the liveliness lease is wall-clock time. Returns the ``kill_once`` records
+    (``report(record)`` is called on each); the trial is stopped at the end.
+    """
+    run = TrialProcess(out, '--respawn', duration_s=duration_s, rtf=1.0, domain_id=domain_id)
+    records = []
+    try:
+        run.wait_line(r'all \d+ nodes are up', timeout_s=120.0)
+        for victim in schedule:
+            if run.proc.poll() is not None:
+                break
+            rec = kill_once(run, watcher, victim)
+            records.append(rec)
+            if report is not None:
+                report(rec)
+    finally:
+        run.stop()
+    return records

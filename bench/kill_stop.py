@@ -1,12 +1,12 @@
 """
-Kill-to-stop: SIGKILL a chain node mid-trial; how soon is the observer at rest?
+Kill-to-stop: SIGKILL a chain node mid-trial and measure how soon the observer rests.
 
 Each round is one ``run_trial --respawn`` at real-time factor 1 (the DDS liveliness
 lease is wall-clock time, so at factor 1 its 0.2 s are 0.2 simulated seconds). While
 the observer drives (ground-truth speed >= 0.15 m/s) one node's process is killed
 with SIGKILL, in the order of ``--schedule``; run_trial restarts it and the next kill
-waits until the observer drives again. The localizer is killed last in a round (a
-restarted localizer starts again from the scenario's start pose).
+waits until the observer drives again (not for the tracker). The localizer is killed
+last but one in a round (a restarted localizer starts from the scenario's start pose).
 
 - planner_node, localizer_node: the controller's liveliness-changed event (lease
   0.2 s) drops the input and engages the driver's stop lock: the driver brakes at
@@ -16,11 +16,10 @@ restarted localizer starts again from the scenario's start pose).
   to its first decision planned from the target as lost, and how many decisions
   planned from it as seen before the restarted tracker existed (must be 0).
 
-Kill-to-stop is in simulated time, from the watcher's /clock at the kill to the last
-ground-truth sample at or above 0.02 m/s, the observer held below that until the
-restarted process could act (0.8 s after it appeared, and >= 1 s after the kill). The
-kill's simulated time is the last /clock sim_node sent before it (by the DDS source
-timestamps, so the watcher's own delays under load do not count).
+Kill-to-stop is in simulated time, from the kill (the last /clock sim_node sent
+before it, by the DDS source timestamps, so the watcher's own delays under load do
+not count) to the first ground-truth sample (25 Hz) below 0.02 m/s from which the
+observer stays below that for 0.5 s (a restarted node drives it again later).
 Prints min / median / p95 / max per node (the figures of docs/reliability.md), with
 the machine's load. Run: ``.venv/bin/python -m bench.kill_stop --rounds 10``
 (``--quick``: one round).
@@ -40,8 +39,8 @@ import time
 
 from tracker_planner.trial.faults import distribution, kill_round
 
-SCHEDULE = ('planner_node', 'controller_node', 'tracker_node', 'planner_node',
-            'controller_node', 'planner_node', 'controller_node', 'localizer_node')
+SCHEDULE = ('planner_node', 'controller_node', 'planner_node', 'controller_node',
+            'planner_node', 'controller_node', 'localizer_node', 'tracker_node')
 
 
 #: Kills with the observer slower than this (it had just stopped) are counted apart.
@@ -121,7 +120,7 @@ def main(argv=None) -> int:
     if args.json:
         args.json.write_text(json.dumps(records, indent=1))
     for node, entry in result.items():
-        if node in ('errors', 'machine'):
+        if node in ('errors', 'machine', 'slow_at_kill'):
             continue
         d = entry['stop_s']
         line = (f'{node:16s} n={d["n"]:3d} kill-to-stop min {d["min"]:.3f} median '

@@ -17,6 +17,7 @@ import time
 from typing import Callable, Iterable, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist
 from msg_adapters.planning import READY
 from nav_msgs.msg import Odometry
 from rcl_interfaces.srv import SetParameters
@@ -127,6 +128,11 @@ class TrialMonitor:
             rclpy.try_shutdown(context=self.context)
 
 
+#: The topic each chain node sends (its first message after a restart: it acts again).
+CHAIN_OUTPUTS = {'/planner/goal': PoseStamped, '/observer/cmd_vel': Twist,
+                 '/observer/pose': PoseWithCovarianceStamped}
+
+
 def _stamp_s(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
@@ -152,6 +158,13 @@ class FaultWatcher:
         self.gt: list[tuple[float, float]] = []
         #: (sim stamp s, target seen) of planner_node's decisions.
         self.decisions: list[tuple[float, bool]] = []
+        #: Publish wall times (DDS source timestamps, s) of the chain's outputs: what a
+        #: restarted node sends first.
+        self.sent: dict[str, list[float]] = {t: [] for t in CHAIN_OUTPUTS}
+        for topic, kind in CHAIN_OUTPUTS.items():
+            self.node.create_subscription(
+                kind, topic, lambda _m, info, t=topic: self.sent[t].append(
+                    info['source_timestamp'] * 1e-9), COMMAND_QOS)
         self.node.create_subscription(Clock, '/clock', self._on_clock, CLOCK_QOS)
         self.node.create_subscription(Odometry, '/observer/ground_truth', self._on_gt,
                                       SENSOR_QOS)

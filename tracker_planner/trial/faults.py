@@ -116,25 +116,34 @@ class TrialProcess:
         return '\n'.join(line for _, line in self.lines)
 
 
-def stop_delay_s(speeds: Sequence[tuple[float, float]], t_kill_s: float,
-                 until_s: float) -> tuple[float, float]:
-    """
-    Return (speed at the kill, delay until the observer is stopped and held until until_s).
+#: Stopped means held below STOPPED_MPS at least this long (s, sim): a restarted node
+#: may drive the observer again later (a restart takes > 1 s).
+HOLD_S = 0.5
 
-    ``speeds`` are (sim time s, |speed| m/s) samples. The delay is from the kill to the
-    last sample at or above STOPPED_MPS in [t_kill, until_s] (0 when none), or inf when
-    the last sample of the window still moves. Raises ValueError without samples there.
+
+def stop_delay_s(speeds: Sequence[tuple[float, float]], t_kill_s: float,
+                 hold_s: float = HOLD_S) -> tuple[float, float]:
     """
-    window = sorted((t, v) for t, v in speeds if t_kill_s <= t <= until_s)
+    Return (speed at the kill, delay from the kill until the observer is at rest and held).
+
+    ``speeds`` are (sim time s, |speed| m/s) samples. The delay is to the first sample
+    at or after the kill below STOPPED_MPS from which every sample for ``hold_s`` stays
+    below it (the samples must reach that far); inf when there is none. Raises
+    ValueError without samples after the kill.
+    """
+    window = sorted((t, v) for t, v in speeds if t >= t_kill_s)
     if not window:
-        raise ValueError(f'no ground truth between {t_kill_s:.3f} and {until_s:.3f} s')
+        raise ValueError(f'no ground truth after {t_kill_s:.3f} s')
     v_kill = window[0][1]
-    moving = [t for t, v in window if v >= STOPPED_MPS]
-    if not moving:
-        return v_kill, 0.0
-    if moving[-1] >= window[-1][0]:
-        return v_kill, math.inf
-    return v_kill, moving[-1] - t_kill_s
+    for k, (t, v) in enumerate(window):
+        if v >= STOPPED_MPS:
+            continue
+        if window[-1][0] < t + hold_s:
+            break  # not enough samples to see it held
+        held = all(v2 < STOPPED_MPS for t2, v2 in window[k:] if t2 <= t + hold_s)
+        if held:
+            return v_kill, t - t_kill_s
+    return v_kill, math.inf
 
 
 def distribution(values: Sequence[float]) -> dict:
@@ -150,6 +159,9 @@ def distribution(values: Sequence[float]) -> dict:
 
 #: A kill waits until the observer drives at least this fast (m/s).
 MOVING_MPS = 0.15
+#: What each killed node sends first once restarted (FaultWatcher.sent keys).
+OUTPUT_OF = {'planner_node': '/planner/goal', 'controller_node': '/observer/cmd_vel',
+             'localizer_node': '/observer/pose'}
 
 
 def kill_once(run: TrialProcess, watcher, victim: str, drive_timeout_s: float = 45.0) -> dict:
@@ -158,15 +170,17 @@ def kill_once(run: TrialProcess, watcher, victim: str, drive_timeout_s: float = 
 
     ``watcher`` is a ``FaultWatcher`` (tracker_planner.nodes.trial_monitor). The record:
     ``t_kill_s`` (sim time: the last /clock sim_node sent before the kill),
-    ``v_kill_mps``, ``stop_s`` (``stop_delay_s`` up to 0.8 s after the restarted process
-    appeared, at least 1 s after the kill), ``respawn_seen_s``; for tracker_node also
+    ``v_kill_mps``, ``stop_s`` (``stop_delay_s``: at rest and held for HOLD_S),
+    ``respawn_seen_s``, ``acts_again_s`` (the restarted node's first message this
+    watcher got, ``OUTPUT_OF``: an upper bound); for tracker_node also
     ``lost_decision_s`` (to the planner's first decision planned from the target as
     lost) and ``seen_before_restart`` (decisions planned from it as seen before the
-    restarted tracker existed). ``error`` instead when the observer did not drive.
+    restarted tracker existed). ``error`` instead when the observer did not drive (the
+    tracker is killed without waiting: its death must not stop the observer anyway).
     """
     alive = (lambda: run.proc.poll() is None)
-    if not watcher.spin_until(lambda: watcher.speed_mps >= MOVING_MPS, drive_timeout_s,
-                              alive=alive):
+    driving = (lambda: watcher.speed_mps >= MOVING_MPS)
+    if victim != 'tracker_node' and not watcher.spin_until(driving, drive_timeout_s, alive):
         return {'node': victim, 'error': f'the observer did not drive ({drive_timeout_s:g} s)'}
     n_decisions = len(watcher.decisions)
     old_pid, kill_ns = run.kill_node(victim)
@@ -176,11 +190,14 @@ def kill_once(run: TrialProcess, watcher, victim: str, drive_timeout_s: float = 
     watcher.spin_sim(0.1, alive=alive)
     t_kill = watcher.sim_at_wall(kill_ns * 1e-9)
     t_new = watcher.sim_at_wall(new_wall_s)
-    until = max(t_kill + 1.0, t_new + 0.8)
-    watcher.spin_until(lambda: watcher.clock_s >= until + 0.1, 30.0, alive=alive)
-    v_kill, delay = stop_delay_s(watcher.gt, t_kill, until)
+    watcher.spin_until(lambda: watcher.clock_s >= t_kill + 2.0, 30.0, alive=alive)
+    # (one publisher per topic: a message sent after the kill is the restarted node's)
+    again = [t for t in watcher.sent.get(OUTPUT_OF.get(victim), ()) if t > kill_ns * 1e-9]
+    acts_s = watcher.sim_at_wall(min(again)) if again else math.inf
+    v_kill, delay = stop_delay_s(watcher.gt, t_kill)
     out = {'node': victim, 't_kill_s': t_kill, 'kill_wall_s': kill_ns * 1e-9,
-           'v_kill_mps': v_kill, 'stop_s': delay, 'respawn_seen_s': t_new - t_kill}
+           'v_kill_mps': v_kill, 'stop_s': delay, 'respawn_seen_s': t_new - t_kill,
+           'acts_again_s': acts_s - t_kill}
     if victim == 'tracker_node':
         after = [(t, seen) for t, seen in watcher.decisions[n_decisions:] if t >= t_kill]
         lost = [t for t, seen in after if not seen]

@@ -1,0 +1,56 @@
+"""
+A dead chain node stops the observer within 0.5 s of simulated time (multi-process).
+
+One ``run_trial --respawn`` at real-time factor 1 is shared by the assertions: while
+the observer drives, planner_node, controller_node and localizer_node are SIGKILLed
+in turn (run_trial restarts each; the next kill waits until the observer drives
+again), then tracker_node. The controller notices a dead planner or localizer by
+the DDS liveliness lease of its inputs and engages the driver's stop lock; a dead
+controller is the driver watchdog's; a dead tracker makes the planner count the
+target as lost at once. The distributions over many kills are bench/kill_stop.py's
+(docs/reliability.md); the figures of this trial are printed (``-s``).
+"""
+
+import json
+import math
+
+import pytest
+from tracker_planner.trial.faults import kill_round, STOPPED_MPS
+
+#: The requirement: at rest within this much simulated time of the death.
+STOP_BUDGET_S = 0.5
+SCHEDULE = ('planner_node', 'controller_node', 'localizer_node', 'tracker_node')
+
+
+@pytest.fixture(scope='module')
+def kills(tmp_path_factory):
+    from tracker_planner.nodes.trial_monitor import FaultWatcher
+    watcher = FaultWatcher('kill_stop_test')
+    try:
+        records = kill_round(tmp_path_factory.mktemp('kills') / 'trial', watcher, SCHEDULE,
+                             duration_s=240.0)
+    finally:
+        watcher.close()
+    for rec in records:
+        print(f'\nFIGURE kill {json.dumps(rec)}')
+    return {r['node']: r for r in records}
+
+
+@pytest.mark.parametrize('node', ['planner_node', 'controller_node', 'localizer_node'])
+def test_a_dead_chain_node_stops_the_observer_within_half_a_second(kills, node):
+    assert node in kills, f'{node} was not killed: {kills}'
+    rec = kills[node]
+    assert 'error' not in rec, rec
+    assert rec['v_kill_mps'] >= STOPPED_MPS, f'the observer was not moving: {rec}'
+    assert rec['stop_s'] <= STOP_BUDGET_S, \
+        f'{node} killed at {rec["v_kill_mps"]:.2f} m/s: at rest {rec["stop_s"]:.3f} s later'
+
+
+def test_a_dead_tracker_is_a_lost_target_at_once_and_searched(kills):
+    rec = kills.get('tracker_node')
+    assert rec is not None and 'error' not in rec, kills
+    # planned from as lost within the lease (plus a decision), not after the estimate's
+    # 1 s timeout; and never from as seen until the restarted tracker existed
+    assert rec['lost_decision_s'] <= STOP_BUDGET_S, rec
+    assert rec['seen_before_restart'] == 0, rec
+    assert math.isfinite(rec['respawn_seen_s'])

@@ -6,7 +6,8 @@ lease is wall-clock time, so at factor 1 its 0.2 s are 0.2 simulated seconds). W
 the observer drives (ground-truth speed >= 0.15 m/s) one node's process is killed
 with SIGKILL, in the order of ``--schedule``; run_trial restarts it and the next kill
 waits until the observer drives again (not for the tracker). The localizer is killed
-last but one in a round (a restarted localizer starts from the scenario's start pose).
+last in a round (a restarted localizer starts from the scenario's start pose, and the
+planner does not plan from its stale pose meanwhile).
 
 - planner_node, localizer_node: the controller's liveliness-changed event (lease
   0.2 s) drops the input and engages the driver's stop lock: the driver brakes at
@@ -29,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 from pathlib import Path
 import platform
@@ -40,23 +42,27 @@ import time
 from tracker_planner.trial.faults import distribution, kill_round
 
 SCHEDULE = ('planner_node', 'controller_node', 'planner_node', 'controller_node',
-            'planner_node', 'controller_node', 'localizer_node', 'tracker_node')
+            'planner_node', 'controller_node', 'tracker_node', 'localizer_node')
 
 
 #: Kills with the observer slower than this (it had just stopped) are counted apart.
 MIN_KILL_SPEED_MPS = 0.1
 
 
-def run_round(folder: Path, schedule, domain: str, duration_s: float) -> list[dict]:
+def run_round(folder: Path, schedule, domain: str, duration_s: float,
+              extra=()) -> list[dict]:
     """One run_trial --respawn with the kills of ``schedule``; return their records."""
     from tracker_planner.nodes.trial_monitor import FaultWatcher
     os.environ['ROS_DOMAIN_ID'] = domain
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     watcher = FaultWatcher('kill_stop_watcher')
+
+    def report(rec):
+        print(json.dumps({k: v for k, v in rec.items() if k != 'speeds'}), file=sys.stderr,
+              flush=True)
     try:
         return kill_round(folder / 'trial', watcher, schedule, duration_s=duration_s,
-                          domain_id=domain,
-                          report=lambda r: print(json.dumps(r), file=sys.stderr, flush=True))
+                          domain_id=domain, report=report, extra=extra)
     finally:
         watcher.close()
 
@@ -70,6 +76,7 @@ def summary(records: list[dict]) -> dict:
         if not ok:
             continue
         entry = {'stop_s': distribution([r['stop_s'] for r in ok]),
+                 'stop_wall_s': distribution([r.get('stop_wall_s', math.nan) for r in ok]),
                  'v_kill_mps': distribution([r['v_kill_mps'] for r in ok])}
         if node == 'tracker_node':
             entry['lost_decision_s'] = distribution([r['lost_decision_s'] for r in ok])
@@ -93,6 +100,7 @@ def main(argv=None) -> int:
     p.add_argument('--quick', action='store_true', help='one round')
     p.add_argument('--json', type=Path, help='write every kill record here')
     p.add_argument('--keep', type=Path, help='keep the trials (bags, logs) in this folder')
+    p.add_argument('--config', type=Path, help='run_trial --config (default: trial.yaml)')
     args = p.parse_args(argv)
     schedule = [s for s in args.schedule.split(',') if s]
     rounds = 1 if args.quick else args.rounds
@@ -109,7 +117,8 @@ def main(argv=None) -> int:
                   flush=True)
             folder = Path(tmp) / f'round{k}'
             folder.mkdir()
-            records += run_round(folder, schedule, domain, args.duration)
+            records += run_round(folder, schedule, domain, args.duration,
+                                 ('--config', str(args.config)) if args.config else ())
             print(f'  {len(records)} kills so far; load {os.getloadavg()[0]:.1f}',
                   file=sys.stderr, flush=True)
     result = summary(records)
@@ -126,6 +135,10 @@ def main(argv=None) -> int:
         line = (f'{node:16s} n={d["n"]:3d} kill-to-stop min {d["min"]:.3f} median '
                 f'{d["median"]:.3f} p95 {d["p95"]:.3f} max {d["max"]:.3f} s (sim), speed at '
                 f'kill median {entry["v_kill_mps"]["median"]:.2f} m/s')
+        w = entry['stop_wall_s']
+        if node != 'tracker_node':
+            line += (f'; wall: median {w["median"]:.3f} p95 {w["p95"]:.3f} max '
+                     f'{w["max"]:.3f} s')
         if node == 'tracker_node':
             lost = entry['lost_decision_s']
             line += (f'; first lost decision median {lost["median"]:.3f} max '

@@ -2,9 +2,9 @@
 A dead chain node stops the observer within 0.5 s of simulated time (multi-process).
 
 One ``run_trial --respawn`` at real-time factor 1 is shared by the assertions: while
-the observer drives, planner_node, controller_node and localizer_node are SIGKILLed
-in turn (run_trial restarts each; the next kill waits until the observer drives
-again), then tracker_node. The controller notices a dead planner or localizer by
+the observer drives, planner_node, controller_node, tracker_node and localizer_node
+are SIGKILLed in turn (run_trial restarts each; each kill but the tracker's waits
+until the observer drives). The controller notices a dead planner or localizer by
 the DDS liveliness lease of its inputs and engages the driver's stop lock; a dead
 controller is the driver watchdog's; a dead tracker makes the planner count the
 target as lost at once. The distributions over many kills are bench/kill_stop.py's
@@ -19,7 +19,9 @@ from tracker_planner.trial.faults import kill_round, STOPPED_MPS
 
 #: The requirement: at rest within this much simulated time of the death.
 STOP_BUDGET_S = 0.5
-SCHEDULE = ('planner_node', 'controller_node', 'localizer_node', 'tracker_node')
+# The tracker before the localizer: a restarted localizer's first poses come late, and
+# the planner does not plan from a stale pose.
+SCHEDULE = ('planner_node', 'controller_node', 'tracker_node', 'localizer_node')
 
 
 @pytest.fixture(scope='module')
@@ -32,7 +34,8 @@ def kills(tmp_path_factory):
     finally:
         watcher.close()
     for rec in records:
-        print(f'\nFIGURE kill {json.dumps(rec)}')
+        shown = {k: v for k, v in rec.items() if k != 'speeds'}
+        print(f'\nFIGURE kill {json.dumps(shown)}')
     return {r['node']: r for r in records}
 
 

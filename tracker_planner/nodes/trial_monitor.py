@@ -12,7 +12,9 @@ decisions.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import time
 from typing import Callable, Iterable, Optional
 
@@ -25,6 +27,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 from tracker_planner.nodes.common import CLOCK_QOS, COMMAND_QOS, SENSOR_QOS
 
@@ -133,6 +136,20 @@ CHAIN_OUTPUTS = {'/planner/goal': PoseStamped, '/observer/cmd_vel': Twist,
                  '/observer/pose': PoseWithCovarianceStamped}
 
 
+@contextlib.contextmanager
+def _realtime_threads(priority: int = 1):
+    """Run the block under SCHED_RR when permitted (threads started there inherit it)."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(priority))
+    except (OSError, AttributeError):
+        yield
+        return
+    try:
+        yield
+    finally:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
 def _stamp_s(stamp) -> float:
     return stamp.sec + stamp.nanosec * 1e-9
 
@@ -146,16 +163,25 @@ class FaultWatcher:
     target as seen). ``tracker_planner.trial.faults`` has the process side.
     """
 
+    #: Depth of its /clock and ground-truth histories: a watcher starved for a second
+    #: under load still gets every sample from the middleware's queue afterwards.
+    DEPTH = 500
+
     def __init__(self, name: str = 'fault_watcher') -> None:
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.node = Node(name, context=self.context, enable_rosout=False,
-                         start_parameter_services=False)
+        # The middleware's receive threads start with the context: under SCHED_RR (if
+        # permitted) they keep taking samples while this process waits for the CPU.
+        with _realtime_threads():
+            self.context = rclpy.Context()
+            rclpy.init(context=self.context)
+            self.node = Node(name, context=self.context, enable_rosout=False,
+                             start_parameter_services=False)
         self.clock_s = 0.0
         #: (publish wall time s: the DDS source timestamp, sim time s) of each /clock.
         self.clock_pairs: list[tuple[float, float]] = []
         self.speed_mps = 0.0
         self.gt: list[tuple[float, float]] = []
+        #: The same samples by sim_node's send times (wall clock s, |speed|).
+        self.gt_wall: list[tuple[float, float]] = []
         #: (sim stamp s, target seen) of planner_node's decisions.
         self.decisions: list[tuple[float, bool]] = []
         #: Publish wall times (DDS source timestamps, s) of the chain's outputs: what a
@@ -165,9 +191,13 @@ class FaultWatcher:
             self.node.create_subscription(
                 kind, topic, lambda _m, info, t=topic: self.sent[t].append(
                     info['source_timestamp'] * 1e-9), COMMAND_QOS)
-        self.node.create_subscription(Clock, '/clock', self._on_clock, CLOCK_QOS)
+        deep_clock = QoSProfile(depth=self.DEPTH, reliability=CLOCK_QOS.reliability,
+                                durability=CLOCK_QOS.durability)
+        deep_sensor = QoSProfile(depth=self.DEPTH, reliability=SENSOR_QOS.reliability,
+                                 durability=SENSOR_QOS.durability)
+        self.node.create_subscription(Clock, '/clock', self._on_clock, deep_clock)
         self.node.create_subscription(Odometry, '/observer/ground_truth', self._on_gt,
-                                      SENSOR_QOS)
+                                      deep_sensor)
         self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diagnostics,
                                       COMMAND_QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -187,9 +217,10 @@ class FaultWatcher:
         before = [sim for wall, sim in self.clock_pairs if wall <= wall_s]
         return before[-1] if before else math.nan
 
-    def _on_gt(self, msg) -> None:
+    def _on_gt(self, msg, info) -> None:
         self.speed_mps = abs(msg.twist.twist.linear.x)
         self.gt.append((_stamp_s(msg.header.stamp), self.speed_mps))
+        self.gt_wall.append((info['source_timestamp'] * 1e-9, self.speed_mps))
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:

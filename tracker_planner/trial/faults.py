@@ -171,12 +171,14 @@ def kill_once(run: TrialProcess, watcher, victim: str, drive_timeout_s: float = 
     ``watcher`` is a ``FaultWatcher`` (tracker_planner.nodes.trial_monitor). The record:
     ``t_kill_s`` (sim time: the last /clock sim_node sent before the kill),
     ``v_kill_mps``, ``stop_s`` (``stop_delay_s``: at rest and held for HOLD_S),
+    ``stop_wall_s`` (the same by sim_node's send times of the ground truth),
     ``respawn_seen_s``, ``acts_again_s`` (the restarted node's first message this
     watcher got, ``OUTPUT_OF``: an upper bound); for tracker_node also
     ``lost_decision_s`` (to the planner's first decision planned from the target as
-    lost) and ``seen_before_restart`` (decisions planned from it as seen before the
-    restarted tracker existed). ``error`` instead when the observer did not drive (the
-    tracker is killed without waiting: its death must not stop the observer anyway).
+    lost) and ``seen_before_restart`` (decisions planned from it as seen after that,
+    within 1 s of the kill: before a restarted tracker could send). ``error`` instead
+    when the observer did not drive (the tracker is killed without waiting: its death
+    must not stop the observer anyway).
     """
     alive = (lambda: run.proc.poll() is None)
     driving = (lambda: watcher.speed_mps >= MOVING_MPS)
@@ -195,26 +197,41 @@ def kill_once(run: TrialProcess, watcher, victim: str, drive_timeout_s: float = 
     again = [t for t in watcher.sent.get(OUTPUT_OF.get(victim), ()) if t > kill_ns * 1e-9]
     acts_s = watcher.sim_at_wall(min(again)) if again else math.inf
     v_kill, delay = stop_delay_s(watcher.gt, t_kill)
+    # The same in wall time (sim_node's send times): a loaded simulator catches up on
+    # late ticks (up to 0.1 s of sim time each, the nodes' commands held meanwhile),
+    # which the sim-time figure counts and a real robot would not have.
+    _, delay_wall = stop_delay_s(watcher.gt_wall, kill_ns * 1e-9)
     out = {'node': victim, 't_kill_s': t_kill, 'kill_wall_s': kill_ns * 1e-9,
-           'v_kill_mps': v_kill, 'stop_s': delay, 'respawn_seen_s': t_new - t_kill,
+           'v_kill_mps': v_kill, 'stop_s': delay, 'stop_wall_s': delay_wall,
+           'respawn_seen_s': t_new - t_kill,
+           # the samples the figure came from (sim s, m/s), for a second look
+           'speeds': [(round(t, 3), round(v, 3)) for t, v in sorted(watcher.gt)
+                      if t_kill - 0.2 <= t <= t_kill + 2.0],
            'acts_again_s': acts_s - t_kill}
     if victim == 'tracker_node':
         after = [(t, seen) for t, seen in watcher.decisions[n_decisions:] if t >= t_kill]
         lost = [t for t, seen in after if not seen]
         out['lost_decision_s'] = (lost[0] - t_kill) if lost else math.inf
-        out['seen_before_restart'] = sum(1 for t, seen in after if seen and t <= t_new)
+        # once it knew (its first lost decision), never seen again before a restarted
+        # tracker could send (a restart takes > 1 s)
+        t_lost = lost[0] if lost else math.inf
+        out['seen_before_restart'] = sum(1 for t, seen in after
+                                         if seen and t_lost < t <= t_kill + 1.0)
     return out
 
 
 def kill_round(out: Path, watcher, schedule: Sequence[str], duration_s: float = 300.0,
-               domain_id: Optional[str] = None, report=None) -> list[dict]:
+               domain_id: Optional[str] = None, report=None,
+               extra: Sequence[str] = ()) -> list[dict]:
     """
     Run one ``run_trial --respawn`` at real-time factor 1 and kill ``schedule``'s nodes in turn.
 
     Factor 1: the liveliness lease is wall-clock time. Returns the ``kill_once`` records
-    (``report(record)`` is called on each); the trial is stopped at the end.
+    (``report(record)`` is called on each; ``extra``: more run_trial arguments); the trial
+    is stopped at the end.
     """
-    run = TrialProcess(out, '--respawn', duration_s=duration_s, rtf=1.0, domain_id=domain_id)
+    run = TrialProcess(out, '--respawn', *extra, duration_s=duration_s, rtf=1.0,
+                       domain_id=domain_id)
     records = []
     try:
         run.wait_line(r'all \d+ nodes are up', timeout_s=120.0)

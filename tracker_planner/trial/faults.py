@@ -189,7 +189,10 @@ def kill_once(run: TrialProcess, watcher, victim: str, drive_timeout_s: float = 
     watcher.spin_until(lambda: any(p != old_pid for p in run.child_pids(victim)), 30.0,
                        alive=alive)
     new_wall_s = time.time()
-    watcher.spin_sim(0.1, alive=alive)
+    # the kill in sim time: wait for a /clock sent after it (the queue may lag behind)
+    watcher.spin_until(lambda: bool(watcher.clock_pairs)
+                       and watcher.clock_pairs[-1][0] > max(kill_ns * 1e-9, new_wall_s),
+                       30.0, alive=alive)
     t_kill = watcher.sim_at_wall(kill_ns * 1e-9)
     t_new = watcher.sim_at_wall(new_wall_s)
     watcher.spin_until(lambda: watcher.clock_s >= t_kill + 2.0, 30.0, alive=alive)

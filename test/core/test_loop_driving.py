@@ -5,7 +5,7 @@ import math
 
 import pytest
 from tracker_planner.control import ControlConfig
-from tracker_planner.loop.driving import DrivingConfig, DrivingStep
+from tracker_planner.loop.driving import DrivingConfig, DrivingStep, HEAL_MARGIN_S
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 from tracker_planner.strategies.base import ObserverState, TargetBelief
@@ -139,11 +139,13 @@ def test_a_message_stamped_after_the_loss_makes_the_input_alive_again(scenario, 
     step = _step(scenario)
     _driving(step, 10.0)
     step.on_input_alive(name, False, 10.05)
-    if name == 'planner':
-        step.on_goal((8.0, 1.2), 10.1, stamp_s=10.08)
-        step.on_pose(ObserverState((1.5, 1.2), 0.0, 0.0, 10.1), 10.1)
-    else:
-        step.on_pose(ObserverState((1.5, 1.2), 0.0, 0.0, 10.08), 10.1)
-        step.on_goal((8.0, 1.2), 10.1)
-    assert not step.stop_lock and step.lost_inputs() == ()
-    assert step.tick(10.1).speed_mps > 0.0
+    for stamp in (10.1, 10.3):   # within the margin: maybe the dead one's; then healed
+        if name == 'planner':
+            step.on_goal((8.0, 1.2), stamp, stamp_s=stamp)
+            step.on_pose(ObserverState((1.5, 1.2), 0.0, 0.0, stamp), stamp)
+        else:
+            step.on_pose(ObserverState((1.5, 1.2), 0.0, 0.0, stamp), stamp)
+            step.on_goal((8.0, 1.2), stamp)
+        assert step.stop_lock == (stamp < 10.05 + HEAL_MARGIN_S)
+    assert step.lost_inputs() == ()
+    assert step.tick(10.3).speed_mps > 0.0

@@ -176,7 +176,9 @@ def test_an_estimate_stamped_after_a_tracker_loss_makes_it_alive_again():
     step.on_estimate(TargetBelief((3.0, 1.0), stamp_s=1.0))
     step.on_detected(True, 1.0)
     assert not step.on_tracker_alive(False, 1.1).target_seen
-    step.on_estimate(TargetBelief((3.2, 1.0), stamp_s=1.15))
+    step.on_estimate(TargetBelief((3.2, 1.0), stamp_s=1.15))   # maybe the dead one's
+    assert not step.tracker_alive
+    step.on_estimate(TargetBelief((3.2, 1.0), stamp_s=1.35))
     assert step.tracker_alive
-    out = step.on_detected(True, 1.2)
+    out = step.on_detected(True, 1.4)
     assert out.target_seen and spy.calls[-1][1].position == (3.2, 1.0)

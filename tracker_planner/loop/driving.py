@@ -19,8 +19,9 @@ the in-process evaluator run the same rules:
   its publisher's lease, and while the planner or the localizer is lost
   ``stop_lock`` is True: the controller engages its lock in the driver, which then
   brakes at its watchdog deceleration instead of this step's max_accel ramp. A lost
-  input is alive again on its liveliness event, or on a message stamped after the
-  loss (only a live publisher sends one: a lease missed under load, not a death);
+  input is alive again on its liveliness event, or on a message stamped
+  ``HEAL_MARGIN_S`` after the loss (only a live publisher sends one: a lease missed
+  under load, not a death);
 - a cone sensor (fov < 2 pi) also gets a turret rate toward the target estimate,
   predicted to now, from the pose's yaw brought forward with the odometry's yaw rate
   (the pose is late by its transport and the localizer's delay: without it the aim
@@ -74,6 +75,11 @@ class DriveCommand:
     steer_rate_radps: float
     turret_rate_radps: Optional[float] = None
 
+
+#: A lost input is alive again on a message stamped this much after the loss (s): a
+#: dead publisher's last message, delivered late, is stamped before its death, and the
+#: nodes' clocks may differ by a few /clock periods under load.
+HEAL_MARGIN_S = 0.2
 
 #: The inputs whose publishers' liveliness the step follows (``on_input_alive``), and
 #: those whose loss engages the stop lock.
@@ -143,7 +149,7 @@ class DrivingStep:
         """Return True when a message of input ``name`` stamped stamp_s is to be used."""
         if self.alive[name]:
             return True
-        if stamp_s > self.lost_s[name]:
+        if stamp_s > self.lost_s[name] + HEAL_MARGIN_S:
             self.alive[name] = True  # sent after the loss: its publisher lives
             return True
         return False  # a message of the dead publisher, delivered late

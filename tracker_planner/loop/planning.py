@@ -18,7 +18,7 @@ in-process evaluator run the same rules:
   once it is lost the target is lost at once (no waiting for the estimate's timeout),
   a decision follows at once, and the planner searches from the last estimate that
   saw the target until the tracker is alive again (its liveliness event, or an
-  estimate stamped after the loss) and sees it. An estimate is never
+  estimate stamped ``HEAL_MARGIN_S`` after the loss) and sees it. An estimate is never
   planned from as seen once it is older than ``estimate_timeout_s``;
 - no decision from an observer pose older than ``pose_timeout_s``;
 - a strategy that fails on an input (ValueError, FloatingPointError, IndexError) gives
@@ -33,6 +33,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Callable, Optional
 
+from tracker_planner.loop.driving import HEAL_MARGIN_S
 from tracker_planner.scenario import Scenario
 from tracker_planner.strategies.base import Decision, ObserverState, Strategy, TargetBelief
 
@@ -146,7 +147,7 @@ class PlanningStep:
 
     def on_estimate(self, belief: TargetBelief) -> None:
         """Keep the latest target estimate (not one of a lost tracker, delivered late)."""
-        if not self.tracker_alive and belief.stamp_s > self.tracker_lost_s:
+        if not self.tracker_alive and belief.stamp_s > self.tracker_lost_s + HEAL_MARGIN_S:
             self.tracker_alive = True  # sent after the loss: the tracker lives
         if self.tracker_alive:
             self.belief = belief

@@ -257,7 +257,7 @@ class PlannerNode(Node):
             warn_throttled(self, f'/observer/pose: dropped: {exc}')
 
     def on_detected(self, msg: RosBool) -> None:
-        """A new image was just processed (its estimate came first): decide if due."""
+        """Decide if due: the tracker just processed a new image (its estimate came first)."""
         self.publish(self.step.on_detected(bool(msg.data), self.now_s()))
 
     def on_tracker_alive(self, alive: bool) -> None:

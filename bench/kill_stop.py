@@ -76,6 +76,8 @@ def summary(records: list[dict]) -> dict:
         if not ok:
             continue
         entry = {'stop_s': distribution([r['stop_s'] for r in ok]),
+                 'rest_s': distribution([r.get('rest_s', math.nan) for r in ok]),
+                 'not_held_to_budget': sum(1 for r in ok if not r.get('held_to_budget', True)),
                  'stop_wall_s': distribution([r.get('stop_wall_s', math.nan) for r in ok]),
                  'v_kill_mps': distribution([r['v_kill_mps'] for r in ok])}
         if node == 'tracker_node':
@@ -137,6 +139,8 @@ def main(argv=None) -> int:
                 f'kill median {entry["v_kill_mps"]["median"]:.2f} m/s')
         w = entry['stop_wall_s']
         if node != 'tracker_node':
+            line += (f'; first at rest max {entry["rest_s"]["max"]:.3f} s, not held to 0.5 s '
+                     f'{entry["not_held_to_budget"]}')
             line += (f'; wall: median {w["median"]:.3f} p95 {w["p95"]:.3f} max '
                      f'{w["max"]:.3f} s')
         if node == 'tracker_node':

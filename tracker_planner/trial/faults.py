@@ -146,6 +146,17 @@ def stop_delay_s(speeds: Sequence[tuple[float, float]], t_kill_s: float,
     return v_kill, math.inf
 
 
+def rest_s(speeds: Sequence[tuple[float, float]], t_kill_s: float) -> float:
+    """Return the delay from the kill to the first sample below STOPPED_MPS (inf: none)."""
+    return next((t - t_kill_s for t, v in sorted(speeds) if t >= t_kill_s
+                 and v < STOPPED_MPS), math.inf)
+
+
+def moving_between(speeds: Sequence[tuple[float, float]], t0_s: float, t1_s: float) -> bool:
+    """Return True when a sample in [t0_s, t1_s] is at or above STOPPED_MPS."""
+    return any(t0_s <= t <= t1_s and v >= STOPPED_MPS for t, v in speeds)
+
+
 def distribution(values: Sequence[float]) -> dict:
     """Return n, min, median, p95 (nearest rank) and max of ``values`` (nan when empty)."""
     xs = sorted(values)
@@ -171,7 +182,9 @@ def kill_once(run: TrialProcess, watcher, victim: str, drive_timeout_s: float = 
     ``watcher`` is a ``FaultWatcher`` (tracker_planner.nodes.trial_monitor). The record:
     ``t_kill_s`` (sim time: the last /clock sim_node sent before the kill),
     ``v_kill_mps``, ``stop_s`` (``stop_delay_s``: at rest and held for HOLD_S),
-    ``stop_wall_s`` (the same by sim_node's send times of the ground truth),
+    ``stop_wall_s`` (the same by sim_node's send times of the ground truth), ``rest_s``
+    (to the first sample at rest) and ``held_to_budget`` (at rest from then until 0.5 s
+    after the kill),
     ``respawn_seen_s``, ``acts_again_s`` (the restarted node's first message this
     watcher got, ``OUTPUT_OF``: an upper bound); for tracker_node also
     ``lost_decision_s`` (to the planner's first decision planned from the target as
@@ -204,8 +217,11 @@ def kill_once(run: TrialProcess, watcher, victim: str, drive_timeout_s: float = 
     # late ticks (up to 0.1 s of sim time each, the nodes' commands held meanwhile),
     # which the sim-time figure counts and a real robot would not have.
     _, delay_wall = stop_delay_s(watcher.gt_wall, kill_ns * 1e-9)
+    rest = rest_s(watcher.gt, t_kill)
     out = {'node': victim, 't_kill_s': t_kill, 'kill_wall_s': kill_ns * 1e-9,
-           'v_kill_mps': v_kill, 'stop_s': delay, 'stop_wall_s': delay_wall,
+           'v_kill_mps': v_kill, 'stop_s': delay, 'stop_wall_s': delay_wall, 'rest_s': rest,
+           # at rest from then until the 0.5 s budget ends (a restart may act later)
+           'held_to_budget': not moving_between(watcher.gt, t_kill + rest, t_kill + 0.5),
            'respawn_seen_s': t_new - t_kill,
            # the samples the figure came from (sim s, m/s), for a second look
            'speeds': [(round(t, 3), round(v, 3)) for t, v in sorted(watcher.gt)

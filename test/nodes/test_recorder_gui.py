@@ -14,7 +14,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Image
 from std_msgs.msg import Bool
-from tracker_planner.nodes.common import COMMAND_QOS, LATCHED_QOS, SENSOR_QOS
+from tracker_planner.nodes.common import (COMMAND_QOS, LATCHED_QOS, LIVELINESS_LEASE_S,
+                                          LIVELY_COMMAND_QOS, SENSOR_QOS)
 from tracker_planner.trial.bag import read_messages
 
 
@@ -25,22 +26,27 @@ def test_recorder_records_topics_with_matched_qos(ros_context, tmp_path):
     p_img = pub_node.create_publisher(Image, '/test/image', SENSOR_QOS)
     p_latched = pub_node.create_publisher(Bool, '/test/latched', LATCHED_QOS)
     p_latched.publish(Bool(data=True))  # before the recorder exists: transient local
+    # a lively publisher (a liveliness lease, as the planner's goal): matched and recorded
+    p_lively = pub_node.create_publisher(Bool, '/test/lively', LIVELY_COMMAND_QOS)
     rec = _make_recorder(ros_context, bag)
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(pub_node)
     ex.add_node(rec)
     try:
-        assert spin_until(ex, lambda: {'/test/flag', '/test/image', '/test/latched'}
-                          <= set(rec.subs))
+        assert spin_until(ex, lambda: {'/test/flag', '/test/image', '/test/latched',
+                                        '/test/lively'} <= set(rec.subs))
         assert spin_until(ex, lambda: p_bool.get_subscription_count() > 0
-                          and p_img.get_subscription_count() > 0)
+                           and p_img.get_subscription_count() > 0
+                           and p_lively.get_subscription_count() > 0)
         for i in range(20):
             p_bool.publish(Bool(data=bool(i % 2)))
+            p_lively.publish(Bool(data=bool(i % 3)))
             img = Image(height=2, width=3, encoding='rgb8', step=9, data=bytes(range(18)))
             p_img.publish(img)
             ex.spin_once(timeout_sec=0.01)
         assert spin_until(ex, lambda: rec.writer.counts().get('/test/flag', 0) == 20
-                          and rec.writer.counts().get('/test/latched', 0) == 1)
+                           and rec.writer.counts().get('/test/lively', 0) == 20
+                           and rec.writer.counts().get('/test/latched', 0) == 1)
         spin_until(ex, lambda: rec.writer.counts().get('/test/image', 0) >= 15, 3.0)
     finally:
         ex.remove_node(rec)
@@ -53,7 +59,16 @@ def test_recorder_records_topics_with_matched_qos(ros_context, tmp_path):
     images = [m for t, _, m in msgs if t == '/test/image']
     assert images and bytes(images[0].data) == bytes(range(18))
     assert [m.data for t, _, m in msgs if t == '/test/latched'] == [True]
+    assert [m.data for t, _, m in msgs if t == '/test/lively'] == [bool(i % 3) for i in range(20)]
     assert '/rosout' not in {t for t, _, _ in msgs}
+    # the publisher's offered lease is what metadata.yaml says
+    import yaml
+    info = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    (lively,) = [t['topic_metadata'] for t in info['topics_with_message_count']
+                 if t['topic_metadata']['name'] == '/test/lively']
+    profiles = lively['offered_qos_profiles']  # a list in version 9 (a string before)
+    lease = profiles[0]['liveliness_lease_duration']
+    assert lease['sec'] + lease['nsec'] * 1e-9 == pytest.approx(LIVELINESS_LEASE_S)
 
 
 def _make_recorder(ctx, bag, **params):
@@ -196,8 +211,8 @@ def test_gui_draws_scene_estimate_plan_and_line_of_sight(ros_context, target_xy,
     io = Node('io', context=ros_context)
     got = []
     io.create_subscription(MarkerArray, '/gui/markers', got.append, LATCHED_QOS)
-    pubs = [io.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS),
-            io.create_publisher(Odometry, '/target/estimate', COMMAND_QOS),
+    pubs = [io.create_publisher(PoseWithCovarianceStamped, '/observer/pose', LIVELY_COMMAND_QOS),
+            io.create_publisher(Odometry, '/target/estimate', LIVELY_COMMAND_QOS),
             io.create_publisher(Path, '/planner/plan', COMMAND_QOS)]
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(gui)
@@ -266,7 +281,7 @@ def test_gui_draws_a_cone_sensors_view_cone_at_the_turret_yaw(ros_context, tmp_p
     io = Node('io', context=ros_context)
     got = []
     io.create_subscription(MarkerArray, '/gui/markers', got.append, LATCHED_QOS)
-    pub = io.create_publisher(PoseWithCovarianceStamped, '/observer/pose', COMMAND_QOS)
+    pub = io.create_publisher(PoseWithCovarianceStamped, '/observer/pose', LIVELY_COMMAND_QOS)
     ex = SingleThreadedExecutor(context=ros_context)
     ex.add_node(gui)
     ex.add_node(io)

@@ -20,7 +20,17 @@ predicted to now) and the /observer/pose yaw (base_link = turret yaw); 0 when th
 estimate is older than ``estimate_timeout_s`` or the pose is stale.  With an
 omnidirectional sensor the topic is not even advertised.
 
-These rules (schedule, ramp continuation, stale inputs, turret) are
+/planner/goal and /observer/pose (and /target/estimate) are subscribed with
+LIVELY_COMMAND_QOS: a liveliness lease of ``LIVELINESS_LEASE_S`` (0.2 s). When the
+planner's or the localizer's process dies, the liveliness-changed event comes within
+the lease; the step drops that input's data (a goal is never followed past its
+lease) and the node engages its lock in the observer's driver at once
+(``stop_lock_topic``, std_msgs/Bool, latched; published on each change and every
+``stop_lock_period_s``): the driver then brakes at its watchdog deceleration
+(4 m/s^2; the 0.8 m/s^2 ramp would take 0.75 s from 0.6 m/s). The lock is released
+when the input is alive again (a restarted node).
+
+These rules (schedule, ramp continuation, stale inputs, liveliness, turret) are
 ``tracker_planner.loop.driving.DrivingStep``'s, which ``evaluate`` runs too; the node
 converts messages, calls the step and publishes.
 """
@@ -35,13 +45,15 @@ from msg_adapters.planning import belief_from_ros, goal_from_ros, observer_from_
 from msg_adapters.sim import drive_command_to_ros, turret_command_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
 from rclpy.node import Node
+from std_msgs.msg import Bool as RosBool
 from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner.control import ControlConfig, DriveState, follow_goal
 from tracker_planner.geometry import kernels
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
 from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, declare_config,
-                                          declare_scenario, decode, now_s, SENSOR_QOS, spin_node,
-                                          warn_throttled)
+                                          declare_scenario, decode, LATCHED_QOS,
+                                          liveliness_callbacks, LIVELY_COMMAND_QOS, now_s,
+                                          SENSOR_QOS, spin_node, warn_throttled)
 
 #: Turret command topic (cone sensors only).
 TURRET_TOPIC = '/observer/turret/cmd_vel'
@@ -70,22 +82,36 @@ class ControllerNode(Node):
             self, 'estimate_timeout_s', 1.0,
             'Hold the turret when the target estimate is older than this (s).')
         self.frame_id = str(declare(self, 'frame_id', 'map', 'Frame of goals and poses.'))
+        lock_topic = str(declare(
+            self, 'stop_lock_topic', '/observer/controller/stop',
+            'Lock of the observer driver (std_msgs/Bool) engaged while the planner or the '
+            'localizer has lost liveliness: the driver brakes at its watchdog deceleration.'))
+        self.lock_period_s = float(declare(
+            self, 'stop_lock_period_s', 1.0,
+            'Period (s, node clock) of the stop lock state between its changes.'))
         self.scenario = declare_scenario(self, 'observer limits, obstacles, sensor')
         self.step = DrivingStep(DrivingConfig.from_params(self.scenario, params), self.scenario)
         self.period_s = self.step.config.control_period_s
         self._warm_up()
         self.pub = self.create_publisher(RosTwist, '/observer/cmd_vel', COMMAND_QOS)
-        self.create_subscription(RosPoseStamped, '/planner/goal', self.on_goal, COMMAND_QOS)
-        self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose', self.on_pose,
-                                 COMMAND_QOS)
+        self.pub_lock = self.create_publisher(RosBool, lock_topic, LATCHED_QOS)
+        self.lock_sent: tuple = (None, -float('inf'))  # (state, when) last published
+        self.publish_lock()
+        self.create_subscription(
+            RosPoseStamped, '/planner/goal', self.on_goal, LIVELY_COMMAND_QOS,
+            event_callbacks=liveliness_callbacks(lambda a: self.on_alive('planner', a)))
+        self.create_subscription(
+            RosPoseWithCovarianceStamped, '/observer/pose', self.on_pose, LIVELY_COMMAND_QOS,
+            event_callbacks=liveliness_callbacks(lambda a: self.on_alive('localizer', a)))
         self.create_subscription(RosOdometry, '/observer/odom', self.on_odom, SENSOR_QOS)
         # A cone camera (fov < 2 pi) is turned toward the target; an omnidirectional one
         # needs no turret command, so the topic is not advertised at all.
         self.pub_turret = None
         if self.step.turret:
             self.pub_turret = self.create_publisher(RosFloat64, TURRET_TOPIC, COMMAND_QOS)
-            self.create_subscription(RosOdometry, '/target/estimate', self.on_estimate,
-                                     COMMAND_QOS)
+            self.create_subscription(
+                RosOdometry, '/target/estimate', self.on_estimate, LIVELY_COMMAND_QOS,
+                event_callbacks=liveliness_callbacks(lambda a: self.on_alive('tracker', a)))
         self.timer = self.create_timer(self.period_s, self.on_timer)
 
     def _warm_up(self) -> None:
@@ -101,12 +127,34 @@ class ControllerNode(Node):
         follow_goal(cfg, DriveState(x, y, 0.0, cfg.max_speed_mps), (x + 1.0, y), 0.0,
                     self.period_s, sc)
 
+    def on_alive(self, name: str, alive: bool) -> None:
+        """Take an input's liveliness change: drop its data, engage or release the lock."""
+        if not self.step.on_input_alive(name, alive, now_s(self)):
+            return
+        if alive:
+            self.get_logger().info(f'{name} alive again')
+        else:
+            lease_s = LIVELY_COMMAND_QOS.liveliness_lease_duration.nanoseconds * 1e-9
+            lock = ': stop lock engaged' if self.step.stop_lock else ''
+            self.get_logger().warning(f'{name} lost (liveliness lease {lease_s:g} s){lock}')
+        self.publish_lock()
+        self.on_timer()
+
+    def publish_lock(self, at_s=None) -> None:
+        """Publish the stop lock's state when it changed or a lock period passed."""
+        now = now_s(self) if at_s is None else at_s
+        state, at = self.lock_sent
+        engaged = self.step.stop_lock
+        if engaged != state or not 0.0 <= now - at < self.lock_period_s:
+            self.pub_lock.publish(RosBool(data=engaged))
+            self.lock_sent = (engaged, now)
+
     def on_goal(self, msg: RosPoseStamped) -> None:
         """Keep the latest valid goal and when it arrived; command for it at once."""
         goal = decode(self, '/planner/goal', msg, goal_from_ros, self.frame_id)
         if goal is None:
             return
-        self.step.on_goal(goal[1], now_s(self))
+        self.step.on_goal(goal[1], now_s(self), goal[0])
         # Event-driven: publish the command for the new goal now, not at the next tick.
         self.on_timer()
 
@@ -115,6 +163,7 @@ class ControllerNode(Node):
         pose = decode(self, '/observer/pose', msg, observer_from_ros, self.frame_id)
         if pose is not None:
             self.step.on_pose(pose, now_s(self))
+            self.publish_lock()  # a pose sent after a loss releases the lock at once
 
     def on_estimate(self, msg: RosOdometry) -> None:
         """Keep the latest valid target estimate (cone sensors: the turret's aim)."""
@@ -133,8 +182,10 @@ class ControllerNode(Node):
 
     def on_timer(self) -> None:
         """Compute and publish the drive command (and the turret's, for a cone sensor)."""
-        cmd = self.step.tick(now_s(self))
+        now = now_s(self)
+        cmd = self.step.tick(now)
         self.pub.publish(drive_command_to_ros(cmd.speed_mps, cmd.steer_rate_radps))
+        self.publish_lock(now)
         if cmd.turret_rate_radps is not None:
             self.pub_turret.publish(turret_command_to_ros(cmd.turret_rate_radps))
 

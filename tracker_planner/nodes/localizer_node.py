@@ -24,8 +24,8 @@ from nav_msgs.msg import Odometry as RosOdometry
 import numpy as np
 from rclpy.node import Node
 from tracker_planner.loop.perception import LocalizerStep
-from tracker_planner.nodes.common import (accept_calibration, COMMAND_QOS, declare,
-                                          declare_config, declare_scenario, frame_ok, now_s,
+from tracker_planner.nodes.common import (accept_calibration, declare, declare_config,
+                                          declare_scenario, frame_ok, LIVELY_COMMAND_QOS, now_s,
                                           SENSOR_QOS, spin_node, subscribe_camera, warn_throttled)
 from tracker_planner.perception.localizer import LocalizerConfig
 from tracker_planner.perception.pipeline import PerceptionMap
@@ -53,8 +53,9 @@ class LocalizerNode(Node):
         params.update(declare_config(self, LocalizerConfig))
         self.step = LocalizerStep.from_params(self.map, params)
         accept_calibration(self, lambda changes: self.step.set_calibration(**changes))
+        # Lively: the controller notices this localizer's death within the lease.
         self.pub = self.create_publisher(RosPoseWithCovarianceStamped, '/observer/pose',
-                                         COMMAND_QOS)
+                                         LIVELY_COMMAND_QOS)
         self.create_subscription(RosOdometry, '/observer/odom', self._on_odom, SENSOR_QOS)
         # After the other inputs: the executor takes a stamp's odometry and pose first.
         self.camera = subscribe_camera(self, self._process)

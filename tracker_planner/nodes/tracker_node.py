@@ -27,8 +27,9 @@ from rclpy.node import Node
 from std_msgs.msg import Bool as RosBool
 from tracker_planner.loop.perception import TrackerStep
 from tracker_planner.nodes.common import (accept_calibration, COMMAND_QOS, declare,
-                                          declare_config, declare_scenario, decode, now_s,
-                                          spin_node, subscribe_camera, warn_throttled)
+                                          declare_config, declare_scenario, decode,
+                                          LIVELY_COMMAND_QOS, now_s, spin_node, subscribe_camera,
+                                          warn_throttled)
 from tracker_planner.perception.pipeline import PerceptionMap
 from tracker_planner.perception.target_tracker import TrackerConfig
 
@@ -51,7 +52,9 @@ class TrackerNode(Node):
         self.step = TrackerStep.from_params(self.map, params)
         self.period_s = self.step.publish_period_s
         accept_calibration(self, lambda changes: self.step.set_calibration(**changes))
-        self.pub_estimate = self.create_publisher(RosOdometry, '/target/estimate', COMMAND_QOS)
+        # Lively: the planner counts the target as lost within the lease of this death.
+        self.pub_estimate = self.create_publisher(RosOdometry, '/target/estimate',
+                                                  LIVELY_COMMAND_QOS)
         self.pub_detected = self.create_publisher(RosBool, '/target/detected', COMMAND_QOS)
         self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose',
                                  self._on_pose, COMMAND_QOS)

@@ -62,9 +62,11 @@ def test_frozen():
         s.stages = 3
 
 
-@pytest.mark.parametrize('name', sorted(os.path.relpath(os.path.join(d, f), SCENARIOS)
-                                         for d, _, files in os.walk(SCENARIOS)
-                                         for f in files if f.endswith('.yaml')))
+SHIPPED = sorted(os.path.relpath(os.path.join(d, f), SCENARIOS)
+                 for d, _, files in os.walk(SCENARIOS) for f in files if f.endswith('.yaml'))
+
+
+@pytest.mark.parametrize('name', SHIPPED)
 def test_shipped_scenarios_load(name):
     s = load_scenario(os.path.join(SCENARIOS, name))
     assert s.name

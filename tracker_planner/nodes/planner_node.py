@@ -230,7 +230,7 @@ class PlannerNode(Node):
             self.step.on_pose(observer)
 
     def on_detected(self, msg: RosBool) -> None:
-        """A new image was just processed (its estimate came first): decide if due."""
+        """Decide if due: a new image was just processed (its estimate came first)."""
         self.publish(self.step.on_detected(bool(msg.data), now_s(self)))
 
     def on_timer(self) -> None:

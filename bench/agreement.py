@@ -15,12 +15,12 @@ an evasive target (``_evasive``). ``--write-scenes`` regenerates the files.
 Usage::
 
     python -m bench.agreement --write-scenes
-    python -m bench.agreement --repeats 2 --json agreement.json
+    python -m bench.agreement --repeats 2 --domain-id 161 --json agreement.json
     python -m bench.agreement --quick      # one scene, chase, one DDS run of 10 s
 
-A DDS trial runs in real time (about 1.5 wall seconds per simulated second on two
-cores with its start-up): 4 scenes x 2 motions x 2 strategies x 2 repeats x 30 s is
-about 20 minutes. The table says what the machine's load was.
+A DDS trial runs in real time, about 45-60 wall seconds for 30 s with its start-up:
+4 scenes x 2 motions x 2 strategies x 2 repeats took 34 minutes. The table says what the
+machine's load was (DDS trials are timing-sensitive: run it on a quiet machine).
 """
 
 from __future__ import annotations

@@ -26,7 +26,8 @@ turn schedule) are kept, so a scenario file runs the same target in both modes.
 
 Visibility (the sight line crosses no obstacle edge, the sensor's range annulus holds)
 is sampled every control period (ideal) or at the ground-truth stamps, as the trial
-report does from a bag (camera). Decision times are measured by the caller's
+report does from a bag (camera), with ``geometry.segments_visible``: the planner's and the
+bag metric's predicate. Decision times are measured by the caller's
 ``clock`` (``time.perf_counter`` in the evaluate command), so the core stays clock-free.
 """
 
@@ -37,12 +38,12 @@ import math
 from typing import Callable, Optional
 
 import numpy as np
+from tracker_planner import geometry as geo
 from tracker_planner import mapgen
 from tracker_planner.control import ControlConfig
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
 from tracker_planner.loop.planning import PlanningConfig, PlanningStep, warm_up
 from tracker_planner.scenario import (EvasiveMotion, RandomMotion, Scenario, WaypointMotion)
-from tracker_planner.strategies import geometry as geo
 from tracker_planner.strategies import make_strategy, ObserverState, TargetBelief
 
 BEHAVIOURS = ('random', 'evasive', 'waypoints')
@@ -163,11 +164,10 @@ def _result(spec: TrialSpec, sc: Scenario, t_s, visible, distance_m, times) -> T
 
 def visible_pairs(scenario: Scenario, observer_xy, target_xy) -> np.ndarray:
     """Return, per (observer, target) pair of (N, 2) arrays, whether the target is visible."""
-    o, q = np.asarray(observer_xy, dtype=float), np.asarray(target_xy, dtype=float)
-    dist = np.hypot(*(q - o).T)
     sensor = scenario.sensor
-    return (dist >= sensor.min_range) & (dist <= sensor.max_range) & \
-        ~geo.sight_blocked(geo.obstacle_set(scenario.workspace), o, q)
+    return geo.segments_visible(scenario, np.asarray(observer_xy, dtype=float),
+                                np.asarray(target_xy, dtype=float), sensor.min_range,
+                                sensor.max_range)
 
 
 def _run_camera(spec: TrialSpec, clock) -> TrialResult:

@@ -24,9 +24,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from tracker_planner import geometry as geo
 from tracker_planner.actions import ActionSet
 from tracker_planner.state import ObserverState, TargetBelief
-from tracker_planner.strategies import geometry as geo
 from tracker_planner.strategies.base import Decision, register, Strategy
 from tracker_planner.strategies.helpers.lost_target_search import ParticleSearch
 from tracker_planner.strategies.max_escape_time import escape_distances

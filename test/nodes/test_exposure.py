@@ -31,6 +31,9 @@ FORBIDDEN_IMPORTS = {'pickle', 'marshal', 'subprocess', 'ctypes', 'runpy', 'shel
 ALLOWED = {
     ('recorder_node.py', 'importlib.import_module'):
         'imports <pkg>.msg for a type name advertised in the graph (test below)',
+    ('node_container.py', 'importlib.import_module'):
+        'imports tracker_planner.nodes.<name> for a node named on its command line '
+        '(an argument of the executable, never a message; only *_node names)',
 }
 
 

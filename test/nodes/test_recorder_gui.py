@@ -34,10 +34,10 @@ def test_recorder_records_topics_with_matched_qos(ros_context, tmp_path):
     ex.add_node(rec)
     try:
         assert spin_until(ex, lambda: {'/test/flag', '/test/image', '/test/latched',
-                                        '/test/lively'} <= set(rec.subs))
+                                       '/test/lively'} <= set(rec.subs))
         assert spin_until(ex, lambda: p_bool.get_subscription_count() > 0
-                           and p_img.get_subscription_count() > 0
-                           and p_lively.get_subscription_count() > 0)
+                          and p_img.get_subscription_count() > 0
+                          and p_lively.get_subscription_count() > 0)
         for i in range(20):
             p_bool.publish(Bool(data=bool(i % 2)))
             p_lively.publish(Bool(data=bool(i % 3)))
@@ -45,8 +45,8 @@ def test_recorder_records_topics_with_matched_qos(ros_context, tmp_path):
             p_img.publish(img)
             ex.spin_once(timeout_sec=0.01)
         assert spin_until(ex, lambda: rec.writer.counts().get('/test/flag', 0) == 20
-                           and rec.writer.counts().get('/test/lively', 0) == 20
-                           and rec.writer.counts().get('/test/latched', 0) == 1)
+                          and rec.writer.counts().get('/test/lively', 0) == 20
+                          and rec.writer.counts().get('/test/latched', 0) == 1)
         spin_until(ex, lambda: rec.writer.counts().get('/test/image', 0) >= 15, 3.0)
     finally:
         ex.remove_node(rec)

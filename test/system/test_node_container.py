@@ -160,7 +160,7 @@ def test_container_runs_each_node_with_its_name_parameters_and_topics(ros_contex
 
 @pytest.mark.parametrize('args, message', [
     (['no_such_node'], "no node 'no_such_node' (no module tracker_planner.nodes.no_such_node)"),
-    (['common'], 'tracker_planner.nodes.common defines 0 node classes'),
+    (['common'], "no node 'common' (a node module is named <name>_node)"),
     ([], 'no node to run'),
 ])
 def test_container_refuses_a_bad_node_list(args, message):

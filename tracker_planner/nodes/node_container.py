@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import functools
 import importlib
+import re
 import sys
 from typing import Optional, Sequence
 
@@ -46,6 +47,8 @@ def node_class(name: str) -> type:
     The one Node subclass defined in that module (not imported into it);
     raises InputError when there is no such module or not exactly one class.
     """
+    if not re.fullmatch(r'[a-z][a-z0-9_]*_node', name):
+        raise InputError(f'no node {name!r} (a node module is named <name>_node)')
     try:
         module = importlib.import_module(f'{PACKAGE}.{name}')
     except ModuleNotFoundError as exc:

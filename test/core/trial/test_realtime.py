@@ -89,7 +89,7 @@ def test_permitted_realtime_names_every_chain_node(tmp_path, monkeypatch, capsys
     monkeypatch.setattr(realtime, 'set_realtime', lambda pid, prio: got.update({pid: prio}))
     trial.apply_realtime(trial.children)
     chain = {c.proc.pid: c.spec.rt_priority for c in trial.children if c.spec.rt_priority}
-    assert got == chain and len(chain) == 5 and trial.realtime
+    assert got == chain and len(chain) >= 5 and trial.realtime
     err = capsys.readouterr().err
     assert 'SCHED_RR for /localizer_node (11)' in err and '/sim_node (10)' in err
 

@@ -153,7 +153,8 @@ def test_three_interleaved_sources_hand_over_by_priority_and_back(
     # /diagnostics told the same story, on every change and periodically in between.
     assert b.spin(lambda: b.status and b.status[-1].message.startswith('idle'))
     actives = [command_status_from_ros(st)[0] or '' for st in b.status]
-    assert _dedup(actives) == _dedup(b.active)
+    # /diagnostics is volatile: the first idle status may go out before the probe matched.
+    assert _dedup(actives) in (_dedup(b.active), _dedup(b.active)[1:])
     assert actives.count('calibration') >= 2  # a periodic status while it was active
     levels = [st.level for st in b.status]
     assert DiagnosticStatus.WARN in levels and levels[-1] == DiagnosticStatus.OK

@@ -28,7 +28,9 @@ import pytest
 from tracker_planner import cli
 
 COMMANDS = ['plan_offline', 'evaluate', 'solve_optimal', 'run_trial', 'trial_report',
-            'render_scenario']
+            'render_scenario', 'start_clock']
+#: Commands whose arguments are not fuzzed, and why (each has a bad-input test of its own).
+NOT_FUZZED = {'start_clock': 'its one option is a file path: test_start_clock_bad_config'}
 CALL_TIMEOUT_S = 30
 EXAMPLES = 25
 BIN = os.path.join(os.path.dirname(sys.executable))
@@ -227,7 +229,7 @@ def assert_clear_error(prog, argv, code, stderr):
 
 
 @pytest.mark.timeout(120)
-@pytest.mark.parametrize('name', COMMANDS)
+@pytest.mark.parametrize('name', [c for c in COMMANDS if c not in NOT_FUZZED])
 def test_fuzz_command_arguments(name, files, tmp_path):
     main = _load_main(name)
     parser = capture_parser(main)
@@ -308,6 +310,16 @@ def test_fuzzer_detects_a_buggy_command(files, tmp_path):
     assert_clear_error('buggy', ['--rate', 'abc'], code, stderr)
     with pytest.raises(AssertionError):
         assert_clear_error('buggy', ['--rate', 'nan'], 1, 'Traceback ...\nValueError\n')
+
+
+@pytest.mark.parametrize('text', [None, 'nodes: 3\n', ':: not yaml [\n'])
+def test_start_clock_bad_config(text, tmp_path):
+    path = tmp_path / 'trial.yaml'
+    if text is not None:
+        path.write_text(text)
+    code, _, stderr = run_in_process(_load_main('start_clock'), ['--config', str(path)])
+    assert_clear_error('start_clock', ['--config', str(path)], code, stderr)
+    assert code == 2 and 'trial.yaml' in stderr
 
 
 def test_commands_package_is_a_namespace_we_can_scan():

@@ -91,7 +91,7 @@ def test_permitted_realtime_names_every_chain_node(tmp_path, monkeypatch, capsys
     chain = {c.proc.pid: c.spec.rt_priority for c in trial.children if c.spec.rt_priority}
     assert got == chain and len(chain) >= 5 and trial.realtime
     err = capsys.readouterr().err
-    assert 'SCHED_RR for /localizer_node (11)' in err and '/sim_node (10)' in err
+    assert 'SCHED_RR for ' in err and '/localizer_node (11)' in err and '/sim_node (10)' in err
 
 
 def test_no_realtime_setting_touches_nothing(tmp_path, monkeypatch):

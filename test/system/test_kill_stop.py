@@ -30,13 +30,14 @@ def kills(tmp_path_factory):
     watcher = FaultWatcher('kill_stop_test')
     try:
         records = kill_round(tmp_path_factory.mktemp('kills') / 'trial', watcher, SCHEDULE,
-                             duration_s=240.0)
+                             duration_s=240.0, retries=1)
     finally:
         watcher.close()
     for rec in records:
         shown = {k: v for k, v in rec.items() if k != 'speeds'}
         print(f'\nFIGURE kill {json.dumps(shown)}')
-    return {r['node']: r for r in records}
+    # a kill that found the observer at rest is void (repeated once): the later one counts
+    return {r['node']: r for r in records if not r.get('void')}
 
 
 @pytest.mark.parametrize('node', ['planner_node', 'controller_node', 'localizer_node'])

@@ -241,13 +241,16 @@ def kill_once(run: TrialProcess, watcher, victim: str, drive_timeout_s: float = 
 
 def kill_round(out: Path, watcher, schedule: Sequence[str], duration_s: float = 300.0,
                domain_id: Optional[str] = None, report=None,
-               extra: Sequence[str] = ()) -> list[dict]:
+               extra: Sequence[str] = (), retries: int = 0) -> list[dict]:
     """
     Run one ``run_trial --respawn`` at real-time factor 1 and kill ``schedule``'s nodes in turn.
 
     Factor 1: the liveliness lease is wall-clock time. Returns the ``kill_once`` records
     (``report(record)`` is called on each; ``extra``: more run_trial arguments); the trial
-    is stopped at the end.
+    is stopped at the end. A kill that found the observer already at rest (it may slow
+    down between the watcher's last sample and the kill) measures nothing: with
+    ``retries`` it is repeated up to that many times, and its record is kept with
+    ``void: True``.
     """
     run = TrialProcess(out, '--respawn', *extra, duration_s=duration_s, rtf=1.0,
                        domain_id=domain_id)
@@ -257,10 +260,17 @@ def kill_round(out: Path, watcher, schedule: Sequence[str], duration_s: float = 
         for victim in schedule:
             if run.proc.poll() is not None:
                 break
-            rec = kill_once(run, watcher, victim)
-            records.append(rec)
-            if report is not None:
-                report(rec)
+            for attempt in range(retries + 1):
+                rec = kill_once(run, watcher, victim)
+                still = 'error' not in rec and victim != 'tracker_node' \
+                    and rec['v_kill_mps'] < STOPPED_MPS
+                if still and attempt < retries:
+                    rec['void'] = True
+                records.append(rec)
+                if report is not None:
+                    report(rec)
+                if not still or run.proc.poll() is not None:
+                    break
     finally:
         run.stop()
     return records

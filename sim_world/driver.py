@@ -326,3 +326,32 @@ class Driver:
             return DriveOutput(*self.limiter.update(t_s, None), None)
         command = (chosen.speed_mps, chosen.steer_rate_radps)
         return DriveOutput(*self.limiter.update(t_s, command), chosen.source.name)
+
+
+class TurretRelay:
+    """
+    The turret command path of a driver: clipped to +-max_rate, 0 once stale.
+
+    ``request(t, rate)`` stores a rate received at t; ``rate(t)`` returns the rate to
+    forward (None before the first request: an omnidirectional robot never gets one),
+    clipped to +-``max_rate_radps`` and 0 when the last request is older than
+    ``timeout_s`` (a silent controller stops the turret too).
+    """
+
+    def __init__(self, max_rate_radps: float, timeout_s: float) -> None:
+        self.max_rate_radps = float(max_rate_radps)
+        self.timeout_s = float(timeout_s)
+        self._request: Optional[tuple[float, float]] = None
+
+    def request(self, t_s: float, rate_radps: float) -> None:
+        """Store a turret rate (rad/s) received at t_s."""
+        self._request = (float(rate_radps), float(t_s))
+
+    def rate(self, t_s: float) -> Optional[float]:
+        """Return the rate to forward at t_s, or None when none was ever requested."""
+        if self._request is None:
+            return None
+        rate, at = self._request
+        if t_s - at > self.timeout_s:
+            return 0.0
+        return min(max(rate, -self.max_rate_radps), self.max_rate_radps)

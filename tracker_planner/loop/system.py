@@ -41,7 +41,8 @@ from typing import Callable, Optional
 import numpy as np
 from sim_world.behaviours import make_behaviour
 from sim_world.camera import CameraConfig
-from sim_world.driver import CommandLock, CommandSource, DriveLimits, Driver
+from sim_world.driver import (CommandLock, CommandSource, DriveLimits, Driver,
+                              TurretRelay)
 from sim_world.runner import Periodic
 from sim_world.world import RobotState, World, WorldConfig
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
@@ -125,22 +126,15 @@ class _Driver:
     def __init__(self, limits: DriveLimits, driver: dict) -> None:
         self.driver = Driver(limits, [controller_source(driver)], driver_locks(driver))
         self.timer = Timer(float(driver['control_period_s']))
-        self.timeout_s = float(driver['cmd_timeout_s'])
-        self.max_turret_rate = float(driver['max_turret_rate_radps'])
-        self.turret: Optional[tuple[float, float]] = None
+        self.turret = TurretRelay(float(driver['max_turret_rate_radps']),
+                                  float(driver['cmd_timeout_s']))
 
     def request(self, now_s: float, speed_mps: float, steer_rate_radps: float) -> None:
         self.driver.offer('controller', now_s, speed_mps, steer_rate_radps)
 
     def command(self, now_s: float) -> tuple[float, float, Optional[float]]:
         speed, rate, _ = self.driver.update(now_s)
-        turret = None
-        if self.turret is not None:
-            turret, at = self.turret
-            if now_s - at > self.timeout_s:
-                turret = 0.0
-            turret = min(max(turret, -self.max_turret_rate), self.max_turret_rate)
-        return speed, rate, turret
+        return speed, rate, self.turret.rate(now_s)
 
 
 @dataclass
@@ -365,7 +359,7 @@ class LoopSystem:
             obs.driver.set_lock(STOP_LOCK, self.now_s, self.driving.stop_lock)
         obs.request(self.now_s, cmd.speed_mps, cmd.steer_rate_radps)
         if cmd.turret_rate_radps is not None:
-            obs.turret = (cmd.turret_rate_radps, self.now_s)
+            obs.turret.request(self.now_s, cmd.turret_rate_radps)
 
     def _problem(self, text: str) -> None:
         if text:

@@ -54,7 +54,7 @@ from msg_adapters.sim import (active_source_to_ros, command_status_to_ros,
                               drive_command_from_ros, drive_command_to_ros,
                               turret_command_from_ros, turret_command_to_ros)
 from rclpy.node import Node
-from sim_world.driver import CommandLock, CommandSource, DriveLimits, Driver
+from sim_world.driver import CommandLock, CommandSource, DriveLimits, Driver, TurretRelay
 from std_msgs.msg import Bool as RosBool
 from std_msgs.msg import Float64 as RosFloat64
 from std_msgs.msg import String as RosString
@@ -110,7 +110,7 @@ class DriverNode(Node):
                                 'of the 10 Hz controller).'))
         period = float(declare(self, 'control_period_s', 0.05,
                                'Period of drive/cmd_vel (s, node clock).'))
-        self.max_turret_rate = float(declare(
+        max_turret_rate = float(declare(
             self, 'max_turret_rate_radps', 3.0, 'Turret rate limit of drive/turret/cmd_vel '
             '(rad/s).'))
         self.diag_period_s = float(declare(
@@ -126,7 +126,6 @@ class DriverNode(Node):
                          f'({decel}) must be > 0')
         if not self.diag_period_s > 0:
             self._refuse(f'driver_node: diagnostics_period_s ({self.diag_period_s}) must be > 0')
-        self.cmd_timeout_s = timeout
         sources = self._declare_sources(timeout)
         locks = self._declare_locks()
         try:
@@ -145,7 +144,7 @@ class DriverNode(Node):
                                      lambda m, k=lock: self.on_lock(k, m), LATCHED_QOS)
         self.pub_turret = self.create_publisher(RosFloat64, 'drive/turret/cmd_vel', COMMAND_QOS)
         self.create_subscription(RosFloat64, 'turret/cmd_vel', self.on_turret, COMMAND_QOS)
-        self.turret_cmd = None  # (rate, received at) of the last turret command
+        self.turret = TurretRelay(max_turret_rate, timeout)
         self.status_name = f'{self.get_fully_qualified_name()}: command source'
         self.active: Optional[str] = None
         self._braking = False
@@ -165,62 +164,68 @@ class DriverNode(Node):
         self.get_logger().error(message)
         raise ValueError(message)
 
-    def _declare_sources(self, default_timeout_s: float) -> list[CommandSource]:
-        """Declare ``sources`` and every source's parameters; return the sources."""
-        names = declare(self, 'sources', list(SOURCE_DEFAULTS),
-                        'Names of the velocity-command sources; each has source.<name>.topic, '
-                        '.priority and .timeout_s. The alive source of highest priority is '
-                        'followed.')
-        sources = []
-        for name in names:
-            topic, priority, timeout_s = SOURCE_DEFAULTS.get(name, ('', 0, 0.0))
-            prefix = f'source.{name}'
-            topic = declare(self, f'{prefix}.topic', topic,
-                            f'Twist topic of command source {name} (relative: in the '
-                            'namespace).')
+    def _declare_entries(self, kind: str, defaults: dict, list_help: str, topic_help: str,
+                         priority_help: str, timeout_help: str,
+                         allow_none: bool = False) -> list[tuple]:
+        """
+        Declare ``<kind>s`` and each entry's ``<kind>.<name>.topic/.priority/.timeout_s``.
+
+        Returns (name, resolved topic, priority, timeout_s, parameter prefix) per entry.
+        With ``allow_none`` an empty name is skipped ([''] stands for none: a ROS
+        parameter list has a type).
+        """
+        out = []
+        for name in declare(self, f'{kind}s', list(defaults), list_help):
+            if allow_none and not name:
+                continue
+            topic, priority, timeout_s = defaults.get(name, ('', 0, 0.0))
+            prefix = f'{kind}.{name}'
+            topic = declare(self, f'{prefix}.topic', topic, topic_help.format(name=name))
             priority = declare(self, f'{prefix}.priority', priority,
-                               f'Priority of command source {name} (higher wins; unique).')
-            timeout_s = float(declare(
-                self, f'{prefix}.timeout_s', timeout_s,
-                f'Command source {name} is alive while its latest command is at most this '
-                'old (s, node clock); <= 0 = cmd_timeout_s.'))
+                               priority_help.format(name=name))
+            timeout_s = float(declare(self, f'{prefix}.timeout_s', timeout_s,
+                                      timeout_help.format(name=name)))
             if not topic:
                 self._refuse(f'driver_node: parameter {prefix}.topic: must be set')
+            out.append((name, self.resolve_topic_name(topic), int(priority), timeout_s, prefix))
+        return out
+
+    def _declare_sources(self, default_timeout_s: float) -> list[CommandSource]:
+        """Declare ``sources`` and every source's parameters; return the sources."""
+        sources = []
+        for name, topic, priority, timeout_s, prefix in self._declare_entries(
+                'source', SOURCE_DEFAULTS,
+                'Names of the velocity-command sources; each has source.<name>.topic, '
+                '.priority and .timeout_s. The alive source of highest priority is followed.',
+                'Twist topic of command source {name} (relative: in the namespace).',
+                'Priority of command source {name} (higher wins; unique).',
+                'Command source {name} is alive while its latest command is at most this '
+                'old (s, node clock); <= 0 = cmd_timeout_s.'):
+            if not (timeout_s > 0 or math.isnan(timeout_s)):
+                timeout_s = default_timeout_s
             try:
-                sources.append(CommandSource(
-                    name, self.resolve_topic_name(topic), int(priority),
-                    timeout_s if timeout_s > 0 or math.isnan(timeout_s) else default_timeout_s))
+                sources.append(CommandSource(name, topic, priority, timeout_s))
             except ValueError as exc:
                 self._refuse(f'driver_node: parameter {prefix}: {exc}')
         return sources
 
     def _declare_locks(self) -> list[CommandLock]:
         """Declare ``locks`` and every lock's parameters; return the locks."""
-        names = declare(self, 'locks', list(LOCK_DEFAULTS),
-                        'Names of the command locks; each has lock.<name>.topic (std_msgs/Bool), '
-                        '.priority and .timeout_s. An engaged lock blocks every source of '
-                        'lower priority.')
         locks = []
-        for name in names:
-            if not name:
-                continue  # [''] stands for no lock (a ROS parameter list has a type)
-            topic, priority, timeout_s = LOCK_DEFAULTS.get(name, ('', 0, 0.0))
-            prefix = f'lock.{name}'
-            topic = declare(self, f'{prefix}.topic', topic,
-                            f'Bool topic of command lock {name}, True = engaged (relative: in '
-                            'the namespace; latched QoS).')
-            priority = declare(self, f'{prefix}.priority', priority,
-                               f'Priority of command lock {name}: while engaged, every source '
-                               'of lower priority is blocked (unique among sources and locks).')
-            timeout_s = float(declare(
-                self, f'{prefix}.timeout_s', timeout_s,
-                f'Heartbeat of command lock {name} (s, node clock): silent for longer, or '
-                'never heard, it is engaged; 0 = no heartbeat (the latest state holds).'))
-            if not topic:
-                self._refuse(f'driver_node: parameter {prefix}.topic: must be set')
+        for name, topic, priority, timeout_s, prefix in self._declare_entries(
+                'lock', LOCK_DEFAULTS,
+                'Names of the command locks; each has lock.<name>.topic (std_msgs/Bool), '
+                '.priority and .timeout_s. An engaged lock blocks every source of '
+                'lower priority.',
+                'Bool topic of command lock {name}, True = engaged (relative: in the '
+                'namespace; latched QoS).',
+                'Priority of command lock {name}: while engaged, every source of lower '
+                'priority is blocked (unique among sources and locks).',
+                'Heartbeat of command lock {name} (s, node clock): silent for longer, or '
+                'never heard, it is engaged; 0 = no heartbeat (the latest state holds).',
+                allow_none=True):
             try:
-                locks.append(CommandLock(name, self.resolve_topic_name(topic), int(priority),
-                                         timeout_s))
+                locks.append(CommandLock(name, topic, priority, timeout_s))
             except ValueError as exc:
                 self._refuse(f'driver_node: parameter {prefix}: {exc}')
         return locks
@@ -246,7 +251,7 @@ class DriverNode(Node):
         rate = decode(self, self.resolve_topic_name('turret/cmd_vel'), msg,
                       turret_command_from_ros)
         if rate is not None:
-            self.turret_cmd = (rate, now_s(self))
+            self.turret.request(now_s(self), rate)
 
     def on_timer(self) -> None:
         """Publish the limited command of the active source, and its status."""
@@ -276,12 +281,9 @@ class DriverNode(Node):
             self.pub_diag.publish(command_status_to_ros(
                 now, self.status_name, active, self.driver.mux.status(now), braking,
                 self.driver.mux.lock_status(now)))
-        if self.turret_cmd is not None:
-            turret, at = self.turret_cmd
-            if now - at > self.cmd_timeout_s:
-                turret = 0.0  # watchdog: a silent controller stops the turret too
-            lim = self.max_turret_rate
-            self.pub_turret.publish(turret_command_to_ros(min(max(turret, -lim), lim)))
+        turret = self.turret.rate(now)
+        if turret is not None:
+            self.pub_turret.publish(turret_command_to_ros(turret))
 
 
 def main(args=None) -> int:

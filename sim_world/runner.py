@@ -26,3 +26,36 @@ class Periodic:
             self._next_k = k + 1
             return True
         return False
+
+
+class HeldCommand:
+    """
+    A robot's latest drive and turret commands, held until they are ``timeout_s`` old.
+
+    The simulator's safety net behind the drivers' own watchdogs: ``current(t)`` returns
+    (speed, steer rate, turret rate) with a part older than ``timeout_s`` (or never
+    received) replaced by 0.
+    """
+
+    def __init__(self, timeout_s: float) -> None:
+        self.timeout_s = float(timeout_s)
+        self._drive = ((0.0, 0.0), -math.inf)
+        self._turret = (0.0, -math.inf)
+
+    def drive(self, t_s: float, speed_mps: float, steer_rate_radps: float) -> None:
+        """Store a drive command received at t_s."""
+        self._drive = ((float(speed_mps), float(steer_rate_radps)), float(t_s))
+
+    def turret(self, t_s: float, rate_radps: float) -> None:
+        """Store a turret rate received at t_s."""
+        self._turret = (float(rate_radps), float(t_s))
+
+    def current(self, t_s: float) -> tuple[float, float, float]:
+        """Return the (speed, steer rate, turret rate) to apply at t_s."""
+        (speed, steer), at = self._drive
+        if t_s - at > self.timeout_s:
+            speed, steer = 0.0, 0.0
+        turret, at = self._turret
+        if t_s - at > self.timeout_s:
+            turret = 0.0
+        return speed, steer, turret

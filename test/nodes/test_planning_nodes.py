@@ -466,7 +466,8 @@ def test_sim_turns_the_turret_on_command_and_stops_it_after_the_timeout(harness)
     assert (s.x_m, s.y_m) == pytest.approx(start, abs=1e-3)
     state['on'] = False
     # No turret command for cmd_timeout_s (sim time): the turret stops.
-    assert spin_until(ex, lambda: sim.turret_cmd['observer'] == 0.0, timeout_s=TIMEOUT_S)
+    assert spin_until(ex, lambda: sim.held['observer'].current(sim.world.time_s)[2] == 0.0,
+                      timeout_s=TIMEOUT_S)
     y1 = sim.world.state('observer').yaw_rad
     t1 = sim.world.time_s
     assert spin_until(ex, lambda: sim.world.time_s > t1 + 0.5, timeout_s=TIMEOUT_S)

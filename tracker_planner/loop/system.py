@@ -43,7 +43,7 @@ from sim_world.behaviours import make_behaviour
 from sim_world.camera import CameraConfig
 from sim_world.driver import (CommandLock, CommandSource, DriveLimits, Driver,
                               TurretRelay)
-from sim_world.runner import Periodic
+from sim_world.runner import HeldCommand, Periodic
 from sim_world.world import RobotState, World, WorldConfig
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
 from tracker_planner.loop.perception import (CalibrationStep, LocalizerStep, observer_state,
@@ -172,10 +172,7 @@ class LoopSystem:
         self.drivers = {r: _Driver(driver_limits(scenario, r, s.driver), s.driver)
                         for r in ('observer', 'target')}
         # sim_node: the commands the world holds, and when they came.
-        self.sim_cmd = {r: (0.0, 0.0) for r in self.drivers}
-        self.sim_cmd_s = {r: -math.inf for r in self.drivers}
-        self.sim_turret = 0.0
-        self.sim_turret_s = -math.inf
+        self.sim_held = {r: HeldCommand(self.cmd_timeout_s) for r in self.drivers}
         # target_node
         self.behaviour = make_behaviour(scenario, seed=int(seed))
         self.target_timer = Timer(float(s.target['control_period_s']))
@@ -226,12 +223,7 @@ class LoopSystem:
     def _sim_step(self) -> None:
         w = self.world
         for robot in self.drivers:
-            if w.time_s - self.sim_cmd_s[robot] > self.cmd_timeout_s:
-                self.sim_cmd[robot] = (0.0, 0.0)
-            turret = self.sim_turret if robot == 'observer' else 0.0
-            if robot == 'observer' and w.time_s - self.sim_turret_s > self.cmd_timeout_s:
-                turret = self.sim_turret = 0.0
-            w.command(robot, *self.sim_cmd[robot], turret)
+            w.command(robot, *self.sim_held[robot].current(w.time_s))
         w.step(self.step_s)
         self._publish()
 
@@ -310,10 +302,9 @@ class LoopSystem:
         for robot, driver in self.drivers.items():
             if driver.timer.due(now):
                 speed, rate, turret = driver.command(now)
-                self.sim_cmd[robot] = (speed, rate)
-                self.sim_cmd_s[robot] = self.world.time_s
+                self.sim_held[robot].drive(self.world.time_s, speed, rate)
                 if turret is not None and robot == 'observer':
-                    self.sim_turret, self.sim_turret_s = turret, self.world.time_s
+                    self.sim_held[robot].turret(self.world.time_s, turret)
         self._clock_before = now
 
     def _perceive(self, t_s: float, image: np.ndarray, ranges: np.ndarray):

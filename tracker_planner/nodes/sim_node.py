@@ -40,7 +40,7 @@ from rosgraph_msgs.msg import Clock as RosClock
 from sensor_msgs.msg import Image as RosImage
 from sensor_msgs.msg import LaserScan as RosLaserScan
 from sim_world.camera import CameraConfig
-from sim_world.runner import Periodic
+from sim_world.runner import HeldCommand, Periodic
 from sim_world.world import ROBOTS, World, WorldConfig
 from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner.nodes.common import (CLOCK_QOS, COMMAND_QOS, declare, declare_config,
@@ -133,8 +133,9 @@ class SimNode(Node):
                          for k, v in periods.items()}
 
         self.pub_clock = self.create_publisher(RosClock, '/clock', CLOCK_QOS)
-        self.pub_odom, self.pub_truth, self.last_cmd_s = {}, {}, {}
-        self.drive_cmd, self.turret_cmd, self.last_turret_s = {}, {}, {}
+        self.pub_odom, self.pub_truth = {}, {}
+        #: Each robot's commands, held until cmd_timeout_s old (sim time).
+        self.held = {robot: HeldCommand(self.cmd_timeout_s) for robot in ROBOTS}
         # One pre-serialized message per topic, rewritten in place and published as
         # bytes: the same messages as building them, ~5x cheaper (msg_adapters.sim).
         self.odom_bytes = {r: OdometryBytes(f'{r}/odom', f'{r}/base_link') for r in ROBOTS}
@@ -151,11 +152,8 @@ class SimNode(Node):
                 RosOdometry, f'/{robot}/ground_truth', SENSOR_QOS)
             self.create_subscription(RosTwist, f'/{robot}/drive/cmd_vel',
                                      lambda msg, r=robot: self.on_cmd(r, msg), COMMAND_QOS)
-            self.last_cmd_s[robot] = -math.inf
             self.create_subscription(RosFloat64, f'/{robot}/drive/turret/cmd_vel',
                                      lambda msg, r=robot: self.on_turret(r, msg), COMMAND_QOS)
-            self.drive_cmd[robot], self.turret_cmd[robot] = (0.0, 0.0), 0.0
-            self.last_turret_s[robot] = -math.inf
         self.pub_image = self.create_publisher(RosImage, '/observer/camera/image_raw',
                                                SENSOR_QOS)
         self.pub_scan = self.create_publisher(RosLaserScan, '/observer/camera/scan',
@@ -206,18 +204,14 @@ class SimNode(Node):
         command = decode(self, f'/{robot}/drive/cmd_vel', msg, drive_command_from_ros)
         if command is None:
             return
-        self.drive_cmd[robot] = command
-        self.world.command(robot, *command, self.turret_cmd[robot])
-        self.last_cmd_s[robot] = self.world.time_s
+        self.held[robot].drive(self.world.time_s, *command)
 
     def on_turret(self, robot: str, msg: RosFloat64) -> None:
         """Store a turret rate command (validated) for the robot."""
         rate = decode(self, f'/{robot}/drive/turret/cmd_vel', msg, turret_command_from_ros)
         if rate is None:
             return
-        self.turret_cmd[robot] = rate
-        self.world.command(robot, *self.drive_cmd[robot], rate)
-        self.last_turret_s[robot] = self.world.time_s
+        self.held[robot].turret(self.world.time_s, rate)
 
     def on_tick(self) -> None:
         """Advance the world by one tick of sim time, publishing whatever falls due."""
@@ -246,13 +240,7 @@ class SimNode(Node):
         while self.budget_s >= self.step_s - 1e-12:
             self.budget_s -= self.step_s
             for robot in ROBOTS:
-                if self.turret_cmd[robot] and \
-                        self.world.time_s - self.last_turret_s[robot] > self.cmd_timeout_s:
-                    self.turret_cmd[robot] = 0.0
-                    self.world.command(robot, *self.drive_cmd[robot], 0.0)
-                if self.world.time_s - self.last_cmd_s[robot] > self.cmd_timeout_s:
-                    self.drive_cmd[robot] = (0.0, 0.0)
-                    self.world.command(robot, 0.0, 0.0, self.turret_cmd[robot])
+                self.world.command(robot, *self.held[robot].current(self.world.time_s))
             self.world.step(self.step_s)
             self.steps += 1
             self.publish_due()

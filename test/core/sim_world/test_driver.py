@@ -330,3 +330,14 @@ def test_locks_match_a_brute_force_reference_on_random_schedules():
             best = max(alive, key=lambda s: s.priority)
             assert chosen.source == best
             assert (chosen.speed_mps, chosen.steer_rate_radps) == latest[best.name][1]
+
+
+def test_turret_relay_clips_and_zeroes_a_stale_rate():
+    from sim_world.driver import TurretRelay
+    relay = TurretRelay(max_rate_radps=3.0, timeout_s=0.2)
+    assert relay.rate(0.0) is None  # no turret: nothing is relayed
+    relay.request(1.0, 5.0)
+    assert relay.rate(1.1) == 3.0
+    relay.request(1.2, -1.0)
+    assert relay.rate(1.4) == -1.0
+    assert relay.rate(1.41) == 0.0

@@ -27,11 +27,12 @@ import re
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 from conftest import REPO
 import pytest
+from tracker_planner.trial.faults import TrialProcess
+from tracker_planner.trial.processes import start_wall_s
 
 BIN = Path(sys.executable).parent
 NEEDED = ('sim_node', 'driver_node', 'planner_node', 'controller_node', 'recorder_node')
@@ -161,109 +162,12 @@ class Watcher:
         self.rclpy.try_shutdown(context=self.ctx)
 
 
-class TrialProcess:
-    """A run_trial subprocess whose stderr lines are collected with their wall times."""
-
-    def __init__(self, out: Path, *extra: str, duration_s: float = DURATION_S,
-                 rtf: float = RTF) -> None:
-        cmd = [str(BIN / 'run_trial'), '--out', str(out), '--duration', str(duration_s),
-               '--real-time-factor', str(rtf), '--no-plot',
-               '--domain-id', os.environ['ROS_DOMAIN_ID'], *extra]
-        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     text=True, cwd=str(out.parent))
-        self.lines: list[tuple[float, str]] = []
-        self.stdout = ''
-        self._reader = threading.Thread(target=self._read, daemon=True)
-        self._reader.start()
-
-    def _read(self) -> None:
-        for line in self.proc.stderr:
-            self.lines.append((time.time(), line.rstrip('\n')))
-
-    def wait_line(self, pattern: str, timeout_s: float = 90.0, after: float = 0.0):
-        """Wait for a stderr line matching ``pattern`` (regex); return (wall time, line)."""
-        deadline = time.monotonic() + timeout_s
-        rx = re.compile(pattern)
-        while time.monotonic() < deadline:
-            for t, line in list(self.lines):
-                if t >= after and rx.search(line):
-                    return t, line
-            if self.proc.poll() is not None and not self._reader.is_alive():
-                break
-            time.sleep(0.05)
-        raise AssertionError(f'no stderr line like {pattern!r}; got:\n' + self.text())
-
-    def sim_progress_s(self) -> float:
-        """Return the last simulated time the progress bar showed."""
-        for _, line in reversed(self.lines):
-            m = re.search(r'(\d+\.\d+)/\d+\.\d+ s sim', line)
-            if m:
-                return float(m.group(1))
-        return 0.0
-
-    def wait_sim(self, t_s: float, timeout_s: float = 90.0) -> None:
-        """Wait until the progress bar has passed ``t_s`` simulated seconds."""
-        deadline = time.monotonic() + timeout_s
-        while self.sim_progress_s() < t_s:
-            assert self.proc.poll() is None, 'run_trial ended early:\n' + self.text()
-            assert time.monotonic() < deadline, 'the trial does not progress:\n' + self.text()
-            time.sleep(0.05)
-
-    def child_pids(self, name: str) -> list[int]:
-        """
-        Return the pids of this run_trial's children that run node ``name``.
-
-        A node's own process, or the node_container that runs it among others
-        (config/trial.yaml ``containers``).
-        """
-        from tracker_planner.trial.processes import node_pids
-        return node_pids(self.proc.pid, name)
-
-    def kill_node(self, name: str) -> tuple[int, int]:
-        """
-        SIGKILL the (single) process of node ``name``; return (pid, wall time ns).
-
-        In a container, that kills the other nodes there too, as a crash would.
-        """
-        pids = self.child_pids(name)
-        assert len(pids) == 1, f'{name}: processes {pids}'
-        t_ns = time.time_ns()
-        os.kill(pids[0], signal.SIGKILL)
-        return pids[0], t_ns
-
-    def finish(self, timeout_s: float = 90.0) -> int:
-        """Wait for run_trial to end; return its exit code."""
-        # stdout only: stderr belongs to the reader thread (communicate would steal lines)
-        out = threading.Thread(target=lambda: setattr(self, 'stdout', self.proc.stdout.read()),
-                               daemon=True)
-        out.start()
-        try:
-            self.proc.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
-            raise
-        out.join(timeout=5.0)
-        self._reader.join(timeout=5.0)
-        return self.proc.returncode
-
-    def text(self) -> str:
-        """Return everything run_trial wrote on stderr so far."""
-        return '\n'.join(line for _, line in self.lines)
-
-
 def _alive(pid: int) -> bool:
     try:
         with open(f'/proc/{pid}/stat', encoding='utf-8') as f:
             return f.read().rsplit(')', 1)[1].split()[0] != 'Z'
     except OSError:
         return False
-
-
-def _start_wall_s(pid: int) -> float:
-    """Return when process ``pid`` started (wall clock s, /proc: 1/CLK_TCK resolution)."""
-    from tracker_planner.trial.processes import start_wall_s
-    return start_wall_s(pid)
 
 
 def _cpu_s(pids) -> float:
@@ -342,7 +246,7 @@ def trial_a(tmp_path_factory):
     out = tmp_path_factory.mktemp('faults') / 'trial_a'
     args, names = _trial_args(out.parent)
     watcher = Watcher()
-    run = TrialProcess(out, *args)
+    run = TrialProcess(out, *args, duration_s=DURATION_S, rtf=RTF)
     result = {'run': run, 'out': out, 'nodes': names}
     try:
         run.wait_line(r'all \d+ nodes are up')
@@ -370,7 +274,7 @@ def trial_b(tmp_path_factory):
     out = tmp_path_factory.mktemp('faults') / 'trial_b'
     args, names = _trial_args(out.parent)
     watcher = Watcher()
-    run = TrialProcess(out, '--respawn', *args)
+    run = TrialProcess(out, '--respawn', *args, duration_s=DURATION_S, rtf=RTF)
     result = {'run': run, 'out': out, 'nodes': names}
     try:
         run.wait_line(r'all \d+ nodes are up')
@@ -391,7 +295,7 @@ def trial_b(tmp_path_factory):
             # into wall time), and the load it ran under.
             cpu = result['restart_cpu'] = []
             pids = result['respawned_pids']
-            result['restart_start_s'] = _start_wall_s(pids[0])
+            result['restart_start_s'] = start_wall_s(pids[0])
             result['goal_wall_s'] = watcher.wait_goal_after(
                 run, result['restart_start_s'], min_stamp_s=kill_sim_s,
                 sample=lambda: cpu.append((time.time(), _cpu_s(pids))))

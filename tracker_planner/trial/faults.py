@@ -23,6 +23,8 @@ import threading
 import time
 from typing import Optional, Sequence
 
+from tracker_planner.trial.processes import node_pids
+
 #: The observer counts as stopped below this ground-truth speed (m/s).
 STOPPED_MPS = 0.02
 
@@ -61,25 +63,39 @@ class TrialProcess:
             time.sleep(0.05)
         raise AssertionError(f'no stderr line like {pattern!r}; got:\n' + self.text())
 
+    def sim_progress_s(self) -> float:
+        """Return the last simulated time the progress bar showed."""
+        for _, line in reversed(self.lines):
+            m = re.search(r'(\d+\.\d+)/\d+\.\d+ s sim', line)
+            if m:
+                return float(m.group(1))
+        return 0.0
+
+    def wait_sim(self, t_s: float, timeout_s: float = 90.0) -> None:
+        """Wait until the progress bar has passed ``t_s`` simulated seconds."""
+        deadline = time.monotonic() + timeout_s
+        while self.sim_progress_s() < t_s:
+            if self.proc.poll() is not None:
+                raise AssertionError('run_trial ended early:\n' + self.text())
+            if time.monotonic() >= deadline:
+                raise AssertionError('the trial does not progress:\n' + self.text())
+            time.sleep(0.05)
+
     def child_pids(self, name: str) -> list[int]:
-        """Return the pids of this run_trial's children running ``tracker_planner.nodes.name``."""
-        out = []
-        for entry in os.listdir('/proc'):
-            if not entry.isdigit():
-                continue
-            try:
-                with open(f'/proc/{entry}/stat', encoding='utf-8') as f:
-                    ppid = int(f.read().rsplit(')', 1)[1].split()[1])
-                with open(f'/proc/{entry}/cmdline', 'rb') as f:
-                    cmdline = f.read().replace(b'\0', b' ').decode(errors='replace')
-            except (OSError, ValueError, IndexError):
-                continue
-            if ppid == self.proc.pid and f'tracker_planner.nodes.{name} ' in cmdline:
-                out.append(int(entry))
-        return out
+        """
+        Return the pids of this run_trial's children that run node ``name``.
+
+        A node's own process, or the node_container that runs it among others
+        (config/trial.yaml ``containers``).
+        """
+        return node_pids(self.proc.pid, name)
 
     def kill_node(self, name: str) -> tuple[int, int]:
-        """SIGKILL the (single) process of node ``name``; return (pid, wall time ns)."""
+        """
+        SIGKILL the (single) process of node ``name``; return (pid, wall time ns).
+
+        In a container, that kills the other nodes there too, as a crash would.
+        """
         pids = self.child_pids(name)
         if len(pids) != 1:
             raise AssertionError(f'{name}: processes {pids}')

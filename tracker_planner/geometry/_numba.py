@@ -364,44 +364,9 @@ def ray(ox, oy, dx, dy, cap, seg_a, seg_b, centres, radii):
 @numba.njit(cache=True, nogil=True)
 def cast(origins, dirs, cap, seg_a, seg_b, centres, radii, out_s, out_hit):
     """Fill out_s / out_hit with :func:`ray` for every ray i (origin i, direction i, cap i)."""
-    n_seg = seg_a.shape[0]
-    for i in range(dirs.shape[0]):          # :func:`ray` written out (no per-ray call)
-        ox, oy, dx, dy = origins[i, 0], origins[i, 1], dirs[i, 0], dirs[i, 1]
-        best = cap[i]
-        hit = -1
-        for j in range(n_seg):
-            ex = seg_b[j, 0] - seg_a[j, 0]
-            ey = seg_b[j, 1] - seg_a[j, 1]
-            den = dx * ey - dy * ex
-            if abs(den) <= 1e-12:
-                continue
-            wx = seg_a[j, 0] - ox
-            wy = seg_a[j, 1] - oy
-            s = (wx * ey - wy * ex) / den
-            if s > 1e-7 and s < best:
-                t = (wx * dy - wy * dx) / den
-                if t >= -1e-9 and t <= 1.0 + 1e-9:
-                    best = s
-                    hit = j
-        for c in range(centres.shape[0]):
-            mx = ox - centres[c, 0]
-            my = oy - centres[c, 1]
-            bb = dx * mx + dy * my
-            cc = mx * mx + my * my - radii[c] * radii[c]
-            if cc <= 0.0:
-                s = 0.0
-            else:
-                disc = bb * bb - cc
-                if disc < 0.0:
-                    continue
-                s = -bb - math.sqrt(disc)
-                if s < 0.0:
-                    continue
-            if s < best:
-                best = s
-                hit = n_seg + c
-        out_s[i] = best
-        out_hit[i] = hit
+    for i in range(dirs.shape[0]):
+        out_s[i], out_hit[i] = ray(origins[i, 0], origins[i, 1], dirs[i, 0], dirs[i, 1], cap[i],
+                                   seg_a, seg_b, centres, radii)
 
 
 # ------------------------------------------------------------------ escape boundaries

@@ -251,14 +251,23 @@ class TrackerStep:
 
 
 class CalibrationStep:
-    """Collect frames at odometry poses for a while, then fit the camera calibration."""
+    """
+    Collect frames at odometry poses for a while, then fit the camera calibration.
+
+    With ``spin_rate_radps`` > 0 the observer spins on the spot while it collects, for
+    ``spin_turns`` turns (``spin_command``); otherwise it collects for
+    ``collect_duration_s`` from the motion it makes anyway.
+    """
 
     #: Odometry messages kept for the pose-at-stamp interpolation.
     ODOM_HISTORY = 400
 
-    def __init__(self, perception_map: PerceptionMap, collect_duration_s: float = 5.0) -> None:
+    def __init__(self, perception_map: PerceptionMap, collect_duration_s: float = 5.0,
+                 spin_rate_radps: float = 0.0, spin_turns: float = 1.0) -> None:
         self.map = perception_map
-        self.collect_s = float(collect_duration_s)
+        self.spin_rate_radps = float(spin_rate_radps)
+        self.collect_s = float(collect_duration_s) if not self.spin_rate_radps > 0 else \
+            float(spin_turns) * 2 * math.pi / max(self.spin_rate_radps, 1e-3)
         self.odom: deque = deque(maxlen=self.ODOM_HISTORY)
         self.odom0: Optional[np.ndarray] = None
         self.t0: Optional[float] = None
@@ -311,6 +320,12 @@ class CalibrationStep:
     def elapsed_s(self) -> float:
         """Return the odometry time collected so far."""
         return self.odom[-1][0] - self.t0 if self.odom else 0.0
+
+    def spin_command(self) -> Optional[float]:
+        """Return the spin rate to command while collecting (None: no spin, or done)."""
+        if self.spin_rate_radps > 0 and self.collecting and self.elapsed_s() < self.collect_s:
+            return self.spin_rate_radps
+        return None
 
     def finish(self, duration_s: Optional[float] = None) -> Optional[CalibrationResult]:
         """Fit once ``duration_s`` (default: collect_duration_s) of odometry is in; else None."""

@@ -26,8 +26,8 @@ import os
 
 from geometry_msgs.msg import Twist as RosTwist
 from msg_adapters.geometry import odometry_from_ros
+from msg_adapters.sim import drive_command_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
-import numpy as np
 from rcl_interfaces.msg import Parameter as RosParameter
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters as RosSetParameters
@@ -66,7 +66,8 @@ class CalibrationNode(Node):
             'Nodes whose camera_yaw_offset_rad / range_scale are set.') if n]
         self.apply_timeout_s = declare(self, 'apply_timeout_s', 30.0,
                                        'Give up setting parameters after this (s).')
-        self.step = CalibrationStep(self.map, self.collect_s)
+        self.step = CalibrationStep(self.map, self.collect_s,
+                                    self.spin_rate if self.spin else 0.0, self.spin_turns)
         self.phase = 'waiting'
         self.result: CalibrationResult | None = None
         self.pending: dict[str, object] = {}
@@ -115,23 +116,20 @@ class CalibrationNode(Node):
     def _tick(self) -> None:
         now = now_s(self)
         if self.phase == 'collecting':
-            duration = (self.spin_turns * 2 * np.pi / max(self.spin_rate, 1e-3)) if self.spin \
-                else self.collect_s
-            if self.step.elapsed_s() < duration:
-                if self.spin:
-                    cmd = RosTwist()
-                    cmd.angular.z = float(self.spin_rate)
-                    self.pub_cmd.publish(cmd)
+            if self.step.elapsed_s() < self.step.collect_s:
+                rate = self.step.spin_command()
+                if rate is not None:
+                    self.pub_cmd.publish(drive_command_to_ros(0.0, rate))
                 return
             if self.spin:
                 self.pub_cmd.publish(RosTwist())
-            self._finish(duration)
+            self._finish()
             self.t_done = now
         elif self.phase == 'applying':
             self._apply(now)
 
-    def _finish(self, duration_s: float) -> None:
-        self.result = r = self.step.finish(duration_s)
+    def _finish(self) -> None:
+        self.result = r = self.step.finish()
         self.get_logger().info(
             f'calibration from {len(self.samples)} frames: camera_yaw_offset_rad='
             f'{r.camera_yaw_offset_rad:.5f} (+-{r.yaw_offset_sigma_rad:.1e}, '

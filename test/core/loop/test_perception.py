@@ -126,3 +126,15 @@ def test_calibration_step_fits_the_camera_after_its_collection(pmap, scenario):
     assert result.camera_yaw_offset_rad == pytest.approx(0.05, abs=0.005)
     assert result.range_scale == pytest.approx(1.02, abs=0.005)
     assert 'backwards' in step.on_odometry(1.0, Pose2D(0, 0, 0))
+
+
+def test_calibration_step_spins_for_its_turns_then_stops_commanding(pmap):
+    from tracker_planner.loop.perception import CalibrationStep
+    step = CalibrationStep(pmap, collect_duration_s=99.0, spin_rate_radps=0.8, spin_turns=1.0)
+    assert step.collect_s == pytest.approx(2 * math.pi / 0.8)  # the spin sets the duration
+    assert step.spin_command() is None  # not collecting before the first odometry
+    step.on_odometry(0.0, Pose2D(0.0, 0.0, 0.0))
+    assert step.spin_command() == 0.8
+    step.on_odometry(8.0, Pose2D(0.0, 0.0, 0.0))
+    assert step.spin_command() is None  # 8 s > one turn at 0.8 rad/s
+    assert CalibrationStep(pmap, collect_duration_s=2.0).spin_command() is None

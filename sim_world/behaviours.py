@@ -18,6 +18,12 @@ for the scenario's ``target.motion`` (or the given ``motion``):
   corner, as seen from the observer, that the observer cannot see), with the
   same look-ahead avoidance; when hidden it stops (the paper's reactive target
   that "attempts to avoid being observed").
+- ``goals``: travels between the scenario's destinations along shortest free paths
+  (descending the destination's geodesic distance field, ``strategies.geodesic``, for
+  the target's radius plus a clearance), with an Ornstein-Uhlenbeck heading noise of
+  std ``heading_noise``; rests ``pause_s`` at each destination and then draws another
+  one; mid-route it draws a new destination with probability ``change_of_mind_p`` per
+  second (a change of mind). Seeded with ``motion.seed`` and the trial's seed.
 - ``teleop``: not a behaviour (a person drives the target's driver); raises ValueError.
 
 Each call costs well under a millisecond; behaviours are deterministic for a seed.
@@ -31,8 +37,9 @@ from typing import Optional
 import numpy as np
 from tracker_planner import geometry
 from tracker_planner.pose import wrap_angle
-from tracker_planner.scenario import (EvasiveMotion, Motion, RandomMotion, Scenario,
-                                      TeleopMotion, WaypointMotion)
+from tracker_planner.scenario import (EvasiveMotion, GoalsMotion, Motion, RandomMotion,
+                                      Scenario, TeleopMotion, WaypointMotion)
+from tracker_planner.strategies.geodesic import descent_heading, destination_fields
 
 Command = tuple[float, float]
 
@@ -257,6 +264,65 @@ class EvasiveBehaviour:
         return self.speed * max(0.0, math.cos(err)) * room, rate
 
 
+class GoalsBehaviour:
+    """Shortest free paths between destinations, with noise, pauses and changes of mind."""
+
+    def __init__(self, scenario: Scenario, motion: GoalsMotion, seed: int = 0,
+                 arrive_m: float = 0.3, noise_tau_s: float = 1.0) -> None:
+        self.speed = min(motion.speed if motion.speed is not None else scenario.target.max_speed,
+                         scenario.target.max_speed)
+        self.motion = motion
+        self.dest_xy = np.asarray(motion.destinations, dtype=float)
+        self.rng = np.random.default_rng([int(motion.seed), int(seed), 17])
+        self.max_turn_rate = _turn_limit(scenario)
+        self.avoid = _Avoider(scenario)
+        self.gg, self.fields = destination_fields(scenario, motion.destinations)
+        self.arrive_m = arrive_m
+        self.tau = noise_tau_s
+        self.dest: Optional[int] = None
+        self.pause_until_s = -math.inf
+        self.noise_rad = 0.0
+        self.last_t: Optional[float] = None
+        #: (time_s, destination index) each time a destination was drawn.
+        self.history: list[tuple[float, int]] = []
+
+    def _draw(self, time_s: float, exclude: Optional[int]) -> None:
+        n = len(self.dest_xy)
+        choices = [i for i in range(n) if i != exclude]
+        self.dest = int(self.rng.choice(choices))
+        self.history.append((time_s, self.dest))
+
+    def command(self, time_s: float, target_state, observer_state=None) -> Command:
+        """Return (speed_mps, steer_rate_radps); deterministic for the seed and inputs."""
+        x, y = target_state.x_m, target_state.y_m
+        dt = 0.0 if self.last_t is None else max(0.0, time_s - self.last_t)
+        self.last_t = time_s
+        if self.dest is None:
+            here = np.hypot(*(self.dest_xy - (x, y)).T)
+            self._draw(time_s, int(np.argmin(here)) if here.min() < self.arrive_m else None)
+        if time_s < self.pause_until_s:
+            return 0.0, 0.0
+        if dt > 0 and self.rng.random() < 1.0 - (1.0 - self.motion.change_of_mind_p) ** dt:
+            self._draw(time_s, self.dest)  # a change of mind
+        if math.hypot(*(self.dest_xy[self.dest] - (x, y))) < self.arrive_m:
+            self.pause_until_s = time_s + self.motion.pause_s
+            self._draw(time_s, self.dest)
+            return 0.0, 0.0
+        sigma = self.motion.heading_noise
+        if dt > 0 and sigma > 0:  # Ornstein-Uhlenbeck: stationary std sigma, time constant tau
+            a = math.exp(-dt / self.tau)
+            self.noise_rad = a * self.noise_rad + sigma * math.sqrt(1 - a * a) \
+                * float(self.rng.standard_normal())
+        desired = descent_heading(self.gg, self.fields[self.dest], x, y)
+        if desired is None:
+            gx, gy = self.dest_xy[self.dest]
+            desired = math.atan2(gy - y, gx - x)
+        heading, free = self.avoid.choose(x, y, wrap_angle(desired + self.noise_rad))
+        rate, err = _steer_toward(target_state.steer_rad, heading, self.max_turn_rate)
+        room = max(0.2, min(1.0, free / self.avoid.lookahead)) if free > 0 else 0.0
+        return self.speed * max(0.0, math.cos(err)) * room, rate
+
+
 def make_behaviour(scenario: Scenario, motion: Optional[Motion] = None, seed: int = 0):
     """
     Build the target behaviour for ``motion`` (default: ``scenario.target.motion``).
@@ -270,6 +336,8 @@ def make_behaviour(scenario: Scenario, motion: Optional[Motion] = None, seed: in
         return RandomBehaviour(scenario, motion, seed)
     if isinstance(motion, EvasiveMotion):
         return EvasiveBehaviour(scenario, motion)
+    if isinstance(motion, GoalsMotion):
+        return GoalsBehaviour(scenario, motion, seed)
     if isinstance(motion, TeleopMotion):
         raise ValueError('teleop motion has no behaviour: a person drives the target')
     raise ValueError(f'unknown motion {motion!r}')

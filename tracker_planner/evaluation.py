@@ -19,10 +19,13 @@ modes (``spec.perception``):
   ``DrivingStep``: the controller's ramp), without the camera, localizer, tracker,
   drivers or the nodes' schedule.
 
-The behaviour under test (``random`` / ``evasive`` / ``waypoints``) sets the target's
-motion, with the suite's target speed bound; when the scenario file's own motion is of
-that kind, its parameters (the waypoint route, the evasive speed, the random seed and
-turn schedule) are kept, so a scenario file runs the same target in both modes.
+The behaviour under test (``random`` / ``evasive`` / ``waypoints`` / ``goals``) sets the
+target's motion, with the suite's target speed bound (in m/s, or as a ratio of the
+observer's max speed); when the scenario file's own motion is of that kind, its
+parameters (the waypoint route, the evasive speed, the random seed and turn schedule,
+the destinations) are kept, so a scenario file runs the same target in both modes. A
+map's destinations stay known to the observer whatever the target does; ``goals`` on a
+map without destinations draws five, seeded by the map's name.
 
 Visibility (the sight line crosses no obstacle edge, the sensor's range annulus holds)
 is sampled every control period (ideal) or at the ground-truth stamps, as the trial
@@ -36,6 +39,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 import math
 from typing import Callable, Optional
+import zlib
 
 import numpy as np
 from tracker_planner import geometry as geo
@@ -43,10 +47,11 @@ from tracker_planner import mapgen
 from tracker_planner.control import ControlConfig
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
 from tracker_planner.loop.planning import PlanningConfig, PlanningStep, warm_up
-from tracker_planner.scenario import (EvasiveMotion, RandomMotion, Scenario, WaypointMotion)
+from tracker_planner.scenario import (EvasiveMotion, GoalsMotion, RandomMotion, Scenario,
+                                      WaypointMotion)
 from tracker_planner.strategies import make_strategy, ObserverState, TargetBelief
 
-BEHAVIOURS = ('random', 'evasive', 'waypoints')
+BEHAVIOURS = ('random', 'evasive', 'waypoints', 'goals')
 #: Perception modes of an in-process trial (see the module docstring).
 PERCEPTION_MODES = ('camera', 'ideal')
 
@@ -81,6 +86,9 @@ class TrialSpec:
     strategy_params: tuple = ()
     scenario_label: str = ''
     perception: str = 'ideal'
+    #: Target speed bound as a multiple of the observer's max speed (overrides
+    #: ``target_speed_mps`` when set).
+    target_speed_ratio: Optional[float] = None
 
 
 @dataclass(frozen=True)
@@ -106,8 +114,9 @@ def trial_scenario(spec: TrialSpec) -> Scenario:
     loops); otherwise the behaviour's default motion replaces it.
     """
     sc = spec.scenario
-    vt = float(sc.observer.max_speed if spec.target_speed_mps is None
-               else spec.target_speed_mps)
+    vt = target_speed_bound(sc, spec.target_speed_mps, spec.target_speed_ratio)
+    # the destinations are part of the map: the observer keeps them whatever the target does
+    sc = replace(sc, map_destinations=sc.destinations)
     target = replace(sc.target, max_speed=vt)
     old = sc.target.motion
     if spec.behaviour == 'random':
@@ -126,9 +135,29 @@ def trial_scenario(spec: TrialSpec) -> Scenario:
             pts = mapgen.random_map_route(replace(sc, target=target), spec.seed)
             motion = WaypointMotion(speed=0.8 * vt, points=tuple(pts), loop=True)
             target = replace(target, start=pts[0])
+    elif spec.behaviour == 'goals':
+        if isinstance(old, GoalsMotion):
+            motion = replace(old, speed=min(old.speed if old.speed is not None else vt, vt))
+        else:  # the map's own destinations, seeded by the map (not the trial)
+            dest = sc.destinations or tuple(mapgen.random_destinations(
+                sc, zlib.crc32(sc.name.encode()), 5))
+            motion = GoalsMotion(destinations=tuple(dest), speed=vt)
     else:
         raise ValueError(f'unknown behaviour {spec.behaviour!r} (known: {BEHAVIOURS})')
     return replace(sc, target=replace(target, motion=motion))
+
+
+def target_speed_bound(scenario: Scenario, speed_mps: Optional[float] = None,
+                       ratio: Optional[float] = None) -> float:
+    """
+    Return the target's speed bound (m/s).
+
+    ``ratio`` x the observer's max speed if given, else ``speed_mps``, else the
+    observer's max speed.
+    """
+    if ratio is not None:
+        return float(ratio) * float(scenario.observer.max_speed)
+    return float(scenario.observer.max_speed if speed_mps is None else speed_mps)
 
 
 def scenario_behaviour(scenario: Scenario) -> str:
@@ -140,6 +169,8 @@ def scenario_behaviour(scenario: Scenario) -> str:
         return 'evasive'
     if isinstance(motion, RandomMotion):
         return 'random'
+    if isinstance(motion, GoalsMotion):
+        return 'goals'
     raise ValueError(f'{scenario.name}: target motion {motion.type!r} has no behaviour')
 
 

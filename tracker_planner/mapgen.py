@@ -26,13 +26,14 @@ corridor stays open) and use the same start placement as :func:`random_map`.
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 from typing import Optional
 
 import numpy as np
 from shapely.geometry import LineString, Point, Polygon
 from tracker_planner import geometry
-from tracker_planner.scenario import Scenario, scenario_from_dict, Workspace
+from tracker_planner.scenario import GoalsMotion, Scenario, scenario_from_dict, Workspace
 
 
 def _random_polygon(rng: np.random.Generator, centre, size: float) -> np.ndarray:
@@ -225,10 +226,59 @@ STYLES = {'clutter': random_map, 'rooms': rooms_map, 'corridors': corridors_map}
 
 
 def generate(style: str, seed: int, **opts) -> Scenario:
-    """Return the seeded map of ``style`` (a key of :data:`STYLES`); opts go to its generator."""
+    """
+    Return the seeded map of ``style`` (a key of :data:`STYLES`); opts go to its generator.
+
+    ``destinations=N`` (N >= 2) adds N destinations (:func:`random_destinations`) and
+    makes the target goal-directed between them (``goals`` motion).
+    """
     if style not in STYLES:
         raise ValueError(f'unknown map style {style!r} (known: {", ".join(STYLES)})')
-    return STYLES[style](seed, **opts)
+    n_dest = opts.pop('destinations', 0)
+    sc = STYLES[style](seed, **opts)
+    if n_dest:
+        if isinstance(n_dest, bool) or not isinstance(n_dest, int) or not 2 <= n_dest <= 50:
+            raise ValueError(f'destinations: must be an int in [2, 50], got {n_dest!r}')
+        pts = random_destinations(sc, seed, n_dest)
+        sc = replace(sc, target=replace(sc.target, motion=GoalsMotion(
+            destinations=tuple(pts), seed=int(seed))))
+    return sc
+
+
+def random_destinations(scenario: Scenario, seed: int, count: int = 5,
+                        min_separation_m: float = 2.5,
+                        clearance_m: float = 0.3) -> list[tuple[float, float]]:
+    """
+    Return ``count`` seeded destinations: free points reachable from the target's start.
+
+    Each is free for the target's radius plus ``clearance_m`` and at least
+    ``min_separation_m`` from the others (the separation shrinks when the map is too
+    small for it); all lie in the target start's connected free space.
+    """
+    from tracker_planner.strategies.geodesic import destination_fields
+    rng = np.random.default_rng([int(seed), 23])
+    ws = scenario.workspace
+    r = scenario.target.radius + clearance_m
+    start = scenario.target.start or (ws.width / 2, ws.height / 2)
+    gg, (reach,) = destination_fields(scenario, [start])
+    out: list[tuple[float, float]] = []
+    sep = min_separation_m
+    for attempt in range(4000):
+        if len(out) >= count:
+            break
+        if attempt and attempt % 1000 == 0:
+            sep *= 0.6
+        p = rng.uniform([r, r], [ws.width - r, ws.height - r])
+        if not geometry.points_free(scenario, r, p[None])[0]:
+            continue
+        if not np.isfinite(gg.lookup(reach, p[None])[0]):
+            continue
+        if any(math.dist(p, q) < sep for q in out):
+            continue
+        out.append((round(float(p[0]), 3), round(float(p[1]), 3)))
+    if len(out) < 2:
+        raise ValueError(f'{scenario.name}: no room for {count} destinations')
+    return out
 
 
 def random_map_route(scenario: Scenario, seed: int) -> list[tuple[float, float]]:

@@ -35,6 +35,13 @@ Optional extensions (all with defaults):
   heading changes, default 2.0), ``max_turn`` (largest heading change, rad,
   default pi/2); ``evasive``: ``speed`` (default max_speed); ``waypoints``:
   ``loop`` (restart from the first point at the end, default false).
+- ``motion`` ``goals`` (a goal-directed target): ``destinations`` (required, at least
+  two free points: places on the map, known to the observer, between which the target
+  travels along shortest free paths), ``speed`` (default max_speed), ``pause_s``
+  (rest at each destination, default 2.0), ``change_of_mind_p`` (chance per second
+  of drawing a new destination mid-route, default 0.02), ``heading_noise`` (std of
+  the heading noise, rad, default 0.2), ``seed`` (default 0).  The route and the
+  current destination are not known to the observer.
 """
 
 from __future__ import annotations
@@ -143,7 +150,20 @@ class TeleopMotion:
     type: str = 'teleop'  # noqa: A003 - the schema's key
 
 
-Motion = WaypointMotion | RandomMotion | EvasiveMotion | TeleopMotion
+@dataclass(frozen=True)
+class GoalsMotion:
+    """A goal-directed target: shortest free paths between known destinations, seeded."""
+
+    destinations: tuple[Point, ...]
+    speed: Optional[float] = None
+    pause_s: float = 2.0
+    change_of_mind_p: float = 0.02
+    heading_noise: float = 0.2
+    seed: int = 0
+    type: str = 'goals'  # noqa: A003 - the schema's key
+
+
+Motion = WaypointMotion | RandomMotion | EvasiveMotion | TeleopMotion | GoalsMotion
 
 
 @dataclass(frozen=True)
@@ -189,11 +209,20 @@ class Scenario:
     stages: int
     loss: LossSpec
     source: str = ''
+    #: Destinations kept with the map when the target's motion is not ``goals``
+    #: (an evaluation that swaps the behaviour; the observer still knows them).
+    map_destinations: tuple[Point, ...] = ()
 
     @property
     def obstacles(self) -> tuple[PolygonCoords, ...]:
         """Return the workspace's obstacle polygons."""
         return self.workspace.obstacles
+
+    @property
+    def destinations(self) -> tuple[Point, ...]:
+        """Return the map's known destinations (a goal-directed target's), if any."""
+        motion = self.target.motion
+        return motion.destinations if isinstance(motion, GoalsMotion) else self.map_destinations
 
     def target_stage_positions(self) -> np.ndarray:
         """
@@ -486,6 +515,8 @@ def _load_motion(r: _Reader, raw: Any, workspace: Workspace, blocked) -> Motion:
                    'max_turn': False},
         'evasive': {'type': True, 'speed': False},
         'teleop': {'type': True},
+        'goals': {'type': True, 'destinations': True, 'speed': False, 'pause_s': False,
+                  'change_of_mind_p': False, 'heading_noise': False, 'seed': False},
     }
     if not isinstance(kind, str) or kind not in allowed:
         r.fail(f'{fld}.type', f'must be one of {", ".join(allowed)}, got {_short(kind)}')
@@ -511,6 +542,21 @@ def _load_motion(r: _Reader, raw: Any, workspace: Workspace, blocked) -> Motion:
                               minimum=0.0, maximum=2 * math.pi))
     if kind == 'evasive':
         return EvasiveMotion(speed=speed)
+    if kind == 'goals':
+        pts = r.points(raw['destinations'], f'{fld}.destinations', 2)
+        for i, p in enumerate(pts):
+            _check_free(r, p, f'{fld}.destinations[{i}]', workspace, blocked)
+        if len(set(pts)) < 2:
+            r.fail(f'{fld}.destinations', 'needs at least 2 distinct points')
+        return GoalsMotion(
+            destinations=pts, speed=speed,
+            pause_s=r.number(raw.get('pause_s', 2.0), f'{fld}.pause_s', minimum=0.0,
+                             maximum=1e6),
+            change_of_mind_p=r.number(raw.get('change_of_mind_p', 0.02),
+                                      f'{fld}.change_of_mind_p', minimum=0.0, maximum=1.0),
+            heading_noise=r.number(raw.get('heading_noise', 0.2), f'{fld}.heading_noise',
+                                   minimum=0.0, maximum=math.pi),
+            seed=r.integer(raw.get('seed', 0), f'{fld}.seed', 0, 2**63 - 1))
     return TeleopMotion()
 
 

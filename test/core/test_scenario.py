@@ -7,8 +7,8 @@ from conftest import REPO
 import pytest
 
 from tracker_planner.errors import ScenarioError
-from tracker_planner.scenario import (load_scenario, RandomMotion, scenario_from_text,
-                                      WaypointMotion)
+from tracker_planner.scenario import (GoalsMotion, load_scenario, RandomMotion,
+                                      scenario_from_text, WaypointMotion)
 
 SCENARIOS = os.path.join(REPO, 'config', 'scenarios')
 
@@ -80,6 +80,26 @@ def test_random_motion_requires_start():
     assert isinstance(s.target.motion, RandomMotion) and s.target.start == (1.0, 1.0)
 
 
+GOALS = GOOD.replace('motion: {type: waypoints, speed: 3.0, points: [[5, 95], [50, 95], '
+                     '[50, 50]]}', 'motion: {type: goals, destinations: [[5, 95], [50, 50]], '
+                     'pause_s: 1.5, change_of_mind_p: 0.1, heading_noise: 0.3, seed: 4, '
+                     'speed: 2.0}').replace('  radius: 0.0\n  max_speed',
+                                            '  start: [1, 1]\n  radius: 0.0\n  max_speed', 1)
+
+
+def test_goals_motion_fields_and_known_destinations():
+    s = scenario_from_text(GOALS, 'g.yaml')
+    m = s.target.motion
+    assert m == GoalsMotion(destinations=((5.0, 95.0), (50.0, 50.0)), speed=2.0, pause_s=1.5,
+                            change_of_mind_p=0.1, heading_noise=0.3, seed=4)
+    assert s.destinations == m.destinations
+    d = scenario_from_text(GOALS.replace(', pause_s: 1.5, change_of_mind_p: 0.1, '
+                                         'heading_noise: 0.3, seed: 4, speed: 2.0', ''))
+    assert d.target.motion.speed is None and d.target.motion.pause_s == 2.0
+    # a scenario whose target is not goal-directed has no destinations
+    assert scenario_from_text(GOOD).destinations == ()
+
+
 BAD = [
     ('name: [', 'malformed YAML'),
     ('- 1\n- 2', 'must be a mapping'),
@@ -108,6 +128,20 @@ BAD = [
     (GOOD.replace('motion: binary', 'motion: quadratic'), 'loss.motion: must be binary'),
     (GOOD.replace('workspace: [100.0, 100.0]', 'workspace: [100.0, .inf]'),
      'workspace[1]: must be finite'),
+    (GOALS.replace('[[5, 95], [50, 50]]', '[[5, 95]]'), 'target.motion.destinations: must be '
+     'a list of at least 2 points'),
+    (GOALS.replace('[[5, 95], [50, 50]]', '[[5, 95], [5, 95]]'), 'target.motion.destinations:'
+     ' needs at least 2 distinct'),
+    (GOALS.replace('[50, 50]]', '[30, 40]]'), 'target.motion.destinations[1]: (30.0, 40.0) '
+     'lies inside an obstacle'),
+    (GOALS.replace('change_of_mind_p: 0.1', 'change_of_mind_p: 1.5'),
+     'target.motion.change_of_mind_p: must be at most 1'),
+    (GOALS.replace('pause_s: 1.5', 'pause_s: -1'), 'target.motion.pause_s: must be >= 0'),
+    (GOALS.replace('heading_noise: 0.3', 'heading_noise: .nan'),
+     'target.motion.heading_noise: must be a number, got NaN'),
+    (GOALS.replace('seed: 4', 'seed: x'), 'target.motion.seed: must be an integer'),
+    (GOALS.replace('seed: 4', 'route: []'), 'target.motion.route: unknown key'),
+    (GOALS.replace('  start: [1, 1]\n', ''), 'target.start: required for goals'),
 ]
 
 

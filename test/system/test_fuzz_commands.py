@@ -354,6 +354,9 @@ PROBES = [
     ('trial_report', ['--no-plot', '--', '/nonexistent/bag']),
     ('evaluate', ['--trials', '0']),
     ('evaluate', ['--strategies', 'nope']),
+    ('evaluate', ['default', '--target-speed-ratio', '-1']),
+    ('evaluate', ['default', '--target-speed-ratio', 'nan']),
+    ('evaluate', ['default', '--behaviours', 'goals,nope']),
 ]
 
 

@@ -44,8 +44,11 @@ from tracker_planner.strategies import strategy_names
 import yaml
 
 DEFAULT_STRATEGIES = ('chase', 'max_probability', 'max_escape_time')
+#: Behaviours run when neither the suite nor --behaviours names them.
+DEFAULT_BEHAVIOURS = ('random', 'evasive', 'waypoints')
 _SUITE_KEYS = {'name', 'duration_s', 'control_period_s', 'trials', 'seed', 'strategies',
-               'behaviours', 'target_speed_mps', 'perception', 'scenarios', 'strategy_params'}
+               'behaviours', 'target_speed_mps', 'perception', 'scenarios', 'strategy_params',
+               'target_speed_ratio'}
 
 
 def _fail(path: str, fld: str, problem: str) -> None:
@@ -116,12 +119,15 @@ def load_suite(path: str) -> dict[str, Any]:
         out[key] = kind(value)
     out['strategies'] = _names(data.get('strategies', list(DEFAULT_STRATEGIES)), path,
                                'strategies')
-    out['behaviours'] = _names(data.get('behaviours', list(BEHAVIOURS)), path, 'behaviours')
+    out['behaviours'] = _names(data.get('behaviours', list(DEFAULT_BEHAVIOURS)), path,
+                               'behaviours')
     vt = data.get('target_speed_mps')
     if vt is not None and (isinstance(vt, bool) or not isinstance(vt, (int, float))
                            or not 0 < vt < 1e3):
         _fail(path, 'target_speed_mps', f'must be null (= observer max speed) or > 0, got {vt!r}')
     out['target_speed_mps'] = vt
+    out['target_speed_ratio'] = _ratio(data.get('target_speed_ratio'), f'{path}: '
+                                       'target_speed_ratio')
     pn = data.get('perception') or {}
     try:
         out['noise'] = PerceptionNoise(**pn)
@@ -132,6 +138,17 @@ def load_suite(path: str) -> dict[str, Any]:
         _fail(path, 'strategy_params', 'must map strategy names to parameter mappings')
     out['strategy_params'] = sp
     return out
+
+
+def _ratio(value, where: str) -> Optional[float]:
+    """Return a target speed ratio (None: not set); InputError naming ``where`` if bad."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not 0 < value <= 100:
+        raise InputError(f'{where}: must be a number in (0, 100] (times the observer '
+                         f'max speed), got {value!r}')
+    return float(value)
 
 
 def _names(value, path: str, fld: str) -> list[str]:
@@ -270,10 +287,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument('scenarios', nargs='*', help='scenario names or paths (instead of --suite)')
     p.add_argument('--suite', help='suite YAML (config/suites/default.yaml)')
     p.add_argument('--strategies', help='comma-separated strategy names (overrides the suite)')
-    p.add_argument('--behaviours', help='comma-separated: random,evasive,waypoints')
+    p.add_argument('--behaviours', help='comma-separated: random,evasive,waypoints,goals')
     p.add_argument('--trials', type=positive_int, help='seeds per scenario x behaviour')
     p.add_argument('--seed', type=int, help='base seed (trial seeds are seed, seed+1, ...)')
     p.add_argument('--duration', type=positive_float, help='trial duration in s')
+    p.add_argument('--target-speed-ratio', type=float, metavar='R',
+                   help="target speed bound = R x the observer's max speed, per scenario "
+                        "(overrides the suite's target speed)")
     p.add_argument('--perception', choices=PERCEPTION_MODES, default='camera',
                    help="camera: the nodes' perception, planning and control on their "
                         'schedule (default); ideal: the fast ground-truth model')
@@ -294,7 +314,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     else:
         suite = {'name': 'cli', 'scenarios': [], 'duration_s': 40.0, 'control_period_s': 0.1,
                  'trials': 1, 'seed': 0, 'strategies': list(DEFAULT_STRATEGIES),
-                 'behaviours': list(BEHAVIOURS), 'target_speed_mps': None,
+                 'behaviours': list(DEFAULT_BEHAVIOURS), 'target_speed_mps': None,
+                 'target_speed_ratio': None,
                  'noise': PerceptionNoise(), 'strategy_params': {}}
         for entry in args.scenarios:
             sc = load_scenario(_resolve(entry, Path.cwd()))
@@ -307,6 +328,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                      ('duration_s', args.duration)):
         if val is not None:
             suite[key] = val
+    if args.target_speed_ratio is not None:
+        suite['target_speed_ratio'] = _ratio(args.target_speed_ratio, '--target-speed-ratio')
     if args.noise is not None:
         if not 0 <= args.noise < 10:
             raise InputError(f'--noise: must be in [0, 10) m, got {args.noise}')
@@ -326,6 +349,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         strat, beh, sc, seed, duration_s=suite['duration_s'],
                         control_period_s=suite['control_period_s'],
                         target_speed_mps=suite['target_speed_mps'],
+                        target_speed_ratio=suite['target_speed_ratio'],
                         noise=suite['noise'], strategy_params=params,
                         perception=args.perception,
                         scenario_label=label))

@@ -221,3 +221,60 @@ def clear_field_caches() -> None:
 def geodesic_grid(workspace: Workspace, radius: float, resolution: float) -> GeodesicGrid:
     """Return the cached GeodesicGrid for a workspace, robot radius and resolution."""
     return GeodesicGrid(workspace, float(radius), float(resolution))
+
+
+#: Clearance (m) added to the target's radius for its shortest paths to destinations.
+DESTINATION_CLEARANCE_M = 0.1
+#: Grid resolution (m) of the destination fields.
+DESTINATION_RESOLUTION_M = 0.15
+
+
+def destination_fields(scenario, destinations, filled: bool = False,
+                       clearance_m: float = DESTINATION_CLEARANCE_M,
+                       resolution_m: float = DESTINATION_RESOLUTION_M) -> tuple:
+    """
+    Return (GeodesicGrid, [field (ny, nx) per destination]) of the target's free space.
+
+    Each field is the geodesic distance (m) to a destination for a disc of the target's
+    radius plus ``clearance_m`` (+inf where blocked): the shortest free paths a
+    goal-directed target follows and the progress the observer's intent model
+    measures.  ``filled``: blocked nodes (the grown obstacles' band a target may
+    graze) hold the nearest reachable node's distance plus the straight distance to
+    it, so the field is finite at any position a target can be.  Cached per
+    (workspace, radius, resolution, destination).
+    """
+    gg = geodesic_grid(scenario.workspace, scenario.target.radius + clearance_m, resolution_m)
+    pts = [(float(d[0]), float(d[1])) for d in destinations]
+    if filled:
+        return gg, [_filled_field(gg, p) for p in pts]
+    return gg, [gg.field(p) for p in pts]
+
+
+@functools.lru_cache(maxsize=256)
+def _filled_field(gg: GeodesicGrid, point) -> np.ndarray:
+    from scipy.ndimage import distance_transform_edt
+    d = gg.field(point)
+    reach = np.isfinite(d)
+    if reach.all() or not reach.any():
+        return d
+    dist, (iy, ix) = distance_transform_edt(~reach, return_indices=True)
+    out = d[iy, ix] + dist * gg.grid.resolution
+    out.setflags(write=False)
+    return out
+
+
+def descent_heading(gg, dist: np.ndarray, x: float, y: float, probe_m: float = 0.45,
+                    n_dirs: int = 32) -> Optional[float]:
+    """
+    Return the heading (rad) of steepest descent of ``dist`` from (x, y), None if none.
+
+    The probe points ``probe_m`` away in ``n_dirs`` directions are read from the field;
+    the lowest finite one below the value here wins (a shortest free path's direction).
+    """
+    ang = 2 * math.pi * np.arange(n_dirs) / n_dirs
+    pts = np.array([x, y]) + probe_m * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    vals = gg.lookup(dist, pts)
+    i = int(np.argmin(vals))
+    if not np.isfinite(vals[i]):
+        return None
+    return float(ang[i])

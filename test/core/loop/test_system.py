@@ -8,7 +8,8 @@ from tracker_planner.evaluation import run_trial, trial_scenario, TrialSpec
 from tracker_planner.loop.settings import LoopSettings, node_parameters
 from tracker_planner.loop.system import make_system, Timer
 from tracker_planner.resources import resolve_scenario
-from tracker_planner.scenario import EvasiveMotion, load_scenario, WaypointMotion
+from tracker_planner.scenario import (EvasiveMotion, GoalsMotion, load_scenario, RandomMotion,
+                                      WaypointMotion)
 
 
 @pytest.fixture(scope='module')
@@ -87,6 +88,25 @@ def test_a_scenario_s_own_motion_is_kept_when_the_behaviour_matches(scenario):
     assert (rnd.seed, rnd.turn_period) == (7, 3.0)  # the file's random motion
     swapped = trial_scenario(TrialSpec('chase', 'evasive', scenario, 9)).target.motion
     assert isinstance(swapped, EvasiveMotion)
+
+
+def test_goals_behaviour_and_the_target_speed_ratio(scenario):
+    ratio = trial_scenario(TrialSpec('chase', 'random', scenario, 0, target_speed_ratio=1.3))
+    assert ratio.target.max_speed == pytest.approx(1.3 * scenario.observer.max_speed)
+    assert ratio.target.motion.speed <= ratio.target.max_speed
+    mps = trial_scenario(TrialSpec('chase', 'evasive', scenario, 0, target_speed_mps=0.2))
+    assert mps.target.max_speed == 0.2
+    goals = trial_scenario(TrialSpec('chase', 'goals', scenario, 0, target_speed_ratio=1.3))
+    motion = goals.target.motion
+    assert isinstance(motion, GoalsMotion) and len(motion.destinations) == 5
+    assert motion.speed == pytest.approx(1.3 * scenario.observer.max_speed)
+    # the map's destinations: seeded by the map, the same for every trial seed ...
+    again = trial_scenario(TrialSpec('chase', 'goals', scenario, 7)).target.motion
+    assert again.destinations == motion.destinations
+    # ... and known to the observer when the behaviour under test is another one
+    swapped = trial_scenario(TrialSpec('chase', 'random', goals, 3))
+    assert isinstance(swapped.target.motion, RandomMotion)
+    assert swapped.destinations == motion.destinations
 
 
 @pytest.mark.parametrize('perception', ['ideal', 'camera'])

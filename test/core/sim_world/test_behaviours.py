@@ -9,8 +9,8 @@ from sim_world.world import World
 from tracker_planner import geometry
 from tracker_planner.geometry import visible_mask
 from tracker_planner.resources import resolve_scenario
-from tracker_planner.scenario import (EvasiveMotion, load_scenario, RandomMotion, TeleopMotion,
-                                      WaypointMotion)
+from tracker_planner.scenario import (EvasiveMotion, GoalsMotion, load_scenario, RandomMotion,
+                                      TeleopMotion, WaypointMotion)
 
 
 @pytest.fixture(scope='module')
@@ -92,3 +92,50 @@ def test_default_motion_comes_from_the_scenario(scen):
     world = World(scen)
     speed, rate = beh.command(0.0, world.state('target'), world.state('observer'))
     assert math.isfinite(speed) and math.isfinite(rate)
+
+
+GOALS = GoalsMotion(destinations=((1.2, 8.0), (10.8, 8.0), (10.8, 1.0), (5.5, 4.6)),
+                    speed=0.4, pause_s=1.0, change_of_mind_p=0.0, heading_noise=0.2, seed=3)
+
+
+@pytest.fixture(scope='module')
+def goals_runs(scen):
+    return [_run(scen, GOALS, 70.0, seed=s) for s in (1, 1, 2)]
+
+
+def test_goals_visits_destinations_along_free_shortest_paths(scen, goals_runs):
+    from tracker_planner.strategies.geodesic import destination_fields
+    world, log = goals_runs[0]
+    dest = np.array(GOALS.destinations)
+    near = np.hypot(*(log[:, None, 1:3] - dest[None]).transpose(2, 0, 1)) < 0.35
+    visits = [j for j in range(len(dest)) if near[:, j].any()]
+    assert len(visits) >= 2                         # reached several destinations in 70 s
+    assert np.all(_clearance(scen, log[:, 1:3]) > scen.target.radius - 0.02)
+    assert np.max(np.abs(log[:, 3])) <= 0.4 + 1e-9
+    # each leg is close to the geodesic length: the distance driven between arrivals
+    first = [int(np.argmax(near[:, j])) for j in visits]
+    i0, i1 = sorted(first)[:2]
+    driven = float(np.hypot(*np.diff(log[i0:i1 + 1, 1:3], axis=0).T).sum())
+    j1 = visits[first.index(i1)]
+    gg, (f,) = destination_fields(scen, [dest[j1]])
+    geo_len = float(gg.lookup(f, log[i0:i0 + 1, 1:3])[0])
+    # (the field overestimates by up to 8%; arrivals count within 0.35 m of each end)
+    assert geo_len / 1.08 - 0.7 < driven < 1.35 * geo_len + 0.5
+    # it pauses at a destination: some samples at rest near one
+    assert np.any(near.any(axis=1) & (np.abs(log[:, 3]) < 1e-3))
+
+
+def test_goals_is_seeded_and_changes_its_mind(scen, goals_runs):
+    (_, a), (_, b), (_, c) = goals_runs
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+    fickle = GoalsMotion(destinations=GOALS.destinations, speed=0.4, pause_s=1.0,
+                         change_of_mind_p=0.5, seed=3)
+    beh = make_behaviour(scen, fickle, seed=1)
+    world = World(scen, seed=1)
+    for _ in range(100):
+        world.command('target', *beh.command(world.time_s, world.state('target'),
+                                             world.state('observer')))
+        world.step(0.1)
+    assert len(beh.history) >= 3        # at 0.5 per second, several new destinations in 10 s
+    assert all(a[1] != b[1] for a, b in zip(beh.history, beh.history[1:]))

@@ -220,7 +220,7 @@ class Scenario:
 
     @property
     def destinations(self) -> tuple[Point, ...]:
-        """Return the map's known destinations (a goal-directed target's), if any."""
+        """Return the places a goal-directed target heads for, known to the observer."""
         motion = self.target.motion
         return motion.destinations if isinstance(motion, GoalsMotion) else self.map_destinations
 

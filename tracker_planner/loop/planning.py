@@ -84,7 +84,15 @@ def strategy_kwargs(params: dict) -> dict:
 
 
 def warm_up(strategy: Strategy, scenario: Scenario) -> None:
-    """Decide once from the scenario's start (compile kernels, build grids), then reset."""
+    """
+    Decide once from the scenario's start (compile kernels, build grids), then reset.
+
+    A strategy with a ``warm_up()`` method also gets that call (work its first
+    decisions would not reach, such as a planner used only once a condition holds).
+    """
+    hook = getattr(strategy, 'warm_up', None)
+    if callable(hook):
+        hook()
     ws = scenario.workspace
     obs = scenario.observer.start or (ws.width / 2, ws.height / 2)
     strategy.decide(ObserverState(obs), TargetBelief(scenario.target.start or obs), 0.0)

@@ -414,9 +414,14 @@ def _nearest_free_node(grid: Grid, free: np.ndarray, p) -> np.ndarray:
 
 
 def plan_offline(scenario: Scenario, config: OfflineConfig,
-                 progress: Optional[Callable[[str], None]] = None) -> OfflineResult:
+                 progress: Optional[Callable[[str], None]] = None,
+                 masks: Optional[Callable[[Grid, ActionSet], tuple]] = None) -> OfflineResult:
     """
     Solve the offline problem of Sec. 3 and extract the optimal trajectory.
+
+    ``masks(grid, actions)`` may return (free, allowed) as :func:`free_mask` and
+    :func:`allowed_masks` would (a caller that solves many windows of one map slices
+    them from the map's, computed once).
 
     Guarantees: every extracted step is one of the action set's displacements
     (so never faster than ``observer.max_speed``), passes an exact segment
@@ -456,8 +461,11 @@ def plan_offline(scenario: Scenario, config: OfflineConfig,
         _check_size(n_cells, actions.count, scenario.stages)
 
         clock.start('actions')
-        free = free_mask(scenario, scenario.observer.radius, grid)
-        allowed = allowed_masks(scenario, grid, actions, free)
+        if masks is None:
+            free = free_mask(scenario, scenario.observer.radius, grid)
+            allowed = allowed_masks(scenario, grid, actions, free)
+        else:
+            free, allowed = masks(grid, actions)
         clock.stop('actions')
         clock.start('visibility')
         vis = stage_visibility(scenario, grid, free, targets)

@@ -14,6 +14,7 @@ STRATEGY_MODULES = [
     'tracker_planner.strategies.visibility_chase',
     'tracker_planner.strategies.reach_guard',
     'tracker_planner.strategies.offline',
+    'tracker_planner.strategies.intent_dp',
     'tracker_planner.optimal.strategies',  # optimal_worst_case, optimal_expected
 ]
 

@@ -81,7 +81,7 @@ def synthetic_track(scenario, seed: int, duration_s: float, ratio: float = 1.3,
 
 def score(tracks, config: IntentConfig) -> dict:
     """Run the model on each track; return the reliability table, log loss and times to 0.9."""
-    probs, hits, logloss, ttc = [], [], [], []
+    probs, hits, logloss, ttc, ttc_dir = [], [], [], [], []
     for tr in tracks:
         model = IntentModel(tr['scenario'], config=config)
         post = np.array([model.update(p, t).copy() for t, p in zip(tr['t'], tr['xy'])])
@@ -91,12 +91,17 @@ def score(tracks, config: IntentConfig) -> dict:
         hits.append(onehot.ravel())
         logloss.append(-np.log(np.maximum(dest[np.arange(len(dest)), tr['truth']], 1e-12)))
         p_true = dest[np.arange(len(dest)), tr['truth']]
+        p_dir = p_true / np.maximum(dest.sum(axis=1), 1e-12)  # given that it is directed
         for start, end, _ in tr['legs']:
             if end - start >= 1.0:
                 ttc.append(time_to_confidence(tr['t'], p_true, start, end))
+                ttc_dir.append(time_to_confidence(tr['t'], p_dir, start, end))
     table = reliability_table(np.concatenate(probs), np.concatenate(hits))
     ttc = np.array(ttc)
-    return {'table': table, 'ece': expected_calibration_error(table),
+    ttc_dir = np.array(ttc_dir)
+    return {'ttc_directed_median_s': float(np.median(ttc_dir)) if len(ttc_dir) else math.nan,
+            'reached_directed': float(np.mean(np.isfinite(ttc_dir))) if len(ttc_dir)
+            else math.nan,'table': table, 'ece': expected_calibration_error(table),
             'log_loss': float(np.mean(np.concatenate(logloss))),
             'ttc': ttc, 'ttc_median_s': float(np.median(ttc)) if len(ttc) else math.nan,
             'reached': float(np.mean(np.isfinite(ttc))) if len(ttc) else math.nan}
@@ -118,7 +123,10 @@ def markdown(result: dict) -> str:
     lines.append(f'Expected calibration error {result["ece"]:.3f}; log loss '
                  f'{result["log_loss"]:.3f}; time to 0.9 on the true destination: median '
                  f'{result["ttc_median_s"]:.1f} s over {len(result["ttc"])} legs '
-                 f'({100 * result["reached"]:.0f} % of legs reach 0.9 before they end).')
+                 f'({100 * result["reached"]:.0f} % of legs reach 0.9 before they end); '
+                 'given that the target is directed (the undirected mass left out): median '
+                 f'{result["ttc_directed_median_s"]:.1f} s '
+                 f'({100 * result["reached_directed"]:.0f} % of legs).')
     return '\n'.join(lines)
 
 

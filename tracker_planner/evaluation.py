@@ -174,12 +174,20 @@ def scenario_behaviour(scenario: Scenario) -> str:
     raise ValueError(f'{scenario.name}: target motion {motion.type!r} has no behaviour')
 
 
-def run_trial(spec: TrialSpec, clock: Optional[Callable[[], float]] = None) -> TrialResult:
-    """Run one trial in process and return its metrics (deterministic but decision times)."""
+def run_trial(spec: TrialSpec, clock: Optional[Callable[[], float]] = None,
+              on_step: Optional[Callable] = None) -> TrialResult:
+    """
+    Run one trial in process and return its metrics (deterministic but decision times).
+
+    ``on_step(t_s, observer_state, target_state, strategy)`` (ideal mode only) is
+    called every control period after the decision, e.g. to draw a trial.
+    """
     if spec.perception == 'camera':
+        if on_step is not None:
+            raise ValueError('on_step: ideal perception only')
         return _run_camera(spec, clock)
     if spec.perception == 'ideal':
-        return _run_ideal(spec, clock)
+        return _run_ideal(spec, clock, on_step)
     raise ValueError(f'unknown perception mode {spec.perception!r} (known: '
                      f'{", ".join(PERCEPTION_MODES)})')
 
@@ -211,7 +219,7 @@ def _run_camera(spec: TrialSpec, clock) -> TrialResult:
     return _result(spec, sc, rec.t_s, visible, rec.distance_m, rec.decision_times_s)
 
 
-def _run_ideal(spec: TrialSpec, clock) -> TrialResult:
+def _run_ideal(spec: TrialSpec, clock, on_step=None) -> TrialResult:
     from sim_world.behaviours import make_behaviour
     from sim_world.world import World, WorldConfig
     sc = trial_scenario(spec)
@@ -255,6 +263,8 @@ def _run_ideal(spec: TrialSpec, clock) -> TrialResult:
         if outcome is not None and outcome.decision is not None:
             times.append(outcome.elapsed_s)
             driving.on_goal(outcome.decision.goal, t)
+        if on_step is not None:
+            on_step(t, o, g, strategy)
         driving.on_pose(pose, t)
         driving.on_odometry(o.speed_mps, o.steer_rate_radps)
         cmd = driving.tick(t)

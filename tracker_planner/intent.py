@@ -15,7 +15,13 @@ from the observed track:
   along the shortest path has c_j = 1.  Then
   p(step | j) = (1 - eps) exp(beta c_j) / (2 pi I0(beta)) + eps / (2 pi) (a
   Boltzmann heading, or with probability eps = ``outlier_p`` any heading: a
-  swerve around an obstacle, a turn) and p(step | undirected) = 1 / (2 pi).  Steps are taken once the target moved
+  swerve around an obstacle, a turn) and, for the undirected hypothesis, a
+  correlated random walk: p(step | undirected) = (1 - eps) exp(kappa cos(theta -
+  theta_prev)) / (2 pi I0(kappa)) + eps / (2 pi), theta_prev the previous step's
+  heading (uniform for the first step).  A target running straight is then not
+  taken for a directed one merely because some destination lies ahead; it takes
+  steps that follow a shortest path where it bends (around obstacles) to prefer
+  a destination.  Steps are taken once the target moved
   ``min_step_m`` since the last one (a resting target says nothing).
 - Transitions (the target's behaviour): between steps of dt seconds a directed
   target changes its mind with probability 1 - (1 - change_of_mind_per_s)^dt,
@@ -55,7 +61,8 @@ class IntentConfig:
     Parameters of the intent model (see the module docstring).
 
     ``beta`` rationality of the Boltzmann heading policy; ``tempering`` the weight
-    of each step's log-likelihood; ``outlier_p`` the chance of a step off the policy; ``change_of_mind_per_s`` the target's assumed
+    of each step's log-likelihood; ``outlier_p`` the chance of a step off the policy;
+    ``persistence`` kappa of the undirected correlated random walk; ``change_of_mind_per_s`` the target's assumed
     chance per second of a new destination; ``undirected_prior`` and
     ``switch_per_s`` the undirected hypothesis' prior and swap rate;
     ``min_step_m`` the shortest step that counts; ``arrive_m`` the radius of an
@@ -65,6 +72,7 @@ class IntentConfig:
     beta: float = 12.0
     tempering: float = 0.7
     outlier_p: float = 0.4
+    persistence: float = 2.0
     change_of_mind_per_s: float = 0.02
     undirected_prior: float = 0.2
     switch_per_s: float = 0.01
@@ -116,6 +124,7 @@ class IntentModel:
         self._next: list = [None] * self.n
         b = float(config.beta)
         self._log_norm = math.log(float(np.i0(b)))  # log I0(beta): the Boltzmann normaliser
+        self._log_norm_k = math.log(float(np.i0(float(config.persistence))))
         self.reset()
 
     # ------------------------------------------------------------------ posterior
@@ -132,6 +141,7 @@ class IntentModel:
         self.last_t: Optional[float] = None
         self.track: list[tuple[float, float, float]] = []
         self.steps = 0
+        self.last_heading: Optional[float] = None
 
     def _transition(self, dt: float) -> None:
         cfg, p = self.config, self.posterior
@@ -186,7 +196,15 @@ class IntentModel:
             beta, tau = float(self.config.beta), float(self.config.tempering)
             eps = float(self.config.outlier_p)
             lik = (1.0 - eps) * np.exp(beta * c - self._log_norm) + eps
-            loglik = np.append(np.log(lik), 0.0) * tau
+            d = x - self.anchor
+            heading = math.atan2(d[1], d[0])
+            und = 1.0
+            if self.last_heading is not None:
+                kappa = float(self.config.persistence)
+                und = (1.0 - eps) * math.exp(kappa * math.cos(heading - self.last_heading)
+                                             - self._log_norm_k) + eps
+            self.last_heading = heading
+            loglik = np.log(np.append(lik, und)) * tau
             logp = np.log(np.maximum(self.posterior, 1e-300)) + loglik
             logp -= logp.max()
             p = np.exp(logp)

@@ -26,9 +26,12 @@ route, as if that route were the known trajectory of a predictable target:
   heading when free (as ``reach_guard`` does; the controller reaches a goal one
   stage ahead only about 63 %).
 
-Otherwise -- no destination credible (a random or evasive target, a map without
-destinations), or the target out of view -- it is ``reach_guard`` (the reactive
-default, with its lost-target search).  ``last_prediction`` and ``last_plan`` keep
+When the target is out of view with a credible destination, the same plan is made
+on the route predicted from where it was last seen (advanced by the time since),
+for up to ``lost_horizon_s``: the observer heads where the target is going instead
+of searching around where it vanished.  Otherwise -- no destination credible (a
+random or evasive target, a map without destinations), or lost for longer -- it is
+``reach_guard`` (the reactive default, with its lost-target search).  ``last_prediction`` and ``last_plan`` keep
 what it planned on, for pictures.
 """
 
@@ -107,7 +110,7 @@ class IntentDP(ReachGuard):
         """Return reach_guard's parameters and the intent / DP ones (module docstring)."""
         return dict(super().extra_params(), credible_p=0.6, horizon_stages=8,
                     dp_resolution_m=0.2, window_margin_m=1.5, visibility_penalty=10.0,
-                    band_m=3.5, replan_stages=2, replan_p=0.1, deviation_m=0.4,
+                    band_m=3.5, hold_stages=4, lost_horizon_s=6.0, replan_stages=2, replan_p=0.1, deviation_m=0.4,
                     dp_headings=16, dp_speeds=2, beta=IntentConfig.beta,
                     tempering=IntentConfig.tempering, outlier_p=IntentConfig.outlier_p,
                     change_of_mind_per_s=IntentConfig.change_of_mind_per_s)
@@ -136,6 +139,8 @@ class IntentDP(ReachGuard):
         self._plan_t = -math.inf
         self._plan_dest: Optional[int] = None
         self._plan_p = 0.0
+        self._plan_seen = True
+        self._plan_route: Optional[np.ndarray] = None
         self._seen_stamp: Optional[float] = None
         self.replans = 0
 
@@ -151,9 +156,9 @@ class IntentDP(ReachGuard):
             self._seen_stamp = stamp
             self.intent.update(belief.position, stamp)
 
-    def _stale(self, dest: int, observer: ObserverState, target_xy: np.ndarray,
-               time_s: float) -> bool:
-        if self.last_plan is None or self._plan_dest != dest:
+    def _stale(self, dest: int, observer: ObserverState, target_xy: Optional[np.ndarray],
+               time_s: float, seen: bool) -> bool:
+        if self.last_plan is None or self._plan_dest != dest or self._plan_seen != seen:
             return True
         stage = self.scenario.stage_period
         k = int(math.floor((time_s - self._plan_t) / stage + 1e-6))
@@ -161,8 +166,10 @@ class IntentDP(ReachGuard):
             return True
         if abs(self.intent.posterior[dest] - self._plan_p) > float(self.param('replan_p')):
             return True
-        route = self.last_prediction.routes[dest]
-        dev = float(np.hypot(*(route[min(k, len(route) - 1)] - target_xy)))
+        dev = 0.0
+        if target_xy is not None:
+            route = self._plan_route
+            dev = float(np.hypot(*(route[min(k, len(route) - 1)] - target_xy)))
         obs = float(np.hypot(*(self.last_plan[k] - np.asarray(observer.position))))
         return max(dev, obs) > float(self.param('deviation_m'))
 
@@ -215,14 +222,26 @@ class IntentDP(ReachGuard):
         self._reset_plan()
 
     def plan(self, observer: ObserverState, target_xy: np.ndarray, dest: int,
-             time_s: float) -> Optional[np.ndarray]:
-        """Return the DP's observer path (K+1, 2) on the predicted route (None: no plan)."""
+             time_s: float, elapsed_s: float = 0.0) -> Optional[np.ndarray]:
+        """
+        Return the DP's observer path (K+1, 2) on the predicted route (None: no plan).
+
+        The route starts where the target was seen ``elapsed_s`` ago (0: now) and is
+        taken from now on for ``horizon_stages`` stages, then held ``hold_stages``
+        more at its end (the DP then also ends where it keeps seeing the target,
+        instead of standing still once a loss within the horizon is certain).
+        """
+        from tracker_planner.geometry import Grid
         from tracker_planner.offline import OfflineConfig, plan_offline
+        from tracker_planner.offline.dp import build_actions
         sc = self.scenario
         n = int(self.param('horizon_stages'))
+        k0 = int(round(elapsed_s / sc.stage_period))
         speed = self.intent.speed_estimate(self.target_speed_mps)
-        pred = self.intent.predict(target_xy, n, sc.stage_period, speed)
-        route = pred.routes[dest]
+        pred = self.intent.predict(target_xy, k0 + n, sc.stage_period, speed)
+        route = pred.routes[dest][k0:]
+        route = np.vstack([route, np.repeat(route[-1:], int(self.param('hold_stages')), 0)])
+        n = len(route) - 1
         sub, origin = window_scenario(sc, observer.position, route,
                                       float(self.param('window_margin_m')),
                                       float(self.param('dp_resolution_m')), n, self._loss,
@@ -230,15 +249,26 @@ class IntentDP(ReachGuard):
         cfg = OfflineConfig(resolution=float(self.param('dp_resolution_m')), actions='speeds',
                             headings=int(self.param('dp_headings')),
                             speeds=int(self.param('dp_speeds')))
+        grid = Grid.for_scene(sub, cfg.resolution)
+        masks = self._window_masks(origin, grid, build_actions(sub, cfg), cfg)
+        # start from the nearest free node: a continuous start grazing an obstacle (a door
+        # post) has no successor whose interpolated cost-to-go is finite
+        xy = grid.node_xy()
+        d2 = ((xy - np.asarray(sub.observer.start)) ** 2).sum(axis=2)
+        d2[~masks[0]] = np.inf
+        if not np.isfinite(d2).any():
+            return None
+        iy, ix = np.unravel_index(int(np.argmin(d2)), d2.shape)
+        sub = replace(sub, observer=replace(sub.observer, start=tuple(map(float, xy[iy, ix]))))
         res = plan_offline(sub, cfg, progress=lambda _msg: None,
-                           masks=lambda grid, actions: self._window_masks(origin, grid,
-                                                                          actions, cfg))
+                           masks=lambda _grid, _actions: masks)
         self.replans += 1
         self.last_prediction = pred
         if res.observer_path is None or 1 in res.fallback_stages:
             self.last_plan = None
             return None
         self.last_plan = res.observer_path + origin
+        self._plan_route = route
         self._plan_t = time_s
         self._plan_dest = dest
         self._plan_p = float(self.intent.posterior[dest])
@@ -248,12 +278,18 @@ class IntentDP(ReachGuard):
         """Plan on the predicted route when a destination is credible, else reach_guard."""
         self._observe(belief, time_s)
         dest = self.intent.credible(float(self.param('credible_p')))
-        if dest is None or not belief.visible:
+        elapsed = 0.0 if belief.visible else max(0.0, time_s - float(belief.stamp_s))
+        if dest is None or elapsed > float(self.param('lost_horizon_s')):
             self.last_plan = None
             return super().decide(observer, belief, time_s)
-        target_xy = np.asarray(self.estimate(belief, time_s), dtype=float)
-        if self._stale(dest, observer, target_xy, time_s):
-            if self.plan(observer, target_xy, dest, time_s) is None:
+        if belief.visible:
+            anchor = np.asarray(self.estimate(belief, time_s), dtype=float)
+        else:
+            anchor = np.asarray(belief.position, dtype=float)
+        seen = bool(belief.visible)
+        if self._stale(dest, observer, anchor if seen else None, time_s, seen):
+            self._plan_seen = seen
+            if self.plan(observer, anchor, dest, time_s, elapsed) is None:
                 return super().decide(observer, belief, time_s)
         self.hunt.reset()
         stage = self.scenario.stage_period

@@ -174,7 +174,8 @@ class IntentModel:
         """Return (n,): progress c_j in [-1, 1] of the step a -> b toward each destination."""
         pts = np.stack([a, b])
         s = float(np.hypot(*(b - a)))
-        vals = np.array([self.gg.lookup(f, pts) for f in self.fields])   # (n, 2)
+        h = self.gg.grid.resolution
+        vals = np.array([bilinear(f, pts, h) for f in self.fields])   # (n, 2)
         c = (vals[:, 0] - vals[:, 1]) / max(s, 1e-9)
         return np.clip(np.where(np.isfinite(c), c, -1.0), -1.0, 1.0)
 
@@ -298,6 +299,26 @@ class IntentModel:
             weights[k] = self.posterior
         self.posterior = saved
         return Prediction(routes, weights, float(stage_s), float(speed_mps))
+
+
+def bilinear(field: np.ndarray, pts: np.ndarray, resolution: float) -> np.ndarray:
+    """
+    Return the field (nodes at cell centres) interpolated bilinearly at points.
+
+    Smooths the 8-connected geodesic field's steps, so the progress of a straight
+    step along a diagonal is not quantised.  Points off the grid are clamped to it.
+    """
+    f = np.asarray(field, dtype=float)
+    ny, nx = f.shape
+    g = np.asarray(pts, dtype=float) / resolution - 0.5
+    gx = np.clip(g[:, 0], 0.0, nx - 1.0)
+    gy = np.clip(g[:, 1], 0.0, ny - 1.0)
+    x0 = np.minimum(np.floor(gx).astype(int), nx - 2) if nx > 1 else np.zeros(len(g), int)
+    y0 = np.minimum(np.floor(gy).astype(int), ny - 2) if ny > 1 else np.zeros(len(g), int)
+    x1, y1 = np.minimum(x0 + 1, nx - 1), np.minimum(y0 + 1, ny - 1)
+    fx, fy = gx - x0, gy - y0
+    return ((1 - fy) * ((1 - fx) * f[y0, x0] + fx * f[y0, x1])
+            + fy * ((1 - fx) * f[y1, x0] + fx * f[y1, x1]))
 
 
 def descent_pointers(field: np.ndarray, resolution: float) -> np.ndarray:

@@ -24,7 +24,8 @@ route, as if that route were the known trajectory of a predictable target:
   observer is ``deviation_m`` off the plan;
 - the goal sent is the plan's next position pushed ``lead`` stages along its
   heading when free (as ``reach_guard`` does; the controller reaches a goal one
-  stage ahead only about 63 %).
+  stage ahead only about 63 %); its score is the destination's posterior
+  (``p_destination``).
 
 When the target is out of view with a credible destination, the same plan is made
 on the route predicted from where it was last seen (advanced by the time since),
@@ -60,7 +61,8 @@ def window_scenario(scenario: Scenario, observer_xy, route: np.ndarray, margin_m
     The window is the bounding box of the observer and the route grown by
     ``margin_m``, clipped to the workspace, snapped to the grid; coordinates are
     shifted by ``-origin``; obstacles are clipped to the window.  The target follows
-    ``route`` (its stage positions, k = 0..stages) as a ``waypoints`` motion.
+    ``route`` (its stage positions, k = 0..stages, equally spaced but for a held end,
+    as ``IntentModel.predict`` gives them) as a ``waypoints`` motion.
     ``polygons``: the obstacles as shapely polygons, if the caller keeps them.
     """
     from shapely.geometry import box, Polygon
@@ -103,7 +105,9 @@ def window_scenario(scenario: Scenario, observer_xy, route: np.ndarray, margin_m
 class IntentDP(ReachGuard):
     """Receding-horizon Sec. 3 DP on the predicted route; reach_guard otherwise."""
 
-    score_name = 'plan_visible'
+    #: Score of a decision planned on the prediction: the destination's posterior
+    #: (a fallback decision is reach_guard's, ``p_guarded``).
+    intent_score_name = 'p_destination'
 
     @classmethod
     def extra_params(cls):
@@ -305,7 +309,7 @@ class IntentDP(ReachGuard):
         action = Action(heading, speed, stage, (float(start[0]), float(start[1])), end)
         rest = tuple((float(p[0]), float(p[1])) for p in path[k + 1:])
         dec = Decision(end, (action.start,) + rest, float(self.intent.posterior[dest]),
-                       self.score_name, action, 1, self.name)
+                       self.intent_score_name, action, 1, self.name)
         if dist <= 1e-9:
             return dec
         led = self._lead(dec)

@@ -18,6 +18,11 @@ columns take, per pair, the least time over the passes: on a shared VM a single
 decision's CPU time also carries other jobs' interference (cache refills, steal
 time), which made the single-pass p99 swing 3-19 ms between identical runs.  The
 last column is the p99 of the first pass alone, for comparison.
+
+``--replans SUITE`` measures ``intent_dp`` instead: its replans (the receding-horizon
+DP on the predicted route, ``IntentDP.plan``) in goal-directed trials (ideal
+perception, the suite's target speed ratio, 40 s) on the suite's maps; it reports
+the wall-clock and thread-CPU percentiles of the replans and of all its decisions.
 """
 
 from __future__ import annotations
@@ -71,6 +76,54 @@ def _measure(fn, pairs, repeat):
         np.percentile(c, 99), np.percentile(cpu[0] * 1e3, 99)
 
 
+def replans(suite_path: str, n_maps: int, duration_s: float) -> None:
+    """Print the latency of intent_dp's replans in goal-directed trials on a suite's maps."""
+    from tracker_planner.commands.evaluate import load_suite
+    from tracker_planner.evaluation import run_trial, TrialSpec
+    from tracker_planner.strategies.intent_dp import IntentDP
+    suite = load_suite(suite_path)
+    wall, cpu = [], []
+    plan = IntentDP.plan
+
+    def timed(self, *args, **kwargs):
+        w0, c0 = time.perf_counter(), time.thread_time()
+        try:
+            return plan(self, *args, **kwargs)
+        finally:
+            if self.replans > 0 and (time.perf_counter() - w0) < 30:
+                wall.append(time.perf_counter() - w0)
+                cpu.append(time.thread_time() - c0)
+
+    IntentDP.plan = timed
+    decisions = []
+    try:
+        for i, (label, sc) in enumerate(suite['scenarios'][:n_maps]):
+            spec = TrialSpec('intent_dp', 'goals', sc, suite['seed'] + 1000 * i,
+                             duration_s=duration_s,
+                             target_speed_ratio=suite['target_speed_ratio'],
+                             scenario_label=label)
+            n0 = len(wall)
+            res = run_trial(spec, clock=time.perf_counter)
+            # the warm-up's plan is not a replan of the trial
+            del wall[n0:n0 + 1], cpu[n0:n0 + 1]
+            decisions.extend(res.decision_times_s)
+            print(f'{label}: {len(wall) - n0} replans, visible {res.visible_fraction:.3f}',
+                  flush=True)
+    finally:
+        IntentDP.plan = plan
+    w, c, d = (np.array(x) * 1e3 for x in (wall, cpu, decisions))
+    print(f'suite {suite["name"]}, {n_maps} maps x {duration_s:g} s, {len(w)} replans, '
+          f'{len(d)} decisions; load average {os.getloadavg()[0]:.1f}')
+    print('| intent_dp | n | wall p50 ms | wall p99 ms | wall max ms | CPU p50 ms | '
+          'CPU p99 ms | CPU max ms |')
+    print('|---|---|---|---|---|---|---|---|')
+    print(f'| replans | {len(w)} | {np.percentile(w, 50):.1f} | {np.percentile(w, 99):.1f} | '
+          f'{w.max():.1f} | {np.percentile(c, 50):.1f} | {np.percentile(c, 99):.1f} | '
+          f'{c.max():.1f} |')
+    print(f'| all decisions (wall) | {len(d)} | {np.percentile(d, 50):.1f} | '
+          f'{np.percentile(d, 99):.1f} | {d.max():.1f} | | | |')
+
+
 def main() -> None:
     """Print a markdown table of decision latencies."""
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
@@ -80,7 +133,15 @@ def main() -> None:
     p.add_argument('--repeat', type=int, default=3,
                    help='passes per pair; the least time per pair is reported (default 3)')
     p.add_argument('--quick', action='store_true', help='30 decisions, 1 pass')
+    p.add_argument('--replans', metavar='SUITE',
+                   help="intent_dp's replans in goal-directed trials on the suite's maps")
+    p.add_argument('--maps', type=int, default=8, help='maps of the suite (--replans)')
+    p.add_argument('--duration', type=float, default=40.0, help='trial s (--replans)')
     args = p.parse_args()
+    if args.replans:
+        kernels.load(('geometry', 'csgraph'))
+        replans(args.replans, args.maps, args.duration)
+        return
     if args.quick:
         args.decisions, args.repeat = 30, 1
     # the kernels the planner node preloads (preload_kernels), so small questions too

@@ -545,3 +545,42 @@ def test_controller_speed_ramp_survives_goal_events_after_ticks(ros_context, mon
         assert all(b - a <= 0.8 * 0.1 + 1e-9 for a, b in zip(speeds, speeds[1:]))
     finally:
         node.destroy_node()
+
+
+def test_planner_intent_dp_publishes_goals_planned_on_the_predicted_route(harness):
+    ctx, ex, add = harness
+    planner = add(PlannerNode(context=ctx, parameter_overrides=[
+        Parameter('strategy', value='intent_dp'), Parameter('scenario', value='goals'),
+        Parameter('planning_period_s', value=0.1), Parameter('fallback_period_s', value=0.1)]))
+    assert planner.strategy.intent.n == 5               # the map's destinations
+    probe = add(Node('probe', context=ctx))
+    from diagnostic_msgs.msg import DiagnosticArray
+    goals, scores = [], []
+    probe.create_subscription(PoseStamped, '/planner/goal', goals.append, COMMAND_QOS)
+    probe.create_subscription(DiagnosticArray, '/diagnostics',
+                              lambda m: scores.append(diagnostics_from_ros(m)['score_name'])
+                              if m.status and m.status[0].name == 'planner_node: decision'
+                              else None, COMMAND_QOS)
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', LIVELY_COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose', LIVELY_COMMAND_QOS)
+    # a target walking the shortest path from its start to the top-right destination
+    route = planner.strategy.intent.route(1, planner.scenario.target.start, 12.0)
+    t0 = _stamp_now(probe)
+
+    def feed():
+        t = _stamp_now(probe)
+        s = min(0.6 * (t - t0), 11.5)
+        from tracker_planner.intent import resample
+        p = resample(route, [s])[0]
+        pub_t.publish(belief_to_ros(TargetBelief((float(p[0]), float(p[1])), (0.4, 0.4),
+                                                 stamp_s=t)))
+        pub_o.publish(observer_to_ros(ObserverState((1.5, 1.2), 0.0, 0.0, t)))
+        pub_d.publish(Bool(data=True))      # as the tracker does after each image's estimate
+
+    pub_d = probe.create_publisher(Bool, '/target/detected', COMMAND_QOS)
+    probe.create_timer(0.1, feed)
+    assert spin_until(ex, lambda: 'p_destination' in scores and len(goals) >= 3,
+                      timeout_s=TIMEOUT_S)
+    assert planner.strategy.replans >= 1 and planner.strategy.intent.credible(0.6) == 1
+    assert goals[-1].header.frame_id == 'map'
+    assert 'p_guarded' in scores              # reach_guard before a destination was credible

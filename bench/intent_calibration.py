@@ -101,7 +101,7 @@ def score(tracks, config: IntentConfig) -> dict:
     ttc_dir = np.array(ttc_dir)
     return {'ttc_directed_median_s': float(np.median(ttc_dir)) if len(ttc_dir) else math.nan,
             'reached_directed': float(np.mean(np.isfinite(ttc_dir))) if len(ttc_dir)
-            else math.nan,'table': table, 'ece': expected_calibration_error(table),
+            else math.nan, 'table': table, 'ece': expected_calibration_error(table),
             'log_loss': float(np.mean(np.concatenate(logloss))),
             'ttc': ttc, 'ttc_median_s': float(np.median(ttc)) if len(ttc) else math.nan,
             'reached': float(np.mean(np.isfinite(ttc))) if len(ttc) else math.nan}

@@ -62,8 +62,9 @@ class IntentConfig:
 
     ``beta`` rationality of the Boltzmann heading policy; ``tempering`` the weight
     of each step's log-likelihood; ``outlier_p`` the chance of a step off the policy;
-    ``persistence`` kappa of the undirected correlated random walk; ``change_of_mind_per_s`` the target's assumed
-    chance per second of a new destination; ``undirected_prior`` and
+    ``persistence`` kappa of the undirected correlated random walk;
+    ``change_of_mind_per_s`` the target's assumed chance per second of a new
+    destination; ``undirected_prior`` and
     ``switch_per_s`` the undirected hypothesis' prior and swap rate;
     ``min_step_m`` the shortest step that counts; ``arrive_m`` the radius of an
     arrival; ``speed_window_s`` the track span the speed is estimated over.

@@ -32,8 +32,8 @@ on the route predicted from where it was last seen (advanced by the time since),
 for up to ``lost_horizon_s``: the observer heads where the target is going instead
 of searching around where it vanished.  Otherwise -- no destination credible (a
 random or evasive target, a map without destinations), or lost for longer -- it is
-``reach_guard`` (the reactive default, with its lost-target search).  ``last_prediction`` and ``last_plan`` keep
-what it planned on, for pictures.
+``reach_guard`` (the reactive default, with its lost-target search).
+``last_prediction`` and ``last_plan`` keep what it planned on, for pictures.
 """
 
 from __future__ import annotations
@@ -114,7 +114,8 @@ class IntentDP(ReachGuard):
         """Return reach_guard's parameters and the intent / DP ones (module docstring)."""
         return dict(super().extra_params(), credible_p=0.6, horizon_stages=8,
                     dp_resolution_m=0.2, window_margin_m=1.5, visibility_penalty=10.0,
-                    band_m=3.5, hold_stages=4, lost_horizon_s=6.0, replan_stages=2, replan_p=0.1, deviation_m=0.4,
+                    band_m=3.5, hold_stages=4, lost_horizon_s=6.0, replan_stages=2,
+                    replan_p=0.1, deviation_m=0.4,
                     dp_headings=16, dp_speeds=2, beta=IntentConfig.beta,
                     tempering=IntentConfig.tempering, outlier_p=IntentConfig.outlier_p,
                     change_of_mind_per_s=IntentConfig.change_of_mind_per_s)

@@ -1,6 +1,7 @@
 """intent_dp: the Sec. 3 DP on a window around the predicted route, reach_guard otherwise."""
 
 from dataclasses import replace
+
 import numpy as np
 import pytest
 from tracker_planner import geometry, mapgen

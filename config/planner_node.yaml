@@ -1,7 +1,7 @@
 planner_node:
   ros__parameters:
     scenario: default
-    strategy: reach_guard         # reach_guard | chase | chase_near | max_probability[_heading|_cartesian] | max_escape_time[_geodesic] | escape_lookahead | visibility_chase | offline | optimal_*
+    strategy: reach_guard         # reach_guard | chase | chase_near | max_probability[_heading|_cartesian] | max_escape_time[_geodesic] | escape_lookahead | visibility_chase | offline | intent_dp | optimal_*
     n_headings: 16                # M candidate headings
     n_speeds: 4                   # S candidate speeds (M*S moves + stay = 65 actions)
     horizon_s: 0.0                # action duration; 0 = scenario stage_period
@@ -27,6 +27,10 @@ planner_node:
     #   plan_file: /tmp/fig2_plan.json         # from `plan_offline fig2 --json > /tmp/fig2_plan.json`
     #   start_time_s: 0.0                      # time of the plan's stage 1
     #   resolution_m: 0.25                     # used without plan_file: plan at start-up
+    # intent_dp:                               # needs a scenario with destinations (config/scenarios/goals.yaml)
+    #   credible_p: 0.6                        # plan on the predicted route above this destination posterior
+    #   horizon_stages: 8                      # DP stages of the receding horizon
+    #   dp_resolution_m: 0.2
     # chase:
     #   distance_m: 1.5
     # max_escape_time:

@@ -27,9 +27,9 @@ route, as if that route were the known trajectory of a predictable target:
   stage ahead only about 63 %); its score is the destination's posterior
   (``p_destination``).
 
-When the target is out of view with a credible destination, the same plan is made
-on the route predicted from where it was last seen (advanced by the time since),
-for up to ``lost_horizon_s``: the observer heads where the target is going instead
+When the target is out of view with a destination of posterior at least
+``lost_credible_p``, the same plan is made on the route predicted from where it was
+last seen (advanced by the time since), for up to ``lost_horizon_s``: the observer heads where the target is going instead
 of searching around where it vanished.  Otherwise -- no destination credible (a
 random or evasive target, a map without destinations), or lost for longer -- it is
 ``reach_guard`` (the reactive default, with its lost-target search).
@@ -114,7 +114,8 @@ class IntentDP(ReachGuard):
         """Return reach_guard's parameters and the intent / DP ones (module docstring)."""
         return dict(super().extra_params(), credible_p=0.6, horizon_stages=8,
                     dp_resolution_m=0.2, window_margin_m=1.5, visibility_penalty=10.0,
-                    band_m=3.5, hold_stages=4, lost_horizon_s=6.0, replan_stages=2,
+                    band_m=3.5, hold_stages=4, lost_horizon_s=3.0, lost_credible_p=0.9,
+                    replan_stages=2,
                     replan_p=0.1, deviation_m=0.4,
                     dp_headings=16, dp_speeds=2, beta=IntentConfig.beta,
                     tempering=IntentConfig.tempering, outlier_p=IntentConfig.outlier_p,
@@ -282,8 +283,11 @@ class IntentDP(ReachGuard):
     def decide(self, observer: ObserverState, belief: TargetBelief, time_s: float) -> Decision:
         """Plan on the predicted route when a destination is credible, else reach_guard."""
         self._observe(belief, time_s)
-        dest = self.intent.credible(float(self.param('credible_p')))
         elapsed = 0.0 if belief.visible else max(0.0, time_s - float(belief.stamp_s))
+        # out of view the prediction must be stronger: a target that hides (an evasive
+        # one) stops where it vanished instead of going on along the route
+        dest = self.intent.credible(float(self.param('credible_p' if belief.visible
+                                                     else 'lost_credible_p')))
         if dest is None or elapsed > float(self.param('lost_horizon_s')):
             self.last_plan = None
             return super().decide(observer, belief, time_s)

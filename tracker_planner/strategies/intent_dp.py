@@ -6,8 +6,12 @@ observer in order to narrow the number of possible target routes".  The map's
 destinations are known (``Scenario.destinations``); an :class:`~tracker_planner.intent.
 IntentModel` turns the observed track into a posterior over the one the target is
 heading for and predicts its route (``IntentModel.predict``).  When a destination is
-credible (posterior >= ``credible_p``) and the target is in view, the offline
-dynamic programme of Sec. 3 (``tracker_planner.offline.plan_offline``) plans the
+credible (posterior >= ``credible_p``), the model's recent predictions held (every
+stage it predicts the most likely route for ``horizon_stages`` stages without using
+it, and scores each prediction against the positions seen since: a running mean
+error of at most ``validate_m`` over at least ``validate_n`` checks -- a random or
+evasive target that merely runs toward some destination for a while fails it) and
+the target is in view, the offline dynamic programme of Sec. 3 (``tracker_planner.offline.plan_offline``) plans the
 observer's motion for the next ``horizon_stages`` stages against the most likely
 route, as if that route were the known trajectory of a predictable target:
 
@@ -115,7 +119,7 @@ class IntentDP(ReachGuard):
         return dict(super().extra_params(), credible_p=0.6, horizon_stages=8,
                     dp_resolution_m=0.2, window_margin_m=1.5, visibility_penalty=10.0,
                     band_m=3.5, hold_stages=4, lost_horizon_s=3.0, lost_credible_p=0.9,
-                    replan_stages=2,
+                    validate_m=0.4, validate_n=3, replan_stages=2,
                     replan_p=0.1, deviation_m=0.4,
                     dp_headings=16, dp_speeds=2, beta=IntentConfig.beta,
                     tempering=IntentConfig.tempering, outlier_p=IntentConfig.outlier_p,
@@ -149,6 +153,9 @@ class IntentDP(ReachGuard):
         self._plan_route: Optional[np.ndarray] = None
         self._seen_stamp: Optional[float] = None
         self.replans = 0
+        self._shadow: list = []
+        self._pred_err = math.inf
+        self._pred_n = 0
 
     def reset(self) -> None:
         """Forget the track, the posterior, the plan and the lost-target particles."""
@@ -161,6 +168,35 @@ class IntentDP(ReachGuard):
         if belief.visible and stamp != self._seen_stamp:
             self._seen_stamp = stamp
             self.intent.update(belief.position, stamp)
+            self._check_predictions(np.asarray(belief.position, dtype=float), stamp)
+
+    def _check_predictions(self, x: np.ndarray, t: float) -> None:
+        """Score the earlier predictions against the position seen now; make a new one."""
+        stage = self.scenario.stage_period
+        n = int(self.param('horizon_stages'))
+        keep = []
+        for t0, route in self._shadow:
+            k = int(round((t - t0) / stage))
+            if k > n:
+                continue
+            keep.append((t0, route))
+            if k >= 1 and abs(t - t0 - k * stage) < 0.3 * stage:
+                err = float(np.hypot(*(route[k] - x)))
+                self._pred_err = err if self._pred_n == 0 else \
+                    0.7 * self._pred_err + 0.3 * err
+                self._pred_n += 1
+        dest = self.intent.credible(float(self.param('credible_p')))
+        if dest is not None and (not keep or t - keep[-1][0] >= stage - 1e-6):
+            from tracker_planner.intent import resample
+            step = self.intent.speed_estimate(self.target_speed_mps) * stage
+            route = resample(self.intent.route(dest, x, n * step), step * np.arange(n + 1))
+            keep.append((t, route))
+        self._shadow = keep
+
+    def validated(self) -> bool:
+        """Return whether the recent predictions held (mean error <= validate_m)."""
+        return self._pred_n >= int(self.param('validate_n')) and \
+            self._pred_err <= float(self.param('validate_m'))
 
     def _stale(self, dest: int, observer: ObserverState, target_xy: Optional[np.ndarray],
                time_s: float, seen: bool) -> bool:
@@ -288,7 +324,8 @@ class IntentDP(ReachGuard):
         # one) stops where it vanished instead of going on along the route
         dest = self.intent.credible(float(self.param('credible_p' if belief.visible
                                                      else 'lost_credible_p')))
-        if dest is None or elapsed > float(self.param('lost_horizon_s')):
+        if dest is None or elapsed > float(self.param('lost_horizon_s')) \
+                or not self.validated():
             self.last_plan = None
             return super().decide(observer, belief, time_s)
         if belief.visible:

@@ -11,9 +11,10 @@ stage it predicts the most likely route for ``horizon_stages`` stages without us
 it, and scores each prediction against the positions seen since: a running mean
 error of at most ``validate_m`` over at least ``validate_n`` checks -- a random or
 evasive target that merely runs toward some destination for a while fails it) and
-the target is in view, the offline dynamic programme of Sec. 3 (``tracker_planner.offline.plan_offline``) plans the
-observer's motion for the next ``horizon_stages`` stages against the most likely
-route, as if that route were the known trajectory of a predictable target:
+the target is in view, the offline dynamic programme of Sec. 3
+(``tracker_planner.offline.plan_offline``) plans the observer's motion for the next
+``horizon_stages`` stages against the most likely route, as if that route were the
+known trajectory of a predictable target:
 
 - the problem is posed on a window of the grid around the observer and the
   predicted route (``window_margin_m`` around both, the obstacles clipped to it;
@@ -33,9 +34,10 @@ route, as if that route were the known trajectory of a predictable target:
 
 When the target is out of view with a destination of posterior at least
 ``lost_credible_p``, the same plan is made on the route predicted from where it was
-last seen (advanced by the time since), for up to ``lost_horizon_s``: the observer heads where the target is going instead
-of searching around where it vanished.  Otherwise -- no destination credible (a
-random or evasive target, a map without destinations), or lost for longer -- it is
+last seen (advanced by the time since), for up to ``lost_horizon_s``: the observer
+heads where the target is going instead of searching around where it vanished.
+Otherwise -- no destination credible (a random or evasive target, a map without
+destinations), predictions that did not hold, or lost for longer -- it is
 ``reach_guard`` (the reactive default, with its lost-target search).
 ``last_prediction`` and ``last_plan`` keep what it planned on, for pictures.
 """

@@ -113,3 +113,19 @@ def test_on_a_generated_map_with_destinations(goals):
     s = make_strategy('intent_dp', sc)
     s.warm_up()
     assert s._masks is not None and s.replans == 0
+
+
+def test_it_plans_on_the_prediction_only_while_the_predictions_hold(goals):
+    s = make_strategy('intent_dp', goals)
+    _walk(s, goals, 1, steps=16)
+    assert s.validated() and s._pred_n >= 3 and s._pred_err < 0.4
+    # the target stops where the prediction had it walk on (it hides, say): the model's
+    # predictions fail and reach_guard decides, though the destination stays credible
+    last = s.intent.track[-1]
+    here = (last[1], last[2])
+    for k in range(1, 8):
+        t = last[0] + 0.5 * k
+        d = s.decide(ObserverState((5.0, 4.0), 0.0, 0.0, t),
+                     TargetBelief(here, (0.0, 0.0), stamp_s=t, visible=True), t)
+    assert not s.validated() and s._pred_err > 0.4
+    assert d.score_name == 'p_guarded'

@@ -32,10 +32,12 @@ known trajectory of a predictable target:
   stage ahead only about 63 %); its score is the destination's posterior
   (``p_destination``).
 
-When the target is out of view with a destination of posterior at least
-``lost_credible_p``, the same plan is made on the route predicted from where it was
-last seen (advanced by the time since), for up to ``lost_horizon_s``: the observer
-heads where the target is going instead of searching around where it vanished.
+With ``lost_horizon_s`` > 0 (default 0: off), when the target is out of view with a
+destination of posterior at least ``lost_credible_p``, the same plan is made on the
+route predicted from where it was last seen (advanced by the time since), for up to
+``lost_horizon_s``: the observer heads where the target is going instead of searching
+around where it vanished.  It helps against goal-directed targets in rooms and hurts
+against evasive ones (which stop where they vanished), so it is off by default.
 Otherwise -- no destination credible (a random or evasive target, a map without
 destinations), predictions that did not hold, or lost for longer -- it is
 ``reach_guard`` (the reactive default, with its lost-target search).
@@ -120,7 +122,7 @@ class IntentDP(ReachGuard):
         """Return reach_guard's parameters and the intent / DP ones (module docstring)."""
         return dict(super().extra_params(), credible_p=0.6, horizon_stages=8,
                     dp_resolution_m=0.2, window_margin_m=1.5, visibility_penalty=10.0,
-                    band_m=3.5, hold_stages=4, lost_horizon_s=3.0, lost_credible_p=0.9,
+                    band_m=3.5, hold_stages=4, lost_horizon_s=0.0, lost_credible_p=0.9,
                     validate_m=0.4, validate_n=3, replan_stages=2,
                     replan_p=0.1, deviation_m=0.4,
                     dp_headings=16, dp_speeds=2, beta=IntentConfig.beta,

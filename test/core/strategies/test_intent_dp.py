@@ -94,7 +94,7 @@ def test_with_no_credible_destination_it_is_reach_guard(goals):
 
 
 def test_lost_with_a_credible_destination_it_heads_along_the_route(goals):
-    s = make_strategy('intent_dp', goals)
+    s = make_strategy('intent_dp', goals, lost_horizon_s=3.0)
     _walk(s, goals, 1)
     assert s.intent.credible(0.6) == 1
     last = s.intent.track[-1]
@@ -105,6 +105,11 @@ def test_lost_with_a_credible_destination_it_heads_along_the_route(goals):
     later = last[0] + 1.0 + s.param('lost_horizon_s')
     d = s.decide(ObserverState((1.5, 1.2), 0.0, 0.0, later), lost, later)
     assert d.score_name == 'p_guarded' and s.last_plan is None
+    # by default (lost_horizon_s 0) a lost target is reach_guard's search at once
+    s = make_strategy('intent_dp', goals)
+    _walk(s, goals, 1)
+    d = s.decide(ObserverState((1.5, 1.2), 0.0, 0.0, last[0] + 0.5), lost, last[0] + 0.5)
+    assert d.score_name == 'p_guarded'
 
 
 def test_on_a_generated_map_with_destinations(goals):

@@ -40,7 +40,7 @@ from tracker_planner.evaluation import (BEHAVIOURS, PERCEPTION_MODES, Perception
                                         run_trial, summarise, TrialResult, TrialSpec)
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario, Scenario
-from tracker_planner.strategies import strategy_names
+from tracker_planner.strategies import check_params
 import yaml
 
 DEFAULT_STRATEGIES = ('chase', 'max_probability', 'max_escape_time')
@@ -142,11 +142,15 @@ def _names(value, path: str, fld: str) -> list[str]:
     return list(value)
 
 
-def _check_names(strategies: Sequence[str], behaviours: Sequence[str]) -> None:
-    known = strategy_names()
+def _check_names(strategies: Sequence[str], behaviours: Sequence[str],
+                 strategy_params: Optional[dict] = None) -> None:
     for s in strategies:
-        if s not in known:
-            raise InputError(f'--strategies: unknown strategy {s!r} (known: {", ".join(known)})')
+        try:
+            # Built-ins, entry points and module:attr plugins (imported and checked here,
+            # before any trial), with the suite's parameters for them.
+            check_params(s, dict((strategy_params or {}).get(s) or {}))
+        except InputError as exc:
+            raise InputError(f'--strategies: {exc}') from None
     for b in behaviours:
         if b not in BEHAVIOURS:
             raise InputError(f'--behaviours: unknown behaviour {b!r} '
@@ -314,7 +318,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.perception == 'camera' and suite['noise'] != PerceptionNoise():
         raise InputError("--noise / the suite's perception noise applies to --perception "
                          "ideal only (camera perception has the simulator's noise)")
-    _check_names(suite['strategies'], suite['behaviours'])
+    _check_names(suite['strategies'], suite['behaviours'], suite['strategy_params'])
     specs = []
     for si, (label, sc) in enumerate(suite['scenarios']):
         for beh in suite['behaviours']:

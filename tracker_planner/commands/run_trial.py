@@ -113,11 +113,11 @@ def trial_settings(args: argparse.Namespace, cfg: dict) -> tuple[dict, object]:
     scenario_path = resolve_scenario(str(settings['scenario']))
     scenario = load_scenario(scenario_path)
     settings['scenario_path'] = str(Path(scenario_path).resolve())
-    from tracker_planner.strategies import strategy_names
-    names = strategy_names()
-    if settings['strategy'] not in names:
-        raise InputError(f'--strategy: unknown strategy {settings["strategy"]!r} '
-                         f'(known: {", ".join(names)})')
+    from tracker_planner.strategies import check_params
+    try:
+        check_params(str(settings['strategy']), {})  # a plugin is imported and checked
+    except InputError as exc:
+        raise InputError(f'--strategy: {exc}') from None
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         raise InputError(f'--domain-id: must be in [0, 232], got {args.domain_id}')
     if args.domain_id is None and (args.nodes is not None or args.skip_nodes is not None):

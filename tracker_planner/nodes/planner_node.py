@@ -30,10 +30,19 @@ output), ``chase.distance_m``.  Only the keys that are set are passed to the
 strategy (the others keep the strategy's defaults).  A set key the strategy does
 not have, or a value of the wrong type, stops the node with an error naming the
 parameter; keys under other strategies' names are ignored.
+
+``strategy`` may also name a plugin (docs/strategies.md, "Write your own strategy"):
+an installed entry point of the group ``tracker_planner.strategies``, or
+``module:attr``. A plugin's parameters are declared the same way; for
+``module:attr`` under the name with ``:`` written ``.`` (ROS parameter names have no
+``:``), e.g. ``example_strategy_plugin.StandoffStrategy.standoff_m``. A plugin that
+cannot be used stops the node with one line naming it and the problem (exit code 2).
 """
 
 from __future__ import annotations
 
+import re
+import sys
 import threading
 import time
 
@@ -51,6 +60,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from std_msgs.msg import Bool as RosBool
 from std_msgs.msg import Float64 as RosFloat64
+from tracker_planner.cli import command
 from tracker_planner.errors import InputError
 from tracker_planner.geometry import kernels
 from tracker_planner.loop.planning import (PlanningConfig, PlanningStep, strategy_kwargs,
@@ -83,15 +93,29 @@ PARAM_HELP = {
 _ROS_TYPE = {bool: 'bool', int: 'integer', float: 'double', str: 'string'}
 
 
+def parameter_namespace(strategy: str) -> str:
+    """
+    Return the ROS parameter namespace of a strategy's own parameters: its name, ROS-safe.
+
+    ``module:attr`` plugins are written ``module.attr`` (and any other character a ROS
+    parameter name cannot hold becomes ``_``).
+
+    >>> parameter_namespace('example_strategy_plugin:StandoffStrategy')
+    'example_strategy_plugin.StandoffStrategy'
+    """
+    return re.sub(r'[^A-Za-z0-9_.]', '_', strategy.replace(':', '.'))
+
+
 def declare_strategy_params(node: Node, strategy: str) -> dict:
     """
-    Declare ``<strategy>.<key>`` for every extra parameter of ``strategy``; return those set.
+    Declare ``<namespace>.<key>`` for every extra parameter of ``strategy``; return those set.
 
+    The namespace is :func:`parameter_namespace` (the strategy name for the built-ins).
     Raises InputError naming the parameter for a set key the strategy does not have or
     a value of the wrong type (e.g. an integer for a double: write 1.0).
     """
     defaults = strategy_defaults(strategy)
-    prefix = f'{strategy}.'
+    prefix = f'{parameter_namespace(strategy)}.'
     # rclpy keeps the --ros-args / params-file / constructor overrides here.
     overrides = dict(getattr(node, '_parameter_overrides', {}) or {})
     declarable = {k: v for k, v in defaults.items() if type(v) in _ROS_TYPE}
@@ -99,7 +123,7 @@ def declare_strategy_params(node: Node, strategy: str) -> dict:
                      if n.startswith(prefix) and n[len(prefix):] not in declarable)
     if unknown:
         known = ', '.join(prefix + k for k in sorted(declarable)) or 'none'
-        raise InputError(f'planner_node: parameter {prefix}{unknown[0]}: strategy {strategy} '
+        raise InputError(f'parameter {prefix}{unknown[0]}: strategy {strategy} '
                          f'has no parameter {unknown[0]!r} (its parameters: {known})')
     chosen = {}
     for key, default in sorted(declarable.items()):
@@ -114,7 +138,7 @@ def declare_strategy_params(node: Node, strategy: str) -> dict:
             shown = f'{got.type_.name.lower()} {got.value!r}' if got is not None else str(exc)
             hint = ' (write a decimal point, e.g. 1.0)' if kind == 'double' and \
                 isinstance(getattr(got, 'value', None), int) else ''
-            raise InputError(f'planner_node: parameter {name}: expected a {kind}, '
+            raise InputError(f'parameter {name}: expected a {kind}, '
                              f'got {shown}{hint}') from None
         if name in overrides:
             chosen[key] = node.get_parameter(name).value
@@ -174,15 +198,13 @@ class PlannerNode(Node):
         # wait for): see _load_kernels.
         kernels.defer()
         self._first_goal = threading.Event()
-        try:
-            extra = declare_strategy_params(self, self.strategy_name)
-            if extra:
-                self.get_logger().info(f'planner_node: {self.strategy_name} parameters {extra}')
-            kwargs.update(extra)
-            self.strategy = make_strategy(self.strategy_name, self.scenario, **kwargs)
-        except InputError as exc:
-            self.get_logger().error(str(exc))
-            raise
+        # A bad strategy, parameter or plugin raises InputError: main() reports it in one
+        # line and exits with code 2.
+        extra = declare_strategy_params(self, self.strategy_name)
+        if extra:
+            self.get_logger().info(f'planner_node: {self.strategy_name} parameters {extra}')
+        kwargs.update(extra)
+        self.strategy = make_strategy(self.strategy_name, self.scenario, **kwargs)
         # Compile kernels and build grids now, not in the first decision.
         warm_up(self.strategy, self.scenario)
         self.step = PlanningStep(self.strategy, PlanningConfig.from_params(self.scenario, params),
@@ -276,10 +298,13 @@ class PlannerNode(Node):
                                    f'{time.thread_time():.2f} s CPU since start)')
 
 
+@command
 def main(args=None) -> int:
-    """Run planner_node."""
+    """Run planner_node; bad input (strategy, parameters, plugin) is one line, exit code 2."""
     return spin_node(PlannerNode, args)
 
 
 if __name__ == '__main__':
-    main()
+    # Through the module's own name (python -m): errors then say ``planner_node: error``.
+    from tracker_planner.nodes.planner_node import main as _main
+    sys.exit(_main())

@@ -1,11 +1,13 @@
 """On-line motion strategies (paper Sec. 4): interface, registry and implementations."""
 
-from tracker_planner.strategies.base import (Action, ActionSet, candidate_actions, Decision,
-                                             make_strategy, ObserverState, register, REGISTRY,
-                                             Strategy, strategy_names, TargetBelief)
+from tracker_planner.strategies.base import (Action, ActionSet, candidate_actions,
+                                             check_params, Decision, make_strategy,
+                                             ObserverState, register, REGISTRY, Strategy,
+                                             strategy_names, TargetBelief)
 
 #: Modules that register strategies; imported lazily by make_strategy / strategy_names.
-#: Add one line per module that uses @register.
+#: Add one line per module that uses @register (other packages' strategies are entry
+#: points or module:attr names instead: tracker_planner.strategies.plugins).
 STRATEGY_MODULES = [
     'tracker_planner.strategies.chase',
     'tracker_planner.strategies.max_escape_time',
@@ -17,6 +19,6 @@ STRATEGY_MODULES = [
     'tracker_planner.optimal.strategies',  # optimal_worst_case, optimal_expected
 ]
 
-__all__ = ['Action', 'ActionSet', 'candidate_actions', 'Decision', 'make_strategy',
-           'ObserverState', 'register', 'REGISTRY', 'Strategy', 'strategy_names',
-           'TargetBelief', 'STRATEGY_MODULES']
+__all__ = ['Action', 'ActionSet', 'candidate_actions', 'check_params', 'Decision',
+           'make_strategy', 'ObserverState', 'register', 'REGISTRY', 'Strategy',
+           'strategy_names', 'TargetBelief', 'STRATEGY_MODULES']

@@ -20,7 +20,11 @@ Registering a strategy (tracker_planner.optimal does it the same way)::
 
 and add the defining module to ``STRATEGY_MODULES`` in
 ``tracker_planner/strategies/__init__.py`` (one line); modules are imported lazily
-on first use, so a strategy module may import anything in the core.
+on first use, so a strategy module may import anything in the core.  Strategies of
+other packages need no line here: they are entry points of the group
+``tracker_planner.strategies``, or named ``module:attr``
+(:mod:`tracker_planner.strategies.plugins`; docs/strategies.md, "Write your own
+strategy").
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import importlib
 import math
+import numbers
 from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
@@ -196,19 +201,115 @@ def register(name: str) -> Callable[[StrategyFactory], StrategyFactory]:
     return wrap
 
 
+def module_stem(module: str) -> str:
+    """Return the prefix of every name a strategy module registers (``a.b.chase`` -> chase)."""
+    parts = module.split('.')
+    return parts[-2] if parts[-1] == 'strategies' else parts[-1]
+
+
 def _load_modules(until: Optional[str] = None) -> None:
-    """Import the registering modules in order; stop once ``until`` is registered."""
+    """
+    Import the registering modules in order; stop once ``until`` is registered.
+
+    With ``until``, only the modules whose stem begins it: a module registers names that
+    begin with its stem (a test checks it), so a plugin's name imports no built-in.
+    """
     from tracker_planner import strategies
     for module in strategies.STRATEGY_MODULES:
         if until is not None and until in REGISTRY:
             return
-        importlib.import_module(module)
+        if until is None or until.startswith(module_stem(module)):
+            importlib.import_module(module)
 
 
 def strategy_names() -> Sequence[str]:
-    """Return the registered strategy names, sorted."""
+    """Return the built-in and installed plugin (entry point) strategy names, sorted."""
+    from tracker_planner.strategies import plugins
     _load_modules()
-    return sorted(REGISTRY)
+    return sorted(set(REGISTRY) | set(plugins.plugin_names()))
+
+
+#: Parameters every strategy takes (Strategy.__init__), besides its ``extra_params``.
+COMMON_PARAMS = ('n_headings', 'n_speeds', 'horizon_s', 'target_speed_mps')
+
+
+def _resolve(name: str) -> tuple[StrategyFactory, Optional[str]]:
+    """
+    Return the factory of strategy ``name`` and, for a plugin, the label errors name it by.
+
+    Built-in names first, then plugins (``module:attr``, entry points); raises
+    InputError for unknown names and PluginError for plugins that cannot be used.
+    """
+    from tracker_planner.strategies import plugins
+    if not plugins.is_reference(name):
+        # Import only as far as the module that registers ``name``: a (re)starting node
+        # pays for one strategy's imports, not all of them (optimal, offline are heavy).
+        _load_modules(until=name)
+        if name in REGISTRY:
+            return REGISTRY[name], None
+    found = plugins.find(name)
+    if found is None:
+        raise InputError(f'unknown strategy {name!r} (known: {", ".join(strategy_names())}; '
+                         'or module:attr of a Strategy subclass or factory)')
+    return found
+
+
+def _who(name: str, label: Optional[str]) -> str:
+    return f'strategy {name}' if label is None else f'strategy plugin {label}'
+
+
+def _declared(factory: StrategyFactory, who: str) -> Optional[dict[str, Any]]:
+    """Return a factory's ``extra_params()`` (None when it declares none); InputError if bad."""
+    extra = getattr(factory, 'extra_params', None)
+    if not callable(extra):
+        return None
+    try:
+        declared = extra()
+    except Exception as exc:  # a plugin's own code: report it, whatever it raised
+        raise InputError(f'{who}: extra_params() failed: {type(exc).__name__}: {exc}') from None
+    if not isinstance(declared, dict) or not all(isinstance(k, str) for k in declared):
+        raise InputError(f'{who}: extra_params() must return a dict of parameter names '
+                         f'and defaults, got {type(declared).__name__}')
+    return dict(declared)
+
+
+def _type_problem(default: Any, value: Any) -> str:
+    """Return what is wrong with ``value`` for a parameter defaulting to ``default``, or ''."""
+    kinds = ((bool, (bool,), 'a bool'), (int, (numbers.Integral,), 'an integer'),
+             (float, (numbers.Real,), 'a number'), (str, (str,), 'a string'))
+    for kind, accepted, words in kinds:
+        if isinstance(default, kind):
+            ok = isinstance(value, accepted) and (kind is bool or not isinstance(value, bool))
+            return '' if ok else f'expected {words}, got {type(value).__name__} {value!r}'
+    return ''
+
+
+def check_params(name: str, params: dict[str, Any]) -> None:
+    """
+    Check ``params`` against strategy ``name``'s parameters, building nothing.
+
+    Names must be common ones (n_headings, ...) or the strategy's ``extra_params``,
+    and a value must have its default's type (bool, integer, number, string; an
+    integer passes for a number).  A factory that declares no ``extra_params`` is
+    left to check its own.  Raises InputError (PluginError for plugins).
+    """
+    factory, label = _resolve(name)
+    _check(factory, _who(name, label), params)
+
+
+def _check(factory: StrategyFactory, who: str, params: dict[str, Any]) -> None:
+    declared = _declared(factory, who)
+    if declared is None:
+        return
+    unknown = sorted(set(params) - set(declared) - set(COMMON_PARAMS))
+    if unknown:
+        known = ', '.join(sorted(declared)) or 'none'
+        raise InputError(f'{who}: unknown parameter(s) {", ".join(unknown)} '
+                         f'(extra parameters: {known})')
+    for key in sorted(set(params) & set(declared)):
+        problem = _type_problem(declared[key], params[key])
+        if problem:
+            raise InputError(f'{who}: parameter {key}: {problem}')
 
 
 def strategy_defaults(name: str) -> dict[str, Any]:
@@ -216,24 +317,24 @@ def strategy_defaults(name: str) -> dict[str, Any]:
     Return the strategy-specific parameters of ``name`` and their defaults, building nothing.
 
     A factory that is not a Strategy class may say them with an ``extra_params``
-    attribute (a callable), else it has none.  Raises InputError for unknown names.
+    attribute (a callable), else it has none.  Raises InputError for unknown names
+    (PluginError for plugins that cannot be used).
     """
-    _load_modules(until=name)
-    if name not in REGISTRY:
-        raise InputError(f'unknown strategy {name!r} (known: {", ".join(sorted(REGISTRY))})')
-    extra = getattr(REGISTRY[name], 'extra_params', None)
-    return dict(extra()) if callable(extra) else {}
+    factory, label = _resolve(name)
+    return _declared(factory, _who(name, label)) or {}
 
 
 def make_strategy(name: str, scenario: Scenario, **params: Any) -> Strategy:
     """
-    Build the strategy registered as ``name`` for ``scenario``.
+    Build the strategy ``name`` for ``scenario``: a built-in, an entry point or module:attr.
 
-    Raises InputError naming the known strategies when ``name`` is unknown.
+    Raises InputError naming the known strategies when ``name`` is unknown, the
+    parameter when ``params`` do not fit (:func:`check_params`), and PluginError
+    (one line naming the plugin) when a plugin cannot be used.
     """
-    # Import only as far as the module that registers ``name``: a (re)starting node pays
-    # for one strategy's imports, not all of them (the optimal and offline ones are heavy).
-    _load_modules(until=name)
-    if name not in REGISTRY:
-        raise InputError(f'unknown strategy {name!r} (known: {", ".join(sorted(REGISTRY))})')
-    return REGISTRY[name](scenario, **params)
+    from tracker_planner.strategies import plugins
+    factory, label = _resolve(name)
+    _check(factory, _who(name, label), params)
+    if label is None:
+        return factory(scenario, **params)
+    return plugins.build(factory, name, label, scenario, params)

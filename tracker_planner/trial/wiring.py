@@ -454,6 +454,11 @@ def launch_entries(values: dict,
                 'seed': _launch_number(values, 'seed', int, cfg['seed']),
                 'real_time_factor': _launch_number(values, 'real_time_factor', float,
                                                    cfg['real_time_factor'])}
+    from tracker_planner.strategies import check_params
+    try:
+        check_params(settings['strategy'], {})  # a plugin (module:attr, entry point) too
+    except InputError as exc:
+        raise InputError(f'launch argument strategy: {exc}') from None
     realtime = _launch_flag(values, 'realtime', False)
     containers = _launch_flag(values, 'containers', bool(cfg.get('containers', False)))
     bag = Path(str(values.get('bag') or LAUNCH_ARGUMENTS['bag'][0])).absolute()

@@ -32,15 +32,15 @@ def test_strategy_modules_are_named_after_what_they_register():
     import importlib
     import pkgutil
     from tracker_planner import strategies
-    from tracker_planner.strategies.base import REGISTRY
+    from tracker_planner.strategies.base import module_stem, REGISTRY
     strategy_names()
     by_module = {}
     for name, factory in REGISTRY.items():
         by_module.setdefault(factory.__module__, set()).add(name)
     assert set(by_module) == set(strategies.STRATEGY_MODULES)
+    # make_strategy relies on it: a name imports only the modules whose stem begins it.
     for module, names in by_module.items():
-        parts = module.split('.')
-        stem = parts[-2] if parts[-1] == 'strategies' else parts[-1]
+        stem = module_stem(module)
         assert all(n.startswith(stem) for n in names), (module, sorted(names))
     # Every other module of the package is shared machinery, not a strategy.
     others = {m.name for m in pkgutil.iter_modules(strategies.__path__)} - \
@@ -48,7 +48,8 @@ def test_strategy_modules_are_named_after_what_they_register():
     for name in others:
         importlib.import_module(f'tracker_planner.strategies.{name}')
     assert not any(f.__module__.split('.')[-1] in others for f in REGISTRY.values())
-    assert others <= {'base', 'geometry', 'geodesic', '_kernels', 'helpers'}, sorted(others)
+    assert others <= {'base', 'geometry', 'geodesic', '_kernels', 'helpers', 'plugins'}, \
+        sorted(others)
 
 
 def test_one_action_set_serves_strategies_and_offline_dp():

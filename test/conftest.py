@@ -6,17 +6,21 @@ a private rclpy context per test (``ros_context``). Helpers every layer uses,
 imported as ``from conftest import ...``: ``REPO``, ``spin_until`` / ``spin_for``
 (bounded executor loops), the perception tests' synthetic room (``default_room``,
 ``frame``, ``true_bearing``), the geometry tests' lattice scenes and brute force
-(``random_scene``, ``brute_visible``, ``degenerate_segments``, ``scenarios``, ...) and
-the compiled-kernel rule (``require_c_kernel``: where a C compiler and the Python
+(``random_scene``, ``brute_visible``, ``degenerate_segments``, ``scenarios``, ...), the
+strategy plugin packages of test/fixtures pip-installed for the session
+(``strategy_plugins``) and the compiled-kernel rule (``require_c_kernel``: where a C compiler and the Python
 headers exist, a missing C kernel fails instead of skipping).
 """
 
 import functools
+import importlib
 import math
 import os
 from pathlib import Path
 import random
 import shutil
+import subprocess
+import sys
 import sysconfig
 import time
 from typing import Callable
@@ -55,6 +59,39 @@ def ros_context():
         yield ctx
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+#: Strategy plugin packages in test/fixtures (folder -> distribution name).
+PLUGIN_PACKAGES = {'example_strategy_plugin': 'example-strategy-plugin',
+                   'broken_strategy_plugins': 'broken-strategy-plugins'}
+
+
+def _pip(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, '-m', 'pip', *args], capture_output=True, text=True,
+                          timeout=300)
+
+
+@pytest.fixture(scope='session')
+def strategy_plugins(tmp_path_factory):
+    """
+    Install test/fixtures' plugin packages into this venv for the session; uninstall after.
+
+    Offline (no index, no build isolation: the venv's setuptools builds them), from a
+    copy (a build writes next to its sources). Installing over an earlier install is
+    fine, so a session that died before uninstalling leaves nothing to clean by hand.
+    """
+    build = tmp_path_factory.mktemp('plugins')
+    for folder in PLUGIN_PACKAGES:
+        shutil.copytree(REPO / 'test' / 'fixtures' / folder, build / folder)
+    done = _pip('install', '--quiet', '--no-deps', '--no-build-isolation', '--no-index',
+                *(str(build / folder) for folder in PLUGIN_PACKAGES))
+    assert done.returncode == 0, done.stderr[-3000:]
+    importlib.invalidate_caches()  # this process sees the new modules and entry points
+    try:
+        yield PLUGIN_PACKAGES
+    finally:
+        _pip('uninstall', '--yes', '--quiet', *PLUGIN_PACKAGES.values())
+        importlib.invalidate_caches()
 
 
 @pytest.fixture

@@ -254,11 +254,16 @@ def _resolve(name: str) -> tuple[StrategyFactory, Optional[str]]:
     return found
 
 
-def _who(name: str, label: Optional[str]) -> str:
-    return f'strategy {name}' if label is None else f'strategy plugin {label}'
+def _error(name: str, label: Optional[str], problem: str) -> InputError:
+    """Return the error of strategy ``name``: PluginError naming a plugin by ``label``."""
+    if label is None:
+        return InputError(f'strategy {name}: {problem}')
+    from tracker_planner.strategies.plugins import PluginError
+    return PluginError(label, problem)
 
 
-def _declared(factory: StrategyFactory, who: str) -> Optional[dict[str, Any]]:
+def _declared(factory: StrategyFactory, name: str,
+              label: Optional[str]) -> Optional[dict[str, Any]]:
     """Return a factory's ``extra_params()`` (None when it declares none); InputError if bad."""
     extra = getattr(factory, 'extra_params', None)
     if not callable(extra):
@@ -266,10 +271,11 @@ def _declared(factory: StrategyFactory, who: str) -> Optional[dict[str, Any]]:
     try:
         declared = extra()
     except Exception as exc:  # a plugin's own code: report it, whatever it raised
-        raise InputError(f'{who}: extra_params() failed: {type(exc).__name__}: {exc}') from None
+        raise _error(name, label, f'extra_params() failed: {type(exc).__name__}: '
+                                  f'{exc}') from None
     if not isinstance(declared, dict) or not all(isinstance(k, str) for k in declared):
-        raise InputError(f'{who}: extra_params() must return a dict of parameter names '
-                         f'and defaults, got {type(declared).__name__}')
+        raise _error(name, label, 'extra_params() must return a dict of parameter names '
+                                  f'and defaults, got {type(declared).__name__}')
     return dict(declared)
 
 
@@ -294,22 +300,23 @@ def check_params(name: str, params: dict[str, Any]) -> None:
     left to check its own.  Raises InputError (PluginError for plugins).
     """
     factory, label = _resolve(name)
-    _check(factory, _who(name, label), params)
+    _check(factory, name, label, params)
 
 
-def _check(factory: StrategyFactory, who: str, params: dict[str, Any]) -> None:
-    declared = _declared(factory, who)
+def _check(factory: StrategyFactory, name: str, label: Optional[str],
+           params: dict[str, Any]) -> None:
+    declared = _declared(factory, name, label)
     if declared is None:
         return
     unknown = sorted(set(params) - set(declared) - set(COMMON_PARAMS))
     if unknown:
         known = ', '.join(sorted(declared)) or 'none'
-        raise InputError(f'{who}: unknown parameter(s) {", ".join(unknown)} '
-                         f'(extra parameters: {known})')
+        raise _error(name, label, f'unknown parameter(s) {", ".join(unknown)} '
+                                  f'(extra parameters: {known})')
     for key in sorted(set(params) & set(declared)):
         problem = _type_problem(declared[key], params[key])
         if problem:
-            raise InputError(f'{who}: parameter {key}: {problem}')
+            raise _error(name, label, f'parameter {key}: {problem}')
 
 
 def strategy_defaults(name: str) -> dict[str, Any]:
@@ -321,7 +328,7 @@ def strategy_defaults(name: str) -> dict[str, Any]:
     (PluginError for plugins that cannot be used).
     """
     factory, label = _resolve(name)
-    return _declared(factory, _who(name, label)) or {}
+    return _declared(factory, name, label) or {}
 
 
 def make_strategy(name: str, scenario: Scenario, **params: Any) -> Strategy:
@@ -334,7 +341,7 @@ def make_strategy(name: str, scenario: Scenario, **params: Any) -> Strategy:
     """
     from tracker_planner.strategies import plugins
     factory, label = _resolve(name)
-    _check(factory, _who(name, label), params)
+    _check(factory, name, label, params)
     if label is None:
         return factory(scenario, **params)
     return plugins.build(factory, name, label, scenario, params)

@@ -44,6 +44,10 @@ class PluginError(InputError):
         self.problem = problem
         super().__init__(f'strategy plugin {label}: {problem}')
 
+    def __reduce__(self):
+        """Pickle by label and problem (an evaluate worker's error reaches the parent)."""
+        return type(self), (self.label, self.problem)
+
 
 def is_reference(name: str) -> bool:
     """Return whether ``name`` is a ``module:attr`` reference rather than a registry name."""

@@ -8,8 +8,8 @@ imported as ``from conftest import ...``: ``REPO``, ``spin_until`` / ``spin_for`
 ``frame``, ``true_bearing``), the geometry tests' lattice scenes and brute force
 (``random_scene``, ``brute_visible``, ``degenerate_segments``, ``scenarios``, ...), the
 strategy plugin packages of test/fixtures pip-installed for the session
-(``strategy_plugins``) and the compiled-kernel rule (``require_c_kernel``: where a C compiler and the Python
-headers exist, a missing C kernel fails instead of skipping).
+(``strategy_plugins``) and the compiled-kernel rule (``require_c_kernel``: where a C
+compiler and the Python headers exist, a missing C kernel fails instead of skipping).
 """
 
 import functools

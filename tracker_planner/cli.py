@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+from pathlib import Path
 import sys
 from typing import Callable, Optional, Sequence
 
@@ -30,6 +31,8 @@ def command(func: Callable[[Optional[Sequence[str]]], int]) -> Callable:
     @functools.wraps(func)
     def main(argv: Optional[Sequence[str]] = None) -> int:
         prog = func.__module__.rsplit('.', 1)[-1]
+        if prog == '__main__':  # python -m tracker_planner.commands.<name>: the file's name
+            prog = Path(sys.argv[0]).stem
         try:
             return int(func(argv) or 0)
         except InputError as exc:

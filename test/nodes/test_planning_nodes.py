@@ -362,6 +362,65 @@ def test_planner_reads_strategy_parameters_from_a_params_file(tmp_path):
         rclpy.try_shutdown(context=ctx)
 
 
+# ----------------------------------------------------------------------- strategy plugins
+def test_planner_runs_an_installed_plugin_with_its_typed_parameter(harness, strategy_plugins):
+    ctx, ex, add = harness
+    planner = add(PlannerNode(context=ctx, parameter_overrides=[
+        Parameter('strategy', value='standoff'), Parameter('planning_period_s', value=0.1),
+        Parameter('standoff.standoff_m', value=0.9)]))
+    assert type(planner.strategy).__name__ == 'StandoffStrategy'
+    assert planner.strategy.standoff_m == pytest.approx(0.9)
+    assert 'double' in _described(planner, 'standoff.standoff_m')
+    goal, score = _first_goal(ex, add(Node('probe_plugin', context=ctx)))
+    assert goal.header.frame_id == 'map'
+    # From (1.5, 1.2) toward the standoff point 0.9 m before the target at (3.5, 1.2).
+    assert 1.5 < goal.pose.position.x <= 2.6 and score > -1000.0
+
+
+def test_planner_takes_module_attr_with_its_parameters_under_a_ros_safe_name(
+        ros_context, strategy_plugins):
+    planner = PlannerNode(context=ros_context, parameter_overrides=[
+        Parameter('strategy', value='example_strategy_plugin:standoff_near'),
+        Parameter('example_strategy_plugin.standoff_near.standoff_m', value=0.7)])
+    try:
+        assert planner.strategy.name == 'example_strategy_plugin:standoff_near'
+        assert planner.strategy.standoff_m == pytest.approx(0.7)
+    finally:
+        planner.destroy_node()
+
+
+@pytest.mark.parametrize('overrides, words', [
+    ([Parameter('strategy', value='not_a_strategy')],
+     ['strategy plugin not_a_strategy', 'is not a subclass']),
+    ([Parameter('strategy', value='example_strategy_plugin:Nope')],
+     ["module example_strategy_plugin has no attribute 'Nope'"]),
+    ([Parameter('strategy', value='standoff'), Parameter('standoff.standoff_m', value='far')],
+     ['standoff.standoff_m', 'double', 'far']),
+    ([Parameter('strategy', value='standoff'), Parameter('standoff.standoff_m', value=-1.0)],
+     ['strategy plugin standoff', 'bad parameters', 'standoff_m must be']),
+])
+def test_planner_refuses_a_bad_plugin_naming_it(ros_context, strategy_plugins, overrides,
+                                                words):
+    from tracker_planner.errors import InputError
+    with pytest.raises(InputError) as err:
+        PlannerNode(context=ros_context, parameter_overrides=overrides)
+    for w in words:
+        assert w in str(err.value)
+
+
+def test_planner_process_refuses_a_bad_plugin_in_one_line_with_exit_code_2(strategy_plugins):
+    import subprocess
+    import sys
+    done = subprocess.run([sys.executable, '-m', 'tracker_planner.nodes.planner_node',
+                           '--ros-args', '-p', 'strategy:=broken_import'],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and 'Traceback' not in done.stderr, done.stderr
+    assert lines[0].startswith('planner_node: error: strategy plugin broken_import ')
+    assert 'ModuleNotFoundError' in lines[0]
+
+
 # ------------------------------------------------------------------------------- turret
 
 def _cone_scenario(tmp_path, fov=1.2):

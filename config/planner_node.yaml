@@ -2,6 +2,7 @@ planner_node:
   ros__parameters:
     scenario: default
     strategy: reach_guard         # reach_guard | chase | chase_near | max_probability[_heading|_cartesian] | max_escape_time[_geodesic] | escape_lookahead | visibility_chase | offline | optimal_*
+                                  # or a plugin: an installed entry point name, or module:attr (docs/strategies.md)
     n_headings: 16                # M candidate headings
     n_speeds: 4                   # S candidate speeds (M*S moves + stay = 65 actions)
     horizon_s: 0.0                # action duration; 0 = scenario stage_period
@@ -16,6 +17,8 @@ planner_node:
     # the chosen strategy only, typed by the default (write 1.0 for a double), read at start-up.
     # Unset keys keep the strategy's defaults; an unknown key or a wrong type stops the node
     # with an error naming the parameter; sections of other strategies are ignored.
+    # A module:attr plugin's section is its name with ':' written '.', e.g.
+    # example_strategy_plugin: {StandoffStrategy: {standoff_m: 0.9}}
     # optimal_worst_case:
     #   policy_file: /tmp/opt_worst_case.npz   # from `solve_optimal default --out /tmp/opt`; '' = solve at start-up (~5 CPU-s)
     #   execution: snap                        # snap | interpolate

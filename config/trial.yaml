@@ -1,7 +1,7 @@
 # Default settings of a simulated trial (run_trial and launch/trial.launch.py).
 # Command-line options of run_trial override the first block.
 scenario: default              # name under config/scenarios/ or a YAML path
-strategy: reach_guard          # tracker_planner.strategies registry name (docs/strategies.md)
+strategy: reach_guard          # a tracker_planner.strategies name, or a plugin: entry point or module:attr (docs/strategies.md)
 duration_s: 50.0               # simulated seconds (make trial: <= 90 s wall in all)
 real_time_factor: 1.0          # simulated seconds per wall second
 seed: 0

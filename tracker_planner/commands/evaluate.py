@@ -273,7 +273,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p = ArgumentParser(prog='evaluate', description=__doc__.split('\n\n')[0])
     p.add_argument('scenarios', nargs='*', help='scenario names or paths (instead of --suite)')
     p.add_argument('--suite', help='suite YAML (config/suites/default.yaml)')
-    p.add_argument('--strategies', help='comma-separated strategy names (overrides the suite)')
+    p.add_argument('--strategies', help='comma-separated strategy names (overrides the suite): '
+                   'built-in, plugin entry points or module:attr')
     p.add_argument('--behaviours', help='comma-separated: random,evasive,waypoints')
     p.add_argument('--trials', type=positive_int, help='seeds per scenario x behaviour')
     p.add_argument('--seed', type=int, help='base seed (trial seeds are seed, seed+1, ...)')

@@ -53,7 +53,8 @@ def build_parser() -> ArgumentParser:
     p.add_argument('--scenario', default=None,
                    help='scenario name or YAML file (default from config/trial.yaml: default)')
     p.add_argument('--strategy', default=None,
-                   help='planner strategy (default from config/trial.yaml)')
+                   help='planner strategy: a name, a plugin entry point or module:attr '
+                        '(default from config/trial.yaml)')
     p.add_argument('--duration', type=positive_float, default=None, metavar='S',
                    help='simulated seconds to run (default 50)')
     p.add_argument('--real-time-factor', type=positive_float, default=None, metavar='X',

@@ -159,3 +159,11 @@ def test_a_bad_plugin_is_one_line_naming_it_and_spares_the_others(strategy_plugi
     # Listing and the good plugins still work.
     assert 'standoff' in strategy_names()
     assert make_strategy('standoff', sc).name == 'standoff'
+
+
+@pytest.mark.parametrize('name, fence', [('pyproject.toml', 'toml'),
+                                         ('example_strategy_plugin.py', 'python')])
+def test_the_docs_show_the_example_plugin_verbatim(name, fence):
+    docs = (REPO / 'docs' / 'strategies.md').read_text(encoding='utf-8')
+    section = docs[docs.index('## Write your own strategy'):]
+    assert f'```{fence}\n{(EXAMPLE / name).read_text(encoding="utf-8")}```' in section

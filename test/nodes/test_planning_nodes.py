@@ -370,7 +370,8 @@ def test_planner_runs_an_installed_plugin_with_its_typed_parameter(harness, stra
         Parameter('standoff.standoff_m', value=0.9)]))
     assert type(planner.strategy).__name__ == 'StandoffStrategy'
     assert planner.strategy.standoff_m == pytest.approx(0.9)
-    assert 'double' in _described(planner, 'standoff.standoff_m')
+    assert _described(planner, 'standoff.standoff_m') == \
+        'Distance (m) to keep from the target. (double, default 1.2)'
     goal, score = _first_goal(ex, add(Node('probe_plugin', context=ctx)))
     assert goal.header.frame_id == 'map'
     # From (1.5, 1.2) toward the standoff point 0.9 m before the target at (3.5, 1.2).

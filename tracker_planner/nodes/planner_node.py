@@ -69,7 +69,7 @@ from tracker_planner.nodes.common import (COMMAND_QOS, declare, declare_scenario
                                           liveliness_callbacks, LIVELY_COMMAND_QOS, now_s,
                                           spin_node, warn_throttled)
 from tracker_planner.strategies import make_strategy
-from tracker_planner.strategies.base import strategy_defaults
+from tracker_planner.strategies.base import strategy_defaults, strategy_help
 
 #: Descriptions of common strategy-specific keys (others get a generic one).
 PARAM_HELP = {
@@ -126,10 +126,11 @@ def declare_strategy_params(node: Node, strategy: str) -> dict:
         raise InputError(f'parameter {prefix}{unknown[0]}: strategy {strategy} '
                          f'has no parameter {unknown[0]!r} (its parameters: {known})')
     chosen = {}
+    own_help = strategy_help(strategy)
     for key, default in sorted(declarable.items()):
         name = prefix + key
         kind = _ROS_TYPE[type(default)]
-        help_text = PARAM_HELP.get(key, f'{strategy} strategy parameter')
+        help_text = own_help.get(key) or PARAM_HELP.get(key, f'{strategy} strategy parameter')
         desc = ParameterDescriptor(description=f'{help_text} ({kind}, default {default!r})')
         try:
             node.declare_parameter(name, default, desc)

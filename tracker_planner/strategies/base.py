@@ -128,6 +128,11 @@ class Strategy:
         """Return the strategy-specific parameters and their defaults."""
         return {}
 
+    @classmethod
+    def param_help(cls) -> dict[str, str]:
+        """Return a description of some ``extra_params`` keys (planner_node describes them)."""
+        return {}
+
     def param(self, key: str) -> Any:
         """Return a strategy-specific parameter (or its default)."""
         return self.params.get(key, self.extra_params()[key])
@@ -329,6 +334,24 @@ def strategy_defaults(name: str) -> dict[str, Any]:
     """
     factory, label = _resolve(name)
     return _declared(factory, name, label) or {}
+
+
+def strategy_help(name: str) -> dict[str, str]:
+    """
+    Return the descriptions strategy ``name`` gives its parameters (``param_help``), if any.
+
+    A factory may give them with a ``param_help`` attribute (a callable); a plugin's
+    that fails or returns no dict of strings counts as none.
+    """
+    factory, _ = _resolve(name)
+    given = getattr(factory, 'param_help', None)
+    try:
+        text = given() if callable(given) else {}
+    except Exception:  # a plugin's own code: descriptions are optional, so do without
+        return {}
+    if not isinstance(text, dict):
+        return {}
+    return {str(k): str(v) for k, v in text.items()}
 
 
 def make_strategy(name: str, scenario: Scenario, **params: Any) -> Strategy:

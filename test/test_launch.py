@@ -145,14 +145,14 @@ def test_launch_takes_a_plugin_strategy_and_refuses_a_bad_one(tmp_path, strategy
                  if kind == 'node'}
         assert nodes[('/', 'planner_node')]['parameters'][-1]['strategy'] == name
     with pytest.raises(InputError, match='launch argument strategy: strategy plugin '
-                                          'not_a_strategy .*not a subclass'):
+                                         'not_a_strategy .*not a subclass'):
         launch_entries(_values(tmp_path, strategy='not_a_strategy'))
 
 
 @pytest.mark.parametrize('given, message', [
     ({'seed': 'x'}, 'launch argument seed: not a number'),
     ({'scenario': 'no_such_scenario'}, 'launch argument scenario: no scenario'),
-    ({'strategy': 'no_such_strategy'}, "launch argument strategy: unknown strategy "
+    ({'strategy': 'no_such_strategy'}, 'launch argument strategy: unknown strategy '
                                        "'no_such_strategy'"),
 ])
 def test_bad_launch_arguments_are_named(tmp_path, given, message):

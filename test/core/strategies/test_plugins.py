@@ -140,8 +140,8 @@ def test_plugin_parameters_are_typed_and_checked(strategy_plugins, params, words
     ('a:b:c', ["'a:b:c' is not a module:attr reference"]),
     ('no_such_strategy', ['unknown strategy', 'standoff', 'reach_guard', 'module:attr']),
 ])
-def test_a_bad_plugin_is_one_line_naming_it_and_spares_the_others(strategy_plugins, name,
-                                                                     words):
+def test_a_bad_plugin_is_one_line_naming_it_and_spares_the_others(
+        strategy_plugins, name, words):
     sc = _scenario()
     attempts = [lambda: make_strategy(name, sc)]
     if 'returns_none' not in name:  # only building finds what a factory returns

@@ -167,3 +167,16 @@ def test_the_docs_show_the_example_plugin_verbatim(name, fence):
     docs = (REPO / 'docs' / 'strategies.md').read_text(encoding='utf-8')
     section = docs[docs.index('## Write your own strategy'):]
     assert f'```{fence}\n{(EXAMPLE / name).read_text(encoding="utf-8")}```' in section
+
+
+def test_an_entry_point_two_distributions_define_is_refused_naming_both(monkeypatch):
+    from importlib import metadata
+    from tracker_planner.strategies import plugins
+    both = [metadata.EntryPoint('twice', f'pkg_{k}:Strategy', plugins.GROUP) for k in 'ab']
+    monkeypatch.setattr(plugins.metadata, 'entry_points',
+                        lambda group: both if group == plugins.GROUP else [])
+    assert 'twice' in strategy_names()
+    with pytest.raises(PluginError, match=r'strategy plugin twice: entry point defined by '
+                                          r'several distributions: .*\(pkg_a:Strategy\), '
+                                          r'.*\(pkg_b:Strategy\)'):
+        make_strategy('twice', _scenario())

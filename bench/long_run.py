@@ -28,6 +28,8 @@ import sys
 import tempfile
 import time
 
+from tracker_planner.trial import processes
+
 TOPICS = ('/clock', '/observer/odom', '/target/odom', '/observer/ground_truth',
           '/target/ground_truth', '/observer/camera/image_raw', '/observer/camera/scan',
           '/observer/drive/cmd_vel', '/target/drive/cmd_vel', '/observer/cmd_vel',
@@ -39,25 +41,14 @@ BIN = Path(sys.executable).parent
 def _children(ppid: int) -> dict[str, int]:
     """Return {node label: pid} of run_trial's node processes."""
     out = {}
-    for entry in os.listdir('/proc'):
-        if not entry.isdigit():
-            continue
-        try:
-            with open(f'/proc/{entry}/stat', encoding='utf-8') as f:
-                parent = int(f.read().rsplit(')', 1)[1].split()[1])
-            if parent != ppid:
-                continue
-            with open(f'/proc/{entry}/cmdline', 'rb') as f:
-                args = f.read().split(b'\0')
-        except (OSError, ValueError, IndexError):
-            continue
-        text = [a.decode(errors='replace') for a in args]
+    for pid, argv in processes.child_commands(ppid):
+        text = [a.decode(errors='replace') for a in argv]
         mod = next((a for a in text if a.startswith('tracker_planner.nodes.')), None)
         if mod is None:
             continue
         ns = next((a.split(':=', 1)[1] for a in text if a.startswith('__ns:=')), '/')
         label = (ns.strip('/') + '/' if ns.strip('/') else '') + mod.rsplit('.', 1)[1]
-        out[label] = int(entry)
+        out[label] = pid
     return out
 
 

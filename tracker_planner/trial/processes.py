@@ -233,13 +233,8 @@ def _runs_node(argv: list[bytes], name: str) -> bool:
     return any(node == name for node, _ in segments)
 
 
-def node_pids(parent_pid: int, name: str) -> list[int]:
-    """
-    Return the pids of ``parent_pid``'s children that run node ``name``.
-
-    Its own process (``tracker_planner.nodes.<name>``), or the node_container
-    that runs it among others (config/trial.yaml ``containers``).
-    """
+def child_commands(parent_pid: int) -> list[tuple[int, list[bytes]]]:
+    """Return ``(pid, argv)`` of every live child of ``parent_pid``, from /proc."""
     out = []
     for entry in os.listdir('/proc'):
         if not entry.isdigit():
@@ -247,10 +242,21 @@ def node_pids(parent_pid: int, name: str) -> list[int]:
         try:
             with open(f'/proc/{entry}/stat', encoding='utf-8') as stream:
                 ppid = int(stream.read().rsplit(')', 1)[1].split()[1])
+            if ppid != parent_pid:
+                continue
             with open(f'/proc/{entry}/cmdline', 'rb') as stream:
                 argv = stream.read().split(b'\0')
         except (OSError, ValueError, IndexError):
             continue
-        if ppid == parent_pid and _runs_node(argv, name):
-            out.append(int(entry))
+        out.append((int(entry), argv))
     return out
+
+
+def node_pids(parent_pid: int, name: str) -> list[int]:
+    """
+    Return the pids of ``parent_pid``'s children that run node ``name``.
+
+    Its own process (``tracker_planner.nodes.<name>``), or the node_container
+    that runs it among others (config/trial.yaml ``containers``).
+    """
+    return [pid for pid, argv in child_commands(parent_pid) if _runs_node(argv, name)]

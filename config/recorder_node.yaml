@@ -9,3 +9,4 @@ recorder_node:
     stamp_source: publish      # bag time = publisher's send time; receive | sim also possible
     scenario_file: ''           # scenario YAML stored in the bag metadata (run_trial sets it)
     strategy: ''                # strategy name stored in the bag metadata (run_trial sets it)
+    trial_duration_s: 0.0       # trial duration stored in the bag metadata (run_trial sets it)

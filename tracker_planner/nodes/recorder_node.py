@@ -28,7 +28,7 @@ from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
 from tracker_planner.nodes.common import declare
 from tracker_planner.trial.bag import BagExistsError, jazzy_typestore, ros_type_name
 from tracker_planner.trial.bag import SplitBagWriter
-from tracker_planner.trial.metrics import SCENARIO_KEY, STRATEGY_KEY
+from tracker_planner.trial.metrics import DURATION_KEY, SCENARIO_KEY, STRATEGY_KEY
 
 #: Subscription depth: deep enough that a slow disk write drops nothing reliable.
 RECORD_DEPTH = 100
@@ -124,7 +124,12 @@ class RecorderNode(Node):
                                 'Scenario YAML stored in the bag metadata (custom_data) so '
                                 'trial_report can analyse the bag alone; empty = none.')
         strategy = declare(self, 'strategy', '', 'Strategy name stored in the bag metadata.')
+        duration_s = float(declare(self, 'trial_duration_s', 0.0,
+                                   'Trial duration in simulated s stored in the bag metadata, '
+                                   'so the report covers the trial and not the stop; 0 = none.'))
         custom = {STRATEGY_KEY: strategy} if strategy else {}
+        if duration_s > 0:
+            custom[DURATION_KEY] = repr(duration_s)
         if scenario_file:
             try:
                 with open(scenario_file, encoding='utf-8') as stream:

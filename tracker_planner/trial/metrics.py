@@ -23,6 +23,9 @@ from tracker_planner.trial.bag import iter_raw, jazzy_typestore
 #: custom_data keys the recorder writes into metadata.yaml (run_trial fills them).
 SCENARIO_KEY = 'tracker_planner.scenario_yaml'
 STRATEGY_KEY = 'tracker_planner.strategy'
+#: The trial's duration in simulated seconds: the summary covers that much, not the
+#: few tenths of a second the bag runs on while the nodes stop.
+DURATION_KEY = 'tracker_planner.duration_s'
 
 #: Topics of the trial and the least rate (Hz of simulated time) each should reach.
 EXPECTED_TOPICS = {
@@ -66,6 +69,11 @@ class Series:
             return np.full((len(t_s), 2), np.nan)
         return np.column_stack([np.interp(t_s, self.t_s, self.xy[:, 0]),
                                 np.interp(t_s, self.t_s, self.xy[:, 1])])
+
+    def until(self, t_s: float) -> 'Series':
+        """Return the samples stamped at most ``t_s``."""
+        keep = self.t_s <= t_s + 1e-6
+        return Series(self.t_s[keep], self.xy[keep], self.yaw[keep])
 
 
 @dataclass
@@ -342,6 +350,15 @@ def topic_rates_hz(data: TrialData, duration_s: float) -> dict[str, float]:
     return {k: round(v / duration_s, 3) for k, v in sorted(data.topic_counts.items())}
 
 
+def trial_duration_s(data: TrialData) -> Optional[float]:
+    """Return the trial's duration stored in the bag (None: not stored, or unreadable)."""
+    try:
+        value = float(data.custom_data.get(DURATION_KEY, 'nan'))
+    except ValueError:
+        return None
+    return value if math.isfinite(value) and value > 0 else None
+
+
 def compute_summary(data: TrialData) -> dict:
     """
     Compute every summary.json figure from the trial data.
@@ -349,10 +366,15 @@ def compute_summary(data: TrialData) -> dict:
     Keys: scenario, strategy, duration_s, visible_fraction, longest_loss_s,
     loss_periods, observer_distance_m, localization_rmse_m, tracking_rmse_m,
     detected_fraction, pipeline_latency_ms (p50/p95/count), topic_counts,
-    topic_rates_hz. Figures that cannot be computed are null.
+    topic_rates_hz. Figures that cannot be computed are null. The ground-truth
+    figures cover the trial's stored duration from the first sample, when the bag
+    holds it.
     """
     obs, tgt = data.observer_truth, data.target_truth
     t0 = min([s.t_s[0] for s in (obs, tgt) if len(s)], default=0.0)
+    limit = trial_duration_s(data)
+    if limit is not None:
+        obs, tgt = obs.until(t0 + limit), tgt.until(t0 + limit)
     t1 = max([s.t_s[-1] for s in (obs, tgt) if len(s)], default=0.0)
     duration_s = float(t1 - t0)
     visible_fraction = longest = None

@@ -282,7 +282,8 @@ def node_wiring(spec: NodeSpec, settings: dict, bag_dir: Path,
         params['strategy'] = str(settings['strategy'])
     elif spec.name == 'recorder_node':
         params.update(bag_path=str(bag_dir), scenario_file=str(settings['scenario_path']),
-                      strategy=str(settings['strategy']))
+                      strategy=str(settings['strategy']),
+                      trial_duration_s=float(settings.get('duration_s') or 0.0))
     return NodeWiring(spec, params_file, params)
 
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from tracker_planner.commands import trial_report
 from tracker_planner.trial.bag import BagExistsError, jazzy_typestore, SplitBagWriter
-from tracker_planner.trial.metrics import (compute_summary, load_trial, loss_periods,
-                                           pipeline_hops_s, SCENARIO_KEY, STRATEGY_KEY,
-                                           TrialData)
+from tracker_planner.trial.metrics import (compute_summary, DURATION_KEY, load_trial,
+                                           loss_periods, pipeline_hops_s, SCENARIO_KEY,
+                                           STRATEGY_KEY, TrialData)
 import yaml
 
 SCENARIO = {
@@ -45,11 +45,15 @@ def _odom(store, t_s, x, y, frame='map'):
 @pytest.fixture
 def bag(tmp_path):
     """Return a bag: fixed observer at (1, 5), target going up x = 9 from y = 1 to y = 9."""
+    return _write_bag(tmp_path / 'bag')
+
+
+def _write_bag(path, **custom):
     store = jazzy_typestore()
-    path = tmp_path / 'bag'
     text = yaml.safe_dump(SCENARIO)
     w = SplitBagWriter(path, split_period_s=0.05,
-                       custom_data={SCENARIO_KEY: text, STRATEGY_KEY: 'test_strategy'})
+                       custom_data={SCENARIO_KEY: text, STRATEGY_KEY: 'test_strategy',
+                                    **custom})
     odom = 'nav_msgs/msg/Odometry'
     for topic in ('/observer/ground_truth', '/target/ground_truth', '/target/estimate'):
         w.add_topic(topic, odom)
@@ -96,6 +100,18 @@ def test_summary_matches_known_geometry(bag):
     assert s['topic_counts'] == {'/observer/ground_truth': N, '/observer/pose': N,
                                  '/target/estimate': N, '/target/ground_truth': N}
     assert s['topic_rates_hz']['/target/ground_truth'] == pytest.approx(10.1, abs=0.01)
+
+
+def test_summary_covers_the_stored_trial_duration_only(tmp_path):
+    # The bag runs 10 s; the trial lasted 6 s: samples after 6 s (the nodes' stop) don't count.
+    s = compute_summary(load_trial(_write_bag(tmp_path / 'bag', **{DURATION_KEY: '6.0'})))
+    ys = 1.0 + 8.0 * np.arange(N) / (N - 1)
+    vis = np.array([_expected_visible(1.0 + 0.01 * i, y) for i, y in enumerate(ys)])[:61]
+    assert s['duration_s'] == pytest.approx(6.0, abs=1e-6)
+    assert s['visible_fraction'] == pytest.approx(vis.mean(), abs=0.02)
+    assert s['observer_distance_m'] == pytest.approx(0.6, abs=1e-6)
+    full = compute_summary(load_trial(_write_bag(tmp_path / 'other', **{DURATION_KEY: 'x'})))
+    assert full['duration_s'] == pytest.approx(10.0, abs=1e-6)
 
 
 def test_pipeline_latency_follows_image_estimate_detected_goal_cmd_vel():

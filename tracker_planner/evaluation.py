@@ -42,9 +42,10 @@ from tracker_planner import geometry as geo
 from tracker_planner import mapgen
 from tracker_planner.control import ControlConfig
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
-from tracker_planner.loop.planning import PlanningConfig, PlanningStep, warm_up
+from tracker_planner.loop.planning import (Loop, PlanningConfig, PlanningStep, PlanRequest,
+                                           run_loop, warm_up)
 from tracker_planner.scenario import (EvasiveMotion, RandomMotion, Scenario, WaypointMotion)
-from tracker_planner.strategies import make_strategy, ObserverState, TargetBelief
+from tracker_planner.strategies import make_strategy, ObserverState, Strategy, TargetBelief
 
 BEHAVIOURS = ('random', 'evasive', 'waypoints')
 #: Perception modes of an in-process trial (see the module docstring).
@@ -170,68 +171,116 @@ def visible_pairs(scenario: Scenario, observer_xy, target_xy) -> np.ndarray:
                                 sensor.max_range)
 
 
-def _run_camera(spec: TrialSpec, clock) -> TrialResult:
-    from tracker_planner.loop.system import make_system
-    sc = trial_scenario(spec)
-    system = make_system(sc, spec.strategy, spec.seed, dict(spec.strategy_params),
-                         clock=clock)
-    rec = system.run(spec.duration_s)
-    visible = visible_pairs(sc, rec.observer_xy, rec.target_xy)
-    return _result(spec, sc, rec.t_s, visible, rec.distance_m, rec.decision_times_s)
+def trial_strategy(spec: TrialSpec) -> Strategy:
+    """
+    Return the strategy as ``run_trial`` builds it for ``spec``, warmed up.
 
-
-def _run_ideal(spec: TrialSpec, clock) -> TrialResult:
-    from sim_world.behaviours import make_behaviour
-    from sim_world.world import World, WorldConfig
+    ``camera`` takes planner_node's strategy parameters first (as the nodes do),
+    ``ideal`` the strategy's own defaults; ``spec.strategy_params`` go on top.
+    """
     sc = trial_scenario(spec)
-    world = World(sc, WorldConfig(substep_s=spec.substep_s), seed=spec.seed)
-    behaviour = make_behaviour(sc, seed=spec.seed)
+    if spec.perception == 'camera':
+        from tracker_planner.loop.system import system_strategy
+        return system_strategy(sc, spec.strategy, dict(spec.strategy_params))
     strategy = make_strategy(spec.strategy, sc, **dict(spec.strategy_params))
     # Warm-up (JIT, caches, geodesic grids) outside the timed decisions.
     warm_up(strategy, sc)
-    stage = float(sc.stage_period)
-    planning = PlanningStep(strategy, PlanningConfig(stage, stage), spec.strategy, clock)
-    dt = spec.control_period_s
-    driving = DrivingStep(DrivingConfig(ControlConfig.for_scenario(sc), dt), sc)
-    rng = np.random.default_rng([spec.seed, 99])
-    noise = spec.noise
-    n_steps = int(round(spec.duration_s / dt))
-    t0 = world.state('target')
-    planning.on_estimate(TargetBelief(t0.position, (0.0, 0.0), np.eye(2) * 0.01,
-                                      np.eye(2) * 0.01, 0.0))
-    last_meas: Optional[tuple[float, np.ndarray]] = None
-    vel = np.zeros(2)
-    times, seen, dist = [], [], []
-    for _ in range(n_steps):
-        t = world.time_s
-        o, g = world.state('observer'), world.state('target')
-        vis = bool(visible_pairs(sc, np.array([o.position]), np.array([g.position]))[0])
-        seen.append(vis)
-        dist.append(math.dist(o.position, g.position))
-        detected = vis and rng.random() >= noise.miss_prob
-        if detected:
-            z = np.array(g.position) + noise.sigma_m * rng.standard_normal(2)
-            if last_meas is not None and t - last_meas[0] > 1e-9:
-                raw = (z - last_meas[1]) / (t - last_meas[0])
-                vel = 0.6 * vel + 0.4 * raw if t - last_meas[0] < 0.5 else np.zeros(2)
-            last_meas = (t, z)
-            s2 = noise.sigma_m ** 2 + 1e-4
-            planning.on_estimate(TargetBelief(tuple(z), tuple(vel), np.eye(2) * s2,
-                                              np.eye(2) * 0.01, t, True))
-        pose = ObserverState(o.position, o.steer_rad, o.speed_mps, t)
-        planning.on_pose(pose)
-        outcome = planning.on_detected(detected, t)
-        if outcome is not None and outcome.decision is not None:
-            times.append(outcome.elapsed_s)
-            driving.on_goal(outcome.decision.goal, t)
-        driving.on_pose(pose, t)
-        driving.on_odometry(o.speed_mps, o.steer_rate_radps)
-        cmd = driving.tick(t)
-        world.command('target', *behaviour.command(t, g, o))
-        world.command('observer', cmd.speed_mps, cmd.steer_rate_radps,
-                      cmd.turret_rate_radps or 0.0)
-        world.step(dt)
-    return _result(spec, sc, np.arange(n_steps) * dt, seen, dist, times)
+    return strategy
+
+
+def camera_result(spec: TrialSpec, record) -> TrialResult:
+    """Return the metrics of a camera-mode run's ``LoopRecord``."""
+    sc = trial_scenario(spec)
+    visible = visible_pairs(sc, record.observer_xy, record.target_xy)
+    return _result(spec, sc, record.t_s, visible, record.distance_m, record.decision_times_s)
+
+
+def _run_camera(spec: TrialSpec, clock) -> TrialResult:
+    from tracker_planner.loop.system import LoopSystem
+    system = LoopSystem(trial_scenario(spec), trial_strategy(spec), spec.seed,
+                        strategy_name=spec.strategy, clock=clock)
+    return camera_result(spec, system.run(spec.duration_s))
+
+
+class IdealLoop:
+    """
+    The ``ideal`` mode's loop of one trial (see the module docstring).
+
+    ``steps()`` runs it as a generator of the planner's decision requests (send each
+    one's ``PlanOutcome`` back); ``strategy`` None is for a loop answered from outside.
+    """
+
+    def __init__(self, spec: TrialSpec, strategy: Optional[Strategy],
+                 clock: Optional[Callable[[], float]] = None) -> None:
+        from sim_world.behaviours import make_behaviour
+        from sim_world.world import World, WorldConfig
+        self.spec = spec
+        self.scenario = sc = trial_scenario(spec)
+        self.world = World(sc, WorldConfig(substep_s=spec.substep_s), seed=spec.seed)
+        self.behaviour = make_behaviour(sc, seed=spec.seed)
+        stage = float(sc.stage_period)
+        self.planning = PlanningStep(strategy, PlanningConfig(stage, stage), spec.strategy,
+                                     clock)
+        self.dt = spec.control_period_s
+        self.driving = DrivingStep(DrivingConfig(ControlConfig.for_scenario(sc), self.dt), sc)
+        self.rng = np.random.default_rng([spec.seed, 99])
+        self.n_steps = int(round(spec.duration_s / self.dt))
+        #: Per control period: the ground truth's visibility and distance.
+        self.seen: list[bool] = []
+        self.distance_m: list[float] = []
+        self.decision_times_s: list[float] = []
+
+    def steps(self) -> Loop:
+        """Run the trial, yielding each decision request; return its ``TrialResult``."""
+        spec, sc, world, planning, driving = (self.spec, self.scenario, self.world,
+                                              self.planning, self.driving)
+        dt, noise, rng = self.dt, spec.noise, self.rng
+        t0 = world.state('target')
+        planning.on_estimate(TargetBelief(t0.position, (0.0, 0.0), np.eye(2) * 0.01,
+                                          np.eye(2) * 0.01, 0.0))
+        last_meas: Optional[tuple[float, np.ndarray]] = None
+        vel = np.zeros(2)
+        for _ in range(self.n_steps):
+            t = world.time_s
+            o, g = world.state('observer'), world.state('target')
+            vis = bool(visible_pairs(sc, np.array([o.position]), np.array([g.position]))[0])
+            self.seen.append(vis)
+            self.distance_m.append(math.dist(o.position, g.position))
+            detected = vis and rng.random() >= noise.miss_prob
+            if detected:
+                z = np.array(g.position) + noise.sigma_m * rng.standard_normal(2)
+                if last_meas is not None and t - last_meas[0] > 1e-9:
+                    raw = (z - last_meas[1]) / (t - last_meas[0])
+                    vel = 0.6 * vel + 0.4 * raw if t - last_meas[0] < 0.5 else np.zeros(2)
+                last_meas = (t, z)
+                s2 = noise.sigma_m ** 2 + 1e-4
+                planning.on_estimate(TargetBelief(tuple(z), tuple(vel), np.eye(2) * s2,
+                                                  np.eye(2) * 0.01, t, True))
+            pose = ObserverState(o.position, o.steer_rad, o.speed_mps, t)
+            planning.on_pose(pose)
+            outcome = None
+            if planning.detected_due(detected, t):
+                outcome = planning.request(t)
+                if isinstance(outcome, PlanRequest):
+                    outcome = yield outcome
+            if outcome is not None and outcome.decision is not None:
+                self.decision_times_s.append(outcome.elapsed_s)
+                driving.on_goal(outcome.decision.goal, t)
+            driving.on_pose(pose, t)
+            driving.on_odometry(o.speed_mps, o.steer_rate_radps)
+            cmd = driving.tick(t)
+            world.command('target', *self.behaviour.command(t, g, o))
+            world.command('observer', cmd.speed_mps, cmd.steer_rate_radps,
+                          cmd.turret_rate_radps or 0.0)
+            world.step(dt)
+        return _result(spec, sc, np.arange(self.n_steps) * dt, self.seen, self.distance_m,
+                       self.decision_times_s)
+
+
+def _run_ideal(spec: TrialSpec, clock) -> TrialResult:
+    strategy = trial_strategy(spec)
+    loop = IdealLoop(spec, strategy, clock)
+    return run_loop(loop.steps(), loop.planning)
 
 
 def mean_ci95(values) -> tuple[float, float, float]:

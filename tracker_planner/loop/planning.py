@@ -26,12 +26,19 @@ in-process evaluator run the same rules:
 
 Times are explicit inputs (seconds of the loop's clock); the decision's compute time is
 measured with the ``clock`` callable passed in (none: 0), so the step stays clock-free.
+
+A decision is a request (``request``: the observer and belief the strategy decides
+from, a ``PlanRequest``) and its answer (``answer``: the strategy's, or ``complete``
+with a decision made elsewhere). The in-process loops are generators that yield each
+``PlanRequest`` and take the ``PlanOutcome`` sent back; ``run_loop`` answers every
+request with the step's strategy, and an outside agent (the Gymnasium environment)
+answers them one at a time instead.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
-from typing import Callable, Optional
+from typing import Callable, Generator, Optional, Union
 
 from tracker_planner.loop.driving import HEAL_MARGIN_S
 from tracker_planner.scenario import Scenario
@@ -108,6 +115,30 @@ class PlanOutcome:
     target_seen: bool = False
 
 
+@dataclass(frozen=True)
+class PlanRequest:
+    """A decision due at ``t_s``: the observer pose and belief a strategy decides from."""
+
+    t_s: float
+    observer: ObserverState
+    belief: TargetBelief
+
+
+#: A loop stepped one decision at a time: it yields each decision request and is sent
+#: the outcome of each (``run_loop``); its return value is the loop's record.
+Loop = Generator[PlanRequest, PlanOutcome, object]
+
+
+def run_loop(loop: Loop, planning: 'PlanningStep') -> object:
+    """Run ``loop`` to its end, answering every request with ``planning``'s strategy."""
+    outcome = None
+    try:
+        while True:
+            outcome = planning.answer(loop.send(outcome))
+    except StopIteration as stop:
+        return stop.value
+
+
 class PlanningStep:
     """Decide with a strategy on the planner's schedule (see the module docstring)."""
 
@@ -164,20 +195,24 @@ class PlanningStep:
         Returns the outcome of the decision, or None when none was due (or an input is
         still missing).
         """
+        return self.decide(now_s) if self.detected_due(detected, now_s) else None
+
+    def detected_due(self, detected: bool, now_s: float) -> bool:
+        """Note whether the latest image saw the target; return True when a decision is due."""
         self.detected = bool(detected) and self.tracker_alive
         if self.detected and self.belief is not None:
             self.seen_belief = self.belief
         self.image_rx_s = now_s
-        if now_s - self.decided_s >= self.config.period_s - _EPS_S:
-            return self.decide(now_s)
-        return None
+        return now_s - self.decided_s >= self.config.period_s - _EPS_S
 
     def on_timer(self, now_s: float) -> Optional[PlanOutcome]:
         """Decide when neither a decision nor an image came for a fallback period."""
-        if min(now_s - self.decided_s, now_s - self.image_rx_s) >= \
-                self.config.fallback_period_s - _EPS_S:
-            return self.decide(now_s)
-        return None
+        return self.decide(now_s) if self.timer_due(now_s) else None
+
+    def timer_due(self, now_s: float) -> bool:
+        """Return True when neither a decision nor an image came for a fallback period."""
+        return min(now_s - self.decided_s, now_s - self.image_rx_s) >= \
+            self.config.fallback_period_s - _EPS_S
 
     def planning_belief(self, now_s: float) -> TargetBelief:
         """Return the belief the strategy plans from at now_s (lost: the last one seen)."""
@@ -188,20 +223,38 @@ class PlanningStep:
 
     def decide(self, now_s: float) -> Optional[PlanOutcome]:
         """Decide now (None until both inputs arrived); a refusal names its problem."""
+        request = self.request(now_s)
+        return self.answer(request) if isinstance(request, PlanRequest) else request
+
+    def request(self, now_s: float) -> Union[PlanRequest, PlanOutcome, None]:
+        """
+        Return the decision due now as a request, or why there is none.
+
+        None until both inputs arrived; a refusal (a stale pose) is a ``PlanOutcome``
+        naming its problem.
+        """
         if self.belief is None or self.observer is None:
             return None
         age = now_s - self.observer.stamp_s
         if age > self.config.pose_timeout_s:
             return PlanOutcome(now_s, problem=f'/observer/pose: stale ({age:.2f} s old): '
                                'not planning')
-        belief = self.planning_belief(now_s)
+        return PlanRequest(now_s, self.observer, self.planning_belief(now_s))
+
+    def answer(self, request: PlanRequest) -> PlanOutcome:
+        """Answer a request with the strategy (a failure costs this period's goal)."""
         t0 = self.clock() if self.clock else 0.0
         try:
-            decision = self.strategy.decide(self.observer, belief, now_s)
+            decision = self.strategy.decide(request.observer, request.belief, request.t_s)
         except STRATEGY_ERRORS as exc:
-            return PlanOutcome(now_s, problem=f'planner: {self.name} failed on this input '
-                               f'({type(exc).__name__}: {exc}); no goal this period')
+            return PlanOutcome(request.t_s, problem=f'planner: {self.name} failed on this '
+                               f'input ({type(exc).__name__}: {exc}); no goal this period')
         elapsed = (self.clock() - t0) if self.clock else 0.0
+        return self.complete(request, decision, elapsed)
+
+    def complete(self, request: PlanRequest, decision: Decision,
+                 elapsed_s: float = 0.0) -> PlanOutcome:
+        """Take ``decision`` as the answer to ``request`` (made here or by an outside agent)."""
         self.last_decision = decision
-        self.decided_s = now_s
-        return PlanOutcome(now_s, decision, elapsed, target_seen=belief.visible)
+        self.decided_s = request.t_s
+        return PlanOutcome(request.t_s, decision, elapsed_s, target_seen=request.belief.visible)

@@ -29,7 +29,9 @@ Transport and computing take no time beyond that order: this is the model of a D
 trial at real-time factor 1 on a machine that keeps up.
 
 Everything is deterministic for a seed (decision times aside, which are measured by
-the ``clock`` passed in and change nothing).
+the ``clock`` passed in and change nothing). ``run`` decides with the planner's
+strategy; ``steps`` is the same run as a generator of the planner's decision requests
+(``PlanRequest``), each answered from outside (the Gymnasium environment).
 """
 
 from __future__ import annotations
@@ -48,7 +50,8 @@ from sim_world.world import RobotState, World, WorldConfig
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
 from tracker_planner.loop.perception import (CalibrationStep, LocalizerStep, observer_state,
                                              target_belief, TrackerStep)
-from tracker_planner.loop.planning import PlanningConfig, PlanningStep, strategy_kwargs, warm_up
+from tracker_planner.loop.planning import (Loop, PlanningConfig, PlanningStep, PlanRequest,
+                                           run_loop, strategy_kwargs, warm_up)
 from tracker_planner.loop.settings import LoopSettings
 from tracker_planner.perception.detection import detect
 from tracker_planner.perception.pipeline import PerceptionMap
@@ -156,7 +159,7 @@ class LoopRecord:
 class LoopSystem:
     """The simulated system of one trial, stepped in process (see the module docstring)."""
 
-    def __init__(self, scenario: Scenario, strategy: Strategy, seed: int,
+    def __init__(self, scenario: Scenario, strategy: Optional[Strategy], seed: int,
                  settings: Optional[LoopSettings] = None, strategy_name: str = '',
                  clock: Optional[Callable[[], float]] = None) -> None:
         s = settings if settings is not None else LoopSettings.from_config()
@@ -200,9 +203,10 @@ class LoopSystem:
         #: The clock of the previous tick: the planner's when the tick's image arrives.
         self._clock_before = 0.0
         self.record = LoopRecord()
+        #: The latest published scan (LaserScan order), None before the first frame.
+        self.scan_ranges: Optional[np.ndarray] = None
         self._pending: list = []
-        self._publish(force=True)
-        self._tick_nodes()
+        self._started = False
 
     # ----------------------------------------------------------------- simulator
     def _publish(self, force: bool = False) -> None:
@@ -218,7 +222,8 @@ class LoopSystem:
         if due['camera']:
             frame = w.render_camera()
             if not frame.dropped:
-                self._pending.append(('camera', t, frame.image, frame.scan_ranges()))
+                self.scan_ranges = frame.scan_ranges()
+                self._pending.append(('camera', t, frame.image, self.scan_ranges))
 
     def _sim_step(self) -> None:
         w = self.world
@@ -228,7 +233,7 @@ class LoopSystem:
         self._publish()
 
     # ----------------------------------------------------------------- nodes
-    def _tick_nodes(self) -> None:
+    def _tick_nodes(self) -> Loop:
         """
         Run the nodes for one tick, in the order their callbacks run over DDS.
 
@@ -241,6 +246,8 @@ class LoopSystem:
         the tick's pose; the controller's timer fires on /clock, its goal event follows;
         target_node commands before its driver, and the drivers (niced) fire last, so
         a command made in the tick reaches the world at the next steps.
+
+        A generator: it yields the planner's decision requests of the tick.
         """
         now = self.now_s
         pending, self._pending = self._pending, []
@@ -278,13 +285,14 @@ class LoopSystem:
             if out.state is not None:
                 self._estimate(target_belief(out.state))
             self.record.detected.append(out.detected)
-            self._plan(self.planning.on_detected(out.detected, self._clock_before))
+            if self.planning.detected_due(out.detected, self._clock_before):
+                yield from self._decide(self._clock_before)
         if self.tracker_timer.due(now):
             state = self.tracker.prediction(now)
             if state is not None:
                 self._estimate(target_belief(state))
-        if self.planner_timer.due(now):
-            self._plan(self.planning.on_timer(now))
+        if self.planner_timer.due(now) and self.planning.timer_due(now):
+            yield from self._decide(now)
         if self.calibration_timer.due(now) and self.calibration is not None:
             # calibration_node sets the parameters a tick after its fit.
             result = self._calibrated
@@ -322,6 +330,13 @@ class LoopSystem:
         self.record.estimates.append((belief.stamp_s, *belief.position))
         self.planning.on_estimate(belief)
         self.driving.on_estimate(belief)
+
+    def _decide(self, now_s: float) -> Loop:
+        """Request the decision due at now_s (yield it when one is made) and follow it."""
+        outcome = self.planning.request(now_s)
+        if isinstance(outcome, PlanRequest):
+            outcome = yield outcome
+        self._plan(outcome)
 
     def _plan(self, outcome) -> None:
         if outcome is None:
@@ -364,7 +379,20 @@ class LoopSystem:
 
     # ----------------------------------------------------------------- running
     def run(self, duration_s: float) -> LoopRecord:
-        """Run until the world's time reaches duration_s; return the record."""
+        """Run for duration_s more (world time), deciding with the planner's strategy."""
+        return run_loop(self.steps(duration_s), self.planning)
+
+    def steps(self, duration_s: float) -> Loop:
+        """
+        Run for duration_s more, yielding each decision request; return the record.
+
+        Send each request's ``PlanOutcome`` back (``PlanningStep.answer`` or
+        ``complete``); the first run starts with sim_node's first messages at t = 0.
+        """
+        if not self._started:
+            self._started = True
+            self._publish(force=True)
+            yield from self._tick_nodes()
         steps_per_tick = max(1, int(round(self.tick_s / self.step_s)))
         n_steps = int(round(duration_s / self.step_s))
         done = 0
@@ -373,7 +401,7 @@ class LoopSystem:
                 self._sim_step()
                 done += 1
             self.now_s = self.world.time_s
-            self._tick_nodes()
+            yield from self._tick_nodes()
         return self.record
 
 
@@ -390,8 +418,17 @@ def make_system(scenario: Scenario, strategy_name: str, seed: int,
                 clock: Optional[Callable[[], float]] = None) -> LoopSystem:
     """Build the system with planner_node's strategy parameters (n_headings, ...)."""
     s = settings if settings is not None else LoopSettings.from_config()
+    strategy = system_strategy(scenario, strategy_name, strategy_params, s)
+    return LoopSystem(scenario, strategy, seed, s, strategy_name, clock)
+
+
+def system_strategy(scenario: Scenario, strategy_name: str,
+                    strategy_params: Optional[dict] = None,
+                    settings: Optional[LoopSettings] = None) -> Strategy:
+    """Return the strategy as planner_node builds it (its parameters, then these), warm."""
+    s = settings if settings is not None else LoopSettings.from_config()
     params = dict(strategy_kwargs(s.planner))
     params.update(strategy_params or {})
     strategy = make_strategy(strategy_name, scenario, **params)
     warm_up(strategy, scenario)
-    return LoopSystem(scenario, strategy, seed, s, strategy_name, clock)
+    return strategy

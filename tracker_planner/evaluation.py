@@ -225,8 +225,9 @@ class IdealLoop:
         self.driving = DrivingStep(DrivingConfig(ControlConfig.for_scenario(sc), self.dt), sc)
         self.rng = np.random.default_rng([spec.seed, 99])
         self.n_steps = int(round(spec.duration_s / self.dt))
-        #: Per control period: the ground truth's visibility and distance.
+        #: Per control period: the ground truth's visibility, distance, observer position.
         self.seen: list[bool] = []
+        self.observer_xy: list[tuple[float, float]] = []
         self.distance_m: list[float] = []
         self.decision_times_s: list[float] = []
 
@@ -246,6 +247,7 @@ class IdealLoop:
             vis = bool(visible_pairs(sc, np.array([o.position]), np.array([g.position]))[0])
             self.seen.append(vis)
             self.distance_m.append(math.dist(o.position, g.position))
+            self.observer_xy.append(o.position)
             detected = vis and rng.random() >= noise.miss_prob
             if detected:
                 z = np.array(g.position) + noise.sigma_m * rng.standard_normal(2)

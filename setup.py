@@ -64,6 +64,8 @@ setup(
     description='Motion strategies for maintaining visibility of a moving target.',
     license='Apache-2.0',
     tests_require=['pytest'],
+    # Optional: the Gymnasium environment (tracker_planner.gym, TrackerPlanner-v0).
+    extras_require={'gym': ['gymnasium>=1.0']},
     entry_points={
         'console_scripts': [
             f'{name} = tracker_planner.nodes.{name}:main' for name in NODES

@@ -161,14 +161,16 @@ class TrackerPlannerEnv(gymnasium.Env):
         return int(LoopSettings.from_config().sim['image_width'])
 
     def _observation_space(self) -> spaces.Dict:
-        inf = np.inf
+        # The clock ends at the duration (a summed time step may pass it by rounding).
+        inf, end = np.inf, self.base_spec.duration_s + 1.0
 
         def box(shape, low=-inf, high=inf):
             return spaces.Box(low, high, shape, dtype=np.float64)
+        # Estimates (the localizer's pose, the tracker's belief) are not bounded by the map.
         return spaces.Dict({
             'observer': box((4,)), 'target': box((4,)), 'target_cov': box((2, 2, 2)),
-            'target_stamp_s': box((1,)), 'target_visible': spaces.Discrete(2),
-            'time_s': box((1,), 0.0), 'scan': box((self.n_rays,), 0.0)})
+            'target_stamp_s': box((1,), 0.0, end), 'target_visible': spaces.Discrete(2),
+            'time_s': box((1,), 0.0, end), 'scan': box((self.n_rays,), 0.0)})
 
     def _action_space(self) -> spaces.Box:
         if self.action_type == 'goal':
@@ -199,7 +201,7 @@ class TrackerPlannerEnv(gymnasium.Env):
         trial_seed = int(seed) if seed is not None else \
             int(self.np_random.integers(0, 2 ** 31 - 1))
         self.trial = replace(self.base_spec, behaviour=behaviour, scenario=sc,
-                            seed=trial_seed, scenario_label=label)
+                             seed=trial_seed, scenario_label=label)
         self.episode += 1
         if self.perception == 'camera':
             from tracker_planner.loop.system import LoopSystem
@@ -261,7 +263,7 @@ class TrackerPlannerEnv(gymnasium.Env):
         reward = (float(np.mean(visible)) if len(visible) else 0.0) - \
             self.motion_cost * motion_m
         info = {'time_s': t_s, 'visible': float(np.mean(visible)) if len(visible) else 0.0,
-                'motion_m': motion_m}
+                'samples': len(visible), 'motion_m': motion_m}
         if result is not None:
             if self.perception == 'camera':
                 result = camera_result(self.trial, result)

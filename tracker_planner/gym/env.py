@@ -19,7 +19,9 @@ the loop runs on to the next request.
 - Action: ``action_type='goal'``: the goal (x_m, y_m) the controller drives to, as a
   strategy's decision; ``'velocity'``: (vx_mps, vy_mps), held for one stage, i.e. the
   goal ``position + v * stage_period`` (the strategies' action model, speed capped at
-  the observer's).
+  the observer's). ``None`` (outside the action space) makes no decision this period,
+  as a strategy that fails on an input: the controller keeps the last goal (until it
+  goes stale) and the planner asks again at the next image or stage.
 - Reward: the fraction of the step's ground-truth visibility samples (those the trial
   metric counts) with the target visible, minus ``motion_cost`` per metre the
   observer drove in the step.
@@ -43,7 +45,7 @@ from tracker_planner.evaluation import (BEHAVIOURS, camera_result, IdealLoop,
                                         PERCEPTION_MODES, PerceptionNoise, scenario_behaviour,
                                         trial_scenario, trial_strategy, TrialSpec,
                                         visible_pairs)
-from tracker_planner.loop.planning import PlanRequest
+from tracker_planner.loop.planning import PlanOutcome, PlanRequest, STRATEGY_ERRORS
 from tracker_planner.scenario import Scenario
 from tracker_planner.strategies import Decision, ObserverState, TargetBelief
 
@@ -241,8 +243,12 @@ class TrackerPlannerEnv(gymnasium.Env):
         if self._request is None:
             raise RuntimeError('TrackerPlanner-v0: step() before reset() or after the '
                                'episode ended (truncated): call reset()')
-        decision = self._decision(np.asarray(action, dtype=float), self._request)
-        outcome = self.planning.complete(self._request, decision)
+        if action is None:
+            outcome = PlanOutcome(self._request.t_s, problem=f'planner: {AGENT} made no '
+                                  'decision; no goal this period')
+        else:
+            decision = self._decision(np.asarray(action, dtype=float), self._request)
+            outcome = self.planning.complete(self._request, decision)
         obs, reward, done, info = self._advance(outcome)
         return obs, reward, False, done, info
 
@@ -376,7 +382,10 @@ class StrategyPolicy:
     The strategy is built as ``evaluate`` builds it for the episode's trial (the same
     parameters, warmed up), again for each episode; it decides from the observation
     (``decision_inputs``) and its decision becomes the action (``goal``: its goal;
-    ``velocity``: its heading and speed).
+    ``velocity``: its heading and speed, the same goal up to rounding). A strategy that
+    fails on an input (as the planner's ``STRATEGY_ERRORS``) gives None: no decision
+    this period, as in ``evaluate``. So with ``action_type='goal'`` an episode is the
+    trial ``evaluate`` runs with the strategy, bit for bit.
     """
 
     def __init__(self, env: gymnasium.Env, name: str, **params: Any) -> None:
@@ -386,7 +395,7 @@ class StrategyPolicy:
         self.strategy = None
         self._episode = None
 
-    def __call__(self, obs: dict) -> np.ndarray:
+    def __call__(self, obs: dict) -> Optional[np.ndarray]:
         """Return the strategy's action for ``obs`` (the env's current episode)."""
         env = self.env
         if env.trial is None:
@@ -396,7 +405,10 @@ class StrategyPolicy:
                                                    strategy_params=self.params))
             self._episode = env.episode
         observer, belief, t = decision_inputs(obs)
-        decision = self.strategy.decide(observer, belief, t)
+        try:
+            decision = self.strategy.decide(observer, belief, t)
+        except STRATEGY_ERRORS:
+            return None
         if env.action_type == 'goal':
             return np.array(decision.goal, dtype=float)
         a = decision.action

@@ -137,6 +137,18 @@ def test_a_velocity_action_drives_the_observer_and_motion_costs():
     assert costly == pytest.approx(list(np.array(free) - 0.5 * driven))
 
 
+def test_no_decision_keeps_the_observer_waiting_and_the_planner_asking():
+    env = gymnasium.make('tracker_planner.gym:TrackerPlanner-v0', perception='camera',
+                         behaviour='evasive', duration_s=2.0)
+    obs, _ = env.reset(seed=0)
+    start, times, done = obs['observer'][:2].copy(), [], False
+    while not done:
+        obs, _, _, done, info = env.step(None)
+        times.append(info['time_s'])
+    assert np.allclose(obs['observer'][:2], start, atol=0.02)  # no goal: at rest
+    assert len(times) >= 15  # asked again at (nearly) every image
+
+
 def test_a_suite_draws_its_scenarios_and_a_reset_option_picks_one(tmp_path):
     suite = tmp_path / 'two.yaml'
     suite.write_text('duration_s: 2\nbehaviours: [random, evasive]\n'

@@ -184,3 +184,27 @@ def test_an_estimate_stamped_after_a_tracker_loss_makes_it_alive_again():
     assert step.tracker_alive
     out = step.on_detected(True, 1.4)
     assert out.target_seen and spy.calls[-1][1].position == (3.2, 1.0)
+
+
+def test_a_decision_made_elsewhere_answers_the_request_as_the_strategy_would():
+    """request + complete (an outside agent) follows the schedule as decide does."""
+    inside, spy = _step()
+    outside, idle = _step()
+    for step in (inside, outside):
+        step.on_pose(_pose(0.0))
+        step.on_estimate(TargetBelief((3.0, 1.0), stamp_s=0.0))
+    got = []
+    for k in range(6):
+        t = 0.03 * k
+        want = inside.on_detected(k != 2, t)
+        if outside.detected_due(k != 2, t):
+            request = outside.request(t)
+            assert request.belief.visible == (k != 2) and request.t_s == t
+            goal = spy.calls[-1][1].position if want else None
+            got.append(outside.complete(request, Decision(goal, (), 0.0, 'agent', None)))
+            assert want is not None and got[-1].decision.goal == want.decision.goal
+            assert got[-1].target_seen == want.target_seen
+        else:
+            assert want is None
+    assert len(got) == len(spy.calls) == 3 and not idle.calls
+    assert outside.request(0.3 + 2.1).problem.startswith('/observer/pose: stale')

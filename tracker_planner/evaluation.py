@@ -29,6 +29,10 @@ is sampled every control period (ideal) or at the ground-truth stamps, as the tr
 report does from a bag (camera), with ``geometry.segments_visible``: the planner's and the
 bag metric's predicate. Decision times are measured by the caller's
 ``clock`` (``time.perf_counter`` in the evaluate command), so the core stays clock-free.
+
+Both modes' loops are generators of the planner's decision requests
+(``LoopSystem.steps``, ``IdealLoop.steps``); ``run_trial`` answers them with the
+strategy, the Gymnasium environment (``tracker_planner.gym``) with its agent.
 """
 
 from __future__ import annotations

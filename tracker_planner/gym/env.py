@@ -34,6 +34,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 import math
+from pathlib import Path
 from typing import Any, Optional, Union
 
 import gymnasium
@@ -46,7 +47,7 @@ from tracker_planner.evaluation import (BEHAVIOURS, camera_result, IdealLoop,
                                         trial_scenario, trial_strategy, TrialSpec,
                                         visible_pairs)
 from tracker_planner.loop.planning import PlanOutcome, PlanRequest, STRATEGY_ERRORS
-from tracker_planner.scenario import Scenario
+from tracker_planner.scenario import load_scenario, Scenario
 from tracker_planner.strategies import Decision, ObserverState, TargetBelief
 
 ACTION_TYPES = ('goal', 'velocity')
@@ -57,9 +58,7 @@ AGENT = 'agent'
 def _load_scenario(entry: Union[str, Scenario]) -> tuple[str, Scenario]:
     if isinstance(entry, Scenario):
         return entry.name, entry
-    from tracker_planner.commands.evaluate import _resolve
-    from tracker_planner.scenario import load_scenario
-    from pathlib import Path
+    from tracker_planner.commands.evaluate import _resolve  # evaluate's scenario lookup
     sc = load_scenario(_resolve(str(entry), Path.cwd()))
     return sc.name, sc
 
@@ -217,9 +216,7 @@ class TrackerPlannerEnv(gymnasium.Env):
             self._ideal_camera = Camera(self._loop.scenario,
                                         CameraConfig(width=self.n_rays, pixel_noise_std=0.0))
         self._sample0 = 0
-        obs, _, done, info = self._advance(None)
-        if done:  # a trial too short for a single decision
-            self._request = None
+        obs, _, _, info = self._advance(None)  # a trial too short to decide: no request
         return obs, info
 
     def _pick_scenario(self, choice) -> tuple[str, Scenario]:

@@ -23,6 +23,7 @@ spin and hands the result over.
 from __future__ import annotations
 
 import os
+import sys
 
 from geometry_msgs.msg import Twist as RosTwist
 from msg_adapters.geometry import odometry_from_ros
@@ -32,6 +33,7 @@ from rcl_interfaces.msg import Parameter as RosParameter
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters as RosSetParameters
 from rclpy.node import Node
+from tracker_planner.cli import command
 from tracker_planner.loop.perception import CalibrationStep
 from tracker_planner.nodes.common import (CALIBRATION_PARAMS, COMMAND_QOS, declare,
                                           declare_scenario, now_s, SENSOR_QOS, spin_node,
@@ -181,10 +183,13 @@ class CalibrationNode(Node):
             warn_throttled(self, f'{name} refused the calibration parameters')
 
 
+@command
 def main(args=None) -> int:
     """Run calibration_node."""
     return spin_node(CalibrationNode, args)
 
 
 if __name__ == '__main__':
-    main()
+    # Through the module's own name (python -m): errors then say ``calibration_node: error``.
+    from tracker_planner.nodes.calibration_node import main as _main
+    sys.exit(_main())

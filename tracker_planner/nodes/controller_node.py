@@ -37,6 +37,8 @@ converts messages, calls the step and publishes.
 
 from __future__ import annotations
 
+import sys
+
 from geometry_msgs.msg import PoseStamped as RosPoseStamped
 from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovarianceStamped
 from geometry_msgs.msg import Twist as RosTwist
@@ -47,6 +49,7 @@ from nav_msgs.msg import Odometry as RosOdometry
 from rclpy.node import Node
 from std_msgs.msg import Bool as RosBool
 from std_msgs.msg import Float64 as RosFloat64
+from tracker_planner.cli import command
 from tracker_planner.control import ControlConfig, DriveState, follow_goal
 from tracker_planner.geometry import kernels
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
@@ -190,10 +193,13 @@ class ControllerNode(Node):
             self.pub_turret.publish(turret_command_to_ros(cmd.turret_rate_radps))
 
 
+@command
 def main(args=None) -> int:
     """Run controller_node."""
     return spin_node(ControllerNode, args)
 
 
 if __name__ == '__main__':
-    main()
+    # Through the module's own name (python -m): errors then say ``controller_node: error``.
+    from tracker_planner.nodes.controller_node import main as _main
+    sys.exit(_main())

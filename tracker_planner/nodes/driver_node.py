@@ -46,6 +46,7 @@ before the first turret command (an omnidirectional robot never sees the topic).
 from __future__ import annotations
 
 import math
+import sys
 from typing import Optional
 
 from diagnostic_msgs.msg import DiagnosticArray as RosDiagnosticArray
@@ -58,6 +59,7 @@ from sim_world.driver import CommandLock, CommandSource, DriveLimits, Driver, Tu
 from std_msgs.msg import Bool as RosBool
 from std_msgs.msg import Float64 as RosFloat64
 from std_msgs.msg import String as RosString
+from tracker_planner.cli import command
 from tracker_planner.nodes.common import (COMMAND_QOS, declare, declare_config, declare_scenario,
                                           decode, LATCHED_QOS, now_s, spin_node, warn_throttled)
 
@@ -286,10 +288,13 @@ class DriverNode(Node):
             self.pub_turret.publish(turret_command_to_ros(turret))
 
 
+@command
 def main(args=None) -> int:
     """Run driver_node."""
     return spin_node(DriverNode, args)
 
 
 if __name__ == '__main__':
-    main()
+    # Through the module's own name (python -m): errors then say ``driver_node: error``.
+    from tracker_planner.nodes.driver_node import main as _main
+    sys.exit(_main())

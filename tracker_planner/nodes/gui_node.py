@@ -18,6 +18,7 @@ turns with the turret (the simulator's contract; controller_node aims with it).
 from __future__ import annotations
 
 import math
+import sys
 from typing import Optional
 
 from geometry_msgs.msg import PoseWithCovarianceStamped
@@ -31,6 +32,7 @@ import numpy as np
 from rclpy.node import Node
 import shapely
 from shapely.geometry import Polygon
+from tracker_planner.cli import command
 from tracker_planner.colours import landmark_code
 from tracker_planner.geometry import visible_mask
 from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, declare_scenario,
@@ -215,10 +217,13 @@ class GuiNode(Node):
         self.pub.publish(markers_to_ros(self.markers()))
 
 
+@command
 def main(args=None) -> int:
     """Run the GUI marker publisher."""
     return spin_node(GuiNode, args)
 
 
 if __name__ == '__main__':
-    main()
+    # Through the module's own name (python -m): errors then say ``gui_node: error``.
+    from tracker_planner.nodes.gui_node import main as _main
+    sys.exit(_main())

@@ -16,6 +16,7 @@ step and publishes.
 from __future__ import annotations
 
 import math
+import sys
 
 from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovarianceStamped
 from msg_adapters.geometry import odometry_from_ros
@@ -23,6 +24,7 @@ from msg_adapters.perception import pose_belief_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
 import numpy as np
 from rclpy.node import Node
+from tracker_planner.cli import command
 from tracker_planner.loop.perception import LocalizerStep
 from tracker_planner.nodes.common import (accept_calibration, declare, declare_config,
                                           declare_scenario, frame_ok, LIVELY_COMMAND_QOS, now_s,
@@ -89,10 +91,13 @@ class LocalizerNode(Node):
         self.pub.publish(pose_belief_to_ros(belief))
 
 
+@command
 def main(args=None) -> int:
     """Run localizer_node."""
     return spin_node(LocalizerNode, args)
 
 
 if __name__ == '__main__':
-    main()
+    # Through the module's own name (python -m): errors then say ``localizer_node: error``.
+    from tracker_planner.nodes.localizer_node import main as _main
+    sys.exit(_main())

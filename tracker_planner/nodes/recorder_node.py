@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import importlib
 import signal
+import sys
 import time
 from typing import Optional
 
@@ -25,6 +26,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                 QosReliability, QosTime)
+from tracker_planner.cli import command
 from tracker_planner.nodes.common import declare
 from tracker_planner.trial.bag import BagExistsError, jazzy_typestore, ros_type_name
 from tracker_planner.trial.bag import SplitBagWriter
@@ -209,6 +211,7 @@ class RecorderNode(Node):
         super().destroy_node()
 
 
+@command
 def main(args=None) -> int:
     """
     Run the recorder until SIGINT/SIGTERM, drain what is queued, then close the bag.
@@ -257,4 +260,6 @@ def main(args=None) -> int:
 
 
 if __name__ == '__main__':
-    main()
+    # Through the module's own name (python -m): errors then say ``recorder_node: error``.
+    from tracker_planner.nodes.recorder_node import main as _main
+    sys.exit(_main())

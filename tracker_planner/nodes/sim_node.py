@@ -26,6 +26,7 @@ so a recorder's late DDS matching cannot cut the start of a trial off the bag.
 from __future__ import annotations
 
 import math
+import sys
 import time
 
 from geometry_msgs.msg import Twist as RosTwist
@@ -43,6 +44,7 @@ from sim_world.camera import CameraConfig
 from sim_world.runner import HeldCommand, Periodic
 from sim_world.world import ROBOTS, World, WorldConfig
 from std_msgs.msg import Float64 as RosFloat64
+from tracker_planner.cli import command
 from tracker_planner.nodes.common import (CLOCK_QOS, COMMAND_QOS, declare, declare_config,
                                           declare_scenario, decode, SENSOR_QOS, spin_node)
 from tracker_planner.pose import Pose2D, Twist2D
@@ -278,10 +280,13 @@ class SimNode(Node):
                 self.pub_scan.publish(scan)
 
 
+@command
 def main(args=None) -> int:
     """Run sim_node."""
     return spin_node(SimNode, args)
 
 
 if __name__ == '__main__':
-    main()
+    # Through the module's own name (python -m): errors then say ``sim_node: error``.
+    from tracker_planner.nodes.sim_node import main as _main
+    sys.exit(_main())

@@ -12,6 +12,8 @@ teleop source (which also lets a person take the target over from any motion).
 
 from __future__ import annotations
 
+import sys
+
 from geometry_msgs.msg import Twist as RosTwist
 from msg_adapters.geometry import odometry_from_ros
 from msg_adapters.sim import drive_command_to_ros
@@ -19,6 +21,7 @@ from nav_msgs.msg import Odometry as RosOdometry
 from rclpy.node import Node
 from sim_world.behaviours import make_behaviour
 from sim_world.world import RobotState
+from tracker_planner.cli import command
 from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, declare_scenario,
                                           frame_ok, now_s, SENSOR_QOS, spin_node, warn_throttled)
 from tracker_planner.scenario import EvasiveMotion, TeleopMotion
@@ -92,10 +95,13 @@ class TargetNode(Node):
         self.pub.publish(drive_command_to_ros(speed, rate))
 
 
+@command
 def main(args=None) -> int:
     """Run target_node."""
     return spin_node(TargetNode, args)
 
 
 if __name__ == '__main__':
-    main()
+    # Through the module's own name (python -m): errors then say ``target_node: error``.
+    from tracker_planner.nodes.target_node import main as _main
+    sys.exit(_main())

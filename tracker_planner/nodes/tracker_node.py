@@ -19,12 +19,15 @@ step and publishes.
 
 from __future__ import annotations
 
+import sys
+
 from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovarianceStamped
 from msg_adapters.perception import detected_to_ros, pose_belief_from_ros, track_to_ros
 from nav_msgs.msg import Odometry as RosOdometry
 import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Bool as RosBool
+from tracker_planner.cli import command
 from tracker_planner.loop.perception import TrackerStep
 from tracker_planner.nodes.common import (accept_calibration, COMMAND_QOS, declare,
                                           declare_config, declare_scenario, decode,
@@ -87,10 +90,13 @@ class TrackerNode(Node):
             self.pub_estimate.publish(track_to_ros(state))
 
 
+@command
 def main(args=None) -> int:
     """Run tracker_node."""
     return spin_node(TrackerNode, args)
 
 
 if __name__ == '__main__':
-    main()
+    # Through the module's own name (python -m): errors then say ``tracker_node: error``.
+    from tracker_planner.nodes.tracker_node import main as _main
+    sys.exit(_main())

@@ -18,7 +18,8 @@ import argparse
 
 import numpy as np
 from tracker_planner import mapgen
-from tracker_planner.evaluation import run_trial, trial_scenario, TrialSpec, visible_pairs
+from tracker_planner.evaluation import (IdealLoop, trial_scenario, trial_strategy, TrialSpec,
+                                        visible_pairs)
 
 COLOURS = ('tab:blue', 'tab:orange', 'tab:green', 'tab:red', 'tab:purple', 'tab:brown')
 
@@ -35,7 +36,6 @@ def main(argv=None) -> int:
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
-    from sim_world.behaviours import GoalsBehaviour
     opts = {'rooms': {'nx': 4, 'ny': 3, 'furniture': 1}}.get(args.style, {})
     sc = mapgen.generate(args.style, args.seed, destinations=5, **opts)
     spec = TrialSpec('intent_dp', 'goals', sc, args.seed, duration_s=args.duration,
@@ -43,24 +43,21 @@ def main(argv=None) -> int:
     truth: list = []
     log: list = []
     snap: dict = {}
-    orig = GoalsBehaviour.command
-
-    def command(self, time_s, target_state, observer_state=None):
-        out = orig(self, time_s, target_state, observer_state)
-        truth.append(self.dest)
-        return out
-
-    def on_step(t, o, g, strategy):
-        log.append((t, o.position, g.position, strategy.intent.posterior.copy()))
-        if not snap and t >= args.at and strategy.last_plan is not None:
-            snap.update(t=t, pred=strategy.last_prediction, plan=strategy.last_plan.copy(),
-                        post=strategy.intent.posterior.copy(), o=o.position, g=g.position)
-
-    GoalsBehaviour.command = command
+    strategy = trial_strategy(spec)
+    loop = IdealLoop(spec, strategy)
+    steps, outcome = loop.steps(), None
     try:
-        res = run_trial(spec, on_step=on_step)
-    finally:
-        GoalsBehaviour.command = orig
+        while True:      # the loop's decisions (run_loop), recording each stage's state
+            outcome = loop.planning.answer(steps.send(outcome))
+            t = loop.world.time_s
+            o, g = loop.world.state('observer'), loop.world.state('target')
+            log.append((t, o.position, g.position, strategy.intent.posterior.copy()))
+            truth.append(loop.behaviour.dest)
+            if not snap and t >= args.at and strategy.last_plan is not None:
+                snap.update(t=t, pred=strategy.last_prediction, plan=strategy.last_plan.copy(),
+                            post=strategy.intent.posterior.copy(), o=o.position, g=g.position)
+    except StopIteration as stop:
+        res = stop.value
     sc2 = trial_scenario(spec)
     t = np.array([r[0] for r in log])
     obs = np.array([r[1] for r in log])

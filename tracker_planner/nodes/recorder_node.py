@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import importlib
 import signal
+import sys
 import time
 from typing import Optional
 
@@ -25,10 +26,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                 QosReliability, QosTime)
+from tracker_planner.cli import command
 from tracker_planner.nodes.common import declare
 from tracker_planner.trial.bag import BagExistsError, jazzy_typestore, ros_type_name
 from tracker_planner.trial.bag import SplitBagWriter
-from tracker_planner.trial.metrics import SCENARIO_KEY, STRATEGY_KEY
+from tracker_planner.trial.metrics import DURATION_KEY, SCENARIO_KEY, STRATEGY_KEY
 
 #: Subscription depth: deep enough that a slow disk write drops nothing reliable.
 RECORD_DEPTH = 100
@@ -124,7 +126,12 @@ class RecorderNode(Node):
                                 'Scenario YAML stored in the bag metadata (custom_data) so '
                                 'trial_report can analyse the bag alone; empty = none.')
         strategy = declare(self, 'strategy', '', 'Strategy name stored in the bag metadata.')
+        duration_s = float(declare(self, 'trial_duration_s', 0.0,
+                                   'Trial duration in simulated s stored in the bag metadata, '
+                                   'so the report covers the trial and not the stop; 0 = none.'))
         custom = {STRATEGY_KEY: strategy} if strategy else {}
+        if duration_s > 0:
+            custom[DURATION_KEY] = repr(duration_s)
         if scenario_file:
             try:
                 with open(scenario_file, encoding='utf-8') as stream:
@@ -204,6 +211,7 @@ class RecorderNode(Node):
         super().destroy_node()
 
 
+@command
 def main(args=None) -> int:
     """
     Run the recorder until SIGINT/SIGTERM, drain what is queued, then close the bag.
@@ -252,4 +260,6 @@ def main(args=None) -> int:
 
 
 if __name__ == '__main__':
-    main()
+    # Through the module's own name (python -m): errors then say ``recorder_node: error``.
+    from tracker_planner.nodes.recorder_node import main as _main
+    sys.exit(_main())

@@ -282,7 +282,8 @@ def node_wiring(spec: NodeSpec, settings: dict, bag_dir: Path,
         params['strategy'] = str(settings['strategy'])
     elif spec.name == 'recorder_node':
         params.update(bag_path=str(bag_dir), scenario_file=str(settings['scenario_path']),
-                      strategy=str(settings['strategy']))
+                      strategy=str(settings['strategy']),
+                      trial_duration_s=float(settings.get('duration_s') or 0.0))
     return NodeWiring(spec, params_file, params)
 
 
@@ -454,6 +455,11 @@ def launch_entries(values: dict,
                 'seed': _launch_number(values, 'seed', int, cfg['seed']),
                 'real_time_factor': _launch_number(values, 'real_time_factor', float,
                                                    cfg['real_time_factor'])}
+    from tracker_planner.strategies import check_params
+    try:
+        check_params(settings['strategy'], {})  # a plugin (module:attr, entry point) too
+    except InputError as exc:
+        raise InputError(f'launch argument strategy: {exc}') from None
     realtime = _launch_flag(values, 'realtime', False)
     containers = _launch_flag(values, 'containers', bool(cfg.get('containers', False)))
     bag = Path(str(values.get('bag') or LAUNCH_ARGUMENTS['bag'][0])).absolute()

@@ -130,6 +130,19 @@ class Strategy:
     def reset(self) -> None:
         """Forget any state kept between decisions."""
 
+    def use_scenario(self, scenario: Scenario) -> None:
+        """
+        Plan on ``scenario`` from now on (the map-free mode's map, rebuilt as the scan grows).
+
+        The robots, sensor and schedule must be those the strategy was built with; the
+        obstacles may differ.  Helpers that keep the scenario (the lost-target
+        particle sets) follow it.
+        """
+        self.scenario = scenario
+        for helper in vars(self).values():
+            if isinstance(getattr(helper, 'scenario', None), Scenario):
+                helper.scenario = scenario
+
     def candidates(self, observer: ObserverState) -> ActionSet:
         """Return this strategy's candidate actions from ``observer``."""
         return candidate_actions(self.scenario, observer, n_headings=self.n_headings,

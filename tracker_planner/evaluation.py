@@ -43,8 +43,9 @@ from tracker_planner import mapgen
 from tracker_planner.control import ControlConfig
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
 from tracker_planner.loop.planning import PlanningConfig, PlanningStep, warm_up
+from tracker_planner.mapfree.planning import make_planner_strategy, MapFree
 from tracker_planner.scenario import (EvasiveMotion, RandomMotion, Scenario, WaypointMotion)
-from tracker_planner.strategies import make_strategy, ObserverState, TargetBelief
+from tracker_planner.strategies import ObserverState, TargetBelief
 
 BEHAVIOURS = ('random', 'evasive', 'waypoints')
 #: Perception modes of an in-process trial (see the module docstring).
@@ -81,6 +82,8 @@ class TrialSpec:
     strategy_params: tuple = ()
     scenario_label: str = ''
     perception: str = 'ideal'
+    #: Where the strategy's obstacles come from: ``known`` (the scenario) or ``scan``.
+    map_mode: str = 'known'
 
 
 @dataclass(frozen=True)
@@ -96,6 +99,7 @@ class TrialResult:
     mean_distance_m: float
     decision_times_s: tuple = field(default=(), repr=False)
     perception: str = 'ideal'
+    map_mode: str = 'known'
 
 
 def trial_scenario(spec: TrialSpec) -> Scenario:
@@ -159,7 +163,8 @@ def _result(spec: TrialSpec, sc: Scenario, t_s, visible, distance_m, times) -> T
     first_loss = float(t_s[lost[0]]) if len(lost) else float(spec.duration_s)
     return TrialResult(spec.strategy, spec.behaviour, spec.scenario_label or sc.name,
                        spec.seed, float(np.mean(visible)), first_loss,
-                       float(np.mean(distance_m)), tuple(times), spec.perception)
+                       float(np.mean(distance_m)), tuple(times), spec.perception,
+                       spec.map_mode)
 
 
 def visible_pairs(scenario: Scenario, observer_xy, target_xy) -> np.ndarray:
@@ -174,7 +179,7 @@ def _run_camera(spec: TrialSpec, clock) -> TrialResult:
     from tracker_planner.loop.system import make_system
     sc = trial_scenario(spec)
     system = make_system(sc, spec.strategy, spec.seed, dict(spec.strategy_params),
-                         clock=clock)
+                         clock=clock, map_mode=spec.map_mode)
     rec = system.run(spec.duration_s)
     visible = visible_pairs(sc, rec.observer_xy, rec.target_xy)
     return _result(spec, sc, rec.t_s, visible, rec.distance_m, rec.decision_times_s)
@@ -186,13 +191,16 @@ def _run_ideal(spec: TrialSpec, clock) -> TrialResult:
     sc = trial_scenario(spec)
     world = World(sc, WorldConfig(substep_s=spec.substep_s), seed=spec.seed)
     behaviour = make_behaviour(sc, seed=spec.seed)
-    strategy = make_strategy(spec.strategy, sc, **dict(spec.strategy_params))
+    strategy = make_planner_strategy(spec.strategy, sc, spec.map_mode,
+                                     **dict(spec.strategy_params))
     # Warm-up (JIT, caches, geodesic grids) outside the timed decisions.
-    warm_up(strategy, sc)
+    warm_up(strategy, strategy.scenario)
+    map_free = isinstance(strategy, MapFree)
     stage = float(sc.stage_period)
     planning = PlanningStep(strategy, PlanningConfig(stage, stage), spec.strategy, clock)
     dt = spec.control_period_s
-    driving = DrivingStep(DrivingConfig(ControlConfig.for_scenario(sc), dt), sc)
+    driving = DrivingStep(DrivingConfig(ControlConfig.for_scenario(sc), dt),
+                          strategy.scenario)
     rng = np.random.default_rng([spec.seed, 99])
     noise = spec.noise
     n_steps = int(round(spec.duration_s / dt))
@@ -219,10 +227,17 @@ def _run_ideal(spec: TrialSpec, clock) -> TrialResult:
             planning.on_estimate(TargetBelief(tuple(z), tuple(vel), np.eye(2) * s2,
                                               np.eye(2) * 0.01, t, True))
         pose = ObserverState(o.position, o.steer_rad, o.speed_mps, t)
+        if map_free:
+            # The simulator's scan from the true pose (ideal perception), every control step.
+            ranges = world.render_camera().scan_ranges()
+            strategy.on_scan(o.position, o.yaw_rad, ranges,
+                             planning.belief.position if detected else None)
         planning.on_pose(pose)
         outcome = planning.on_detected(detected, t)
         if outcome is not None and outcome.decision is not None:
             times.append(outcome.elapsed_s)
+            if map_free:
+                driving.scenario = strategy.scenario
             driving.on_goal(outcome.decision.goal, t)
         driving.on_pose(pose, t)
         driving.on_odometry(o.speed_mps, o.steer_rate_radps)

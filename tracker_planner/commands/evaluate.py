@@ -36,6 +36,7 @@ from typing import Any, Optional, Sequence
 from tracker_planner import mapgen
 from tracker_planner.cli import ArgumentParser, command, positive_float, positive_int
 from tracker_planner.errors import InputError
+from tracker_planner.mapfree.planning import MAP_MODES
 from tracker_planner.evaluation import (BEHAVIOURS, PERCEPTION_MODES, PerceptionNoise,
                                         run_trial, summarise, TrialResult, TrialSpec)
 from tracker_planner.resources import resolve_scenario
@@ -45,7 +46,8 @@ import yaml
 
 DEFAULT_STRATEGIES = ('chase', 'max_probability', 'max_escape_time')
 _SUITE_KEYS = {'name', 'duration_s', 'control_period_s', 'trials', 'seed', 'strategies',
-               'behaviours', 'target_speed_mps', 'perception', 'scenarios', 'strategy_params'}
+               'behaviours', 'target_speed_mps', 'perception', 'scenarios', 'strategy_params',
+               'map'}
 
 
 def _fail(path: str, fld: str, problem: str) -> None:
@@ -131,6 +133,9 @@ def load_suite(path: str) -> dict[str, Any]:
     if not isinstance(sp, dict) or not all(isinstance(v, dict) for v in sp.values()):
         _fail(path, 'strategy_params', 'must map strategy names to parameter mappings')
     out['strategy_params'] = sp
+    out['map'] = data.get('map', 'known')
+    if out['map'] not in MAP_MODES:
+        _fail(path, 'map', f'must be one of {", ".join(MAP_MODES)}, got {out["map"]!r}')
     return out
 
 
@@ -277,6 +282,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument('--perception', choices=PERCEPTION_MODES, default='camera',
                    help="camera: the nodes' perception, planning and control on their "
                         'schedule (default); ideal: the fast ground-truth model')
+    p.add_argument('--map', choices=MAP_MODES, default=None,
+                   help="known: the strategies read the scenario's obstacles (default); "
+                        'scan: they plan on what the scan has shown (map-free)')
     p.add_argument('--noise', type=float, metavar='SIGMA_M',
                    help='ideal perception noise: position std (m); misses at 10%% when > 0')
     p.add_argument('--jobs', type=positive_int, default=os.cpu_count() or 1,
@@ -295,7 +303,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         suite = {'name': 'cli', 'scenarios': [], 'duration_s': 40.0, 'control_period_s': 0.1,
                  'trials': 1, 'seed': 0, 'strategies': list(DEFAULT_STRATEGIES),
                  'behaviours': list(BEHAVIOURS), 'target_speed_mps': None,
-                 'noise': PerceptionNoise(), 'strategy_params': {}}
+                 'noise': PerceptionNoise(), 'strategy_params': {}, 'map': 'known'}
         for entry in args.scenarios:
             sc = load_scenario(_resolve(entry, Path.cwd()))
             suite['scenarios'].append((sc.name, sc))
@@ -307,6 +315,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                      ('duration_s', args.duration)):
         if val is not None:
             suite[key] = val
+    if args.map is not None:
+        suite['map'] = args.map
     if args.noise is not None:
         if not 0 <= args.noise < 10:
             raise InputError(f'--noise: must be in [0, 10) m, got {args.noise}')
@@ -327,9 +337,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         control_period_s=suite['control_period_s'],
                         target_speed_mps=suite['target_speed_mps'],
                         noise=suite['noise'], strategy_params=params,
-                        perception=args.perception,
+                        perception=args.perception, map_mode=suite['map'],
                         scenario_label=label))
-    sys.stderr.write(f'evaluate: {len(specs)} {args.perception} trials '
+    sys.stderr.write(f'evaluate: {len(specs)} {args.perception} trials, map {suite["map"]} '
                      f'({len(suite["strategies"])} strategies x '
                      f'{len(suite["behaviours"])} behaviours x {len(suite["scenarios"])} '
                      f'scenarios x {suite["trials"]} seeds), {suite["duration_s"]:g} s each, '
@@ -339,7 +349,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(table(summaries, args.markdown))
     if args.json:
         payload = {'suite': suite['name'], 'duration_s': suite['duration_s'],
-                   'perception': args.perception,
+                   'perception': args.perception, 'map': suite['map'],
                    'summary': [s.__dict__ for s in summaries],
                    'trials': [dict(r.__dict__, decision_times_s=None) for r in results]}
         text = json.dumps(payload, indent=1, default=float)

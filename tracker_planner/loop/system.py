@@ -50,10 +50,11 @@ from tracker_planner.loop.perception import (CalibrationStep, LocalizerStep, obs
                                              target_belief, TrackerStep)
 from tracker_planner.loop.planning import PlanningConfig, PlanningStep, strategy_kwargs, warm_up
 from tracker_planner.loop.settings import LoopSettings
+from tracker_planner.mapfree.planning import make_planner_strategy, MapFree
 from tracker_planner.perception.detection import detect
 from tracker_planner.perception.pipeline import PerceptionMap
 from tracker_planner.scenario import Scenario
-from tracker_planner.strategies import make_strategy, Strategy
+from tracker_planner.strategies import Strategy
 
 
 class Timer:
@@ -316,7 +317,20 @@ class LoopSystem:
         self._problem(self.localizer.on_detections(t_s, detections))
         out, problem = self.tracker.on_detections(t_s, detections)
         self._problem(problem)
+        if isinstance(self.planning.strategy, MapFree) and ranges is not None:
+            self._scan(t_s, ranges, out)
         return out
+
+    def _scan(self, t_s: float, ranges: np.ndarray, out) -> None:
+        """Hand a scan to the map-free planner: the pose at its stamp, calibrated ranges."""
+        poses = self.tracker.poses
+        if not poses:
+            return
+        pose = min(poses, key=lambda b: abs(b.t_s - t_s))
+        cfg = self.tracker.tracker.config
+        target = out.state.mean_array()[:2] if out is not None and out.detected else None
+        self.planning.strategy.on_scan(pose.mean[:2], pose.mean[2] + cfg.camera_yaw_offset_rad,
+                                       np.asarray(ranges) / cfg.range_scale, target)
 
     def _estimate(self, belief) -> None:
         self.record.estimates.append((belief.stamp_s, *belief.position))
@@ -330,6 +344,9 @@ class LoopSystem:
             self._problem(outcome.problem)
             return
         self.record.decision_times_s.append(outcome.elapsed_s)
+        if isinstance(self.planning.strategy, MapFree):
+            # The controller's keep-clear check sees only what the scan has shown.
+            self.driving.scenario = self.planning.strategy.scenario
         self.driving.on_goal(outcome.decision.goal, self.now_s)
         self._drive()
 
@@ -387,11 +404,20 @@ def _as_truth(state: RobotState) -> RobotState:
 def make_system(scenario: Scenario, strategy_name: str, seed: int,
                 strategy_params: Optional[dict] = None,
                 settings: Optional[LoopSettings] = None,
-                clock: Optional[Callable[[], float]] = None) -> LoopSystem:
-    """Build the system with planner_node's strategy parameters (n_headings, ...)."""
+                clock: Optional[Callable[[], float]] = None,
+                map_mode: str = 'known') -> LoopSystem:
+    """
+    Build the system with planner_node's strategy parameters (n_headings, ...).
+
+    ``map_mode`` ``scan``: the planner and the controller plan on the scan model
+    (``tracker_planner.mapfree``); the simulator keeps the scenario's map.
+    """
     s = settings if settings is not None else LoopSettings.from_config()
     params = dict(strategy_kwargs(s.planner))
     params.update(strategy_params or {})
-    strategy = make_strategy(strategy_name, scenario, **params)
-    warm_up(strategy, scenario)
-    return LoopSystem(scenario, strategy, seed, s, strategy_name, clock)
+    strategy = make_planner_strategy(strategy_name, scenario, map_mode, **params)
+    warm_up(strategy, strategy.scenario)
+    system = LoopSystem(scenario, strategy, seed, s, strategy_name, clock)
+    if map_mode == 'scan':
+        system.driving.scenario = strategy.scenario
+    return system

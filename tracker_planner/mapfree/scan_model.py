@@ -95,7 +95,7 @@ class ScanModelConfig:
     gap_m: float = 0.4
     near_margin_m: float = 0.1
     target_margin_m: float = 0.15
-    map_period_s: float = 0.5
+    map_period_s: float = 1.0
 
 
 @dataclass(frozen=True)

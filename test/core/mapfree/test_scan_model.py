@@ -149,7 +149,7 @@ def test_planning_map_unknown_is_not_free_and_hides_the_target():
     # Refresh waits for map_period_s and for new scans.
     model.integrate((3.0, 6.0), 0.0, _scan(sc, (3.0, 6.0)))
     assert not model.refresh(0.1)
-    assert model.refresh(0.6)
+    assert model.refresh(1.1)
     assert not model.refresh(5.0)
 
 

@@ -7,6 +7,7 @@ controller_node:
     max_turn_rate_radps: 0.0
     stale_after_s: 1.5
     clearance_m: 0.02
+    map: known                    # known: keep clear of the scenario's obstacles; scan: only of what /observer/camera/scan has shown (unknown is not free)
     heading_gain: 3.0
     goal_tolerance_m: 0.03        # a goal this close is reached
     arrive_s: 0.0                 # slow down to reach the goal in this time; 0 = scenario stage_period

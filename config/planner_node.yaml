@@ -11,6 +11,7 @@ planner_node:
     estimate_timeout_s: 1.0
     pose_timeout_s: 2.0
     frame_id: map
+    map: known                    # known: the scenario's obstacles; scan: plan map-free on /observer/camera/scan (tracker_planner.mapfree)
     preload_kernels: true         # load numba + scipy at start-up ('ready' on /diagnostics); false: after the first goal (run_trial's restarts)
     # Strategy-specific parameters, <strategy>.<key> (a nested map in this file): declared for
     # the chosen strategy only, typed by the default (write 1.0 for a double), read at start-up.

@@ -2,6 +2,7 @@
 # Command-line options of run_trial override the first block.
 scenario: default              # name under config/scenarios/ or a YAML path
 strategy: reach_guard          # tracker_planner.strategies registry name (docs/strategies.md)
+map: known                     # known: planner and controller read the scenario's obstacles; scan: only what the scan has shown (--map)
 duration_s: 50.0               # simulated seconds (make trial: <= 90 s wall in all)
 real_time_factor: 1.0          # simulated seconds per wall second
 seed: 0

@@ -54,6 +54,9 @@ def build_parser() -> ArgumentParser:
                    help='scenario name or YAML file (default from config/trial.yaml: default)')
     p.add_argument('--strategy', default=None,
                    help='planner strategy (default from config/trial.yaml)')
+    p.add_argument('--map', choices=('known', 'scan'), default=None,
+                   help="known: the planner and controller read the scenario's obstacles "
+                        '(default); scan: only what the scan has shown (map-free)')
     p.add_argument('--duration', type=positive_float, default=None, metavar='S',
                    help='simulated seconds to run (default 50)')
     p.add_argument('--real-time-factor', type=positive_float, default=None, metavar='X',
@@ -95,6 +98,7 @@ def trial_settings(args: argparse.Namespace, cfg: dict) -> tuple[dict, object]:
     """Return the trial's settings (config/trial.yaml, the options on top) and its scenario."""
     settings = {k: v for k, v in cfg.items() if k != 'nodes'}
     for key, value in (('scenario', args.scenario), ('strategy', args.strategy),
+                       ('map', args.map),
                        ('duration_s', args.duration),
                        ('real_time_factor', args.real_time_factor), ('seed', args.seed)):
         if value is not None:

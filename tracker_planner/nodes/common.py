@@ -33,7 +33,7 @@ from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy,
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image as RosImage
 from sensor_msgs.msg import LaserScan as RosLaserScan
-from tracker_planner.errors import ScenarioError
+from tracker_planner.errors import InputError, ScenarioError
 from tracker_planner.perception.pipeline import FramePairer
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario, Scenario
@@ -335,6 +335,36 @@ def subscribe_camera(node: Node, on_frame: FrameCallback) -> CameraInput:
         node.create_subscription(RosImage, IMAGE_TOPIC, on_image, SENSOR_QOS),
         node.create_subscription(RosLaserScan, SCAN_TOPIC, on_scan, SENSOR_QOS)]
     return camera
+
+
+def declare_map_mode(node: Node) -> str:
+    """Declare the ``map`` parameter (known | scan) and return it; InputError otherwise."""
+    from tracker_planner.mapfree.planning import MAP_MODES
+    mode = str(declare(node, 'map', 'known',
+                       "Where the obstacles come from: known (the scenario file's) or scan "
+                       '(only what /observer/camera/scan has shown; unknown space is not '
+                       'free).'))
+    if mode not in MAP_MODES:
+        raise InputError(f'parameter map: must be one of {", ".join(MAP_MODES)}, got {mode!r}')
+    return mode
+
+
+def subscribe_scan(node: Node, on_scan: Callable[[float, np.ndarray], None],
+                   camera_frame: str = CameraSettings().camera_frame) -> None:
+    """
+    Subscribe to the panoramic scan alone (sensor-data QoS) for a map-free node.
+
+    Calls ``on_scan(t_s, ranges)`` (LaserScan beam order, +inf: no return) for each
+    scan that has the camera frame and the panoramic beam layout; drops the others
+    with a throttled warning naming the topic.
+    """
+    def callback(msg: RosLaserScan) -> None:
+        ranges = decode(node, SCAN_TOPIC, msg, scan_from_ros, camera_frame,
+                        max(len(msg.ranges), 1))
+        if ranges is not None:
+            on_scan(time_from_ros(msg.header.stamp), ranges)
+
+    node.create_subscription(RosLaserScan, SCAN_TOPIC, callback, SENSOR_QOS)
 
 
 #: The parameters calibration_node sets on the perception nodes at run time.

@@ -8,7 +8,8 @@ image's decision reaches the drive without waiting for the timer), it runs
 /observer/cmd_vel (linear.x = speed along the steering direction,
 angular.z = steering rate).  Speed, acceleration and turn-rate limits default to
 the scenario's observer; moves are checked against the scenario's obstacles
-(keep-clear); a goal older than ``stale_after_s`` or a pose older than
+(keep-clear; with ``map: scan`` against what /observer/camera/scan has shown, from
+the latest pose: unknown space is not free); a goal older than ``stale_after_s`` or a pose older than
 ``pose_timeout_s`` brings the robot to rest and holds it still.
 
 When the scenario's sensor is a cone (``sensor.fov`` < 2*pi) it also points the
@@ -50,10 +51,12 @@ from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner.control import ControlConfig, DriveState, follow_goal
 from tracker_planner.geometry import kernels
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
+from tracker_planner.mapfree.scan_model import ScanModel
 from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, declare_config,
-                                          declare_scenario, decode, LATCHED_QOS,
-                                          liveliness_callbacks, LIVELY_COMMAND_QOS, now_s,
-                                          SENSOR_QOS, spin_node, warn_throttled)
+                                          declare_map_mode, declare_scenario, decode,
+                                          LATCHED_QOS, liveliness_callbacks,
+                                          LIVELY_COMMAND_QOS, now_s, SENSOR_QOS, spin_node,
+                                          subscribe_scan, warn_throttled)
 
 #: Turret command topic (cone sensors only).
 TURRET_TOPIC = '/observer/turret/cmd_vel'
@@ -90,7 +93,10 @@ class ControllerNode(Node):
             self, 'stop_lock_period_s', 1.0,
             'Period (s, node clock) of the stop lock state between its changes.'))
         self.scenario = declare_scenario(self, 'observer limits, obstacles, sensor')
-        self.step = DrivingStep(DrivingConfig.from_params(self.scenario, params), self.scenario)
+        # map: scan: the keep-clear check sees only what the scan has shown.
+        self.model = ScanModel(self.scenario) if declare_map_mode(self) == 'scan' else None
+        self.step = DrivingStep(DrivingConfig.from_params(self.scenario, params),
+                                self.scenario if self.model is None else self.model.scenario)
         self.period_s = self.step.config.control_period_s
         self._warm_up()
         self.pub = self.create_publisher(RosTwist, '/observer/cmd_vel', COMMAND_QOS)
@@ -112,7 +118,18 @@ class ControllerNode(Node):
             self.create_subscription(
                 RosOdometry, '/target/estimate', self.on_estimate, LIVELY_COMMAND_QOS,
                 event_callbacks=liveliness_callbacks(lambda a: self.on_alive('tracker', a)))
+        if self.model is not None:
+            subscribe_scan(self, self.on_scan)
         self.timer = self.create_timer(self.period_s, self.on_timer)
+
+    def on_scan(self, t_s: float, ranges) -> None:
+        """Add a scan, taken at the latest pose, to the keep-clear map (map: scan)."""
+        pose = self.step.pose
+        if pose is None:
+            return
+        self.model.integrate(pose.xy, pose.yaw_rad, ranges)
+        if self.model.refresh(t_s):
+            self.step.scenario = self.model.scenario
 
     def _warm_up(self) -> None:
         # The keep-clear check decides with numpy (~1 ms) until numba's kernels (~1.4 s
@@ -121,7 +138,7 @@ class ControllerNode(Node):
         # first goal.
         kernels.defer()
         kernels.load_in_background(('geometry',))
-        sc = self.scenario
+        sc = self.step.scenario
         x, y = sc.observer.start or (sc.workspace.width / 2, sc.workspace.height / 2)
         cfg = self.step.config.control
         follow_goal(cfg, DriveState(x, y, 0.0, cfg.max_speed_mps), (x + 1.0, y), 0.0,

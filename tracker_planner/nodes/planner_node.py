@@ -30,6 +30,10 @@ output), ``chase.distance_m``.  Only the keys that are set are passed to the
 strategy (the others keep the strategy's defaults).  A set key the strategy does
 not have, or a value of the wrong type, stops the node with an error naming the
 parameter; keys under other strategies' names are ignored.
+
+With ``map: scan`` the strategy gets no obstacles from the scenario: it plans on
+the scan model (``tracker_planner.mapfree``) built from /observer/camera/scan and
+the latest /observer/pose (unknown space is neither free for motion nor visible).
 """
 
 from __future__ import annotations
@@ -55,10 +59,11 @@ from tracker_planner.errors import InputError
 from tracker_planner.geometry import kernels
 from tracker_planner.loop.planning import (PlanningConfig, PlanningStep, strategy_kwargs,
                                            warm_up)
-from tracker_planner.nodes.common import (COMMAND_QOS, declare, declare_scenario, decode,
-                                          liveliness_callbacks, LIVELY_COMMAND_QOS, now_s,
-                                          spin_node, warn_throttled)
-from tracker_planner.strategies import make_strategy
+from tracker_planner.mapfree.planning import make_planner_strategy, MapFree
+from tracker_planner.nodes.common import (COMMAND_QOS, declare, declare_map_mode,
+                                          declare_scenario, decode, liveliness_callbacks,
+                                          LIVELY_COMMAND_QOS, now_s, spin_node,
+                                          subscribe_scan, warn_throttled)
 from tracker_planner.strategies.base import strategy_defaults
 
 #: Descriptions of common strategy-specific keys (others get a generic one).
@@ -168,6 +173,7 @@ class PlannerNode(Node):
                                  COMMAND_QOS)
         self.create_subscription(RosBool, '/target/detected', self.on_detected, COMMAND_QOS)
         self.scenario = declare_scenario(self, 'the map and robots planned for')
+        self.map_mode = declare_map_mode(self)
         kwargs = strategy_kwargs(params)
         # Decide with the numpy geometry and the pure-Python Dijkstra until numba's kernels
         # and scipy are loaded in the background (~1.6 s CPU a restarted planner must not
@@ -179,17 +185,20 @@ class PlannerNode(Node):
             if extra:
                 self.get_logger().info(f'planner_node: {self.strategy_name} parameters {extra}')
             kwargs.update(extra)
-            self.strategy = make_strategy(self.strategy_name, self.scenario, **kwargs)
+            self.strategy = make_planner_strategy(self.strategy_name, self.scenario,
+                                                  self.map_mode, **kwargs)
         except InputError as exc:
             self.get_logger().error(str(exc))
             raise
         # Compile kernels and build grids now, not in the first decision.
-        warm_up(self.strategy, self.scenario)
+        warm_up(self.strategy, self.strategy.scenario)
+        if isinstance(self.strategy, MapFree):
+            subscribe_scan(self, self.on_scan)
         self.step = PlanningStep(self.strategy, PlanningConfig.from_params(self.scenario, params),
                                  self.strategy_name, time.perf_counter)
         self.timer = self.create_timer(self.step.config.fallback_period_s, self.on_timer)
         self.get_logger().info(f'planner_node: strategy {self.strategy_name} on '
-                               f'{self.scenario.name}')
+                               f'{self.scenario.name}, map {self.map_mode}')
         # Until its first decision the planner says on /diagnostics (wall-clock timer: the
         # sim clock may be paused) whether it is still loading: run_trial starts the clock
         # only once it is ready, so no decision of a fresh trial waits for the loading.
@@ -237,6 +246,14 @@ class PlannerNode(Node):
         observer = decode(self, '/observer/pose', msg, observer_from_ros, self.frame_id)
         if observer is not None:
             self.step.on_pose(observer)
+
+    def on_scan(self, t_s: float, ranges) -> None:
+        """Queue a scan for the map-free strategy, taken at the latest pose."""
+        obs, belief = self.step.observer, self.step.belief
+        if obs is None:
+            return
+        target = belief.position if belief is not None and self.step.detected else None
+        self.strategy.on_scan(obs.xy, obs.yaw_rad, ranges, target)
 
     def on_detected(self, msg: RosBool) -> None:
         """Note a processed image (its estimate came first) and decide if a decision is due."""

@@ -279,7 +279,9 @@ def node_wiring(spec: NodeSpec, settings: dict, bag_dir: Path,
     elif spec.name == 'calibration_node':
         params['output_path'] = str(calibration_path)
     elif spec.name == 'planner_node':
-        params['strategy'] = str(settings['strategy'])
+        params.update(strategy=str(settings['strategy']), map=str(settings.get('map', 'known')))
+    elif spec.name == 'controller_node':
+        params['map'] = str(settings.get('map', 'known'))
     elif spec.name == 'recorder_node':
         params.update(bag_path=str(bag_dir), scenario_file=str(settings['scenario_path']),
                       strategy=str(settings['strategy']))

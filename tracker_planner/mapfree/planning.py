@@ -38,6 +38,11 @@ class MapFree(Strategy):
         self.name = strategy.name
         self.score_name = strategy.score_name
         self._pending: list[tuple[Any, float, np.ndarray, Optional[tuple]]] = []
+        # A strategy that reads the local visibility region itself (escape_tree) gets
+        # the model's latest scan.
+        attach = getattr(strategy, 'attach_model', None)
+        if callable(attach):
+            attach(model)
 
     @property
     def scenario(self) -> Scenario:

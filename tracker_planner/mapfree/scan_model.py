@@ -105,29 +105,57 @@ class LocalView:
 
     ``points`` (N, 2) are the beam endpoints in beam order (counter-clockwise
     around ``origin``), ``ranges_m`` their distances, ``hit`` (N,) True where the
-    beam ended on a surface (a wall, an obstacle, a post).
+    beam ended on a surface (a wall, an obstacle, a post), ``on_target`` (N,) True
+    where it ended on the target.
     """
 
     origin: np.ndarray
     points: np.ndarray
     ranges_m: np.ndarray
     hit: np.ndarray
+    on_target: Optional[np.ndarray] = None
+
+    def surface(self, gap_m: float, collinear_m: float = 0.05) -> np.ndarray:
+        """
+        Return (N,) bool: boundary piece i (endpoints i and i+1, cyclic) is a surface.
+
+        Both beams ended on a surface, and either their ranges differ by at most
+        ``gap_m`` or the piece continues the straight surface on both sides (a wall
+        seen at a grazing angle: each endpoint within ``collinear_m`` of the line
+        through the other and its outer neighbour).
+        """
+        p, r = self.points, self.ranges_m
+        n = len(p)
+        i = np.arange(n)
+        j, before, after = (i + 1) % n, (i - 1) % n, (i + 2) % n
+        both = self.hit & self.hit[j]
+        near = np.abs(r - r[j]) <= gap_m
+        straight = (_line_distance(p[j], p[before], p[i]) <= collinear_m) & \
+            (_line_distance(p[i], p[after], p[j]) <= collinear_m) & \
+            self.hit[before] & self.hit[after]
+        return both & (near | straight)
 
     def occlusion_edges(self, gap_m: float) -> np.ndarray:
         """
         Return (K, 2, 2) segments of the region's boundary that face unknown space.
 
-        Boundary piece i joins endpoints i and i+1 (cyclic).  It is a surface when
-        both beams ended on a surface less than ``gap_m`` apart in range; every other
-        piece (a range discontinuity, the range limit, the target's shadow) borders
-        space the scan did not see: the target can leave the view through it.
-        Consecutive such pieces are returned as they are (no merging).
+        Boundary piece i joins endpoints i and i+1 (cyclic); every piece that is not
+        a surface (:meth:`surface`: a range discontinuity, the range limit, the
+        target's shadow) borders space the scan did not see: the target can leave the
+        view through it.  Consecutive such pieces are returned as they are.
         """
         nxt = np.roll(np.arange(len(self.points)), -1)
-        surface = self.hit & self.hit[nxt] & \
-            (np.abs(self.ranges_m - self.ranges_m[nxt]) <= gap_m)
-        k = np.flatnonzero(~surface)
+        k = np.flatnonzero(~self.surface(gap_m))
         return np.stack([self.points[k], self.points[nxt[k]]], axis=1)
+
+
+def _line_distance(q: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Return the distance of points q from the lines through a and b (a == b: from a)."""
+    d = b - a
+    length = np.hypot(d[:, 0], d[:, 1])
+    cross = np.abs(d[:, 0] * (q[:, 1] - a[:, 1]) - d[:, 1] * (q[:, 0] - a[:, 0]))
+    return np.where(length > 1e-12, cross / np.maximum(length, 1e-12),
+                    np.hypot(*(q - a).T))
 
 
 def local_view(origin, yaw_rad: float, ranges_m, geometry: ScanGeometry,
@@ -165,11 +193,12 @@ def local_view(origin, yaw_rad: float, ranges_m, geometry: ScanGeometry,
     ang = yaw_rad + geometry.angles()
     o = np.asarray(origin, dtype=float)
     pts = o + r[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    on_target = np.zeros(len(r), dtype=bool)
     if target_xy is not None:
-        on_target = np.hypot(*(pts - np.asarray(target_xy, dtype=float)).T) <= \
-            target_radius_m + config.target_margin_m
+        on_target = hit & (np.hypot(*(pts - np.asarray(target_xy, dtype=float)).T)
+                           <= target_radius_m + config.target_margin_m)
         hit = hit & ~on_target
-    return LocalView(o, pts, r, hit)
+    return LocalView(o, pts, r, hit, on_target)
 
 
 class OccupancyGrid:

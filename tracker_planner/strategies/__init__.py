@@ -13,6 +13,7 @@ STRATEGY_MODULES = [
     'tracker_planner.strategies.max_probability',
     'tracker_planner.strategies.visibility_chase',
     'tracker_planner.strategies.reach_guard',
+    'tracker_planner.strategies.escape_tree',
     'tracker_planner.strategies.offline',
     'tracker_planner.optimal.strategies',  # optimal_worst_case, optimal_expected
 ]

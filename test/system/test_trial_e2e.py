@@ -206,3 +206,33 @@ def test_set_realtime_covers_every_thread_or_says_why():
     finally:
         child.kill()
         child.wait()
+
+
+MAP_FREE_DURATION_S = 8.0
+
+
+@pytest.mark.timeout(200)
+def test_map_free_trial_plans_and_keeps_clear_on_the_scan(tmp_path):
+    """run_trial --map scan: planner and controller plan on the scan; the world is unchanged."""
+    assert not _missing(), f'node executables missing: {_missing()}'
+    scenario = tmp_path / 'easy.yaml'
+    scenario.write_text(EASY)
+    out = tmp_path / 'trial'
+    res = _run_trial('--scenario', str(scenario), '--strategy', 'reach_guard', '--map', 'scan',
+                     '--duration', str(MAP_FREE_DURATION_S), '--seed', '4', '--out', str(out))
+    assert res.returncode == 0, res.stderr[-3000:]
+    logs = out / 'logs'
+    assert 'map scan' in (logs / 'planner_node.log').read_text()
+    assert 'keep-clear on the scan' in (logs / 'controller_node.log').read_text()
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['map'] == 'scan'
+    # The map the observer built, rebuilt from the bag's scans and poses for trial.png:
+    # it has seen free space, and some of the room is still unknown after 8 s.
+    built = summary['observer_map']
+    assert built['scans'] > 0.5 * 10.0 * MAP_FREE_DURATION_S
+    assert 0.05 < built['known_free_fraction'] < 0.95
+    assert (out / 'trial.png').read_bytes()[:4] == b'\x89PNG'
+    # The observer moved on what it had seen and kept the slow target in sight.
+    assert summary['observer_distance_m'] > 0.5
+    assert summary['visible_fraction'] >= VISIBLE_AT_LEAST
+    assert not [p for p in summary['trial']['pids'] if _alive(p)]

@@ -190,7 +190,7 @@ def main(argv=None) -> int:
     from tracker_planner.trial.report import format_summary, write_report
     summary = write_report(trial.bag_dir, out, scenario=scenario,
                            strategy=settings['strategy'], plot=not args.no_plot,
-                           gif=args.gif)
+                           gif=args.gif, map_mode=str(settings.get('map', 'known')))
     summary['trial'] = record
     output.write_summary(out, summary)
     print(format_summary(summary))

@@ -120,6 +120,7 @@ class ControllerNode(Node):
                 event_callbacks=liveliness_callbacks(lambda a: self.on_alive('tracker', a)))
         if self.model is not None:
             subscribe_scan(self, self.on_scan)
+            self.get_logger().info('controller_node: keep-clear on the scan (map scan)')
         self.timer = self.create_timer(self.period_s, self.on_timer)
 
     def on_scan(self, t_s: float, ranges) -> None:

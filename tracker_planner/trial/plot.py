@@ -26,8 +26,14 @@ LOST = '#d62828'
 
 
 def plot_trial(data: TrialData, path: str | os.PathLike, n_frames: int = 6,
-               title: Optional[str] = None) -> str:
-    """Write the trial picture to ``path`` (PNG) and return the path."""
+               title: Optional[str] = None, observer_map=None) -> str:
+    """
+    Write the trial picture to ``path`` (PNG) and return the path.
+
+    ``observer_map`` (an OccupancyGrid, map-free trials) is drawn under the overview:
+    the space the observer saw free in white, surfaces it saw in dark grey, the
+    space it never saw in light grey; the true obstacles are drawn on top.
+    """
     sc = data.scenario
     obs, tgt = data.observer_truth, data.target_truth
     fig = Figure(figsize=(15.0, 7.5), dpi=100)
@@ -41,6 +47,8 @@ def plot_trial(data: TrialData, path: str | os.PathLike, n_frames: int = 6,
     t, vis = visibility_samples(sc, obs, tgt)
     t0 = t[0]
     draw_scenario(ax, sc, starts=False)
+    if observer_map is not None:
+        _draw_observer_map(ax, observer_map)
     obs_at = obs.at(t)
     step = max(1, len(t) // 80)
     idx = np.arange(0, len(t), step)
@@ -88,6 +96,18 @@ def plot_trial(data: TrialData, path: str | os.PathLike, n_frames: int = 6,
     tl.set_xlim(0, max(t[-1] - t0, 1e-3))
     tl.set_xlabel('simulated time (s)')
     return _save(fig, path)
+
+
+def _draw_observer_map(ax, grid) -> None:
+    """Draw an OccupancyGrid: free white, occupied dark, unknown light grey."""
+    kind = np.where(grid.known_free(), 0, np.where(grid.occupied(), 2, 1))
+    colours = np.array([[1.0, 1.0, 1.0, 0.9], [0.72, 0.72, 0.72, 0.9], [0.2, 0.2, 0.2, 0.9]])
+    g = grid.grid
+    ax.imshow(colours[kind], origin='lower', extent=(0, g.nx * g.resolution, 0,
+                                                      g.ny * g.resolution),
+              interpolation='nearest', zorder=0.5)
+    ax.plot([], [], 's', color=colours[1], label='never seen (observer map)')
+    ax.plot([], [], 's', color=colours[2], label='seen surface')
 
 
 def _save(fig: Figure, path: str | os.PathLike) -> str:

@@ -12,17 +12,26 @@ from tracker_planner.trial.metrics import compute_summary, load_trial
 
 def write_report(bag_dir: str | os.PathLike, out_dir: str | os.PathLike,
                  scenario: Optional[Scenario] = None, strategy: Optional[str] = None,
-                 plot: bool = True, gif: bool = False) -> dict:
+                 plot: bool = True, gif: bool = False, map_mode: str = 'known') -> dict:
     """
     Recompute the summary from the bag alone and write summary.json (and trial.png).
 
     Returns the summary dict. ``scenario``/``strategy`` fill in what the bag
-    does not carry (bags recorded with ``ros2 bag record``).
+    does not carry (bags recorded with ``ros2 bag record``). With ``map_mode``
+    ``scan`` the map the observer built is rebuilt from the bag's scans
+    (``observer_map`` in the summary, and under the trajectories in trial.png).
     """
     data = load_trial(bag_dir, scenario)
     if strategy:
         data.strategy = strategy
     summary = compute_summary(data)
+    summary['map'] = map_mode
+    built = None
+    if map_mode == 'scan' and data.scenario is not None:
+        from tracker_planner.trial.observer_map import map_summary, rebuild_observer_map
+        model, scans = rebuild_observer_map(bag_dir, data, data.scenario)
+        summary['observer_map'] = map_summary(model, scans)
+        built = model.grid
     os.makedirs(out_dir, exist_ok=True)
     summary['bag'] = os.path.abspath(bag_dir)
     with open(os.path.join(out_dir, 'summary.json'), 'w', encoding='utf-8') as stream:
@@ -30,7 +39,7 @@ def write_report(bag_dir: str | os.PathLike, out_dir: str | os.PathLike,
         stream.write('\n')
     if plot:
         from tracker_planner.trial.plot import plot_trial
-        plot_trial(data, os.path.join(out_dir, 'trial.png'))
+        plot_trial(data, os.path.join(out_dir, 'trial.png'), observer_map=built)
     if gif:
         from tracker_planner.trial.plot import animate_trial
         animate_trial(data, os.path.join(out_dir, 'trial.gif'))

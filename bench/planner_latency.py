@@ -18,6 +18,15 @@ columns take, per pair, the least time over the passes: on a shared VM a single
 decision's CPU time also carries other jobs' interference (cache refills, steal
 time), which made the single-pass p99 swing 3-19 ms between identical runs.  The
 last column is the p99 of the first pass alone, for comparison.
+
+``--map scan`` measures map-free decisions instead (``tracker_planner.mapfree``),
+whose cost depends on the map the scans have built so far, so the decisions are
+those of closed-loop trials (camera mode, as the nodes run them) on freshly
+generated maps: every decision is timed with the scan model's update it
+includes (the scans since the last decision integrated into the grid, and, at
+most every ``map_period_s``, the planning map rebuilt), in thread CPU time.
+Reported: p50/p99/max over all decisions, the share of decisions that rebuilt
+the map, and the p99 of the others.
 """
 
 from __future__ import annotations
@@ -71,6 +80,44 @@ def _measure(fn, pairs, repeat):
         np.percentile(c, 99), np.percentile(cpu[0] * 1e3, 99)
 
 
+def map_free(strategies, n_maps: int, duration_s: float, seed: int) -> None:
+    """Print the map-free decision latencies of closed-loop trials (module docstring)."""
+    from tracker_planner import mapgen
+    from tracker_planner.evaluation import trial_scenario, TrialSpec
+    from tracker_planner.loop.system import make_system
+    styles = ('corridors', 'clutter', 'rooms')
+    print(f'map-free: {n_maps} fresh maps ({", ".join(styles)}, seeds {seed}..), random '
+          f'target, {duration_s:g} s camera-mode trials; load average '
+          f'{os.getloadavg()[0]:.1f}')
+    print('| strategy | decisions | CPU p50 ms | CPU p99 ms | CPU max ms | map rebuilt in | '
+          'CPU p99 ms, no rebuild | rebuild p50 ms |')
+    print('|---|---|---|---|---|---|---|---|')
+    for name in strategies:
+        times, rebuilt = [], []
+        for k in range(n_maps):
+            sc = mapgen.generate(styles[k % len(styles)], seed + k)
+            sc = trial_scenario(TrialSpec(name, 'random', sc, seed + k))
+            system = make_system(sc, name, seed + k, map_mode='scan')
+            strategy = system.planning.strategy
+            decide = strategy.decide
+
+            def timed(observer, belief, time_s, decide=decide, strategy=strategy):
+                before = strategy.model.refreshed_s
+                c0 = time.thread_time()
+                out = decide(observer, belief, time_s)
+                times.append(time.thread_time() - c0)
+                rebuilt.append(strategy.model.refreshed_s != before)
+                return out
+
+            strategy.decide = timed
+            system.run(duration_s)
+        t, r = np.array(times) * 1e3, np.array(rebuilt)
+        rest = t[~r] if (~r).any() else np.array([np.nan])
+        print(f'| {name} | {len(t)} | {np.percentile(t, 50):.2f} | {np.percentile(t, 99):.2f} '
+              f'| {t.max():.2f} | {100 * r.mean():.0f} % | {np.percentile(rest, 99):.2f} | '
+              f'{np.percentile(t[r], 50) if r.any() else math.nan:.2f} |', flush=True)
+
+
 def main() -> None:
     """Print a markdown table of decision latencies."""
     p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
@@ -80,7 +127,20 @@ def main() -> None:
     p.add_argument('--repeat', type=int, default=3,
                    help='passes per pair; the least time per pair is reported (default 3)')
     p.add_argument('--quick', action='store_true', help='30 decisions, 1 pass')
+    p.add_argument('--map', choices=('known', 'scan'), default='known',
+                   help='scan: map-free decisions in closed-loop trials (module docstring)')
+    p.add_argument('--maps', type=int, default=6, help='--map scan: fresh maps (default 6)')
+    p.add_argument('--duration', type=float, default=20.0,
+                   help='--map scan: trial duration in s (default 20)')
+    p.add_argument('--seed', type=int, default=7300,
+                   help='--map scan: first map seed (default 7300)')
     args = p.parse_args()
+    if args.map == 'scan':
+        kernels.load(('geometry', 'csgraph'))
+        names = args.strategies.split(',') if args.strategies != ','.join(DEFAULT) else \
+            ['reach_guard', 'escape_tree', 'chase']
+        map_free(names, args.maps, args.duration, args.seed)
+        return
     if args.quick:
         args.decisions, args.repeat = 30, 1
     # the kernels the planner node preloads (preload_kernels), so small questions too

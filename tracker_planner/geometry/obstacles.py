@@ -80,13 +80,14 @@ class Edges:
 
         ix0, ix1 = cell(lo[:, 0], x0, cw), cell(hi[:, 0], x0, cw)
         iy0, iy1 = cell(lo[:, 1], y0, ch), cell(hi[:, 1], y0, ch)
-        cells, edges = [], []
-        for j in range(self.count):
-            xs = np.arange(ix0[j], ix1[j] + 1)
-            ys = np.arange(iy0[j], iy1[j] + 1)
-            cells.append((ys[:, None] * g + xs[None, :]).ravel())
-            edges.append(np.full(len(xs) * len(ys), j, dtype=np.int64))
-        cells_a, edges_a = np.concatenate(cells), np.concatenate(edges)
+        # Every edge's block of cells, row by row (all edges at once).
+        w = ix1 - ix0 + 1
+        counts = w * (iy1 - iy0 + 1)
+        edges_a = np.repeat(np.arange(self.count, dtype=np.int64), counts)
+        k = np.arange(int(counts.sum()), dtype=np.int64) - np.repeat(np.cumsum(counts) - counts,
+                                                                     counts)
+        wk = w[edges_a]
+        cells_a = (iy0[edges_a] + k // wk) * g + ix0[edges_a] + k % wk
         order = np.argsort(cells_a, kind='stable')
         start = np.searchsorted(cells_a[order], np.arange(g * g + 1)).astype(np.int64)
         return (float(x0), float(y0), float(cw), float(ch), g, g, start,
@@ -107,16 +108,20 @@ class Edges:
         status = np.zeros((ny, nx), dtype=np.int8)
         if self.count == 0:
             return status
-        # even-odd parity of every cell centre, row by row (one scan line per row)
+        # even-odd parity of every cell centre: per row (scan line), the number of
+        # boundary crossings right of the centre; all rows in one sorted search.
         xc = x0 + (np.arange(nx) + 0.5) * sw
         ux, uy, vx, vy = self.u[:, 0], self.u[:, 1], self.v[:, 0], self.v[:, 1]
+        y = y0 + (np.arange(ny) + 0.5) * sh
+        straddle = (uy[None, :] > y[:, None]) != (vy[None, :] > y[:, None])
+        dy = np.where(vy != uy, vy - uy, 1.0)
+        xs = ux + (y[:, None] - uy) * (vx - ux) / dy
+        beyond = max(float(xc[-1]), float(np.max(np.maximum(ux, vx)))) + 1.0
+        xs = np.sort(np.where(straddle, xs, beyond), axis=1)
+        left = np.empty((ny, nx), dtype=np.int64)
         for iy in range(ny):
-            y = y0 + (iy + 0.5) * sh
-            straddle = (uy > y) != (vy > y)
-            xs = np.sort(ux[straddle] + (y - uy[straddle]) * (vx[straddle] - ux[straddle])
-                         / (vy[straddle] - uy[straddle]))
-            right = len(xs) - np.searchsorted(xs, xc, side='right')
-            status[iy] = right % 2
+            left[iy] = np.searchsorted(xs[iy], xc, side='right')
+        status[:] = (straddle.sum(axis=1)[:, None] - left) % 2
         # cells an edge passes near: samples every half cell, each marking its 3 x 3 block
         step = 0.5 * min(sw, sh)
         length = np.hypot(vx - ux, vy - uy)
@@ -234,25 +239,38 @@ def obstacles(scene: SceneLike) -> Obstacles:
     return _obstacles(workspace_of(scene))
 
 
+def _ccw_vertices(polygons) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """
+    Return (vertices (V, 2), next (V,), previous (V,)) of polygons made counter-clockwise.
+
+    Polygon by polygon in order (a repeated closing vertex dropped, a clockwise one
+    reversed); ``next`` / ``previous`` index each vertex's neighbours in its polygon.
+    """
+    pts = [np.asarray(p, dtype=float).reshape(-1, 2) for p in polygons]
+    pts = [p[:-1] if len(p) > 1 and (p[0] == p[-1]).all() else p for p in pts]
+    if not pts:
+        empty = np.zeros(0, dtype=np.intp)
+        return np.zeros((0, 2)), empty, empty
+    lens = np.array([len(p) for p in pts], dtype=np.intp)
+    v = np.concatenate(pts)
+    start = np.repeat(np.cumsum(lens) - lens, lens)
+    size = np.repeat(lens, lens)
+    local = np.arange(len(v)) - start
+    nxt = start + (local + 1) % size
+    x, y = v[:, 0], v[:, 1]
+    owner = np.repeat(np.arange(len(pts)), lens)
+    area2 = np.bincount(owner, x * y[nxt] - x[nxt] * y, minlength=len(pts))
+    flip = (area2 < 0)[owner]
+    v = np.ascontiguousarray(np.where(flip[:, None], v[start + size - 1 - local], v))
+    return v, nxt, start + (local - 1) % size
+
+
 @functools.lru_cache(maxsize=64)
 def _obstacles(ws: Workspace) -> Obstacles:
     tol = EPS_REL * max(ws.width, ws.height)
-    ccw = []
-    for poly in ws.obstacles:
-        p = np.asarray(poly, dtype=float)
-        if len(p) > 1 and np.array_equal(p[0], p[-1]):
-            p = p[:-1]
-        x, y = p[:, 0], p[:, 1]
-        if 0.5 * np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) < 0:
-            p = p[::-1]
-        ccw.append(np.ascontiguousarray(p))
+    vert, nxt, prv = _ccw_vertices(ws.obstacles)
     union = _union(ws)
-    a, b = polygon_edges(ccw)
-    if ccw:
-        vert = np.concatenate(ccw)
-        prev = np.concatenate([np.roll(p, 1, axis=0) for p in ccw])
-    else:
-        vert = prev = np.zeros((0, 2))
+    a, b, prev = vert, vert[nxt], vert[prv]
     wa, wb = rect_edges(ws.width, ws.height)
     c = np.ascontiguousarray
     return Obstacles(workspace=ws, tol=tol, union=union, edges=edges_of(union, tol),

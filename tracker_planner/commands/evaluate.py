@@ -36,9 +36,9 @@ from typing import Any, Optional, Sequence
 from tracker_planner import mapgen
 from tracker_planner.cli import ArgumentParser, command, positive_float, positive_int
 from tracker_planner.errors import InputError
-from tracker_planner.mapfree.planning import MAP_MODES
 from tracker_planner.evaluation import (BEHAVIOURS, PERCEPTION_MODES, PerceptionNoise,
                                         run_trial, summarise, TrialResult, TrialSpec)
+from tracker_planner.mapfree.planning import MAP_MODES
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario, Scenario
 from tracker_planner.strategies import strategy_names

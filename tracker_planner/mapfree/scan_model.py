@@ -69,7 +69,7 @@ class ScanGeometry:
                    float(range_max_m))
 
     def angles(self) -> np.ndarray:
-        """Return the beam angles (rad, camera frame)."""
+        """Return the beam angles in the camera frame (rad)."""
         return self.angle_min_rad + self.angle_increment_rad * np.arange(self.n_beams)
 
 

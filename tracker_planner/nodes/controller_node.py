@@ -9,8 +9,8 @@ image's decision reaches the drive without waiting for the timer), it runs
 angular.z = steering rate).  Speed, acceleration and turn-rate limits default to
 the scenario's observer; moves are checked against the scenario's obstacles
 (keep-clear; with ``map: scan`` against what /observer/camera/scan has shown, from
-the latest pose: unknown space is not free); a goal older than ``stale_after_s`` or a pose older than
-``pose_timeout_s`` brings the robot to rest and holds it still.
+the latest pose: unknown space is not free); a goal older than ``stale_after_s`` or a
+pose older than ``pose_timeout_s`` brings the robot to rest and holds it still.
 
 When the scenario's sensor is a cone (``sensor.fov`` < 2*pi) it also points the
 camera turret at the target: each command tick it publishes

@@ -32,11 +32,12 @@ from __future__ import annotations
 
 from dataclasses import replace
 import math
+
 import numpy as np
 from tracker_planner import geometry as geo
 from tracker_planner.actions import ActionSet
-from tracker_planner.mapfree.scan_model import local_view, LocalView, ScanGeometry, \
-    ScanModelConfig
+from tracker_planner.mapfree.scan_model import (local_view, LocalView, ScanGeometry,
+                                                ScanModelConfig)
 from tracker_planner.state import ObserverState, TargetBelief
 from tracker_planner.strategies.base import Decision, register, Strategy
 

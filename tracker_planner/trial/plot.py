@@ -103,9 +103,9 @@ def _draw_observer_map(ax, grid) -> None:
     kind = np.where(grid.known_free(), 0, np.where(grid.occupied(), 2, 1))
     colours = np.array([[1.0, 1.0, 1.0, 0.9], [0.72, 0.72, 0.72, 0.9], [0.2, 0.2, 0.2, 0.9]])
     g = grid.grid
-    ax.imshow(colours[kind], origin='lower', extent=(0, g.nx * g.resolution, 0,
-                                                      g.ny * g.resolution),
-              interpolation='nearest', zorder=0.5)
+    extent = (0, g.nx * g.resolution, 0, g.ny * g.resolution)
+    ax.imshow(colours[kind], origin='lower', extent=extent, interpolation='nearest',
+              zorder=0.5)
     ax.plot([], [], 's', color=colours[1], label='never seen (observer map)')
     ax.plot([], [], 's', color=colours[2], label='seen surface')
 

@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+import shapely
+from shapely.geometry import box
 from sim_world.camera import Camera
 from tracker_planner import geometry as geo
 from tracker_planner import mapgen
@@ -12,15 +14,14 @@ from tracker_planner.geometry.grid import rasterize
 from tracker_planner.mapfree.scan_model import (local_view, OccupancyGrid, ScanGeometry,
                                                 ScanModel, ScanModelConfig)
 from tracker_planner.scenario import scenario_from_dict
-import shapely
-from shapely.geometry import box
 
 
 def _scenario(obstacles=(), width=10.0, height=10.0, max_range=6.0, min_range=0.0):
     data = {'name': 't', 'workspace': [width, height],
             'obstacles': [list(map(list, o)) for o in obstacles],
             'observer': {'start': [2.0, 5.0], 'radius': 0.2, 'max_speed': 1.0},
-            'target': {'start': [8.0, 5.0], 'radius': 0.25, 'max_speed': 1.0, 'motion': {'type': 'random'}},
+            'target': {'start': [8.0, 5.0], 'radius': 0.25, 'max_speed': 1.0,
+                       'motion': {'type': 'random'}},
             'sensor': {'min_range': min_range, 'max_range': max_range},
             'stage_period': 1.0}
     return scenario_from_dict(data)

@@ -66,7 +66,8 @@ def plot_trial(data: TrialData, path: str | os.PathLike, n_frames: int = 6,
     ax.plot(*obs.xy[0], 'ko', markersize=5)
     ax.plot(*tgt.xy[0], 'o', color='#1f5fbf', markersize=5)
     ax.legend(loc='upper right', fontsize=7, framealpha=0.8)
-    ax.set_title(title or f'{sc.name} / {data.strategy or "?"}: visible '
+    mode = ', map-free (the map it built)' if observer_map is not None else ''
+    ax.set_title(title or f'{sc.name} / {data.strategy or "?"}{mode}: visible '
                  f'{100 * np.mean(vis):.0f}% of {t[-1] - t0:.0f} s', fontsize=10)
 
     frames = np.linspace(0, len(t) - 1, n_frames).astype(int)

@@ -282,7 +282,12 @@ def _obstacles(ws: Workspace) -> Obstacles:
 def _union(ws: Workspace) -> BaseGeometry:
     if not ws.obstacles:
         return Polygon()
-    geom = shapely.union_all([Polygon(p) for p in ws.obstacles])
+    # One vectorised construction of the polygons (a Python Polygon per obstacle costs
+    # more than the union on maps of many small obstacles, such as the scan model's).
+    coords = [np.asarray(p, dtype=float).reshape(-1, 2) for p in ws.obstacles]
+    ring = np.repeat(np.arange(len(coords)), [len(c) for c in coords])
+    polys = shapely.polygons(shapely.linearrings(np.concatenate(coords), indices=ring))
+    geom = shapely.union_all(polys)
     shapely.prepare(geom)
     return geom
 

@@ -260,20 +260,17 @@ class OccupancyGrid:
         pad = np.zeros((ny, nx + 2), dtype=np.int8)
         pad[:, 1:-1] = blocked
         step = np.diff(pad, axis=1)
-        open_runs: dict[tuple[int, int], int] = {}
-        rects = []
-        for iy in range(ny + 1):
-            if iy < ny:
-                starts = np.flatnonzero(step[iy] == 1)
-                ends = np.flatnonzero(step[iy] == -1)
-                runs = set(zip(starts.tolist(), ends.tolist()))
-            else:
-                runs = set()
-            for run in list(open_runs):
-                if run not in runs:
-                    rects.append((run, open_runs.pop(run), iy))
-            for run in runs:
-                open_runs.setdefault(run, iy)
+        row, x0 = np.nonzero(step == 1)
+        _, x1 = np.nonzero(step == -1)       # the same rows, in the same order
+        # A run continues the rectangle above it when the previous row has the same run.
+        order = np.lexsort((row, x1, x0))
+        row, x0, x1 = row[order], x0[order], x1[order]
+        new = np.ones(len(row), dtype=bool)
+        new[1:] = (x0[1:] != x0[:-1]) | (x1[1:] != x1[:-1]) | (row[1:] != row[:-1] + 1)
+        first = np.flatnonzero(new)
+        last = np.append(first[1:], len(row)) - 1
+        rects = list(zip(zip(x0[first].tolist(), x1[first].tolist()), row[first].tolist(),
+                         (row[last] + 1).tolist()))
         w, ht = self.grid.width, self.grid.height
         out = []
         for (x0, x1), y0, y1 in sorted(rects, key=lambda q: (q[1], q[0])):

@@ -545,3 +545,54 @@ def test_controller_speed_ramp_survives_goal_events_after_ticks(ros_context, mon
         assert all(b - a <= 0.8 * 0.1 + 1e-9 for a, b in zip(speeds, speeds[1:]))
     finally:
         node.destroy_node()
+
+
+def test_map_free_planner_and_controller_read_the_scan(harness):
+    """map: scan: both nodes build their map from /observer/camera/scan, not the scenario."""
+    import numpy as np
+    from msg_adapters.perception import scan_to_ros
+    from sensor_msgs.msg import LaserScan
+    from sim_world.camera import Camera
+    from tracker_planner.mapfree.planning import MapFree
+    from tracker_planner.nodes.common import SCAN_TOPIC, SENSOR_QOS
+    ctx, ex, add = harness
+    planner = add(PlannerNode(context=ctx, parameter_overrides=[
+        Parameter('strategy', value='reach_guard'), Parameter('map', value='scan'),
+        Parameter('planning_period_s', value=0.1)]))
+    controller = add(ControllerNode(context=ctx, parameter_overrides=[
+        Parameter('map', value='scan')]))
+    assert isinstance(planner.strategy, MapFree)
+    scenario = planner.scenario
+    assert controller.step.scenario is not scenario      # all unknown before a scan
+    probe = add(Node('probe', context=ctx))
+    goals = []
+    probe.create_subscription(PoseStamped, '/planner/goal', goals.append, LIVELY_COMMAND_QOS)
+    pub_t = probe.create_publisher(Odometry, '/target/estimate', LIVELY_COMMAND_QOS)
+    pub_o = probe.create_publisher(PoseWithCovarianceStamped, '/observer/pose',
+                                   LIVELY_COMMAND_QOS)
+    pub_d = probe.create_publisher(Bool, '/target/detected', COMMAND_QOS)
+    pub_s = probe.create_publisher(LaserScan, SCAN_TOPIC, SENSOR_QOS)
+    observer, target = scenario.observer.start, scenario.target.start
+    cam = Camera(scenario)
+    dist, _ = cam.cast(observer[0], observer[1], 0.0, target)
+    ok = (dist >= cam.min_range) & (dist <= cam.max_range)
+    ranges = np.where(ok, dist, np.inf)[::-1]
+
+    def feed():
+        t = _stamp_now(probe)
+        pub_o.publish(observer_to_ros(ObserverState(observer, 0.0, 0.0, t)))
+        pub_t.publish(belief_to_ros(TargetBelief(target, stamp_s=t)))
+        pub_s.publish(scan_to_ros(ranges, t, 'observer/camera', cam.min_range, cam.max_range))
+        pub_s.publish(scan_to_ros(ranges[:100], t, 'observer/camera', 0.0, 6.0))  # dropped
+        pub_d.publish(Bool(data=True))
+
+    probe.create_timer(0.1, feed)
+    model = planner.strategy.model
+    assert spin_until(ex, lambda: goals and model.view is not None
+                      and controller.model.view is not None, timeout_s=TIMEOUT_S)
+    # Both maps hold what the scan showed (seen free at the observer, unknown far away)
+    # and the controller keeps clear of that map, not of the scenario's obstacles.
+    for m in (model, controller.model):
+        assert m.grid.known_free().any() and m.grid.unknown().any()
+    assert controller.step.scenario is controller.model.scenario
+    assert controller.step.scenario.workspace != scenario.workspace

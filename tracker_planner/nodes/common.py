@@ -349,18 +349,17 @@ def declare_map_mode(node: Node) -> str:
     return mode
 
 
-def subscribe_scan(node: Node, on_scan: Callable[[float, np.ndarray], None],
+def subscribe_scan(node: Node, on_scan: Callable[[float, np.ndarray], None], n_beams: int,
                    camera_frame: str = CameraSettings().camera_frame) -> None:
     """
     Subscribe to the panoramic scan alone (sensor-data QoS) for a map-free node.
 
     Calls ``on_scan(t_s, ranges)`` (LaserScan beam order, +inf: no return) for each
-    scan that has the camera frame and the panoramic beam layout; drops the others
-    with a throttled warning naming the topic.
+    scan that has the camera frame and the panoramic layout of ``n_beams`` beams;
+    drops the others with a throttled warning naming the topic and the problem.
     """
     def callback(msg: RosLaserScan) -> None:
-        ranges = decode(node, SCAN_TOPIC, msg, scan_from_ros, camera_frame,
-                        max(len(msg.ranges), 1))
+        ranges = decode(node, SCAN_TOPIC, msg, scan_from_ros, camera_frame, n_beams)
         if ranges is not None:
             on_scan(time_from_ros(msg.header.stamp), ranges)
 

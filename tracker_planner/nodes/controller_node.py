@@ -119,7 +119,7 @@ class ControllerNode(Node):
                 RosOdometry, '/target/estimate', self.on_estimate, LIVELY_COMMAND_QOS,
                 event_callbacks=liveliness_callbacks(lambda a: self.on_alive('tracker', a)))
         if self.model is not None:
-            subscribe_scan(self, self.on_scan)
+            subscribe_scan(self, self.on_scan, self.model.geometry.n_beams)
             self.get_logger().info('controller_node: keep-clear on the scan (map scan)')
         self.timer = self.create_timer(self.period_s, self.on_timer)
 

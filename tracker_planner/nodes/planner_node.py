@@ -193,7 +193,7 @@ class PlannerNode(Node):
         # Compile kernels and build grids now, not in the first decision.
         warm_up(self.strategy, self.strategy.scenario)
         if isinstance(self.strategy, MapFree):
-            subscribe_scan(self, self.on_scan)
+            subscribe_scan(self, self.on_scan, self.strategy.model.geometry.n_beams)
         self.step = PlanningStep(self.strategy, PlanningConfig.from_params(self.scenario, params),
                                  self.strategy_name, time.perf_counter)
         self.timer = self.create_timer(self.step.config.fallback_period_s, self.on_timer)

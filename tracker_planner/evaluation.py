@@ -19,6 +19,12 @@ modes (``spec.perception``):
   ``DrivingStep``: the controller's ramp), without the camera, localizer, tracker,
   drivers or the nodes' schedule.
 
+``spec.map_mode`` says where the strategy's obstacles come from: ``known`` (the
+scenario's) or ``scan`` (``tracker_planner.mapfree``: the observer's own map from its
+scan, in camera mode the simulated scan with the tracker's pose, in ideal mode the
+simulator's scan from the true pose, every control period); the controller's
+keep-clear check then uses the same map. The world and the metrics keep the true map.
+
 The behaviour under test (``random`` / ``evasive`` / ``waypoints``) sets the target's
 motion, with the suite's target speed bound; when the scenario file's own motion is of
 that kind, its parameters (the waypoint route, the evasive speed, the random seed and

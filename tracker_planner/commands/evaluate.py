@@ -17,6 +17,10 @@ two perception modes (``--perception``):
   and missed detections), one decision per stage period, no camera or drivers; about
   five times faster, and an upper bound rather than a prediction of the nodes.
 
+``--map scan`` (or a suite's ``map: scan``) runs the strategies map-free: they get no
+obstacles from the scenario and plan on what the observer's scan has shown
+(``tracker_planner.mapfree``); ``--map known`` (the default) gives them the map.
+
 Trials are spread over the cores (``--jobs``, default all) with a progress bar on
 stderr.  Output per strategy x behaviour: visible fraction (mean, 95% CI), mean time
 to first loss, mean observer-target distance, decision time p50/p99.

@@ -1,7 +1,7 @@
 planner_node:
   ros__parameters:
     scenario: default
-    strategy: reach_guard         # reach_guard | chase | chase_near | max_probability[_heading|_cartesian] | max_escape_time[_geodesic] | escape_lookahead | visibility_chase | offline | optimal_*
+    strategy: reach_guard         # reach_guard | escape_tree | chase | chase_near | max_probability[_heading|_cartesian] | max_escape_time[_geodesic] | escape_lookahead | visibility_chase | offline | optimal_*
     n_headings: 16                # M candidate headings
     n_speeds: 4                   # S candidate speeds (M*S moves + stay = 65 actions)
     horizon_s: 0.0                # action duration; 0 = scenario stage_period

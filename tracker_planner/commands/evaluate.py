@@ -17,6 +17,10 @@ two perception modes (``--perception``):
   and missed detections), one decision per stage period, no camera or drivers; about
   five times faster, and an upper bound rather than a prediction of the nodes.
 
+``--map scan`` (or a suite's ``map: scan``) runs the strategies map-free: they get no
+obstacles from the scenario and plan on what the observer's scan has shown
+(``tracker_planner.mapfree``); ``--map known`` (the default) gives them the map.
+
 Trials are spread over the cores (``--jobs``, default all) with a progress bar on
 stderr.  Output per strategy x behaviour: visible fraction (mean, 95% CI), mean time
 to first loss, mean observer-target distance, decision time p50/p99.
@@ -38,6 +42,7 @@ from tracker_planner.cli import ArgumentParser, command, positive_float, positiv
 from tracker_planner.errors import InputError
 from tracker_planner.evaluation import (BEHAVIOURS, PERCEPTION_MODES, PerceptionNoise,
                                         run_trial, summarise, TrialResult, TrialSpec)
+from tracker_planner.mapfree.planning import MAP_MODES
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario, Scenario
 from tracker_planner.strategies import check_params
@@ -48,7 +53,7 @@ DEFAULT_STRATEGIES = ('chase', 'max_probability', 'max_escape_time')
 DEFAULT_BEHAVIOURS = ('random', 'evasive', 'waypoints')
 _SUITE_KEYS = {'name', 'duration_s', 'control_period_s', 'trials', 'seed', 'strategies',
                'behaviours', 'target_speed_mps', 'perception', 'scenarios', 'strategy_params',
-               'target_speed_ratio'}
+               'target_speed_ratio', 'map'}
 
 
 def _fail(path: str, fld: str, problem: str) -> None:
@@ -137,6 +142,9 @@ def load_suite(path: str) -> dict[str, Any]:
     if not isinstance(sp, dict) or not all(isinstance(v, dict) for v in sp.values()):
         _fail(path, 'strategy_params', 'must map strategy names to parameter mappings')
     out['strategy_params'] = sp
+    out['map'] = data.get('map', 'known')
+    if out['map'] not in MAP_MODES:
+        _fail(path, 'map', f'must be one of {", ".join(MAP_MODES)}, got {out["map"]!r}')
     return out
 
 
@@ -302,6 +310,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument('--perception', choices=PERCEPTION_MODES, default='camera',
                    help="camera: the nodes' perception, planning and control on their "
                         'schedule (default); ideal: the fast ground-truth model')
+    p.add_argument('--map', choices=MAP_MODES, default=None,
+                   help="known: the strategies read the scenario's obstacles (default); "
+                        'scan: they plan on what the scan has shown (map-free)')
     p.add_argument('--noise', type=float, metavar='SIGMA_M',
                    help='ideal perception noise: position std (m); misses at 10%% when > 0')
     p.add_argument('--jobs', type=positive_int, default=os.cpu_count() or 1,
@@ -321,7 +332,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                  'trials': 1, 'seed': 0, 'strategies': list(DEFAULT_STRATEGIES),
                  'behaviours': list(DEFAULT_BEHAVIOURS), 'target_speed_mps': None,
                  'target_speed_ratio': None,
-                 'noise': PerceptionNoise(), 'strategy_params': {}}
+                 'noise': PerceptionNoise(), 'strategy_params': {}, 'map': 'known'}
         for entry in args.scenarios:
             sc = load_scenario(_resolve(entry, Path.cwd()))
             suite['scenarios'].append((sc.name, sc))
@@ -335,6 +346,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             suite[key] = val
     if args.target_speed_ratio is not None:
         suite['target_speed_ratio'] = _ratio(args.target_speed_ratio, '--target-speed-ratio')
+    if args.map is not None:
+        suite['map'] = args.map
     if args.noise is not None:
         if not 0 <= args.noise < 10:
             raise InputError(f'--noise: must be in [0, 10) m, got {args.noise}')
@@ -356,9 +369,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         target_speed_mps=suite['target_speed_mps'],
                         target_speed_ratio=suite['target_speed_ratio'],
                         noise=suite['noise'], strategy_params=params,
-                        perception=args.perception,
+                        perception=args.perception, map_mode=suite['map'],
                         scenario_label=label))
-    sys.stderr.write(f'evaluate: {len(specs)} {args.perception} trials '
+    sys.stderr.write(f'evaluate: {len(specs)} {args.perception} trials, map {suite["map"]} '
                      f'({len(suite["strategies"])} strategies x '
                      f'{len(suite["behaviours"])} behaviours x {len(suite["scenarios"])} '
                      f'scenarios x {suite["trials"]} seeds), {suite["duration_s"]:g} s each, '
@@ -368,7 +381,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(table(summaries, args.markdown))
     if args.json:
         payload = {'suite': suite['name'], 'duration_s': suite['duration_s'],
-                   'perception': args.perception,
+                   'perception': args.perception, 'map': suite['map'],
                    'summary': [s.__dict__ for s in summaries],
                    'trials': [dict(r.__dict__, decision_times_s=None) for r in results]}
         text = json.dumps(payload, indent=1, default=float)

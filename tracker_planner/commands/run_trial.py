@@ -55,6 +55,9 @@ def build_parser() -> ArgumentParser:
     p.add_argument('--strategy', default=None,
                    help='planner strategy: a name, a plugin entry point or module:attr '
                         '(default from config/trial.yaml)')
+    p.add_argument('--map', choices=('known', 'scan'), default=None,
+                   help="known: the planner and controller read the scenario's obstacles "
+                        '(default); scan: only what the scan has shown (map-free)')
     p.add_argument('--duration', type=positive_float, default=None, metavar='S',
                    help='simulated seconds to run (default 50)')
     p.add_argument('--real-time-factor', type=positive_float, default=None, metavar='X',
@@ -96,6 +99,7 @@ def trial_settings(args: argparse.Namespace, cfg: dict) -> tuple[dict, object]:
     """Return the trial's settings (config/trial.yaml, the options on top) and its scenario."""
     settings = {k: v for k, v in cfg.items() if k != 'nodes'}
     for key, value in (('scenario', args.scenario), ('strategy', args.strategy),
+                       ('map', args.map),
                        ('duration_s', args.duration),
                        ('real_time_factor', args.real_time_factor), ('seed', args.seed)):
         if value is not None:
@@ -187,7 +191,7 @@ def main(argv=None) -> int:
     from tracker_planner.trial.report import format_summary, write_report
     summary = write_report(trial.bag_dir, out, scenario=scenario,
                            strategy=settings['strategy'], plot=not args.no_plot,
-                           gif=args.gif)
+                           gif=args.gif, map_mode=str(settings.get('map', 'known')))
     summary['trial'] = record
     output.write_summary(out, summary)
     print(format_summary(summary))

@@ -18,7 +18,8 @@ two perception modes (``--perception``):
   five times faster, and an upper bound rather than a prediction of the nodes.
 
 Trials are spread over the cores (``--jobs``, default all) with a progress bar on
-stderr.  Output per strategy x behaviour: visible fraction (mean, 95% CI), mean time
+stderr; ``--engine ray`` runs each trial as a Ray task instead, on a running cluster
+(``--address HEAD:6379``) or a local one, with the same results (docs/sweeps.md).  Output per strategy x behaviour: visible fraction (mean, 95% CI), mean time
 to first loss, mean observer-target distance, decision time p50/p99.
 """
 
@@ -185,21 +186,36 @@ def _pool_context():
     return ctx
 
 
-def run_specs(specs: Sequence[TrialSpec], jobs: int, progress: bool = True) -> list:
-    """Run trials (in a process pool when jobs > 1) and return results in spec order."""
+#: Where the trials run (``--engine``): a process pool here, or Ray tasks.
+ENGINES = ('local', 'ray')
+
+
+def run_specs(specs: Sequence[TrialSpec], jobs: int, progress: bool = True,
+              engine: str = 'local', address: Optional[str] = None) -> list:
+    """
+    Run trials and return their results in spec order.
+
+    ``local``: in process when jobs == 1, else in a pool of ``jobs`` processes;
+    ``ray``: one Ray task per trial (tracker_planner.ray_engine), on the cluster at
+    ``address`` or on a local one of ``jobs`` CPUs. Same results either way.
+    """
     start = time.monotonic()
     results: list[Optional[TrialResult]] = [None] * len(specs)
-    if jobs <= 1:
-        for i, s in enumerate(specs):
-            results[i] = _work(s)
+
+    def collect(stream) -> None:
+        for n, (i, r) in enumerate(stream, 1):
+            results[i] = r
             if progress:
-                _progress(i + 1, len(specs), start)
+                _progress(n, len(specs), start)
+
+    if engine == 'ray':
+        from tracker_planner import ray_engine
+        collect(ray_engine.imap_unordered(_indexed, enumerate(specs), address, jobs))
+    elif jobs <= 1:
+        collect(_indexed(item) for item in enumerate(specs))
     else:
         with _pool_context().Pool(jobs) as pool:
-            for n, (i, r) in enumerate(pool.imap_unordered(_indexed, enumerate(specs)), 1):
-                results[i] = r
-                if progress:
-                    _progress(n, len(specs), start)
+            collect(pool.imap_unordered(_indexed, enumerate(specs)))
     if progress:
         sys.stderr.write('\n')
     return results
@@ -208,6 +224,13 @@ def run_specs(specs: Sequence[TrialSpec], jobs: int, progress: bool = True) -> l
 def _indexed(item):
     i, spec = item
     return i, _work(spec)
+
+
+def _where(args) -> str:
+    if args.engine == 'local':
+        return f'{args.jobs} jobs'
+    return f'ray cluster at {args.address}' if args.address else \
+        f'local ray cluster of {args.jobs} CPUs'
 
 
 def _fmt(x: float, digits: int = 2) -> str:
@@ -280,7 +303,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument('--noise', type=float, metavar='SIGMA_M',
                    help='ideal perception noise: position std (m); misses at 10%% when > 0')
     p.add_argument('--jobs', type=positive_int, default=os.cpu_count() or 1,
-                   help='worker processes (default: all cores)')
+                   help='worker processes (default: all cores; with --engine ray, '
+                        'the CPUs of the local cluster it starts)')
+    p.add_argument('--engine', choices=ENGINES, default='local',
+                   help='local: a process pool on this machine (default); ray: one Ray '
+                        'task per trial (pip install .[ray])')
+    p.add_argument('--address', metavar='HOST:PORT',
+                   help='--engine ray: the running cluster to use (its head, e.g. '
+                        'HEAD:6379, or auto); default: start a local one')
     p.add_argument('--json', metavar='PATH',
                    help='write per-trial results and the summary as JSON (- = stdout)')
     p.add_argument('--markdown', action='store_true', help='print a markdown table')
@@ -314,6 +344,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.perception == 'camera' and suite['noise'] != PerceptionNoise():
         raise InputError("--noise / the suite's perception noise applies to --perception "
                          "ideal only (camera perception has the simulator's noise)")
+    if args.address and args.engine != 'ray':
+        raise InputError('--address: applies to --engine ray only')
     _check_names(suite['strategies'], suite['behaviours'])
     specs = []
     for si, (label, sc) in enumerate(suite['scenarios']):
@@ -333,8 +365,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                      f'({len(suite["strategies"])} strategies x '
                      f'{len(suite["behaviours"])} behaviours x {len(suite["scenarios"])} '
                      f'scenarios x {suite["trials"]} seeds), {suite["duration_s"]:g} s each, '
-                     f'{args.jobs} jobs\n')
-    results = run_specs(specs, args.jobs, progress=not args.quiet)
+                     f'{_where(args)}\n')
+    results = run_specs(specs, args.jobs, progress=not args.quiet, engine=args.engine,
+                        address=args.address)
     summaries = summarise(results)
     print(table(summaries, args.markdown))
     if args.json:

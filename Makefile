@@ -4,11 +4,14 @@
 PYTHON ?= python3.11
 VENV := .venv
 STAMP := $(VENV)/.installed
+# The optional extras (setup.py extras_require) that make test and make bench install.
+EXTRAS := ray
+EXTRAS_STAMP := $(VENV)/.installed-extras
 BIN := $(VENV)/bin
 OUT ?= trial_out
 TRIAL_ARGS ?=
 
-.PHONY: trial test venv clean bench
+.PHONY: trial test venv extras clean bench
 
 venv: $(STAMP)
 
@@ -20,13 +23,19 @@ $(STAMP): requirements.txt setup.py package.xml
 	$(BIN)/pip install -q --no-deps --no-build-isolation -e .
 	@touch $@
 
+extras: $(EXTRAS_STAMP)
+
+$(EXTRAS_STAMP): $(STAMP)
+	$(BIN)/pip install -q --no-build-isolation -e '.[$(EXTRAS)]'
+	@touch $@
+
 trial: $(STAMP)
 	$(BIN)/run_trial --out $(OUT) --overwrite $(TRIAL_ARGS)
 
-test: $(STAMP)
+test: $(EXTRAS_STAMP)
 	$(BIN)/python -m pytest test
 
-bench: $(STAMP)
+bench: $(EXTRAS_STAMP)
 	$(BIN)/python -m bench.run_all
 
 clean:

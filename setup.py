@@ -58,6 +58,8 @@ setup(
     ] + _data_tree('config'),
     install_requires=['setuptools', 'numpy', 'shapely>=2.0', 'pymunk>=6.6', 'pyyaml',
                       'rosbags>=0.10', 'matplotlib', 'scipy'],
+    # evaluate --engine ray (pip install .[ray]); the version make test installs and CI runs.
+    extras_require={'ray': ['ray==2.60.0']},
     zip_safe=True,
     maintainer='tracker_planner maintainers',
     maintainer_email='maintainers@tracker-planner.invalid',

@@ -77,7 +77,9 @@ def check_address(address: str) -> None:
 
 def connect(address: Optional[str], num_cpus: Optional[int]) -> bool:
     """Initialise Ray (cluster at ``address``, else a local one); True if it was done here."""
-    if not address and 'ray' not in sys.modules:
+    if address:
+        check_address(address)
+    elif 'ray' not in sys.modules:
         # A private cluster: on the loopback interface (its processes talk to one
         # another only; Ray reads this when imported), without usage reports (no
         # traffic out). The caller's own settings win.
@@ -93,7 +95,6 @@ def connect(address: Optional[str], num_cpus: Optional[int]) -> bool:
     if not address:
         ray.init(num_cpus=num_cpus, **common)
         return True
-    check_address(address)
     try:
         ray.init(address=address, **common)
     except (ConnectionError, TimeoutError, ValueError, RuntimeError) as exc:
@@ -130,15 +131,15 @@ def imap_unordered(func: Callable[[Any], Any], items: Iterable[Any],
                    address: Optional[str] = None,
                    num_cpus: Optional[int] = None) -> Iterator[Any]:
     """Yield ``func(item)`` for every item, as the Ray tasks complete (any order)."""
-    ray = _import_ray()
+    owned = connect(address, num_cpus)
     # Ray's driver prints the cluster's notices (a worker died, ...) on stdout, which
     # holds the caller's results (evaluate's table or JSON): they go to stderr instead.
     with contextlib.redirect_stdout(sys.stderr):
-        yield from _run(ray, func, items, address, num_cpus)
+        yield from _run(func, items, owned)
 
 
-def _run(ray, func, items, address, num_cpus):
-    owned = connect(address, num_cpus)
+def _run(func, items, owned: bool):
+    import ray
     try:
         task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES, retry_exceptions=False)(_call)
         func_ref = ray.put(func)
@@ -148,7 +149,7 @@ def _run(ray, func, items, address, num_cpus):
             for ref in ready:
                 index = pending.pop(ref)
                 try:
-                    yield ray.get(ref)
+                    result = ray.get(ref)
                 except ray.exceptions.RayTaskError as exc:
                     if exc.cause is not None:
                         raise exc.cause from None
@@ -158,6 +159,7 @@ def _run(ray, func, items, address, num_cpus):
                     raise RuntimeError(f'work item {index}: its worker died '
                                        f'{MAX_RETRIES + 1} times ({type(exc).__name__})'
                                        ) from None
+                yield result
     finally:
         if owned:
             ray.shutdown()

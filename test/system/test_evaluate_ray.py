@@ -1,18 +1,19 @@
 """
-evaluate --engine ray against a ``ray start --head`` cluster on localhost.
+evaluate --engine ray: against a ``ray start --head`` cluster on localhost, and on a
+local cluster of its own.
 
 The cluster: one head node with two CPUs (two Ray workers), on 127.0.0.1 only (Ray's
 loopback mode, RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0), a private temp dir, free ports,
 no dashboard, no usage reports, token authentication with a token of this test. It
-runs in its own process group (``ray start --block``) and is stopped by that group's
-id; processes are recognised by an environment mark of this test, so the last test
-checks that none is left.
+runs in its own process group (``ray start --block``) and is stopped by its process
+id; every Ray process of this module is recognised by an environment mark, so the
+tests check that none is left.
 
-Fault tolerance: the cluster's workers get the engine's test hook
-(``tracker_planner.ray_engine.CRASH_ONCE_ENV``): the worker that first runs trial
-``CRASH_INDEX`` of the ideal sweep exits on the spot (``os._exit``), as a killed
-worker would; Ray runs that trial again, and the sweep still gives every trial, equal
-to the local engine's.
+Fault tolerance: the local cluster's workers get the engine's test hook
+(``tracker_planner.ray_engine.CRASH_ONCE_ENV``: ``INDEX:MARKER``): the worker that
+first runs trial CRASH_INDEX exits on the spot (``os._exit``), as a killed worker
+would; Ray runs that trial again, and the sweep still gives every trial, equal to the
+local engine's.
 """
 
 import json
@@ -67,6 +68,16 @@ def _wait(cond, timeout_s, what):
         time.sleep(0.2)
 
 
+def _ray_env(private_dir):
+    """Return the environment of a Ray process of this test: loopback, private, marked."""
+    env = dict(os.environ, RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER='0',
+               RAY_USAGE_STATS_ENABLED='0', RAY_AUTH_MODE='token',
+               RAY_AUTH_TOKEN=secrets.token_hex(32), RAY_TMPDIR=private_dir,
+               TP_RAY_TEST_CLUSTER=private_dir)
+    env.pop('RAY_ADDRESS', None)
+    return env
+
+
 class Cluster:
     """A one-node Ray cluster on 127.0.0.1 with two CPUs, in its own process group."""
 
@@ -74,20 +85,14 @@ class Cluster:
         self.dir = tempfile.mkdtemp(prefix='tpray')
         self.port = _free_port()
         self.address = f'127.0.0.1:{self.port}'
-        self.marker = os.path.join(self.dir, 'crashed')
-        self.env = dict(os.environ, RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER='0',
-                        RAY_USAGE_STATS_ENABLED='0', RAY_AUTH_MODE='token',
-                        RAY_AUTH_TOKEN=secrets.token_hex(32), TP_RAY_TEST_CLUSTER=self.dir)
-        self.env.pop('RAY_ADDRESS', None)
+        self.env = _ray_env(self.dir)
         self.log = open(os.path.join(self.dir, 'ray_start.log'), 'w+')
         cmd = [RAY, 'start', '--head', '--block', '--node-ip-address', '127.0.0.1',
                '--port', str(self.port), '--num-cpus', '2', '--include-dashboard', 'false',
                '--disable-usage-stats', '--temp-dir', os.path.join(self.dir, 'ray'),
                '--dashboard-port', str(_free_port()),
                '--dashboard-agent-listen-port', str(_free_port())]
-        worker_env = dict(self.env)
-        worker_env['_TRACKER_PLANNER_RAY_CRASH_ONCE'] = f'{CRASH_INDEX}:{self.marker}'
-        self.proc = subprocess.Popen(cmd, env=worker_env, stdout=self.log,
+        self.proc = subprocess.Popen(cmd, env=self.env, stdout=self.log,
                                      stderr=subprocess.STDOUT, start_new_session=True)
         try:
             _wait(self._started, 60, 'ray start --head')
@@ -160,11 +165,26 @@ def test_ray_trials_equal_local_trials(ideal):
     assert '8/8 trials' in ray_done.stderr  # the same progress bar
 
 
-def test_a_worker_that_dies_loses_no_trial(cluster, ideal):
-    # The hook fired: trial CRASH_INDEX's first worker died, and yet every trial is
-    # there and equal to the local run (test_ray_trials_equal_local_trials).
-    assert os.path.exists(cluster.marker)
-    assert len(ideal[0][0]['trials']) == 8
+def test_local_ray_cluster_and_a_worker_that_dies(ideal, tmp_path):
+    # No --address: evaluate starts (and stops) a local cluster of --jobs CPUs. Its
+    # workers get the test hook: trial CRASH_INDEX's first worker dies mid-sweep.
+    private = tempfile.mkdtemp(prefix='tpray')
+    try:
+        env = _ray_env(private)
+        marker = os.path.join(private, 'crashed')
+        env['_TRACKER_PLANNER_RAY_CRASH_ONCE'] = f'{CRASH_INDEX}:{marker}'
+        ray_json, done = _evaluate([*IDEAL, '--trials', '1', '--engine', 'ray', '--jobs',
+                                    '2', '--quiet'], env, tmp_path, 'ray_local')
+        assert os.path.exists(marker)  # the worker died ...
+        local = [t for t in ideal[1][0]['trials'] if t['seed'] == 0]  # the first seeds
+        assert len(local) == 4
+        assert ray_json['trials'] == local  # ... and no trial is lost
+        assert 'local ray cluster of 2 CPUs' in done.stderr
+        _wait(lambda: not _marked_pids(private), 30, 'the local cluster to exit')
+    finally:
+        for pid in _marked_pids(private):
+            os.kill(pid, signal.SIGKILL)
+        subprocess.run(['rm', '-rf', private], check=False)
 
 
 def test_camera_trial_on_ray_equals_local(cluster):

@@ -31,6 +31,7 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import secrets
 import socket
 import sys
 from typing import Any, Callable, Iterable, Iterator, Optional
@@ -63,8 +64,8 @@ def check_address(address: str) -> None:
     hostport = address.split('://', 1)[-1]
     host, sep, port = hostport.rpartition(':')
     if not sep or not host or not port.isdigit():
-        raise InputError(f'--address {address!r}: expected HOST:PORT (the head node\'s '
-                         'GCS port, 6379 by default), auto, or ray://HOST:PORT')
+        raise InputError(f'--address {address!r}: expected HOST:PORT (the GCS port of '
+                         'the head node, 6379 by default), auto, or ray://HOST:PORT')
     try:
         with socket.create_connection((host.strip('[]'), int(port)), CONNECT_TIMEOUT_S):
             pass
@@ -82,9 +83,13 @@ def connect(address: Optional[str], num_cpus: Optional[int]) -> bool:
     elif 'ray' not in sys.modules:
         # A private cluster: on the loopback interface (its processes talk to one
         # another only; Ray reads this when imported), without usage reports (no
-        # traffic out). The caller's own settings win.
+        # traffic out), with token authentication by a token of its own (none saved
+        # in ~/.ray). The caller's own settings win.
         os.environ.setdefault('RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER', '0')
         os.environ.setdefault('RAY_USAGE_STATS_ENABLED', '0')
+        if 'RAY_AUTH_MODE' not in os.environ and 'RAY_AUTH_TOKEN' not in os.environ:
+            os.environ['RAY_AUTH_MODE'] = 'token'
+            os.environ['RAY_AUTH_TOKEN'] = secrets.token_hex(32)
     ray = _import_ray()
     if ray.is_initialized():
         return False

@@ -1,6 +1,5 @@
 """
-evaluate --engine ray: against a ``ray start --head`` cluster on localhost, and on a
-local cluster of its own.
+evaluate --engine ray, on a ``ray start --head`` cluster and on a local one.
 
 The cluster: one head node with two CPUs (two Ray workers), on 127.0.0.1 only (Ray's
 loopback mode, RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER=0), a private temp dir, free ports,
@@ -106,7 +105,7 @@ class Cluster:
         return 'Ray runtime started' in Path(self.log.name).read_text()
 
     def stop(self):
-        """Stop every process of the cluster (SIGTERM, then its group, then any marked one); clean up."""
+        """Stop the cluster (SIGTERM, then its group, then any marked process); clean up."""
         if self.proc.poll() is None:
             self.proc.terminate()  # ray start --block drains and stops its processes
             try:

@@ -19,8 +19,9 @@ two perception modes (``--perception``):
 
 Trials are spread over the cores (``--jobs``, default all) with a progress bar on
 stderr; ``--engine ray`` runs each trial as a Ray task instead, on a running cluster
-(``--address HEAD:6379``) or a local one, with the same results (docs/sweeps.md).  Output per strategy x behaviour: visible fraction (mean, 95% CI), mean time
-to first loss, mean observer-target distance, decision time p50/p99.
+(``--address HEAD:6379``) or a local one, with the same results (docs/sweeps.md).
+Output per strategy x behaviour: visible fraction (mean, 95% CI), mean time to first
+loss, mean observer-target distance, decision time p50/p99.
 """
 
 from __future__ import annotations

@@ -3,10 +3,10 @@
 import socket
 import sys
 
-from tracker_planner.commands import evaluate
-from tracker_planner.ray_engine import check_address
-from tracker_planner.errors import InputError
 import pytest
+from tracker_planner.commands import evaluate
+from tracker_planner.errors import InputError
+from tracker_planner.ray_engine import check_address
 
 ARGS = ['default', '--strategies', 'chase', '--behaviours', 'random', '--trials', '1',
         '--duration', '1', '--perception', 'ideal', '--quiet']

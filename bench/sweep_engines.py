@@ -16,6 +16,7 @@ one of 2n, so that
   steady trials/s with two workers over twice that with one (same engine), and the
   fixed cost, t_n - n / steady.
 
+Each command runs ``--repeat`` times (round after round), and its fastest run counts.
 The per-trial results of the two engines are checked to be equal. Wall times on a
 shared machine: the load average is printed with them.
 
@@ -29,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 from pathlib import Path
 import platform
@@ -74,34 +76,44 @@ def main(argv=None) -> int:
     p.add_argument('--seeds', type=int, default=None,
                    help='seeds per map x behaviour in the n sweep (n = 12 x seeds)')
     p.add_argument('--duration', type=float, default=None, help='trial length (s)')
+    p.add_argument('--repeat', type=int, default=None,
+                   help='runs of each command, the fastest kept (default 2; quick 1)')
     args = p.parse_args(argv)
     seeds = args.seeds or (1 if args.quick else 4)
     duration = args.duration or (5.0 if args.quick else 20.0)
+    repeat = args.repeat or (1 if args.quick else 2)
     n = 12 * seeds
-    rows, trials = [], {}
+    configs = [(engine, jobs) for engine in ('local', 'ray') for jobs in (1, 2)]
+    best, trials = {}, {}
     load = [os.getloadavg()[0]]
     t_start = time.strftime('%Y-%m-%d %H:%M', time.gmtime())
     with tempfile.TemporaryDirectory(prefix='sweep_engines') as tmp:
         folder = Path(tmp)
         suites = {k: write_suite(folder, k * seeds, duration) for k in (1, 2)}
-        for engine in ('local', 'ray'):
-            for jobs in (1, 2):
-                t = {}
+        # Round after round over every command, so that a burst of load elsewhere on
+        # the machine slows one round of each rather than every run of one.
+        for r in range(repeat):
+            for engine, jobs in configs:
                 for k, suite in suites.items():
-                    t[k], results = run(suite, engine, jobs, folder / 'out.json')
+                    wall_s, results = run(suite, engine, jobs, folder / 'out.json')
                     if trials.setdefault(k, results) != results:
                         raise SystemExit(f'bench.sweep_engines: {engine} x {jobs} gave '
                                          'other per-trial results than local x 1')
+                    key = (engine, jobs, k)
+                    best[key] = min(best.get(key, math.inf), wall_s)
                     load.append(os.getloadavg()[0])
-                steady = n / max(t[2] - t[1], 1e-9)
-                rows.append((engine, jobs, t[1], t[2], steady))
-                sys.stderr.write(f'{engine} x {jobs}: t_n {t[1]:.1f} s, t_2n {t[2]:.1f} s, '
-                                 f'load {load[-1]:.1f}\n')
+                    sys.stderr.write(f'round {r + 1}: {engine} x {jobs}, {k}n: {wall_s:.1f} s, '
+                                     f'load {load[-1]:.1f}\n')
+    rows = []
+    for engine, jobs in configs:
+        t_n, t_2n = best[(engine, jobs, 1)], best[(engine, jobs, 2)]
+        rows.append((engine, jobs, t_n, t_2n, n / max(t_2n - t_n, 1e-9)))
     print(f'{t_start}-{time.strftime("%H:%M UTC", time.gmtime())}; machine: '
           f'{platform.processor() or platform.machine()}, {os.cpu_count()} CPUs; load '
           f'average (1 min) {min(load):.1f}-{max(load):.1f}; n = {n} ideal trials of '
           f'{duration:g} s (3 maps x 2 strategies x 2 behaviours x {seeds} seeds), 2n '
-          'the same with twice the seeds; per-trial results equal across engines\n')
+          f'the same with twice the seeds; fastest of {repeat} runs; per-trial results '
+          'equal across engines\n')
     print('| engine | workers | n sweep s (trials/s) | 2n sweep s | steady trials/s | '
           'fixed cost s | scaling efficiency |')
     print('|---|---|---|---|---|---|---|')

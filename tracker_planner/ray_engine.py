@@ -2,13 +2,15 @@
 Run independent work items as Ray tasks: ``evaluate --engine ray``'s engine.
 
 ``imap_unordered(func, items, address=None, num_cpus=None)`` is the Ray counterpart of
-``multiprocessing.Pool.imap_unordered``: one Ray task per item, ``func(item)`` results
-yielded as they complete. ``func`` must be a module-level function of an installed
+``multiprocessing.Pool.imap_unordered``: one Ray task per item (at most
+``MIN_IN_FLIGHT`` or four per cluster CPU in flight), ``func(item)`` results yielded as
+they complete. ``func`` must be a module-level function of an installed
 package (Ray pickles it by reference), so every node of the cluster needs the same
 package installed.
 
 - Where: ``address`` connects to a running cluster (``ray.init(address=...)``:
-  ``HOST:PORT`` of the head's GCS, ``auto``, or ``ray://HOST:PORT`` for Ray Client);
+  ``HOST:PORT`` of the head's GCS, ``auto``, or ``ray://HOST:PORT`` for Ray Client,
+  which needs ``ray[client]``);
   without it a private local cluster of ``num_cpus`` CPUs is started on the loopback
   interface and stopped at the end. When Ray is already initialised in this process,
   that connection is used and left open.
@@ -29,6 +31,7 @@ a command): Ray not installed, or an address where no cluster answers.
 from __future__ import annotations
 
 import contextlib
+import itertools
 import logging
 import os
 import secrets
@@ -40,6 +43,9 @@ from tracker_planner.errors import InputError
 
 #: Times Ray runs a task again after its worker process died.
 MAX_RETRIES = 5
+#: Tasks in flight at most: this, or four per CPU of the cluster when that is more (a
+#: sweep of 10^5 trials is not handed to Ray at once, and ray.wait stays cheap).
+MIN_IN_FLIGHT = 256
 #: Seconds to wait for a TCP connection to ``--address`` before giving up.
 CONNECT_TIMEOUT_S = 5.0
 #: Test hook of the fault-tolerance test only: ``INDEX:PATH`` makes the worker that
@@ -148,7 +154,15 @@ def _run(func, items, owned: bool):
     try:
         task = ray.remote(num_cpus=1, max_retries=MAX_RETRIES, retry_exceptions=False)(_call)
         func_ref = ray.put(func)
-        pending = {task.remote(func_ref, i, item): i for i, item in enumerate(items)}
+        todo = enumerate(items)
+        window = max(MIN_IN_FLIGHT, 4 * cluster_cpus())
+        pending: dict = {}
+
+        def submit() -> None:
+            for i, item in itertools.islice(todo, window - len(pending)):
+                pending[task.remote(func_ref, i, item)] = i
+
+        submit()
         while pending:
             ready, _ = ray.wait(list(pending), num_returns=1)
             for ref in ready:
@@ -165,6 +179,7 @@ def _run(func, items, owned: bool):
                                        f'{MAX_RETRIES + 1} times ({type(exc).__name__})'
                                        ) from None
                 yield result
+            submit()
     finally:
         if owned:
             ray.shutdown()

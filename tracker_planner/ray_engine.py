@@ -63,18 +63,48 @@ def _import_ray():
     return ray
 
 
-def check_address(address: str) -> None:
-    """Raise InputError unless something accepts TCP connections at ``HOST:PORT``."""
-    if address == 'auto':
-        return
-    hostport = address.split('://', 1)[-1]
-    host, sep, port = hostport.rpartition(':')
+#: An HTTP/2 client's first bytes: the connection preface and an empty SETTINGS frame.
+_H2_HELLO = b'PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n' + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+_LOOPBACK = ('localhost', '::1')
+
+
+def _split(address: str) -> tuple[str, int]:
+    host, sep, port = address.split('://', 1)[-1].rpartition(':')
+    host = host.strip('[]')
     if not sep or not host or not port.isdigit():
         raise InputError(f'--address {address!r}: expected HOST:PORT (the GCS port of '
                          'the head node, 6379 by default), auto, or ray://HOST:PORT')
+    return host, int(port)
+
+
+def _is_loopback(host: str) -> bool:
+    return host in _LOOPBACK or host.startswith('127.')
+
+
+def check_address(address: str) -> None:
+    """
+    Raise InputError unless a gRPC server (a Ray head) answers at ``HOST:PORT``.
+
+    Ray itself would retry for minutes on an address where nothing or something else
+    listens; this check takes at most ``CONNECT_TIMEOUT_S`` (twice). A TLS cluster
+    (``RAY_USE_TLS``) is only checked for a TCP listener.
+    """
+    if address == 'auto':
+        return
+    host, port = _split(address)
     try:
-        with socket.create_connection((host.strip('[]'), int(port)), CONNECT_TIMEOUT_S):
-            pass
+        with socket.create_connection((host, port), CONNECT_TIMEOUT_S) as conn:
+            if os.environ.get('RAY_USE_TLS', '0').lower() in ('0', 'false', ''):
+                conn.settimeout(CONNECT_TIMEOUT_S)
+                conn.sendall(_H2_HELLO)
+                try:
+                    head = conn.recv(9)
+                except socket.timeout:
+                    head = b''
+                # A gRPC server's first frame is its SETTINGS frame (type 4).
+                if len(head) < 4 or head[3] != 4:
+                    raise InputError(f'--address {address}: something listens there, but '
+                                     'not a Ray cluster (no gRPC answer)')
     except OSError as exc:
         reason = exc.strerror or type(exc).__name__
         raise InputError(f'--address {address}: cannot reach a Ray cluster there '
@@ -86,6 +116,10 @@ def connect(address: Optional[str], num_cpus: Optional[int]) -> bool:
     """Initialise Ray (cluster at ``address``, else a local one); True if it was done here."""
     if address:
         check_address(address)
+        if address != 'auto' and _is_loopback(_split(address)[0]):
+            # A cluster of this machine's loopback interface (ray start --node-ip-address
+            # 127.0.0.1 ...): without this, Ray would dial this node's network address.
+            os.environ.setdefault('RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER', '0')
     elif 'ray' not in sys.modules:
         # A private cluster: on the loopback interface (its processes talk to one
         # another only; Ray reads this when imported), without usage reports (no

@@ -2,6 +2,7 @@
 
 import socket
 import sys
+import threading
 
 import pytest
 from tracker_planner.commands import evaluate
@@ -37,6 +38,35 @@ def test_unreachable_address(capsys):
     assert evaluate.main([*ARGS, '--engine', 'ray', '--address', address]) == 2
     line = _one_error_line(capsys)
     assert f'--address {address}: cannot reach a Ray cluster there' in line
+
+
+@pytest.mark.parametrize('reply', [b'', b'HTTP/1.1 400 Bad Request\r\n\r\n'])
+def test_address_of_something_else(reply, capsys):
+    # A listener that is no Ray head: silent, or another protocol (Ray would retry for
+    # minutes there).
+    with socket.socket() as server:
+        server.bind(('127.0.0.1', 0))
+        server.listen(1)
+        address = f'127.0.0.1:{server.getsockname()[1]}'
+
+        def answer():
+            conn, _ = server.accept()
+            with conn:
+                conn.recv(64)
+                if reply:
+                    conn.sendall(reply)
+                else:
+                    done.wait(10)
+
+        done = threading.Event()
+        thread = threading.Thread(target=answer, daemon=True)
+        thread.start()
+        try:
+            assert evaluate.main([*ARGS, '--engine', 'ray', '--address', address]) == 2
+        finally:
+            done.set()
+            thread.join(10)
+    assert 'something listens there, but not a Ray cluster' in _one_error_line(capsys)
 
 
 @pytest.mark.parametrize('address', ['nohost', 'host:', ':6379', 'host:port'])

@@ -58,14 +58,15 @@ setup(
     ] + _data_tree('config'),
     install_requires=['setuptools', 'numpy', 'shapely>=2.0', 'pymunk>=6.6', 'pyyaml',
                       'rosbags>=0.10', 'matplotlib', 'scipy'],
-    # evaluate --engine ray (pip install .[ray]); the version make test installs and CI runs.
-    extras_require={'ray': ['ray==2.60.0']},
     zip_safe=True,
     maintainer='tracker_planner maintainers',
     maintainer_email='maintainers@tracker-planner.invalid',
     description='Motion strategies for maintaining visibility of a moving target.',
     license='Apache-2.0',
     tests_require=['pytest'],
+    # Optional: the Gymnasium environment (tracker_planner.gym, TrackerPlanner-v0), and
+    # evaluate --engine ray (the Ray version requirements.txt installs for the tests).
+    extras_require={'gym': ['gymnasium>=1.0'], 'ray': ['ray==2.60.0']},
     entry_points={
         'console_scripts': [
             f'{name} = tracker_planner.nodes.{name}:main' for name in NODES

@@ -28,6 +28,7 @@ import time
 
 from conftest import REPO
 import pytest
+from tracker_planner.ray_engine import CRASH_ONCE_ENV
 
 RAY = str(Path(sys.executable).with_name('ray'))
 #: Which trial's first attempt kills its worker.
@@ -171,7 +172,7 @@ def test_local_ray_cluster_and_a_worker_that_dies(ideal, tmp_path):
     try:
         env = _ray_env(private)
         marker = os.path.join(private, 'crashed')
-        env['_TRACKER_PLANNER_RAY_CRASH_ONCE'] = f'{CRASH_INDEX}:{marker}'
+        env[CRASH_ONCE_ENV] = f'{CRASH_INDEX}:{marker}'
         ray_json, done = _evaluate([*IDEAL, '--trials', '1', '--engine', 'ray', '--jobs',
                                     '2', '--quiet'], env, tmp_path, 'ray_local')
         assert os.path.exists(marker)  # the worker died ...

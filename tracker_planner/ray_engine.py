@@ -204,8 +204,10 @@ def _run(func, items, owned: bool):
                 try:
                     result = ray.get(ref)
                 except ray.exceptions.RayTaskError as exc:
+                    # The work's own exception (an InputError stays one line in a
+                    # command), chained to Ray's, which holds the worker's traceback.
                     if exc.cause is not None:
-                        raise exc.cause from None
+                        raise exc.cause from exc
                     raise
                 except (ray.exceptions.WorkerCrashedError,
                         ray.exceptions.NodeDiedError) as exc:

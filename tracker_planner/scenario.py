@@ -29,6 +29,18 @@ Optional extensions (all with defaults):
 - ``observer``/``target``: ``heading`` (initial yaw, rad), ``max_accel`` (units/s^2),
   ``max_turn_rate`` (steering rate, rad/s); ``target.start`` (required unless the
   motion is ``waypoints``, whose first point is the start).
+- ``observers``: a team instead of the single ``observer`` (one or the other), a list
+  of robots as ``observer`` plus a unique ``name`` and an optional own ``sensor``
+  (else the shared one)::
+
+      observers:
+        - {name: scout, start: [1.0, 1.0], radius: 0.2, max_speed: 1.0}
+        - {name: guard, start: [9.0, 1.0], radius: 0.2, max_speed: 0.8,
+           sensor: {max_range: 6.0}}
+
+  ``Scenario.observer`` is then the first member, ``Scenario.team`` the whole team
+  (for a single ``observer`` a team of one) and ``Scenario.member(i)`` the scenario
+  as member i sees it.
 - ``landmarks[*].radius`` (post radius, default 0.1).
 - ``sensor.fov`` (field of view in rad, default 2*pi: omnidirectional).
 - ``motion`` ``random``: ``speed`` (default max_speed), ``turn_period`` (s between
@@ -39,7 +51,7 @@ Optional extensions (all with defaults):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import math
 import os
 from typing import Any, Optional
@@ -84,6 +96,18 @@ class RobotSpec:
     heading: float = 0.0
     max_accel: float = math.inf
     max_turn_rate: float = math.inf
+
+
+@dataclass(frozen=True)
+class ObserverSpec(RobotSpec):
+    """
+    One member of an observer team: a named robot, with its own sensor or the shared one.
+
+    ``sensor`` None means the scenario's ``sensor``.
+    """
+
+    name: str = 'observer'
+    sensor: Optional['SensorSpec'] = None
 
 
 @dataclass(frozen=True)
@@ -189,6 +213,32 @@ class Scenario:
     stages: int
     loss: LossSpec
     source: str = ''
+    #: The observer team (``observers:``); empty for a single ``observer:``.
+    observers: tuple[ObserverSpec, ...] = ()
+
+    @property
+    def team(self) -> tuple[RobotSpec, ...]:
+        """Return the observer team: the ``observers:`` list, else the single observer."""
+        return self.observers if self.observers else (self.observer,)
+
+    @property
+    def team_names(self) -> tuple[str, ...]:
+        """Return the members' names (``observer`` for a single observer)."""
+        return tuple(getattr(m, 'name', 'observer') for m in self.team)
+
+    def member(self, index: int) -> 'Scenario':
+        """
+        Return the scenario as member ``index`` sees it: that member as ``observer``.
+
+        Its own sensor (when it has one) replaces the shared one; the team is kept, so
+        the view still knows its team mates.  A single-observer scenario is its own view.
+        """
+        if not self.observers:
+            if index != 0:
+                raise IndexError(f'{self.name}: no observer {index} in a team of one')
+            return self
+        spec = self.observers[index]
+        return replace(self, observer=spec, sensor=spec.sensor or self.sensor)
 
     @property
     def obstacles(self) -> tuple[PolygonCoords, ...]:
@@ -213,7 +263,8 @@ class Scenario:
 # --------------------------------------------------------------------------- loading
 
 _TOP_KEYS = {'name': True, 'workspace': True, 'obstacles': False, 'landmarks': False,
-             'observer': True, 'target': True, 'sensor': False, 'stage_period': False,
+             'observer': False, 'observers': False, 'target': True, 'sensor': False,
+             'stage_period': False,
              'stages': False, 'loss': False}
 
 
@@ -353,20 +404,15 @@ def scenario_from_dict(data: Any, path: str = '<dict>') -> Scenario:
     blocked = _obstacle_union(obstacles)
 
     landmarks = _load_landmarks(r, data.get('landmarks') or [], workspace)
-    observer = _load_robot(r, data['observer'], 'observer', workspace, blocked)
+    team = _load_team(r, data, workspace, blocked)
+    if team:
+        observer = team[0]
+    else:
+        observer = _load_robot(r, data['observer'], 'observer', workspace, blocked)
     target = _load_target(r, data['target'], workspace, blocked)
 
-    s = r.mapping(data.get('sensor') or {}, 'sensor',
-                  {'min_range': False, 'max_range': False, 'fov': False})
-    sensor = SensorSpec(
-        min_range=r.number(s.get('min_range', 0.0), 'sensor.min_range', minimum=0.0),
-        max_range=r.number(s.get('max_range', math.inf), 'sensor.max_range',
-                           minimum=0.0, strict=True, allow_inf=True),
-        fov=r.number(s.get('fov', 2 * math.pi), 'sensor.fov', minimum=0.0, strict=True))
-    if sensor.max_range <= sensor.min_range:
-        r.fail('sensor.max_range', f'must exceed sensor.min_range ({sensor.min_range:g})')
-    if sensor.fov > 2 * math.pi + 1e-9:
-        r.fail('sensor.fov', f'must be at most 2*pi, got {sensor.fov:g}')
+    s = r.mapping(data.get('sensor') or {}, 'sensor', _SENSOR_KEYS)
+    sensor = _load_sensor(r, s, 'sensor')
 
     stage_period = r.number(data.get('stage_period', 1.0), 'stage_period',
                             minimum=0.0, strict=True)
@@ -374,7 +420,53 @@ def scenario_from_dict(data: Any, path: str = '<dict>') -> Scenario:
     loss = _load_loss(r, data.get('loss') or {})
     return Scenario(name=name, workspace=workspace, landmarks=landmarks, observer=observer,
                     target=target, sensor=sensor, stage_period=stage_period, stages=stages,
-                    loss=loss, source=path)
+                    loss=loss, source=path, observers=team)
+
+
+def _load_sensor(r: _Reader, s: dict, fld: str) -> SensorSpec:
+    sensor = SensorSpec(
+        min_range=r.number(s.get('min_range', 0.0), f'{fld}.min_range', minimum=0.0),
+        max_range=r.number(s.get('max_range', math.inf), f'{fld}.max_range',
+                           minimum=0.0, strict=True, allow_inf=True),
+        fov=r.number(s.get('fov', 2 * math.pi), f'{fld}.fov', minimum=0.0, strict=True))
+    if sensor.max_range <= sensor.min_range:
+        r.fail(f'{fld}.max_range', f'must exceed {fld}.min_range ({sensor.min_range:g})')
+    if sensor.fov > 2 * math.pi + 1e-9:
+        r.fail(f'{fld}.fov', f'must be at most 2*pi, got {sensor.fov:g}')
+    return sensor
+
+
+_SENSOR_KEYS = {'min_range': False, 'max_range': False, 'fov': False}
+
+
+def _load_team(r: _Reader, data: dict, workspace: Workspace, blocked):
+    """Return the ``observers:`` team (empty for a single ``observer:``)."""
+    if 'observer' in data and 'observers' in data:
+        r.fail('observers', 'give either observer (one) or observers (a team), not both')
+    if 'observers' not in data:
+        if 'observer' not in data:
+            r.fail('observer', 'missing required key (or give an observers list)')
+        return ()
+    raw = data['observers']
+    if not isinstance(raw, list) or not raw:
+        r.fail('observers', f'must be a non-empty list of observers, got {_short(raw)}')
+    out, names = [], set()
+    for i, item in enumerate(raw):
+        fld = f'observers[{i}]'
+        r.mapping(item, fld, dict(_ROBOT_KEYS, name=True, sensor=False))
+        name = item['name']
+        if not isinstance(name, str) or not name.isidentifier():
+            r.fail(f'{fld}.name', f'must be a name of letters, digits and _, got {_kind(name)}')
+        if name in names or name == 'target':
+            r.fail(f'{fld}.name', f'duplicate or reserved name {name!r}')
+        names.add(name)
+        sensor = None
+        if item.get('sensor') is not None:
+            sensor = _load_sensor(r, r.mapping(item['sensor'], f'{fld}.sensor', _SENSOR_KEYS),
+                                  f'{fld}.sensor')
+        out.append(ObserverSpec(name=name, sensor=sensor,
+                                **_robot_fields(r, item, fld, workspace, blocked)))
+    return tuple(out)
 
 
 def _load_obstacles(r: _Reader, raw: Any, width: float, height: float):

@@ -3,6 +3,8 @@
 from tracker_planner.strategies.base import (Action, ActionSet, candidate_actions, Decision,
                                              make_strategy, ObserverState, register, REGISTRY,
                                              Strategy, strategy_names, TargetBelief)
+from tracker_planner.strategies.team import (make_team_strategy, TeamDecision,
+                                             TeamStrategy)
 
 #: Modules that register strategies; imported lazily by make_strategy / strategy_names.
 #: Add one line per module that uses @register.
@@ -14,9 +16,11 @@ STRATEGY_MODULES = [
     'tracker_planner.strategies.visibility_chase',
     'tracker_planner.strategies.reach_guard',
     'tracker_planner.strategies.offline',
+    'tracker_planner.strategies.team',  # team_independent, team_chase, team_cover
     'tracker_planner.optimal.strategies',  # optimal_worst_case, optimal_expected
 ]
 
 __all__ = ['Action', 'ActionSet', 'candidate_actions', 'Decision', 'make_strategy',
            'ObserverState', 'register', 'REGISTRY', 'Strategy', 'strategy_names',
-           'TargetBelief', 'STRATEGY_MODULES']
+           'TargetBelief', 'STRATEGY_MODULES', 'make_team_strategy', 'TeamDecision',
+           'TeamStrategy']

@@ -6,7 +6,9 @@ Run: ``.venv/bin/python -m bench.sim [--quick]``.
 1. Camera: median time of a full 720 x 32 render (default scenario), with the ray
    cast alone as the baseline measured in the same run.
 2. In-process: World + target behaviour + camera at 10 Hz, stepped at 10 Hz
-   decisions; real-time factor = sim seconds / wall seconds (goal >= 100).
+   decisions; real-time factor = sim seconds / wall seconds (goal >= 100). The same
+   with a team of 3 observers (``mapgen.with_observers``), each camera at 10 Hz
+   (goal >= 50).
 3. DDS: ``sim_node`` in a child process asked for real_time_factor R with every
    topic published at its default rate; this process subscribes to every topic
    and measures the achieved factor from /clock (goal >= 10), plus sim seconds
@@ -26,6 +28,7 @@ import time
 import numpy as np
 from sim_world.behaviours import make_behaviour
 from sim_world.world import World
+from tracker_planner.mapgen import with_observers
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import EvasiveMotion, load_scenario
 
@@ -33,7 +36,7 @@ from tracker_planner.scenario import EvasiveMotion, load_scenario
 def bench_camera(scenario, n: int) -> dict:
     world = World(scenario, seed=0)
     world.render_camera()
-    cam = world._camera
+    cam = world.camera()
     obs, tgt = world.state('observer'), world.state('target')
     times, cast = [], []
     c0 = time.process_time()
@@ -64,17 +67,19 @@ def bench_camera(scenario, n: int) -> dict:
 def bench_in_process(scenario, sim_s: float, motion=None,
                      camera: bool = True) -> tuple[float, float]:
     world = World(scenario, seed=0)
-    world.render_camera()  # warm-up: loads the compiled ray caster
+    world.warm_up_camera()  # loads the compiled ray caster
     beh = make_behaviour(scenario, motion, seed=0)
     t0 = time.perf_counter()
     c0 = time.process_time()
     for _ in range(int(round(sim_s / 0.1))):
         cmd = beh.command(world.time_s, world.state('target'), world.state('observer'))
         world.command('target', *cmd)
-        world.command('observer', 0.3, 0.1)
+        for i, name in enumerate(world.observers):
+            world.command(name, 0.3, 0.1 * (-1) ** i)
         world.step(0.1)
         if camera:
-            world.render_camera()
+            for name in world.observers:
+                world.render_camera(name)
     return sim_s / (time.perf_counter() - t0), sim_s / (time.process_time() - c0)
 
 
@@ -202,6 +207,13 @@ def bench_core(quick: bool) -> None:
         print(f'in-process World + {label} behaviour, 10 Hz: real-time factor '
               f'{with_cam[0]:.0f} wall / {with_cam[1]:.0f} CPU with camera at 10 Hz, '
               f'{without[0]:.0f} / {without[1]:.0f} without ({sim_s:.0f} sim s)', flush=True)
+    team = with_observers(scenario, 3, 0)
+    for label, motion in (('random', None), ('evasive', EvasiveMotion())):
+        with_cam = bench_in_process(team, sim_s, motion, camera=True)
+        print(f'in-process World with 3 observers + {label} behaviour, 10 Hz: real-time '
+              f'factor {with_cam[0]:.0f} wall / {with_cam[1]:.0f} CPU with the 3 cameras at '
+              f'10 Hz (goal >= 50; {sim_s:.0f} sim s; load average '
+              f'{os.getloadavg()[0]:.1f})', flush=True)
 
 
 if __name__ == '__main__':

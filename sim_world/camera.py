@@ -13,7 +13,9 @@ Contract (shared with perception):
   circle); the observer's own body is left out. The nearest hit fills the whole
   column: the target in ``TARGET_RGB``, landmark number i (0-based, file order)
   in ``landmark_code(i)`` (rows [0, H/2) top colour, [H/2, H) bottom colour),
-  obstacles and walls in ``OBSTACLE_RGB``.
+  obstacles and walls in ``OBSTACLE_RGB``. In a team, the other observers are circles
+  of their radius that occlude like obstacles and show as them (``OBSTACLE_RGB``,
+  label ``HIT_OBSTACLE``; their range is in the scan).
 - A hit nearer than ``min_range`` or beyond ``max_range`` (or outside the
   sensor's field of view) shows ``BACKGROUND_RGB`` and range +inf; occlusion is
   exact (a too-near obstacle still hides what is behind it).
@@ -56,6 +58,8 @@ HIT_TARGET = 1
 HIT_LANDMARK0 = 2
 
 SHADE_MIN = 0.35
+#: Where a circle with no position yet stands: far outside any workspace.
+_AWAY = (-1e6, -1e6)
 _NOISE_BANK_FRAMES = 8
 
 
@@ -123,7 +127,7 @@ class Camera:
     """
 
     def __init__(self, scenario: Scenario, config: Optional[CameraConfig] = None,
-                 seed: int = 0) -> None:
+                 seed: int = 0, other_radii: tuple = ()) -> None:
         self.config = cfg = config if config is not None else CameraConfig()
         self.scenario = scenario
         self.rng = np.random.default_rng([int(seed), 5])
@@ -140,10 +144,16 @@ class Camera:
         self.in_fov = np.abs(self.bearings) <= fov / 2 + 1e-12 if fov < 2 * math.pi \
             else np.ones(cfg.width, dtype=bool)
         lms = scenario.landmarks
-        # Circles: landmarks 0..L-1, then the target (its centre set per render).
-        self.centres = np.zeros((len(lms) + 1, 2))
+        # Circles: landmarks 0..L-1, the other observers (``other_radii``; their centres
+        # set per render), then the target (its centre set per render).
+        n_o = len(other_radii)
+        self.n_others = n_o
+        self.centres = np.zeros((len(lms) + n_o + 1, 2))
         self.centres[:len(lms)] = [lm.position for lm in lms] if lms else np.zeros((0, 2))
-        self.radii = np.array([lm.radius for lm in lms] + [max(scenario.target.radius, 1e-3)])
+        self.centres[len(lms):len(lms) + n_o] = _AWAY
+        self.radii = np.array([lm.radius for lm in lms]
+                              + [max(float(r), 1e-3) for r in other_radii]
+                              + [max(scenario.target.radius, 1e-3)])
         # Colour tables indexed by label + 1 (label -1 = background).
         n = len(lms)
         top = np.zeros((n + 3, 3), dtype=np.float32)
@@ -159,7 +169,8 @@ class Camera:
         # ray caster hit (-1 none, j < E segment j, E + c circle c) + 1 -> HIT_* label
         n_seg = len(self.edges_a)
         self._hit_label = np.concatenate([[HIT_NONE], np.full(n_seg, HIT_OBSTACLE),
-                                          np.arange(n) + HIT_LANDMARK0, [HIT_TARGET]])
+                                          np.arange(n) + HIT_LANDMARK0,
+                                          np.full(n_o, HIT_OBSTACLE), [HIT_TARGET]])
         self._origins = np.empty((cfg.width, 2))
         self._cap = np.full(cfg.width, math.inf)
 
@@ -174,13 +185,18 @@ class Camera:
         return self._bank[off:off + size].reshape(shape)
 
     def cast(self, x_m: float, y_m: float, camera_yaw_rad: float,
-             target_xy: Optional[tuple[float, float]] = None) -> tuple[np.ndarray, np.ndarray]:
+             target_xy: Optional[tuple[float, float]] = None,
+             others_xy=None) -> tuple[np.ndarray, np.ndarray]:
         """
         Cast the W column rays from (x, y) with the true camera yaw.
 
+        ``others_xy`` (n_others, 2) places the other observers (None: where they were).
         Returns (true distance (W,), label (W,)) of the nearest hit, before the range
         limits (label HIT_NONE and +inf where nothing is hit).
         """
+        if others_xy is not None and self.n_others:
+            k = len(self.scenario.landmarks)
+            self.centres[k:k + self.n_others] = others_xy
         ang = camera_yaw_rad + self.bearings
         dirs = np.empty((len(ang), 2))
         np.cos(ang, out=dirs[:, 0])
@@ -195,17 +211,20 @@ class Camera:
                                   centres, radii)
         return dist, self._hit_label[hit + 1]
 
-    def render(self, observer_state, target_state=None, time_s: float = 0.0) -> CameraFrame:
+    def render(self, observer_state, target_state=None, time_s: float = 0.0,
+               others_xy=None) -> CameraFrame:
         """
         Render one frame from the observer's true state (``x_m, y_m, yaw_rad``).
 
-        The target (``x_m, y_m``) is drawn as a circle of the scenario's target radius.
+        The target (``x_m, y_m``) is drawn as a circle of the scenario's target radius,
+        the other observers (``others_xy``, see ``cast``) as circles of theirs.
         """
         cfg = self.config
         dropped = bool(cfg.frame_drop_rate > 0.0 and self.rng.random() < cfg.frame_drop_rate)
         target_xy = None if target_state is None else (target_state.x_m, target_state.y_m)
         dist, label = self.cast(observer_state.x_m, observer_state.y_m,
-                                observer_state.yaw_rad + cfg.camera_yaw_offset_rad, target_xy)
+                                observer_state.yaw_rad + cfg.camera_yaw_offset_rad, target_xy,
+                                others_xy)
         valid = (dist >= self.min_range) & (dist <= self.max_range) & self.in_fov
         label = np.where(valid, label, HIT_NONE)
         shade = np.clip(1.0 - (1.0 - SHADE_MIN) * dist / self.shade_range, SHADE_MIN, 1.0)

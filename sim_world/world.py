@@ -24,6 +24,11 @@ Model (the paper's Sec. 5 experiments used two Nomad 200 robots):
   ``map`` at time 0 (odometry starts at the true start pose), so the
   map -> odom transform is the identity plus accumulated drift.
 
+A team scenario (``observers:``) has one robot per member, named as in the scenario
+(``World.observers``; a single observer is named ``observer``, and in a team that name
+is the first member's alias). The observers collide with each other, and each has its
+own camera (its own sensor ranges), which sees the other observers as occluders.
+
 Everything is deterministic for a given seed and sequence of calls.
 
 Example::
@@ -199,7 +204,6 @@ class World:
         self.time_s = 0.0
         self._noisy = (self.config.odom_dist_noise_per_sqrt_m > 0.0
                        or self.config.odom_yaw_noise_per_sqrt_m > 0.0)
-        self._camera: Optional[Camera] = None
         ws = scenario.workspace
 
         space = pymunk.Space()
@@ -221,8 +225,11 @@ class World:
             space.add(seg)
 
         self._robots: dict[str, _Robot] = {}
-        for name, spec, cat in (('observer', scenario.observer, CATEGORY_OBSERVER),
-                                ('target', scenario.target, CATEGORY_TARGET)):
+        #: The observers' names, in the team's order (``('observer',)`` for one).
+        self.observers: tuple[str, ...] = tuple(scenario.team_names)
+        self._cameras: dict[str, Camera] = {}
+        robots = [(n, spec, CATEGORY_OBSERVER) for n, spec in zip(self.observers, scenario.team)]
+        for name, spec, cat in robots + [('target', scenario.target, CATEGORY_TARGET)]:
             start = spec.start if spec.start is not None else (ws.width / 2, ws.height / 2)
             radius = max(spec.radius, 1e-3)
             body = pymunk.Body(1.0, math.inf, body_type=pymunk.Body.DYNAMIC)
@@ -244,6 +251,8 @@ class World:
             robot.px, robot.py = float(start[0]), float(start[1])
             body.velocity_func = _velocity_control(robot)
             self._robots[name] = robot
+        if 'observer' not in self._robots:
+            self._robots['observer'] = self._robots[self.observers[0]]
 
     # ------------------------------------------------------------------ control
 
@@ -277,7 +286,7 @@ class World:
         self.time_s += dt_s
 
     def _substep(self, h: float) -> None:
-        robots = self._robots.values()
+        robots = [self._robots[n] for n in self.observers + ('target',)]
         for r in robots:
             target = min(max(r.cmd_speed, -r.max_speed), r.max_speed)
             r.speed = _ramp_speed(r.speed, target, r.max_accel * h, r.max_decel * h)
@@ -316,7 +325,7 @@ class World:
     # ------------------------------------------------------------------ queries
 
     def state(self, robot: str) -> RobotState:
-        """Return the ground-truth state of ``'observer'`` or ``'target'`` in ``map``."""
+        """Return the ground-truth state of an observer (by name) or ``'target'`` in ``map``."""
         r = self._robots[robot]
         return RobotState(x_m=r.px, y_m=r.py,
                           yaw_rad=wrap_angle(r.steer + r.turret_offset),
@@ -373,27 +382,49 @@ class World:
         r.px, r.py = float(x_m), float(y_m)
         self.space.reindex_shapes_for_body(r.body)
 
+    def camera(self, observer: str = 'observer') -> Camera:
+        """Return the camera of one observer (built on first use; its own seeded noise)."""
+        name = self.observers[0] if observer == 'observer' else observer
+        cam = self._cameras.get(name)
+        if cam is None:
+            i = self.observers.index(name)
+            others = [self._robots[n].shape.radius for n in self.observers if n != name]
+            # The first observer keeps the single observer's seed (same frames for one).
+            seed = self.seed if i == 0 else self.seed + 1_000_003 * i
+            cam = Camera(self.scenario.member(i), self.config.camera, seed=seed,
+                         other_radii=tuple(others))
+            self._cameras[name] = cam
+        return cam
+
+    def _others_xy(self, name: str):
+        if len(self.observers) == 1:
+            return None
+        return np.array([(self._robots[n].px, self._robots[n].py) for n in self.observers
+                         if n != name and self._robots[n] is not self._robots[name]])
+
     def warm_up_camera(self) -> None:
         """
-        Build the camera and cast its rays once, rendering no frame (no noise is drawn).
+        Build the cameras and cast their rays once, rendering no frame (no noise is drawn).
 
         Loads the compiled ray caster now (about 0.6 s the first time in a process), so
         that the first frame of a run is not late; the frames stay as without it.
         """
-        if self._camera is None:
-            self._camera = Camera(self.scenario, self.config.camera, seed=self.seed)
-        o, t = self.state('observer'), self.state('target')
-        self._camera.cast(o.x_m, o.y_m, o.yaw_rad, (t.x_m, t.y_m))
+        t = self.state('target')
+        for name in self.observers:
+            o = self.state(name)
+            self.camera(name).cast(o.x_m, o.y_m, o.yaw_rad, (t.x_m, t.y_m),
+                                   self._others_xy(name))
 
-    def render_camera(self) -> CameraFrame:
+    def render_camera(self, observer: str = 'observer') -> CameraFrame:
         """
-        Render the observer's omnidirectional camera (see :mod:`sim_world.camera`).
+        Render an observer's omnidirectional camera (see :mod:`sim_world.camera`).
 
         Returns a :class:`sim_world.camera.CameraFrame` with ``image`` (H, W, 3)
         uint8, ``ranges_m`` (W,) per image column, ``hit`` (W,), ``dropped`` and
-        ``time_s``. The camera's noise draws use their own seeded generator, so
-        rendering never changes the physics or odometry.
+        ``time_s``. The other observers occlude and show as obstacles. The camera's
+        noise draws use their own seeded generator, so rendering never changes the
+        physics or odometry.
         """
-        if self._camera is None:
-            self._camera = Camera(self.scenario, self.config.camera, seed=self.seed)
-        return self._camera.render(self.state('observer'), self.state('target'), self.time_s)
+        name = self.observers[0] if observer == 'observer' else observer
+        return self.camera(name).render(self.state(name), self.state('target'), self.time_s,
+                                        self._others_xy(name))

@@ -240,3 +240,45 @@ def random_map_route(scenario: Scenario, seed: int) -> list[tuple[float, float]]
         if route is not None:
             return route
     return [tuple(scenario.target.start)] * 2
+
+
+def with_observers(scenario: Scenario, count: int, seed: int) -> Scenario:
+    """
+    Return the scenario with a team of ``count`` observers (``evaluate --observers``).
+
+    The scenario's team is kept in order; it is cut to ``count`` or extended with copies
+    of its last member (named ``observer_<k>``, k from 2) at seeded free starts: uniform
+    in the workspace, clear of the obstacles by the robot's radius + 0.05 m and of the
+    other robots by two radii + 0.1 m.  The same scenario and seed give the same team.
+    """
+    from dataclasses import replace
+    from tracker_planner.scenario import ObserverSpec
+    if count < 1:
+        raise ValueError(f'a team needs at least one observer, got {count}')
+    team = list(scenario.observers) or [ObserverSpec(name='observer',
+                                                     **vars(scenario.observer))]
+    team = team[:count]
+    ws = scenario.workspace
+    rng = np.random.default_rng([int(seed), 23])
+    last = team[-1]
+    union = geometry.grown_obstacles(ws, last.radius + 0.05)
+    taken = [m.start for m in team if m.start is not None] + [scenario.target.start]
+    names = {m.name for m in team}
+    k = 2
+    while len(team) < count:
+        while f'observer_{k}' in names:
+            k += 1
+        for _ in range(5000):
+            p = rng.uniform([last.radius + 0.05] * 2,
+                            [ws.width - last.radius - 0.05, ws.height - last.radius - 0.05])
+            if union.intersects(Point(p)):
+                continue
+            if all(math.dist(p, q) > 2 * last.radius + 0.1 for q in taken if q is not None):
+                break
+        else:
+            raise ValueError(f'{scenario.name}: no free start for observer {len(team) + 1}')
+        start = (round(float(p[0]), 3), round(float(p[1]), 3))
+        team.append(replace(last, name=f'observer_{k}', start=start))
+        names.add(f'observer_{k}')
+        taken.append(start)
+    return replace(scenario, observer=team[0], observers=tuple(team) if count > 1 else ())

@@ -50,17 +50,12 @@ from tracker_planner import geometry as geo
 from tracker_planner import mapgen
 from tracker_planner.control import ControlConfig
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
-<<<<<<< HEAD
 from tracker_planner.loop.planning import (Loop, PlanningConfig, PlanningStep, PlanRequest,
                                            run_loop, warm_up)
-from tracker_planner.scenario import (EvasiveMotion, RandomMotion, Scenario, WaypointMotion)
-from tracker_planner.strategies import make_strategy, ObserverState, Strategy, TargetBelief
-=======
-from tracker_planner.loop.planning import PlanningConfig, PlanningStep, warm_up
 from tracker_planner.scenario import (EvasiveMotion, GoalsMotion, RandomMotion, Scenario,
                                       WaypointMotion)
-from tracker_planner.strategies import make_strategy, ObserverState, TargetBelief
->>>>>>> intent
+from tracker_planner.strategies import (make_strategy, make_team_strategy, ObserverState,
+                                        Strategy, TargetBelief)
 
 BEHAVIOURS = ('random', 'evasive', 'waypoints', 'goals')
 #: Perception modes of an in-process trial (see the module docstring).
@@ -100,6 +95,9 @@ class TrialSpec:
     #: Target speed bound as a multiple of the observer's max speed (overrides
     #: ``target_speed_mps`` when set).
     target_speed_ratio: Optional[float] = None
+    #: Team size (``evaluate --observers``): 0 keeps the scenario's team; K cuts it or
+    #: adds observers at free starts seeded by the trial (``mapgen.with_observers``).
+    observers: int = 0
 
 
 @dataclass(frozen=True)
@@ -125,6 +123,8 @@ def trial_scenario(spec: TrialSpec) -> Scenario:
     loops); otherwise the behaviour's default motion replaces it.
     """
     sc = spec.scenario
+    if spec.observers > 0:
+        sc = mapgen.with_observers(sc, spec.observers, spec.seed)
     vt = target_speed_bound(sc, spec.target_speed_mps, spec.target_speed_ratio)
     # the destinations are part of the map: the observer keeps them whatever the target does
     sc = replace(sc, map_destinations=sc.destinations)
@@ -223,10 +223,17 @@ def trial_strategy(spec: TrialSpec) -> Strategy:
     if spec.perception == 'camera':
         from tracker_planner.loop.system import system_strategy
         return system_strategy(sc, spec.strategy, dict(spec.strategy_params))
-    strategy = make_strategy(spec.strategy, sc, **dict(spec.strategy_params))
+    strategy = build_strategy(spec.strategy, sc, **dict(spec.strategy_params))
     # Warm-up (JIT, caches, geodesic grids) outside the timed decisions.
     warm_up(strategy, sc)
     return strategy
+
+
+def build_strategy(name: str, scenario: Scenario, **params) -> Strategy:
+    """Return ``make_strategy``'s strategy, as a team strategy for a team's scenario."""
+    if len(scenario.team) > 1:
+        return make_team_strategy(name, scenario, **params)
+    return make_strategy(name, scenario, **params)
 
 
 def camera_result(spec: TrialSpec, record) -> TrialResult:
@@ -260,23 +267,30 @@ class IdealLoop:
         self.world = World(sc, WorldConfig(substep_s=spec.substep_s), seed=spec.seed)
         self.behaviour = make_behaviour(sc, seed=spec.seed)
         stage = float(sc.stage_period)
+        self.members = self.world.observers
         self.planning = PlanningStep(strategy, PlanningConfig(stage, stage), spec.strategy,
-                                     clock)
+                                     clock, team_size=len(self.members))
         self.dt = spec.control_period_s
-        self.driving = DrivingStep(DrivingConfig(ControlConfig.for_scenario(sc), self.dt), sc)
+        #: One controller per member (its own radius and speed).
+        self.drivings = [DrivingStep(DrivingConfig(ControlConfig.for_scenario(m), self.dt), m)
+                         for m in (sc.member(i) for i in range(len(self.members)))]
+        self.driving = self.drivings[0]
         self.rng = np.random.default_rng([spec.seed, 99])
         self.n_steps = int(round(spec.duration_s / self.dt))
-        #: Per control period: the ground truth's visibility, distance, observer position.
+        #: Per control period: the ground truth's visibility (by any member), the
+        #: nearest member's distance, the observers' positions (the first's for one).
         self.seen: list[bool] = []
-        self.observer_xy: list[tuple[float, float]] = []
+        self.seen_by: list[tuple[bool, ...]] = []
+        self.observer_xy: list = []
+        self.target_xy: list = []
         self.distance_m: list[float] = []
         self.decision_times_s: list[float] = []
 
     def steps(self) -> Loop:
         """Run the trial, yielding each decision request; return its ``TrialResult``."""
-        spec, sc, world, planning, driving = (self.spec, self.scenario, self.world,
-                                              self.planning, self.driving)
+        spec, sc, world, planning = self.spec, self.scenario, self.world, self.planning
         dt, noise, rng = self.dt, spec.noise, self.rng
+        members = self.members
         t0 = world.state('target')
         planning.on_estimate(TargetBelief(t0.position, (0.0, 0.0), np.eye(2) * 0.01,
                                           np.eye(2) * 0.01, 0.0))
@@ -284,23 +298,35 @@ class IdealLoop:
         vel = np.zeros(2)
         for _ in range(self.n_steps):
             t = world.time_s
-            o, g = world.state('observer'), world.state('target')
-            vis = bool(visible_pairs(sc, np.array([o.position]), np.array([g.position]))[0])
-            self.seen.append(vis)
-            self.distance_m.append(math.dist(o.position, g.position))
-            self.observer_xy.append(o.position)
-            detected = vis and rng.random() >= noise.miss_prob
+            obs = [world.state(n) for n in members]
+            g = world.state('target')
+            oxy = np.array([o.position for o in obs])
+            vis = visible_pairs(sc, oxy, np.broadcast_to(g.position, oxy.shape))
+            self.seen.append(bool(vis.any()))
+            self.seen_by.append(tuple(bool(v) for v in vis))
+            dist = np.hypot(*(oxy - np.array(g.position)).T)
+            self.distance_m.append(float(dist.min()))
+            self.observer_xy.append(obs[0].position if len(obs) == 1
+                                    else tuple(o.position for o in obs))
+            self.target_xy.append(g.position)
+            # Each member's camera detects (or misses) on its own; the fused estimate
+            # averages the detections made.
+            detected_by = vis.copy()
+            detected_by[vis] = rng.random(int(vis.sum())) >= noise.miss_prob
+            detected = bool(detected_by.any())
             if detected:
-                z = np.array(g.position) + noise.sigma_m * rng.standard_normal(2)
+                k = int(detected_by.sum())
+                z = np.array(g.position) + noise.sigma_m / math.sqrt(k) * rng.standard_normal(2)
                 if last_meas is not None and t - last_meas[0] > 1e-9:
                     raw = (z - last_meas[1]) / (t - last_meas[0])
                     vel = 0.6 * vel + 0.4 * raw if t - last_meas[0] < 0.5 else np.zeros(2)
                 last_meas = (t, z)
-                s2 = noise.sigma_m ** 2 + 1e-4
+                s2 = noise.sigma_m ** 2 / k + 1e-4
                 planning.on_estimate(TargetBelief(tuple(z), tuple(vel), np.eye(2) * s2,
                                                   np.eye(2) * 0.01, t, True))
-            pose = ObserverState(o.position, o.steer_rad, o.speed_mps, t)
-            planning.on_pose(pose)
+            poses = [ObserverState(o.position, o.steer_rad, o.speed_mps, t) for o in obs]
+            for i, pose in enumerate(poses):
+                planning.on_pose(pose, i)
             outcome = None
             if planning.detected_due(detected, t):
                 outcome = planning.request(t)
@@ -308,13 +334,17 @@ class IdealLoop:
                     outcome = yield outcome
             if outcome is not None and outcome.decision is not None:
                 self.decision_times_s.append(outcome.elapsed_s)
-                driving.on_goal(outcome.decision.goal, t)
-            driving.on_pose(pose, t)
-            driving.on_odometry(o.speed_mps, o.steer_rate_radps)
-            cmd = driving.tick(t)
-            world.command('target', *self.behaviour.command(t, g, o))
-            world.command('observer', cmd.speed_mps, cmd.steer_rate_radps,
-                          cmd.turret_rate_radps or 0.0)
+                goals = [d.goal for d in outcome.decisions] or [outcome.decision.goal]
+                for driving, goal in zip(self.drivings, goals):
+                    driving.on_goal(goal, t)
+            nearest = obs[int(np.argmin(dist))]
+            world.command('target', *self.behaviour.command(t, g, nearest))
+            for name, o, pose, driving in zip(members, obs, poses, self.drivings):
+                driving.on_pose(pose, t)
+                driving.on_odometry(o.speed_mps, o.steer_rate_radps)
+                cmd = driving.tick(t)
+                world.command(name, cmd.speed_mps, cmd.steer_rate_radps,
+                              cmd.turret_rate_radps or 0.0)
             world.step(dt)
         return _result(spec, sc, np.arange(self.n_steps) * dt, self.seen, self.distance_m,
                        self.decision_times_s)

@@ -233,7 +233,6 @@ class Scenario:
     stages: int
     loss: LossSpec
     source: str = ''
-<<<<<<< HEAD
     #: The observer team (``observers:``); empty for a single ``observer:``.
     observers: tuple[ObserverSpec, ...] = ()
 
@@ -260,11 +259,9 @@ class Scenario:
             return self
         spec = self.observers[index]
         return replace(self, observer=spec, sensor=spec.sensor or self.sensor)
-=======
     #: Destinations kept with the map when the target's motion is not ``goals``
     #: (an evaluation that swaps the behaviour; the observer still knows them).
     map_destinations: tuple[Point, ...] = ()
->>>>>>> intent
 
     @property
     def obstacles(self) -> tuple[PolygonCoords, ...]:

@@ -21,6 +21,9 @@ in-process evaluator run the same rules:
   estimate stamped ``HEAL_MARGIN_S`` after the loss) and sees it. An estimate is never
   planned from as seen once it is older than ``estimate_timeout_s``;
 - no decision from an observer pose older than ``pose_timeout_s``;
+- a team (``team_size`` > 1): one pose per member (``on_pose(pose, member)``), one
+  request with every pose (``PlanRequest.team``) answered by the team strategy's
+  ``decide_team``, one decision per member (``PlanOutcome.decisions``);
 - a strategy that fails on an input (ValueError, FloatingPointError, IndexError) gives
   no goal for that period, and the loop goes on.
 
@@ -121,6 +124,9 @@ class PlanOutcome:
     problem: str = ''
     #: Whether the decision planned from the target as seen (False: lost, searching).
     target_seen: bool = False
+    #: A team's decisions, one per member in the team's order (``decision`` is the
+    #: first's); empty for a single observer.
+    decisions: tuple = ()
 
 
 @dataclass(frozen=True)
@@ -130,6 +136,8 @@ class PlanRequest:
     t_s: float
     observer: ObserverState
     belief: TargetBelief
+    #: A team's poses, one per member (``observer`` is the first's); empty for one.
+    team: tuple = ()
 
 
 #: A loop stepped one decision at a time: it yields each decision request and is sent
@@ -151,8 +159,10 @@ class PlanningStep:
     """Decide with a strategy on the planner's schedule (see the module docstring)."""
 
     def __init__(self, strategy: Strategy, config: PlanningConfig, name: str = '',
-                 clock: Optional[Callable[[], float]] = None) -> None:
+                 clock: Optional[Callable[[], float]] = None, team_size: int = 1) -> None:
         self.strategy = strategy
+        #: The members' latest poses (a team decides once every member's pose came).
+        self.team_poses: list[Optional[ObserverState]] = [None] * max(1, int(team_size))
         self.config = config
         self.name = name or getattr(strategy, 'name', type(strategy).__name__)
         self.clock = clock
@@ -192,9 +202,11 @@ class PlanningStep:
         if self.tracker_alive:
             self.belief = belief
 
-    def on_pose(self, observer: ObserverState) -> None:
-        """Keep the latest observer pose."""
-        self.observer = observer
+    def on_pose(self, observer: ObserverState, member: int = 0) -> None:
+        """Keep the latest pose of the observer (of team member ``member``)."""
+        self.team_poses[member] = observer
+        if member == 0:
+            self.observer = observer
 
     def on_detected(self, detected: bool, now_s: float) -> Optional[PlanOutcome]:
         """
@@ -241,28 +253,43 @@ class PlanningStep:
         None until both inputs arrived; a refusal (a stale pose) is a ``PlanOutcome``
         naming its problem.
         """
-        if self.belief is None or self.observer is None:
+        poses = [self.observer] + self.team_poses[1:]
+        if self.belief is None or None in poses:
             return None
-        age = now_s - self.observer.stamp_s
-        if age > self.config.pose_timeout_s:
-            return PlanOutcome(now_s, problem=f'/observer/pose: stale ({age:.2f} s old): '
-                               'not planning')
-        return PlanRequest(now_s, self.observer, self.planning_belief(now_s))
+        for i, pose in enumerate(poses):
+            age = now_s - pose.stamp_s
+            if age > self.config.pose_timeout_s:
+                who = 'observer' if i == 0 else f'team member {i}'
+                return PlanOutcome(now_s, problem=f'/{who}/pose: stale ({age:.2f} s old): '
+                                   'not planning')
+        team = tuple(poses) if len(poses) > 1 else ()
+        return PlanRequest(now_s, self.observer, self.planning_belief(now_s), team)
 
     def answer(self, request: PlanRequest) -> PlanOutcome:
         """Answer a request with the strategy (a failure costs this period's goal)."""
         t0 = self.clock() if self.clock else 0.0
+        decisions = ()
         try:
-            decision = self.strategy.decide(request.observer, request.belief, request.t_s)
+            if request.team:
+                out = self.strategy.decide_team(request.team, request.belief, request.t_s)
+                decisions = out.decisions
+                decision = decisions[0]
+            else:
+                decision = self.strategy.decide(request.observer, request.belief, request.t_s)
         except STRATEGY_ERRORS as exc:
             return PlanOutcome(request.t_s, problem=f'planner: {self.name} failed on this '
                                f'input ({type(exc).__name__}: {exc}); no goal this period')
         elapsed = (self.clock() - t0) if self.clock else 0.0
-        return self.complete(request, decision, elapsed)
+        return self.complete(request, decision, elapsed, decisions)
 
     def complete(self, request: PlanRequest, decision: Decision,
-                 elapsed_s: float = 0.0) -> PlanOutcome:
-        """Take ``decision`` as the answer to ``request`` (made here or by an outside agent)."""
+                 elapsed_s: float = 0.0, decisions: tuple = ()) -> PlanOutcome:
+        """
+        Take ``decision`` as the answer to ``request`` (made here or by an outside agent).
+
+        A team's answer gives every member's decision in ``decisions``.
+        """
         self.last_decision = decision
         self.decided_s = request.t_s
-        return PlanOutcome(request.t_s, decision, elapsed_s, target_seen=request.belief.visible)
+        return PlanOutcome(request.t_s, decision, elapsed_s, target_seen=request.belief.visible,
+                           decisions=tuple(decisions))

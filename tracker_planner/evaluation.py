@@ -113,6 +113,13 @@ class TrialResult:
     mean_distance_m: float
     decision_times_s: tuple = field(default=(), repr=False)
     perception: str = 'ideal'
+    #: The team's size (visibility: seen by at least one member).
+    observers: int = 1
+
+    @property
+    def label(self) -> str:
+        """Return the strategy's name, with the team size for a team (``team_cover x2``)."""
+        return self.strategy if self.observers == 1 else f'{self.strategy} x{self.observers}'
 
 
 def trial_scenario(spec: TrialSpec) -> Scenario:
@@ -201,7 +208,8 @@ def _result(spec: TrialSpec, sc: Scenario, t_s, visible, distance_m, times) -> T
     first_loss = float(t_s[lost[0]]) if len(lost) else float(spec.duration_s)
     return TrialResult(spec.strategy, spec.behaviour, spec.scenario_label or sc.name,
                        spec.seed, float(np.mean(visible)), first_loss,
-                       float(np.mean(distance_m)), tuple(times), spec.perception)
+                       float(np.mean(distance_m)), tuple(times), spec.perception,
+                       len(sc.team))
 
 
 def visible_pairs(scenario: Scenario, observer_xy, target_xy) -> np.ndarray:
@@ -386,10 +394,10 @@ class Summary:
 
 
 def summarise(results) -> list[Summary]:
-    """Group results by (strategy, behaviour) in first-seen order and aggregate them."""
+    """Group results by (strategy and team size, behaviour) in first-seen order; aggregate."""
     groups: dict[tuple[str, str], list[TrialResult]] = {}
     for r in results:
-        groups.setdefault((r.strategy, r.behaviour), []).append(r)
+        groups.setdefault((r.label, r.behaviour), []).append(r)
     out = []
     for (strat, beh), rs in groups.items():
         m, lo, hi = mean_ci95([r.visible_fraction for r in rs])

@@ -17,6 +17,13 @@ two perception modes (``--perception``):
   and missed detections), one decision per stage period, no camera or drivers; about
   five times faster, and an upper bound rather than a prediction of the nodes.
 
+Teams (paper Sec. 5): a scenario with an ``observers:`` list runs its team, and
+``--observers K`` (or a suite's ``observers:``, an int or a mapping of strategy names
+and ``default`` to sizes) cuts the team to K or adds observers at free starts seeded
+by the trial. A team's strategy is a team strategy (``team_cover``, ...) or a single
+one that every member runs on its own; the target counts as visible when at least one
+member sees it, and a team's rows are labelled with its size (``team_cover x2``).
+
 Trials are spread over the cores (``--jobs``, default all) with a progress bar on
 stderr.  Output per strategy x behaviour: visible fraction (mean, 95% CI), mean time
 to first loss, mean observer-target distance, decision time p50/p99.
@@ -48,7 +55,7 @@ DEFAULT_STRATEGIES = ('chase', 'max_probability', 'max_escape_time')
 DEFAULT_BEHAVIOURS = ('random', 'evasive', 'waypoints')
 _SUITE_KEYS = {'name', 'duration_s', 'control_period_s', 'trials', 'seed', 'strategies',
                'behaviours', 'target_speed_mps', 'perception', 'scenarios', 'strategy_params',
-               'target_speed_ratio'}
+               'target_speed_ratio', 'observers'}
 
 
 def _fail(path: str, fld: str, problem: str) -> None:
@@ -133,6 +140,7 @@ def load_suite(path: str) -> dict[str, Any]:
         out['noise'] = PerceptionNoise(**pn)
     except TypeError as exc:
         _fail(path, 'perception', str(exc))
+    out['observers'] = _observers(data.get('observers'), f'{path}: observers')
     sp = data.get('strategy_params') or {}
     if not isinstance(sp, dict) or not all(isinstance(v, dict) for v in sp.values()):
         _fail(path, 'strategy_params', 'must map strategy names to parameter mappings')
@@ -149,6 +157,26 @@ def _ratio(value, where: str) -> Optional[float]:
         raise InputError(f'{where}: must be a number in (0, 100] (times the observer '
                          f'max speed), got {value!r}')
     return float(value)
+
+
+def _observers(value, where: str) -> dict[str, int]:
+    """
+    Return the team sizes: ``{'default': K, <strategy>: K, ...}`` (0 = the scenario's team).
+
+    A suite gives an int (every strategy) or a mapping of strategy names (and
+    ``default``) to sizes; InputError naming ``where`` when bad.
+    """
+    if value is None:
+        return {'default': 0}
+    raw = value if isinstance(value, dict) else {'default': value}
+    out = {'default': 0}
+    for name, k in raw.items():
+        if not isinstance(name, str) or isinstance(k, bool) or not isinstance(k, int) \
+                or not 1 <= k <= 16:
+            raise InputError(f'{where}: team sizes must be integers in [1, 16] (an int, or '
+                             f'a mapping of strategy names and default), got {value!r}')
+        out[name] = int(k)
+    return out
 
 
 def _names(value, path: str, fld: str) -> list[str]:
@@ -294,6 +322,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument('--target-speed-ratio', type=float, metavar='R',
                    help="target speed bound = R x the observer's max speed, per scenario "
                         "(overrides the suite's target speed)")
+    p.add_argument('--observers', type=positive_int, metavar='K',
+                   help="team size for every strategy: the scenario's team cut to K or "
+                        'extended with observers at free starts seeded by the trial '
+                        "(overrides the suite's observers)")
     p.add_argument('--perception', choices=PERCEPTION_MODES, default='camera',
                    help="camera: the nodes' perception, planning and control on their "
                         'schedule (default); ideal: the fast ground-truth model')
@@ -315,7 +347,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         suite = {'name': 'cli', 'scenarios': [], 'duration_s': 40.0, 'control_period_s': 0.1,
                  'trials': 1, 'seed': 0, 'strategies': list(DEFAULT_STRATEGIES),
                  'behaviours': list(DEFAULT_BEHAVIOURS), 'target_speed_mps': None,
-                 'target_speed_ratio': None,
+                 'target_speed_ratio': None, 'observers': {'default': 0},
                  'noise': PerceptionNoise(), 'strategy_params': {}}
         for entry in args.scenarios:
             sc = load_scenario(_resolve(entry, Path.cwd()))
@@ -330,6 +362,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             suite[key] = val
     if args.target_speed_ratio is not None:
         suite['target_speed_ratio'] = _ratio(args.target_speed_ratio, '--target-speed-ratio')
+    if args.observers is not None:
+        suite['observers'] = {'default': args.observers}
     if args.noise is not None:
         if not 0 <= args.noise < 10:
             raise InputError(f'--noise: must be in [0, 10) m, got {args.noise}')
@@ -350,6 +384,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         control_period_s=suite['control_period_s'],
                         target_speed_mps=suite['target_speed_mps'],
                         target_speed_ratio=suite['target_speed_ratio'],
+                        observers=suite['observers'].get(strat,
+                                                         suite['observers']['default']),
                         noise=suite['noise'], strategy_params=params,
                         perception=args.perception,
                         scenario_label=label))

@@ -170,30 +170,63 @@ class TargetTracker:
 
         With several target blobs, the one nearest (Mahalanobis) to the prediction is used.
         """
+        return self.fuse(t_s, [(detections, observer_mean, observer_cov)])
+
+    def _measurements(self, detections, observer_mean, observer_cov) -> list:
         targets = [d for d in detections if d.label == TARGET and not d.partial]
         if not targets:
             targets = [d for d in detections if d.label == TARGET]
         meas = [target_measurement(d, observer_mean, observer_cov, self.config)
                 for d in targets]
-        meas = [m for m in meas if m is not None]
+        return [m for m in meas if m is not None]
+
+    def fuse(self, t_s: float, views) -> Optional[TrackState]:
+        """
+        Process the images of several cameras taken at ``t_s``; return the new state.
+
+        ``views`` holds one ``(detections, observer_mean, observer_cov)`` per camera:
+        each camera's target measurement is made with its own observer's pose and
+        covariance, and the measurements update the one prediction in turn (each
+        gated), so the estimate fuses every view.  The state is ``detected`` when any
+        view's measurement was taken; a view without the target adds nothing, and
+        the occlusion count grows only when no view has it.
+        """
+        per_view = [self._measurements(*v) for v in views]
         if self.state is None:
-            if meas:
-                self.state = initial_state(t_s, meas[0][0], meas[0][1], self.config)
-            return self.state
-        pred = predict(self.state, t_s, self.config)
-        if not meas:
+            first = next((m for m in per_view if m), None)
+            if first is None:
+                return None
+            self.state = initial_state(t_s, first[0][0], first[0][1], self.config)
+            rest = [m for m in per_view if m is not first]
+            if not any(rest):
+                return self.state
+            per_view = rest
+            pred = self.state
+        else:
+            pred = predict(self.state, t_s, self.config)
+        if not any(per_view):
             self.state = replace(pred, misses=pred.misses + 1)
             return self.state
-        pos, pcov = pred.mean_array()[:2], pred.cov_array()[:2, :2]
+        state, detected = pred, False
+        for meas in per_view:
+            if not meas:
+                continue
+            pos, pcov = state.mean_array()[:2], state.cov_array()[:2, :2]
 
-        def dist2(mz):
-            e = mz[0] - pos
-            return float(e @ np.linalg.solve(pcov + mz[1], e))
-        z, z_cov = min(meas, key=dist2)
-        new, _ = update(pred, z, z_cov, self.config)
-        # A non-finite result (absurd inputs) is not taken: predict only.
-        ok = np.all(np.isfinite(new.mean_array())) and np.all(np.isfinite(new.cov_array()))
-        self.state = new if ok else replace(pred, misses=pred.misses + 1)
+            def dist2(mz, pos=pos, pcov=pcov):
+                e = mz[0] - pos
+                return float(e @ np.linalg.solve(pcov + mz[1], e))
+            z, z_cov = min(meas, key=dist2)
+            new, _ = update(replace(state, detected=False), z, z_cov, self.config)
+            # A non-finite result (absurd inputs) is not taken: keep the state.
+            if np.all(np.isfinite(new.mean_array())) and np.all(np.isfinite(new.cov_array())):
+                detected = detected or new.detected
+                state = new
+        if not detected and state is pred:
+            state = replace(pred, misses=pred.misses + 1)
+        elif detected and not state.detected:
+            state = replace(state, detected=True, misses=0)
+        self.state = state
         return self.state
 
     def predict_to(self, t_s: float) -> Optional[TrackState]:

@@ -17,7 +17,8 @@ STRATEGY_MODULES = [
     'tracker_planner.strategies.reach_guard',
     'tracker_planner.strategies.offline',
     'tracker_planner.strategies.intent_dp',
-    'tracker_planner.strategies.team',  # team_independent, team_chase, team_cover
+    'tracker_planner.strategies.team',  # team_independent, team_chase
+    'tracker_planner.strategies.team_cover',
     'tracker_planner.optimal.strategies',  # optimal_worst_case, optimal_expected
 ]
 

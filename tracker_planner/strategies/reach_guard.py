@@ -122,19 +122,11 @@ class ReachGuard(VisibilityChase):
                       belief: TargetBelief, time_s: float) -> np.ndarray:
         """Return the two-stage guarded-visibility score of each action (larger is better)."""
         sc = self.scenario
-        vt = max(self.target_speed_mps, 1e-6)
         vo = max(sc.observer.max_speed, 1e-6)
         dt = actions.duration_s
-        c = np.array(self.estimate(belief, time_s))
-        n1, n2 = int(self.param('n_ring')), int(self.param('n_ring2'))
-        cv = c + dt * np.array(belief.velocity)
-        if not geo.segments_free(sc, sc.target.radius, c[None], cv[None])[0]:
-            cv = c
-        t1 = np.vstack([c[None], cv[None], clipped_ring(sc, c, vt * dt, n1)[0]])
-        t2 = clipped_ring(sc, t1, vt * dt, n2, math.pi / n2)          # (P1, n2, 2)
-        grid = observer.xy + self._lattice
-        grid = grid[geo.segments_free(sc, sc.observer.radius, grid, grid)]
-        grid = np.vstack([grid, actions.ends])
+        c, t1, t2 = self.reach_samples(belief, time_s, dt)
+        n2 = t2.shape[1]
+        grid = self.reply_grid(observer, actions)
         vis1 = geo.visible_from(sc, actions.ends, t1)                   # (N, P1)
         v2 = geo.visible_from(sc, grid, t2.reshape(-1, 2)).reshape(len(grid), len(t1), n2)
         v2 = v2.mean(axis=2)                                            # (G, P1)
@@ -146,6 +138,31 @@ class ReachGuard(VisibilityChase):
         dist = np.where(np.isfinite(dist), dist, 1e3)
         return (float(self.param('w_vis')) * guarded
                 - np.abs(dist - float(self.param('distance_m'))) / (vo * dt))
+
+    def reach_samples(self, belief: TargetBelief, time_s: float, dt: float):
+        """
+        Return the estimate c, the target's stage-1 samples t1 (P1, 2) and stage-2 t2 (P1, n2, 2).
+
+        t1: c, its constant-velocity prediction and ``n_ring`` clipped directions at
+        ||v_t|| dt; t2: ``n_ring2`` clipped directions from each t1 (module docstring).
+        """
+        sc = self.scenario
+        vt = max(self.target_speed_mps, 1e-6)
+        c = np.array(self.estimate(belief, time_s))
+        n1, n2 = int(self.param('n_ring')), int(self.param('n_ring2'))
+        cv = c + dt * np.array(belief.velocity)
+        if not geo.segments_free(sc, sc.target.radius, c[None], cv[None])[0]:
+            cv = c
+        t1 = np.vstack([c[None], cv[None], clipped_ring(sc, c, vt * dt, n1)[0]])
+        t2 = clipped_ring(sc, t1, vt * dt, n2, math.pi / n2)          # (P1, n2, 2)
+        return c, t1, t2
+
+    def reply_grid(self, observer: ObserverState, actions: ActionSet) -> np.ndarray:
+        """Return the observer's reply points: the free lattice around it, then the ends."""
+        sc = self.scenario
+        grid = observer.xy + self._lattice
+        grid = grid[geo.segments_free(sc, sc.observer.radius, grid, grid)]
+        return np.vstack([grid, actions.ends])
 
     def _lead(self, dec: Decision) -> Decision:
         """Return the decision with its goal moved ``lead`` stages along the heading, if free."""
@@ -177,9 +194,7 @@ class ReachGuard(VisibilityChase):
         particles in view (Sec. 4.2's probability of visibility, for the lost target).
         """
         sc = self.scenario
-        grid = observer.xy + self._lattice
-        grid = grid[geo.segments_free(sc, sc.observer.radius, grid, grid)]
-        grid = np.vstack([grid, actions.ends])
+        grid = self.reply_grid(observer, actions)
         seen_e = geo.visible_from(sc, actions.ends, particles).mean(axis=1)
         seen_g = geo.visible_from(sc, grid, particles).mean(axis=1)
         reach = float(self.param('reply_reach')) * sc.observer.max_speed * actions.duration_s

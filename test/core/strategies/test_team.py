@@ -57,14 +57,14 @@ def test_observer_and_observers_conflict():
 
 def test_team_strategies_registered():
     names = strategy_names()
-    for n in ('team_independent', 'team_chase'):
+    for n in ('team_independent', 'team_chase', 'team_cover'):
         assert n in names
 
 
 def test_one_decision_per_member(team):
     states = [ObserverState(m.start) for m in team.team]
     belief = TargetBelief(team.target.start)
-    for name in ('team_independent', 'team_chase', 'chase'):
+    for name in ('team_independent', 'team_chase', 'team_cover', 'chase'):
         strat = make_team_strategy(name, team)
         assert isinstance(strat, TeamStrategy)
         out = strat.decide_team(states, belief, 0.0)

@@ -127,14 +127,19 @@ class BallisticSearch:
         d = gg.field(tuple(self.origin), limit_m=radius + 0.5).ravel()
         nodes = gg.grid.node_xy().reshape(-1, 2)[np.flatnonzero(d <= radius)]
         if len(nodes):
-            nodes = nodes[~geo.visible_from(sc, observer_xy[None], nodes)[0]]
+            nodes = nodes[~geo.visible_from(sc, observer_xy.reshape(-1, 2), nodes).any(axis=0)]
         if len(nodes) == 0:
             return self.origin[None].copy()
         return nodes[self.rng.integers(0, len(nodes), self.n)]
 
     def update(self, observer_xy: np.ndarray, centre, velocity, time_s: float,
                speed_mps: float) -> np.ndarray:
-        """Advance the particles to ``time_s``, drop the ones seen, return them (n, 2)."""
+        """
+        Advance the particles to ``time_s``, drop the ones seen, return them (n, 2).
+
+        ``observer_xy`` is one position (2,) or a team's (k, 2): a particle any member
+        sees is dropped.
+        """
         sc = self.scenario
         observer_xy = np.asarray(observer_xy, dtype=float)
         if self.particles is None:
@@ -157,7 +162,7 @@ class BallisticSearch:
             p = np.where(ok[:, None], new, p)
             blocked = ~ok & (self.speed > 0)
             self.heading[blocked] = self.rng.uniform(0, 2 * math.pi, int(blocked.sum()))
-        keep = ~geo.visible_from(sc, observer_xy[None], p)[0]
+        keep = ~geo.visible_from(sc, observer_xy.reshape(-1, 2), p).any(axis=0)
         p, self.heading, self.speed = p[keep], self.heading[keep], self.speed[keep]
         if len(p) == 0:
             p = self._respawn(observer_xy, time_s, speed_mps)

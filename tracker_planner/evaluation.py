@@ -54,8 +54,8 @@ from tracker_planner.loop.planning import (Loop, PlanningConfig, PlanningStep, P
                                            run_loop, warm_up)
 from tracker_planner.scenario import (EvasiveMotion, GoalsMotion, RandomMotion, Scenario,
                                       WaypointMotion)
-from tracker_planner.strategies import (make_strategy, make_team_strategy, ObserverState,
-                                        Strategy, TargetBelief)
+from tracker_planner.strategies import ObserverState, Strategy, TargetBelief
+from tracker_planner.strategies.team import make_scenario_strategy
 
 BEHAVIOURS = ('random', 'evasive', 'waypoints', 'goals')
 #: Perception modes of an in-process trial (see the module docstring).
@@ -220,6 +220,21 @@ def visible_pairs(scenario: Scenario, observer_xy, target_xy) -> np.ndarray:
                                 sensor.max_range)
 
 
+def team_visible(scenario: Scenario, observer_xy, target_xy) -> np.ndarray:
+    """
+    Return, per sample, whether at least one observer sees the target.
+
+    ``observer_xy`` is (T, 2) for one observer or (T, K, 2) for a team of K.
+    """
+    o = np.asarray(observer_xy, dtype=float)
+    t = np.asarray(target_xy, dtype=float)
+    if o.ndim == 2:
+        return visible_pairs(scenario, o, t)
+    k = o.shape[1]
+    seen = visible_pairs(scenario, o.reshape(-1, 2), np.repeat(t, k, axis=0))
+    return seen.reshape(-1, k).any(axis=1)
+
+
 def trial_strategy(spec: TrialSpec) -> Strategy:
     """
     Return the strategy as ``run_trial`` builds it for ``spec``, warmed up.
@@ -231,23 +246,16 @@ def trial_strategy(spec: TrialSpec) -> Strategy:
     if spec.perception == 'camera':
         from tracker_planner.loop.system import system_strategy
         return system_strategy(sc, spec.strategy, dict(spec.strategy_params))
-    strategy = build_strategy(spec.strategy, sc, **dict(spec.strategy_params))
+    strategy = make_scenario_strategy(spec.strategy, sc, **dict(spec.strategy_params))
     # Warm-up (JIT, caches, geodesic grids) outside the timed decisions.
     warm_up(strategy, sc)
     return strategy
 
 
-def build_strategy(name: str, scenario: Scenario, **params) -> Strategy:
-    """Return ``make_strategy``'s strategy, as a team strategy for a team's scenario."""
-    if len(scenario.team) > 1:
-        return make_team_strategy(name, scenario, **params)
-    return make_strategy(name, scenario, **params)
-
-
 def camera_result(spec: TrialSpec, record) -> TrialResult:
     """Return the metrics of a camera-mode run's ``LoopRecord``."""
     sc = trial_scenario(spec)
-    visible = visible_pairs(sc, record.observer_xy, record.target_xy)
+    visible = team_visible(sc, record.observer_xy, record.target_xy)
     return _result(spec, sc, record.t_s, visible, record.distance_m, record.decision_times_s)
 
 

@@ -181,6 +181,8 @@ class TrackerStep:
         self.max_pose_age_s = float(max_pose_age_s)
         self.publish_period_s = float(publish_period_s)
         self.poses: deque = deque(maxlen=self.POSE_HISTORY)
+        #: A team's pose histories by member (member 0's is ``poses``).
+        self.team_poses: dict[int, deque] = {0: self.poses}
         self.radii = perception_map.radii_by_label()
 
     @classmethod
@@ -201,9 +203,33 @@ class TrackerStep:
         """Replace calibration values (camera_yaw_offset_rad, range_scale) of the config."""
         self.tracker.config = replace(self.tracker.config, **values)
 
-    def on_pose(self, belief: PoseBelief) -> None:
-        """Keep a published observer pose for the pose-by-stamp lookup."""
-        self.poses.append(belief)
+    def on_pose(self, belief: PoseBelief, member: int = 0) -> None:
+        """Keep a published observer pose (of team member ``member``) for the lookup."""
+        if member not in self.team_poses:
+            self.team_poses[member] = deque(maxlen=self.POSE_HISTORY)
+        self.team_poses[member].append(belief)
+
+    def on_views(self, t_s: float,
+                 views: Sequence[tuple[int, Sequence[Detection]]]
+                 ) -> tuple[Optional[TrackOutput], str]:
+        """
+        Fuse the frames of several cameras taken at ``t_s`` (a team: one per member).
+
+        ``views`` holds ``(member, detections)``; each is measured with that member's
+        pose nearest the stamp (a view without one is dropped, its problem returned).
+        Returns (output or None when no view was usable, problem).
+        """
+        usable, problem = [], ''
+        for member, detections in views:
+            pose, why = self._pose_for(t_s, member)
+            if pose is None:
+                problem = problem or why
+                continue
+            usable.append((list(detections), np.asarray(pose.mean), pose.cov_array()))
+        if not usable:
+            return None, problem
+        state = self.tracker.fuse(t_s, usable)
+        return TrackOutput(state, state is not None and state.detected), problem
 
     def on_frame(self, t_s: float, image: np.ndarray,
                  ranges) -> tuple[Optional[TrackOutput], str]:
@@ -221,11 +247,12 @@ class TrackerStep:
             return None, problem
         return self._track(t_s, detections, pose), ''
 
-    def _pose_for(self, t_s: float) -> tuple[Optional[PoseBelief], str]:
-        if not self.poses:
+    def _pose_for(self, t_s: float, member: int = 0) -> tuple[Optional[PoseBelief], str]:
+        poses = self.team_poses.get(member) or ()
+        if not poses:
             return None, f'{IMAGE_TOPIC}: no /observer/pose yet; image dropped'
-        stamps = np.fromiter((b.t_s for b in self.poses), float, len(self.poses))
-        pose = self.poses[int(np.argmin(np.abs(stamps - t_s)))]  # the first of equals
+        stamps = np.fromiter((b.t_s for b in poses), float, len(poses))
+        pose = poses[int(np.argmin(np.abs(stamps - t_s)))]  # the first of equals
         if abs(pose.t_s - t_s) > self.max_pose_age_s:
             return None, (f'{IMAGE_TOPIC}: no /observer/pose within {self.max_pose_age_s} s '
                           'of the image; dropped')

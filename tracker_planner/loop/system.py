@@ -56,7 +56,8 @@ from tracker_planner.loop.settings import LoopSettings
 from tracker_planner.perception.detection import detect
 from tracker_planner.perception.pipeline import PerceptionMap
 from tracker_planner.scenario import Scenario
-from tracker_planner.strategies import make_strategy, Strategy
+from tracker_planner.strategies import Strategy
+from tracker_planner.strategies.team import make_scenario_strategy
 
 
 class Timer:
@@ -142,7 +143,12 @@ class _Driver:
 
 @dataclass
 class LoopRecord:
-    """What a run of the loop leaves: both robots' positions at the ground-truth stamps."""
+    """
+    What a run of the loop leaves: the robots' positions at the ground-truth stamps.
+
+    A team's ``observer_xy`` holds every member's position per stamp, ``distance_m``
+    the nearest member's distance.
+    """
 
     t_s: list = field(default_factory=list)
     observer_xy: list = field(default_factory=list)
@@ -172,8 +178,12 @@ class LoopSystem:
         self.cmd_timeout_s = float(sim['cmd_timeout_s'])
         self.periodic = {k: Periodic(float(sim[f'{k}_period_s']) or self.step_s)
                          for k in ('odom', 'ground_truth', 'camera')}
-        self.drivers = {r: _Driver(driver_limits(scenario, r, s.driver), s.driver)
-                        for r in ('observer', 'target')}
+        #: The observers' names (``('observer',)`` for one) and their scenario views.
+        self.members = self.world.observers
+        views = [scenario.member(i) for i in range(len(self.members))]
+        self.drivers = {r: _Driver(driver_limits(v, 'observer', s.driver), s.driver)
+                        for r, v in zip(self.members, views)}
+        self.drivers['target'] = _Driver(driver_limits(scenario, 'target', s.driver), s.driver)
         # sim_node: the commands the world holds, and when they came.
         self.sim_held = {r: HeldCommand(self.cmd_timeout_s) for r in self.drivers}
         # target_node
@@ -184,7 +194,10 @@ class LoopSystem:
         # The chain.
         pmap = PerceptionMap.from_scenario(scenario)
         self.radii = pmap.radii_by_label()
-        self.localizer = LocalizerStep.from_params(pmap, s.localizer)
+        #: One localizer per member (each from its own start).
+        self.localizers = [LocalizerStep.from_params(PerceptionMap.from_scenario(v), s.localizer)
+                           for v in views]
+        self.localizer = self.localizers[0]
         self.localizer_timer = Timer(float(s.localizer['publish_period_s']))
         self.tracker = TrackerStep.from_params(pmap, s.tracker)
         self.tracker_timer = Timer(self.tracker.publish_period_s)
@@ -195,9 +208,12 @@ class LoopSystem:
         self.calibration_timer = Timer(0.1)
         self._calibrated = None
         self.planning = PlanningStep(strategy, PlanningConfig.from_params(scenario, s.planner),
-                                     strategy_name, clock)
+                                     strategy_name, clock, team_size=len(self.members))
         self.planner_timer = Timer(self.planning.config.fallback_period_s)
-        self.driving = DrivingStep(DrivingConfig.from_params(scenario, s.controller), scenario)
+        #: One controller per member.
+        self.drivings = [DrivingStep(DrivingConfig.from_params(v, s.controller), v)
+                         for v in views]
+        self.driving = self.drivings[0]
         self.controller_timer = Timer(self.driving.config.control_period_s)
         self.now_s = 0.0
         #: The clock of the previous tick: the planner's when the tick's image arrives.
@@ -215,15 +231,23 @@ class LoopSystem:
         t = w.time_s
         due = {k: p.due(t) or force for k, p in self.periodic.items()}
         if due['odom']:
-            pose, twist = w.odometry('observer')
-            self._pending.append(('odom', t, pose, twist))
+            for i, name in enumerate(self.members):
+                pose, twist = w.odometry(name)
+                self._pending.append(('odom', t, pose, twist, i))
         if due['ground_truth']:
-            self._pending.append(('truth', t, w.state('observer'), w.state('target')))
+            self._pending.append(('truth', t, [w.state(n) for n in self.members],
+                                  w.state('target')))
         if due['camera']:
-            frame = w.render_camera()
-            if not frame.dropped:
-                self.scan_ranges = frame.scan_ranges()
-                self._pending.append(('camera', t, frame.image, self.scan_ranges))
+            shots = []
+            for i, name in enumerate(self.members):
+                frame = w.render_camera(name)
+                if not frame.dropped:
+                    ranges = frame.scan_ranges()
+                    if i == 0:
+                        self.scan_ranges = ranges
+                    shots.append((i, frame.image, ranges))
+            if shots:
+                self._pending.append(('camera', t, shots))
 
     def _sim_step(self) -> None:
         w = self.world
@@ -255,30 +279,34 @@ class LoopSystem:
         for msg in pending:
             kind, t = msg[0], msg[1]
             if kind == 'odom':
-                pose, twist = msg[2], msg[3]
-                self._problem(self.localizer.on_odometry(t, pose, twist.v_mps,
-                                                         twist.omega_radps))
-                self.driving.on_odometry(twist.v_mps, twist.omega_radps)
-                if self.calibration is not None:
+                pose, twist, i = msg[2], msg[3], msg[4]
+                self._problem(self.localizers[i].on_odometry(t, pose, twist.v_mps,
+                                                             twist.omega_radps))
+                self.drivings[i].on_odometry(twist.v_mps, twist.omega_radps)
+                if self.calibration is not None and i == 0:
                     self.calibration.on_odometry(t, pose)
             elif kind == 'truth':
                 self._sample(t, msg[2], msg[3])
-                self.truth = {'observer': _as_truth(msg[2]), 'target': _as_truth(msg[3])}
+                self.truth = {'observers': [_as_truth(o) for o in msg[2]],
+                              'target': _as_truth(msg[3])}
                 self.truth_t_s = t
             else:
-                frames.append(self._perceive(t, msg[2], msg[3]))
+                frames.append(self._perceive(t, msg[2]))
         if self.controller_timer.due(now):
             self._drive()
         if self.localizer_timer.due(now):
-            pose = self.localizer.pose(now)
-            if pose is None:
-                self._problem('/observer/pose: estimate not finite; not published')
-            else:
-                self.tracker.on_pose(pose)
-                self.record.poses.append((pose.t_s, pose.mean[0], pose.mean[1]))
+            for i, (localizer, driving) in enumerate(zip(self.localizers, self.drivings)):
+                pose = localizer.pose(now)
+                if pose is None:
+                    self._problem(f'/{self.members[i]}/pose: estimate not finite; '
+                                  'not published')
+                    continue
+                self.tracker.on_pose(pose, i)
+                if i == 0:
+                    self.record.poses.append((pose.t_s, pose.mean[0], pose.mean[1]))
                 obs = observer_state(pose)
-                self.planning.on_pose(obs)
-                self.driving.on_pose(obs, now)
+                self.planning.on_pose(obs, i)
+                driving.on_pose(obs, now)
         for out in frames:
             if out is None:
                 continue
@@ -297,39 +325,53 @@ class LoopSystem:
             # calibration_node sets the parameters a tick after its fit.
             result = self._calibrated
             if result is not None:
-                for step in (self.localizer, self.tracker):
+                for step in (*self.localizers, self.tracker):
                     step.set_calibration(camera_yaw_offset_rad=result.camera_yaw_offset_rad,
                                          range_scale=result.range_scale)
                 self.calibration = None
             else:
                 self._calibrated = self.calibration.finish()
         if self.target_timer.due(now) and self.truth:
-            speed, rate = self.behaviour.command(self.truth_t_s, self.truth['target'],
-                                                 self.truth['observer'])
+            target, team = self.truth['target'], self.truth['observers']
+            nearest = min(team, key=lambda o: math.dist(o.position, target.position))
+            speed, rate = self.behaviour.command(self.truth_t_s, target, nearest)
             self.drivers['target'].request(now, speed, rate)
         for robot, driver in self.drivers.items():
             if driver.timer.due(now):
                 speed, rate, turret = driver.command(now)
                 self.sim_held[robot].drive(self.world.time_s, speed, rate)
-                if turret is not None and robot == 'observer':
+                if turret is not None and robot != 'target':
                     self.sim_held[robot].turret(self.world.time_s, turret)
         self._clock_before = now
 
-    def _perceive(self, t_s: float, image: np.ndarray, ranges: np.ndarray):
-        """One camera frame through the localizer and the tracker; the tracker's output."""
-        # Both perception nodes detect the same frame: detect it once.
-        detections = detect(image, ranges, radii_m=self.radii)
-        if self.calibration is not None:
-            self.calibration.on_detections(t_s, detections, ranges)
-        self._problem(self.localizer.on_detections(t_s, detections))
-        out, problem = self.tracker.on_detections(t_s, detections)
+    def _perceive(self, t_s: float, shots):
+        """
+        The cameras' frames of one stamp through the localizers and the tracker.
+
+        ``shots`` holds ``(member, image, ranges)``; each member's localizer corrects
+        with its own frame, and the tracker fuses every frame (one frame: its
+        ``on_detections``).  Returns the tracker's output.
+        """
+        views = []
+        for i, image, ranges in shots:
+            # Both perception nodes detect the same frame: detect it once.
+            detections = detect(image, ranges, radii_m=self.radii)
+            if self.calibration is not None and i == 0:
+                self.calibration.on_detections(t_s, detections, ranges)
+            self._problem(self.localizers[i].on_detections(t_s, detections))
+            views.append((i, detections))
+        if len(self.members) == 1:
+            out, problem = self.tracker.on_detections(t_s, views[0][1])
+        else:
+            out, problem = self.tracker.on_views(t_s, views)
         self._problem(problem)
         return out
 
     def _estimate(self, belief) -> None:
         self.record.estimates.append((belief.stamp_s, *belief.position))
         self.planning.on_estimate(belief)
-        self.driving.on_estimate(belief)
+        for driving in self.drivings:
+            driving.on_estimate(belief)
 
     def _decide(self, now_s: float) -> Loop:
         """Request the decision due at now_s (yield it when one is made) and follow it."""
@@ -345,7 +387,9 @@ class LoopSystem:
             self._problem(outcome.problem)
             return
         self.record.decision_times_s.append(outcome.elapsed_s)
-        self.driving.on_goal(outcome.decision.goal, self.now_s)
+        goals = [d.goal for d in outcome.decisions] or [outcome.decision.goal]
+        for driving, goal in zip(self.drivings, goals):
+            driving.on_goal(goal, self.now_s)
         self._drive()
 
     def input_alive(self, name: str, alive: bool) -> None:
@@ -355,27 +399,30 @@ class LoopSystem:
         Nothing dies in process; this is the same path for a test to take: the
         driving step drops the input's data and the lock follows at once.
         """
-        if self.driving.on_input_alive(name, alive, self.now_s):
+        changed = [d.on_input_alive(name, alive, self.now_s) for d in self.drivings]
+        if any(changed):
             self._drive()
 
     def _drive(self) -> None:
-        cmd = self.driving.tick(self.now_s)
-        obs = self.drivers['observer']
-        if any(k.name == STOP_LOCK for k in obs.driver.mux.locks):
-            obs.driver.set_lock(STOP_LOCK, self.now_s, self.driving.stop_lock)
-        obs.request(self.now_s, cmd.speed_mps, cmd.steer_rate_radps)
-        if cmd.turret_rate_radps is not None:
-            obs.turret.request(self.now_s, cmd.turret_rate_radps)
+        for name, driving in zip(self.members, self.drivings):
+            cmd = driving.tick(self.now_s)
+            obs = self.drivers[name]
+            if any(k.name == STOP_LOCK for k in obs.driver.mux.locks):
+                obs.driver.set_lock(STOP_LOCK, self.now_s, driving.stop_lock)
+            obs.request(self.now_s, cmd.speed_mps, cmd.steer_rate_radps)
+            if cmd.turret_rate_radps is not None:
+                obs.turret.request(self.now_s, cmd.turret_rate_radps)
 
     def _problem(self, text: str) -> None:
         if text:
             self.record.problems[text] = self.record.problems.get(text, 0) + 1
 
-    def _sample(self, t_s: float, observer: RobotState, target: RobotState) -> None:
+    def _sample(self, t_s: float, observers: list, target: RobotState) -> None:
         self.record.t_s.append(t_s)
-        self.record.observer_xy.append(observer.position)
+        xy = [o.position for o in observers]
+        self.record.observer_xy.append(xy[0] if len(xy) == 1 else tuple(xy))
         self.record.target_xy.append(target.position)
-        self.record.distance_m.append(math.dist(observer.position, target.position))
+        self.record.distance_m.append(min(math.dist(p, target.position) for p in xy))
 
     # ----------------------------------------------------------------- running
     def run(self, duration_s: float) -> LoopRecord:
@@ -429,6 +476,6 @@ def system_strategy(scenario: Scenario, strategy_name: str,
     s = settings if settings is not None else LoopSettings.from_config()
     params = dict(strategy_kwargs(s.planner))
     params.update(strategy_params or {})
-    strategy = make_strategy(strategy_name, scenario, **params)
+    strategy = make_scenario_strategy(strategy_name, scenario, **params)
     warm_up(strategy, scenario)
     return strategy

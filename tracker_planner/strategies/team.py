@@ -166,6 +166,13 @@ def make_team_strategy(name: str, scenario: Scenario, **params: Any) -> TeamStra
     return team
 
 
+def make_scenario_strategy(name: str, scenario: Scenario, **params: Any) -> Strategy:
+    """Return ``make_strategy``'s strategy, or for a scenario with a team its team strategy."""
+    if len(scenario.team) > 1:
+        return make_team_strategy(name, scenario, **params)
+    return make_strategy(name, scenario, **params)
+
+
 def is_team_strategy(strategy: Any) -> bool:
     """Return True for a team strategy (it decides with ``decide_team``)."""
     return isinstance(strategy, TeamStrategy)

@@ -346,7 +346,7 @@ class LoopSystem:
 
     def _perceive(self, t_s: float, shots):
         """
-        The cameras' frames of one stamp through the localizers and the tracker.
+        Run the cameras' frames of one stamp through the localizers and the tracker.
 
         ``shots`` holds ``(member, image, ranges)``; each member's localizer corrects
         with its own frame, and the tracker fuses every frame (one frame: its

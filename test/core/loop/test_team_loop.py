@@ -99,3 +99,14 @@ def test_extra_members_start_free_and_seeded(scenario):
     c = trial_scenario(TrialSpec('team_cover', 'random', scenario, 8, observers=3))
     assert a.team == b.team and a.team != c.team and len(a.team) == 3
     assert mapgen.with_observers(scenario, 3, 7).team == a.team
+
+
+def test_team_trial_picture(ideal_loop, tmp_path):
+    from tracker_planner.trial.team_plot import plot_team_trial
+    loop, _ = ideal_loop
+    t = np.arange(len(loop.seen)) * loop.dt
+    path = plot_team_trial(loop.scenario, t, loop.observer_xy, loop.target_xy, loop.seen_by,
+                           tmp_path / 'team.png', loop.members)
+    from matplotlib.image import imread
+    img = imread(path)
+    assert img.shape[0] > 400 and img.std() > 0.05

@@ -32,11 +32,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Sequence
 
-from tracker_planner.errors import InputError
 from tracker_planner.scenario import Scenario
 from tracker_planner.state import ObserverState, Point, TargetBelief
-from tracker_planner.strategies.base import (_load_modules, Decision, make_strategy, register,
-                                             REGISTRY, Strategy, strategy_defaults)
+from tracker_planner.strategies.base import (_resolve, Decision, make_strategy, register,
+                                             Strategy, strategy_defaults)
 
 
 @dataclass(frozen=True)
@@ -154,10 +153,7 @@ def make_team_strategy(name: str, scenario: Scenario, **params: Any) -> TeamStra
     team whose members each run it on their own (for a team of one: that strategy,
     unchanged). Raises InputError for unknown names.
     """
-    _load_modules(until=name)
-    if name not in REGISTRY:
-        raise InputError(f'unknown strategy {name!r} (known: {", ".join(sorted(REGISTRY))})')
-    factory = REGISTRY[name]
+    factory, _ = _resolve(name)
     if isinstance(factory, type) and issubclass(factory, TeamStrategy) or \
             getattr(factory, 'team', False):
         return make_strategy(name, scenario, **params)

@@ -235,6 +235,8 @@ class Scenario:
     source: str = ''
     #: The observer team (``observers:``); empty for a single ``observer:``.
     observers: tuple[ObserverSpec, ...] = ()
+    #: In a member's view (``member``): the team's shared sensor (None otherwise).
+    shared_sensor: Optional[SensorSpec] = None
 
     @property
     def team(self) -> tuple[RobotSpec, ...]:
@@ -258,7 +260,8 @@ class Scenario:
                 raise IndexError(f'{self.name}: no observer {index} in a team of one')
             return self
         spec = self.observers[index]
-        return replace(self, observer=spec, sensor=spec.sensor or self.sensor)
+        shared = self.shared_sensor or self.sensor
+        return replace(self, observer=spec, sensor=spec.sensor or shared, shared_sensor=shared)
     #: Destinations kept with the map when the target's motion is not ``goals``
     #: (an evaluation that swaps the behaviour; the observer still knows them).
     map_destinations: tuple[Point, ...] = ()

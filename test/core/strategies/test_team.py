@@ -33,6 +33,7 @@ def test_team_scenario_members(team):
     guard = team.member(1)
     assert guard.observer.max_speed == 0.5 and guard.sensor.max_range == 4.0
     assert team.member(0).sensor == team.sensor
+    assert guard.member(0).sensor == team.sensor      # a view knows the shared sensor
     one = load_scenario(DEFAULT)
     assert one.team == (one.observer,) and one.member(0) is one
 

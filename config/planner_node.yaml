@@ -1,7 +1,7 @@
 planner_node:
   ros__parameters:
     scenario: default
-    strategy: reach_guard         # reach_guard | chase | chase_near | max_probability[_heading|_cartesian] | max_escape_time[_geodesic] | escape_lookahead | visibility_chase | offline | intent_dp | optimal_*
+    strategy: reach_guard         # reach_guard | escape_tree | chase | chase_near | max_probability[_heading|_cartesian] | max_escape_time[_geodesic] | escape_lookahead | visibility_chase | offline | intent_dp | optimal_*
                                   # or a plugin: an installed entry point name, or module:attr (docs/strategies.md)
     n_headings: 16                # M candidate headings
     n_speeds: 4                   # S candidate speeds (M*S moves + stay = 65 actions)
@@ -12,6 +12,7 @@ planner_node:
     estimate_timeout_s: 1.0
     pose_timeout_s: 2.0
     frame_id: map
+    map: known                    # known: the scenario's obstacles; scan: plan map-free on /observer/camera/scan (tracker_planner.mapfree)
     preload_kernels: true         # load numba + scipy at start-up ('ready' on /diagnostics); false: after the first goal (run_trial's restarts)
     # Strategy-specific parameters, <strategy>.<key> (a nested map in this file): declared for
     # the chosen strategy only, typed by the default (write 1.0 for a double), read at start-up.

@@ -19,6 +19,12 @@ modes (``spec.perception``):
   ``DrivingStep``: the controller's ramp), without the camera, localizer, tracker,
   drivers or the nodes' schedule.
 
+``spec.map_mode`` says where the strategy's obstacles come from: ``known`` (the
+scenario's) or ``scan`` (``tracker_planner.mapfree``: the observer's own map from its
+scan, in camera mode the simulated scan with the tracker's pose, in ideal mode the
+simulator's scan from the true pose, every control period); the controller's
+keep-clear check then uses the same map. The world and the metrics keep the true map.
+
 The behaviour under test (``random`` / ``evasive`` / ``waypoints`` / ``goals``) sets the
 target's motion, with the suite's target speed bound (in m/s, or as a ratio of the
 observer's max speed); when the scenario file's own motion is of that kind, its
@@ -52,10 +58,10 @@ from tracker_planner.control import ControlConfig
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
 from tracker_planner.loop.planning import (Loop, PlanningConfig, PlanningStep, PlanRequest,
                                            run_loop, warm_up)
+from tracker_planner.mapfree.planning import make_planner_strategy, MapFree
 from tracker_planner.scenario import (EvasiveMotion, GoalsMotion, RandomMotion, Scenario,
                                       WaypointMotion)
 from tracker_planner.strategies import ObserverState, Strategy, TargetBelief
-from tracker_planner.strategies.team import make_scenario_strategy
 
 BEHAVIOURS = ('random', 'evasive', 'waypoints', 'goals')
 #: Perception modes of an in-process trial (see the module docstring).
@@ -98,6 +104,8 @@ class TrialSpec:
     #: Team size (``evaluate --observers``): 0 keeps the scenario's team; K cuts it or
     #: adds observers at free starts seeded by the trial (``mapgen.with_observers``).
     observers: int = 0
+    #: Where the strategy's obstacles come from: ``known`` (the scenario) or ``scan``.
+    map_mode: str = 'known'
 
 
 @dataclass(frozen=True)
@@ -113,6 +121,7 @@ class TrialResult:
     mean_distance_m: float
     decision_times_s: tuple = field(default=(), repr=False)
     perception: str = 'ideal'
+    map_mode: str = 'known'
     #: The team's size (visibility: seen by at least one member).
     observers: int = 1
 
@@ -209,7 +218,7 @@ def _result(spec: TrialSpec, sc: Scenario, t_s, visible, distance_m, times) -> T
     return TrialResult(spec.strategy, spec.behaviour, spec.scenario_label or sc.name,
                        spec.seed, float(np.mean(visible)), first_loss,
                        float(np.mean(distance_m)), tuple(times), spec.perception,
-                       len(sc.team))
+                       spec.map_mode, len(sc.team))
 
 
 def visible_pairs(scenario: Scenario, observer_xy, target_xy) -> np.ndarray:
@@ -245,10 +254,12 @@ def trial_strategy(spec: TrialSpec) -> Strategy:
     sc = trial_scenario(spec)
     if spec.perception == 'camera':
         from tracker_planner.loop.system import system_strategy
-        return system_strategy(sc, spec.strategy, dict(spec.strategy_params))
-    strategy = make_scenario_strategy(spec.strategy, sc, **dict(spec.strategy_params))
+        return system_strategy(sc, spec.strategy, dict(spec.strategy_params),
+                               map_mode=spec.map_mode)
+    strategy = make_planner_strategy(spec.strategy, sc, spec.map_mode,
+                                     **dict(spec.strategy_params))
     # Warm-up (JIT, caches, geodesic grids) outside the timed decisions.
-    warm_up(strategy, sc)
+    warm_up(strategy, strategy.scenario)
     return strategy
 
 
@@ -291,6 +302,11 @@ class IdealLoop:
         self.drivings = [DrivingStep(DrivingConfig(ControlConfig.for_scenario(m), self.dt), m)
                          for m in (sc.member(i) for i in range(len(self.members)))]
         self.driving = self.drivings[0]
+        #: Map-free: the strategy plans on the scan model, the first member's controller
+        #: keeps clear of it (map-free teams are not supported).
+        self.map_free = isinstance(strategy, MapFree)
+        if self.map_free:
+            self.driving.scenario = strategy.scenario
         self.rng = np.random.default_rng([spec.seed, 99])
         self.n_steps = int(round(spec.duration_s / self.dt))
         #: Per control period: the ground truth's visibility (by any member), the
@@ -341,6 +357,12 @@ class IdealLoop:
                 planning.on_estimate(TargetBelief(tuple(z), tuple(vel), np.eye(2) * s2,
                                                   np.eye(2) * 0.01, t, True))
             poses = [ObserverState(o.position, o.steer_rad, o.speed_mps, t) for o in obs]
+            if self.map_free:
+                # The simulator's scan from the true pose (ideal perception), every step.
+                o = obs[0]
+                ranges = world.render_camera().scan_ranges()
+                planning.strategy.on_scan(o.position, o.yaw_rad, ranges,
+                                          planning.belief.position if detected else None)
             for i, pose in enumerate(poses):
                 planning.on_pose(pose, i)
             outcome = None
@@ -350,6 +372,8 @@ class IdealLoop:
                     outcome = yield outcome
             if outcome is not None and outcome.decision is not None:
                 self.decision_times_s.append(outcome.elapsed_s)
+                if self.map_free:
+                    self.driving.scenario = planning.strategy.scenario
                 goals = [d.goal for d in outcome.decisions] or [outcome.decision.goal]
                 for driving, goal in zip(self.drivings, goals):
                     driving.on_goal(goal, t)

@@ -24,6 +24,10 @@ by the trial. A team's strategy is a team strategy (``team_cover``, ...) or a si
 one that every member runs on its own; the target counts as visible when at least one
 member sees it, and a team's rows are labelled with its size (``team_cover x2``).
 
+``--map scan`` (or a suite's ``map: scan``) runs the strategies map-free: they get no
+obstacles from the scenario and plan on what the observer's scan has shown
+(``tracker_planner.mapfree``); ``--map known`` (the default) gives them the map.
+
 Trials are spread over the cores (``--jobs``, default all) with a progress bar on
 stderr.  Output per strategy x behaviour: visible fraction (mean, 95% CI), mean time
 to first loss, mean observer-target distance, decision time p50/p99.
@@ -45,6 +49,7 @@ from tracker_planner.cli import ArgumentParser, command, positive_float, positiv
 from tracker_planner.errors import InputError
 from tracker_planner.evaluation import (BEHAVIOURS, PERCEPTION_MODES, PerceptionNoise,
                                         run_trial, summarise, TrialResult, TrialSpec)
+from tracker_planner.mapfree.planning import MAP_MODES
 from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario, Scenario
 from tracker_planner.strategies import check_params
@@ -55,7 +60,7 @@ DEFAULT_STRATEGIES = ('chase', 'max_probability', 'max_escape_time')
 DEFAULT_BEHAVIOURS = ('random', 'evasive', 'waypoints')
 _SUITE_KEYS = {'name', 'duration_s', 'control_period_s', 'trials', 'seed', 'strategies',
                'behaviours', 'target_speed_mps', 'perception', 'scenarios', 'strategy_params',
-               'target_speed_ratio', 'observers'}
+               'target_speed_ratio', 'map', 'observers'}
 
 
 def _fail(path: str, fld: str, problem: str) -> None:
@@ -145,6 +150,9 @@ def load_suite(path: str) -> dict[str, Any]:
     if not isinstance(sp, dict) or not all(isinstance(v, dict) for v in sp.values()):
         _fail(path, 'strategy_params', 'must map strategy names to parameter mappings')
     out['strategy_params'] = sp
+    out['map'] = data.get('map', 'known')
+    if out['map'] not in MAP_MODES:
+        _fail(path, 'map', f'must be one of {", ".join(MAP_MODES)}, got {out["map"]!r}')
     return out
 
 
@@ -334,6 +342,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument('--perception', choices=PERCEPTION_MODES, default='camera',
                    help="camera: the nodes' perception, planning and control on their "
                         'schedule (default); ideal: the fast ground-truth model')
+    p.add_argument('--map', choices=MAP_MODES, default=None,
+                   help="known: the strategies read the scenario's obstacles (default); "
+                        'scan: they plan on what the scan has shown (map-free)')
     p.add_argument('--noise', type=float, metavar='SIGMA_M',
                    help='ideal perception noise: position std (m); misses at 10%% when > 0')
     p.add_argument('--jobs', type=positive_int, default=os.cpu_count() or 1,
@@ -353,7 +364,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                  'trials': 1, 'seed': 0, 'strategies': list(DEFAULT_STRATEGIES),
                  'behaviours': list(DEFAULT_BEHAVIOURS), 'target_speed_mps': None,
                  'target_speed_ratio': None, 'observers': {'default': 0},
-                 'noise': PerceptionNoise(), 'strategy_params': {}}
+                 'noise': PerceptionNoise(), 'strategy_params': {}, 'map': 'known'}
         for entry in args.scenarios:
             sc = load_scenario(_resolve(entry, Path.cwd()))
             suite['scenarios'].append((sc.name, sc))
@@ -369,6 +380,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         suite['target_speed_ratio'] = _ratio(args.target_speed_ratio, '--target-speed-ratio')
     if args.observers is not None:
         suite['observers'] = {'default': args.observers}
+    if args.map is not None:
+        suite['map'] = args.map
     if args.noise is not None:
         if not 0 <= args.noise < 10:
             raise InputError(f'--noise: must be in [0, 10) m, got {args.noise}')
@@ -392,9 +405,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         observers=suite['observers'].get(strat,
                                                          suite['observers']['default']),
                         noise=suite['noise'], strategy_params=params,
-                        perception=args.perception,
+                        perception=args.perception, map_mode=suite['map'],
                         scenario_label=label))
-    sys.stderr.write(f'evaluate: {len(specs)} {args.perception} trials '
+    sys.stderr.write(f'evaluate: {len(specs)} {args.perception} trials, map {suite["map"]} '
                      f'({len(suite["strategies"])} strategies x '
                      f'{len(suite["behaviours"])} behaviours x {len(suite["scenarios"])} '
                      f'scenarios x {suite["trials"]} seeds), {suite["duration_s"]:g} s each, '
@@ -404,7 +417,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     print(table(summaries, args.markdown))
     if args.json:
         payload = {'suite': suite['name'], 'duration_s': suite['duration_s'],
-                   'perception': args.perception,
+                   'perception': args.perception, 'map': suite['map'],
                    'summary': [s.__dict__ for s in summaries],
                    'trials': [dict(r.__dict__, decision_times_s=None) for r in results]}
         text = json.dumps(payload, indent=1, default=float)

@@ -37,6 +37,10 @@ an installed entry point of the group ``tracker_planner.strategies``, or
 ``module:attr`` under the name with ``:`` written ``.`` (ROS parameter names have no
 ``:``), e.g. ``example_strategy_plugin.StandoffStrategy.standoff_m``. A plugin that
 cannot be used stops the node with one line naming it and the problem (exit code 2).
+
+With ``map: scan`` the strategy gets no obstacles from the scenario: it plans on
+the scan model (``tracker_planner.mapfree``) built from /observer/camera/scan and
+the latest /observer/pose (unknown space is neither free for motion nor visible).
 """
 
 from __future__ import annotations
@@ -65,10 +69,11 @@ from tracker_planner.errors import InputError
 from tracker_planner.geometry import kernels
 from tracker_planner.loop.planning import (PlanningConfig, PlanningStep, strategy_kwargs,
                                            warm_up)
-from tracker_planner.nodes.common import (COMMAND_QOS, declare, declare_scenario, decode,
-                                          liveliness_callbacks, LIVELY_COMMAND_QOS, now_s,
-                                          spin_node, warn_throttled)
-from tracker_planner.strategies import make_strategy
+from tracker_planner.mapfree.planning import make_planner_strategy, MapFree
+from tracker_planner.nodes.common import (COMMAND_QOS, declare, declare_map_mode,
+                                          declare_scenario, decode, liveliness_callbacks,
+                                          LIVELY_COMMAND_QOS, now_s, spin_node,
+                                          subscribe_scan, warn_throttled)
 from tracker_planner.strategies.base import strategy_defaults, strategy_help
 
 #: Descriptions of common strategy-specific keys (others get a generic one).
@@ -193,6 +198,7 @@ class PlannerNode(Node):
                                  COMMAND_QOS)
         self.create_subscription(RosBool, '/target/detected', self.on_detected, COMMAND_QOS)
         self.scenario = declare_scenario(self, 'the map and robots planned for')
+        self.map_mode = declare_map_mode(self)
         kwargs = strategy_kwargs(params)
         # Decide with the numpy geometry and the pure-Python Dijkstra until numba's kernels
         # and scipy are loaded in the background (~1.6 s CPU a restarted planner must not
@@ -205,14 +211,17 @@ class PlannerNode(Node):
         if extra:
             self.get_logger().info(f'planner_node: {self.strategy_name} parameters {extra}')
         kwargs.update(extra)
-        self.strategy = make_strategy(self.strategy_name, self.scenario, **kwargs)
+        self.strategy = make_planner_strategy(self.strategy_name, self.scenario,
+                                              self.map_mode, **kwargs)
         # Compile kernels and build grids now, not in the first decision.
-        warm_up(self.strategy, self.scenario)
+        warm_up(self.strategy, self.strategy.scenario)
+        if isinstance(self.strategy, MapFree):
+            subscribe_scan(self, self.on_scan, self.strategy.model.geometry.n_beams)
         self.step = PlanningStep(self.strategy, PlanningConfig.from_params(self.scenario, params),
                                  self.strategy_name, time.perf_counter)
         self.timer = self.create_timer(self.step.config.fallback_period_s, self.on_timer)
         self.get_logger().info(f'planner_node: strategy {self.strategy_name} on '
-                               f'{self.scenario.name}')
+                               f'{self.scenario.name}, map {self.map_mode}')
         # Until its first decision the planner says on /diagnostics (wall-clock timer: the
         # sim clock may be paused) whether it is still loading: run_trial starts the clock
         # only once it is ready, so no decision of a fresh trial waits for the loading.
@@ -260,6 +269,14 @@ class PlannerNode(Node):
         observer = decode(self, '/observer/pose', msg, observer_from_ros, self.frame_id)
         if observer is not None:
             self.step.on_pose(observer)
+
+    def on_scan(self, t_s: float, ranges) -> None:
+        """Queue a scan for the map-free strategy, taken at the latest pose."""
+        obs, belief = self.step.observer, self.step.belief
+        if obs is None:
+            return
+        target = belief.position if belief is not None and self.step.detected else None
+        self.strategy.on_scan(obs.xy, obs.yaw_rad, ranges, target)
 
     def on_detected(self, msg: RosBool) -> None:
         """Note a processed image (its estimate came first) and decide if a decision is due."""

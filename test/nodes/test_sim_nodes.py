@@ -240,3 +240,40 @@ def test_sim_node_refuses_bad_parameters(ros_context):
         SimNode(context=ros_context, parameter_overrides=[_param('frame_drop_rate', 1.5)])
     with pytest.raises(ValueError, match='real_time_factor'):
         SimNode(context=ros_context, parameter_overrides=[_param('real_time_factor', 0.0)])
+
+
+@pytest.fixture
+def team_scenario(tmp_path, repo_root):
+    with open(f'{repo_root}/config/scenarios/default.yaml', encoding='utf-8') as f:
+        data = yaml.safe_load(f)
+    one = data.pop('observer')
+    data['observers'] = [dict(one, name='scout'),
+                         dict(one, name='guard', start=[4.0, 1.2], sensor={'max_range': 5.0})]
+    path = tmp_path / 'team.yaml'
+    path.write_text(yaml.safe_dump(data), encoding='utf-8')
+    return str(path)
+
+
+def test_sim_node_namespaces_every_team_member(ros_context, executor, team_scenario):
+    sim = SimNode(context=ros_context, parameter_overrides=[
+        _param('real_time_factor', 4.0), _param('scenario', team_scenario)])
+    topics = {f'/{n}/{t}': (kind, SENSOR_QOS) for n in ('scout', 'guard')
+              for t, kind in (('odom', Odometry), ('ground_truth', Odometry),
+                              ('camera/image_raw', Image), ('camera/scan', LaserScan))}
+    probe = Probe(ros_context, topics)
+    pub_node = Node('commander', context=ros_context)
+    pub = pub_node.create_publisher(Twist, '/guard/drive/cmd_vel', COMMAND_QOS)
+    for n in (sim, probe.node, pub_node):
+        executor.add_node(n)
+    assert spin_until(executor, lambda: all(probe.msgs.values()) and
+                      pub.get_subscription_count() > 0)
+    assert probe.msgs['/guard/camera/scan'][-1].header.frame_id == 'guard/camera'
+    assert probe.msgs['/guard/camera/scan'][-1].range_max == pytest.approx(5.0)
+    assert probe.msgs['/scout/odom'][-1].header.frame_id == 'scout/odom'
+    go = Twist()
+    go.linear.x = 0.5
+    pub.publish(go)
+    assert spin_until(executor, lambda: probe.msgs['/guard/ground_truth'][-1]
+                      .pose.pose.position.x > 4.2)
+    assert sim.world.state('scout').x_m == pytest.approx(sim.scenario.team[0].start[0],
+                                                         abs=1e-6)

@@ -16,6 +16,11 @@ are replaced by a stop (a safety net behind driver_node's own watchdog).
 cone sensors) turns the turret; it is held the same way and zeroed after
 ``cmd_timeout_s``.
 
+A team scenario (``observers:``) has every member under its own namespace:
+``/<name>/odom``, ``/<name>/ground_truth``, ``/<name>/camera/image_raw``,
+``/<name>/camera/scan`` (frame ``<name>/camera``, the member's sensor ranges) and
+``/<name>/drive/cmd_vel``; a single observer is ``/observer/...`` as before.
+
 With ``start_paused`` it publishes nothing until the parameter is set false at
 run time (run_trial does it once the recorder subscribes to every topic); it
 then waits, at most ``start_match_timeout_s`` of wall time, until each of its
@@ -42,7 +47,7 @@ from sensor_msgs.msg import Image as RosImage
 from sensor_msgs.msg import LaserScan as RosLaserScan
 from sim_world.camera import CameraConfig
 from sim_world.runner import HeldCommand, Periodic
-from sim_world.world import ROBOTS, World, WorldConfig
+from sim_world.world import World, WorldConfig
 from std_msgs.msg import Float64 as RosFloat64
 from tracker_planner.cli import command
 from tracker_planner.nodes.common import (CLOCK_QOS, COMMAND_QOS, declare, declare_config,
@@ -136,18 +141,29 @@ class SimNode(Node):
 
         self.pub_clock = self.create_publisher(RosClock, '/clock', CLOCK_QOS)
         self.pub_odom, self.pub_truth = {}, {}
+        #: The robots: every observer (a team's members by name, else ``observer``), target.
+        self.robots = tuple(self.world.observers) + ('target',)
         #: Each robot's commands, held until cmd_timeout_s old (sim time).
-        self.held = {robot: HeldCommand(self.cmd_timeout_s) for robot in ROBOTS}
+        self.held = {robot: HeldCommand(self.cmd_timeout_s) for robot in self.robots}
         # One pre-serialized message per topic, rewritten in place and published as
         # bytes: the same messages as building them, ~5x cheaper (msg_adapters.sim).
-        self.odom_bytes = {r: OdometryBytes(f'{r}/odom', f'{r}/base_link') for r in ROBOTS}
+        self.odom_bytes = {r: OdometryBytes(f'{r}/odom', f'{r}/base_link') for r in self.robots}
         self.truth_bytes = {r: OdometryBytes('map', f'{r}/base_link', zero_covariance=True)
-                            for r in ROBOTS}
+                            for r in self.robots}
         self.clock_bytes = ClockBytes()
-        self.camera_bytes = CameraFrameBytes(camera.width, camera.height, 'observer/camera',
-                                             self.scenario.sensor.min_range,
-                                             self.scenario.sensor.max_range)
-        for robot in ROBOTS:
+        #: Per observer: its camera's message writer (its own sensor ranges), image and
+        #: scan publishers under its namespace (``/<name>/camera/...``).
+        self.camera_bytes, self.pub_images, self.pub_scans = {}, {}, {}
+        for i, name in enumerate(self.world.observers):
+            sensor = self.scenario.member(i).sensor
+            self.camera_bytes[name] = CameraFrameBytes(camera.width, camera.height,
+                                                       f'{name}/camera', sensor.min_range,
+                                                       sensor.max_range)
+            self.pub_images[name] = self.create_publisher(
+                RosImage, f'/{name}/camera/image_raw', SENSOR_QOS)
+            self.pub_scans[name] = self.create_publisher(
+                RosLaserScan, f'/{name}/camera/scan', SENSOR_QOS)
+        for robot in self.robots:
             self.pub_odom[robot] = self.create_publisher(RosOdometry, f'/{robot}/odom',
                                                          SENSOR_QOS)
             self.pub_truth[robot] = self.create_publisher(
@@ -156,10 +172,8 @@ class SimNode(Node):
                                      lambda msg, r=robot: self.on_cmd(r, msg), COMMAND_QOS)
             self.create_subscription(RosFloat64, f'/{robot}/drive/turret/cmd_vel',
                                      lambda msg, r=robot: self.on_turret(r, msg), COMMAND_QOS)
-        self.pub_image = self.create_publisher(RosImage, '/observer/camera/image_raw',
-                                               SENSOR_QOS)
-        self.pub_scan = self.create_publisher(RosLaserScan, '/observer/camera/scan',
-                                              SENSOR_QOS)
+        first = self.world.observers[0]
+        self.pub_image, self.pub_scan = self.pub_images[first], self.pub_scans[first]
         self.budget_s = 0.0
         self._clock_due = False
         self._last_tick = time.monotonic()
@@ -190,8 +204,8 @@ class SimNode(Node):
 
     def unmatched_topics(self) -> list[str]:
         """Return our topics with a subscription in the graph not yet matched in DDS."""
-        pubs = [self.pub_clock, self.pub_image, self.pub_scan, *self.pub_odom.values(),
-                *self.pub_truth.values()]
+        pubs = [self.pub_clock, *self.pub_images.values(), *self.pub_scans.values(),
+                *self.pub_odom.values(), *self.pub_truth.values()]
         return [p.topic_name for p in pubs
                 if p.get_subscription_count() < self.count_subscribers(p.topic_name)]
 
@@ -241,7 +255,7 @@ class SimNode(Node):
         self.budget_s += elapsed * self.rtf
         while self.budget_s >= self.step_s - 1e-12:
             self.budget_s -= self.step_s
-            for robot in ROBOTS:
+            for robot in self.robots:
                 self.world.command(robot, *self.held[robot].current(self.world.time_s))
             self.world.step(self.step_s)
             self.steps += 1
@@ -262,7 +276,7 @@ class SimNode(Node):
         if force:
             self.pub_clock.publish(self.clock_bytes(t))
             self._clock_due = False
-        for robot in ROBOTS:
+        for robot in self.robots:
             if due['odom']:
                 pose, twist = self.world.odometry(robot)
                 self.pub_odom[robot].publish(self.odom_bytes[robot](
@@ -273,11 +287,12 @@ class SimNode(Node):
                     t, Pose2D(s.x_m, s.y_m, s.yaw_rad),
                     Twist2D(s.speed_mps, s.steer_rate_radps)))
         if due['camera']:
-            frame = self.world.render_camera()
-            if not frame.dropped:
-                image, scan = self.camera_bytes(frame, t)
-                self.pub_image.publish(image)
-                self.pub_scan.publish(scan)
+            for name in self.world.observers:
+                frame = self.world.render_camera(name)
+                if not frame.dropped:
+                    image, scan = self.camera_bytes[name](frame, t)
+                    self.pub_images[name].publish(image)
+                    self.pub_scans[name].publish(scan)
 
 
 @command

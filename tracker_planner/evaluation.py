@@ -101,6 +101,9 @@ class TrialSpec:
     #: Target speed bound as a multiple of the observer's max speed (overrides
     #: ``target_speed_mps`` when set).
     target_speed_ratio: Optional[float] = None
+    #: Team size (``evaluate --observers``): 0 keeps the scenario's team; K cuts it or
+    #: adds observers at free starts seeded by the trial (``mapgen.with_observers``).
+    observers: int = 0
     #: Where the strategy's obstacles come from: ``known`` (the scenario) or ``scan``.
     map_mode: str = 'known'
 
@@ -119,6 +122,13 @@ class TrialResult:
     decision_times_s: tuple = field(default=(), repr=False)
     perception: str = 'ideal'
     map_mode: str = 'known'
+    #: The team's size (visibility: seen by at least one member).
+    observers: int = 1
+
+    @property
+    def label(self) -> str:
+        """Return the strategy's name, with the team size for a team (``team_cover x2``)."""
+        return self.strategy if self.observers == 1 else f'{self.strategy} x{self.observers}'
 
 
 def trial_scenario(spec: TrialSpec) -> Scenario:
@@ -129,6 +139,8 @@ def trial_scenario(spec: TrialSpec) -> Scenario:
     loops); otherwise the behaviour's default motion replaces it.
     """
     sc = spec.scenario
+    if spec.observers > 0:
+        sc = mapgen.with_observers(sc, spec.observers, spec.seed)
     vt = target_speed_bound(sc, spec.target_speed_mps, spec.target_speed_ratio)
     # the destinations are part of the map: the observer keeps them whatever the target does
     sc = replace(sc, map_destinations=sc.destinations)
@@ -206,7 +218,7 @@ def _result(spec: TrialSpec, sc: Scenario, t_s, visible, distance_m, times) -> T
     return TrialResult(spec.strategy, spec.behaviour, spec.scenario_label or sc.name,
                        spec.seed, float(np.mean(visible)), first_loss,
                        float(np.mean(distance_m)), tuple(times), spec.perception,
-                       spec.map_mode)
+                       spec.map_mode, len(sc.team))
 
 
 def visible_pairs(scenario: Scenario, observer_xy, target_xy) -> np.ndarray:
@@ -215,6 +227,21 @@ def visible_pairs(scenario: Scenario, observer_xy, target_xy) -> np.ndarray:
     return geo.segments_visible(scenario, np.asarray(observer_xy, dtype=float),
                                 np.asarray(target_xy, dtype=float), sensor.min_range,
                                 sensor.max_range)
+
+
+def team_visible(scenario: Scenario, observer_xy, target_xy) -> np.ndarray:
+    """
+    Return, per sample, whether at least one observer sees the target.
+
+    ``observer_xy`` is (T, 2) for one observer or (T, K, 2) for a team of K.
+    """
+    o = np.asarray(observer_xy, dtype=float)
+    t = np.asarray(target_xy, dtype=float)
+    if o.ndim == 2:
+        return visible_pairs(scenario, o, t)
+    k = o.shape[1]
+    seen = visible_pairs(scenario, o.reshape(-1, 2), np.repeat(t, k, axis=0))
+    return seen.reshape(-1, k).any(axis=1)
 
 
 def trial_strategy(spec: TrialSpec) -> Strategy:
@@ -239,7 +266,7 @@ def trial_strategy(spec: TrialSpec) -> Strategy:
 def camera_result(spec: TrialSpec, record) -> TrialResult:
     """Return the metrics of a camera-mode run's ``LoopRecord``."""
     sc = trial_scenario(spec)
-    visible = visible_pairs(sc, record.observer_xy, record.target_xy)
+    visible = team_visible(sc, record.observer_xy, record.target_xy)
     return _result(spec, sc, record.t_s, visible, record.distance_m, record.decision_times_s)
 
 
@@ -267,27 +294,35 @@ class IdealLoop:
         self.world = World(sc, WorldConfig(substep_s=spec.substep_s), seed=spec.seed)
         self.behaviour = make_behaviour(sc, seed=spec.seed)
         stage = float(sc.stage_period)
+        self.members = self.world.observers
         self.planning = PlanningStep(strategy, PlanningConfig(stage, stage), spec.strategy,
-                                     clock)
+                                     clock, team_size=len(self.members))
         self.dt = spec.control_period_s
-        self.driving = DrivingStep(DrivingConfig(ControlConfig.for_scenario(sc), self.dt), sc)
-        #: Map-free: the strategy plans on the scan model, the controller keeps clear of it.
+        #: One controller per member (its own radius and speed).
+        self.drivings = [DrivingStep(DrivingConfig(ControlConfig.for_scenario(m), self.dt), m)
+                         for m in (sc.member(i) for i in range(len(self.members)))]
+        self.driving = self.drivings[0]
+        #: Map-free: the strategy plans on the scan model, the first member's controller
+        #: keeps clear of it (map-free teams are not supported).
         self.map_free = isinstance(strategy, MapFree)
         if self.map_free:
             self.driving.scenario = strategy.scenario
         self.rng = np.random.default_rng([spec.seed, 99])
         self.n_steps = int(round(spec.duration_s / self.dt))
-        #: Per control period: the ground truth's visibility, distance, observer position.
+        #: Per control period: the ground truth's visibility (by any member), the
+        #: nearest member's distance, the observers' positions (the first's for one).
         self.seen: list[bool] = []
-        self.observer_xy: list[tuple[float, float]] = []
+        self.seen_by: list[tuple[bool, ...]] = []
+        self.observer_xy: list = []
+        self.target_xy: list = []
         self.distance_m: list[float] = []
         self.decision_times_s: list[float] = []
 
     def steps(self) -> Loop:
         """Run the trial, yielding each decision request; return its ``TrialResult``."""
-        spec, sc, world, planning, driving = (self.spec, self.scenario, self.world,
-                                              self.planning, self.driving)
+        spec, sc, world, planning = self.spec, self.scenario, self.world, self.planning
         dt, noise, rng = self.dt, spec.noise, self.rng
+        members = self.members
         t0 = world.state('target')
         planning.on_estimate(TargetBelief(t0.position, (0.0, 0.0), np.eye(2) * 0.01,
                                           np.eye(2) * 0.01, 0.0))
@@ -295,28 +330,41 @@ class IdealLoop:
         vel = np.zeros(2)
         for _ in range(self.n_steps):
             t = world.time_s
-            o, g = world.state('observer'), world.state('target')
-            vis = bool(visible_pairs(sc, np.array([o.position]), np.array([g.position]))[0])
-            self.seen.append(vis)
-            self.distance_m.append(math.dist(o.position, g.position))
-            self.observer_xy.append(o.position)
-            detected = vis and rng.random() >= noise.miss_prob
+            obs = [world.state(n) for n in members]
+            g = world.state('target')
+            oxy = np.array([o.position for o in obs])
+            vis = visible_pairs(sc, oxy, np.broadcast_to(g.position, oxy.shape))
+            self.seen.append(bool(vis.any()))
+            self.seen_by.append(tuple(bool(v) for v in vis))
+            dist = np.hypot(*(oxy - np.array(g.position)).T)
+            self.distance_m.append(float(dist.min()))
+            self.observer_xy.append(obs[0].position if len(obs) == 1
+                                    else tuple(o.position for o in obs))
+            self.target_xy.append(g.position)
+            # Each member's camera detects (or misses) on its own; the fused estimate
+            # averages the detections made.
+            detected_by = vis.copy()
+            detected_by[vis] = rng.random(int(vis.sum())) >= noise.miss_prob
+            detected = bool(detected_by.any())
             if detected:
-                z = np.array(g.position) + noise.sigma_m * rng.standard_normal(2)
+                k = int(detected_by.sum())
+                z = np.array(g.position) + noise.sigma_m / math.sqrt(k) * rng.standard_normal(2)
                 if last_meas is not None and t - last_meas[0] > 1e-9:
                     raw = (z - last_meas[1]) / (t - last_meas[0])
                     vel = 0.6 * vel + 0.4 * raw if t - last_meas[0] < 0.5 else np.zeros(2)
                 last_meas = (t, z)
-                s2 = noise.sigma_m ** 2 + 1e-4
+                s2 = noise.sigma_m ** 2 / k + 1e-4
                 planning.on_estimate(TargetBelief(tuple(z), tuple(vel), np.eye(2) * s2,
                                                   np.eye(2) * 0.01, t, True))
-            pose = ObserverState(o.position, o.steer_rad, o.speed_mps, t)
+            poses = [ObserverState(o.position, o.steer_rad, o.speed_mps, t) for o in obs]
             if self.map_free:
                 # The simulator's scan from the true pose (ideal perception), every step.
+                o = obs[0]
                 ranges = world.render_camera().scan_ranges()
                 planning.strategy.on_scan(o.position, o.yaw_rad, ranges,
                                           planning.belief.position if detected else None)
-            planning.on_pose(pose)
+            for i, pose in enumerate(poses):
+                planning.on_pose(pose, i)
             outcome = None
             if planning.detected_due(detected, t):
                 outcome = planning.request(t)
@@ -325,14 +373,18 @@ class IdealLoop:
             if outcome is not None and outcome.decision is not None:
                 self.decision_times_s.append(outcome.elapsed_s)
                 if self.map_free:
-                    driving.scenario = planning.strategy.scenario
-                driving.on_goal(outcome.decision.goal, t)
-            driving.on_pose(pose, t)
-            driving.on_odometry(o.speed_mps, o.steer_rate_radps)
-            cmd = driving.tick(t)
-            world.command('target', *self.behaviour.command(t, g, o))
-            world.command('observer', cmd.speed_mps, cmd.steer_rate_radps,
-                          cmd.turret_rate_radps or 0.0)
+                    self.driving.scenario = planning.strategy.scenario
+                goals = [d.goal for d in outcome.decisions] or [outcome.decision.goal]
+                for driving, goal in zip(self.drivings, goals):
+                    driving.on_goal(goal, t)
+            nearest = obs[int(np.argmin(dist))]
+            world.command('target', *self.behaviour.command(t, g, nearest))
+            for name, o, pose, driving in zip(members, obs, poses, self.drivings):
+                driving.on_pose(pose, t)
+                driving.on_odometry(o.speed_mps, o.steer_rate_radps)
+                cmd = driving.tick(t)
+                world.command(name, cmd.speed_mps, cmd.steer_rate_radps,
+                              cmd.turret_rate_radps or 0.0)
             world.step(dt)
         return _result(spec, sc, np.arange(self.n_steps) * dt, self.seen, self.distance_m,
                        self.decision_times_s)
@@ -374,10 +426,10 @@ class Summary:
 
 
 def summarise(results) -> list[Summary]:
-    """Group results by (strategy, behaviour) in first-seen order and aggregate them."""
+    """Group results by (strategy and team size, behaviour) in first-seen order; aggregate."""
     groups: dict[tuple[str, str], list[TrialResult]] = {}
     for r in results:
-        groups.setdefault((r.strategy, r.behaviour), []).append(r)
+        groups.setdefault((r.label, r.behaviour), []).append(r)
     out = []
     for (strat, beh), rs in groups.items():
         m, lo, hi = mean_ci95([r.visible_fraction for r in rs])

@@ -17,6 +17,13 @@ two perception modes (``--perception``):
   and missed detections), one decision per stage period, no camera or drivers; about
   five times faster, and an upper bound rather than a prediction of the nodes.
 
+Teams (paper Sec. 5): a scenario with an ``observers:`` list runs its team, and
+``--observers K`` (or a suite's ``observers:``, an int or a mapping of strategy names
+and ``default`` to sizes) cuts the team to K or adds observers at free starts seeded
+by the trial. A team's strategy is a team strategy (``team_cover``, ...) or a single
+one that every member runs on its own; the target counts as visible when at least one
+member sees it, and a team's rows are labelled with its size (``team_cover x2``).
+
 ``--map scan`` (or a suite's ``map: scan``) runs the strategies map-free: they get no
 obstacles from the scenario and plan on what the observer's scan has shown
 (``tracker_planner.mapfree``); ``--map known`` (the default) gives them the map.
@@ -55,7 +62,7 @@ DEFAULT_STRATEGIES = ('chase', 'max_probability', 'max_escape_time')
 DEFAULT_BEHAVIOURS = ('random', 'evasive', 'waypoints')
 _SUITE_KEYS = {'name', 'duration_s', 'control_period_s', 'trials', 'seed', 'strategies',
                'behaviours', 'target_speed_mps', 'perception', 'scenarios', 'strategy_params',
-               'target_speed_ratio', 'map'}
+               'target_speed_ratio', 'map', 'observers'}
 
 
 def _fail(path: str, fld: str, problem: str) -> None:
@@ -140,6 +147,7 @@ def load_suite(path: str) -> dict[str, Any]:
         out['noise'] = PerceptionNoise(**pn)
     except TypeError as exc:
         _fail(path, 'perception', str(exc))
+    out['observers'] = _observers(data.get('observers'), f'{path}: observers')
     sp = data.get('strategy_params') or {}
     if not isinstance(sp, dict) or not all(isinstance(v, dict) for v in sp.values()):
         _fail(path, 'strategy_params', 'must map strategy names to parameter mappings')
@@ -159,6 +167,26 @@ def _ratio(value, where: str) -> Optional[float]:
         raise InputError(f'{where}: must be a number in (0, 100] (times the observer '
                          f'max speed), got {value!r}')
     return float(value)
+
+
+def _observers(value, where: str) -> dict[str, int]:
+    """
+    Return the team sizes: ``{'default': K, <strategy>: K, ...}`` (0 = the scenario's team).
+
+    A suite gives an int (every strategy) or a mapping of strategy names (and
+    ``default``) to sizes; InputError naming ``where`` when bad.
+    """
+    if value is None:
+        return {'default': 0}
+    raw = value if isinstance(value, dict) else {'default': value}
+    out = {'default': 0}
+    for name, k in raw.items():
+        if not isinstance(name, str) or isinstance(k, bool) or not isinstance(k, int) \
+                or not 1 <= k <= 16:
+            raise InputError(f'{where}: team sizes must be integers in [1, 16] (an int, or '
+                             f'a mapping of strategy names and default), got {value!r}')
+        out[name] = int(k)
+    return out
 
 
 def _names(value, path: str, fld: str) -> list[str]:
@@ -331,6 +359,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument('--target-speed-ratio', type=float, metavar='R',
                    help="target speed bound = R x the observer's max speed, per scenario "
                         "(overrides the suite's target speed)")
+    p.add_argument('--observers', type=positive_int, metavar='K',
+                   help="team size for every strategy: the scenario's team cut to K or "
+                        'extended with observers at free starts seeded by the trial '
+                        "(overrides the suite's observers)")
     p.add_argument('--perception', choices=PERCEPTION_MODES, default='camera',
                    help="camera: the nodes' perception, planning and control on their "
                         'schedule (default); ideal: the fast ground-truth model')
@@ -362,7 +394,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         suite = {'name': 'cli', 'scenarios': [], 'duration_s': 40.0, 'control_period_s': 0.1,
                  'trials': 1, 'seed': 0, 'strategies': list(DEFAULT_STRATEGIES),
                  'behaviours': list(DEFAULT_BEHAVIOURS), 'target_speed_mps': None,
-                 'target_speed_ratio': None,
+                 'target_speed_ratio': None, 'observers': {'default': 0},
                  'noise': PerceptionNoise(), 'strategy_params': {}, 'map': 'known'}
         for entry in args.scenarios:
             sc = load_scenario(_resolve(entry, Path.cwd()))
@@ -377,6 +409,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             suite[key] = val
     if args.target_speed_ratio is not None:
         suite['target_speed_ratio'] = _ratio(args.target_speed_ratio, '--target-speed-ratio')
+    if args.observers is not None:
+        suite['observers'] = {'default': args.observers}
     if args.map is not None:
         suite['map'] = args.map
     if args.noise is not None:
@@ -401,6 +435,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         control_period_s=suite['control_period_s'],
                         target_speed_mps=suite['target_speed_mps'],
                         target_speed_ratio=suite['target_speed_ratio'],
+                        observers=suite['observers'].get(strat,
+                                                         suite['observers']['default']),
                         noise=suite['noise'], strategy_params=params,
                         perception=args.perception, map_mode=suite['map'],
                         scenario_label=label))

@@ -19,6 +19,7 @@ from __future__ import annotations
 from typing import Any, Optional
 
 import numpy as np
+from tracker_planner.errors import InputError
 from tracker_planner.mapfree.scan_model import ScanModel, ScanModelConfig
 from tracker_planner.scenario import Scenario
 from tracker_planner.state import ObserverState, TargetBelief
@@ -91,8 +92,12 @@ def make_planner_strategy(name: str, scenario: Scenario, map_mode: str = 'known'
     fresh ScanModel of ``scenario`` (its obstacles dropped), wrapped in MapFree.
     """
     if map_mode == 'known':
-        return make_strategy(name, scenario, **params)
+        from tracker_planner.strategies.team import make_scenario_strategy
+        return make_scenario_strategy(name, scenario, **params)
     if map_mode != 'scan':
         raise ValueError(f'unknown map mode {map_mode!r} (known: {", ".join(MAP_MODES)})')
+    if len(scenario.team) > 1:
+        raise InputError(f'{scenario.name}: map-free planning drives one observer; '
+                         f'this scenario has a team of {len(scenario.team)}')
     model = ScanModel(scenario, n_beams, model_config)
     return MapFree(make_strategy(name, model.scenario, **params), model)

@@ -4,6 +4,8 @@ from tracker_planner.strategies.base import (Action, ActionSet, candidate_action
                                              check_params, Decision, make_strategy,
                                              ObserverState, register, REGISTRY, Strategy,
                                              strategy_names, TargetBelief)
+from tracker_planner.strategies.team import (make_team_strategy, TeamDecision,
+                                             TeamStrategy)
 
 #: Modules that register strategies; imported lazily by make_strategy / strategy_names.
 #: Add one line per module that uses @register (other packages' strategies are entry
@@ -18,9 +20,12 @@ STRATEGY_MODULES = [
     'tracker_planner.strategies.escape_tree',
     'tracker_planner.strategies.offline',
     'tracker_planner.strategies.intent_dp',
+    'tracker_planner.strategies.team',  # team_independent, team_chase
+    'tracker_planner.strategies.team_cover',
     'tracker_planner.optimal.strategies',  # optimal_worst_case, optimal_expected
 ]
 
 __all__ = ['Action', 'ActionSet', 'candidate_actions', 'check_params', 'Decision',
            'make_strategy', 'ObserverState', 'register', 'REGISTRY', 'Strategy',
-           'strategy_names', 'TargetBelief', 'STRATEGY_MODULES']
+           'strategy_names', 'TargetBelief', 'STRATEGY_MODULES', 'make_team_strategy',
+           'TeamDecision', 'TeamStrategy']

@@ -62,7 +62,7 @@ def numpy_backup(game, v: np.ndarray, mode: str) -> np.ndarray:
 def run_one(n: int) -> dict:
     """Measure one grid size (called in a child process)."""
     from tracker_planner.optimal.game import build_game, GameConfig
-    from tracker_planner.optimal.solver import _observer_backup, _target_reduce
+    from tracker_planner.optimal.solver import _target_reduce, team_min
     from tracker_planner.optimal.solver import invariant_set, solve
     scenario = room(n)
     # Compile the kernels on a tiny game first so compile time is not counted.
@@ -92,7 +92,8 @@ def run_one(n: int) -> dict:
     t = time.perf_counter()
     for _ in range(reps):
         _target_reduce(v, game.tgt_next, 0, m)
-        _observer_backup(m, game.stage_loss, game.obs_next, game.obs_cost, np.float32(0.95), out)
+        team_min(game.observers, m, 0.95, out)
+        out += game.stage_loss
     row['backup_numba_ms'] = 1e3 * (time.perf_counter() - t) / reps
     t = time.perf_counter()
     for _ in range(reps):

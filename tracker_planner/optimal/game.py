@@ -67,6 +67,23 @@ class GameConfig:
 
 
 @dataclass(frozen=True, eq=False)
+class Player:
+    """
+    One robot of a game on the node grid; every array is read-only.
+
+    ``nodes`` (N,) flat ids of its free nodes, ``xy`` (N, 2) their positions,
+    ``offsets`` (A, 2) its moves (stay first), ``next`` (N, A) int32 successor index (-1:
+    not collision-free), ``cost`` (A,) float32 motion cost of each move (0 for a target).
+    """
+
+    nodes: np.ndarray
+    xy: np.ndarray
+    offsets: np.ndarray
+    next: np.ndarray
+    cost: np.ndarray
+
+
+@dataclass(frozen=True, eq=False)
 class JointGame:
     """
     The discretised game; every array is read-only.
@@ -102,6 +119,12 @@ class JointGame:
         """Return the number of joint states No * Nt."""
         return int(len(self.obs_nodes) * len(self.tgt_nodes))
 
+    @property
+    def observers(self) -> tuple['Player', ...]:
+        """Return the one observer as a Player (the solver's view of every game)."""
+        return (Player(nodes=self.obs_nodes, xy=self.obs_xy, offsets=self.obs_offsets,
+                       next=self.obs_next, cost=self.obs_cost),)
+
     def snap_observer(self, xy) -> int:
         """Return the index of the observer free node nearest to ``xy``."""
         return _nearest(self.obs_xy, xy)
@@ -118,6 +141,68 @@ class JointGame:
                 'target_nodes': int(len(self.tgt_nodes)), 'joint_states': self.n_states,
                 'observer_actions': int(len(self.obs_offsets)),
                 'target_moves': int(len(self.tgt_offsets)),
+                'visible_fraction': float(self.visible.mean()) if self.visible.size else 0.0}
+
+
+@dataclass(frozen=True, eq=False)
+class TeamGame:
+    """
+    The joint game of K observers (a team) and the target; every array is read-only.
+
+    A state is (o_1, ..., o_K, t), arrays indexed in that order (the target last).  The
+    team's action is (u_1, ..., u_K), each from its own observer's move set; the target
+    answers with one move.  The stage loss is 1 when no observer has the target in view
+    (eq. (2) for a team: the target is seen by at least one member) plus the members'
+    motion costs.  Observers neither occlude nor block each other here: dropping those
+    constraints can only help the team, so the game's value stays a ceiling (a lower
+    bound on the loss) for the team with them.
+
+    - ``observers``: one Player per member; ``target``: the target's Player.
+    - ``member_visible``: per member, bool (N_k, Nt), the single-observer "in view".
+    - ``visible`` bool and ``stage_loss`` float32, both (N_1, ..., N_K, Nt).
+    """
+
+    nx: int
+    ny: int
+    resolution_m: float
+    stage_period_s: float
+    observers: tuple[Player, ...]
+    target: Player
+    member_visible: tuple[np.ndarray, ...]
+    visible: np.ndarray
+    stage_loss: np.ndarray
+
+    @property
+    def tgt_next(self) -> np.ndarray:
+        """Return the target's successor table (Nt, At)."""
+        return self.target.next
+
+    @property
+    def shape(self) -> tuple[int, ...]:
+        """Return the state shape (N_1, ..., N_K, Nt)."""
+        return tuple(len(p.nodes) for p in self.observers) + (len(self.target.nodes),)
+
+    @property
+    def n_states(self) -> int:
+        """Return the number of joint states N_1 * ... * N_K * Nt."""
+        return int(np.prod(self.shape, dtype=np.int64))
+
+    def snap(self, observers_xy, target_xy) -> tuple[int, ...]:
+        """Return the state (o_1, ..., o_K, t): each robot's nearest own free node."""
+        if len(observers_xy) != len(self.observers):
+            raise ValueError(f'{len(observers_xy)} observer positions for a team of '
+                             f'{len(self.observers)}')
+        return tuple(_nearest(p.xy, xy) for p, xy in zip(self.observers, observers_xy)) + (
+            _nearest(self.target.xy, target_xy),)
+
+    def summary(self) -> dict:
+        """Return sizes as a JSON-ready dict."""
+        return {'nx': self.nx, 'ny': self.ny, 'resolution_m': self.resolution_m,
+                'stage_period_s': self.stage_period_s,
+                'observer_nodes': [int(len(p.nodes)) for p in self.observers],
+                'target_nodes': int(len(self.target.nodes)), 'joint_states': self.n_states,
+                'observer_actions': [int(len(p.offsets)) for p in self.observers],
+                'target_moves': int(len(self.target.offsets)),
                 'visible_fraction': float(self.visible.mean()) if self.visible.size else 0.0}
 
 
@@ -188,6 +273,105 @@ def _successors(nodes: np.ndarray, xy_all: np.ndarray, nx: int, ny: int,
     return nxt.astype(np.int32)
 
 
+@dataclass(frozen=True)
+class _Layout:
+    """The node grid and stage of a game, shared by every player."""
+
+    scenario: Scenario
+    config: GameConfig
+    grid: geometry.Grid
+    nx: int
+    ny: int
+    xy_all: np.ndarray
+    stage_period_s: float
+
+
+def _layout(scenario: Scenario, config: GameConfig) -> _Layout:
+    h = float(config.resolution_m)
+    try:
+        grid = geometry.Grid.for_scene(scenario, h)
+    except ValueError as exc:
+        raise InputError(f'{scenario.source or scenario.name}: {exc}') from None
+    vt = scenario.target.max_speed
+    if config.stage_period_s is not None:
+        dt = float(config.stage_period_s)
+    elif vt > 0:
+        dt = h / vt
+    else:
+        raise InputError('target.max_speed is 0: give the game a stage_period_s')
+    return _Layout(scenario=scenario, config=config, grid=grid, nx=grid.nx, ny=grid.ny,
+                   xy_all=grid.node_xy().reshape(-1, 2), stage_period_s=dt)
+
+
+def _player(layout: _Layout, robot, reach_cells: float, observer: bool, name: str) -> Player:
+    """Return the free nodes, moves and successors of one robot (``robot``: a RobotSpec)."""
+    scenario, config = layout.scenario, layout.config
+    nodes = np.flatnonzero(_free_nodes(scenario, robot.radius, layout.grid))
+    if len(nodes) == 0:
+        raise InputError(f'{scenario.source or scenario.name}: {name}: no free grid node at '
+                         f'resolution {config.resolution_m:g} (try a finer grid)')
+    offsets = move_offsets(reach_cells, config.metric)
+    nxt = _successors(nodes, layout.xy_all, layout.nx, layout.ny, offsets, scenario,
+                      robot.radius)
+    length = np.hypot(offsets[:, 0], offsets[:, 1])
+    if not observer:
+        cost = np.zeros(len(offsets))
+    elif config.motion == 'binary':
+        cost = config.motion_cost * (length > 0)
+    else:
+        cost = config.motion_cost * length / max(reach_cells, 1e-12)
+    player = Player(nodes=nodes, xy=layout.xy_all[nodes], offsets=offsets, next=nxt,
+                    cost=np.asarray(cost, dtype=np.float32))
+    _freeze(player.nodes, player.xy, player.offsets, player.next, player.cost)
+    return player
+
+
+def _target_player(layout: _Layout) -> Player:
+    h, dt = layout.config.resolution_m, layout.stage_period_s
+    target = layout.scenario.target
+    rt = layout.config.target_reach_cells
+    if rt is None:
+        rt = target.max_speed * dt / h
+    return _player(layout, target, rt, False, 'target')
+
+
+def _observer_player(layout: _Layout, robot, name: str) -> Player:
+    ro = layout.config.observer_reach_cells
+    if ro is None:
+        ro = max(1.0, robot.max_speed * layout.stage_period_s / layout.config.resolution_m)
+    return _player(layout, robot, ro, True, name)
+
+
+def _in_view(layout: _Layout, observers: tuple[Player, ...], target: Player) -> list:
+    """
+    Return, per observer, the bool (N_k, Nt) table of eq. (2)'s "target in view".
+
+    In view: the segment meets no obstacle interior, the distance lies within the sensor
+    range (and the loss distance band, when used); both robots on one node count as in
+    view with ``same_node_in_view``.  One visibility matrix over the union of all the
+    players' nodes serves every observer.
+    """
+    scenario, config = layout.scenario, layout.config
+    union = target.nodes
+    for obs in observers:
+        union = np.union1d(union, obs.nodes)
+    vis_u = _pair_visibility(scenario, layout.xy_all[union])
+    ti = np.searchsorted(union, target.nodes)
+    sensor, band = scenario.sensor, scenario.loss.distance_band
+    out = []
+    for obs in observers:
+        visible = vis_u[np.ix_(np.searchsorted(union, obs.nodes), ti)]
+        delta = obs.xy[:, None, :] - target.xy[None, :, :]
+        dist = np.hypot(delta[..., 0], delta[..., 1])
+        visible &= (dist >= sensor.min_range) & (dist <= sensor.max_range)
+        if config.same_node_in_view:
+            visible |= obs.nodes[:, None] == target.nodes[None, :]
+        if config.use_distance_band and band is not None:
+            visible &= (dist >= band[0]) & (dist <= band[1])
+        out.append(visible)
+    return out
+
+
 def build_game(scenario: Scenario, config: GameConfig) -> JointGame:
     """
     Discretise ``scenario`` into the joint game of Sec. 4.1.
@@ -196,60 +380,46 @@ def build_game(scenario: Scenario, config: GameConfig) -> JointGame:
     ``tgt_next`` only contain collision-free moves between free nodes; the sensor's
     field of view is ignored (the turret is assumed to point at the target).
     """
-    h = float(config.resolution_m)
-    try:
-        grid = geometry.Grid.for_scene(scenario, h)
-    except ValueError as exc:
-        raise InputError(f'{scenario.source or scenario.name}: {exc}') from None
-    nx, ny = grid.nx, grid.ny
-    xy_all = grid.node_xy().reshape(-1, 2)
-    vt, vo = scenario.target.max_speed, scenario.observer.max_speed
-    if config.stage_period_s is not None:
-        dt = float(config.stage_period_s)
-    elif vt > 0:
-        dt = h / vt
-    else:
-        raise InputError('target.max_speed is 0: give the game a stage_period_s')
-    rt = config.target_reach_cells if config.target_reach_cells is not None else vt * dt / h
-    ro = config.observer_reach_cells
-    if ro is None:
-        ro = max(1.0, vo * dt / h)
-    obs_free = np.flatnonzero(_free_nodes(scenario, scenario.observer.radius, grid))
-    tgt_free = np.flatnonzero(_free_nodes(scenario, scenario.target.radius, grid))
-    if len(obs_free) == 0 or len(tgt_free) == 0:
-        raise InputError(f'{scenario.source or scenario.name}: no free grid node at resolution '
-                         f'{h:g} (try a finer grid)')
-    obs_off = move_offsets(ro, config.metric)
-    tgt_off = move_offsets(rt, config.metric)
-    obs_next = _successors(obs_free, xy_all, nx, ny, obs_off, scenario, scenario.observer.radius)
-    tgt_next = _successors(tgt_free, xy_all, nx, ny, tgt_off, scenario, scenario.target.radius)
-    length = np.hypot(obs_off[:, 0], obs_off[:, 1])
-    if config.motion == 'binary':
-        cost = config.motion_cost * (length > 0)
-    else:
-        cost = config.motion_cost * length / max(ro, 1e-12)
-    union = np.union1d(obs_free, tgt_free)
-    vis_u = _pair_visibility(scenario, xy_all[union])
-    oi, ti = np.searchsorted(union, obs_free), np.searchsorted(union, tgt_free)
-    visible = vis_u[np.ix_(oi, ti)]
-    delta = xy_all[obs_free][:, None, :] - xy_all[tgt_free][None, :, :]
-    dist = np.hypot(delta[..., 0], delta[..., 1])
-    sensor = scenario.sensor
-    visible &= (dist >= sensor.min_range) & (dist <= sensor.max_range)
-    if config.same_node_in_view:
-        visible |= obs_free[:, None] == tgt_free[None, :]
-    in_view = visible.copy()
-    band = scenario.loss.distance_band
-    if config.use_distance_band and band is not None:
-        in_view &= (dist >= band[0]) & (dist <= band[1])
+    layout = _layout(scenario, config)
+    obs = _observer_player(layout, scenario.observer, 'observer')
+    tgt = _target_player(layout)
+    (in_view,) = _in_view(layout, (obs,), tgt)
     loss = (~in_view).astype(np.float32)
-    game = JointGame(nx=nx, ny=ny, resolution_m=h, stage_period_s=dt,
-                     obs_nodes=obs_free, tgt_nodes=tgt_free, obs_xy=xy_all[obs_free],
-                     tgt_xy=xy_all[tgt_free], obs_offsets=obs_off, tgt_offsets=tgt_off,
-                     obs_next=obs_next, tgt_next=tgt_next,
-                     obs_cost=np.asarray(cost, dtype=np.float32), visible=in_view,
-                     stage_loss=loss)
-    _freeze(game.obs_nodes, game.tgt_nodes, game.obs_xy, game.tgt_xy, game.obs_offsets,
-            game.tgt_offsets, game.obs_next, game.tgt_next, game.obs_cost, game.visible,
-            game.stage_loss)
+    game = JointGame(nx=layout.nx, ny=layout.ny, resolution_m=float(config.resolution_m),
+                     stage_period_s=layout.stage_period_s,
+                     obs_nodes=obs.nodes, tgt_nodes=tgt.nodes, obs_xy=obs.xy,
+                     tgt_xy=tgt.xy, obs_offsets=obs.offsets, tgt_offsets=tgt.offsets,
+                     obs_next=obs.next, tgt_next=tgt.next, obs_cost=obs.cost,
+                     visible=in_view, stage_loss=loss)
+    _freeze(game.visible, game.stage_loss)
+    return game
+
+
+def build_team_game(scenario: Scenario, config: GameConfig, observers=None) -> TeamGame:
+    """
+    Discretise ``scenario`` into the joint game of a team (Sec. 4.1 with a team action).
+
+    ``observers``: the members' RobotSpecs (radius and max_speed are used); default two
+    copies of ``scenario.observer``.  The grid, the moves, the collision checks and the
+    visibility are those of ``build_game`` (one observer), so a team of one is that game.
+    """
+    members = (scenario.observer, scenario.observer) if observers is None else tuple(observers)
+    if not members:
+        raise InputError(f'{scenario.source or scenario.name}: a team needs an observer')
+    layout = _layout(scenario, config)
+    tgt = _target_player(layout)
+    players = tuple(_observer_player(layout, r, f'observer {k + 1}')
+                    for k, r in enumerate(members))
+    views = _in_view(layout, players, tgt)
+    k_obs = len(players)
+    lost = np.ones(tuple(len(p.nodes) for p in players) + (len(tgt.nodes),), dtype=bool)
+    for k, view in enumerate(views):
+        shape = [1] * k_obs + [len(tgt.nodes)]
+        shape[k] = len(players[k].nodes)
+        lost &= ~view.reshape(shape)
+    game = TeamGame(nx=layout.nx, ny=layout.ny, resolution_m=float(config.resolution_m),
+                    stage_period_s=layout.stage_period_s, observers=players, target=tgt,
+                    member_visible=tuple(views), visible=~lost,
+                    stage_loss=lost.astype(np.float32))
+    _freeze(game.visible, game.stage_loss, *game.member_visible)
     return game

@@ -17,7 +17,7 @@ S; from S the target can be kept in view forever against any move sequence.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import math
 from typing import Callable, Optional
 
@@ -75,63 +75,149 @@ def _target_tables(tgt_next: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _target_reduce(v, tgt_next, mode, out):
-    """out[o, t] = max (mode 0), uniform mean (1) or min (2) of v[o, t'] over t's moves."""
+    """
+    out[..., t] = max (mode 0), uniform mean (1) or min (2) of v[..., t'] over t's moves.
+
+    ``v`` and ``out`` are C-contiguous, the target's node last (any observer axes first).
+    """
     filled, weight = _target_tables(tgt_next)
-    _target_reduce_kernel(v, filled, weight, mode, out)
+    n_t = v.shape[-1]
+    _target_reduce_kernel(v.reshape(-1, n_t), filled, weight, mode, out.reshape(-1, n_t))
 
 
 @numba.njit(cache=True)
-def _observer_backup(m, loss, obs_next, obs_cost, discount, out):  # pragma: no cover
-    """out[o, t] = loss[o, t] + min_u (cost[u] + discount * m[o + u, t])."""
-    n_o, n_t = m.shape
+def _observer_min(m, obs_next, obs_cost, discount, out):  # pragma: no cover - compiled
+    """out[i, o, k] = min_u (cost[u] + discount * m[i, obs_next[o, u], k]), 3-D arrays."""
+    n_i, n_o, n_k = m.shape
     n_a = obs_next.shape[1]
-    for o in range(n_o):
-        for t in range(n_t):
-            out[o, t] = np.inf
-        for a in range(n_a):
-            j = obs_next[o, a]
-            if j < 0:
-                continue
-            c = obs_cost[a]
-            for t in range(n_t):
-                val = c + discount * m[j, t]
-                if val < out[o, t]:
-                    out[o, t] = val
-        for t in range(n_t):
-            out[o, t] += loss[o, t]
-
-
-@numba.njit(cache=True)
-def _observer_policy(m, obs_next, obs_cost, discount, restrict, safe, m2, tie_tol,
-                     policy):  # pragma: no cover - compiled
-    """
-    policy[o, t] = argmin_u (cost[u] + discount * m[o + u, t]).
-
-    Actions within ``tie_tol`` of the best are tied; ties go to the smaller
-    ``cost[u] + discount * m2[o + u, t]`` (a secondary criterion), then to the first
-    index.  Where ``restrict[o, t]``, only actions u with ``safe[o + u, t]`` are allowed.
-    """
-    n_o, n_t = m.shape
-    n_a = obs_next.shape[1]
-    for o in range(n_o):
-        for t in range(n_t):
-            best = np.inf
-            best2 = np.inf
-            arg = -1
+    for i in range(n_i):
+        mi = m[i]
+        oi = out[i]
+        for o in range(n_o):
+            row = oi[o]
+            for k in range(n_k):
+                row[k] = np.inf
             for a in range(n_a):
                 j = obs_next[o, a]
                 if j < 0:
                     continue
-                if restrict[o, t] and not safe[j, t]:
-                    continue
-                val = obs_cost[a] + discount * m[j, t]
-                val2 = obs_cost[a] + discount * m2[j, t]
-                tol = tie_tol * max(1.0, abs(val))
-                if arg < 0 or val < best - tol or (val <= best + tol and val2 < best2 - 1e-9):
-                    best = min(val, best) if arg >= 0 and val <= best + tol else val
-                    best2 = val2
-                    arg = a
-            policy[o, t] = max(arg, 0)
+                c = obs_cost[a]
+                src = mi[j]
+                for k in range(n_k):
+                    val = c + discount * src[k]
+                    if val < row[k]:
+                        row[k] = val
+
+
+@numba.njit(cache=True)
+def _observer_argmin(m, m2, obs_next, obs_cost, discount, tie_tol, best_out, best2_out,
+                     arg_out):  # pragma: no cover - compiled
+    """
+    arg_out[i, o, k] = argmin_u (cost[u] + discount * m[i, obs_next[o, u], k]), 3-D arrays.
+
+    Actions within ``tie_tol`` (relative) of the best are tied; ties go to the smaller
+    ``cost[u] + discount * m2[...]`` (a secondary criterion), then to the first index.
+    +inf marks a forbidden successor: it is only chosen when every action is forbidden.
+    ``best_out`` and ``best2_out`` receive the chosen action's two values.
+    """
+    n_i, n_o, n_k = m.shape
+    n_a = obs_next.shape[1]
+    for i in range(n_i):
+        for o in range(n_o):
+            for k in range(n_k):
+                best = np.inf
+                best2 = np.inf
+                arg = -1
+                for a in range(n_a):
+                    j = obs_next[o, a]
+                    if j < 0:
+                        continue
+                    val = obs_cost[a] + discount * m[i, j, k]
+                    val2 = obs_cost[a] + discount * m2[i, j, k]
+                    take = False
+                    if arg < 0:
+                        take = True
+                    elif val == np.inf:
+                        take = False
+                    elif best == np.inf:
+                        take = True
+                    else:
+                        tol = tie_tol * max(1.0, abs(val))
+                        if val < best - tol:
+                            take = True
+                        elif val <= best + tol and val2 < best2 - 1e-9:
+                            take = True
+                            val = min(val, best)
+                    if take:
+                        best = val
+                        best2 = val2
+                        arg = a
+                best_out[i, o, k] = best
+                best2_out[i, o, k] = best2
+                arg_out[i, o, k] = max(arg, 0)
+
+
+def _axis_view(a: np.ndarray, axis: int) -> np.ndarray:
+    """Return a 3-D view (before, n_axis, after) of a C-contiguous array."""
+    shape = a.shape
+    before = int(np.prod(shape[:axis], dtype=np.int64))
+    after = int(np.prod(shape[axis + 1:], dtype=np.int64))
+    return a.reshape(before, shape[axis], after)
+
+
+def team_min(observers, m: np.ndarray, discount: float, out: np.ndarray,
+             scratch: Optional[np.ndarray] = None) -> np.ndarray:
+    """
+    out[o_1..o_K, t] = min over (u_1..u_K) of sum_k c_k(u_k) + discount * m(o_k + u_k, t).
+
+    ``m`` is indexed [o_1, ..., o_K, t] by the post-decision observer nodes.  The min over
+    the product of the observers' action sets is taken one observer at a time (the last
+    first): each observer's move changes only its own index and the costs add, so
+    min_{u_1..u_K} = min_{u_1} ... min_{u_K} exactly, at sum_k A_k (not prod_k A_k)
+    operations per state.  ``scratch`` (same shape) is needed when K > 1.
+    """
+    k_obs = len(observers)
+    src = m
+    for k in range(k_obs - 1, -1, -1):
+        dst = out if k % 2 == 0 else scratch  # the last pass (k = 0) writes out
+        gamma = np.float32(discount if k == k_obs - 1 else 1.0)
+        _observer_min(_axis_view(src, k), observers[k].next, observers[k].cost, gamma,
+                      _axis_view(dst, k))
+        src = dst
+    return out
+
+
+def team_argmin(observers, m: np.ndarray, m2: np.ndarray, discount: float,
+                tie_tol: float) -> np.ndarray:
+    """
+    Return the team's argmin actions, int8 (K, N_1, ..., N_K, Nt), of ``team_min``.
+
+    Computed as ``team_min`` is, one observer at a time: for the last observer first,
+    at every (post-decision o_1..o_{K-1}, o_K, t), its best move; then for the one before
+    with the last's best value, and so on.  The joint action is read back from the first
+    observer on.  Ties (``tie_tol`` relative, per observer) go to the smaller ``m2``,
+    so the chosen joint action is within K * tie_tol of the optimum.
+    """
+    k_obs = len(observers)
+    src, src2 = m, m2
+    args = [None] * k_obs
+    for k in range(k_obs - 1, -1, -1):
+        gamma = np.float32(discount if k == k_obs - 1 else 1.0)
+        best, best2 = np.empty_like(src), np.empty_like(src)
+        arg = np.empty(src.shape, dtype=np.int8)
+        _observer_argmin(_axis_view(src, k), _axis_view(src2, k), observers[k].next,
+                         observers[k].cost, gamma, float(tie_tol), _axis_view(best, k),
+                         _axis_view(best2, k), _axis_view(arg, k))
+        args[k] = arg
+        src, src2 = best, best2
+    out = np.empty((k_obs,) + m.shape, dtype=np.int8)
+    index = list(np.indices(m.shape, sparse=True))
+    post = list(index)
+    for k in range(k_obs):
+        u = args[k][tuple(post)]
+        out[k] = u
+        post[k] = observers[k].next[index[k], u]
+    return out
 
 
 @dataclass(frozen=True, eq=False)
@@ -175,31 +261,37 @@ class Solution:
                 'max_finite_guaranteed_stages': float(finite.max()) if finite.size else 0.0}
 
 
-def _reduce(game: JointGame, v: np.ndarray, mode: int, out: np.ndarray) -> np.ndarray:
+def _reduce(game, v: np.ndarray, mode: int, out: np.ndarray) -> np.ndarray:
     _target_reduce(v, game.tgt_next, mode, out)
     return out
 
 
-def invariant_set(game: JointGame, max_iterations: int = 100_000,
+def _free_moves(observers) -> tuple:
+    """Return the observers with their motion costs set to 0."""
+    return tuple(replace(p, cost=np.zeros_like(p.cost)) for p in observers)
+
+
+def invariant_set(game, max_iterations: int = 100_000,
                   progress: Optional[Callable[[int, int], None]] = None):
     """
-    Return (invariant bool (No, Nt), guaranteed_stages float32 (No, Nt), iterations).
+    Return (invariant bool, guaranteed_stages float32, iterations), both of the state shape.
 
     S_0 = states in view; S_{j+1} = S_j ∩ {x : exists u, for all theta, f(x,u,theta) in S_j}.
-    A state is in S_j iff the observer can guarantee j+1 stages in view; the loop stops
-    at the greatest fixed point (no state leaves), which is the returned invariant set.
+    A state is in S_j iff the observer (or team: u is the joint action) can guarantee j+1
+    stages in view; the loop stops at the greatest fixed point (no state leaves), which
+    is the returned invariant set.
     """
     s = game.visible.copy()
     stages = np.where(s, np.inf, 0.0).astype(np.float32)
     lost = (~s).astype(np.float32)
     m = np.empty_like(lost)
     b = np.empty_like(lost)
-    zeros = np.zeros_like(lost)
-    no_cost = np.zeros(len(game.obs_offsets), dtype=np.float32)
+    scratch = np.empty_like(lost) if len(game.observers) > 1 else None
+    observers = _free_moves(game.observers)
     j = 0
     while j < max_iterations:
         _reduce(game, lost, 0, m)
-        _observer_backup(m, zeros, game.obs_next, no_cost, 1.0, b)
+        team_min(observers, m, 1.0, b, scratch)
         leaving = s & (b > 0)
         j += 1
         if progress is not None:
@@ -212,23 +304,26 @@ def invariant_set(game: JointGame, max_iterations: int = 100_000,
     return s, stages, j
 
 
-def _policy(game: JointGame, m: np.ndarray, discount: float, invariant: np.ndarray,
+def _policy(game, m: np.ndarray, discount: float, invariant: np.ndarray,
             keep_invariant: bool, tie_break: Optional[np.ndarray] = None) -> np.ndarray:
-    policy = np.zeros(m.shape, dtype=np.int8)
-    if keep_invariant:
-        safe = np.empty_like(m)
-        _reduce(game, invariant.astype(np.float32), 2, safe)
-        restrict = invariant
-        safe_b = safe > 0.5
-    else:
-        restrict = np.zeros(m.shape, dtype=np.bool_)
-        safe_b = np.ones(m.shape, dtype=np.bool_)
+    """
+    Return the argmin actions (K, state shape) int8 of ``l + c(u) + discount * m(post)``.
+
+    With ``keep_invariant``, from invariant states only actions whose every target answer
+    stays in the invariant set are allowed: a constraint on the post-decision state, so
+    it is applied as +inf on ``m`` and stays separable over the observers.
+    """
     if tie_break is None:
         m2, tie_tol = np.zeros_like(m), 1e-6
     else:
         m2, tie_tol = np.asarray(tie_break, dtype=np.float32), TIE_TOLERANCE
-    _observer_policy(m, game.obs_next, game.obs_cost, np.float32(discount), restrict, safe_b,
-                     m2, tie_tol, policy)
+    policy = team_argmin(game.observers, m, m2, discount, tie_tol)
+    if keep_invariant and invariant.any():
+        safe = np.empty_like(m)
+        _reduce(game, invariant.astype(np.float32), 2, safe)
+        kept = team_argmin(game.observers, np.where(safe > 0.5, m, np.float32(np.inf)), m2,
+                           discount, tie_tol)
+        policy = np.where(invariant[None], kept, policy)
     return policy
 
 
@@ -236,6 +331,7 @@ def solve(game: JointGame, model: str = WORST, *, horizon: Optional[int] = None,
           discount: float = 0.95, tol: float = 1e-4, max_iterations: int = 10_000,
           keep_values: bool = False, keep_invariant: bool = True,
           tie_break: Optional[np.ndarray] = None,
+          invariant: Optional[tuple[np.ndarray, np.ndarray]] = None,
           progress: Optional[Callable[[str, int, float], None]] = None) -> Solution:
     """
     Solve eq. (5) (``model='worst_case'``) or eq. (6) (``'expected'``, uniform target moves).
@@ -253,6 +349,11 @@ def solve(game: JointGame, model: str = WORST, *, horizon: Optional[int] = None,
     is within ``TIE_TOLERANCE`` (relative) of the best: in the worst case, once the target
     can win whatever the observer does, every action has the same value and the first
     (stay) would freeze the observer; the expected loss then picks a sensible move.
+    ``invariant``: the (invariant, guaranteed_stages) of ``invariant_set(game)`` when
+    already computed (it does not depend on the model).
+
+    ``game`` is a JointGame (one observer; ``policy`` (No, Nt)) or a TeamGame (observers
+    1..K; ``policy`` (K, N_1, ..., N_K, Nt), the joint action).
     """
     if model not in _MODES:
         raise ValueError(f'model must be {WORST} or {EXPECTED}, got {model!r}')
@@ -272,9 +373,11 @@ def solve(game: JointGame, model: str = WORST, *, horizon: Optional[int] = None,
     n_iter = horizon if horizon is not None else max_iterations
     residual = math.inf
     it = 0
+    scratch = np.empty_like(v) if len(game.observers) > 1 else None
     for it in range(1, n_iter + 1):
         _reduce(game, v, mode, m)
-        _observer_backup(m, loss, game.obs_next, game.obs_cost, np.float32(gamma), nxt)
+        team_min(game.observers, m, gamma, nxt, scratch)
+        nxt += loss
         residual = float(np.abs(nxt - v).max())
         v, nxt = nxt, v
         if values is not None:
@@ -288,8 +391,12 @@ def solve(game: JointGame, model: str = WORST, *, horizon: Optional[int] = None,
     if it == 0:
         m = np.zeros_like(v)  # horizon 0: nothing to decide, stay
     # The last backup computed V_K from m = R_theta V_{K-1}: m gives the stage-1 policy.
-    inv, stages, _ = invariant_set(game)
+    if invariant is None:
+        invariant = invariant_set(game)[:2]
+    inv, stages = invariant
     policy = _policy(game, m, gamma, inv, keep_invariant, tie_break)
+    if isinstance(game, JointGame):
+        policy = policy[0]
     return Solution(model=model, horizon=horizon, discount=gamma, value=v, policy=policy,
                     invariant=inv, guaranteed_stages=stages, iterations=it,
                     residual=residual if math.isfinite(residual) else 0.0, target_reduced=m,

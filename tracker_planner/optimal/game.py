@@ -342,14 +342,16 @@ def _observer_player(layout: _Layout, robot, name: str) -> Player:
     return _player(layout, robot, ro, True, name)
 
 
-def _in_view(layout: _Layout, observers: tuple[Player, ...], target: Player) -> list:
+def _in_view(layout: _Layout, observers: tuple[Player, ...], target: Player,
+             sensors=None) -> list:
     """
     Return, per observer, the bool (N_k, Nt) table of eq. (2)'s "target in view".
 
     In view: the segment meets no obstacle interior, the distance lies within the sensor
     range (and the loss distance band, when used); both robots on one node count as in
     view with ``same_node_in_view``.  One visibility matrix over the union of all the
-    players' nodes serves every observer.
+    players' nodes serves every observer.  ``sensors``: one SensorSpec per observer
+    (default: the scenario's sensor for all).
     """
     scenario, config = layout.scenario, layout.config
     union = target.nodes
@@ -357,9 +359,10 @@ def _in_view(layout: _Layout, observers: tuple[Player, ...], target: Player) -> 
         union = np.union1d(union, obs.nodes)
     vis_u = _pair_visibility(scenario, layout.xy_all[union])
     ti = np.searchsorted(union, target.nodes)
-    sensor, band = scenario.sensor, scenario.loss.distance_band
+    band = scenario.loss.distance_band
+    sensors = [scenario.sensor] * len(observers) if sensors is None else list(sensors)
     out = []
-    for obs in observers:
+    for obs, sensor in zip(observers, sensors):
         visible = vis_u[np.ix_(np.searchsorted(union, obs.nodes), ti)]
         delta = obs.xy[:, None, :] - target.xy[None, :, :]
         dist = np.hypot(delta[..., 0], delta[..., 1])
@@ -399,18 +402,20 @@ def build_team_game(scenario: Scenario, config: GameConfig, observers=None) -> T
     """
     Discretise ``scenario`` into the joint game of a team (Sec. 4.1 with a team action).
 
-    ``observers``: the members' RobotSpecs (radius and max_speed are used); default two
-    copies of ``scenario.observer``.  The grid, the moves, the collision checks and the
-    visibility are those of ``build_game`` (one observer), so a team of one is that game.
+    ``observers``: the members' RobotSpecs (radius, max_speed and, for an ObserverSpec,
+    its own sensor are used); default ``scenario.team``.  The grid, the moves, the
+    collision checks and the visibility are those of ``build_game`` (one observer), so a
+    team of one is that game.
     """
-    members = (scenario.observer, scenario.observer) if observers is None else tuple(observers)
+    members = tuple(scenario.team if observers is None else observers)
     if not members:
         raise InputError(f'{scenario.source or scenario.name}: a team needs an observer')
     layout = _layout(scenario, config)
     tgt = _target_player(layout)
     players = tuple(_observer_player(layout, r, f'observer {k + 1}')
                     for k, r in enumerate(members))
-    views = _in_view(layout, players, tgt)
+    sensors = [getattr(m, 'sensor', None) or scenario.sensor for m in members]
+    views = _in_view(layout, players, tgt, sensors)
     k_obs = len(players)
     lost = np.ones(tuple(len(p.nodes) for p in players) + (len(tgt.nodes),), dtype=bool)
     for k, view in enumerate(views):

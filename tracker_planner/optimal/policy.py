@@ -22,7 +22,7 @@ from typing import Optional
 
 import numpy as np
 from tracker_planner.errors import InputError
-from tracker_planner.optimal.game import JointGame
+from tracker_planner.optimal.game import _nearest, JointGame
 from tracker_planner.optimal.solver import Solution
 
 FORMAT = 'tracker_planner.optimal/1'
@@ -78,37 +78,21 @@ class PolicyTable:
 
     def save(self, path: str | os.PathLike) -> str:
         """Write the table as a compressed .npz; return the path."""
-        path = os.fspath(path)
         arrays = {k: getattr(self, k) for k in _ARRAYS}
-        np.savez_compressed(path, format=np.array(FORMAT), meta=np.array(json.dumps(self.meta)),
-                            scalars=np.array([self.nx, self.ny, self.resolution_m,
-                                              self.stage_period_s, self.discount]), **arrays)
-        return path if path.endswith('.npz') else path + '.npz'
+        return _save(path, FORMAT, self.meta, [self.nx, self.ny, self.resolution_m,
+                                               self.stage_period_s, self.discount], arrays)
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> 'PolicyTable':
         """Read a table written by :meth:`save`; InputError names the file and problem."""
-        path = os.fspath(path)
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                if str(data['format']) != FORMAT:
-                    raise InputError(f'{path}: not an optimal policy file '
-                                     f'(format {str(data["format"])!r})')
-                meta = json.loads(str(data['meta']))
-                nx, ny, h, dt, gamma = data['scalars'].tolist()
-                arrays = {k: data[k] for k in _ARRAYS}
-        except InputError:
-            raise
-        except (OSError, KeyError, ValueError) as exc:
-            raise InputError(f'{path}: cannot read optimal policy ({exc})') from None
+        meta, (nx, ny, h, dt, gamma), data = _load(path, FORMAT, 'optimal policy')
+        arrays = {k: _array(path, data, k) for k in _ARRAYS}
         return cls(meta=meta, nx=int(nx), ny=int(ny), resolution_m=float(h),
                    stage_period_s=float(dt), discount=float(gamma), **arrays)
 
     def snap(self, observer_xy, target_xy) -> tuple[int, int]:
         """Return the nearest free observer node and target node (indices)."""
-        o = int(np.argmin(((self.obs_xy - np.asarray(observer_xy, float)) ** 2).sum(axis=1)))
-        t = int(np.argmin(((self.tgt_xy - np.asarray(target_xy, float)) ** 2).sum(axis=1)))
-        return o, t
+        return _nearest(self.obs_xy, observer_xy), _nearest(self.tgt_xy, target_xy)
 
     def action_loss(self, o: int, t: int, action: int) -> float:
         """Return the loss-to-go of ``action`` from state (o, t) (its Q-value)."""
@@ -161,6 +145,155 @@ class PolicyTable:
         return out
 
 
+def _save(path, fmt: str, meta: dict, scalars: list, arrays: dict) -> str:
+    path = os.fspath(path)
+    np.savez_compressed(path, format=np.array(fmt), meta=np.array(json.dumps(meta)),
+                        scalars=np.array(scalars, dtype=float), **arrays)
+    return path if path.endswith('.npz') else path + '.npz'
+
+
+def _load(path, fmt: str, what: str) -> tuple[dict, list, dict]:
+    """Return (meta, scalars, {name: array}) of a table file; InputError on any problem."""
+    path = os.fspath(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if 'format' not in data.files or str(data['format']) != fmt:
+                found = str(data['format']) if 'format' in data.files else 'none'
+                raise InputError(f'{path}: not an {what} file (format {found!r}, '
+                                 f'expected {fmt!r})')
+            meta = json.loads(str(data['meta']))
+            scalars = data['scalars'].tolist()
+            arrays = {k: data[k] for k in data.files if k not in ('format', 'meta', 'scalars')}
+    except InputError:
+        raise
+    except (OSError, KeyError, ValueError) as exc:
+        raise InputError(f'{path}: cannot read {what} ({exc})') from None
+    return meta, scalars, arrays
+
+
+def _array(path, arrays: dict, key: str) -> np.ndarray:
+    if key not in arrays:
+        raise InputError(f'{os.fspath(path)}: cannot read the table (no array {key!r})')
+    return arrays[key]
+
+
 _ARRAYS = ('obs_nodes', 'obs_xy', 'tgt_xy', 'obs_offsets', 'obs_next', 'obs_cost',
            'stage_loss', 'policy', 'value', 'target_reduced', 'invariant',
            'guaranteed_stages')
+
+
+TEAM_FORMAT = 'tracker_planner.optimal.team/1'
+
+
+@dataclass(frozen=True, eq=False)
+class TeamPolicyTable:
+    """
+    A solved team game as a lookup table: joint state (o_1..o_K, t) -> joint action.
+
+    Per member k: ``obs_xy[k]`` (N_k, 2), ``obs_next[k]`` (N_k, A_k), ``obs_cost[k]``
+    (A_k,); ``tgt_xy`` (Nt, 2); ``policy`` int8 (K, N_1, ..., N_K, Nt) (member k's move
+    index); ``value``, ``target_reduced``, ``stage_loss``, ``invariant`` and
+    ``guaranteed_stages`` of the state shape, as in Solution.
+    """
+
+    meta: dict
+    nx: int
+    ny: int
+    resolution_m: float
+    stage_period_s: float
+    discount: float
+    obs_xy: tuple[np.ndarray, ...]
+    obs_next: tuple[np.ndarray, ...]
+    obs_cost: tuple[np.ndarray, ...]
+    tgt_xy: np.ndarray
+    stage_loss: np.ndarray
+    policy: np.ndarray
+    value: np.ndarray
+    target_reduced: np.ndarray
+    invariant: np.ndarray
+    guaranteed_stages: np.ndarray
+
+    @classmethod
+    def from_solution(cls, game, solution: Solution,
+                      meta: Optional[dict] = None) -> 'TeamPolicyTable':
+        """Return the table of a solved TeamGame."""
+        info = dict(meta or {})
+        info.update(model=solution.model, horizon=solution.horizon,
+                    discount=solution.discount, game=game.summary())
+        return cls(meta=info, nx=game.nx, ny=game.ny, resolution_m=game.resolution_m,
+                   stage_period_s=game.stage_period_s, discount=solution.discount,
+                   obs_xy=tuple(p.xy for p in game.observers),
+                   obs_next=tuple(p.next for p in game.observers),
+                   obs_cost=tuple(p.cost for p in game.observers), tgt_xy=game.target.xy,
+                   stage_loss=game.stage_loss, policy=solution.policy, value=solution.value,
+                   target_reduced=solution.target_reduced, invariant=solution.invariant,
+                   guaranteed_stages=solution.guaranteed_stages)
+
+    @property
+    def model(self) -> str:
+        """Return ``worst_case`` or ``expected``."""
+        return str(self.meta.get('model', ''))
+
+    @property
+    def size(self) -> int:
+        """Return the number of members K."""
+        return len(self.obs_xy)
+
+    def save(self, path: str | os.PathLike) -> str:
+        """Write the table as a compressed .npz; return the path."""
+        arrays = {k: getattr(self, k) for k in _TEAM_ARRAYS}
+        for k in range(self.size):
+            arrays.update({f'obs{k}_xy': self.obs_xy[k], f'obs{k}_next': self.obs_next[k],
+                           f'obs{k}_cost': self.obs_cost[k]})
+        return _save(path, TEAM_FORMAT, self.meta, [self.nx, self.ny, self.resolution_m,
+                                                    self.stage_period_s, self.discount,
+                                                    self.size], arrays)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> 'TeamPolicyTable':
+        """Read a table written by :meth:`save`; InputError names the file and problem."""
+        meta, scalars, data = _load(path, TEAM_FORMAT, 'optimal team policy')
+        nx, ny, h, dt, gamma, size = scalars
+        per = {key: tuple(_array(path, data, f'obs{k}_{key}') for k in range(int(size)))
+               for key in ('xy', 'next', 'cost')}
+        return cls(meta=meta, nx=int(nx), ny=int(ny), resolution_m=float(h),
+                   stage_period_s=float(dt), discount=float(gamma), obs_xy=per['xy'],
+                   obs_next=per['next'], obs_cost=per['cost'],
+                   **{k: _array(path, data, k) for k in _TEAM_ARRAYS})
+
+    def snap(self, observers_xy, target_xy) -> tuple[int, ...]:
+        """Return the joint state: each member's and the target's nearest free node."""
+        if len(observers_xy) != self.size:
+            raise ValueError(f'{len(observers_xy)} observer positions for a team of '
+                             f'{self.size}')
+        nodes = [_nearest(xy_k, p) for xy_k, p in zip(self.obs_xy, observers_xy)]
+        return tuple(nodes) + (_nearest(self.tgt_xy, target_xy),)
+
+    def action_loss(self, state: tuple[int, ...], actions: tuple[int, ...]) -> float:
+        """Return the loss-to-go of the joint action from ``state`` (its Q-value)."""
+        post = []
+        cost = 0.0
+        for k, u in enumerate(actions):
+            j = int(self.obs_next[k][state[k], u])
+            if j < 0:
+                return float('inf')
+            post.append(j)
+            cost += float(self.obs_cost[k][u])
+        return float(self.stage_loss[state] + cost
+                     + self.discount * self.target_reduced[tuple(post) + (state[-1],)])
+
+    def lookup(self, observers_xy, target_xy):
+        """
+        Return (state, joint action, each member's successor node xy, the loss-to-go).
+
+        The joint action is ``policy[:, o_1, ..., o_K, t]``.
+        """
+        state = self.snap(observers_xy, target_xy)
+        actions = tuple(int(u) for u in self.policy[(slice(None),) + state])
+        goals = tuple(self.obs_xy[k][int(self.obs_next[k][state[k], u])].copy()
+                      for k, u in enumerate(actions))
+        return state, actions, goals, self.action_loss(state, actions)
+
+
+_TEAM_ARRAYS = ('tgt_xy', 'stage_loss', 'policy', 'value', 'target_reduced', 'invariant',
+                'guaranteed_stages')

@@ -17,7 +17,7 @@ STRATEGY_MODULES = [
     'tracker_planner.strategies.reach_guard',
     'tracker_planner.strategies.offline',
     'tracker_planner.strategies.team',  # team_independent, team_chase, team_cover
-    'tracker_planner.optimal.strategies',  # optimal_worst_case, optimal_expected
+    'tracker_planner.optimal.strategies',  # optimal_worst_case, optimal_expected, team_optimal
 ]
 
 __all__ = ['Action', 'ActionSet', 'candidate_actions', 'Decision', 'make_strategy',

@@ -10,7 +10,8 @@ extraction included).  The per-backup cost of the separable team min (A1 + A2 mo
 per state) is compared with the plain min over all A1 x A2 joint actions (numpy, one
 backup), which must agree.
 
-Run: ``.venv/bin/python -m bench.team_dp [--sizes 10 12 15]``
+Run: ``.venv/bin/python -m bench.team_dp [--sizes 10 12 15]``, or on a scenario:
+``.venv/bin/python -m bench.team_dp --scenario NAME --resolutions 0.5``
 """
 
 from __future__ import annotations
@@ -41,11 +42,17 @@ def joint_action_backup(game, m: np.ndarray, discount: float) -> np.ndarray:
     return out
 
 
-def run_one(n: int) -> dict:
-    """Measure one grid size (called in a child process)."""
+def run_one(n: int, scenario_name: str = '', resolution_m: float = 1.0) -> dict:
+    """Measure one grid size, or ``scenario_name`` at ``resolution_m`` (in a child process)."""
     from tracker_planner.optimal.game import build_team_game, GameConfig
     from tracker_planner.optimal.solver import _target_reduce, invariant_set, solve, team_min
     config = GameConfig(resolution_m=1.0)
+    if scenario_name:
+        from tracker_planner.resources import resolve_scenario
+        from tracker_planner.scenario import load_scenario
+        scenario = load_scenario(resolve_scenario(scenario_name))
+    else:
+        scenario = room(n)
 
     def pair(scenario):
         return build_team_game(scenario, config, (scenario.observer, scenario.observer))
@@ -55,8 +62,10 @@ def run_one(n: int) -> dict:
     load0 = os.getloadavg()[0]
     t0 = time.perf_counter()
     c0 = time.process_time()
-    game = pair(room(n))
-    row = {'n': n, 'joint_states': game.n_states, 'nodes': len(game.target.nodes),
+    config = GameConfig(resolution_m=resolution_m)
+    game = pair(scenario)
+    row = {'n': n, 'map': f'{scenario.name} h={resolution_m:g}' if scenario_name else
+           f'{n}x{n}', 'joint_states': game.n_states, 'nodes': len(game.target.nodes),
            'build_s': time.perf_counter() - t0}
     t = time.perf_counter()
     inv = invariant_set(game)
@@ -95,19 +104,27 @@ def main(argv=None) -> int:
     """Run every size in a child process and print a markdown table."""
     p = argparse.ArgumentParser(prog='bench.team_dp')
     p.add_argument('--sizes', type=int, nargs='+', default=[10, 12, 15])
-    p.add_argument('--single', type=int, default=None, help=argparse.SUPPRESS)
+    p.add_argument('--scenario', default='', help='a scenario name or file instead of rooms')
+    p.add_argument('--resolutions', type=float, nargs='+', default=[0.5],
+                   help='grid resolutions (m) for --scenario')
+    p.add_argument('--single', type=float, default=None, help=argparse.SUPPRESS)
     p.add_argument('--quick', action='store_true', help='sizes 6 and 8 only')
     args = p.parse_args(argv)
     if args.quick:
         args.sizes = [6, 8]
     if args.single is not None:
-        print(json.dumps(run_one(args.single)))
+        if args.scenario:
+            print(json.dumps(run_one(0, args.scenario, args.single)))
+        else:
+            print(json.dumps(run_one(int(args.single))))
         return 0
     rows = []
-    for n in args.sizes:
-        sys.stderr.write(f'bench.team_dp: {n} x {n}, two observers ...\n')
+    runs = ([['--scenario', args.scenario, '--single', str(h)] for h in args.resolutions]
+            if args.scenario else [['--single', str(n)] for n in args.sizes])
+    for extra in runs:
+        sys.stderr.write(f'bench.team_dp: {" ".join(extra)}, two observers ...\n')
         sys.stderr.flush()
-        res = subprocess.run([sys.executable, '-m', 'bench.team_dp', '--single', str(n)],
+        res = subprocess.run([sys.executable, '-m', 'bench.team_dp'] + extra,
                              capture_output=True, text=True)
         if res.returncode != 0:
             sys.stderr.write(res.stderr)
@@ -118,7 +135,7 @@ def main(argv=None) -> int:
           'peak RSS MB | load before-after |')
     print('|---|---|---|---|---|---|---|---|---|---|')
     for r in rows:
-        print(f"| {r['n']}x{r['n']} | {r['joint_states']:,} | {r['build_s']:.2f} | "
+        print(f"| {r['map']} | {r['joint_states']:,} | {r['build_s']:.2f} | "
               f"{r['invariant_s']:.2f} ({r['invariant_iterations']}) | "
               f"{r['expected_s']:.2f} ({r['expected_iterations']}) | "
               f"{r['worst_case_s']:.2f} ({r['worst_case_iterations']}) | "

@@ -26,13 +26,14 @@ corridor stays open) and use the same start placement as :func:`random_map`.
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 from typing import Optional
 
 import numpy as np
 from shapely.geometry import LineString, Point, Polygon
 from tracker_planner import geometry
-from tracker_planner.scenario import Scenario, scenario_from_dict, Workspace
+from tracker_planner.scenario import GoalsMotion, Scenario, scenario_from_dict, Workspace
 
 
 def _random_polygon(rng: np.random.Generator, centre, size: float) -> np.ndarray:
@@ -225,10 +226,59 @@ STYLES = {'clutter': random_map, 'rooms': rooms_map, 'corridors': corridors_map}
 
 
 def generate(style: str, seed: int, **opts) -> Scenario:
-    """Return the seeded map of ``style`` (a key of :data:`STYLES`); opts go to its generator."""
+    """
+    Return the seeded map of ``style`` (a key of :data:`STYLES`); opts go to its generator.
+
+    ``destinations=N`` (N >= 2) adds N destinations (:func:`random_destinations`) and
+    makes the target goal-directed between them (``goals`` motion).
+    """
     if style not in STYLES:
         raise ValueError(f'unknown map style {style!r} (known: {", ".join(STYLES)})')
-    return STYLES[style](seed, **opts)
+    n_dest = opts.pop('destinations', 0)
+    sc = STYLES[style](seed, **opts)
+    if n_dest:
+        if isinstance(n_dest, bool) or not isinstance(n_dest, int) or not 2 <= n_dest <= 50:
+            raise ValueError(f'destinations: must be an int in [2, 50], got {n_dest!r}')
+        pts = random_destinations(sc, seed, n_dest)
+        sc = replace(sc, target=replace(sc.target, motion=GoalsMotion(
+            destinations=tuple(pts), seed=int(seed))))
+    return sc
+
+
+def random_destinations(scenario: Scenario, seed: int, count: int = 5,
+                        min_separation_m: float = 2.5,
+                        clearance_m: float = 0.3) -> list[tuple[float, float]]:
+    """
+    Return ``count`` seeded destinations: free points reachable from the target's start.
+
+    Each is free for the target's radius plus ``clearance_m`` and at least
+    ``min_separation_m`` from the others (the separation shrinks when the map is too
+    small for it); all lie in the target start's connected free space.
+    """
+    from tracker_planner.strategies.geodesic import destination_fields
+    rng = np.random.default_rng([int(seed), 23])
+    ws = scenario.workspace
+    r = scenario.target.radius + clearance_m
+    start = scenario.target.start or (ws.width / 2, ws.height / 2)
+    gg, (reach,) = destination_fields(scenario, [start])
+    out: list[tuple[float, float]] = []
+    sep = min_separation_m
+    for attempt in range(4000):
+        if len(out) >= count:
+            break
+        if attempt and attempt % 1000 == 0:
+            sep *= 0.6
+        p = rng.uniform([r, r], [ws.width - r, ws.height - r])
+        if not geometry.points_free(scenario, r, p[None])[0]:
+            continue
+        if not np.isfinite(gg.lookup(reach, p[None])[0]):
+            continue
+        if any(math.dist(p, q) < sep for q in out):
+            continue
+        out.append((round(float(p[0]), 3), round(float(p[1]), 3)))
+    if len(out) < 2:
+        raise ValueError(f'{scenario.name}: no room for {count} destinations')
+    return out
 
 
 def random_map_route(scenario: Scenario, seed: int) -> list[tuple[float, float]]:
@@ -240,3 +290,45 @@ def random_map_route(scenario: Scenario, seed: int) -> list[tuple[float, float]]
         if route is not None:
             return route
     return [tuple(scenario.target.start)] * 2
+
+
+def with_observers(scenario: Scenario, count: int, seed: int) -> Scenario:
+    """
+    Return the scenario with a team of ``count`` observers (``evaluate --observers``).
+
+    The scenario's team is kept in order; it is cut to ``count`` or extended with copies
+    of its last member (named ``observer_<k>``, k from 2) at seeded free starts: uniform
+    in the workspace, clear of the obstacles by the robot's radius + 0.05 m and of the
+    other robots by two radii + 0.1 m.  The same scenario and seed give the same team.
+    """
+    from dataclasses import replace
+    from tracker_planner.scenario import ObserverSpec
+    if count < 1:
+        raise ValueError(f'a team needs at least one observer, got {count}')
+    team = list(scenario.observers) or [ObserverSpec(name='observer',
+                                                     **vars(scenario.observer))]
+    team = team[:count]
+    ws = scenario.workspace
+    rng = np.random.default_rng([int(seed), 23])
+    last = team[-1]
+    union = geometry.grown_obstacles(ws, last.radius + 0.05)
+    taken = [m.start for m in team if m.start is not None] + [scenario.target.start]
+    names = {m.name for m in team}
+    k = 2
+    while len(team) < count:
+        while f'observer_{k}' in names:
+            k += 1
+        for _ in range(5000):
+            p = rng.uniform([last.radius + 0.05] * 2,
+                            [ws.width - last.radius - 0.05, ws.height - last.radius - 0.05])
+            if union.intersects(Point(p)):
+                continue
+            if all(math.dist(p, q) > 2 * last.radius + 0.1 for q in taken if q is not None):
+                break
+        else:
+            raise ValueError(f'{scenario.name}: no free start for observer {len(team) + 1}')
+        start = (round(float(p[0]), 3), round(float(p[1]), 3))
+        team.append(replace(last, name=f'observer_{k}', start=start))
+        names.add(f'observer_{k}')
+        taken.append(start)
+    return replace(scenario, observer=team[0], observers=tuple(team) if count > 1 else ())

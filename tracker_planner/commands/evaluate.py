@@ -17,6 +17,13 @@ two perception modes (``--perception``):
   and missed detections), one decision per stage period, no camera or drivers; about
   five times faster, and an upper bound rather than a prediction of the nodes.
 
+Teams (paper Sec. 5): a scenario with an ``observers:`` list runs its team, and
+``--observers K`` (or a suite's ``observers:``, an int or a mapping of strategy names
+and ``default`` to sizes) cuts the team to K or adds observers at free starts seeded
+by the trial. A team's strategy is a team strategy (``team_cover``, ...) or a single
+one that every member runs on its own; the target counts as visible when at least one
+member sees it, and a team's rows are labelled with its size (``team_cover x2``).
+
 Trials are spread over the cores (``--jobs``, default all) with a progress bar on
 stderr.  Output per strategy x behaviour: visible fraction (mean, 95% CI), mean time
 to first loss, mean observer-target distance, decision time p50/p99.
@@ -44,8 +51,11 @@ from tracker_planner.strategies import strategy_names
 import yaml
 
 DEFAULT_STRATEGIES = ('chase', 'max_probability', 'max_escape_time')
+#: Behaviours run when neither the suite nor --behaviours names them.
+DEFAULT_BEHAVIOURS = ('random', 'evasive', 'waypoints')
 _SUITE_KEYS = {'name', 'duration_s', 'control_period_s', 'trials', 'seed', 'strategies',
-               'behaviours', 'target_speed_mps', 'perception', 'scenarios', 'strategy_params'}
+               'behaviours', 'target_speed_mps', 'perception', 'scenarios', 'strategy_params',
+               'target_speed_ratio', 'observers'}
 
 
 def _fail(path: str, fld: str, problem: str) -> None:
@@ -116,21 +126,56 @@ def load_suite(path: str) -> dict[str, Any]:
         out[key] = kind(value)
     out['strategies'] = _names(data.get('strategies', list(DEFAULT_STRATEGIES)), path,
                                'strategies')
-    out['behaviours'] = _names(data.get('behaviours', list(BEHAVIOURS)), path, 'behaviours')
+    out['behaviours'] = _names(data.get('behaviours', list(DEFAULT_BEHAVIOURS)), path,
+                               'behaviours')
     vt = data.get('target_speed_mps')
     if vt is not None and (isinstance(vt, bool) or not isinstance(vt, (int, float))
                            or not 0 < vt < 1e3):
         _fail(path, 'target_speed_mps', f'must be null (= observer max speed) or > 0, got {vt!r}')
     out['target_speed_mps'] = vt
+    out['target_speed_ratio'] = _ratio(data.get('target_speed_ratio'), f'{path}: '
+                                       'target_speed_ratio')
     pn = data.get('perception') or {}
     try:
         out['noise'] = PerceptionNoise(**pn)
     except TypeError as exc:
         _fail(path, 'perception', str(exc))
+    out['observers'] = _observers(data.get('observers'), f'{path}: observers')
     sp = data.get('strategy_params') or {}
     if not isinstance(sp, dict) or not all(isinstance(v, dict) for v in sp.values()):
         _fail(path, 'strategy_params', 'must map strategy names to parameter mappings')
     out['strategy_params'] = sp
+    return out
+
+
+def _ratio(value, where: str) -> Optional[float]:
+    """Return a target speed ratio (None: not set); InputError naming ``where`` if bad."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not 0 < value <= 100:
+        raise InputError(f'{where}: must be a number in (0, 100] (times the observer '
+                         f'max speed), got {value!r}')
+    return float(value)
+
+
+def _observers(value, where: str) -> dict[str, int]:
+    """
+    Return the team sizes: ``{'default': K, <strategy>: K, ...}`` (0 = the scenario's team).
+
+    A suite gives an int (every strategy) or a mapping of strategy names (and
+    ``default``) to sizes; InputError naming ``where`` when bad.
+    """
+    if value is None:
+        return {'default': 0}
+    raw = value if isinstance(value, dict) else {'default': value}
+    out = {'default': 0}
+    for name, k in raw.items():
+        if not isinstance(name, str) or isinstance(k, bool) or not isinstance(k, int) \
+                or not 1 <= k <= 16:
+            raise InputError(f'{where}: team sizes must be integers in [1, 16] (an int, or '
+                             f'a mapping of strategy names and default), got {value!r}')
+        out[name] = int(k)
     return out
 
 
@@ -270,10 +315,17 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     p.add_argument('scenarios', nargs='*', help='scenario names or paths (instead of --suite)')
     p.add_argument('--suite', help='suite YAML (config/suites/default.yaml)')
     p.add_argument('--strategies', help='comma-separated strategy names (overrides the suite)')
-    p.add_argument('--behaviours', help='comma-separated: random,evasive,waypoints')
+    p.add_argument('--behaviours', help='comma-separated: random,evasive,waypoints,goals')
     p.add_argument('--trials', type=positive_int, help='seeds per scenario x behaviour')
     p.add_argument('--seed', type=int, help='base seed (trial seeds are seed, seed+1, ...)')
     p.add_argument('--duration', type=positive_float, help='trial duration in s')
+    p.add_argument('--target-speed-ratio', type=float, metavar='R',
+                   help="target speed bound = R x the observer's max speed, per scenario "
+                        "(overrides the suite's target speed)")
+    p.add_argument('--observers', type=positive_int, metavar='K',
+                   help="team size for every strategy: the scenario's team cut to K or "
+                        'extended with observers at free starts seeded by the trial '
+                        "(overrides the suite's observers)")
     p.add_argument('--perception', choices=PERCEPTION_MODES, default='camera',
                    help="camera: the nodes' perception, planning and control on their "
                         'schedule (default); ideal: the fast ground-truth model')
@@ -294,7 +346,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     else:
         suite = {'name': 'cli', 'scenarios': [], 'duration_s': 40.0, 'control_period_s': 0.1,
                  'trials': 1, 'seed': 0, 'strategies': list(DEFAULT_STRATEGIES),
-                 'behaviours': list(BEHAVIOURS), 'target_speed_mps': None,
+                 'behaviours': list(DEFAULT_BEHAVIOURS), 'target_speed_mps': None,
+                 'target_speed_ratio': None, 'observers': {'default': 0},
                  'noise': PerceptionNoise(), 'strategy_params': {}}
         for entry in args.scenarios:
             sc = load_scenario(_resolve(entry, Path.cwd()))
@@ -307,6 +360,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                      ('duration_s', args.duration)):
         if val is not None:
             suite[key] = val
+    if args.target_speed_ratio is not None:
+        suite['target_speed_ratio'] = _ratio(args.target_speed_ratio, '--target-speed-ratio')
+    if args.observers is not None:
+        suite['observers'] = {'default': args.observers}
     if args.noise is not None:
         if not 0 <= args.noise < 10:
             raise InputError(f'--noise: must be in [0, 10) m, got {args.noise}')
@@ -326,6 +383,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                         strat, beh, sc, seed, duration_s=suite['duration_s'],
                         control_period_s=suite['control_period_s'],
                         target_speed_mps=suite['target_speed_mps'],
+                        target_speed_ratio=suite['target_speed_ratio'],
+                        observers=suite['observers'].get(strat,
+                                                         suite['observers']['default']),
                         noise=suite['noise'], strategy_params=params,
                         perception=args.perception,
                         scenario_label=label))

@@ -227,7 +227,7 @@ def solve_team_table(scenario: Scenario, model: str, resolution_m: float, discou
                              scenario.name)
 
 
-@functools.lru_cache(maxsize=2)
+@functools.lru_cache(maxsize=8)
 def _solve_team_table(scenario: Scenario, model: str, resolution_m: float, discount: float,
                       motion_cost: float, metric: str, horizon: int, stage_period_s: float,
                       name: str) -> TeamPolicyTable:
@@ -248,6 +248,29 @@ def _solve_team_table(scenario: Scenario, model: str, resolution_m: float, disco
                                                           'config': config.__dict__})
 
 
+def speed_ratio_reach(observer_speed: float, target_speed: float, largest: int = 4) -> int:
+    """
+    Return the target's reach in cells per stage that keeps the speed ratio on the grid.
+
+    Both players reach at least one cell per stage, so a slower observer would get the
+    target's speed at one cell.  The smallest r <= ``largest`` whose observer reach
+    r * v_o / v_t is a whole number >= 1 is returned (R = 1.5: 3 cells for the target,
+    2 for the observer); 1 when the observer is not slower, else the nearest ratio.
+
+    >>> speed_ratio_reach(0.6, 0.9)
+    3
+    """
+    if not target_speed > observer_speed > 0:
+        return 1
+    ratio = observer_speed / target_speed
+    for r in range(1, largest + 1):
+        reach = r * ratio
+        if reach >= 1 - 1e-6 and abs(reach - round(reach)) < 1e-6:
+            return r
+    return max(range(1, largest + 1),
+               key=lambda r: (-abs(r * ratio - round(r * ratio)) if r * ratio >= 1 else -9, -r))
+
+
 @register('team_optimal')
 class TeamOptimal(TeamStrategy):
     """
@@ -265,12 +288,13 @@ class TeamOptimal(TeamStrategy):
 
         ``resolution_m`` (0: automatic, about TEAM_AUTO_NODES nodes), ``discount``
         (0.95), ``motion_cost`` (0), ``metric`` (chebyshev), ``model`` (worst_case |
-        expected), ``horizon`` (0: stationary, else K stages), ``stage_period_s`` (0:
-        resolution / target speed), ``policy_file`` ('': solve on construction).
+        expected), ``horizon`` (0: stationary, else K stages), ``target_reach_cells``
+        (0: automatic, ``speed_ratio_reach``; one stage lasts this many cells at the
+        target's speed), ``policy_file`` ('': solve on construction).
         """
         return {'resolution_m': 0.0, 'discount': 0.95, 'motion_cost': 0.0,
-                'metric': 'chebyshev', 'model': WORST, 'horizon': 0, 'stage_period_s': 0.0,
-                'policy_file': ''}
+                'metric': 'chebyshev', 'model': WORST, 'horizon': 0,
+                'target_reach_cells': 0.0, 'policy_file': ''}
 
     def __init__(self, scenario: Scenario, **params: Any) -> None:
         super().__init__(scenario, **params)
@@ -291,10 +315,15 @@ class TeamOptimal(TeamStrategy):
             if self.target_speed_mps != scenario.target.max_speed:
                 scenario = replace(scenario, target=replace(
                     scenario.target, max_speed=self.target_speed_mps))
+            reach = float(self.param('target_reach_cells')) or speed_ratio_reach(
+                min(m.observer.max_speed for m in self.members), self.target_speed_mps)
+            vt = self.target_speed_mps
+            if not vt > 0:
+                raise InputError(f'strategy {self.name}: the target speed bound must be > 0')
             table = solve_team_table(scenario, model, h, float(self.param('discount')),
                                      float(self.param('motion_cost')),
                                      str(self.param('metric')), int(self.param('horizon')),
-                                     float(self.param('stage_period_s')))
+                                     reach * h / vt)
         self.table = table
         self.score_name = 'neg_worst_loss' if model == WORST else 'neg_expected_loss'
 

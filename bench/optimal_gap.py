@@ -2,10 +2,12 @@
 Gap to optimal: on-line strategies' visible fraction next to the optimal ones.
 
 Reads the per-trial JSON of two ``evaluate`` runs over the same suite and seeds (one
-with the on-line strategies, one with ``optimal_worst_case,optimal_expected``), pairs
-trials by (scenario, behaviour, seed) and prints a markdown table: each strategy's mean
-visible fraction, the optimal strategies' on the same trials, and the paired gap
-(best optimal of the two per behaviour, minus the strategy) with its 95% CI.
+with the on-line strategies, one with ``optimal_worst_case,optimal_expected``, or
+``team_optimal`` for teams), pairs trials by (scenario, behaviour, seed) and prints a
+markdown table: each strategy's mean visible fraction, the optimal strategies' on the
+same trials, and the paired gap (best optimal per behaviour, minus the strategy) with
+its 95% CI.  A one-observer row of a team suite is paired with the team's optimum on
+the same trial (the gap a team of two closes).
 
 Run::
 
@@ -33,32 +35,45 @@ def _ci95(x: np.ndarray) -> float:
     return float(stats.t.ppf(0.975, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x)))
 
 
-def gap_table(online: list[dict], optimal: list[dict]) -> str:
-    """Return the markdown table (percent) from two lists of per-trial results."""
+def _label(r: dict) -> str:
+    """Return a trial's strategy with its team size (``team_cover x2``), as evaluate does."""
+    k = int(r.get('observers', 1) or 1)
+    return r['strategy'] if k == 1 else f"{r['strategy']} x{k}"
+
+
+def gap_table(online: list[dict], optimal: list[dict], names=None) -> str:
+    """
+    Return the markdown table (percent) from two lists of per-trial results.
+
+    ``names``: the optimal strategies (columns), default those of ``optimal`` in order;
+    the gap is to the best of them per behaviour.
+    """
+    names = tuple(names or dict.fromkeys(r['strategy'] for r in optimal))
     key = {(r['strategy'], r['behaviour'], r['scenario'], r['seed']): r['visible_fraction']
            for r in optimal}
     behaviours = list(dict.fromkeys(r['behaviour'] for r in online))
-    strategies = list(dict.fromkeys(r['strategy'] for r in online))
-    lines = ['| behaviour | strategy | n | visible % | optimal_worst_case % | '
-             'optimal_expected % | gap to optimal (pp, 95% CI) |', '|---|---|---|---|---|---|---|']
+    strategies = list(dict.fromkeys(_label(r) for r in online))
+    lines = ['| behaviour | strategy | n | visible % | '
+             + ''.join(f'{n} % | ' for n in names) + 'gap to optimal (pp, 95% CI) |',
+             '|---|---|---|---|' + '---|' * len(names) + '---|']
     for beh in behaviours:
         opt_means = {}
-        for name in OPTIMAL:
+        for name in names:
             vals = [v for (s, b, _, _), v in key.items() if s == name and b == beh]
             opt_means[name] = np.mean(vals) if vals else -1.0
-        best = max(OPTIMAL, key=lambda n: opt_means[n])
+        best = max(names, key=lambda n: opt_means[n])
         for strat in strategies:
-            rows = [r for r in online if r['strategy'] == strat and r['behaviour'] == beh]
-            pairs = [(r['visible_fraction'], key.get((OPTIMAL[0], beh, r['scenario'], r['seed'])),
-                      key.get((OPTIMAL[1], beh, r['scenario'], r['seed']))) for r in rows]
-            pairs = [p for p in pairs if p[1] is not None and p[2] is not None]
+            rows = [r for r in online if _label(r) == strat and r['behaviour'] == beh]
+            pairs = [[r['visible_fraction']] + [key.get((n, beh, r['scenario'], r['seed']))
+                                                for n in names] for r in rows]
+            pairs = [p for p in pairs if all(v is not None for v in p)]
             if not pairs:
                 continue
             arr = 100.0 * np.array(pairs)
-            gap = arr[:, 1 + OPTIMAL.index(best)] - arr[:, 0]
+            gap = arr[:, 1 + names.index(best)] - arr[:, 0]
             lines.append(f'| {beh} | {strat} | {len(arr)} | {arr[:, 0].mean():.1f} | '
-                         f'{arr[:, 1].mean():.1f} | {arr[:, 2].mean():.1f} | '
-                         f'{gap.mean():+.1f} [{gap.mean() - _ci95(gap):+.1f}, '
+                         + ''.join(f'{arr[:, 1 + i].mean():.1f} | ' for i in range(len(names)))
+                         + f'{gap.mean():+.1f} [{gap.mean() - _ci95(gap):+.1f}, '
                          f'{gap.mean() + _ci95(gap):+.1f}] |')
     return '\n'.join(lines)
 
@@ -88,7 +103,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog='bench.optimal_gap')
     p.add_argument('online', nargs='?', help='evaluate --json of the on-line strategies')
     p.add_argument('optimal', nargs='?',
-                   help='evaluate --json of optimal_worst_case,optimal_expected')
+                   help='evaluate --json of the optimal strategies (optimal_worst_case,'
+                        'optimal_expected, or team_optimal)')
     p.add_argument('--quick', action='store_true',
                    help='instead: run both evaluates on the default map (random target, one '
                         '10 s trial, chase) and print their table')

@@ -30,11 +30,11 @@ import numpy as np
 
 
 def joint_action_backup(game, m: np.ndarray, discount: float) -> np.ndarray:
-    """min over all (u1, u2) of c1 + c2 + discount * m(o1 + u1, o2 + u2, t) (baseline)."""
+    """Return the min over all (u1, u2) of c1 + c2 + discount * m(o1+u1, o2+u2, t)."""
     a, b = game.observers
     out = np.full(m.shape, np.inf, dtype=np.float32)
     for u1, u2 in itertools.product(range(len(a.offsets)), range(len(b.offsets))):
-        n1, n2 = a.next[:, u1], b.next[:, u2]
+        n1, n2 = a.successors[:, u1], b.successors[:, u2]
         q = a.cost[u1] + b.cost[u2] + np.float32(discount) * m[np.maximum(n1, 0)][
             :, np.maximum(n2, 0)]
         ok = (n1 >= 0)[:, None, None] & (n2 >= 0)[None, :, None]

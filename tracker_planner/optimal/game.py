@@ -72,14 +72,14 @@ class Player:
     One robot of a game on the node grid; every array is read-only.
 
     ``nodes`` (N,) flat ids of its free nodes, ``xy`` (N, 2) their positions,
-    ``offsets`` (A, 2) its moves (stay first), ``next`` (N, A) int32 successor index (-1:
+    ``offsets`` (A, 2) its moves (stay first), ``successors`` (N, A) int32 successor (-1:
     not collision-free), ``cost`` (A,) float32 motion cost of each move (0 for a target).
     """
 
     nodes: np.ndarray
     xy: np.ndarray
     offsets: np.ndarray
-    next: np.ndarray
+    successors: np.ndarray
     cost: np.ndarray
 
 
@@ -123,7 +123,7 @@ class JointGame:
     def observers(self) -> tuple['Player', ...]:
         """Return the one observer as a Player (the solver's view of every game)."""
         return (Player(nodes=self.obs_nodes, xy=self.obs_xy, offsets=self.obs_offsets,
-                       next=self.obs_next, cost=self.obs_cost),)
+                       successors=self.obs_next, cost=self.obs_cost),)
 
     def snap_observer(self, xy) -> int:
         """Return the index of the observer free node nearest to ``xy``."""
@@ -175,11 +175,11 @@ class TeamGame:
     @property
     def tgt_next(self) -> np.ndarray:
         """Return the target's successor table (Nt, At)."""
-        return self.target.next
+        return self.target.successors
 
     @property
     def shape(self) -> tuple[int, ...]:
-        """Return the state shape (N_1, ..., N_K, Nt)."""
+        """Return the shape of the state arrays: (N_1, ..., N_K, Nt)."""
         return tuple(len(p.nodes) for p in self.observers) + (len(self.target.nodes),)
 
     @property
@@ -320,9 +320,9 @@ def _player(layout: _Layout, robot, reach_cells: float, observer: bool, name: st
         cost = config.motion_cost * (length > 0)
     else:
         cost = config.motion_cost * length / max(reach_cells, 1e-12)
-    player = Player(nodes=nodes, xy=layout.xy_all[nodes], offsets=offsets, next=nxt,
+    player = Player(nodes=nodes, xy=layout.xy_all[nodes], offsets=offsets, successors=nxt,
                     cost=np.asarray(cost, dtype=np.float32))
-    _freeze(player.nodes, player.xy, player.offsets, player.next, player.cost)
+    _freeze(player.nodes, player.xy, player.offsets, player.successors, player.cost)
     return player
 
 
@@ -392,7 +392,7 @@ def build_game(scenario: Scenario, config: GameConfig) -> JointGame:
                      stage_period_s=layout.stage_period_s,
                      obs_nodes=obs.nodes, tgt_nodes=tgt.nodes, obs_xy=obs.xy,
                      tgt_xy=tgt.xy, obs_offsets=obs.offsets, tgt_offsets=tgt.offsets,
-                     obs_next=obs.next, tgt_next=tgt.next, obs_cost=obs.cost,
+                     obs_next=obs.successors, tgt_next=tgt.successors, obs_cost=obs.cost,
                      visible=in_view, stage_loss=loss)
     _freeze(game.visible, game.stage_loss)
     return game

@@ -223,7 +223,7 @@ class TeamPolicyTable:
         return cls(meta=info, nx=game.nx, ny=game.ny, resolution_m=game.resolution_m,
                    stage_period_s=game.stage_period_s, discount=solution.discount,
                    obs_xy=tuple(p.xy for p in game.observers),
-                   obs_next=tuple(p.next for p in game.observers),
+                   obs_next=tuple(p.successors for p in game.observers),
                    obs_cost=tuple(p.cost for p in game.observers), tgt_xy=game.target.xy,
                    stage_loss=game.stage_loss, policy=solution.policy, value=solution.value,
                    target_reduced=solution.target_reduced, invariant=solution.invariant,

@@ -181,7 +181,7 @@ def team_min(observers, m: np.ndarray, discount: float, out: np.ndarray,
     for k in range(k_obs - 1, -1, -1):
         dst = out if k % 2 == 0 else scratch  # the last pass (k = 0) writes out
         gamma = np.float32(discount if k == k_obs - 1 else 1.0)
-        _observer_min(_axis_view(src, k), observers[k].next, observers[k].cost, gamma,
+        _observer_min(_axis_view(src, k), observers[k].successors, observers[k].cost, gamma,
                       _axis_view(dst, k))
         src = dst
     return out
@@ -205,7 +205,7 @@ def team_argmin(observers, m: np.ndarray, m2: np.ndarray, discount: float,
         gamma = np.float32(discount if k == k_obs - 1 else 1.0)
         best, best2 = np.empty_like(src), np.empty_like(src)
         arg = np.empty(src.shape, dtype=np.int8)
-        _observer_argmin(_axis_view(src, k), _axis_view(src2, k), observers[k].next,
+        _observer_argmin(_axis_view(src, k), _axis_view(src2, k), observers[k].successors,
                          observers[k].cost, gamma, float(tie_tol), _axis_view(best, k),
                          _axis_view(best2, k), _axis_view(arg, k))
         args[k] = arg
@@ -216,7 +216,7 @@ def team_argmin(observers, m: np.ndarray, m2: np.ndarray, discount: float,
     for k in range(k_obs):
         u = args[k][tuple(post)]
         out[k] = u
-        post[k] = observers[k].next[index[k], u]
+        post[k] = observers[k].successors[index[k], u]
     return out
 
 

@@ -239,7 +239,7 @@ def _solve_team_table(scenario: Scenario, model: str, resolution_m: float, disco
                          f'{resolution_m:g} has {game.n_states:,} joint states (at most '
                          f'{MAX_TEAM_STATES:,}); give a coarser resolution_m')
     inv = invariant_set(game)[:2]
-    kwargs = dict(discount=discount, horizon=horizon or None, invariant=inv)
+    kwargs = {'discount': discount, 'horizon': horizon or None, 'invariant': inv}
     tie_break = None
     if model == WORST:
         tie_break = solve(game, EXPECTED, **kwargs).target_reduced
@@ -335,9 +335,10 @@ class TeamOptimal(TeamStrategy):
         state, actions, goals, loss = self.table.lookup([o.position for o in observers],
                                                         target)
         dt = self.table.stage_period_s
-        out = tuple(node_decision(member, obs, goal, u != 0, dt, -loss, self.score_name,
-                                  int((self.table.obs_next[k][state[k]] >= 0).sum()),
-                                  self.name)
-                    for k, (member, obs, goal, u) in enumerate(zip(self.members, observers,
-                                                                    goals, actions)))
-        return TeamDecision(out, -loss, self.score_name, self.name)
+        out = []
+        for k, (member, obs, goal, u) in enumerate(zip(self.members, observers, goals,
+                                                       actions)):
+            n_moves = int((self.table.obs_next[k][state[k]] >= 0).sum())
+            out.append(node_decision(member, obs, goal, u != 0, dt, -loss, self.score_name,
+                                     n_moves, self.name))
+        return TeamDecision(tuple(out), -loss, self.score_name, self.name)

@@ -65,7 +65,7 @@ def test_closed_loop_from_invariant_states_keeps_target_in_view(team, scenario):
             observers = [ObserverState(tuple(table.obs_xy[m][state[m]])) for m in range(2)]
             out = team.decide_team(observers, TargetBelief(tuple(table.tgt_xy[state[2]])), 0.0)
             nodes = game.snap([d.path[1] for d in out.decisions], (0.0, 0.0))[:2]
-            moves = game.target.next[state[2]]
+            moves = game.target.successors[state[2]]
             state = (nodes[0], nodes[1], int(rng.choice(moves[moves >= 0])))
             assert game.visible[state]
 

@@ -105,7 +105,7 @@ def test_separable_min_equals_min_over_all_joint_actions():
     team_min(game.observers, m, 0.9, out, scratch)
     brute = np.full(m.shape, np.inf, dtype=np.float32)
     for u1, u2 in itertools.product(range(len(a.offsets)), range(len(b.offsets))):
-        n1, n2 = a.next[:, u1], b.next[:, u2]
+        n1, n2 = a.successors[:, u1], b.successors[:, u2]
         q = a.cost[u1] + b.cost[u2] + np.float32(0.9) * m[np.maximum(n1, 0)][:, np.maximum(n2, 0)]
         ok = (n1 >= 0)[:, None, None] & (n2 >= 0)[None, :, None]
         brute = np.where(ok, np.minimum(brute, q), brute)
@@ -113,7 +113,7 @@ def test_separable_min_equals_min_over_all_joint_actions():
     # The argmin reads back a joint action that attains the min.
     policy = team_argmin(game.observers, m, np.zeros_like(m), 0.9, 1e-6)
     i, j, k = np.indices(m.shape)
-    n1, n2 = a.next[i, policy[0]], b.next[j, policy[1]]
+    n1, n2 = a.successors[i, policy[0]], b.successors[j, policy[1]]
     assert (n1 >= 0).all() and (n2 >= 0).all()
     chosen = a.cost[policy[0]] + b.cost[policy[1]] + np.float32(0.9) * m[n1, n2, k]
     np.testing.assert_allclose(chosen, brute, rtol=1e-5, atol=1e-6)
@@ -152,9 +152,9 @@ def test_team_policy_keeps_invariant_set_against_every_target_move(name, model):
     frontier = reached.copy()
     while frontier.any():
         i, j, k = np.nonzero(frontier)
-        n1, n2 = a.next[i, sol.policy[0, i, j, k]], b.next[j, sol.policy[1, i, j, k]]
+        n1, n2 = a.successors[i, sol.policy[0, i, j, k]], b.successors[j, sol.policy[1, i, j, k]]
         nxt = np.zeros_like(reached)
-        for t2 in game.target.next[k].T:
+        for t2 in game.target.successors[k].T:
             ok = t2 >= 0
             nxt[n1[ok], n2[ok], t2[ok]] = True
         assert sol.invariant[nxt].all() and game.visible[nxt].all()

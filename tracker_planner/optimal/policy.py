@@ -29,12 +29,8 @@ FORMAT = 'tracker_planner.optimal/1'
 
 
 @dataclass(frozen=True, eq=False)
-class PolicyTable:
-    """
-    Everything a strategy needs to execute a solved game (arrays as in JointGame/Solution).
-
-    ``meta`` is JSON-ready (scenario name, model, grid, solver settings).
-    """
+class _Table:
+    """What every solved table holds: the grid, the stage and the solution's arrays."""
 
     meta: dict
     nx: int
@@ -42,12 +38,7 @@ class PolicyTable:
     resolution_m: float
     stage_period_s: float
     discount: float
-    obs_nodes: np.ndarray
-    obs_xy: np.ndarray
     tgt_xy: np.ndarray
-    obs_offsets: np.ndarray
-    obs_next: np.ndarray
-    obs_cost: np.ndarray
     stage_loss: np.ndarray
     policy: np.ndarray
     value: np.ndarray
@@ -55,26 +46,47 @@ class PolicyTable:
     invariant: np.ndarray
     guaranteed_stages: np.ndarray
 
-    @classmethod
-    def from_solution(cls, game: JointGame, solution: Solution,
-                      meta: Optional[dict] = None) -> 'PolicyTable':
-        """Return the table of a solved game (the solution must keep ``target_reduced``)."""
+    @staticmethod
+    def _common(game, solution: Solution, meta: Optional[dict]) -> dict:
+        """Return the shared fields of a solved game (JointGame or TeamGame)."""
         info = dict(meta or {})
         info.update(model=solution.model, horizon=solution.horizon,
                     discount=solution.discount, game=game.summary())
-        return cls(meta=info, nx=game.nx, ny=game.ny, resolution_m=game.resolution_m,
-                   stage_period_s=game.stage_period_s, discount=solution.discount,
-                   obs_nodes=game.obs_nodes, obs_xy=game.obs_xy, tgt_xy=game.tgt_xy,
-                   obs_offsets=game.obs_offsets, obs_next=game.obs_next,
-                   obs_cost=game.obs_cost, stage_loss=game.stage_loss,
-                   policy=solution.policy, value=solution.value,
-                   target_reduced=solution.target_reduced, invariant=solution.invariant,
-                   guaranteed_stages=solution.guaranteed_stages)
+        return {'meta': info, 'nx': game.nx, 'ny': game.ny,
+                'resolution_m': game.resolution_m, 'stage_period_s': game.stage_period_s,
+                'discount': solution.discount, 'stage_loss': game.stage_loss,
+                'policy': solution.policy, 'value': solution.value,
+                'target_reduced': solution.target_reduced, 'invariant': solution.invariant,
+                'guaranteed_stages': solution.guaranteed_stages}
 
     @property
     def model(self) -> str:
         """Return ``worst_case`` or ``expected``."""
         return str(self.meta.get('model', ''))
+
+
+@dataclass(frozen=True, eq=False)
+class PolicyTable(_Table):
+    """
+    Everything a strategy needs to execute a solved game (arrays as in JointGame/Solution).
+
+    ``meta`` is JSON-ready (scenario name, model, grid, solver settings).
+    """
+
+    obs_nodes: np.ndarray
+    obs_xy: np.ndarray
+    obs_offsets: np.ndarray
+    obs_next: np.ndarray
+    obs_cost: np.ndarray
+
+    @classmethod
+    def from_solution(cls, game: JointGame, solution: Solution,
+                      meta: Optional[dict] = None) -> 'PolicyTable':
+        """Return the table of a solved game (the solution must keep ``target_reduced``)."""
+        return cls(**cls._common(game, solution, meta), tgt_xy=game.tgt_xy,
+                   obs_nodes=game.obs_nodes, obs_xy=game.obs_xy,
+                   obs_offsets=game.obs_offsets, obs_next=game.obs_next,
+                   obs_cost=game.obs_cost)
 
     def save(self, path: str | os.PathLike) -> str:
         """Write the table as a compressed .npz; return the path."""
@@ -186,7 +198,7 @@ TEAM_FORMAT = 'tracker_planner.optimal.team/1'
 
 
 @dataclass(frozen=True, eq=False)
-class TeamPolicyTable:
+class TeamPolicyTable(_Table):
     """
     A solved team game as a lookup table: joint state (o_1..o_K, t) -> joint action.
 
@@ -196,43 +208,18 @@ class TeamPolicyTable:
     ``guaranteed_stages`` of the state shape, as in Solution.
     """
 
-    meta: dict
-    nx: int
-    ny: int
-    resolution_m: float
-    stage_period_s: float
-    discount: float
     obs_xy: tuple[np.ndarray, ...]
     obs_next: tuple[np.ndarray, ...]
     obs_cost: tuple[np.ndarray, ...]
-    tgt_xy: np.ndarray
-    stage_loss: np.ndarray
-    policy: np.ndarray
-    value: np.ndarray
-    target_reduced: np.ndarray
-    invariant: np.ndarray
-    guaranteed_stages: np.ndarray
 
     @classmethod
     def from_solution(cls, game, solution: Solution,
                       meta: Optional[dict] = None) -> 'TeamPolicyTable':
         """Return the table of a solved TeamGame."""
-        info = dict(meta or {})
-        info.update(model=solution.model, horizon=solution.horizon,
-                    discount=solution.discount, game=game.summary())
-        return cls(meta=info, nx=game.nx, ny=game.ny, resolution_m=game.resolution_m,
-                   stage_period_s=game.stage_period_s, discount=solution.discount,
+        return cls(**cls._common(game, solution, meta), tgt_xy=game.target.xy,
                    obs_xy=tuple(p.xy for p in game.observers),
                    obs_next=tuple(p.successors for p in game.observers),
-                   obs_cost=tuple(p.cost for p in game.observers), tgt_xy=game.target.xy,
-                   stage_loss=game.stage_loss, policy=solution.policy, value=solution.value,
-                   target_reduced=solution.target_reduced, invariant=solution.invariant,
-                   guaranteed_stages=solution.guaranteed_stages)
-
-    @property
-    def model(self) -> str:
-        """Return ``worst_case`` or ``expected``."""
-        return str(self.meta.get('model', ''))
+                   obs_cost=tuple(p.cost for p in game.observers))
 
     @property
     def size(self) -> int:

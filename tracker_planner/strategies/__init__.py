@@ -22,6 +22,7 @@ STRATEGY_MODULES = [
     'tracker_planner.strategies.team',  # team_independent, team_chase
     'tracker_planner.strategies.team_cover',
     'tracker_planner.optimal.strategies',  # optimal_worst_case, optimal_expected
+    'tracker_planner.optimal.team_optimal',
 ]
 
 __all__ = ['Action', 'ActionSet', 'candidate_actions', 'check_params', 'Decision',

@@ -7,7 +7,7 @@ from test_team_solver import _pair
 from tracker_planner.errors import InputError
 from tracker_planner.optimal.game import build_team_game, GameConfig
 from tracker_planner.optimal.policy import PolicyTable, TeamPolicyTable
-from tracker_planner.optimal.strategies import speed_ratio_reach
+from tracker_planner.optimal.team_optimal import speed_ratio_reach
 from tracker_planner.strategies import ObserverState, strategy_names, TargetBelief
 from tracker_planner.strategies.team import make_team_strategy
 

@@ -13,6 +13,12 @@ first the target reduction M = R_theta V, then the observer's min over M's rows.
 The invariant set is the greatest fixed point S = S_0 ∩ Pre(S) with S_0 the states in
 view and Pre(S) the states from which some observer action keeps every target move in
 S; from S the target can be kept in view forever against any move sequence.
+
+The same code solves a team's game (a TeamGame: V indexed [o_1, ..., o_K, t], the
+joint action u = (u_1, ..., u_K)): the target reduction runs on V viewed as
+(N_1 ... N_K, Nt), and the team's min over the product of the action sets is taken one
+member at a time (``team_min``), exact because each member's move changes only its own
+index and the costs add; a backup costs (At + A_1 + ... + A_K) per state.
 """
 
 from __future__ import annotations
@@ -225,13 +231,15 @@ class Solution:
     """
     A solved game.
 
-    ``value`` (No, Nt) float32: the cost-to-go (finite horizon: of ``horizon`` stages;
-    stationary: the discounted loss); ``policy`` (No, Nt) int8: index of the optimal
-    observer action (into ``game.obs_offsets``; for a horizon, the first stage's);
-    ``invariant`` (No, Nt) bool: the greatest fixed point; ``guaranteed_stages``
-    (No, Nt) float32: how many stages (this one included) the observer can guarantee the
+    Arrays have the game's state shape: (No, Nt) for one observer, (N_1, ..., N_K, Nt)
+    for a team.  ``value`` float32: the cost-to-go (finite horizon: of ``horizon``
+    stages; stationary: the discounted loss); ``policy`` int8: index of the optimal
+    observer action (into ``game.obs_offsets``; for a horizon, the first stage's), for a
+    team (K, N_1, ..., N_K, Nt), member k's move index;
+    ``invariant`` bool: the greatest fixed point; ``guaranteed_stages``
+    float32: how many stages (this one included) the observer can guarantee the
     target in view against any target moves (inf on the invariant set);
-    ``target_reduced`` (No, Nt): M(o', t) = max (or mean) over the target's moves from t
+    ``target_reduced``: M(o', t) = max (or mean) over the target's moves from t
     of the next value with the observer at o', so that the loss of action u from (o, t)
     is ``l(o, t) + cost[u] + discount * M(o + u, t)``; ``values`` the value of every
     horizon 0..K when asked for (else None).

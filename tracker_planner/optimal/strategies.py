@@ -195,4 +195,3 @@ def make_optimal_table(scenario: Scenario, model: str, resolution_m: Optional[fl
     """Return the (cached) policy table as the strategies would build it."""
     h = resolution_m or auto_resolution_m(scenario)
     return solve_table(scenario, model, float(h), float(discount), float(motion_cost), metric)
-

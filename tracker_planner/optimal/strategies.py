@@ -77,6 +77,37 @@ def _solve_table(scenario: Scenario, model: str, resolution_m: float, discount: 
                                                       'config': config.__dict__})
 
 
+def node_decision(scenario: Scenario, observer: ObserverState, node, moves: bool,
+                  stage_period_s: float, score: float, score_name: str, n_candidates: int,
+                  name: str) -> Decision:
+    """
+    Return the decision that heads for a table's successor ``node`` in one game stage.
+
+    ``scenario`` is the deciding observer's view (its radius and speed).  When the table
+    moves (``moves``) the goal lies past the node on the same line, at v_o * stage period
+    from the observer, when that straight line is free (a goal at the node itself would
+    make the controller brake at every node); else the goal is the node.
+    """
+    start = observer.position
+    node = (float(node[0]), float(node[1]))
+    dt = stage_period_s
+    vmax = scenario.observer.max_speed
+    dx, dy = node[0] - start[0], node[1] - start[1]
+    dist = math.hypot(dx, dy)
+    goal, path = node, (start, node)
+    if moves and dist > 1e-9 and vmax * dt > dist:
+        lead = vmax * dt / dist
+        ahead = (start[0] + lead * dx, start[1] + lead * dy)
+        if geometry.segments_free(scenario, scenario.observer.radius,
+                                  np.array([start]), np.array([ahead]))[0]:
+            goal, path = ahead, (start, node, ahead)
+    speed = min(math.dist(start, goal) / dt, vmax) if dist > 1e-9 else 0.0
+    action = Action(heading_rad=math.atan2(dy, dx) if dist > 1e-9 else observer.yaw_rad,
+                    speed_mps=speed, duration_s=dt, start=start, end=goal)
+    return Decision(goal=goal, path=path, score=score, score_name=score_name, action=action,
+                    n_candidates=n_candidates, strategy=name)
+
+
 class _Optimal(Strategy):
     """Execute the optimal lookup policy of the joint game (Sec. 4.1)."""
 
@@ -128,29 +159,9 @@ class _Optimal(Strategy):
         if self.execution == 'interpolate':
             return self._decide_interpolated(observer, target)
         o, t, u, node, loss = self.table.lookup(observer.position, target)
-        start = observer.position
-        node = (float(node[0]), float(node[1]))
-        dt = self.table.stage_period_s
-        vmax = self.scenario.observer.max_speed
-        dx, dy = node[0] - start[0], node[1] - start[1]
-        dist = math.hypot(dx, dy)
-        goal, path = node, (start, node)
-        if u != 0 and dist > 1e-9 and vmax * dt > dist:
-            # Head for the successor node but keep going past it at full speed (a goal at
-            # the node itself would make the controller brake at every node); only when
-            # that straight line is free.
-            lead = vmax * dt / dist
-            ahead = (start[0] + lead * dx, start[1] + lead * dy)
-            if geometry.segments_free(self.scenario, self.scenario.observer.radius,
-                                      np.array([start]), np.array([ahead]))[0]:
-                goal, path = ahead, (start, node, ahead)
-        speed = min(math.dist(start, goal) / dt, vmax) if dist > 1e-9 else 0.0
-        action = Action(heading_rad=math.atan2(dy, dx) if dist > 1e-9 else observer.yaw_rad,
-                        speed_mps=speed, duration_s=dt, start=start, end=goal)
-        return Decision(goal=goal, path=path, score=-loss,
-                        score_name=self.score_name, action=action,
-                        n_candidates=int((self.table.obs_next[o] >= 0).sum()),
-                        strategy=self.name)
+        return node_decision(self.scenario, observer, node, u != 0, self.table.stage_period_s,
+                             -loss, self.score_name, int((self.table.obs_next[o] >= 0).sum()),
+                             self.name)
 
     def _decide_interpolated(self, observer: ObserverState, target) -> Decision:
         actions = candidate_actions(self.scenario, observer, n_headings=self.n_headings,

@@ -2,13 +2,22 @@
 ``TrackerPlannerEnv``: the project's closed loop as a Gymnasium environment.
 
 One episode is one trial of ``evaluate`` (a ``TrialSpec``: scenario, behaviour, seed,
-duration, perception mode), run by the same loop: ``LoopSystem`` (``camera``: the
+duration, perception mode, team size), run by the same loop: ``LoopSystem`` (``camera``: the
 nodes' perception, planning and control on their schedule) or ``IdealLoop``
 (``ideal``: ground-truth perception). The agent takes the planner's place: each step
 answers one decision request of the loop's planning step (the same requests a
 strategy answers, on the same schedule and with the same lost-target handling), and
 the loop runs on to the next request.
 
+- Team size ``observers=K`` (``evaluate --observers K``: the scenario's team cut to K
+  or extended with observers at free starts seeded by the trial; default: the
+  scenario's own team, 1 for a single observer). For K = 1 the spaces are those
+  below; for a team every per-observer entry gets a leading member axis (the team's
+  order, ``Scenario.team``): ``observer`` (K, 4), ``scan`` (K, W), the action (K, 2),
+  one goal or velocity per member; the target belief (fused from every camera,
+  ``target_visible`` when any member sees it) comes once. One array for the team
+  suits the usual multi-robot learners (a shared policy over the member axis, or a
+  centralised one on the flattened array) and passes ``check_env`` as it is.
 - Observation (``spaces.Dict``, float64, map frame, REP 103 units): ``observer``
   (x_m, y_m, yaw_rad, speed_mps: the pose the planner has), ``target`` (x_m, y_m,
   vx_mps, vy_mps: the belief a strategy plans from; lost: the last one seen),
@@ -23,11 +32,16 @@ the loop runs on to the next request.
   as a strategy that fails on an input: the controller keeps the last goal (until it
   goes stale) and the planner asks again at the next image or stage.
 - Reward: the fraction of the step's ground-truth visibility samples (those the trial
-  metric counts) with the target visible, minus ``motion_cost`` per metre the
-  observer drove in the step.
+  metric counts) with the target visible (by at least one member, as ``evaluate``
+  counts a team), minus ``motion_cost`` per metre the observers drove in the step
+  (summed over the members).
 - ``terminated`` is never True (nothing ends a tracking trial early); ``truncated``
   is True once the trial's duration has run. The last step's ``info['result']`` is
   the ``TrialResult``, the same metrics ``evaluate`` reports for that trial.
+
+Strategies as policies (``strategy_policy(name)``): a team strategy (``team_cover``,
+``team_chase``, ...) decides for the whole team; a single-observer strategy's name
+runs one copy of it on each member (as ``make_team_strategy`` builds it).
 """
 
 from __future__ import annotations
@@ -44,8 +58,8 @@ from tracker_planner.actions import Action
 from tracker_planner.errors import InputError
 from tracker_planner.evaluation import (BEHAVIOURS, camera_result, IdealLoop,
                                         PERCEPTION_MODES, PerceptionNoise, scenario_behaviour,
-                                        trial_scenario, trial_strategy, TrialSpec,
-                                        visible_pairs)
+                                        team_visible, trial_scenario, trial_strategy,
+                                        TrialSpec)
 from tracker_planner.loop.planning import PlanOutcome, PlanRequest, STRATEGY_ERRORS
 from tracker_planner.scenario import load_scenario, Scenario
 from tracker_planner.strategies import Decision, ObserverState, TargetBelief
@@ -53,6 +67,8 @@ from tracker_planner.strategies import Decision, ObserverState, TargetBelief
 ACTION_TYPES = ('goal', 'velocity')
 #: The strategy name of the trials the agent plans.
 AGENT = 'agent'
+#: The largest team (as ``evaluate``'s suites).
+MAX_OBSERVERS = 16
 
 
 def _load_scenario(entry: Union[str, Scenario]) -> tuple[str, Scenario]:
@@ -71,7 +87,9 @@ class TrackerPlannerEnv(gymnasium.Env):
     ``Scenario``) or ``suite`` (a suite YAML: each episode draws one of its scenarios
     and, unless ``behaviour`` is given, one of its behaviours); ``perception``
     (``camera`` or ``ideal``); ``behaviour`` (``random``, ``evasive``, ``waypoints``;
-    None: the scenario file's own motion); ``observers`` (team size, 1 only);
+    None: the scenario file's own motion); ``observers`` (team size K; None: the
+    suite's ``observers``, else the scenario's team, which a suite's scenarios must
+    then share);
     ``duration_s`` (None: the suite's, else 40 s as ``evaluate``); ``target_speed_mps``
     (None: the observer's max speed); ``noise`` (``ideal`` only); ``action_type``;
     ``motion_cost`` (reward per metre driven, >= 0).
@@ -85,18 +103,17 @@ class TrackerPlannerEnv(gymnasium.Env):
 
     def __init__(self, scenario: Union[str, Scenario, None] = None,
                  suite: Optional[str] = None, perception: str = 'camera',
-                 behaviour: Optional[str] = None, observers: int = 1,
+                 behaviour: Optional[str] = None, observers: Optional[int] = None,
                  duration_s: Optional[float] = None,
                  target_speed_mps: Optional[float] = None,
                  noise: PerceptionNoise = PerceptionNoise(),
                  action_type: str = 'goal', motion_cost: float = 0.0,
                  render_mode: Optional[str] = None) -> None:
-        if isinstance(observers, bool) or not isinstance(observers, int) or observers < 1:
-            raise InputError(f'TrackerPlanner-v0: observers: must be a positive int, '
-                             f'got {observers!r}')
-        if observers > 1:
-            raise InputError(f'TrackerPlanner-v0: observers={observers}: teams are not '
-                             'supported yet (the loop runs one observer)')
+        if observers is not None and (isinstance(observers, bool) or
+                                      not isinstance(observers, (int, np.integer)) or
+                                      not 1 <= observers <= MAX_OBSERVERS):
+            raise InputError(f'TrackerPlanner-v0: observers: must be an int in '
+                             f'[1, {MAX_OBSERVERS}] or None, got {observers!r}')
         if perception not in PERCEPTION_MODES:
             raise InputError(f'TrackerPlanner-v0: perception: unknown mode {perception!r} '
                              f'(known: {", ".join(PERCEPTION_MODES)})')
@@ -116,7 +133,7 @@ class TrackerPlannerEnv(gymnasium.Env):
             raise InputError(f'TrackerPlanner-v0: render_mode {render_mode!r}: no render '
                              'modes are offered')
         self.render_mode = None
-        control_period_s = 0.1
+        control_period_s, speed_ratio, trial_observers = 0.1, None, 0
         if suite is not None:
             if scenario is not None:
                 raise InputError('TrackerPlanner-v0: give scenario or suite, not both')
@@ -128,6 +145,8 @@ class TrackerPlannerEnv(gymnasium.Env):
             control_period_s = loaded['control_period_s']
             if target_speed_mps is None:
                 target_speed_mps = loaded['target_speed_mps']
+                speed_ratio = loaded['target_speed_ratio']
+            trial_observers = loaded['observers']['default']
             if perception == 'ideal' and noise == PerceptionNoise():
                 noise = loaded['noise']
         else:
@@ -137,13 +156,18 @@ class TrackerPlannerEnv(gymnasium.Env):
         duration_s = 40.0 if duration_s is None else float(duration_s)
         if not (math.isfinite(duration_s) and duration_s > 0):
             raise InputError(f'TrackerPlanner-v0: duration_s: must be > 0, got {duration_s!r}')
+        if observers is not None:
+            trial_observers = int(observers)
+        #: The team size (the spaces' member axis when > 1).
+        self.n_observers = trial_observers or self._team_size()
         self.perception = perception
         self.action_type = action_type
         self.motion_cost = float(motion_cost)
         self.base_spec = TrialSpec(AGENT, self.behaviours[0], self.scenarios[0][1], 0,
                                    duration_s=duration_s, control_period_s=control_period_s,
                                    target_speed_mps=target_speed_mps, noise=noise,
-                                   perception=perception)
+                                   perception=perception, target_speed_ratio=speed_ratio,
+                                   observers=trial_observers)
         self.n_rays = self._scan_width()
         self.observation_space = self._observation_space()
         self.action_space = self._action_space()
@@ -154,7 +178,27 @@ class TrackerPlannerEnv(gymnasium.Env):
         self._runner = None
         self._request: Optional[PlanRequest] = None
         self._sample0 = 0
-        self._ideal_camera = None
+        self._cameras: list = []
+
+    @property
+    def team(self) -> bool:
+        """Return True for a team (the spaces have a member axis)."""
+        return self.n_observers > 1
+
+    def _team_size(self) -> int:
+        """Return the scenarios' team size (InputError when the suite's differ)."""
+        sizes = {label: len(sc.team) for label, sc in self.scenarios}
+        if len(set(sizes.values())) > 1:
+            raise InputError('TrackerPlanner-v0: the scenarios have teams of different '
+                             f'sizes ({", ".join(f"{k}: {v}" for k, v in sizes.items())}); '
+                             'give observers=K')
+        return next(iter(sizes.values()))
+
+    def _member_speeds(self, sc: Scenario) -> list[float]:
+        """Return each member's max speed in the trials' team (as ``with_observers``)."""
+        team = list(sc.team)[:self.n_observers]
+        team += [team[-1]] * (self.n_observers - len(team))
+        return [float(m.max_speed) for m in team]
 
     # ----------------------------------------------------------------- spaces
     def _scan_width(self) -> int:
@@ -168,18 +212,27 @@ class TrackerPlannerEnv(gymnasium.Env):
         def box(shape, low=-inf, high=inf):
             return spaces.Box(low, high, shape, dtype=np.float64)
         # Estimates (the localizer's pose, the tracker's belief) are not bounded by the map.
+        team = (self.n_observers,) if self.team else ()
         return spaces.Dict({
-            'observer': box((4,)), 'target': box((4,)), 'target_cov': box((2, 2, 2)),
+            'observer': box(team + (4,)), 'target': box((4,)), 'target_cov': box((2, 2, 2)),
             'target_stamp_s': box((1,), 0.0, end), 'target_visible': spaces.Discrete(2),
-            'time_s': box((1,), 0.0, end), 'scan': box((self.n_rays,), 0.0)})
+            'time_s': box((1,), 0.0, end), 'scan': box(team + (self.n_rays,), 0.0)})
 
     def _action_space(self) -> spaces.Box:
         if self.action_type == 'goal':
-            high = [max(sc.workspace.width for _, sc in self.scenarios),
-                    max(sc.workspace.height for _, sc in self.scenarios)]
-            return spaces.Box(np.zeros(2), np.array(high, dtype=float), dtype=np.float64)
-        vmax = max(sc.observer.max_speed for _, sc in self.scenarios)
-        return spaces.Box(-vmax, vmax, (2,), dtype=np.float64)
+            high = np.array([max(sc.workspace.width for _, sc in self.scenarios),
+                             max(sc.workspace.height for _, sc in self.scenarios)])
+        elif not self.team:
+            vmax = max(sc.observer.max_speed for _, sc in self.scenarios)
+            return spaces.Box(-vmax, vmax, (2,), dtype=np.float64)
+        else:  # each member's own speed bound, on both axes
+            vmax = np.max([self._member_speeds(sc) for _, sc in self.scenarios], axis=0)
+            high = np.repeat(vmax[:, None], 2, axis=1)
+        if self.team:
+            high = np.broadcast_to(high, (self.n_observers, 2))
+        high = np.array(high, dtype=float)
+        low = np.zeros_like(high) if self.action_type == 'goal' else -high
+        return spaces.Box(low, high, dtype=np.float64)
 
     # ----------------------------------------------------------------- episodes
     def reset(self, *, seed: Optional[int] = None,
@@ -204,6 +257,7 @@ class TrackerPlannerEnv(gymnasium.Env):
         self.trial = replace(self.base_spec, behaviour=behaviour, scenario=sc,
                              seed=trial_seed, scenario_label=label)
         self.episode += 1
+        self._cameras = []
         if self.perception == 'camera':
             from tracker_planner.loop.system import LoopSystem
             self._loop = LoopSystem(trial_scenario(self.trial), None, trial_seed,
@@ -213,8 +267,15 @@ class TrackerPlannerEnv(gymnasium.Env):
             from sim_world.camera import Camera, CameraConfig
             self._loop = IdealLoop(self.trial, None)
             self._runner = self._loop.steps()
-            self._ideal_camera = Camera(self._loop.scenario,
-                                        CameraConfig(width=self.n_rays, pixel_noise_std=0.0))
+            team = self._loop.scenario.team
+            config = CameraConfig(width=self.n_rays, pixel_noise_std=0.0)
+            # Each member's own sensor; the other members occlude (as the world's cameras).
+            self._cameras = [Camera(self._loop.scenario.member(i), config, other_radii=tuple(
+                m.radius for j, m in enumerate(team) if j != i)) for i in range(len(team))]
+        if len(self._loop.members) != self.n_observers:  # a reset option's other scenario
+            raise InputError(f'TrackerPlanner-v0: scenario {label}: a team of '
+                             f'{len(self._loop.members)}, the spaces are for '
+                             f'{self.n_observers}')
         self._sample0 = 0
         obs, _, _, info = self._advance(None)  # a trial too short to decide: no request
         return obs, info
@@ -244,8 +305,9 @@ class TrackerPlannerEnv(gymnasium.Env):
             outcome = PlanOutcome(self._request.t_s, problem=f'planner: {AGENT} made no '
                                   'decision; no goal this period')
         else:
-            decision = self._decision(np.asarray(action, dtype=float), self._request)
-            outcome = self.planning.complete(self._request, decision)
+            decisions = self._decisions(np.asarray(action, dtype=float), self._request)
+            outcome = self.planning.complete(self._request, decisions[0],
+                                             decisions=decisions if self.team else ())
         obs, reward, done, info = self._advance(outcome)
         return obs, reward, False, done, info
 
@@ -262,26 +324,33 @@ class TrackerPlannerEnv(gymnasium.Env):
         except StopIteration as stop:
             self._request = None
             result = stop.value
-        visible, motion_m, t_s = self._samples()
+        visible, motion_by, t_s = self._samples()
+        motion_m = float(np.sum(motion_by))
         reward = (float(np.mean(visible)) if len(visible) else 0.0) - \
             self.motion_cost * motion_m
         info = {'time_s': t_s, 'visible': float(np.mean(visible)) if len(visible) else 0.0,
                 'samples': len(visible), 'motion_m': motion_m}
+        if self.team:
+            info['member_motion_m'] = motion_by
         if result is not None:
             if self.perception == 'camera':
                 result = camera_result(self.trial, result)
             info['result'] = result
         return self._observation(), reward, result is not None, info
 
-    def _samples(self) -> tuple[np.ndarray, float, float]:
-        """Return the step's ground-truth visibility, the metres driven and the loop time."""
+    def _samples(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """
+        Return the step's ground-truth visibility, the metres driven and the loop time.
+
+        Visible: by any member; driven: per member (K,), for one observer (1,).
+        """
         k0 = self._sample0
         if self.perception == 'camera':
             rec = self._loop.record
             k1 = len(rec.t_s)
             obs_xy = np.asarray(rec.observer_xy[max(k0 - 1, 0):k1], dtype=float)
-            visible = visible_pairs(self._loop.scenario, rec.observer_xy[k0:k1],
-                                    rec.target_xy[k0:k1]) if k1 > k0 else np.zeros(0, bool)
+            visible = team_visible(self._loop.scenario, rec.observer_xy[k0:k1],
+                                   rec.target_xy[k0:k1]) if k1 > k0 else np.zeros(0, bool)
             t_s = self._loop.now_s
         else:
             loop = self._loop
@@ -290,8 +359,10 @@ class TrackerPlannerEnv(gymnasium.Env):
             visible = np.asarray(loop.seen[k0:k1], dtype=bool)
             t_s = loop.world.time_s
         self._sample0 = k1
-        motion = float(np.sum(np.hypot(*np.diff(obs_xy, axis=0).T))) if len(obs_xy) > 1 \
-            else 0.0
+        obs_xy = obs_xy.reshape(len(obs_xy), -1, 2)  # (samples, members, 2)
+        step = np.diff(obs_xy, axis=0)
+        motion = np.sum(np.hypot(step[..., 0], step[..., 1]), axis=0) if len(obs_xy) > 1 \
+            else np.zeros(self.n_observers)
         return visible, motion, float(t_s)
 
     # ----------------------------------------------------------------- obs / action
@@ -300,31 +371,49 @@ class TrackerPlannerEnv(gymnasium.Env):
         if req is None:  # the end: what the planner has now
             p = self.planning
             t = float(self._samples_time())
-            if p.observer is None or p.belief is None:
-                req = PlanRequest(t, ObserverState((0.0, 0.0)), TargetBelief((0.0, 0.0),
-                                                                             visible=False))
+            poses = [p.observer] + p.team_poses[1:]
+            if None in poses or p.belief is None:
+                rest = (ObserverState((0.0, 0.0)),) * self.n_observers
+                req = PlanRequest(t, rest[0], TargetBelief((0.0, 0.0), visible=False),
+                                  rest if self.team else ())
             else:
-                req = PlanRequest(t, p.observer, p.planning_belief(t))
+                req = PlanRequest(t, p.observer, p.planning_belief(t),
+                                  tuple(poses) if self.team else ())
         return observation(req, self._scan())
 
     def _samples_time(self) -> float:
         return self._loop.now_s if self.perception == 'camera' else self._loop.world.time_s
 
     def _scan(self) -> np.ndarray:
+        """Return the latest scan, (W,) for one observer or (K, W) for a team."""
         if self.perception == 'camera':
-            scan = self._loop.scan_ranges
-            return np.full(self.n_rays, np.inf) if scan is None else np.array(scan, float)
-        w = self._loop.world
-        frame = self._ideal_camera.render(w.state('observer'), w.state('target'))
-        return frame.scan_ranges().astype(float)
+            scans = [np.full(self.n_rays, np.inf) if scan is None else np.array(scan, float)
+                     for scan in self._loop.scans]
+        else:
+            w = self._loop.world
+            target = w.state('target')
+            xy = np.array([w.state(n).position for n in self._loop.members])
+            scans = [cam.render(w.state(n), target, others_xy=np.delete(xy, i, axis=0)
+                                if self.team else None).scan_ranges().astype(float)
+                     for i, (n, cam) in enumerate(zip(self._loop.members, self._cameras))]
+        return np.stack(scans) if self.team else scans[0]
 
-    def _decision(self, action: np.ndarray, request: PlanRequest) -> Decision:
-        """Return the decision the action stands for (clipped to the action space)."""
-        if action.shape != (2,) or not np.all(np.isfinite(action)):
-            raise ValueError(f'TrackerPlanner-v0: action must be 2 finite numbers, got '
-                             f'{action!r}')
+    def _decisions(self, action: np.ndarray, request: PlanRequest) -> list[Decision]:
+        """Return each member's decision the action stands for (clipped to the space)."""
+        shape = self.action_space.shape
+        if action.shape != shape or not np.all(np.isfinite(action)):
+            raise ValueError(f'TrackerPlanner-v0: action must be finite numbers of shape '
+                             f'{shape}, got {action!r}')
+        if not self.team:
+            return [self._decision(action, request.observer, self._loop.scenario)]
         sc = self._loop.scenario
-        start = request.observer.position
+        return [self._decision(a, o, sc.member(i))
+                for i, (a, o) in enumerate(zip(action, request.team))]
+
+    def _decision(self, action: np.ndarray, observer: ObserverState,
+                  sc: Scenario) -> Decision:
+        """Return one member's decision (``sc``: its view of the scenario)."""
+        start = observer.position
         stage = float(sc.stage_period)
         if self.action_type == 'goal':
             ws = sc.workspace
@@ -347,10 +436,16 @@ class TrackerPlannerEnv(gymnasium.Env):
 
 
 def observation(request: PlanRequest, scan: np.ndarray) -> dict:
-    """Return the observation of a decision request (see the module docstring)."""
-    o, b = request.observer, request.belief
+    """
+    Return the observation of a decision request (see the module docstring).
+
+    A team's request (``request.team``) gives one pose row per member, ``scan`` (K, W).
+    """
+    b = request.belief
+    poses = [[o.position[0], o.position[1], o.yaw_rad, o.speed_mps]
+             for o in (request.team or (request.observer,))]
     return {
-        'observer': np.array([o.position[0], o.position[1], o.yaw_rad, o.speed_mps]),
+        'observer': np.array(poses if request.team else poses[0], dtype=float),
         'target': np.array([b.position[0], b.position[1], b.velocity[0], b.velocity[1]]),
         'target_cov': np.stack([b.position_cov, b.velocity_cov]).astype(float),
         'target_stamp_s': np.array([b.stamp_s]),
@@ -360,12 +455,19 @@ def observation(request: PlanRequest, scan: np.ndarray) -> dict:
     }
 
 
-def decision_inputs(obs: dict) -> tuple[ObserverState, TargetBelief, float]:
-    """Return (observer, belief, time_s): what a strategy decides from, read from ``obs``."""
+def decision_inputs(obs: dict) -> tuple[Any, TargetBelief, float]:
+    """
+    Return (observer, belief, time_s): what a strategy decides from, read from ``obs``.
+
+    For a team's observation (``observer`` of shape (K, 4)) ``observer`` is a tuple of
+    K ``ObserverState``, the ``decide_team`` input.
+    """
     o, b = np.asarray(obs['observer'], float), np.asarray(obs['target'], float)
     t = float(np.asarray(obs['time_s'], float)[0])
     cov = np.asarray(obs['target_cov'], float)
-    observer = ObserverState((float(o[0]), float(o[1])), float(o[2]), float(o[3]), t)
+    states = tuple(ObserverState((float(r[0]), float(r[1])), float(r[2]), float(r[3]), t)
+                   for r in o.reshape(-1, 4))
+    observer = states if o.ndim == 2 else states[0]
     belief = TargetBelief((float(b[0]), float(b[1])), (float(b[2]), float(b[3])), cov[0],
                           cov[1], float(np.asarray(obs['target_stamp_s'], float)[0]),
                           bool(int(obs['target_visible'])))
@@ -379,7 +481,10 @@ class StrategyPolicy:
     The strategy is built as ``evaluate`` builds it for the episode's trial (the same
     parameters, warmed up), again for each episode; it decides from the observation
     (``decision_inputs``) and its decision becomes the action (``goal``: its goal;
-    ``velocity``: its heading and speed, the same goal up to rounding). A strategy that
+    ``velocity``: its heading and speed, the same goal up to rounding). For a team it
+    is the team strategy ``evaluate`` runs (``make_team_strategy``: a team strategy,
+    or the named single strategy on each member), and its ``decide_team`` gives one
+    row of the action per member. A strategy that
     fails on an input (as the planner's ``STRATEGY_ERRORS``) gives None: no decision
     this period, as in ``evaluate``. So with ``action_type='goal'`` an episode is the
     trial ``evaluate`` runs with the strategy, bit for bit.
@@ -403,10 +508,17 @@ class StrategyPolicy:
             self._episode = env.episode
         observer, belief, t = decision_inputs(obs)
         try:
-            decision = self.strategy.decide(observer, belief, t)
+            if env.team:
+                decisions = self.strategy.decide_team(observer, belief, t).decisions
+            else:
+                decisions = (self.strategy.decide(observer, belief, t),)
         except STRATEGY_ERRORS:
             return None
         if env.action_type == 'goal':
-            return np.array(decision.goal, dtype=float)
-        a = decision.action
-        return a.speed_mps * np.array([math.cos(a.heading_rad), math.sin(a.heading_rad)])
+            rows = [d.goal for d in decisions]
+        else:
+            rows = [d.action.speed_mps * np.array([math.cos(d.action.heading_rad),
+                                                   math.sin(d.action.heading_rad)])
+                    for d in decisions]
+        rows = np.array(rows, dtype=float)
+        return rows if env.team else rows[0]

@@ -222,8 +222,10 @@ class LoopSystem:
         #: The clock of the previous tick: the planner's when the tick's image arrives.
         self._clock_before = 0.0
         self.record = LoopRecord()
-        #: The latest published scan (LaserScan order), None before the first frame.
+        #: The latest published scan (LaserScan order), None before the first frame;
+        #: ``scans``: every member's (the first's is ``scan_ranges``).
         self.scan_ranges: Optional[np.ndarray] = None
+        self.scans: list[Optional[np.ndarray]] = [None] * len(self.members)
         self._pending: list = []
         self._started = False
 
@@ -246,6 +248,7 @@ class LoopSystem:
                 frame = w.render_camera(name)
                 if not frame.dropped:
                     ranges = frame.scan_ranges()
+                    self.scans[i] = ranges
                     if i == 0:
                         self.scan_ranges = ranges
                     shots.append((i, frame.image, ranges))

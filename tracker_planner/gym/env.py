@@ -91,7 +91,8 @@ class TrackerPlannerEnv(gymnasium.Env):
     suite's ``observers``, else the scenario's team, which a suite's scenarios must
     then share);
     ``duration_s`` (None: the suite's, else 40 s as ``evaluate``); ``target_speed_mps``
-    (None: the observer's max speed); ``noise`` (``ideal`` only); ``action_type``;
+    (None: the suite's, else the observer's max speed) or ``target_speed_ratio`` (times
+    the observer's max speed, as ``evaluate --target-speed-ratio``); ``noise`` (``ideal`` only); ``action_type``;
     ``motion_cost`` (reward per metre driven, >= 0).
 
     ``reset(seed=s)`` runs the trial of seed ``s`` (the trial ``evaluate`` runs with
@@ -106,6 +107,7 @@ class TrackerPlannerEnv(gymnasium.Env):
                  behaviour: Optional[str] = None, observers: Optional[int] = None,
                  duration_s: Optional[float] = None,
                  target_speed_mps: Optional[float] = None,
+                 target_speed_ratio: Optional[float] = None,
                  noise: PerceptionNoise = PerceptionNoise(),
                  action_type: str = 'goal', motion_cost: float = 0.0,
                  render_mode: Optional[str] = None) -> None:
@@ -123,6 +125,10 @@ class TrackerPlannerEnv(gymnasium.Env):
         if behaviour is not None and behaviour not in BEHAVIOURS:
             raise InputError(f'TrackerPlanner-v0: behaviour: unknown {behaviour!r} '
                              f'(known: {", ".join(BEHAVIOURS)})')
+        if target_speed_ratio is not None and not (
+                isinstance(target_speed_ratio, (int, float)) and 0 < target_speed_ratio <= 100):
+            raise InputError(f'TrackerPlanner-v0: target_speed_ratio: must be in (0, 100], '
+                             f'got {target_speed_ratio!r}')
         if not (isinstance(motion_cost, (int, float)) and motion_cost >= 0):
             raise InputError(f'TrackerPlanner-v0: motion_cost: must be >= 0, '
                              f'got {motion_cost!r}')
@@ -133,7 +139,7 @@ class TrackerPlannerEnv(gymnasium.Env):
             raise InputError(f'TrackerPlanner-v0: render_mode {render_mode!r}: no render '
                              'modes are offered')
         self.render_mode = None
-        control_period_s, speed_ratio, trial_observers = 0.1, None, 0
+        control_period_s, speed_ratio, trial_observers = 0.1, target_speed_ratio, 0
         if suite is not None:
             if scenario is not None:
                 raise InputError('TrackerPlanner-v0: give scenario or suite, not both')
@@ -143,7 +149,7 @@ class TrackerPlannerEnv(gymnasium.Env):
             self.behaviours = [behaviour] if behaviour else list(loaded['behaviours'])
             duration_s = loaded['duration_s'] if duration_s is None else duration_s
             control_period_s = loaded['control_period_s']
-            if target_speed_mps is None:
+            if target_speed_mps is None and target_speed_ratio is None:
                 target_speed_mps = loaded['target_speed_mps']
                 speed_ratio = loaded['target_speed_ratio']
             trial_observers = loaded['observers']['default']

@@ -169,7 +169,9 @@ def test_a_suite_draws_its_scenarios_and_a_reset_option_picks_one(tmp_path):
 
 
 @pytest.mark.parametrize('kwargs, message', [
-    ({'observers': 2}, 'teams are not supported yet'),
+    ({'observers': 0}, 'observers: must be an int'),
+    ({'observers': 2.0}, 'observers: must be an int'),
+    ({'target_speed_ratio': 0.0}, 'target_speed_ratio: must be in'),
     ({'perception': 'lidar'}, 'perception: unknown mode'),
     ({'action_type': 'torque'}, 'action_type: unknown'),
     ({'behaviour': 'sleepy'}, 'behaviour: unknown'),
@@ -179,6 +181,118 @@ def test_a_suite_draws_its_scenarios_and_a_reset_option_picks_one(tmp_path):
 def test_bad_configuration_is_one_clear_error(kwargs, message):
     with pytest.raises(InputError, match=message):
         TrackerPlannerEnv(**kwargs)
+
+
+# ----------------------------------------------------------------- teams
+@pytest.mark.parametrize('perception', ['ideal', 'camera'])
+@pytest.mark.parametrize('action_type', ['goal', 'velocity'])
+def test_a_team_env_passes_gymnasium_s_checker(perception, action_type):
+    env = gymnasium.make('TrackerPlanner-v0', perception=perception, duration_s=1.0,
+                         action_type=action_type, observers=2)
+    u = env.unwrapped
+    assert u.observation_space['observer'].shape == (2, 4)
+    assert u.observation_space['scan'].shape == (2, u.n_rays)
+    assert u.observation_space['target'].shape == (4,)  # the belief once
+    assert env.action_space.shape == (2, 2)
+    with warnings.catch_warnings():
+        warnings.filterwarnings('ignore', message='.*(normalized|infinity).*')
+        check_env(u)
+    env.close()
+
+
+# A team through the env scores what evaluate --observers 2 reports: a fresh corridor
+# map, a target 1.5 x faster than each observer (it gets away at times); team
+# strategies and a single strategy on each member.
+TEAM_MAP = ('corridors', 7303)
+TEAM_PARITY = [('ideal', 'team_chase'), ('ideal', 'team_cover'), ('ideal', 'reach_guard'),
+               ('camera', 'team_cover')]
+
+
+@pytest.fixture(scope='module', params=TEAM_PARITY, ids=lambda p: '-'.join(p))
+def team_parity(request):
+    perception, strategy = request.param
+    sc = mapgen.generate(*TEAM_MAP)
+    env = TrackerPlannerEnv(sc, perception=perception, behaviour='evasive', duration_s=6.0,
+                            observers=2, target_speed_ratio=1.5)
+    infos, rewards = play(env, env.strategy_policy(strategy), 1)
+    spec = TrialSpec(strategy, 'evasive', sc, 1, duration_s=6.0, perception=perception,
+                     observers=2, target_speed_ratio=1.5)
+    return infos, rewards, run_trial(spec)
+
+
+def test_a_team_strategy_scores_through_the_env_what_evaluate_reports(team_parity):
+    infos, rewards, expected = team_parity
+    got = infos[-1]['result']
+    assert got.observers == expected.observers == 2
+    assert got.visible_fraction == expected.visible_fraction
+    assert got.mean_distance_m == expected.mean_distance_m
+    assert got.first_loss_s == expected.first_loss_s
+    assert 0.0 < expected.visible_fraction < 1.0
+    assert len(rewards) == len(expected.decision_times_s)
+    # the reward counts a sample visible when any member sees the target
+    n = np.array([i['samples'] for i in infos])
+    vis = np.array([i['visible'] for i in infos])
+    assert rewards == pytest.approx(list(vis[1:]))
+    assert np.sum(vis * n) / np.sum(n) == pytest.approx(expected.visible_fraction)
+    driven = np.array([i['member_motion_m'] for i in infos])
+    assert driven.shape == (len(infos), 2) and (driven.sum(axis=0) > 0.3).all()
+    assert [i['motion_m'] for i in infos] == pytest.approx(list(driven.sum(axis=1)))
+
+
+@pytest.mark.parametrize('perception', ['ideal', 'camera'])
+def test_a_team_observation_is_every_member_s_pose_and_scan(perception):
+    env = TrackerPlannerEnv('default', perception=perception, behaviour='waypoints',
+                            duration_s=1.0, observers=2)
+    obs, _ = env.reset(seed=4)
+    request = env._request
+    observers, belief, t = decision_inputs(obs)
+    assert len(request.team) == len(observers) == 2 and t == request.t_s
+    assert [o.position for o in observers] == [o.position for o in request.team]
+    assert belief.position == request.belief.position
+    assert observers[0].position != observers[1].position
+    assert obs['scan'].shape == (2, env.n_rays) and np.isfinite(obs['scan']).any(axis=1).all()
+    assert not np.array_equal(obs['scan'][0], obs['scan'][1])
+    assert obs in env.observation_space
+
+
+def test_each_member_follows_its_own_row_and_motion_costs_sum():
+    def run(cost):
+        env = TrackerPlannerEnv('default', perception='ideal', behaviour='evasive',
+                                duration_s=3.0, observers=3, action_type='velocity',
+                                motion_cost=cost)
+        assert env.action_space.shape == (3, 2)
+        obs, _ = env.reset(seed=2)
+        start, infos, rewards, done = obs['observer'][:, :2].copy(), [], [], False
+        while not done:  # member 0 drives along -x, 1 along +y, 2 stays
+            obs, reward, _, done, info = env.step(np.array([[-0.4, 0], [0, 0.4], [0, 0]]))
+            infos.append(info)
+            rewards.append(reward)
+        return obs['observer'][:, :2] - start, infos, rewards
+    moved, infos, free = run(0.0)
+    assert moved[0, 0] < -0.4 and moved[1, 1] > 0.4 and np.hypot(*moved[2]) < 0.02
+    driven = np.array([i['member_motion_m'] for i in infos]).sum(axis=0)
+    assert driven[0] > 0.4 and driven[1] > 0.4 and driven[2] < 0.02
+    _, _, costly = run(0.5)
+    total = np.array([i['motion_m'] for i in infos])
+    assert costly == pytest.approx(list(np.array(free) - 0.5 * total))
+
+
+def test_the_team_size_defaults_to_the_scenario_s_and_a_suite_s(tmp_path):
+    one = load_scenario(resolve_scenario('default'))
+    team = mapgen.with_observers(one, 3, 4)
+    assert TrackerPlannerEnv(one, perception='ideal').action_space.shape == (2,)
+    env = TrackerPlannerEnv(team, perception='ideal', duration_s=1.0)
+    assert env.n_observers == 3 and env.action_space.shape == (3, 2)
+    obs, _ = env.reset(seed=0)
+    assert [tuple(p) for p in obs['observer'][:, :2]] == [m.start for m in team.team]
+    assert TrackerPlannerEnv(team, observers=2).action_space.shape == (2, 2)
+    suite = tmp_path / 'team.yaml'
+    suite.write_text('duration_s: 1\nobservers: 2\nscenarios: [default, fig2]\n')
+    assert TrackerPlannerEnv(suite=str(suite)).n_observers == 2
+    with pytest.raises(ValueError, match=r'shape \(2, 2\)'):
+        env = TrackerPlannerEnv(suite=str(suite), perception='ideal')
+        env.reset(seed=0)
+        env.step(np.zeros(2))
 
 
 def test_without_gymnasium_the_import_says_what_to_install():

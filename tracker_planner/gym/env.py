@@ -14,10 +14,13 @@ the loop runs on to the next request.
   scenario's own team, 1 for a single observer). For K = 1 the spaces are those
   below; for a team every per-observer entry gets a leading member axis (the team's
   order, ``Scenario.team``): ``observer`` (K, 4), ``scan`` (K, W), the action (K, 2),
-  one goal or velocity per member; the target belief (fused from every camera,
-  ``target_visible`` when any member sees it) comes once. One array for the team
-  suits the usual multi-robot learners (a shared policy over the member axis, or a
-  centralised one on the flattened array) and passes ``check_env`` as it is.
+  one goal or velocity per member (each capped at that member's speed), and
+  ``info['member_motion_m']`` (K,); the target belief (fused from every camera,
+  ``target_visible`` when any member sees it) comes once. Each member's scan is its
+  own camera's, with its mates as occluders. One array for the team suits the usual
+  multi-robot learners (a shared policy over the member axis, or a centralised one
+  on the flattened array) and passes ``check_env`` as it is. ``None`` makes no
+  decision for the whole team.
 - Observation (``spaces.Dict``, float64, map frame, REP 103 units): ``observer``
   (x_m, y_m, yaw_rad, speed_mps: the pose the planner has), ``target`` (x_m, y_m,
   vx_mps, vy_mps: the belief a strategy plans from; lost: the last one seen),
@@ -92,8 +95,9 @@ class TrackerPlannerEnv(gymnasium.Env):
     then share);
     ``duration_s`` (None: the suite's, else 40 s as ``evaluate``); ``target_speed_mps``
     (None: the suite's, else the observer's max speed) or ``target_speed_ratio`` (times
-    the observer's max speed, as ``evaluate --target-speed-ratio``); ``noise`` (``ideal`` only); ``action_type``;
-    ``motion_cost`` (reward per metre driven, >= 0).
+    the observer's max speed, as ``evaluate --target-speed-ratio``); ``noise``
+    (``ideal`` only); ``action_type``; ``motion_cost`` (reward per metre driven, by
+    any member, >= 0).
 
     ``reset(seed=s)`` runs the trial of seed ``s`` (the trial ``evaluate`` runs with
     seed ``s``); without a seed, the trial seed is drawn from ``np_random``.
@@ -188,7 +192,7 @@ class TrackerPlannerEnv(gymnasium.Env):
 
     @property
     def team(self) -> bool:
-        """Return True for a team (the spaces have a member axis)."""
+        """Return True for more than one observer: the spaces then have a member axis."""
         return self.n_observers > 1
 
     def _team_size(self) -> int:

@@ -309,3 +309,10 @@ def test_the_docs_example_runs():
     out = subprocess.run([sys.executable, str(script), '--duration', '3'],
                          capture_output=True, text=True, check=True, timeout=120).stdout
     assert 'random: return' in out and 'chase: return' in out
+
+
+def test_the_docs_example_runs_a_team():
+    script = Path(REPO) / 'docs' / 'gym_example.py'
+    out = subprocess.run([sys.executable, str(script), '--duration', '2', '--observers', '2'],
+                         capture_output=True, text=True, check=True, timeout=120).stdout
+    assert 'team_cover: return' in out and 'chase: return' in out

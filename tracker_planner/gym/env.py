@@ -282,10 +282,6 @@ class TrackerPlannerEnv(gymnasium.Env):
             # Each member's own sensor; the other members occlude (as the world's cameras).
             self._cameras = [Camera(self._loop.scenario.member(i), config, other_radii=tuple(
                 m.radius for j, m in enumerate(team) if j != i)) for i in range(len(team))]
-        if len(self._loop.members) != self.n_observers:  # a reset option's other scenario
-            raise InputError(f'TrackerPlanner-v0: scenario {label}: a team of '
-                             f'{len(self._loop.members)}, the spaces are for '
-                             f'{self.n_observers}')
         self._sample0 = 0
         obs, _, _, info = self._advance(None)  # a trial too short to decide: no request
         return obs, info

@@ -1,4 +1,4 @@
-controller_node:
+/**/controller_node:
   ros__parameters:
     scenario: default
     control_period_s: 0.1

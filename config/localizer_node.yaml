@@ -1,5 +1,5 @@
 # localizer_node: landmark EKF localizer (tracker_planner.perception.localizer).
-localizer_node:
+/**/localizer_node:
   ros__parameters:
     scenario: default
     publish_period_s: 0.025   # 40 Hz: margin over the 20 Hz goal when the CPU is busy

@@ -26,7 +26,8 @@ from tracker_planner.resources import resolve_scenario
 from tracker_planner.scenario import load_scenario
 from tracker_planner.trial import output, supervisor
 from tracker_planner.trial.processes import run_phase_usage
-from tracker_planner.trial.wiring import load_trial_config, missing_executables, select_nodes
+from tracker_planner.trial.wiring import (load_trial_config, missing_executables, select_nodes,
+                                          team_nodes)
 
 EPILOG = """\
 multi-host trials:
@@ -63,6 +64,12 @@ def build_parser() -> ArgumentParser:
     p.add_argument('--real-time-factor', type=positive_float, default=None, metavar='X',
                    help='simulated seconds per wall second (default 1.0)')
     p.add_argument('--seed', type=int, default=None, help='simulator seed (default 0)')
+    p.add_argument('--observers', type=int, default=None, metavar='K',
+                   help="a team of K observers (paper Sec. 5): the scenario's observers: "
+                        'list cut to K, or extended with observers at free starts seeded by '
+                        '--seed (as evaluate --observers); default: the scenario\'s team. '
+                        'Each member runs its own localizer, controller and driver under '
+                        '/<name>; the planner publishes /<name>/planner/goal per member')
     p.add_argument('--out', default='trial_out', metavar='DIR',
                    help='output folder: bag/, summary.json, trial.png, logs/ (default '
                         'trial_out); refused if it exists, unless --overwrite')
@@ -118,6 +125,21 @@ def trial_settings(args: argparse.Namespace, cfg: dict) -> tuple[dict, object]:
     scenario_path = resolve_scenario(str(settings['scenario']))
     scenario = load_scenario(scenario_path)
     settings['scenario_path'] = str(Path(scenario_path).resolve())
+    if args.observers is not None:
+        if not 1 <= args.observers <= 16:
+            raise InputError(f'--observers: must be in [1, 16], got {args.observers}')
+        from tracker_planner.mapgen import with_observers
+        try:
+            team = with_observers(scenario, args.observers, int(settings['seed']))
+        except ValueError as exc:
+            raise InputError(f'--observers: {exc}') from None
+        if team.team_names != scenario.team_names:
+            # The nodes read the team from a scenario file: the trial writes its own.
+            settings['team_scenario'] = team
+        scenario = team
+    if len(scenario.team) > 1 and str(settings.get('map', 'known')) == 'scan':
+        raise InputError(f'--map scan: the map-free mode drives one observer; scenario '
+                         f'{scenario.name} has a team of {len(scenario.team)}')
     from tracker_planner.strategies import check_params
     try:
         check_params(str(settings['strategy']), {})  # a plugin is imported and checked
@@ -134,6 +156,34 @@ def trial_settings(args: argparse.Namespace, cfg: dict) -> tuple[dict, object]:
     return settings, scenario
 
 
+def write_team_scenario(source: Path, team, path: Path) -> Path:
+    """
+    Write ``source`` (a scenario YAML file) with the ``observers:`` list of ``team``.
+
+    The members kept from the file keep their entries; an added member is a copy of
+    the last one with its own name and start (``mapgen.with_observers``). Returns the
+    path written (the trial's scenario: every node reads the team from it).
+    """
+    import yaml
+    with open(source, encoding='utf-8') as stream:
+        data = yaml.safe_load(stream)
+    raw = list(data.pop('observers', None) or [dict(data.pop('observer'), name='observer')])
+    data.pop('observer', None)
+    members = []
+    for i, member in enumerate(team.team):
+        entry = dict(raw[min(i, len(raw) - 1)])
+        entry['name'] = member.name
+        if member.start is not None:
+            entry['start'] = [float(v) for v in member.start]
+        members.append(entry)
+    data['observers'] = members
+    path.write_text(yaml.safe_dump(data, sort_keys=False), encoding='utf-8')
+    written = load_scenario(str(path))
+    if written.team_names != team.team_names:
+        raise InputError(f'{path}: the team written is not the trial\'s')
+    return path
+
+
 def _raise_interrupt(signum, frame) -> None:
     raise KeyboardInterrupt
 
@@ -146,6 +196,8 @@ def main(argv=None) -> int:
     output.check_output(out, args.overwrite)  # first: a bad --out is refused before anything
     cfg = load_trial_config(args.config)
     settings, scenario = trial_settings(args, cfg)
+    # A team: every member's localizer, controller and driver (wiring.team_nodes).
+    cfg['nodes'] = team_nodes(cfg['nodes'], scenario.team_names)
     local = select_nodes(cfg['nodes'], args.nodes, args.skip_nodes)
     remote = [n for n in cfg['nodes'] if n not in local]
     missing = missing_executables(local)
@@ -154,6 +206,10 @@ def main(argv=None) -> int:
                          + ' (no module tracker_planner.nodes.<name>; the trial needs all '
                            f'{len({n.name for n in local})} of them)')
     output.prepare_output(out, args.overwrite)
+    team = settings.pop('team_scenario', None)
+    if team is not None:
+        settings['scenario_path'] = str(write_team_scenario(
+            Path(settings['scenario_path']), team, out / 'scenario.yaml').resolve())
 
     previous = signal.signal(signal.SIGTERM, _raise_interrupt)
     say = supervisor.say

@@ -158,6 +158,29 @@ def declare_scenario(node: Node, use: str) -> Scenario:
         raise
 
 
+def declare_member(node: Node, scenario: Scenario) -> tuple[str, Scenario]:
+    """
+    Declare ``member`` and return (its name, the scenario as that observer sees it).
+
+    ``member`` names one observer of the scenario's team (``observers:``); empty takes
+    the first (a single ``observer:`` is the team of one named ``observer``). The view
+    is ``Scenario.member``: that observer's start, limits and sensor as ``observer``.
+    An unknown name is logged and raised as InputError naming the parameter.
+    """
+    name = str(declare(node, 'member', '', 'Observer of the team (observers: name) this '
+                       'node serves; empty = the first (or the single observer).'))
+    names = scenario.team_names
+    if not name:
+        name = names[0]
+    if name not in names:
+        message = (f'parameter member: no observer {name!r} in scenario {scenario.name} '
+                   f'(its observers: {", ".join(names)})')
+        node.get_logger().error(message)
+        raise InputError(message)
+    index = names.index(name)
+    return name, (scenario.member(index) if scenario.observers else scenario)
+
+
 def now_s(node: Node) -> float:
     """Return the node clock in seconds (sim time under use_sim_time)."""
     return node.get_clock().now().nanoseconds * 1e-9
@@ -252,9 +275,12 @@ class CameraInput:
     of problem of each topic is throttled on its own.
     """
 
-    def __init__(self, node: Node, settings: CameraSettings) -> None:
+    def __init__(self, node: Node, settings: CameraSettings, robot: str = 'observer') -> None:
         self.node = node
         self.settings = settings
+        #: The robot's image and scan topics (``/<robot>/camera/...``).
+        self.image_topic = f'/{robot}/camera/image_raw'
+        self.scan_topic = f'/{robot}/camera/scan'
         self.pairer = FramePairer()
         self.subscriptions: list = []
 
@@ -270,28 +296,28 @@ class CameraInput:
     def image(self, msg: RosImage) -> Optional[Stamped]:
         """Return (stamp s, H x W x 3 uint8 image), or None when the message is dropped."""
         cfg = self.settings
-        image = decode(self.node, IMAGE_TOPIC, msg, image_from_ros, cfg.camera_frame)
+        image = decode(self.node, self.image_topic, msg, image_from_ros, cfg.camera_frame)
         if image is None:
             return None
         if image.shape[:2] != (cfg.image_height, cfg.image_width):
-            warn_throttled(self.node, f'{IMAGE_TOPIC}: dropped: size {image.shape[1]} x '
+            warn_throttled(self.node, f'{self.image_topic}: dropped: size {image.shape[1]} x '
                            f'{image.shape[0]}, expected {cfg.image_width} x {cfg.image_height}',
-                           key=(IMAGE_TOPIC, 'size'))
+                           key=(self.image_topic, 'size'))
             return None
         t_s = time_from_ros(msg.header.stamp)
-        if self.in_future(t_s, IMAGE_TOPIC):
+        if self.in_future(t_s, self.image_topic):
             return None
         return t_s, image
 
     def scan(self, msg: RosLaserScan) -> Optional[Stamped]:
         """Return (stamp s, W ranges in image-column order), or None when dropped."""
         cfg = self.settings
-        ranges = decode(self.node, SCAN_TOPIC, msg, scan_from_ros, cfg.camera_frame,
+        ranges = decode(self.node, self.scan_topic, msg, scan_from_ros, cfg.camera_frame,
                         cfg.image_width)
         if ranges is None:
             return None
         t_s = time_from_ros(msg.header.stamp)
-        if self.in_future(t_s, SCAN_TOPIC):
+        if self.in_future(t_s, self.scan_topic):
             return None
         return t_s, ranges
 
@@ -306,7 +332,8 @@ class CameraInput:
 FrameCallback = Callable[[float, np.ndarray, Optional[np.ndarray]], None]
 
 
-def subscribe_camera(node: Node, on_frame: FrameCallback) -> CameraInput:
+def subscribe_camera(node: Node, on_frame: FrameCallback, robot: str = 'observer',
+                     settings: Optional[CameraSettings] = None) -> CameraInput:
     """
     Read the camera on ``node``: declare its parameters, subscribe, check, pair.
 
@@ -315,9 +342,13 @@ def subscribe_camera(node: Node, on_frame: FrameCallback) -> CameraInput:
     image with the scan of its stamp (``FramePairer``; an image comes alone when
     no scan does) and calls ``on_frame(t_s, image, ranges)`` for each frame.
     Returns the ``CameraInput`` (its ``in_future`` check serves the node's other
-    inputs; ``close`` ends the subscriptions).
+    inputs; ``close`` ends the subscriptions). ``robot`` names the camera's robot
+    (``/<robot>/camera/...``); ``settings`` given, nothing is declared (a node reading
+    several cameras declares them once).
     """
-    camera = CameraInput(node, CameraSettings(**declare_config(node, CameraSettings)))
+    if settings is None:
+        settings = CameraSettings(**declare_config(node, CameraSettings))
+    camera = CameraInput(node, settings, robot)
 
     def on_image(msg: RosImage) -> None:
         checked = camera.image(msg)
@@ -332,8 +363,8 @@ def subscribe_camera(node: Node, on_frame: FrameCallback) -> CameraInput:
                 on_frame(*frame)
 
     camera.subscriptions = [
-        node.create_subscription(RosImage, IMAGE_TOPIC, on_image, SENSOR_QOS),
-        node.create_subscription(RosLaserScan, SCAN_TOPIC, on_scan, SENSOR_QOS)]
+        node.create_subscription(RosImage, camera.image_topic, on_image, SENSOR_QOS),
+        node.create_subscription(RosLaserScan, camera.scan_topic, on_scan, SENSOR_QOS)]
     return camera
 
 

@@ -56,7 +56,8 @@ from tracker_planner.geometry import kernels
 from tracker_planner.loop.driving import DrivingConfig, DrivingStep
 from tracker_planner.mapfree.scan_model import ScanModel
 from tracker_planner.nodes.common import (all_finite, COMMAND_QOS, declare, declare_config,
-                                          declare_map_mode, declare_scenario, decode,
+                                          declare_map_mode, declare_member,
+                                          declare_scenario, decode,
                                           LATCHED_QOS, liveliness_callbacks,
                                           LIVELY_COMMAND_QOS, now_s, SENSOR_QOS, spin_node,
                                           subscribe_scan, warn_throttled)
@@ -95,7 +96,10 @@ class ControllerNode(Node):
         self.lock_period_s = float(declare(
             self, 'stop_lock_period_s', 1.0,
             'Period (s, node clock) of the stop lock state between its changes.'))
-        self.scenario = declare_scenario(self, 'observer limits, obstacles, sensor')
+        # A team member drives with its own limits and sensor (``member``; run_trial runs
+        # one controller per member under /<name>, its topics remapped there).
+        self.member, self.scenario = declare_member(
+            self, declare_scenario(self, 'observer limits, obstacles, sensor'))
         # map: scan: the keep-clear check sees only what the scan has shown.
         self.model = ScanModel(self.scenario) if declare_map_mode(self) == 'scan' else None
         self.step = DrivingStep(DrivingConfig.from_params(self.scenario, params),

@@ -119,7 +119,10 @@ class DriverNode(Node):
             self, 'diagnostics_period_s', 1.0,
             'Period of the command-source status on /diagnostics (s, node clock); it also '
             'goes out at once when the active source changes.'))
-        spec = scen.target if robot == 'target' else scen.observer
+        # A team member (observers: name) drives with its own limits.
+        names = scen.team_names
+        spec = scen.target if robot == 'target' else \
+            scen.member(names.index(robot)).observer if robot in names else scen.observer
         max_speed = max_speed if max_speed > 0 else spec.max_speed
         max_accel = max_accel if max_accel > 0 else spec.max_accel
         max_rate = max_rate if max_rate > 0 else spec.max_turn_rate

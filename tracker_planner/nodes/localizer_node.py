@@ -27,7 +27,7 @@ from rclpy.node import Node
 from tracker_planner.cli import command
 from tracker_planner.loop.perception import LocalizerStep
 from tracker_planner.nodes.common import (accept_calibration, declare, declare_config,
-                                          declare_scenario, frame_ok, LIVELY_COMMAND_QOS, now_s,
+                                          declare_member, declare_scenario, frame_ok, LIVELY_COMMAND_QOS, now_s,
                                           SENSOR_QOS, spin_node, subscribe_camera, warn_throttled)
 from tracker_planner.perception.localizer import LocalizerConfig
 from tracker_planner.perception.pipeline import PerceptionMap
@@ -38,7 +38,10 @@ class LocalizerNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('localizer_node', **node_kwargs)
-        self.map = PerceptionMap.from_scenario(declare_scenario(self, 'landmarks, start pose'))
+        # A team member localizes from its own start (``member``; run_trial runs one
+        # localizer per member under /<name>, its /observer/... topics remapped there).
+        self.member, view = declare_member(self, declare_scenario(self, 'landmarks, start pose'))
+        self.map = PerceptionMap.from_scenario(view)
         self.period_s = declare(self, 'publish_period_s', 0.025,
                                 'Period of /observer/pose (s); >= 20 Hz needs <= 0.05.')
         params = {f'initial_{k}': declare(self, f'initial_{k}', math.nan,

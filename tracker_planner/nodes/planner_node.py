@@ -17,7 +17,10 @@ lease): when the tracker dies the target is lost at once and the planner decides
 search) at once, without waiting for the estimate's timeout. /planner/goal is lively
 too, so the controller notices this planner's death within the lease. The
 /diagnostics decision says whether it planned from the target as seen
-(``target_seen``).  A timer of ``fallback_period_s`` keeps deciding (e.g. searching) when images
+(``target_seen``). A team scenario (``observers:``) is planned for as one: every
+member's /<name>/pose in, the team strategy's ``decide_team`` (``team_cover``, ...),
+one goal per member out on /<name>/planner/goal (/planner/plan, /planner/score and
+/diagnostics are the first member's).  A timer of ``fallback_period_s`` keeps deciding (e.g. searching) when images
 stop arriving.  These rules are ``tracker_planner.loop.planning.PlanningStep``'s, which
 ``evaluate`` runs too; the node converts messages, calls the step and publishes.
 
@@ -194,10 +197,18 @@ class PlannerNode(Node):
         self.create_subscription(RosOdometry, '/target/estimate', self.on_estimate,
                                  LIVELY_COMMAND_QOS,
                                  event_callbacks=liveliness_callbacks(self.on_tracker_alive))
-        self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose', self.on_pose,
-                                 COMMAND_QOS)
         self.create_subscription(RosBool, '/target/detected', self.on_detected, COMMAND_QOS)
         self.scenario = declare_scenario(self, 'the map and robots planned for')
+        #: The observers planned for: every member of a team (``observers:``) has its
+        #: /<name>/pose in and its /<name>/planner/goal out; one observer keeps
+        #: /observer/pose and /planner/goal.
+        self.members = self.scenario.team_names
+        for i, name in enumerate(self.members):
+            self.create_subscription(RosPoseWithCovarianceStamped, f'/{name}/pose',
+                                     lambda m, i=i: self.on_pose(m, i), COMMAND_QOS)
+        self.pub_goals = [self.pub_goal] if len(self.members) == 1 else [
+            self.create_publisher(RosPoseStamped, f'/{name}/planner/goal', LIVELY_COMMAND_QOS)
+            for name in self.members]
         self.map_mode = declare_map_mode(self)
         kwargs = strategy_kwargs(params)
         # Decide with the numpy geometry and the pure-Python Dijkstra until numba's kernels
@@ -218,7 +229,8 @@ class PlannerNode(Node):
         if isinstance(self.strategy, MapFree):
             subscribe_scan(self, self.on_scan, self.strategy.model.geometry.n_beams)
         self.step = PlanningStep(self.strategy, PlanningConfig.from_params(self.scenario, params),
-                                 self.strategy_name, time.perf_counter)
+                                 self.strategy_name, time.perf_counter,
+                                 team_size=len(self.members))
         self.timer = self.create_timer(self.step.config.fallback_period_s, self.on_timer)
         self.get_logger().info(f'planner_node: strategy {self.strategy_name} on '
                                f'{self.scenario.name}, map {self.map_mode}')
@@ -264,11 +276,12 @@ class PlannerNode(Node):
         if belief is not None:
             self.step.on_estimate(belief)
 
-    def on_pose(self, msg: RosPoseWithCovarianceStamped) -> None:
-        """Keep the latest valid observer pose."""
-        observer = decode(self, '/observer/pose', msg, observer_from_ros, self.frame_id)
+    def on_pose(self, msg: RosPoseWithCovarianceStamped, member: int = 0) -> None:
+        """Keep the latest valid observer pose (of team member ``member``)."""
+        observer = decode(self, f'/{self.members[member]}/pose', msg, observer_from_ros,
+                          self.frame_id)
         if observer is not None:
-            self.step.on_pose(observer)
+            self.step.on_pose(observer, member)
 
     def on_scan(self, t_s: float, ranges) -> None:
         """Queue a scan for the map-free strategy, taken at the latest pose."""
@@ -303,7 +316,8 @@ class PlannerNode(Node):
             warn_throttled(self, outcome.problem, key=outcome.problem.split(':')[0])
             return
         decision, now, dt = outcome.decision, outcome.t_s, outcome.elapsed_s
-        self.pub_goal.publish(goal_to_ros(decision, now, self.frame_id))
+        for pub, member in zip(self.pub_goals, outcome.decisions or (decision,)):
+            pub.publish(goal_to_ros(member, now, self.frame_id))
         self.pub_plan.publish(path_to_ros(decision.path, now, self.frame_id))
         self.pub_score.publish(score_to_ros(decision.score))
         self.pub_diag.publish(diagnostics_to_ros(now, self.strategy_name, decision.score_name,

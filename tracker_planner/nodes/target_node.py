@@ -12,6 +12,7 @@ teleop source (which also lets a person take the target over from any motion).
 
 from __future__ import annotations
 
+import math
 import sys
 
 from geometry_msgs.msg import Twist as RosTwist
@@ -57,7 +58,8 @@ class TargetNode(Node):
             self.behaviour = None  # the driver's teleop source: /target/teleop/cmd_vel
         else:
             self.behaviour = make_behaviour(self.scenario, seed=seed)
-            for robot in ('target', 'observer'):
+            # Every observer of a team (the loop's behaviour reacts to the nearest one).
+            for robot in ('target', *self.scenario.team_names):
                 self.create_subscription(RosOdometry, f'/{robot}/ground_truth',
                                          lambda m, r=robot: self.on_truth(r, m), SENSOR_QOS)
             self.timer = self.create_timer(period, self.on_timer)
@@ -82,7 +84,8 @@ class TargetNode(Node):
     def on_timer(self) -> None:
         """Run the behaviour on the latest ground truth and publish its command."""
         needs_observer = isinstance(self.motion, EvasiveMotion)
-        if 'target' not in self.truth or (needs_observer and 'observer' not in self.truth):
+        team = [self.truth[n][1] for n in self.scenario.team_names if n in self.truth]
+        if 'target' not in self.truth or (needs_observer and not team):
             return
         t, target = self.truth['target']
         age = now_s(self) - self.received_s['target']
@@ -90,7 +93,8 @@ class TargetNode(Node):
             warn_throttled(self, f'/target/ground_truth: none for {age:.2f} s; stopping')
             self.pub.publish(drive_command_to_ros(0.0, 0.0))
             return
-        observer = self.truth['observer'][1] if 'observer' in self.truth else None
+        observer = min(team, key=lambda o: math.dist(o.position, target.position),
+                       default=None)
         speed, rate = self.behaviour.command(t, target, observer)
         self.pub.publish(drive_command_to_ros(speed, rate))
 

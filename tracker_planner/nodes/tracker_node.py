@@ -12,6 +12,11 @@ the predicted estimate every ``publish_period_s`` instead, so /target/estimate
 never goes silent; while images come, each estimate is an image's (10 Hz, not
 20 extra predictions a second for the planner, the GUI and the recorder to wake for).
 
+A team scenario (``observers:``): it reads every member's camera
+(``/<name>/camera/image_raw`` and ``scan``, frame ``<name>/camera``) with that member's
+``/<name>/pose`` and fuses the frames of one stamp into one estimate
+(``TrackerStep.on_views``); /target/detected is true when any camera sees the target.
+
 The pose-by-stamp lookup and the filter are ``tracker_planner.loop.perception.
 TrackerStep``'s, which ``evaluate`` runs too; the node converts messages, calls the
 step and publishes.
@@ -19,6 +24,7 @@ step and publishes.
 
 from __future__ import annotations
 
+from dataclasses import replace
 import sys
 
 from geometry_msgs.msg import PoseWithCovarianceStamped as RosPoseWithCovarianceStamped
@@ -29,10 +35,11 @@ from rclpy.node import Node
 from std_msgs.msg import Bool as RosBool
 from tracker_planner.cli import command
 from tracker_planner.loop.perception import TrackerStep
-from tracker_planner.nodes.common import (accept_calibration, COMMAND_QOS, declare,
-                                          declare_config, declare_scenario, decode,
+from tracker_planner.nodes.common import (accept_calibration, CameraSettings, COMMAND_QOS,
+                                          declare, declare_config, declare_scenario, decode,
                                           LIVELY_COMMAND_QOS, now_s, spin_node, subscribe_camera,
                                           warn_throttled)
+from tracker_planner.perception.detection import detect
 from tracker_planner.perception.pipeline import PerceptionMap
 from tracker_planner.perception.target_tracker import TrackerConfig
 
@@ -42,7 +49,8 @@ class TrackerNode(Node):
 
     def __init__(self, **node_kwargs) -> None:
         super().__init__('tracker_node', **node_kwargs)
-        self.map = PerceptionMap.from_scenario(declare_scenario(self, 'target radius'))
+        self.scenario = declare_scenario(self, 'target radius, the observer team')
+        self.map = PerceptionMap.from_scenario(self.scenario)
         params = {
             'publish_period_s': declare(self, 'publish_period_s', 0.05,
                                         'Period of the predicted /target/estimate when no '
@@ -59,10 +67,26 @@ class TrackerNode(Node):
         self.pub_estimate = self.create_publisher(RosOdometry, '/target/estimate',
                                                   LIVELY_COMMAND_QOS)
         self.pub_detected = self.create_publisher(RosBool, '/target/detected', COMMAND_QOS)
-        self.create_subscription(RosPoseWithCovarianceStamped, '/observer/pose',
-                                 self._on_pose, COMMAND_QOS)
+        #: The observers whose cameras are fused (a single observer: ``observer``).
+        self.members = self.scenario.team_names
+        for i, name in enumerate(self.members):
+            self.create_subscription(RosPoseWithCovarianceStamped, f'/{name}/pose',
+                                     lambda m, i=i: self._on_pose(m, i), COMMAND_QOS)
         # After the other inputs: the executor takes a stamp's odometry and pose first.
-        self.camera = subscribe_camera(self, self._process)
+        if len(self.members) == 1:
+            self.camera = subscribe_camera(self, self._process)
+        else:
+            # A team: every member's camera (its own frame), the frames of one stamp fused.
+            settings = CameraSettings(**declare_config(self, CameraSettings,
+                                                       skip=('camera_frame',)),
+                                      camera_frame='')
+            self.cameras = [subscribe_camera(
+                self, lambda t, im, r, i=i: self._process_view(i, t, im, r), name,
+                replace(settings, camera_frame=f'{name}/camera'))
+                for i, name in enumerate(self.members)]
+            self.camera = self.cameras[0]
+            #: Each pending stamp's views: {stamp: {member: detections}}.
+            self._views: dict[float, dict[int, list]] = {}
         self.create_timer(self.period_s, self._publish_prediction)
 
     @property
@@ -70,13 +94,31 @@ class TrackerNode(Node):
         """Return the step's TargetTracker."""
         return self.step.tracker
 
-    def _on_pose(self, msg: RosPoseWithCovarianceStamped) -> None:
-        belief = decode(self, '/observer/pose', msg, pose_belief_from_ros, 'map')
-        if belief is not None and not self.camera.in_future(belief.t_s, '/observer/pose'):
-            self.step.on_pose(belief)
+    def _on_pose(self, msg: RosPoseWithCovarianceStamped, member: int = 0) -> None:
+        topic = f'/{self.members[member]}/pose'
+        belief = decode(self, topic, msg, pose_belief_from_ros, 'map')
+        if belief is not None and not self.camera.in_future(belief.t_s, topic):
+            self.step.on_pose(belief, member)
 
     def _process(self, t_s: float, image: np.ndarray, ranges) -> None:
-        out, problem = self.step.on_frame(t_s, image, ranges)
+        self._publish(*self.step.on_frame(t_s, image, ranges))
+
+    def _process_view(self, member: int, t_s: float, image: np.ndarray, ranges) -> None:
+        """
+        Take one member's frame; fuse a stamp's frames once every camera's came.
+
+        A camera whose frame of a stamp never comes (dropped) does not hold the others
+        back past the next stamp: a later frame fuses the earlier stamps as they are.
+        """
+        views = self._views.setdefault(t_s, {})
+        views[member] = detect(image, ranges, radii_m=self.step.radii)
+        for stamp in sorted(self._views):
+            if stamp > t_s or (stamp == t_s and len(views) < len(self.members)):
+                break
+            group = self._views.pop(stamp)
+            self._publish(*self.step.on_views(stamp, sorted(group.items())))
+
+    def _publish(self, out, problem: str) -> None:
         if out is None:
             warn_throttled(self, problem, key=problem)
             return

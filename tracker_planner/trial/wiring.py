@@ -16,7 +16,7 @@ params file and overrides. Plain data only: no launch, no rclpy.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 import importlib.util
 import os
 from pathlib import Path
@@ -60,6 +60,9 @@ class NodeSpec:
     params: dict = field(default_factory=dict, hash=False, compare=False)
     #: More overrides for a restarted process (--respawn), e.g. a faster start-up.
     restart_params: dict = field(default_factory=dict, hash=False, compare=False)
+    #: Topic remappings (``-r from:=to``), e.g. a team member's /observer/... topics
+    #: under its own namespace (:func:`team_nodes`).
+    remap: dict = field(default_factory=dict, hash=False, compare=False)
 
     @property
     def fqn(self) -> str:
@@ -228,6 +231,64 @@ def select_nodes(nodes: list[NodeSpec], only: Optional[Iterable[str]] = None,
     return chosen
 
 
+#: The nodes a team runs once per member, under the member's namespace.
+MEMBER_NODES = ('localizer_node', 'controller_node', 'driver_node')
+#: A single observer's topics (under /observer) a team member's nodes remap to theirs.
+MEMBER_TOPICS = ('odom', 'camera/image_raw', 'camera/scan', 'pose', 'cmd_vel',
+                 'turret/cmd_vel', 'controller/stop', 'calibration/cmd_vel')
+
+
+def member_remap(name: str) -> dict:
+    """
+    Return the remappings of member ``name``'s nodes: /observer/... to /<name>/...
+
+    And /planner/goal to the member's own /<name>/planner/goal (planner_node publishes
+    one per member).
+    """
+    out = {f'/observer/{t}': f'/{name}/{t}' for t in MEMBER_TOPICS if name != 'observer'}
+    out['/planner/goal'] = f'/{name}/planner/goal'
+    return out
+
+
+def team_nodes(nodes: list[NodeSpec], members: tuple) -> list[NodeSpec]:
+    """
+    Return the node table of a trial with the observer team ``members`` (their names).
+
+    A team of one is the table as it is. A team runs the observer's own nodes
+    (:data:`MEMBER_NODES`: localizer, controller, and the observer's driver) once per
+    member, in place of the single one: in the namespace ``/<name>``, with the
+    ``member`` parameter (its start, limits, sensor from the scenario), its frames and
+    its topics remapped to ``/<name>/...`` (:func:`member_remap`). The tracker and the
+    planner serve the whole team (they read the team from the scenario); the calibration
+    runs on the first member and calibrates every member's localizer.
+    """
+    members = tuple(members)
+    if len(members) <= 1:
+        return list(nodes)
+    out: list[NodeSpec] = []
+    for spec in nodes:
+        observer_driver = spec.name == 'driver_node' and spec.namespace.strip('/') == 'observer'
+        if spec.name in MEMBER_NODES and (spec.name != 'driver_node' or observer_driver):
+            for name in members:
+                params = dict(spec.params)
+                if spec.name != 'driver_node':
+                    params['member'] = name
+                if spec.name == 'localizer_node':
+                    params.update(odom_frame=f'{name}/odom', camera_frame=f'{name}/camera')
+                out.append(replace(spec, namespace=f'/{name}', params=params,
+                                   remap={**spec.remap, **member_remap(name)}))
+        elif spec.name == 'calibration_node':
+            first = members[0]
+            params = dict(spec.params, camera_frame=f'{first}/camera',
+                          target_nodes=['tracker_node',
+                                        *(f'/{m}/localizer_node' for m in members)])
+            remap = {k: v for k, v in member_remap(first).items() if k != '/planner/goal'}
+            out.append(replace(spec, params=params, remap={**spec.remap, **remap}))
+        else:
+            out.append(spec)
+    return out
+
+
 def missing_executables(nodes: list[NodeSpec]) -> list[str]:
     """Return the node modules (tracker_planner.nodes.<name>) that are not installed."""
     missing = []
@@ -301,6 +362,8 @@ def node_ros_args(wiring: NodeWiring) -> list[str]:
     """Return the ``--ros-args`` part of a node's command: name, namespace, parameters."""
     spec = wiring.spec
     args = ['--ros-args', '-r', f'__node:={spec.name}', '-r', f'__ns:={spec.namespace}']
+    for source, target in spec.remap.items():
+        args += ['-r', f'{source}:={target}']
     if wiring.params_file:
         args += ['--params-file', wiring.params_file]
     for key, value in wiring.overrides.items():
@@ -382,7 +445,7 @@ def launch_node_kwargs(wiring: NodeWiring, prefix: Optional[str] = None) -> dict
     parameters.append(dict(wiring.overrides))
     return {'package': PACKAGE, 'executable': spec.name, 'name': spec.name,
             'namespace': spec.namespace, 'parameters': parameters, 'output': 'screen',
-            'prefix': prefix, 'respawn': False}
+            'prefix': prefix, 'respawn': False, 'remappings': list(spec.remap.items())}
 
 
 def launch_container_kwargs(wirings: list[NodeWiring], label: str,

@@ -86,6 +86,12 @@ def test_team_trial_completes_and_cleans_up(team_trial):
     assert summary['trial']['completed']
     assert summary['duration_s'] >= DURATION_S - 0.5
     assert not [p for p in summary['trial']['pids'] if _alive(p)]
+    # The report is the team's: who sees the target, every member in trial.png.
+    assert summary['team']['members'] == list(MEMBERS)
+    assert 0.0 <= summary['team']['visible_fraction'] <= 1.0
+    assert set(summary['team']['seen_by_fraction']) == set(MEMBERS)
+    assert 'team visible' in res.stdout
+    assert (out / 'trial.png').read_bytes()[:4] == b'\x89PNG'
     # The team the nodes read: the scenario the trial wrote, with both members.
     team = yaml.safe_load((out / 'scenario.yaml').read_text())['observers']
     assert [m['name'] for m in team] == list(MEMBERS)

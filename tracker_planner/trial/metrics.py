@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import math
 import os
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 from tracker_planner.geometry import visible_mask
@@ -214,6 +214,36 @@ def _strategy_from_diagnostics(msg) -> str:
             if kv.key == 'strategy':
                 return str(kv.value)
     return ''
+
+
+def load_team_truth(bag_dir: str | os.PathLike, scenario: Scenario) -> list[Series]:
+    """Return every team member's ground truth (``/<name>/ground_truth``), in team order."""
+    store = jazzy_typestore()
+    names = scenario.team_names
+    rows: dict[str, list] = {f'/{n}/ground_truth': [] for n in names}
+    for topic, msgtype, _, raw in iter_raw(bag_dir, list(rows)):
+        try:
+            msg = store.deserialize_cdr(raw, msgtype)
+        except Exception:  # noqa: B902 - a damaged message is skipped, not fatal
+            continue
+        p = msg.pose.pose
+        rows[topic].append((_stamp(msg.header), p.position.x, p.position.y,
+                            _yaw(p.orientation)))
+    return [_series(rows[f'/{n}/ground_truth']) for n in names]
+
+
+def team_visibility(scenario: Scenario, members: Sequence[Series],
+                    target: Series) -> tuple[np.ndarray, np.ndarray]:
+    """
+    Return (t_s, seen_by) at the target's ground-truth stamps: (T, K) booleans.
+
+    Member j sees the target as ``visibility_samples`` says with its own sensor
+    (``Scenario.member``); the team sees it when at least one member does.
+    """
+    t = target.t_s
+    seen = [visibility_samples(scenario.member(j), s, target)[1]
+            for j, s in enumerate(members)]
+    return t, (np.stack(seen, axis=1) if seen else np.zeros((len(t), 0), dtype=bool))
 
 
 # ------------------------------------------------------------------ metrics

@@ -32,18 +32,48 @@ def write_report(bag_dir: str | os.PathLike, out_dir: str | os.PathLike,
         model, scans = rebuild_observer_map(bag_dir, data, data.scenario)
         summary['observer_map'] = map_summary(model, scans)
         built = model.grid
+    team = None
+    if data.scenario is not None and len(data.scenario.team) > 1:
+        team = _team_summary(bag_dir, data)
+        summary['team'] = team[0]
     os.makedirs(out_dir, exist_ok=True)
     summary['bag'] = os.path.abspath(bag_dir)
     with open(os.path.join(out_dir, 'summary.json'), 'w', encoding='utf-8') as stream:
         json.dump(summary, stream, indent=2)
         stream.write('\n')
-    if plot:
+    if plot and team is not None:
+        from tracker_planner.trial.team_plot import plot_team_trial
+        _, t, xy, seen = team
+        plot_team_trial(data.scenario, t, xy, data.target_truth.xy, seen,
+                        os.path.join(out_dir, 'trial.png'), names=data.scenario.team_names)
+    elif plot:
         from tracker_planner.trial.plot import plot_trial
         plot_trial(data, os.path.join(out_dir, 'trial.png'), observer_map=built)
     if gif:
         from tracker_planner.trial.plot import animate_trial
         animate_trial(data, os.path.join(out_dir, 'trial.gif'))
     return summary
+
+
+def _team_summary(bag_dir, data):
+    """
+    Return a team trial's block (and its picture's samples): who sees the target.
+
+    ``members``, the share of the target's ground-truth samples each member sees and
+    the team's (``visible_fraction``: at least one member sees it); the single-observer
+    figures of the summary are the first member's.
+    """
+    import numpy as np
+    from tracker_planner.trial.metrics import load_team_truth, team_visibility
+    sc = data.scenario
+    members = load_team_truth(bag_dir, sc)
+    t, seen = team_visibility(sc, members, data.target_truth)
+    block = {'members': list(sc.team_names),
+             'visible_fraction': round(float(seen.any(axis=1).mean()), 4) if len(t) else None,
+             'seen_by_fraction': {n: round(float(seen[:, j].mean()), 4) if len(t) else None
+                                  for j, n in enumerate(sc.team_names)}}
+    xy = np.stack([m.at(t) for m in members], axis=1) if len(t) else np.zeros((0, 0, 2))
+    return block, t, xy, seen
 
 
 def format_summary(summary: dict) -> str:
@@ -54,6 +84,7 @@ def format_summary(summary: dict) -> str:
         return f'{value * scale:.{digits}f}{unit}'
 
     lat = summary.get('pipeline_latency_ms') or {}
+    team = summary.get('team') or {}
     lines = [
         f"scenario             {summary.get('scenario')}",
         f"strategy             {summary.get('strategy')}",
@@ -64,6 +95,10 @@ def format_summary(summary: dict) -> str:
         f"localization RMSE    {fmt(summary.get('localization_rmse_m'), ' m', digits=3)}",
         f"tracking RMSE        {fmt(summary.get('tracking_rmse_m'), ' m', digits=3)}",
         f"pipeline latency p95 {fmt(lat.get('p95'), ' ms', digits=1)}",
+        *([f"team visible         {fmt(team.get('visible_fraction'), ' %', 100.0, 1)} "
+           '(seen by ' + ', '.join(f'{n} {fmt(v, " %", 100.0, 1)}' for n, v in
+                                  (team.get('seen_by_fraction') or {}).items()) + ')']
+          if team else []),
         'messages             ' + ', '.join(
             f'{k} {v}' for k, v in sorted((summary.get('topic_counts') or {}).items())),
     ]

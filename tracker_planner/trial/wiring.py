@@ -515,6 +515,9 @@ def launch_entries(values: dict,
     scenario = Path(resolve_scenario(name))
     if not scenario.is_file():
         raise InputError(f'launch argument scenario: no scenario file or name {name!r}')
+    from tracker_planner.scenario import load_scenario
+    # A team scenario (observers:): every member's localizer, controller and driver.
+    cfg['nodes'] = team_nodes(cfg['nodes'], load_scenario(str(scenario)).team_names)
     settings = {'scenario_path': str(scenario.resolve()),
                 'strategy': str(values.get('strategy') or cfg['strategy']),
                 'seed': _launch_number(values, 'seed', int, cfg['seed']),

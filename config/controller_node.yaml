@@ -1,7 +1,7 @@
 /**/controller_node:
   ros__parameters:
     scenario: default
-    member: ""                # a team member (observers: name) it serves; "" = the first (run_trial sets it)
+    member: ""                # team member served (observers: name); "" = the first
     control_period_s: 0.1
     max_speed_mps: 0.0            # 0 = scenario observer limits
     max_accel_mps2: 0.0

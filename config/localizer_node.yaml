@@ -2,7 +2,7 @@
 /**/localizer_node:
   ros__parameters:
     scenario: default
-    member: ""                # a team member (observers: name) it serves; "" = the first (run_trial sets it)
+    member: ""                # team member served (observers: name); "" = the first
     publish_period_s: 0.025   # 40 Hz: margin over the 20 Hz goal when the CPU is busy
     initial_x_m: .nan        # NaN: the scenario's observer start
     initial_y_m: .nan

@@ -67,7 +67,7 @@ def build_parser() -> ArgumentParser:
     p.add_argument('--observers', type=int, default=None, metavar='K',
                    help="a team of K observers (paper Sec. 5): the scenario's observers: "
                         'list cut to K, or extended with observers at free starts seeded by '
-                        '--seed (as evaluate --observers); default: the scenario\'s team. '
+                        '--seed (as evaluate --observers); default: the team of the scenario. '
                         'Each member runs its own localizer, controller and driver under '
                         '/<name>; the planner publishes /<name>/planner/goal per member')
     p.add_argument('--out', default='trial_out', metavar='DIR',
@@ -180,7 +180,7 @@ def write_team_scenario(source: Path, team, path: Path) -> Path:
     path.write_text(yaml.safe_dump(data, sort_keys=False), encoding='utf-8')
     written = load_scenario(str(path))
     if written.team_names != team.team_names:
-        raise InputError(f'{path}: the team written is not the trial\'s')
+        raise InputError(f'{path}: the team written is not the team of the trial')
     return path
 
 

@@ -27,8 +27,9 @@ from rclpy.node import Node
 from tracker_planner.cli import command
 from tracker_planner.loop.perception import LocalizerStep
 from tracker_planner.nodes.common import (accept_calibration, declare, declare_config,
-                                          declare_member, declare_scenario, frame_ok, LIVELY_COMMAND_QOS, now_s,
-                                          SENSOR_QOS, spin_node, subscribe_camera, warn_throttled)
+                                          declare_member, declare_scenario, frame_ok,
+                                          LIVELY_COMMAND_QOS, now_s, SENSOR_QOS, spin_node,
+                                          subscribe_camera, warn_throttled)
 from tracker_planner.perception.localizer import LocalizerConfig
 from tracker_planner.perception.pipeline import PerceptionMap
 

@@ -20,9 +20,10 @@ too, so the controller notices this planner's death within the lease. The
 (``target_seen``). A team scenario (``observers:``) is planned for as one: every
 member's /<name>/pose in, the team strategy's ``decide_team`` (``team_cover``, ...),
 one goal per member out on /<name>/planner/goal (/planner/plan, /planner/score and
-/diagnostics are the first member's).  A timer of ``fallback_period_s`` keeps deciding (e.g. searching) when images
-stop arriving.  These rules are ``tracker_planner.loop.planning.PlanningStep``'s, which
-``evaluate`` runs too; the node converts messages, calls the step and publishes.
+/diagnostics are the first member's).  A timer of ``fallback_period_s`` keeps deciding
+(e.g. searching) when images stop arriving.  These rules are
+``tracker_planner.loop.planning.PlanningStep``'s, which ``evaluate`` runs too; the
+node converts messages, calls the step and publishes.
 
 Strategy-specific parameters are ROS parameters named ``<strategy>.<key>``: for
 the chosen strategy every key of its ``extra_params()`` is declared (typed by its

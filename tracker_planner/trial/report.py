@@ -95,9 +95,9 @@ def format_summary(summary: dict) -> str:
         f"localization RMSE    {fmt(summary.get('localization_rmse_m'), ' m', digits=3)}",
         f"tracking RMSE        {fmt(summary.get('tracking_rmse_m'), ' m', digits=3)}",
         f"pipeline latency p95 {fmt(lat.get('p95'), ' ms', digits=1)}",
-        *([f"team visible         {fmt(team.get('visible_fraction'), ' %', 100.0, 1)} "
-           '(seen by ' + ', '.join(f'{n} {fmt(v, " %", 100.0, 1)}' for n, v in
-                                  (team.get('seen_by_fraction') or {}).items()) + ')']
+        *([f"team visible         {fmt(team.get('visible_fraction'), ' %', 100.0, 1)} (seen by "
+           + ', '.join(f'{n} {fmt(v, " %", 100.0, 1)}'
+                       for n, v in (team.get('seen_by_fraction') or {}).items()) + ')']
           if team else []),
         'messages             ' + ', '.join(
             f'{k} {v}' for k, v in sorted((summary.get('topic_counts') or {}).items())),

@@ -107,3 +107,38 @@ def test_the_planner_decides_for_the_team_one_goal_per_member(harness, team_file
     # Each member chases from its own pose: its goal is near itself, not the other's.
     assert abs(scout.x - 1.5) + abs(scout.y - 1.5) < abs(scout.x - 8.5) + abs(scout.y - 6.5)
     assert abs(guard.x - 8.5) + abs(guard.y - 6.5) < abs(guard.x - 1.5) + abs(guard.y - 1.5)
+
+
+def test_the_tracker_fuses_the_frames_of_one_stamp_once_every_camera_came(harness, team_file):
+    from sim_world.world import World, WorldConfig
+    from tracker_planner.nodes.tracker_node import TrackerNode
+    from tracker_planner.perception.localizer import PoseBelief
+    ctx, _, add = harness
+    tracker = add(TrackerNode(context=ctx, parameter_overrides=[
+        Parameter('scenario', value=team_file)]))
+    assert tracker.members == ('scout', 'guard')
+    assert [c.image_topic for c in tracker.cameras] == ['/scout/camera/image_raw',
+                                                        '/guard/camera/image_raw']
+    published = []
+    tracker._publish = lambda out, problem: published.append((out, problem))
+    world = World(tracker.scenario, WorldConfig(), seed=1)
+    frames = {}
+    for i, name in enumerate(tracker.members):
+        frame = world.render_camera(name)
+        frames[i] = (frame.image, frame.scan_ranges())
+        s = world.state(name)
+        cov = ((1e-4, 0.0, 0.0), (0.0, 1e-4, 0.0), (0.0, 0.0, 1e-4))
+        for t in (0.0, 0.1, 0.2):
+            tracker.step.on_pose(PoseBelief(t, (s.x_m, s.y_m, s.yaw_rad), cov), i)
+    tracker._process_view(0, 0.0, *frames[0])
+    assert published == []  # waits for the other camera of the stamp
+    tracker._process_view(1, 0.0, *frames[1])
+    assert len(published) == 1
+    out, problem = published[0]
+    assert problem == '' and out.detected  # the target in the open, seen by the team
+    # A camera's frame that never comes (dropped) does not hold the next stamp back.
+    tracker._process_view(0, 0.1, *frames[0])
+    tracker._process_view(0, 0.2, *frames[0])
+    assert len(published) == 2
+    tracker._process_view(1, 0.2, *frames[1])
+    assert len(published) == 3

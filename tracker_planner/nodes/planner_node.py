@@ -198,7 +198,6 @@ class PlannerNode(Node):
         self.create_subscription(RosOdometry, '/target/estimate', self.on_estimate,
                                  LIVELY_COMMAND_QOS,
                                  event_callbacks=liveliness_callbacks(self.on_tracker_alive))
-        self.create_subscription(RosBool, '/target/detected', self.on_detected, COMMAND_QOS)
         self.scenario = declare_scenario(self, 'the map and robots planned for')
         #: The observers planned for: every member of a team (``observers:``) has its
         #: /<name>/pose in and its /<name>/planner/goal out; one observer keeps
@@ -207,6 +206,9 @@ class PlannerNode(Node):
         for i, name in enumerate(self.members):
             self.create_subscription(RosPoseWithCovarianceStamped, f'/{name}/pose',
                                      lambda m, i=i: self.on_pose(m, i), COMMAND_QOS)
+        # After the poses: a pose and an image's /target/detected ready together are
+        # taken pose first (the executor follows the creation order).
+        self.create_subscription(RosBool, '/target/detected', self.on_detected, COMMAND_QOS)
         self.pub_goals = [self.pub_goal] if len(self.members) == 1 else [
             self.create_publisher(RosPoseStamped, f'/{name}/planner/goal', LIVELY_COMMAND_QOS)
             for name in self.members]

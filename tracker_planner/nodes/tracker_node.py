@@ -74,7 +74,11 @@ class TrackerNode(Node):
                                      lambda m, i=i: self._on_pose(m, i), COMMAND_QOS)
         # After the other inputs: the executor takes a stamp's odometry and pose first.
         if len(self.members) == 1:
-            self.camera = subscribe_camera(self, self._process)
+            (name,) = self.members
+            settings = CameraSettings(**declare_config(self, CameraSettings))
+            if name != 'observer':  # a team of one: its own namespace and frame
+                settings = replace(settings, camera_frame=f'{name}/camera')
+            self.camera = subscribe_camera(self, self._process, name, settings)
         else:
             # A team: every member's camera (its own frame), the frames of one stamp fused.
             settings = CameraSettings(**declare_config(self, CameraSettings,

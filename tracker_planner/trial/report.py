@@ -33,7 +33,7 @@ def write_report(bag_dir: str | os.PathLike, out_dir: str | os.PathLike,
         summary['observer_map'] = map_summary(model, scans)
         built = model.grid
     team = None
-    if data.scenario is not None and len(data.scenario.team) > 1:
+    if data.scenario is not None and data.scenario.team_names != ('observer',):
         team = _team_summary(bag_dir, data)
         summary['team'] = team[0]
     os.makedirs(out_dir, exist_ok=True)

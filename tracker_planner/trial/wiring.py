@@ -238,15 +238,16 @@ MEMBER_TOPICS = ('odom', 'camera/image_raw', 'camera/scan', 'pose', 'cmd_vel',
                  'turret/cmd_vel', 'controller/stop', 'calibration/cmd_vel')
 
 
-def member_remap(name: str) -> dict:
+def member_remap(name: str, goal: bool = True) -> dict:
     """
     Return the remappings of member ``name``'s nodes: /observer/... to /<name>/...
 
-    And /planner/goal to the member's own /<name>/planner/goal (planner_node publishes
-    one per member).
+    With ``goal``, /planner/goal to the member's own /<name>/planner/goal (planner_node
+    publishes one per member of a team of several).
     """
     out = {f'/observer/{t}': f'/{name}/{t}' for t in MEMBER_TOPICS if name != 'observer'}
-    out['/planner/goal'] = f'/{name}/planner/goal'
+    if goal:
+        out['/planner/goal'] = f'/{name}/planner/goal'
     return out
 
 
@@ -254,7 +255,8 @@ def team_nodes(nodes: list[NodeSpec], members: tuple) -> list[NodeSpec]:
     """
     Return the node table of a trial with the observer team ``members`` (their names).
 
-    A team of one is the table as it is. A team runs the observer's own nodes
+    A single ``observer`` is the table as it is. A team (or one observer named
+    otherwise, whose topics are ``/<name>/...``) runs the observer's own nodes
     (:data:`MEMBER_NODES`: localizer, controller, and the observer's driver) once per
     member, in place of the single one: in the namespace ``/<name>``, with the
     ``member`` parameter (its start, limits, sensor from the scenario), its frames and
@@ -263,7 +265,7 @@ def team_nodes(nodes: list[NodeSpec], members: tuple) -> list[NodeSpec]:
     runs on the first member and calibrates every member's localizer.
     """
     members = tuple(members)
-    if len(members) <= 1:
+    if members in ((), ('observer',)):
         return list(nodes)
     out: list[NodeSpec] = []
     for spec in nodes:
@@ -275,14 +277,15 @@ def team_nodes(nodes: list[NodeSpec], members: tuple) -> list[NodeSpec]:
                     params['member'] = name
                 if spec.name == 'localizer_node':
                     params.update(odom_frame=f'{name}/odom', camera_frame=f'{name}/camera')
+                remap = member_remap(name, goal=len(members) > 1)
                 out.append(replace(spec, namespace=f'/{name}', params=params,
-                                   remap={**spec.remap, **member_remap(name)}))
+                                   remap={**spec.remap, **remap}))
         elif spec.name == 'calibration_node':
             first = members[0]
             params = dict(spec.params, camera_frame=f'{first}/camera',
                           target_nodes=['tracker_node',
                                         *(f'/{m}/localizer_node' for m in members)])
-            remap = {k: v for k, v in member_remap(first).items() if k != '/planner/goal'}
+            remap = member_remap(first, goal=False)
             out.append(replace(spec, params=params, remap={**spec.remap, **remap}))
         else:
             out.append(spec)

@@ -50,3 +50,11 @@ def test_calibration_runs_on_the_first_member_and_calibrates_every_localizer():
                                           '/guard/localizer_node']
     assert cal.remap['/observer/odom'] == '/scout/odom'
     assert '/planner/goal' not in cal.remap
+
+
+def test_one_observer_named_otherwise_runs_under_its_name_with_the_single_goal():
+    team = team_nodes(load_trial_config()['nodes'], ('scout',))
+    (controller,) = [n for n in team if n.name == 'controller_node']
+    assert controller.fqn == '/scout/controller_node'
+    assert controller.remap['/observer/pose'] == '/scout/pose'
+    assert '/planner/goal' not in controller.remap  # planner_node's /planner/goal

@@ -142,3 +142,19 @@ def test_the_tracker_fuses_the_frames_of_one_stamp_once_every_camera_came(harnes
     assert len(published) == 2
     tracker._process_view(1, 0.2, *frames[1])
     assert len(published) == 3
+
+
+def test_the_gui_draws_every_member_and_who_sees_the_target(harness, team_file):
+    from tracker_planner.nodes.gui_node import GuiNode
+    ctx, _, add = harness
+    gui = add(GuiNode(context=ctx, parameter_overrides=[Parameter('scenario', value=team_file)]))
+    now = gui.get_clock().now().nanoseconds * 1e-9
+    for i, xy in enumerate(((1.5, 1.5), (8.5, 6.5))):
+        gui.on_pose(observer_to_ros(ObserverState(xy, 0.0, 0.0, now)), i)
+    gui.on_estimate(belief_to_ros(TargetBelief((3.0, 1.5), stamp_s=now)))
+    drawn = {(m.ns, m.id): m for m in gui.markers() if m.action == 0}
+    for i in (0, 1):
+        assert {('observer', i), ('visibility', i), ('line_of_sight', i)} <= set(drawn)
+    # scout sees the target in the open; guard's view is blocked by the post.
+    scout, guard = (drawn[('line_of_sight', i)].colors[0] for i in (0, 1))
+    assert scout.g > scout.r and guard.r > guard.g

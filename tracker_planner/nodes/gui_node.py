@@ -13,6 +13,10 @@ fov/2 between the sensor's min and max range, the max capped at the workspace
 diagonal) around the turret yaw, and the visibility region is clipped to it (what
 the camera sees now). The turret yaw is the /observer/pose yaw: ``base_link``
 turns with the turret (the simulator's contract; controller_node aims with it).
+
+A team scenario (``observers:``): every member from its ``/<name>/pose`` (marker id =
+its index in the team) with its own visibility region (together: the team's union of
+visibility) and its own line of sight, green for the members that see the target.
 """
 
 from __future__ import annotations
@@ -94,28 +98,41 @@ class GuiNode(Node):
         sensor, ws = self.scenario.sensor, self.scenario.workspace
         self.cone = sensor.fov < 2 * math.pi - 1e-9
         self.cone_range_m = min(sensor.max_range, math.hypot(ws.width, ws.height))
-        self.observer: Optional[tuple[float, float, float, float]] = None  # t, x, y, yaw
+        #: The observers drawn: every member of a team (``/<name>/pose``; marker id =
+        #: its index), each with its own visibility region and line of sight.
+        self.members = self.scenario.team_names
+        self.views = [self.scenario.member(i) for i in range(len(self.members))]
+        self.observers: list[Optional[tuple[float, float, float, float]]] = \
+            [None] * len(self.members)  # t, x, y, yaw
         self.target: Optional[tuple[float, np.ndarray, np.ndarray]] = None  # t, xy, cov
         self.plan: Optional[np.ndarray] = None
         self.pub = self.create_publisher(MarkerArray, '/gui/markers', LATCHED_QOS)
-        self.create_subscription(PoseWithCovarianceStamped, '/observer/pose',
-                                 self.on_pose, COMMAND_QOS)
+        for i, name in enumerate(self.members):
+            self.create_subscription(PoseWithCovarianceStamped, f'/{name}/pose',
+                                     lambda m, i=i: self.on_pose(m, i), COMMAND_QOS)
         self.create_subscription(Odometry, '/target/estimate', self.on_estimate, COMMAND_QOS)
         self.create_subscription(Path, '/planner/plan', self.on_plan, COMMAND_QOS)
         self.static = self._static_markers()
         self.create_timer(period_s, self.publish)
 
     # ---------------------------------------------------------------- inputs
-    def on_pose(self, msg: PoseWithCovarianceStamped) -> None:
-        """Keep the observer's localised pose."""
-        if not frame_ok(self, '/observer/pose', msg.header.frame_id, FRAME):
+    @property
+    def observer(self) -> Optional[tuple[float, float, float, float]]:
+        """Return the (first) observer's latest pose: (t, x, y, yaw), None before one."""
+        return self.observers[0]
+
+    def on_pose(self, msg: PoseWithCovarianceStamped, member: int = 0) -> None:
+        """Keep an observer's localised pose (of team member ``member``)."""
+        topic = f'/{self.members[member]}/pose'
+        if not frame_ok(self, topic, msg.header.frame_id, FRAME):
             return
         pose = pose2d_from_ros(msg.pose.pose)
         if not all_finite(pose.x_m, pose.y_m, pose.yaw_rad) or \
                 max(abs(pose.x_m), abs(pose.y_m)) > MAX_COORD_M:
-            warn_throttled(self, '/observer/pose: non-finite or huge pose, dropped')
+            warn_throttled(self, f'{topic}: non-finite or huge pose, dropped')
             return
-        self.observer = (time_from_ros(msg.header.stamp), pose.x_m, pose.y_m, pose.yaw_rad)
+        self.observers[member] = (time_from_ros(msg.header.stamp), pose.x_m, pose.y_m,
+                                  pose.yaw_rad)
 
     def on_estimate(self, msg: Odometry) -> None:
         """Keep the target estimate and its x-y covariance."""
@@ -169,26 +186,10 @@ class GuiNode(Node):
         stamp = time_to_ros(max(now, 0.0))
         sc = self.scenario
         out = list(self.static)
-        obs = self.observer if self.observer and self._fresh(self.observer[0], now) else None
         tgt = self.target if self.target and self._fresh(self.target[0], now) else None
-        if obs is not None:
-            xy = np.array(obs[1:3])
-            region = visible_region_xy(sc, xy)
-            if self.cone:
-                cone = view_cone_xy(xy, obs[3], sc.sensor.fov, sc.sensor.min_range,
-                                    self.cone_range_m)
-                tris = _clipped_triangles(region, cone)
-                out.append(line_strip_to_ros('view_cone', 0, cone, CONE, 0.03, FRAME, stamp))
-            else:
-                tris = triangles_xy(region)
-            out.append(triangles_to_ros('visibility', 0, tris, VIEW, FRAME, stamp, z_m=0.01))
-            out.append(disc_to_ros('observer', 0, xy, max(sc.observer.radius, 0.1), 0.5,
-                                   OBSERVER, FRAME, stamp, obs[3]))
-        else:
-            out += [delete_to_ros('visibility', 0, FRAME, stamp),
-                    delete_to_ros('observer', 0, FRAME, stamp)]
-            if self.cone:
-                out.append(delete_to_ros('view_cone', 0, FRAME, stamp))
+        team = [o if o and self._fresh(o[0], now) else None for o in self.observers]
+        for i, (obs, view) in enumerate(zip(team, self.views)):
+            out += self._observer_markers(i, obs, view, stamp)
         if tgt is not None:
             out.append(disc_to_ros('target_estimate', 0, tgt[1], max(sc.target.radius, 0.1),
                                    0.4, TARGET, FRAME, stamp))
@@ -202,14 +203,39 @@ class GuiNode(Node):
             out.append(line_strip_to_ros('plan', 0, self.plan, PLAN, 0.05, FRAME, stamp))
         else:
             out.append(delete_to_ros('plan', 0, FRAME, stamp))
-        if obs is not None and tgt is not None:
-            seen = bool(visible_mask(sc, np.array(obs[1:3]), tgt[1][None, :],
-                                     sc.sensor.min_range, sc.sensor.max_range)[0])
-            seg = np.array([[obs[1:3], tgt[1]]])
-            out.append(line_list_to_ros('line_of_sight', 0, seg, [SEEN if seen else LOST],
-                                        0.04, FRAME, stamp))
+        # Who sees the target: each member's line of sight, green while clear in range.
+        for i, (obs, view) in enumerate(zip(team, self.views)):
+            if obs is not None and tgt is not None:
+                seen = bool(visible_mask(view, np.array(obs[1:3]), tgt[1][None, :],
+                                         view.sensor.min_range, view.sensor.max_range)[0])
+                seg = np.array([[obs[1:3], tgt[1]]])
+                out.append(line_list_to_ros('line_of_sight', i, seg, [SEEN if seen else LOST],
+                                            0.04, FRAME, stamp))
+            else:
+                out.append(delete_to_ros('line_of_sight', i, FRAME, stamp))
+        return out
+
+    def _observer_markers(self, i: int, obs, view, stamp) -> list:
+        """Return member ``i``'s disc, visibility region (and view cone), or their deletes."""
+        if obs is None:
+            out = [delete_to_ros('visibility', i, FRAME, stamp),
+                   delete_to_ros('observer', i, FRAME, stamp)]
+            if self.cone:
+                out.append(delete_to_ros('view_cone', i, FRAME, stamp))
+            return out
+        out = []
+        xy = np.array(obs[1:3])
+        region = visible_region_xy(view, xy)
+        if self.cone:
+            cone = view_cone_xy(xy, obs[3], view.sensor.fov, view.sensor.min_range,
+                                self.cone_range_m)
+            tris = _clipped_triangles(region, cone)
+            out.append(line_strip_to_ros('view_cone', i, cone, CONE, 0.03, FRAME, stamp))
         else:
-            out.append(delete_to_ros('line_of_sight', 0, FRAME, stamp))
+            tris = triangles_xy(region)
+        out.append(triangles_to_ros('visibility', i, tris, VIEW, FRAME, stamp, z_m=0.01))
+        out.append(disc_to_ros('observer', i, xy, max(view.observer.radius, 0.1), 0.5,
+                               OBSERVER, FRAME, stamp, obs[3]))
         return out
 
     def publish(self) -> None:

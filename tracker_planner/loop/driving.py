@@ -111,8 +111,11 @@ class DrivingStep:
         #: Per input: False once its publisher lost liveliness, until one is alive again
         #: (an input never heard of counts as alive: nothing of it is followed anyway).
         self.alive = dict.fromkeys(INPUTS, True)
-        #: When each input was last lost (its loss's time on the loop's clock).
+        #: When each input was last lost: its loss's time on the loop's clock, or the
+        #: latest stamp taken from it if later (the nodes' clocks may differ).
         self.lost_s = dict.fromkeys(INPUTS, -math.inf)
+        #: The latest stamp taken from each input.
+        self.latest_stamp_s = dict.fromkeys(INPUTS, -math.inf)
 
     def on_input_alive(self, name: str, alive: bool, now_s: float) -> bool:
         """
@@ -130,7 +133,9 @@ class DrivingStep:
         changed = alive != self.alive[name]
         self.alive[name] = alive
         if not alive:
-            self.lost_s[name] = now_s
+            # A dead publisher's late message is stamped at most a little after the
+            # latest one taken, whatever this loop's clock says.
+            self.lost_s[name] = max(now_s, self.latest_stamp_s[name])
             if name == 'planner':
                 self.goal, self.goal_rx_s = None, -math.inf
             elif name == 'localizer':
@@ -151,9 +156,11 @@ class DrivingStep:
     def _taken(self, name: str, stamp_s: float) -> bool:
         """Return True when a message of input ``name`` stamped stamp_s is to be used."""
         if self.alive[name]:
+            self.latest_stamp_s[name] = max(self.latest_stamp_s[name], stamp_s)
             return True
         if stamp_s > self.lost_s[name] + HEAL_MARGIN_S:
             self.alive[name] = True  # sent after the loss: its publisher lives
+            self.latest_stamp_s[name] = max(self.latest_stamp_s[name], stamp_s)
             return True
         return False  # a message of the dead publisher, delivered late
 

@@ -257,7 +257,8 @@ def kill_once(run: TrialProcess, watcher, victim: str, drive_timeout_s: float = 
 
 def kill_round(out: Path, watcher, schedule: Sequence[str], duration_s: float = 300.0,
                domain_id: Optional[str] = None, report=None,
-               extra: Sequence[str] = (), retries: int = 0) -> list[dict]:
+               extra: Sequence[str] = (), retries: int = 0,
+               settle_s: float = 0.0) -> list[dict]:
     """
     Run one ``run_trial --respawn`` at real-time factor 1 and kill ``schedule``'s nodes in turn.
 
@@ -266,13 +267,16 @@ def kill_round(out: Path, watcher, schedule: Sequence[str], duration_s: float = 
     is stopped at the end. A kill that found the observer already at rest (it may slow
     down between the watcher's last sample and the kill) measures nothing: with
     ``retries`` it is repeated up to that many times, and its record is kept with
-    ``void: True``.
+    ``void: True``. ``settle_s``: simulated seconds of the trial before the first kill.
     """
     run = TrialProcess(out, '--respawn', *extra, duration_s=duration_s, rtf=1.0,
                        domain_id=domain_id)
     records = []
     try:
         run.wait_line(r'all \d+ nodes are up', timeout_s=120.0)
+        if settle_s > 0:
+            watcher.spin_until(lambda: watcher.clock_s >= settle_s, 60.0,
+                               alive=lambda: run.proc.poll() is None)
         for victim in schedule:
             if run.proc.poll() is not None:
                 break

@@ -149,3 +149,15 @@ def test_a_message_stamped_after_the_loss_makes_the_input_alive_again(scenario, 
         assert step.stop_lock == (stamp < 10.05 + HEAL_MARGIN_S)
     assert step.lost_inputs() == ()
     assert step.tick(10.3).speed_mps > 0.0
+
+
+def test_a_loss_counts_from_the_latest_stamp_taken_when_the_clocks_differ(scenario):
+    """The planner's clock ahead of this loop's: its late goals do not heal the loss."""
+    step = _step(scenario)
+    _driving(step, 10.0)
+    step.on_goal((8.0, 1.2), 10.0, stamp_s=10.4)   # stamped on a clock 0.4 s ahead
+    step.on_input_alive('planner', False, 10.05)
+    step.on_goal((8.0, 1.2), 10.1, stamp_s=10.5)   # the dead planner's, delivered late
+    assert step.stop_lock and step.tick(10.1).speed_mps < 0.6
+    step.on_goal((8.0, 1.2), 10.5, stamp_s=10.4 + HEAL_MARGIN_S + 0.1)   # a live one's
+    assert not step.stop_lock

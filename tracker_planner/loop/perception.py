@@ -184,6 +184,8 @@ class TrackerStep:
         #: A team's pose histories by member (member 0's is ``poses``).
         self.team_poses: dict[int, deque] = {0: self.poses}
         self.radii = perception_map.radii_by_label()
+        #: A team's frames not fused yet, as they arrive: {stamp: {member: detections}}.
+        self._pending: dict[float, dict[int, list]] = {}
 
     @classmethod
     def from_params(cls, perception_map: PerceptionMap, params: dict) -> 'TrackerStep':
@@ -230,6 +232,25 @@ class TrackerStep:
             return None, problem
         state = self.tracker.fuse(t_s, usable)
         return TrackOutput(state, state is not None and state.detected), problem
+
+    def on_view(self, member: int, team_size: int, t_s: float, image: np.ndarray,
+                ranges) -> list[tuple[Optional[TrackOutput], str]]:
+        """
+        Take one team member's frame as it arrives; fuse a stamp's once all have come.
+
+        Returns the ``on_views`` results of the stamps now complete, oldest first. A
+        camera whose frame of a stamp never comes (dropped) does not hold the others back
+        past the next stamp: a later frame fuses the earlier stamps as they are.
+        """
+        views = self._pending.setdefault(t_s, {})
+        views[member] = detect(image, ranges, radii_m=self.radii)
+        results = []
+        for stamp in sorted(self._pending):
+            if stamp > t_s or (stamp == t_s and len(views) < team_size):
+                break
+            group = self._pending.pop(stamp)
+            results.append(self.on_views(stamp, sorted(group.items())))
+        return results
 
     def on_frame(self, t_s: float, image: np.ndarray,
                  ranges) -> tuple[Optional[TrackOutput], str]:

@@ -39,7 +39,6 @@ from tracker_planner.nodes.common import (accept_calibration, CameraSettings, CO
                                           declare, declare_config, declare_scenario, decode,
                                           LIVELY_COMMAND_QOS, now_s, spin_node, subscribe_camera,
                                           warn_throttled)
-from tracker_planner.perception.detection import detect
 from tracker_planner.perception.pipeline import PerceptionMap
 from tracker_planner.perception.target_tracker import TrackerConfig
 
@@ -89,8 +88,6 @@ class TrackerNode(Node):
                 replace(settings, camera_frame=f'{name}/camera'))
                 for i, name in enumerate(self.members)]
             self.camera = self.cameras[0]
-            #: Each pending stamp's views: {stamp: {member: detections}}.
-            self._views: dict[float, dict[int, list]] = {}
         self.create_timer(self.period_s, self._publish_prediction)
 
     @property
@@ -108,19 +105,8 @@ class TrackerNode(Node):
         self._publish(*self.step.on_frame(t_s, image, ranges))
 
     def _process_view(self, member: int, t_s: float, image: np.ndarray, ranges) -> None:
-        """
-        Take one member's frame; fuse a stamp's frames once every camera's came.
-
-        A camera whose frame of a stamp never comes (dropped) does not hold the others
-        back past the next stamp: a later frame fuses the earlier stamps as they are.
-        """
-        views = self._views.setdefault(t_s, {})
-        views[member] = detect(image, ranges, radii_m=self.step.radii)
-        for stamp in sorted(self._views):
-            if stamp > t_s or (stamp == t_s and len(views) < len(self.members)):
-                break
-            group = self._views.pop(stamp)
-            self._publish(*self.step.on_views(stamp, sorted(group.items())))
+        for out, problem in self.step.on_view(member, len(self.members), t_s, image, ranges):
+            self._publish(out, problem)
 
     def _publish(self, out, problem: str) -> None:
         if out is None:

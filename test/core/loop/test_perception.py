@@ -138,3 +138,18 @@ def test_calibration_step_spins_for_its_turns_then_stops_commanding(pmap):
     step.on_odometry(8.0, Pose2D(0.0, 0.0, 0.0))
     assert step.spin_command() is None  # 8 s > one turn at 0.8 rad/s
     assert CalibrationStep(pmap, collect_duration_s=2.0).spin_command() is None
+
+
+def test_tracker_fuses_a_team_s_frames_of_a_stamp_once_all_came(pmap, scenario):
+    frame = World(scenario, seed=2).render_camera()
+    image, ranges = frame.image, frame.scan_ranges()
+    step = TrackerStep(pmap, max_pose_age_s=0.5)
+    for member in (0, 1):
+        for t in (0.0, 0.1, 0.2):
+            step.on_pose(_pose(t), member)
+    assert step.on_view(0, 2, 0.0, image, ranges) == []           # waits for member 1
+    fused = step.on_view(1, 2, 0.0, image, ranges)
+    assert len(fused) == 1 and fused[0][1] == '' and fused[0][0].detected
+    assert step.on_view(0, 2, 0.1, image, ranges) == []           # member 1's is dropped
+    later = step.on_view(0, 2, 0.2, image, ranges)                # ... 0.1 goes as it is
+    assert len(later) == 1 and later[0][0] is not None
